@@ -1,0 +1,35 @@
+# skillbank: `make demo` and `make test` are the two set-up commands of the README.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+WORLD  ?= grid
+PYTEST_ARGS ?=
+
+.PHONY: install test lint format demo bench clean
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -c constraints.txt -e '.[dev,ray]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
+
+lint: $(STAMP)
+	$(BIN)/ruff check skillbank tests bench
+	$(BIN)/ruff format --check skillbank tests bench
+	$(BIN)/mypy skillbank
+
+format: $(STAMP)
+	$(BIN)/ruff check --fix skillbank tests bench
+	$(BIN)/ruff format skillbank tests bench
+
+demo: $(STAMP)
+	$(BIN)/python -m skillbank.demo --world $(WORLD)
+
+clean:
+	rm -rf $(VENV) build dist *.egg-info .pytest_cache .mypy_cache .ruff_cache

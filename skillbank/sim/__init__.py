@@ -1,0 +1,1 @@
+"""skillbank.sim."""

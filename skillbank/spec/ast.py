@@ -1,0 +1,192 @@
+"""Frozen AST of TLTL formulas and of the arithmetic expressions inside predicates.
+
+Nodes are immutable, hashable and compare structurally, so they can key dictionaries (the
+automaton translation hash-conses formulas through them). ``str(node)`` prints text that
+:func:`skillbank.spec.parse` reads back to an equal node.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+# ---------------------------------------------------------------------------------------------
+# Arithmetic expressions (inside comparisons)
+# ---------------------------------------------------------------------------------------------
+
+ArithOp = Literal["+", "-", "*", "/"]
+CompareOp = Literal["<", "<=", ">", ">="]
+FUNCTIONS: dict[str, tuple[int, int]] = {
+    # name: (min arity, max arity); a negative max means "any number >= min"
+    "norm": (1, 1),
+    "abs": (1, 1),
+    "sqrt": (1, 1),
+    "dot": (2, 2),
+    "min": (1, -1),
+    "max": (1, -1),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Expr:
+    """Base class of arithmetic expressions over the fields of a state."""
+
+    def __str__(self) -> str:
+        from skillbank.spec.printer import format_expr
+
+        return format_expr(self)
+
+
+@dataclass(frozen=True, slots=True)
+class Num(Expr):
+    value: float
+
+
+@dataclass(frozen=True, slots=True)
+class FieldRef(Expr):
+    """A named field of the state signature (a scalar or a vector)."""
+
+    name: str
+
+
+@dataclass(frozen=True, slots=True)
+class Index(Expr):
+    """``base[index]``: one component of a vector field."""
+
+    base: Expr
+    index: int
+
+
+@dataclass(frozen=True, slots=True)
+class Neg(Expr):
+    operand: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class BinOp(Expr):
+    op: ArithOp
+    left: Expr
+    right: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class Call(Expr):
+    func: str
+    args: tuple[Expr, ...]
+
+
+# ---------------------------------------------------------------------------------------------
+# Formulas
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Formula:
+    """Base class of TLTL formulas."""
+
+    def __str__(self) -> str:
+        from skillbank.spec.printer import format_formula
+
+        return format_formula(self)
+
+
+@dataclass(frozen=True, slots=True)
+class TrueF(Formula):
+    pass
+
+
+@dataclass(frozen=True, slots=True)
+class FalseF(Formula):
+    pass
+
+
+@dataclass(frozen=True, slots=True)
+class Atom(Formula):
+    """A named predicate of the state signature (``psi_r``)."""
+
+    name: str
+
+
+@dataclass(frozen=True, slots=True)
+class Compare(Formula):
+    """An inline comparison ``left op right``; a chain ``1 < x < 3`` parses to an ``And``."""
+
+    left: Expr
+    op: CompareOp
+    right: Expr
+
+
+@dataclass(frozen=True, slots=True)
+class Not(Formula):
+    operand: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class And(Formula):
+    left: Formula
+    right: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Or(Formula):
+    left: Formula
+    right: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Implies(Formula):
+    left: Formula
+    right: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Next(Formula):
+    """``X phi``, strong: false at the last position."""
+
+    operand: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Eventually(Formula):
+    operand: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Always(Formula):
+    operand: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Until(Formula):
+    left: Formula
+    right: Formula
+
+
+@dataclass(frozen=True, slots=True)
+class Then(Formula):
+    """``phi T psi == F(phi & X F psi)``: phi at some position, psi strictly later."""
+
+    left: Formula
+    right: Formula
+
+
+#: The atomic propositions of the automaton layer: named predicates and inline comparisons.
+AtomicFormula = Atom | Compare
+UNARY = (Not, Next, Eventually, Always)
+BINARY = (And, Or, Implies, Until, Then)
+
+
+def atoms(formula: Formula) -> tuple[AtomicFormula, ...]:
+    """The distinct atomic propositions of ``formula``, sorted by their printed text."""
+    found: dict[str, AtomicFormula] = {}
+    stack: list[Formula] = [formula]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, Atom | Compare):
+            found.setdefault(str(node), node)
+        elif isinstance(node, UNARY):
+            stack.append(node.operand)
+        elif isinstance(node, BINARY):
+            stack.append(node.left)
+            stack.append(node.right)
+    return tuple(found[key] for key in sorted(found))
