@@ -1,0 +1,141 @@
+"""Atomic propositions compiled against a signature into batched robustness and truth.
+
+``compile_atoms(atoms, signature)`` gives a :class:`CompiledAtoms` whose ``robustness(states)``
+maps states ``(..., dim)`` to ``(..., n_atoms)`` float64 and ``truth(states)`` to the same shape
+of bools. Named predicates are evaluated through their propositional definitions with
+``rho(!p) = -rho(p)``, ``rho(p & q) = min``, ``rho(p | q) = max``,
+``rho(p -> q) = max(-rho(p), rho(q))``; truth uses the exact comparisons, so
+``truth => rho >= 0`` and ``rho > 0 => truth`` hold atom by atom.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skillbank.errors import ShapeError, SignatureError
+from skillbank.spec.ast import (
+    And,
+    Atom,
+    AtomicFormula,
+    Compare,
+    FalseF,
+    Formula,
+    Implies,
+    Not,
+    Or,
+    TrueF,
+)
+from skillbank.spec.expr import Array, ArrayFn, BoolFn, FieldSlot, compile_compare
+from skillbank.spec.signature import StateSignature
+
+
+def _const(value: float) -> tuple[ArrayFn, BoolFn]:
+    truth = value > 0
+    return (lambda s: np.full(s.shape[:-1], value), lambda s: np.full(s.shape[:-1], truth))
+
+
+def _compile_propositional(
+    formula: Formula, slots: Mapping[str, FieldSlot]
+) -> tuple[ArrayFn, BoolFn]:
+    """Robustness and truth closures of a propositional formula over comparisons."""
+    if isinstance(formula, Compare):
+        compiled = compile_compare(formula, slots)
+        return compiled.robustness, compiled.truth
+    if isinstance(formula, TrueF):
+        return _const(np.inf)
+    if isinstance(formula, FalseF):
+        return _const(-np.inf)
+    if isinstance(formula, Not):
+        r, t = _compile_propositional(formula.operand, slots)
+        return (lambda s: np.negative(r(s)), lambda s: np.logical_not(t(s)))
+    if isinstance(formula, And | Or | Implies):
+        rl, tl = _compile_propositional(formula.left, slots)
+        rr, tr = _compile_propositional(formula.right, slots)
+        if isinstance(formula, And):
+            return (lambda s: np.minimum(rl(s), rr(s)), lambda s: np.logical_and(tl(s), tr(s)))
+        if isinstance(formula, Or):
+            return (lambda s: np.maximum(rl(s), rr(s)), lambda s: np.logical_or(tl(s), tr(s)))
+        return (
+            lambda s: np.maximum(np.negative(rl(s)), rr(s)),
+            lambda s: np.logical_or(np.logical_not(tl(s)), tr(s)),
+        )
+    raise SignatureError(f"a predicate definition must be propositional, not {formula}")
+
+
+@dataclass(frozen=True)
+class CompiledAtoms:
+    """Vectorised robustness and truth of a fixed sequence of atomic propositions."""
+
+    atoms: tuple[AtomicFormula, ...]
+    signature: StateSignature
+    _robustness: tuple[ArrayFn, ...] = field(repr=False, compare=False)
+    _truth: tuple[BoolFn, ...] = field(repr=False, compare=False)
+
+    @property
+    def n_atoms(self) -> int:
+        """Number of compiled atoms (the size of the last output axis)."""
+        return len(self.atoms)
+
+    def index(self, atom: AtomicFormula) -> int:
+        """Position of ``atom`` on the last output axis."""
+        try:
+            return self.atoms.index(atom)
+        except ValueError:
+            raise SignatureError(f"{atom} is not among the compiled atoms") from None
+
+    def _states(self, states: object) -> Array:
+        try:
+            array = np.asarray(states, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ShapeError(f"states must be a numeric array: {exc}") from None
+        if array.ndim < 1 or array.shape[-1] != self.signature.dim:
+            raise ShapeError(
+                f"states must have shape (..., {self.signature.dim}), got {array.shape}"
+            )
+        return array
+
+    def robustness(self, states: object) -> Array:
+        """``rho(s, atom_i)`` for every state: ``(..., dim) -> (..., n_atoms)`` float64."""
+        array = self._states(states)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            columns = [fn(array) for fn in self._robustness]
+        if not columns:
+            return np.zeros((*array.shape[:-1], 0))
+        return np.stack(columns, axis=-1).astype(np.float64, copy=False)
+
+    def truth(self, states: object) -> NDArray[np.bool_]:
+        """Exact Boolean value of every atom: ``(..., dim) -> (..., n_atoms)`` bool."""
+        array = self._states(states)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            columns = [fn(array) for fn in self._truth]
+        if not columns:
+            return np.zeros((*array.shape[:-1], 0), dtype=bool)
+        return np.stack(columns, axis=-1)
+
+
+def compile_atoms(atoms: Sequence[AtomicFormula], signature: StateSignature) -> CompiledAtoms:
+    """Compile ``atoms`` (named predicates or inline comparisons) against ``signature``.
+
+    Robustness of a comparison is ``b - a`` for ``a < b`` and ``a <= b`` and ``a - b`` for
+    ``a > b`` and ``a >= b`` (THEORY.md sec. 1: ``rho(f(s) < c) = c - f(s)``).
+
+    :raises UnknownPredicateError: a predicate or field the signature lacks.
+    :raises SignatureError: an index out of range or a comparison of vectors.
+    """
+    robustness: list[ArrayFn] = []
+    truth: list[BoolFn] = []
+    for atom in atoms:
+        if isinstance(atom, Atom):
+            definition = signature.predicate(atom.name).definition
+        elif isinstance(atom, Compare):
+            definition = atom
+        else:
+            raise SignatureError(f"not an atomic formula (a predicate or a comparison): {atom}")
+        r, t = _compile_propositional(definition, signature.field_slots)
+        robustness.append(r)
+        truth.append(t)
+    return CompiledAtoms(tuple(atoms), signature, tuple(robustness), tuple(truth))
