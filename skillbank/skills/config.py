@@ -1,0 +1,251 @@
+"""One typed, documented, frozen config per training entry point (stored with each skill).
+
+Each config knows its ``algorithm`` name and round-trips through ``to_dict``/``from_dict``
+(JSON-safe; unknown keys and wrong types are refused with ConfigError, naming close matches).
+Defaults follow the seed (THEORY.md sec 5): discount 0.95, learning rate 0.1, horizon 200 and
+random exploration for tabular Q-learning on the grid world; 300-200-100 ReLU networks for the
+plates worlds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, ClassVar, TypeVar
+
+from skillbank.errors import ConfigError, close_matches
+
+REWARD_MODES = ("indicator", "dense")
+
+C = TypeVar("C", bound="_ConfigBase")
+
+
+@dataclass(frozen=True)
+class _ConfigBase:
+    algorithm: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        self._validate()
+
+    def _validate(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("discount",) and not 0.0 <= value < 1.0:
+                raise ConfigError(f"{self.algorithm}: discount must lie in [0, 1), got {value}")
+            if f.name == "reward_mode" and value not in REWARD_MODES:
+                raise ConfigError(
+                    f"{self.algorithm}: reward_mode must be one of {REWARD_MODES}, got {value!r}"
+                )
+            positive = ("horizon", "n_updates", "n_envs", "eval_episodes", "budget", "batch_size")
+            if f.name in positive and value < 1:
+                raise ConfigError(f"{self.algorithm}: {f.name} must be positive, got {value}")
+            if f.name in ("learning_rate", "lr_final") and value is not None and not value > 0.0:
+                raise ConfigError(f"{self.algorithm}: {f.name} must be positive, got {value}")
+            if f.name == "curriculum_fraction" and not 0.0 < value <= 1.0:
+                raise ConfigError(f"{self.algorithm}: curriculum_fraction must lie in (0, 1]")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe form, with the algorithm name under ``"algorithm"``."""
+        out: dict[str, Any] = {"algorithm": self.algorithm}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    @classmethod
+    def from_dict(cls: type[C], data: dict[str, Any]) -> C:
+        """Validated inverse of :meth:`to_dict`."""
+        data = dict(data)
+        algo = data.pop("algorithm", cls.algorithm)
+        if algo != cls.algorithm:
+            raise ConfigError(f"config is for {algo!r}, not {cls.algorithm!r}")
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        kwargs: dict[str, Any] = {}
+        for key, value in data.items():
+            if key not in known:
+                hint = close_matches(key, known)
+                extra = f"; did you mean {', '.join(map(repr, hint))}?" if hint else ""
+                raise ConfigError(f"{cls.algorithm}: unknown config key {key!r}{extra}")
+            kwargs[key] = _coerce(cls.algorithm, key, known[key], value)
+        return cls(**kwargs)
+
+
+def _coerce(algo: str, key: str, f: dataclasses.Field[Any], value: Any) -> Any:
+    """Check a JSON value against the field's declared type (int/float/bool/str/tuple)."""
+    type_text = str(f.type)
+    if type_text.startswith("tuple"):
+        if not isinstance(value, list | tuple) or not all(
+            isinstance(v, int) and not isinstance(v, bool) for v in value
+        ):
+            raise ConfigError(f"{algo}: {key} must be a list of integers, got {value!r}")
+        return tuple(value)
+    checks: dict[str, tuple[type, ...]] = {
+        "int": (int,),
+        "float": (int, float),
+        "bool": (bool,),
+        "str": (str,),
+        "float | None": (int, float, type(None)),
+        "int | None": (int, type(None)),
+    }
+    allowed = checks.get(type_text)
+    bad_bool = isinstance(value, bool) and type_text != "bool"
+    if allowed is not None and (bad_bool or not isinstance(value, allowed)):
+        raise ConfigError(f"{algo}: {key} must be {type_text}, got {value!r}")
+    if type_text == "float" and value is not None:
+        return float(value)
+    return value
+
+
+@dataclass(frozen=True)
+class TabularQConfig(_ConfigBase):
+    """Tabular Q-learning on the FSPA-augmented grid MDP (Watkins; the seed's settings).
+
+    ``Q(s,q,a) += lr * (r + discount * (1 - terminal') * max_a' Q(s',q',a') - Q(s,q,a))``
+    under a uniformly random behaviour policy, with ``n_envs`` episodes stepped in parallel.
+    Duplicate ``(s, q, a)`` entries within one parallel step are averaged.
+
+    :param discount: the seed's 0.95.
+    :param learning_rate: the seed's 0.1 (constant unless ``lr_final`` is set).
+    :param lr_final: if set, the rate decays linearly to it over the run (sharper estimates).
+    :param horizon: episode length (the seed's 200); episodes are truncated, not terminated.
+    :param n_updates: total single-transition updates (all parallel episodes together).
+    :param n_envs: parallel episodes per numpy step.
+    :param random_automaton_reset: start episodes in a uniformly random (cell, non-terminal q)
+        so every augmented state is visited; otherwise in (random cell, q0 after reading it).
+    :param reward_mode: ``"indicator"`` (the seed's Eq. 6.3) or ``"dense"`` (robustness).
+    :param step_penalty: subtracted from every reward.
+    :param eval_episodes: sampled greedy episodes for the training record.
+    """
+
+    algorithm: ClassVar[str] = "tabular_q"
+    discount: float = 0.95
+    learning_rate: float = 0.1
+    lr_final: float | None = 0.01
+    horizon: int = 200
+    n_updates: int = 4_000_000
+    n_envs: int = 512
+    random_automaton_reset: bool = True
+    reward_mode: str = "indicator"
+    step_penalty: float = 0.0
+    eval_episodes: int = 200
+    replay_size: int = 50_000
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class ValueIterationConfig(_ConfigBase):
+    """Value iteration on the exact model (ground truth).
+
+    ``Q(s,q,a) = sum_s' P(s,a,s') [r(q,s') + discount (1 - terminal(q')) max_a' Q(s',q',a')]``
+    iterated until the sup-norm change is below ``tol``.
+    """
+
+    algorithm: ClassVar[str] = "value_iteration"
+    discount: float = 0.95
+    tol: float = 1e-10
+    max_iterations: int = 10_000
+    horizon: int = 200
+    reward_mode: str = "indicator"
+    step_penalty: float = 0.0
+    eval_episodes: int = 200
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class _DeepConfig(_ConfigBase):
+    """Common fields of the Stable-Baselines3 trainers.
+
+    :param budget: environment steps (SB3's ``total_timesteps``).
+    :param net_arch: hidden layer sizes of every network (the seed's 300-200-100).
+    :param curriculum: reverse curriculum of FSPAEnv (start near progress-making states, widen).
+    :param curriculum_fraction: fraction of the budget over which the curriculum widens fully.
+    :param random_automaton_reset: reset into a random non-terminal automaton state.
+    :param eval_episodes: greedy episodes on the plain (no curriculum) env for the record.
+    :param horizon: episode length of the world.
+    :param replay_keep: transitions kept in the skill's replay arrays (the most recent ones).
+    """
+
+    discount: float = 0.95
+    learning_rate: float = 3e-4
+    budget: int = 100_000
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    learning_starts: int = 1_000
+    train_freq: int = 1
+    gradient_steps: int = 1
+    net_arch: tuple[int, ...] = (300, 200, 100)
+    reward_mode: str = "indicator"
+    step_penalty: float = 0.0
+    curriculum: bool = False
+    curriculum_fraction: float = 0.5
+    random_automaton_reset: bool = False
+    horizon: int = 100
+    eval_episodes: int = 100
+    replay_keep: int = 100_000
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class DQNConfig(_DeepConfig):
+    """SB3 DQN (Mnih et al. 2015) for discrete worlds; epsilon-greedy exploration."""
+
+    algorithm: ClassVar[str] = "dqn"
+    learning_rate: float = 1e-3
+    budget: int = 50_000
+    batch_size: int = 128
+    buffer_size: int = 100_000
+    net_arch: tuple[int, ...] = (64, 64)
+    exploration_fraction: float = 0.5
+    exploration_final_eps: float = 0.05
+    target_update_interval: int = 500
+    train_freq: int = 4
+    horizon: int = 200
+    random_automaton_reset: bool = True
+
+
+@dataclass(frozen=True)
+class SACConfig(_DeepConfig):
+    """SB3 SAC (Haarnoja et al. 2018) with automatic entropy tuning."""
+
+    algorithm: ClassVar[str] = "sac"
+    tau: float = 0.005
+    ent_coef: str = "auto"
+
+
+@dataclass(frozen=True)
+class TD3Config(_DeepConfig):
+    """SB3 TD3 (Fujimoto et al. 2018): twin critics, delayed policy, target smoothing."""
+
+    algorithm: ClassVar[str] = "td3"
+    tau: float = 0.005
+    action_noise_std: float = 0.1
+
+
+@dataclass(frozen=True)
+class DDPGConfig(_DeepConfig):
+    """SB3 DDPG (Lillicrap et al. 2015): one critic, deterministic actor."""
+
+    algorithm: ClassVar[str] = "ddpg"
+    tau: float = 0.005
+    action_noise_std: float = 0.1
+
+
+TrainingConfig = (
+    TabularQConfig | ValueIterationConfig | DQNConfig | SACConfig | TD3Config | DDPGConfig
+)
+
+CONFIG_TYPES: dict[str, type[_ConfigBase]] = {
+    cls.algorithm: cls
+    for cls in (TabularQConfig, ValueIterationConfig, DQNConfig, SACConfig, TD3Config, DDPGConfig)
+}
+
+
+def config_from_dict(data: dict[str, Any]) -> TrainingConfig:
+    """The config stored in a skill, by its ``"algorithm"`` key."""
+    algo = data.get("algorithm")
+    cls = CONFIG_TYPES.get(str(algo))
+    if cls is None:
+        hint = close_matches(str(algo), CONFIG_TYPES)
+        extra = f"; did you mean {', '.join(map(repr, hint))}?" if hint else ""
+        raise ConfigError(f"unknown training algorithm {algo!r}{extra}")
+    return cls.from_dict(data)  # type: ignore[return-value]

@@ -1,0 +1,256 @@
+"""Exact solutions of the FSPA-augmented MDP on a world with a known model (the grid world).
+
+The augmented state is ``(s, q)`` (THEORY.md sec 3). From ``(s, q)`` under action ``a`` the world
+moves to ``s' ~ P(. | s, a)``, the automaton to ``q' = step(q, s')`` and the reward is
+``r(q, s') = 1(rho(s', D(q)) > 0)`` (or the dense / penalised variants of the automaton's
+``reward``). Terminal automaton states (final or trap) are absorbing with value 0.
+
+Everything here works for any automaton with the FSPA stepping/reward API, products included,
+by tabulating ``next_q[q, s']`` and ``r[q, s']`` once over every cell.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skillbank.errors import ConfigError, ShapeError
+
+
+class GridModelLike(Protocol):
+    """What the solver needs of a world model (``skillbank.sim.GridModel``)."""
+
+    @property
+    def P(self) -> NDArray[np.float64]: ...
+
+    @property
+    def cell_obs(self) -> NDArray[Any]: ...
+
+
+@dataclass(frozen=True)
+class AugmentedModel:
+    """The augmented MDP tabulated over cells and automaton states.
+
+    ``P[s, a, s']`` the world's transitions; ``next_q[q, s']`` the automaton's step on reading
+    cell ``s'``; ``reward[q, s']`` the reward of that transition; ``terminal[q]``,
+    ``accepting[q]`` flags; ``initial_q[s]`` the automaton state after reading ``s_0 = s``;
+    ``cell_obs[s]`` the world observation of cell ``s``.
+    """
+
+    P: NDArray[np.float64]
+    cell_obs: NDArray[np.float32]
+    next_q: NDArray[np.int64]
+    reward: NDArray[np.float64]
+    terminal: NDArray[np.bool_]
+    accepting: NDArray[np.bool_]
+    initial_q: NDArray[np.int64]
+
+    @property
+    def n_cells(self) -> int:
+        return int(self.P.shape[0])
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.P.shape[1])
+
+    @property
+    def n_q(self) -> int:
+        return int(self.next_q.shape[0])
+
+    def continuation(self, values: NDArray[np.float64], discount: float) -> NDArray[np.float64]:
+        """``W[q, s'] = r(q, s') + discount * (1 - terminal(q')) * V(s', q')``."""
+        cells = np.arange(self.n_cells)[None, :]
+        v_next = values[cells, self.next_q] * ~self.terminal[self.next_q]
+        return self.reward + discount * v_next
+
+
+def _is_accepting(automaton: Any, q: int) -> bool:
+    if hasattr(automaton, "is_accepting"):
+        return bool(automaton.is_accepting(q))
+    return q in automaton.accepting
+
+
+def augment(
+    model: GridModelLike, automaton: Any, reward_mode: str = "indicator", step_penalty: float = 0.0
+) -> AugmentedModel:
+    """Tabulate the automaton over every cell and every (reachable) automaton state."""
+    cells = np.asarray(model.cell_obs, dtype=np.float64)
+    n_cells = len(cells)
+    initial_q = np.asarray(
+        automaton.step_batch(np.full(n_cells, automaton.initial, dtype=np.int64), cells),
+        dtype=np.int64,
+    )
+    # Discover states by closure so that lazy products (which number states as they are met)
+    # are covered; ids below n_states are all included for random-reset learners.
+    known = set(range(int(getattr(automaton, "n_states", 0)))) | set(initial_q.tolist())
+    rows: dict[int, NDArray[np.int64]] = {}
+    frontier = sorted(known)
+    while frontier:
+        new: list[int] = []
+        for q in frontier:
+            nq = np.asarray(
+                automaton.step_batch(np.full(n_cells, q, dtype=np.int64), cells), dtype=np.int64
+            )
+            rows[q] = nq
+            new.extend(int(v) for v in set(nq.tolist()) - known)
+            known.update(new)
+        frontier = sorted(set(new))
+    n_q = max(max(known) + 1, int(getattr(automaton, "n_states", 0)))
+    next_q = np.tile(np.arange(n_q, dtype=np.int64)[:, None], (1, n_cells))
+    reward = np.zeros((n_q, n_cells), dtype=np.float64)
+    for q, nq in rows.items():
+        next_q[q] = nq
+        qs = np.full(n_cells, q, dtype=np.int64)
+        reward[q] = automaton.reward(qs, cells, mode=reward_mode, step_penalty=step_penalty)
+    terminal = np.array([q in rows and bool(automaton.is_terminal(q)) for q in range(n_q)])
+    accepting = np.array([q in rows and _is_accepting(automaton, q) for q in range(n_q)])
+    return AugmentedModel(
+        P=np.asarray(model.P, dtype=np.float64),
+        cell_obs=np.asarray(model.cell_obs, dtype=np.float32),
+        next_q=next_q,
+        reward=reward,
+        terminal=terminal,
+        accepting=accepting,
+        initial_q=initial_q,
+    )
+
+
+@dataclass(frozen=True)
+class ValueIterationResult:
+    """``q_table[s, q, a] = Q*(s, q, a)``; terminal ``q`` rows are 0."""
+
+    q_table: NDArray[np.float64]
+    iterations: int
+    residual: float
+
+    def values(self) -> NDArray[np.float64]:
+        """``V*(s, q) = max_a Q*(s, q, a)``."""
+        return np.asarray(self.q_table.max(axis=2), dtype=np.float64)
+
+
+def value_iteration(
+    aug: AugmentedModel, discount: float, tol: float = 1e-10, max_iterations: int = 10_000
+) -> ValueIterationResult:
+    """Iterate ``Q(s,q,a) = sum_s' P(s,a,s') W[q, s']`` (see :meth:`AugmentedModel.continuation`).
+
+    A ``discount``-contraction in the sup norm; stops when an update changes Q by under ``tol``.
+    """
+    if not 0.0 <= discount < 1.0:
+        raise ConfigError(f"value iteration needs a discount in [0, 1), got {discount}")
+    q_table = np.zeros((aug.n_cells, aug.n_q, aug.n_actions))
+    live = ~aug.terminal
+    residual = np.inf
+    for it in range(1, max_iterations + 1):
+        w = aug.continuation(q_table.max(axis=2), discount)
+        new = np.einsum("sat,qt->sqa", aug.P, w) * live[None, :, None]
+        residual = float(np.abs(new - q_table).max())
+        q_table = new
+        if residual < tol:
+            return ValueIterationResult(q_table, it, residual)
+    return ValueIterationResult(q_table, max_iterations, residual)
+
+
+def greedy_policy(q_table: NDArray[Any]) -> NDArray[np.int64]:
+    """``pi(s, q) = argmax_a Q(s, q, a)`` (lowest action index on ties)."""
+    return np.asarray(np.argmax(q_table, axis=2), dtype=np.int64)
+
+
+def _initial_distribution(aug: AugmentedModel, initial: NDArray[Any] | None) -> NDArray[Any]:
+    if initial is None:
+        return np.full(aug.n_cells, 1.0 / aug.n_cells)
+    dist = np.asarray(initial, dtype=np.float64)
+    if dist.shape != (aug.n_cells,) or np.any(dist < 0) or not np.isclose(dist.sum(), 1.0):
+        raise ShapeError(f"initial must be a distribution over {aug.n_cells} cells")
+    return dist
+
+
+def _check_policy(aug: AugmentedModel, policy: NDArray[Any]) -> NDArray[np.int64]:
+    pol = np.asarray(policy, dtype=np.int64)
+    if pol.shape != (aug.n_cells, aug.n_q):
+        raise ShapeError(f"policy must have shape ({aug.n_cells}, {aug.n_q}), got {pol.shape}")
+    if pol.min() < 0 or pol.max() >= aug.n_actions:
+        raise ShapeError(f"policy actions must lie in 0..{aug.n_actions - 1}")
+    return pol
+
+
+def _success_values(
+    aug: AugmentedModel, horizon: int, policy: NDArray[np.int64] | None
+) -> NDArray[np.float64]:
+    """``V_0(s, q)``: probability of acceptance within ``horizon`` steps (policy or optimal).
+
+    ``V_H(s, q) = accepting(q)``; ``V_t(s, q) = [max_a] sum_s' P(s, a, s') W_{t+1}(q, s')`` with
+    ``W(q, s') = accepting(q')`` when ``q'`` is terminal (the episode stops there), else
+    ``V_{t+1}(s', q')``.
+    """
+    cells = np.arange(aug.n_cells)[None, :]
+    values = np.tile(aug.accepting.astype(np.float64)[None, :], (aug.n_cells, 1))
+    term_next = aug.terminal[aug.next_q]
+    acc_next = aug.accepting[aug.next_q].astype(np.float64)
+    p_pi = None if policy is None else aug.P[np.arange(aug.n_cells)[:, None], policy]  # (s,q,t)
+    for _ in range(horizon):
+        w = np.where(term_next, acc_next, values[cells, aug.next_q])
+        if p_pi is None:
+            values = np.einsum("sat,qt->sqa", aug.P, w).max(axis=2)
+        else:
+            values = np.einsum("sqt,qt->sq", p_pi, w)
+    return values
+
+
+def _start_value(aug: AugmentedModel, values: NDArray[Any], initial: NDArray[Any] | None) -> float:
+    dist = _initial_distribution(aug, initial)
+    q0 = aug.initial_q
+    start = np.where(aug.terminal[q0], aug.accepting[q0], values[np.arange(aug.n_cells), q0])
+    return float(dist @ start)
+
+
+def success_probability(
+    policy: NDArray[Any], aug: AugmentedModel, horizon: int, initial: NDArray[Any] | None = None
+) -> float:
+    """Exact ``P(accepted within horizon)`` of a deterministic policy ``pi[s, q]``.
+
+    ``s_0 ~ initial`` (uniform over cells by default), ``q_0 = step(q_init, s_0)``; by backward
+    dynamic programming over the horizon, no sampling.
+    """
+    return _start_value(aug, _success_values(aug, horizon, _check_policy(aug, policy)), initial)
+
+
+def optimal_success_probability(
+    aug: AugmentedModel, horizon: int, initial: NDArray[Any] | None = None
+) -> float:
+    """``max_pi P(accepted within horizon)`` over all (time-dependent) policies."""
+    return _start_value(aug, _success_values(aug, horizon, None), initial)
+
+
+def success_values(
+    aug: AugmentedModel, horizon: int, policy: NDArray[Any] | None = None
+) -> NDArray[np.float64]:
+    """Per augmented state ``(s, q)``: the success probability within ``horizon`` steps."""
+    pol = None if policy is None else _check_policy(aug, policy)
+    return _success_values(aug, horizon, pol)
+
+
+def state_visitation(
+    policy: NDArray[Any], aug: AugmentedModel, horizon: int, initial: NDArray[Any] | None = None
+) -> NDArray[np.float64]:
+    """Expected number of visits to each ``(s, q)`` in ``horizon`` steps, by forward DP.
+
+    Terminal states count once on arrival (the episode stops there).
+    """
+    pol = _check_policy(aug, policy)
+    dist = _initial_distribution(aug, initial)
+    mass = np.zeros((aug.n_cells, aug.n_q))
+    np.add.at(mass, (np.arange(aug.n_cells), aug.initial_q), dist)
+    visits = mass.copy()
+    p_pi = aug.P[np.arange(aug.n_cells)[:, None], pol]  # (s, q, s')
+    for _ in range(horizon):
+        live = mass * ~aug.terminal[None, :]
+        moved = np.einsum("sq,sqt->qt", live, p_pi)  # mass at (q, s') before the automaton steps
+        mass = np.zeros_like(mass)
+        np.add.at(
+            mass, (np.tile(np.arange(aug.n_cells), aug.n_q), aug.next_q.ravel()), moved.ravel()
+        )
+        visits += mass
+    return visits

@@ -1,0 +1,130 @@
+"""Values a training run produces besides weights: the replay arrays and the training record."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skillbank.errors import ArtifactError
+
+REPLAY_KEYS = ("obs", "actions", "rewards", "next_obs", "terminated", "fspa_q", "fspa_next_q")
+
+
+@dataclass(frozen=True)
+class Replay:
+    """Transitions ``(s, q, a, r, s', q', terminated)`` of the augmented MDP.
+
+    ``obs``/``next_obs`` are world observations (without the automaton encoding), ``fspa_q`` /
+    ``fspa_next_q`` the automaton states. Actions are int64 (discrete) or float32 in world units.
+    """
+
+    obs: NDArray[np.float32]
+    actions: NDArray[Any]
+    rewards: NDArray[np.float32]
+    next_obs: NDArray[np.float32]
+    terminated: NDArray[np.bool_]
+    fspa_q: NDArray[np.int64]
+    fspa_next_q: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return int(self.obs.shape[0])
+
+    def to_arrays(self) -> dict[str, NDArray[Any]]:
+        """Safetensors-compatible arrays keyed by :data:`REPLAY_KEYS`."""
+        return {k: np.ascontiguousarray(getattr(self, k)) for k in REPLAY_KEYS}
+
+    @classmethod
+    def from_arrays(cls, arrays: Mapping[str, NDArray[Any]]) -> Replay:
+        """Validated inverse of :meth:`to_arrays` (same length everywhere, known dtypes)."""
+        missing = [k for k in REPLAY_KEYS if k not in arrays]
+        extra = sorted(set(arrays) - set(REPLAY_KEYS))
+        if missing or extra:
+            raise ArtifactError(
+                f"replay arrays: missing {missing or 'none'}, unexpected {extra or 'none'}"
+            )
+        n = int(np.asarray(arrays["obs"]).shape[0])
+        for k in REPLAY_KEYS:
+            if np.asarray(arrays[k]).shape[:1] != (n,):
+                raise ArtifactError(
+                    f"replay array {k!r} has {np.asarray(arrays[k]).shape[:1]} rows, not {n}"
+                )
+        if np.asarray(arrays["obs"]).shape != np.asarray(arrays["next_obs"]).shape:
+            raise ArtifactError("replay arrays 'obs' and 'next_obs' differ in shape")
+        actions = np.asarray(arrays["actions"])
+        if actions.dtype.kind == "f":
+            actions = actions.astype(np.float32)
+        else:
+            actions = actions.astype(np.int64)
+        return cls(
+            obs=np.asarray(arrays["obs"], dtype=np.float32),
+            actions=actions,
+            rewards=np.asarray(arrays["rewards"], dtype=np.float32),
+            next_obs=np.asarray(arrays["next_obs"], dtype=np.float32),
+            terminated=np.asarray(arrays["terminated"]).astype(bool),
+            fspa_q=np.asarray(arrays["fspa_q"]).astype(np.int64),
+            fspa_next_q=np.asarray(arrays["fspa_next_q"]).astype(np.int64),
+        )
+
+
+@dataclass(frozen=True)
+class TrainingRecord:
+    """What a run reached: evaluation success, returns, cost.
+
+    :param budget: environment steps (deep RL) or single-transition updates (tabular).
+    :param return_curve: ``(step, mean episode return)`` points over training (at most ~100).
+    :param metrics: further figures, e.g. the exact success probability on a known model.
+    """
+
+    algorithm: str
+    budget: int
+    wall_time_s: float
+    eval_episodes: int
+    eval_success_rate: float
+    eval_mean_return: float
+    return_curve: tuple[tuple[int, float], ...] = ()
+    metrics: Mapping[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe form."""
+        return {
+            "algorithm": self.algorithm,
+            "budget": self.budget,
+            "wall_time_s": self.wall_time_s,
+            "eval_episodes": self.eval_episodes,
+            "eval_success_rate": self.eval_success_rate,
+            "eval_mean_return": self.eval_mean_return,
+            "return_curve": [[int(s), float(r)] for s, r in self.return_curve],
+            "metrics": {k: float(v) for k, v in self.metrics.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> TrainingRecord:
+        """Inverse of :meth:`to_dict`; ArtifactError on malformed input."""
+        try:
+            return cls(
+                algorithm=str(d["algorithm"]),
+                budget=int(d["budget"]),
+                wall_time_s=float(d["wall_time_s"]),
+                eval_episodes=int(d["eval_episodes"]),
+                eval_success_rate=float(d["eval_success_rate"]),
+                eval_mean_return=float(d["eval_mean_return"]),
+                return_curve=tuple((int(s), float(r)) for s, r in d.get("return_curve", [])),
+                metrics={str(k): float(v) for k, v in dict(d.get("metrics", {})).items()},
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ArtifactError(f"malformed training record: {exc}") from exc
+
+
+def summarise_curve(
+    steps: list[int], returns: list[float], points: int = 100
+) -> tuple[tuple[int, float], ...]:
+    """Mean episode return over ``points`` consecutive chunks of finished episodes."""
+    if not returns:
+        return ()
+    chunks = np.array_split(np.arange(len(returns)), min(points, len(returns)))
+    r = np.asarray(returns, dtype=np.float64)
+    return tuple((int(steps[c[-1]]), float(r[c].mean())) for c in chunks if len(c))

@@ -1,0 +1,248 @@
+"""Tabular Q-learning on the FSPA-augmented grid MDP (Watkins 1989; the seed's sec 6.6.1).
+
+Many episodes run in parallel in numpy. Transitions are sampled from the world's exact model
+``P(s' | s, a)`` (the same dynamics the grid world env samples, which its tests check) and the
+automaton's own step and reward, tabulated once per ``(q, cell)``:
+
+    Q(s,q,a) += lr * (r(q,s') + discount (1 - terminal(q')) max_a' Q(s',q',a') - Q(s,q,a))
+
+Exploration is uniformly random (off-policy, as in the seed), and episodes start in a random
+``(cell, q)`` so every augmented state is visited. Episodes are truncated at the horizon (the
+target still bootstraps there: truncation is not termination).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skillbank.errors import ConfigError
+from skillbank.skills.config import TabularQConfig
+from skillbank.skills.critics import TabularCritic
+from skillbank.skills.exact import AugmentedModel, greedy_policy, success_probability
+from skillbank.skills.record import Replay, TrainingRecord, summarise_curve
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TrainingProgress:
+    """A progress report: ``step`` of ``total`` and the latest mean episode return."""
+
+    step: int
+    total: int
+    mean_return: float | None = None
+    success_rate: float | None = None
+
+
+ProgressHook = Callable[[TrainingProgress], None]
+
+
+@dataclass(frozen=True)
+class TabularOutcome:
+    """A trained table, a sample of its transitions and the run's record."""
+
+    critic: TabularCritic
+    replay: Replay
+    record: TrainingRecord
+
+
+class _Episodes:
+    """State of ``n`` parallel episodes of the augmented MDP."""
+
+    def __init__(self, aug: AugmentedModel, n: int, random_q: bool, rng: np.random.Generator):
+        self.aug = aug
+        self.rng = rng
+        self.random_q = random_q
+        self.live_q = np.flatnonzero(~aug.terminal)
+        # Start cells whose initial automaton state is not already terminal.
+        self.start_cells = np.flatnonzero(~aug.terminal[aug.initial_q])
+        if len(self.live_q) == 0 or (not random_q and len(self.start_cells) == 0):
+            raise ConfigError("the automaton has no non-terminal state to learn in")
+        self.s = np.zeros(n, dtype=np.int64)
+        self.q = np.zeros(n, dtype=np.int64)
+        self.t = np.zeros(n, dtype=np.int64)
+        self.ret = np.zeros(n)
+        self.reset(np.arange(n))
+
+    def reset(self, idx: NDArray[np.int64]) -> None:
+        if self.random_q:
+            self.s[idx] = self.rng.integers(self.aug.n_cells, size=len(idx))
+            self.q[idx] = self.rng.choice(self.live_q, size=len(idx))
+        else:
+            self.s[idx] = self.rng.choice(self.start_cells, size=len(idx))
+            self.q[idx] = self.aug.initial_q[self.s[idx]]
+        self.t[idx] = 0
+        self.ret[idx] = 0.0
+
+
+def sample_next_cells(
+    cum_p: NDArray[np.float64], s: NDArray[np.int64], a: NDArray[np.int64], rng: np.random.Generator
+) -> NDArray[np.int64]:
+    """``s' ~ P(. | s, a)`` by inverting the cumulative distribution ``cum_p[s, a, :]``."""
+    u = rng.random(len(s))[:, None]
+    nxt = (cum_p[s, a] < u).sum(axis=1)
+    return np.asarray(np.minimum(nxt, cum_p.shape[2] - 1), dtype=np.int64)
+
+
+def q_learning(
+    aug: AugmentedModel,
+    config: TabularQConfig,
+    width: int,
+    height: int,
+    progress: ProgressHook | None = None,
+) -> TabularOutcome:
+    """Learn ``Q[s, q, a]`` with the config's settings; returns critic, replay and record.
+
+    Duplicate ``(s, q, a)`` in one parallel step are averaged, so the effective step size per
+    entry never exceeds ``lr`` (a plain scatter-add would multiply it by the count).
+    """
+    rng = np.random.default_rng(config.seed)
+    start = time.perf_counter()
+    n_sa = aug.n_cells * aug.n_q * aug.n_actions
+    table = np.zeros(n_sa)
+    cum_p = np.cumsum(aug.P, axis=2)
+    eps = _Episodes(aug, config.n_envs, config.random_automaton_reset, rng)
+    n_steps = max(1, config.n_updates // config.n_envs)
+    replay = _ReplayRing(config.replay_size)
+    ep_steps: list[int] = []
+    ep_returns: list[float] = []
+    report_every = max(1, n_steps // 20)
+    for step in range(n_steps):
+        lr = _learning_rate(config, step, n_steps)
+        a = rng.integers(aug.n_actions, size=config.n_envs)
+        s2 = sample_next_cells(cum_p, eps.s, a, rng)
+        q2 = aug.next_q[eps.q, s2]
+        r = aug.reward[eps.q, s2]
+        term = aug.terminal[q2]
+        q_next = table.reshape(aug.n_cells, aug.n_q, aug.n_actions)[s2, q2].max(axis=1)
+        flat = (eps.s * aug.n_q + eps.q) * aug.n_actions + a
+        td = r + config.discount * ~term * q_next - table[flat]
+        sums = np.bincount(flat, weights=td, minlength=n_sa)
+        counts = np.bincount(flat, minlength=n_sa)
+        table += lr * sums / np.maximum(counts, 1)
+        replay.add(eps.s, a, r, s2, term, eps.q, q2)
+        eps.ret += r
+        eps.s, eps.q, eps.t = s2, q2, eps.t + 1
+        done = np.flatnonzero(term | (eps.t >= config.horizon))
+        if len(done):
+            ep_returns.extend(eps.ret[done].tolist())
+            ep_steps.extend([(step + 1) * config.n_envs] * len(done))
+            eps.reset(done)
+        if progress is not None and (step + 1) % report_every == 0:
+            recent = float(np.mean(ep_returns[-500:])) if ep_returns else None
+            progress(TrainingProgress((step + 1) * config.n_envs, n_steps * config.n_envs, recent))
+    q_table = table.reshape(aug.n_cells, aug.n_q, aug.n_actions)
+    q_table[:, aug.terminal, :] = 0.0
+    critic = TabularCritic(q_table.astype(np.float32), width, height, "y_major")
+    record = _record(
+        aug, q_table, config, n_steps, time.perf_counter() - start, ep_steps, ep_returns
+    )
+    return TabularOutcome(critic, replay.to_replay(aug.cell_obs), record)
+
+
+def _learning_rate(config: TabularQConfig, step: int, n_steps: int) -> float:
+    if config.lr_final is None:
+        return config.learning_rate
+    frac = step / max(1, n_steps - 1)
+    return config.learning_rate + frac * (config.lr_final - config.learning_rate)
+
+
+def _record(
+    aug: AugmentedModel,
+    q_table: NDArray[np.float64],
+    config: TabularQConfig,
+    n_steps: int,
+    wall: float,
+    ep_steps: list[int],
+    ep_returns: list[float],
+) -> TrainingRecord:
+    policy = greedy_policy(q_table)
+    rng = np.random.default_rng(config.seed + 1)
+    rate, mean_ret = evaluate_policy(aug, policy, config.eval_episodes, config.horizon, rng)
+    exact = success_probability(policy, aug, config.horizon)
+    return TrainingRecord(
+        algorithm=config.algorithm,
+        budget=n_steps * config.n_envs,
+        wall_time_s=wall,
+        eval_episodes=config.eval_episodes,
+        eval_success_rate=rate,
+        eval_mean_return=mean_ret,
+        return_curve=summarise_curve(ep_steps, ep_returns),
+        metrics={"exact_success_probability": exact},
+    )
+
+
+def evaluate_policy(
+    aug: AugmentedModel,
+    policy: NDArray[np.int64],
+    n_episodes: int,
+    horizon: int,
+    rng: np.random.Generator,
+) -> tuple[float, float]:
+    """Sampled success rate and mean return of ``pi[s, q]`` from uniform cells, ``q0`` read."""
+    cum_p = np.cumsum(aug.P, axis=2)
+    s = rng.integers(aug.n_cells, size=n_episodes)
+    q = aug.initial_q[s].copy()
+    ret = np.zeros(n_episodes)
+    alive = ~aug.terminal[q]
+    for _ in range(horizon):
+        if not alive.any():
+            break
+        idx = np.flatnonzero(alive)
+        s2 = sample_next_cells(cum_p, s[idx], policy[s[idx], q[idx]], rng)
+        q2 = aug.next_q[q[idx], s2]
+        ret[idx] += aug.reward[q[idx], s2]
+        s[idx], q[idx] = s2, q2
+        alive[idx] = ~aug.terminal[q2]
+    success = aug.accepting[q]
+    return float(success.mean()), float(ret.mean())
+
+
+class _ReplayRing:
+    """The most recent ``capacity`` transitions (cell ids; observations filled in at the end)."""
+
+    NAMES = ("s", "a", "r", "s2", "term", "q", "q2")
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.cols: dict[str, NDArray[Any]] = {}
+        self.pos = 0
+        self.n = 0
+
+    def add(self, *cols: NDArray[Any]) -> None:
+        if not self.cols:
+            self.cols = {
+                k: np.zeros(self.capacity, dtype=c.dtype)
+                for k, c in zip(self.NAMES, cols, strict=True)
+            }
+        k = min(len(cols[0]), self.capacity)
+        idx = (self.pos + np.arange(k)) % self.capacity
+        for name, col in zip(self.NAMES, cols, strict=True):
+            self.cols[name][idx] = col[-k:]
+        self.pos = int((self.pos + k) % self.capacity)
+        self.n = min(self.capacity, self.n + k)
+
+    def to_replay(self, cell_obs: NDArray[np.float32]) -> Replay:
+        # Oldest first: rotate the ring so that row 0 is the oldest kept transition.
+        order = (
+            (self.pos + np.arange(self.n)) % self.capacity
+            if self.n == self.capacity
+            else np.arange(self.n)
+        )
+        c = {k: v[order] for k, v in self.cols.items()}
+        return Replay(
+            obs=cell_obs[c["s"]],
+            actions=c["a"].astype(np.int64),
+            rewards=c["r"].astype(np.float32),
+            next_obs=cell_obs[c["s2"]],
+            terminated=c["term"].astype(bool),
+            fspa_q=c["q"].astype(np.int64),
+            fspa_next_q=c["q2"].astype(np.int64),
+        )
