@@ -34,6 +34,8 @@ from skillbank.spec.ast import (
 )
 from skillbank.spec.compile import CompiledAtoms, compile_atoms
 from skillbank.spec.parser import parse, parse_expr
+from skillbank.spec.reference import robustness_naive
+from skillbank.spec.semantics import robustness, satisfies, smooth_robustness
 from skillbank.spec.signature import FieldSpec, PredicateSpec, StateSignature
 
 __all__ = [
@@ -67,4 +69,8 @@ __all__ = [
     "compile_atoms",
     "parse",
     "parse_expr",
+    "robustness",
+    "robustness_naive",
+    "satisfies",
+    "smooth_robustness",
 ]

@@ -1,0 +1,92 @@
+"""Robustness straight from the nested max/min definitions, O(T^2): the oracle for tests.
+
+Nothing here is clever on purpose: every temporal operator is evaluated at every position ``t``
+by its defining formula over the suffix ``t..T`` (THEORY.md sec. 1), e.g.
+
+    rho(phi U psi, t) = max_{t' in [t,T]} min(rho(psi, t'), min_{t'' in [t,t')} rho(phi, t''))
+
+so it costs O(T) per position. :func:`skillbank.spec.robustness` must agree with it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skillbank.errors import SpecError
+from skillbank.spec.ast import (
+    Always,
+    And,
+    Atom,
+    AtomicFormula,
+    Compare,
+    Eventually,
+    FalseF,
+    Formula,
+    Implies,
+    Next,
+    Not,
+    Or,
+    Then,
+    TrueF,
+    Until,
+)
+from skillbank.spec.semantics import Values, prepare
+from skillbank.spec.signature import StateSignature
+
+
+def _suffix_operator(phi: Values, reduce_: np.ufunc) -> Values:
+    return np.stack([reduce_.reduce(phi[t:], axis=0) for t in range(len(phi))])
+
+
+def _until_or_then(phi: Values, psi: Values, inner: np.ufunc, empty: float) -> Values:
+    """``max_{t'>=t} min(psi(t'), inner_{t<=t''<t'} phi(t''))`` at every ``t``."""
+    n = len(psi)
+    out = np.empty_like(psi)
+    for t in range(n):
+        before = np.empty_like(psi[t:])  # before[k] = inner of phi[t .. t+k-1]
+        before[0] = empty
+        before[1:] = inner.accumulate(phi[t : n - 1], axis=0)
+        out[t] = np.max(np.minimum(psi[t:], before), axis=0)
+    return out
+
+
+def _naive(node: Formula, leaves: dict[AtomicFormula, Values], shape: tuple[int, ...]) -> Values:
+    if isinstance(node, Atom | Compare):
+        return leaves[node]
+    if isinstance(node, TrueF):
+        return np.full(shape, np.inf)
+    if isinstance(node, FalseF):
+        return np.full(shape, -np.inf)
+    if isinstance(node, Not):
+        return -_naive(node.operand, leaves, shape)
+    if isinstance(node, And | Or | Implies | Until | Then):
+        left, right = _naive(node.left, leaves, shape), _naive(node.right, leaves, shape)
+        if isinstance(node, And):
+            return np.minimum(left, right)
+        if isinstance(node, Or):
+            return np.maximum(left, right)
+        if isinstance(node, Implies):
+            return np.maximum(-left, right)
+        if isinstance(node, Until):
+            return _until_or_then(left, right, np.minimum, np.inf)
+        return _until_or_then(left, right, np.maximum, -np.inf)
+    operand = _naive(node.operand, leaves, shape)  # type: ignore[attr-defined]
+    if isinstance(node, Next):
+        out = np.full(shape, -np.inf)
+        out[:-1] = operand[1:]
+        return out
+    if isinstance(node, Eventually):
+        return _suffix_operator(operand, np.maximum)
+    if isinstance(node, Always):
+        return _suffix_operator(operand, np.minimum)
+    raise SpecError(f"not a formula node: {node!r}")
+
+
+def robustness_naive(
+    formula: Formula, signature: StateSignature, traj: object
+) -> NDArray[np.float64]:
+    """Robustness by the nested max/min definition, O(T^2); same shapes as ``robustness``."""
+    leaves, shape = prepare(formula, signature, traj, boolean=False)
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.asarray(_naive(formula, leaves, shape)[0], dtype=np.float64)

@@ -1,0 +1,231 @@
+"""Boolean, robust and smooth semantics of TLTL on finite trajectories (THEORY.md sec. 1).
+
+All three share one evaluator over an *algebra* (join, meet, negation, top, bottom): ``or/and``
+on bools for satisfaction, ``max/min`` for robustness, and log-sum-exp for smooth robustness.
+Each temporal operator is an O(T) backward recurrence, vectorised over the batch:
+
+    F phi:     r(t) = join(phi(t), r(t+1))                  (a reverse cumulative join)
+    G phi:     r(t) = meet(phi(t), r(t+1))
+    X phi:     r(t) = phi(t+1),  r(T) = bottom              (strong next)
+    phi U psi: r(t) = join(psi(t), meet(phi(t), r(t+1))),   r(T) = psi(T)
+    phi T psi: r(t) = join(meet(phi(t), F psi(t+1)), r(t+1)), r(T) = bottom
+
+Arrays are time-major inside, ``(T, *batch)``, so each recurrence step is a contiguous slice.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skillbank.errors import ShapeError, SpecError
+from skillbank.spec.ast import (
+    Always,
+    And,
+    Atom,
+    AtomicFormula,
+    Compare,
+    Eventually,
+    FalseF,
+    Formula,
+    Implies,
+    Next,
+    Not,
+    Or,
+    Then,
+    TrueF,
+    Until,
+    atoms,
+)
+from skillbank.spec.compile import CompiledAtoms, compile_atoms
+from skillbank.spec.signature import StateSignature
+
+Values = NDArray[Any]
+Binary = Callable[[Values, Values], Values]
+Unary = Callable[[Values], Values]
+
+
+@dataclass(frozen=True)
+class Algebra:
+    """The lattice a semantics is computed in; ``*_suffix`` reduce ``x[t:]`` for every ``t``."""
+
+    join: Binary
+    meet: Binary
+    neg: Unary
+    top: Any
+    bottom: Any
+    join_suffix: Unary
+    meet_suffix: Unary
+
+
+def _reverse_accumulate(ufunc: np.ufunc) -> Unary:
+    return lambda x: ufunc.accumulate(x[::-1], axis=0)[::-1]
+
+
+BOOLEAN = Algebra(
+    np.logical_or,
+    np.logical_and,
+    np.logical_not,
+    True,
+    False,
+    _reverse_accumulate(np.logical_or),
+    _reverse_accumulate(np.logical_and),
+)
+ROBUST = Algebra(
+    np.maximum,
+    np.minimum,
+    np.negative,
+    np.inf,
+    -np.inf,
+    _reverse_accumulate(np.maximum),
+    _reverse_accumulate(np.minimum),
+)
+
+
+def smooth_algebra(beta: float) -> Algebra:
+    """``max`` as ``(1/beta) log sum exp(beta a_i)``, ``min`` as the same with ``-beta``.
+
+    ``numpy.logaddexp`` keeps this exact at infinities: ``smax(a, -inf) = a``,
+    ``smax(a, +inf) = +inf``, so the constants and a strong ``X`` at the last step stay exact.
+    """
+    if not isinstance(beta, int | float) or not np.isfinite(beta) or beta <= 0:
+        raise SpecError(f"beta must be a positive finite number, got {beta!r}")
+    b = float(beta)
+
+    def smax(x: Values, y: Values) -> Values:
+        return np.logaddexp(b * x, b * y) / b
+
+    def smin(x: Values, y: Values) -> Values:
+        return -np.logaddexp(-b * x, -b * y) / b
+
+    def smax_suffix(x: Values) -> Values:
+        return np.logaddexp.accumulate(b * x[::-1], axis=0)[::-1] / b
+
+    def smin_suffix(x: Values) -> Values:
+        return -np.logaddexp.accumulate(-b * x[::-1], axis=0)[::-1] / b
+
+    return Algebra(smax, smin, np.negative, np.inf, -np.inf, smax_suffix, smin_suffix)
+
+
+def _next(values: Values, alg: Algebra) -> Values:
+    out = np.empty_like(values)
+    out[:-1] = values[1:]
+    out[-1] = alg.bottom
+    return out
+
+
+def _until(phi: Values, psi: Values, alg: Algebra) -> Values:
+    out = np.empty_like(psi)
+    out[-1] = psi[-1]
+    for t in range(len(psi) - 2, -1, -1):
+        out[t] = alg.join(psi[t], alg.meet(phi[t], out[t + 1]))
+    return out
+
+
+def evaluate(
+    formula: Formula, leaves: dict[AtomicFormula, Values], alg: Algebra, shape: tuple[int, ...]
+) -> Values:
+    """Value of ``formula`` at every position, ``(T, *batch)``, from its atoms' values."""
+    memo: dict[Formula, Values] = {}
+
+    def go(node: Formula) -> Values:
+        if node in memo:
+            return memo[node]
+        result: Values
+        if isinstance(node, Atom | Compare):
+            result = leaves[node]
+        elif isinstance(node, TrueF | FalseF):
+            result = np.full(shape, alg.top if isinstance(node, TrueF) else alg.bottom)
+        elif isinstance(node, Not):
+            result = alg.neg(go(node.operand))
+        elif isinstance(node, And):
+            result = alg.meet(go(node.left), go(node.right))
+        elif isinstance(node, Or):
+            result = alg.join(go(node.left), go(node.right))
+        elif isinstance(node, Implies):
+            result = alg.join(alg.neg(go(node.left)), go(node.right))
+        elif isinstance(node, Next):
+            result = _next(go(node.operand), alg)
+        elif isinstance(node, Eventually):
+            result = alg.join_suffix(go(node.operand))
+        elif isinstance(node, Always):
+            result = alg.meet_suffix(go(node.operand))
+        elif isinstance(node, Until):
+            result = _until(go(node.left), go(node.right), alg)
+        elif isinstance(node, Then):
+            later = _next(alg.join_suffix(go(node.right)), alg)
+            result = alg.join_suffix(alg.meet(go(node.left), later))
+        else:
+            raise SpecError(f"not a formula node: {node!r}")
+        memo[node] = result
+        return result
+
+    return go(formula)
+
+
+@functools.lru_cache(maxsize=256)
+def _compiled(formula: Formula, signature: StateSignature) -> CompiledAtoms:
+    return compile_atoms(atoms(formula), signature)
+
+
+def prepare(
+    formula: Formula, signature: StateSignature, traj: object, boolean: bool
+) -> tuple[dict[AtomicFormula, Values], tuple[int, ...]]:
+    """Atom values, time-major ``(T, *batch)``, of a trajectory ``(..., T, dim)``."""
+    try:
+        array = np.asarray(traj, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"a trajectory must be a numeric array: {exc}") from None
+    if array.ndim < 2 or array.shape[-1] != signature.dim or array.shape[-2] < 1:
+        raise ShapeError(
+            f"a trajectory must have shape (T, {signature.dim}) or (batch, T, {signature.dim}) "
+            f"with T >= 1, got {array.shape}"
+        )
+    compiled = _compiled(formula, signature)
+    values = compiled.truth(array) if boolean else compiled.robustness(array)
+    values = np.moveaxis(values, -2, 0)  # (T, *batch, n_atoms)
+    leaves = {atom: values[..., i] for i, atom in enumerate(compiled.atoms)}
+    return leaves, values.shape[:-1]
+
+
+def _at_start(
+    formula: Formula, signature: StateSignature, traj: object, alg: Algebra, boolean: bool
+) -> Values:
+    leaves, shape = prepare(formula, signature, traj, boolean)
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.asarray(evaluate(formula, leaves, alg, shape)[0])
+
+
+def satisfies(formula: Formula, signature: StateSignature, traj: object) -> NDArray[np.bool_]:
+    """Whether each trajectory satisfies ``formula`` (finite-trace semantics, X strong).
+
+    :param traj: ``(T, dim)`` gives shape ``()``; ``(batch, T, dim)`` gives ``(batch,)``.
+    """
+    return _at_start(formula, signature, traj, BOOLEAN, boolean=True).astype(bool)
+
+
+def robustness(formula: Formula, signature: StateSignature, traj: object) -> NDArray[np.float64]:
+    """``rho(s_{0:T}, formula)`` by O(T) recurrences: positive only if satisfied.
+
+    ``rho(true) = +inf``, ``rho(f(s) < c) = c - f(s)``, ``rho(F phi, t) = max_{t'>=t} ...``;
+    see THEORY.md sec. 1 for every operator. Shapes as in :func:`satisfies`.
+    """
+    return _at_start(formula, signature, traj, ROBUST, boolean=False).astype(np.float64)
+
+
+def smooth_robustness(
+    formula: Formula, signature: StateSignature, traj: object, beta: float
+) -> NDArray[np.float64]:
+    """Robustness with ``max``/``min`` replaced by log-sum-exp at temperature ``beta``.
+
+    ``max_i a_i ~ (1/beta) log sum_i exp(beta a_i)``; the recurrences above are the nesting
+    Lemma A.0.1 bounds (``F``/``G`` accumulate into one ``N``-term log-sum-exp each, ``U`` nests
+    a binary max and min per step). Converges to :func:`robustness` as ``beta -> inf``.
+    """
+    alg = smooth_algebra(beta)
+    return _at_start(formula, signature, traj, alg, boolean=False).astype(np.float64)
