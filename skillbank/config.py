@@ -1,0 +1,65 @@
+"""Settings of the registry, the API and the workers.
+
+One :class:`Settings` object, read from the environment (prefix ``SKILLBANK_``) and passed
+explicitly to whatever needs it (``create_app(settings)``, ``Registry.from_settings(settings)``);
+there is deliberately no module-level instance, so that tests and embedding applications can
+run several configurations side by side.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+MiB = 1024 * 1024
+
+
+class Settings(BaseSettings):
+    """Configuration of a skillbank registry process.
+
+    Every field can be set by the environment variable ``SKILLBANK_<FIELD>``
+    (e.g. ``SKILLBANK_DATABASE_URL``) or passed to the constructor.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="SKILLBANK_", extra="ignore", frozen=True)
+
+    database_url: str = Field(
+        default="sqlite:///./skillbank.db",
+        description="SQLAlchemy URL of the registry database (SQLite file or PostgreSQL).",
+    )
+    chunk_size: int = Field(
+        default=4 * MiB,
+        ge=64 * 1024,
+        le=256 * MiB,
+        description="Size in bytes of the chunks blobs are stored and streamed in.",
+    )
+    max_upload_bytes: int = Field(
+        default=2048 * MiB,
+        ge=1,
+        description="Largest bundle upload accepted, in bytes.",
+    )
+    max_zip_ratio: float = Field(
+        default=200.0,
+        gt=1.0,
+        description="Largest compression ratio accepted for a zip entry (zip bomb guard).",
+    )
+    allow_anonymous_reads: bool = Field(
+        default=True, description="Whether GET requests work without a token."
+    )
+    executor: Literal["local", "ray"] = Field(
+        default="local", description="Where jobs run: in-process threads or a Ray cluster."
+    )
+    ray_address: str | None = Field(default=None, description="Address of the Ray cluster.")
+    workers: int = Field(default=1, ge=0, description="Number of local job workers.")
+    blob_gc_grace_seconds: int = Field(
+        default=3600,
+        ge=0,
+        description="Unreachable blobs younger than this are kept by `db gc` (uploads in flight).",
+    )
+    sqlite_busy_timeout_ms: int = Field(
+        default=30_000, ge=0, description="How long SQLite waits on a locked database."
+    )
+    host: str = Field(default="127.0.0.1", description="Address `skillbank serve` binds to.")
+    port: int = Field(default=8000, ge=0, le=65535, description="Port `skillbank serve` uses.")

@@ -1,0 +1,169 @@
+"""Shared fixtures: small hand-made skill bundles and registry databases (SQLite, PostgreSQL).
+
+``make_bundle(...)`` builds a grid-world skill for a spec (default ``F b``) with a tabular
+critic ``q_table`` of shape ``(n_cells * n_q, 5)`` and a tiny replay buffer. Database fixtures
+give each test a fresh database: a SQLite file in ``tmp_path``, or a PostgreSQL database
+created per test (named after the xdist worker) and dropped afterwards.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+
+from skillbank.skills.bundle import BundleManifest, SkillBundle
+
+GRID_WORLD = "skillbank/GridWorld-v0"
+GRID_CELLS = 8 * 10
+GRID_ACTIONS = 5
+GRID_PREDICATES = {
+    "r": "(1 < x < 3) & (1 < y < 3)",
+    "g": "(4 < x < 6) & (1 < y < 3)",
+    "b": "(1 < x < 3) & (6 < y < 8)",
+}
+POSTGRES_URL = os.environ.get(
+    "SKILLBANK_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+)
+
+
+def grid_signature() -> Any:
+    """The grid world's signature: the world's own when skillbank.sim has it."""
+    try:
+        from skillbank.sim import world_signature
+
+        return world_signature(GRID_WORLD)
+    except ImportError:
+        from skillbank.spec import StateSignature
+
+        return StateSignature.build(dim=2, fields={"x": 0, "y": 1}, predicates=GRID_PREDICATES)
+
+
+def fspa_json(spec: str) -> tuple[dict[str, Any], dict[str, Any], int]:
+    """(signature dict, FSPA JSON, number of FSPA states) of ``spec`` on the grid world."""
+    from skillbank.spec import parse
+
+    signature = grid_signature()
+    formula = parse(spec, signature)
+    try:
+        from skillbank.automata import to_fspa
+    except ImportError:  # before the automata package exports it: a stand-in document
+        return signature.to_dict(), {"schema_version": 1, "formula": str(formula)}, 2
+    fspa = to_fspa(formula, signature)
+    return signature.to_dict(), fspa.to_json(), int(fspa.n_states)
+
+
+def make_bundle(
+    name: str = "reach_b",
+    spec: str = "F b",
+    *,
+    n_transitions: int = 16,
+    with_actor: bool = False,
+    replay_scale: int = 1,
+    seed: int = 0,
+    fspa: dict[str, Any] | None = None,
+) -> SkillBundle:
+    """A small, valid grid-world bundle; ``replay_scale`` multiplies the replay rows."""
+    signature, built, n_q = fspa_json(spec)
+    rng = np.random.default_rng(seed)
+    n = n_transitions * replay_scale
+    manifest = BundleManifest(
+        name=name,
+        version_label="test",
+        spec=spec,
+        world_id=GRID_WORLD,
+        signature=signature,
+        fspa=built if fspa is None else fspa,
+        observation_space={
+            "type": "box",
+            "shape": [2],
+            "low": [0.0, 0.0],
+            "high": [7.0, 9.0],
+            "dtype": "float32",
+        },
+        action_space={"type": "discrete", "n": GRID_ACTIONS},
+        algorithm="tabular_q",
+        config={"learning_rate": 0.1, "horizon": 200},
+        discount=0.95,
+        reward_mode="indicator",
+        critic={"kind": "tabular", "arch": {"n_cells": GRID_CELLS, "n_q": n_q}},
+        actor={"kind": "mlp_actor", "arch": {"hidden": [4]}} if with_actor else None,
+        training_record={"episodes": 10, "success_rate": 1.0},
+    )
+    critic = {"q_table": rng.random((GRID_CELLS * n_q, GRID_ACTIONS), dtype=np.float32)}
+    replay = {
+        "obs": rng.integers(0, 8, (n, 2)).astype(np.float32),
+        "actions": rng.integers(0, GRID_ACTIONS, n).astype(np.int64),
+        "rewards": rng.random(n, dtype=np.float32),
+        "next_obs": rng.integers(0, 8, (n, 2)).astype(np.float32),
+        "terminated": rng.random(n) < 0.1,
+        "fspa_q": rng.integers(0, n_q, n).astype(np.int64),
+        "fspa_next_q": rng.integers(0, n_q, n).astype(np.int64),
+    }
+    actor = {"w": rng.random((2, 4), dtype=np.float32)} if with_actor else None
+    return SkillBundle(manifest, critic, actor, replay, {"returns": [1.0, 2.0]})
+
+
+@pytest.fixture
+def bundle_factory() -> Callable[..., SkillBundle]:
+    """``make_bundle`` as a fixture, for tests in other directories."""
+    return make_bundle
+
+
+def _postgres_available() -> bool:
+    import sqlalchemy as sa
+
+    try:
+        engine = sa.create_engine(POSTGRES_URL)
+        with engine.connect():
+            pass
+        engine.dispose()
+    except Exception:
+        return False
+    return True
+
+
+@pytest.fixture(scope="session")
+def postgres_ok() -> bool:
+    """Whether the PostgreSQL test server answers."""
+    return _postgres_available()
+
+
+def _create_pg_database(name: str) -> str:
+    import sqlalchemy as sa
+
+    admin = sa.create_engine(POSTGRES_URL, isolation_level="AUTOCOMMIT")
+    with admin.connect() as conn:
+        conn.execute(sa.text(f'CREATE DATABASE "{name}"'))
+    admin.dispose()
+    return str(sa.make_url(POSTGRES_URL).set(database=name).render_as_string(hide_password=False))
+
+
+def _drop_pg_database(name: str) -> None:
+    import sqlalchemy as sa
+
+    admin = sa.create_engine(POSTGRES_URL, isolation_level="AUTOCOMMIT")
+    with admin.connect() as conn:
+        conn.execute(sa.text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+    admin.dispose()
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def database_url(request: pytest.FixtureRequest, tmp_path: Any, postgres_ok: bool) -> Iterator[str]:
+    """URL of a fresh, empty database, once per backend."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'registry.db'}"
+        return
+    if not postgres_ok:
+        pytest.skip(f"PostgreSQL not reachable at {POSTGRES_URL}")
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+    name = f"skillbank_test_{worker}_{uuid.uuid4().hex[:10]}"
+    url = _create_pg_database(name)
+    try:
+        yield url
+    finally:
+        _drop_pg_database(name)
