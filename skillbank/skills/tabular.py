@@ -135,7 +135,7 @@ def q_learning(
             ep_returns.extend(eps.ret[done].tolist())
             ep_steps.extend([(step + 1) * config.n_envs] * len(done))
             eps.reset(done)
-        if progress is not None and (step + 1) % report_every == 0:
+        if progress is not None and ((step + 1) % report_every == 0 or step == n_steps - 1):
             recent = float(np.mean(ep_returns[-500:])) if ep_returns else None
             progress(TrainingProgress((step + 1) * config.n_envs, n_steps * config.n_envs, recent))
     q_table = table.reshape(aug.n_cells, aug.n_q, aug.n_actions)
