@@ -259,7 +259,7 @@ class FSPA:
         self,
         qs: object,
         next_states: object,
-        mode: RewardMode = "indicator",
+        mode: str = "indicator",
         step_penalty: float = 0.0,
     ) -> FloatArray:
         """THEORY.md sec. 3: ``r = 1(rho(s', D(q)) > 0)`` or ``rho(s', D(q))``, minus a penalty.
