@@ -91,10 +91,21 @@ def _register() -> None:
 
 _register()
 
+from skillbank.sim.fspa_env import (  # noqa: E402  (the worlds are registered first)
+    FSPAEnv,
+    ReverseCurriculum,
+    fspa_env_factory,
+    make_fspa_env,
+)
+
 __all__ = [
     "WORLDS",
     "WORLD_ALIASES",
+    "FSPAEnv",
+    "ReverseCurriculum",
     "WorldInfo",
+    "fspa_env_factory",
+    "make_fspa_env",
     "resolve_world_id",
     "world_signature",
 ]

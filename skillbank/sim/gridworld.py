@@ -156,6 +156,11 @@ class GridWorldEnv(gym.Env[NDArray[np.float32], np.int64]):
         """The transition tensor and cell observations of this world (see :class:`GridModel`)."""
         return self.model
 
+    def enumerate_states(self) -> NDArray[np.float64]:
+        """Every observation this world can produce, ``(n_cells, 2)``; ``info["state_index"]``
+        of a reset or step is the row of the current one."""
+        return self.model.cell_obs.astype(np.float64)
+
     def region_cells(self) -> dict[str, NDArray[np.bool_]]:
         """For each region predicate, a boolean mask over cells (index ``y * width + x``)."""
         if self._region_masks is None:
@@ -194,7 +199,7 @@ class GridWorldEnv(gym.Env[NDArray[np.float32], np.int64]):
         super().reset(seed=seed)
         self._cell = self._start_cell(options or {})
         self._t = 0
-        return self._obs(), {"cell": self._cell}
+        return self._obs(), {"cell": self._cell, "state_index": self._cell}
 
     def step(
         self, action: np.int64 | int
@@ -211,7 +216,8 @@ class GridWorldEnv(gym.Env[NDArray[np.float32], np.int64]):
         self._cell = int(self._next[self._cell, a])
         self._t += 1
         truncated = self._t >= self.horizon
-        return self._obs(), 0.0, False, truncated, {"cell": self._cell, "executed_action": a}
+        info = {"cell": self._cell, "state_index": self._cell, "executed_action": a}
+        return self._obs(), 0.0, False, truncated, info
 
     def render(self) -> NDArray[np.uint8] | None:
         """An RGB picture of the grid: regions in their colours, the agent as a dark disc."""

@@ -1,0 +1,316 @@
+"""The FSPA-augmented MDP (THEORY.md section 3) as a Gymnasium wrapper.
+
+The augmented state is ``(s, q)``: the world's observation followed by the automaton's encoding
+of ``q`` (a one-hot for an FSPA; concatenated one-hots for a product). The automaton reads
+``s_0`` at reset, so ``q_t`` is the automaton state after reading ``s_0 .. s_t``. The reward of
+a step ``(s_t, q_t) -> (s_{t+1}, q_{t+1})`` is the seed's Eq. 6.3,
+
+    r = 1( rho(s_{t+1}, D(q_t)) > 0 )        (``reward_mode="indicator"``)
+    r = rho(s_{t+1}, D(q_t))                 (``reward_mode="dense"``)
+
+minus ``step_penalty``, plus ``terminal_bonus`` on entering a final state and minus
+``trap_penalty`` on entering the trap. The episode terminates on a final or trap state.
+
+``info`` of every reset and step carries ``fspa_state`` (``q_t``), ``fspa_prev_state``
+(``q_{t-1}``; at reset the state before ``s_0`` was read), ``d_robustness``
+(``rho(s_t, D(q_{t-1}))``, the value the reward thresholds) and ``satisfied`` (``q_t`` accepting).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, cast
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from skillbank.automata import to_fspa
+from skillbank.errors import ConfigError, UnknownPredicateError, WorldError
+from skillbank.sim.transition import Automaton, RewardMode, make_transition
+from skillbank.spec import StateSignature, parse
+
+logger = logging.getLogger(__name__)
+
+Obs = NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class ReverseCurriculum:
+    """Start episodes near the states that make automaton progress, farther away as training
+    goes on (the seed's reverse curriculum, after Florensa et al. 2017).
+
+    The start radius grows linearly from ``initial_radius`` to ``final_radius`` over
+    ``widen_episodes`` episodes (``radius(e) = r0 + (r1 - r0) min(1, e / widen_episodes)``), in
+    the world's own unit: Manhattan cells in the grid world, metres of end-effector distance in
+    the plates worlds. With probability ``1 - probability`` an episode starts normally.
+    Episodes are counted per env instance (per worker under a vector env); the wrapper's
+    :meth:`FSPAEnv.set_curriculum_episode` sets the count from outside.
+    """
+
+    initial_radius: float = 1.0
+    final_radius: float = 10.0
+    widen_episodes: int = 500
+    probability: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.initial_radius < 0 or self.final_radius < self.initial_radius:
+            raise ConfigError("need 0 <= initial_radius <= final_radius")
+        if self.widen_episodes < 1 or not 0.0 <= self.probability <= 1.0:
+            raise ConfigError("need widen_episodes >= 1 and probability in [0, 1]")
+
+    def radius(self, episode: int) -> float:
+        """The start radius of episode number ``episode`` (0-based)."""
+        frac = min(1.0, max(0, episode) / self.widen_episodes)
+        return self.initial_radius + (self.final_radius - self.initial_radius) * frac
+
+
+class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
+    """The product of a world and an automaton (an FSPA or a product FSPA).
+
+    :param env: a world whose ``unwrapped.signature`` describes its (1-D Box) observation.
+    :param automaton: the task; its signature must be the world's.
+    :param reward_mode: ``"indicator"`` (the seed's Eq. 6.3) or ``"dense"`` (robustness).
+    :param step_penalty: subtracted from every step's reward.
+    :param terminal_bonus: added when a final (accepting, absorbing) state is entered.
+    :param trap_penalty: subtracted when the trap is entered.
+    :param random_automaton_reset: start each episode from a uniformly drawn non-terminal
+        automaton state ``q'`` instead of the initial one. The automaton still reads ``s_0``:
+        ``q_0 = delta(q', s_0)``, exactly as if a prefix leading to ``q'`` had been seen.
+    :param curriculum: a :class:`ReverseCurriculum`, or ``None``.
+    :param max_start_tries: a start whose ``q_0`` is already terminal (the task was decided by
+        ``s_0`` alone) is redrawn up to this many times; the last draw is kept regardless.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        automaton: Automaton,
+        reward_mode: RewardMode = "indicator",
+        step_penalty: float = 0.0,
+        terminal_bonus: float = 0.0,
+        trap_penalty: float = 0.0,
+        random_automaton_reset: bool = False,
+        curriculum: ReverseCurriculum | None = None,
+        max_start_tries: int = 100,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            automaton=automaton,
+            reward_mode=reward_mode,
+            step_penalty=step_penalty,
+            terminal_bonus=terminal_bonus,
+            trap_penalty=trap_penalty,
+            random_automaton_reset=random_automaton_reset,
+            curriculum=curriculum,
+            max_start_tries=max_start_tries,
+        )
+        gym.Wrapper.__init__(self, env)
+        if reward_mode not in ("indicator", "dense"):
+            raise ConfigError(f"reward_mode must be 'indicator' or 'dense', got {reward_mode!r}")
+        self.automaton = automaton
+        self.signature = _world_signature(env)
+        _check_fits(self.signature, env, automaton)
+        self.reward_mode: RewardMode = reward_mode
+        self.step_penalty = float(step_penalty)
+        self.terminal_bonus = float(terminal_bonus)
+        self.trap_penalty = float(trap_penalty)
+        self.random_automaton_reset = bool(random_automaton_reset)
+        self.curriculum = curriculum
+        self.max_start_tries = max(1, int(max_start_tries))
+        world_space = cast(gym.spaces.Box, env.observation_space)  # checked by _check_fits
+        n_enc = int(automaton.encoding_dim)
+        self.observation_space = gym.spaces.Box(
+            low=np.concatenate([world_space.low, np.zeros(n_enc)]).astype(np.float32),
+            high=np.concatenate([world_space.high, np.ones(n_enc)]).astype(np.float32),
+            dtype=np.float32,
+        )
+        self._rng = np.random.default_rng()
+        self._q = int(automaton.initial)
+        self._episode = 0
+        self._codes: dict[int, Obs] = {}
+        enumerate_states = getattr(env.unwrapped, "enumerate_states", None)
+        finite = enumerate_states() if callable(enumerate_states) else None
+        self._transition = make_transition(automaton, reward_mode, self.step_penalty, finite)
+
+    # ---- helpers ------------------------------------------------------------------------------
+
+    def _augment(self, obs: NDArray[Any], q: int) -> Obs:
+        code = self._codes.get(q)
+        if code is None:
+            code = self.automaton.encode(np.array([q], dtype=np.int64))[0].astype(np.float32)
+            self._codes[q] = code
+        return np.concatenate([np.asarray(obs, dtype=np.float32), code])
+
+    def _info(self, info: dict[str, Any], q_prev: int, q: int, rho: float) -> dict[str, Any]:
+        info = dict(info)
+        info["fspa_state"] = q
+        info["fspa_prev_state"] = q_prev
+        info["d_robustness"] = rho
+        info["satisfied"] = bool(self.automaton.is_accepting(q))
+        return info
+
+    def set_curriculum_episode(self, episode: int) -> None:
+        """Set the episode count that drives the curriculum's radius (e.g. from a trainer)."""
+        self._episode = int(episode)
+
+    def _start_options(self, q_pre: int, options: dict[str, Any] | None) -> dict[str, Any]:
+        opts = dict(options or {})
+        cur = self.curriculum
+        if cur is None or self._rng.random() >= cur.probability:
+            return opts
+        automaton = self.automaton
+
+        def makes_progress(states: NDArray[np.float64]) -> NDArray[np.bool_]:
+            qs = np.full(len(states), q_pre, dtype=np.int64)
+            return np.asarray(automaton.d_robustness(qs, states) > 0.0)
+
+        opts.setdefault("start_near", makes_progress)
+        opts.setdefault("start_radius", cur.radius(self._episode))
+        return opts
+
+    # ---- gymnasium API ------------------------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Obs, dict[str, Any]]:
+        """Reset the world, let the automaton read ``s_0``; redraw starts decided by ``s_0``."""
+        if seed is not None:
+            self._rng = np.random.default_rng(np.random.SeedSequence([seed, 0xF5FA]))
+        automaton = self.automaton
+        non_terminal = automaton.non_terminal_states()
+        for attempt in range(self.max_start_tries):
+            q_pre = int(automaton.initial)
+            if self.random_automaton_reset:
+                q_pre = int(non_terminal[int(self._rng.integers(len(non_terminal)))])
+            world_seed = seed if attempt == 0 else None
+            obs, info = self.env.reset(seed=world_seed, options=self._start_options(q_pre, options))
+            state = np.asarray(obs, dtype=np.float64)
+            q0, rho, _ = self._transition(q_pre, state, info.get("state_index"))
+            if not automaton.is_terminal(q0):
+                break
+        else:
+            logger.warning("every start in %d tries was already decided by s_0", attempt + 1)
+        self._episode += 1
+        self._q = q0
+        return self._augment(obs, q0), self._info(info, q_pre, q0, rho)
+
+    def step(self, action: Any) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
+        """Step the world and the automaton; reward per THEORY.md section 3."""
+        obs, _, world_terminated, truncated, info = self.env.step(action)
+        automaton = self.automaton
+        state = np.asarray(obs, dtype=np.float64)
+        q_prev = self._q
+        q, rho, reward = self._transition(q_prev, state, info.get("state_index"))
+        self._q = q
+        done = automaton.is_terminal(q)
+        if done and q != q_prev:
+            reward += self.terminal_bonus if automaton.is_accepting(q) else -self.trap_penalty
+        terminated = bool(world_terminated) or bool(done)
+        return (
+            self._augment(obs, q),
+            reward,
+            terminated,
+            bool(truncated),
+            self._info(info, q_prev, q, rho),
+        )
+
+
+# ---- construction -----------------------------------------------------------------------------
+
+
+def _world_signature(env: gym.Env[Any, Any]) -> StateSignature:
+    sig = getattr(env.unwrapped, "signature", None)
+    if not isinstance(sig, StateSignature):
+        raise WorldError(f"{env.unwrapped!r} publishes no StateSignature as `.signature`")
+    return sig
+
+
+def _check_fits(sig: StateSignature, env: gym.Env[Any, Any], automaton: Automaton) -> None:
+    space = env.observation_space
+    if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+        raise WorldError(f"the world's observation space must be a 1-D Box, got {space}")
+    if space.shape[0] != sig.dim:
+        raise WorldError(
+            f"the world's observation has {space.shape[0]} values, its signature {sig.dim}"
+        )
+    theirs = getattr(automaton, "signature", None)
+    if isinstance(theirs, StateSignature) and theirs.to_dict() != sig.to_dict():
+        raise WorldError(
+            "the automaton was built against another state signature than the world's "
+            f"(world predicates: {', '.join(sig.predicate_names)}; automaton predicates: "
+            f"{', '.join(theirs.predicate_names)})"
+        )
+
+
+def parse_for_world(world_id: str, spec_text: str, signature: StateSignature | None = None) -> Any:
+    """Parse ``spec_text`` against a world's signature; unknown names are refused with the
+    world's predicate names in the message (:class:`UnknownPredicateError`)."""
+    from skillbank.sim import resolve_world_id, world_signature
+
+    wid = resolve_world_id(world_id)
+    sig = signature if signature is not None else world_signature(wid)
+    try:
+        return parse(spec_text, sig)
+    except UnknownPredicateError as err:
+        raise UnknownPredicateError(
+            err.name, sig.predicate_names, kind=f"predicate for world {wid}:"
+        ) from err
+
+
+def make_fspa_env(
+    world_id: str,
+    spec_text: str,
+    *,
+    world_kwargs: Mapping[str, Any] | None = None,
+    **wrapper_kwargs: Any,
+) -> FSPAEnv:
+    """Parse ``spec_text`` against the world's signature, translate it (``to_fspa``), make the
+    world and wrap it. The spec is checked before any simulator starts."""
+    from skillbank.sim import resolve_world_id
+
+    wid = resolve_world_id(world_id)
+    formula = parse_for_world(wid, spec_text)
+    env = gym.make(wid, **dict(world_kwargs or {}))
+    fspa = to_fspa(formula, _world_signature(env))
+    return FSPAEnv(env, fspa, **wrapper_kwargs)
+
+
+def _wrap_world(
+    world_id: str,
+    automaton: Automaton,
+    world_kwargs: Mapping[str, Any] | None,
+    wrapper_kwargs: Mapping[str, Any],
+) -> FSPAEnv:
+    from skillbank.sim import resolve_world_id
+
+    env = gym.make(resolve_world_id(world_id), **dict(world_kwargs or {}))
+    return FSPAEnv(env, automaton, **dict(wrapper_kwargs))
+
+
+def fspa_env_factory(
+    world_id: str,
+    spec_or_automaton: str | Automaton,
+    *,
+    world_kwargs: Mapping[str, Any] | None = None,
+    **wrapper_kwargs: Any,
+) -> Callable[[], FSPAEnv]:
+    """A picklable zero-argument factory for vector envs (``AsyncVectorEnv([f] * n)``).
+
+    The spec is checked here, once, so a bad spec fails before any worker starts.
+    """
+    if isinstance(spec_or_automaton, str):
+        parse_for_world(world_id, spec_or_automaton)
+        return functools.partial(
+            make_fspa_env,
+            world_id,
+            spec_or_automaton,
+            world_kwargs=dict(world_kwargs or {}),
+            **wrapper_kwargs,
+        )
+    return functools.partial(
+        _wrap_world, world_id, spec_or_automaton, dict(world_kwargs or {}), wrapper_kwargs
+    )

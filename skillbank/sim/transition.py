@@ -1,0 +1,158 @@
+"""One step of the automaton inside the augmented MDP: ``(q, s') -> (q', rho(s', D(q)), r)``.
+
+Three evaluators compute the same thing at different costs:
+
+* :class:`ProtocolTransition` calls the automaton's public methods (``step_batch``,
+  ``d_robustness``, ``reward``): works for any automaton, a product FSPA included, but evaluates
+  the atoms three times per step.
+* :class:`FSPATransition` evaluates the atoms' robustness once and reads the Boolean valuation
+  off its signs, which the spec's contract makes exact (``rho > 0 => true``, ``true => rho >=
+  0``); only when some atom's robustness is exactly 0 (or NaN) is the exact truth evaluated.
+  ``D(q)`` and the reward follow THEORY.md section 3 on plain floats.
+* :class:`TableTransition` is for worlds with finitely many states (the grid world): the three
+  quantities are tabulated per automaton state over all world states on first use, and a step
+  is a lookup.
+
+``tests/sim/test_fspa_env.py`` checks that the three agree.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skillbank.automata.fspa import FSPA
+
+RewardMode = Literal["indicator", "dense"]
+FloatArray = NDArray[np.float64]
+
+
+class Automaton(Protocol):
+    """What the augmented MDP needs of an automaton (an FSPA or a product FSPA)."""
+
+    @property
+    def initial(self) -> int: ...
+    @property
+    def encoding_dim(self) -> int: ...
+    def step_batch(self, qs: Any, states: Any) -> NDArray[np.int64]: ...
+    def encode(self, qs: Any) -> NDArray[np.float32]: ...
+    def d_robustness(self, qs: Any, states: Any, actionable_only: bool = True) -> FloatArray: ...
+    def reward(
+        self, qs: Any, next_states: Any, mode: RewardMode = ..., step_penalty: float = ...
+    ) -> FloatArray: ...
+    def is_terminal(self, q: int) -> bool: ...
+    def is_accepting(self, q: int) -> bool: ...
+    def non_terminal_states(self) -> tuple[int, ...]: ...
+
+
+class Transition(Protocol):
+    """``(q, s', index) -> (q', rho(s', D(q)), reward)``; ``index`` is the world state's number
+    in a finite world (``None`` otherwise)."""
+
+    def __call__(
+        self, q: int, state: FloatArray, index: int | None = None
+    ) -> tuple[int, float, float]: ...
+
+
+class ProtocolTransition:
+    """Any automaton, through its public API (three atom evaluations per step)."""
+
+    def __init__(self, automaton: Automaton, mode: RewardMode, step_penalty: float) -> None:
+        self.automaton = automaton
+        self.mode: RewardMode = mode
+        self.step_penalty = step_penalty
+
+    def __call__(
+        self, q: int, state: FloatArray, index: int | None = None
+    ) -> tuple[int, float, float]:
+        a = self.automaton
+        qs = np.array([q], dtype=np.int64)
+        s = state[None, :]
+        reward = a.reward(qs, s, mode=self.mode, step_penalty=self.step_penalty)
+        rho = a.d_robustness(qs, s)
+        return int(a.step_batch(qs, s)[0]), float(rho[0]), float(reward[0])
+
+
+class FSPATransition:
+    """A single FSPA with one robustness evaluation per step (see the module docstring)."""
+
+    def __init__(self, fspa: FSPA, mode: RewardMode, step_penalty: float) -> None:
+        self.fspa = fspa
+        self.mode: RewardMode = mode
+        self.step_penalty = step_penalty
+        self._next: list[list[int]] = fspa.next_table.tolist()
+        self._clauses = [fspa.reward_clauses(q) for q in range(fspa.n_states)]
+
+    def __call__(
+        self, q: int, state: FloatArray, index: int | None = None
+    ) -> tuple[int, float, float]:
+        fspa = self.fspa
+        rho: list[float] = fspa.atom_robustness(state[None, :])[0].tolist()
+        # plain floats from here on: for a handful of atoms numpy's per-call cost dominates
+        if all(r > 0.0 or r < 0.0 for r in rho):
+            valuation = sum(1 << i for i, r in enumerate(rho) if r > 0.0)
+        else:  # on a predicate's boundary (or NaN) the sign does not decide: exact truth
+            valuation = int(fspa.valuation(state[None, :])[0])
+        d_rho = -math.inf  # rho(D(q)) = max over clauses of min over literals (THEORY sec. 3)
+        for clause in self._clauses[q]:
+            value = math.inf
+            for atom, positive in clause:
+                value = min(value, rho[atom] if positive else -rho[atom])
+            d_rho = max(d_rho, value)
+        if self.mode == "indicator":
+            reward = (1.0 if d_rho > 0.0 else 0.0) - self.step_penalty
+        else:  # dense; no clause left gives 0
+            reward = (0.0 if d_rho == -math.inf else d_rho) - self.step_penalty
+        return self._next[q][valuation], d_rho, reward
+
+
+class TableTransition:
+    """A finite world: per automaton state, the step's results tabulated over world states."""
+
+    def __init__(
+        self, automaton: Automaton, states: FloatArray, mode: RewardMode, step_penalty: float
+    ) -> None:
+        self.automaton = automaton
+        self.states = np.asarray(states, dtype=np.float64)
+        self.mode: RewardMode = mode
+        self.step_penalty = step_penalty
+        self._rows: dict[int, tuple[list[int], list[float], list[float]]] = {}
+        self._fallback = ProtocolTransition(automaton, mode, step_penalty)
+
+    def _row(self, q: int) -> tuple[list[int], list[float], list[float]]:
+        row = self._rows.get(q)
+        if row is None:
+            a = self.automaton
+            qs = np.full(len(self.states), q, dtype=np.int64)
+            nxt = a.step_batch(qs, self.states)
+            rho = a.d_robustness(qs, self.states)
+            rew = a.reward(qs, self.states, mode=self.mode, step_penalty=self.step_penalty)
+            row = ([int(v) for v in nxt], [float(v) for v in rho], [float(v) for v in rew])
+            self._rows[q] = row
+        return row
+
+    def __call__(
+        self, q: int, state: FloatArray, index: int | None = None
+    ) -> tuple[int, float, float]:
+        if index is None:
+            return self._fallback(q, state)
+        nxt, rho, rew = self._row(q)
+        return nxt[index], rho[index], rew[index]
+
+
+def make_transition(
+    automaton: Automaton,
+    mode: RewardMode,
+    step_penalty: float,
+    finite_states: FloatArray | None = None,
+) -> Transition:
+    """The fastest evaluator that fits: a table for finite worlds, the one-pass FSPA evaluator
+    for a single FSPA, the public API otherwise."""
+    if finite_states is not None:
+        return TableTransition(automaton, finite_states, mode, step_penalty)
+    if isinstance(automaton, FSPA):
+        return FSPATransition(automaton, mode, step_penalty)
+    return ProtocolTransition(automaton, mode, step_penalty)
