@@ -130,3 +130,14 @@ def languages_equal(core: DFACore, ref: SpotDFA) -> tuple[bool, list[int] | None
                 return False, word[::-1]
             queue.append(nxt)
     return True, None
+
+
+def abcd_signature() -> object:
+    """A signature with scalar fields xa..xd and predicates a..d: ``a`` iff ``xa > 0``."""
+    from skillbank.spec import StateSignature
+
+    return StateSignature.build(
+        4,
+        {"xa": 0, "xb": 1, "xc": 2, "xd": 3},
+        {"a": "xa > 0", "b": "xb > 0", "c": "xc > 0", "d": ("xd > 0", False)},
+    )
