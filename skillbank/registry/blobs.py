@@ -1,0 +1,176 @@
+"""Content-addressed blobs stored in the database, in chunks.
+
+A blob is written in one transaction (its row and all its chunks appear together), one chunk
+at a time so that memory stays bounded by the chunk size; identical content is stored once.
+Reads are checked chunk by chunk against each chunk's sha256, and a whole read also against
+the blob's sha256, so corrupt content is never served silently.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import zlib
+from collections.abc import Iterable, Iterator
+from datetime import timedelta
+from typing import cast
+
+import sqlalchemy as sa
+from sqlalchemy.orm import Session
+
+from skillbank.errors import ArtifactError, NotFoundError
+from skillbank.registry.db import Database
+from skillbank.registry.domain import BlobInfo, GcReport
+from skillbank.registry.models import Base, Blob, BlobChunk, VersionArtifact, utcnow
+
+logger = logging.getLogger(__name__)
+
+
+def rechunk(chunks: Iterable[bytes], size: int) -> Iterator[bytes]:
+    """Regroup a byte stream into pieces of exactly ``size`` bytes (the last may be shorter)."""
+    buf = bytearray()
+    for chunk in chunks:
+        buf += chunk
+        while len(buf) >= size:
+            yield bytes(buf[:size])
+            del buf[:size]
+    if buf:
+        yield bytes(buf)
+
+
+def insert_ignore(session: Session, model: type[Base], values: dict[str, object]) -> bool:
+    """INSERT a row unless its key exists (no error, no lost update); True if inserted."""
+    table = cast(sa.Table, model.__table__)
+    dialect = session.get_bind().dialect.name
+    if dialect == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert as pg_insert
+
+        stmt: sa.Executable = pg_insert(table).values(**values).on_conflict_do_nothing()
+    elif dialect == "sqlite":
+        from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+
+        stmt = sqlite_insert(table).values(**values).on_conflict_do_nothing()
+    else:  # pragma: no cover - only the two supported backends
+        raise NotImplementedError(dialect)
+    result = session.execute(stmt)
+    return bool(getattr(result, "rowcount", 0))
+
+
+class BlobStore:
+    """Chunked blob storage on a :class:`Database`."""
+
+    def __init__(self, db: Database, chunk_size: int) -> None:
+        self.db = db
+        self.chunk_size = chunk_size
+
+    def exists(self, sha256: str) -> bool:
+        """Whether the blob is stored."""
+        with self.db.session() as s:
+            return s.get(Blob, sha256) is not None
+
+    def put(self, sha256: str, size: int, crc32: int, chunks: Iterable[bytes]) -> bool:
+        """Store the bytes of ``chunks`` as blob ``sha256``; False if it was already stored.
+
+        The content is re-hashed while it is written and the transaction rolled back unless
+        it is exactly what ``sha256``, ``size`` and ``crc32`` say.
+        """
+        n_chunks = -(-size // self.chunk_size)
+        with self.db.session(write=True) as s:
+            row = {
+                "sha256": sha256,
+                "size": size,
+                "crc32": crc32,
+                "chunk_size": self.chunk_size,
+                "n_chunks": n_chunks,
+                "created_at": utcnow(),
+                "touched_at": utcnow(),
+            }
+            if not insert_ignore(s, Blob, row):
+                s.execute(sa.update(Blob).where(Blob.sha256 == sha256).values(touched_at=utcnow()))
+                return False
+            digest, crc, total, seq = hashlib.sha256(), 0, 0, 0
+            for seq, piece in enumerate(rechunk(chunks, self.chunk_size)):
+                digest.update(piece)
+                crc = zlib.crc32(piece, crc)
+                total += len(piece)
+                s.execute(
+                    sa.insert(BlobChunk).values(
+                        blob_sha256=sha256,
+                        seq=seq,
+                        digest=hashlib.sha256(piece).hexdigest(),
+                        data=piece,
+                    )
+                )
+            if digest.hexdigest() != sha256 or total != size or crc != crc32:
+                raise ArtifactError(
+                    f"blob content does not match its digest (expected {sha256}, {size} bytes)"
+                )
+        logger.info("stored blob %s (%d bytes, %d chunks)", sha256, size, n_chunks)
+        return True
+
+    def info(self, sha256: str) -> BlobInfo:
+        """Size, CRC and chunking of a stored blob."""
+        with self.db.session() as s:
+            blob = s.get(Blob, sha256)
+            if blob is None:
+                raise NotFoundError(f"no blob {sha256}")
+            return BlobInfo(blob.sha256, blob.size, blob.crc32, blob.chunk_size, blob.n_chunks)
+
+    def _chunk(self, sha256: str, seq: int) -> bytes:
+        with self.db.session() as s:
+            row = s.execute(
+                sa.select(BlobChunk.data, BlobChunk.digest).where(
+                    BlobChunk.blob_sha256 == sha256, BlobChunk.seq == seq
+                )
+            ).one_or_none()
+        if row is None:
+            raise ArtifactError(f"blob {sha256} is missing chunk {seq}")
+        data, digest = bytes(row[0]), row[1]
+        if hashlib.sha256(data).hexdigest() != digest:
+            raise ArtifactError(f"blob {sha256} chunk {seq} is corrupt (sha256 mismatch)")
+        return data
+
+    def iter_bytes(
+        self, sha256: str, offset: int = 0, length: int | None = None
+    ) -> Iterator[bytes]:
+        """Bytes ``[offset, offset + length)`` of a blob, each chunk checked as it is read.
+
+        A read of the whole blob is also checked against the blob's own sha256.
+        """
+        info = self.info(sha256)
+        end = info.size if length is None else min(info.size, offset + length)
+        if offset >= end:
+            return
+        whole = offset == 0 and end == info.size
+        digest = hashlib.sha256()
+        first, last = offset // info.chunk_size, (end - 1) // info.chunk_size
+        for seq in range(first, last + 1):
+            data = self._chunk(sha256, seq)
+            base = seq * info.chunk_size
+            piece = data[max(offset - base, 0) : end - base]
+            if whole:
+                digest.update(data)
+            yield piece
+        if whole and digest.hexdigest() != sha256:
+            raise ArtifactError(f"blob {sha256} is corrupt (sha256 mismatch)")
+
+    def read(self, sha256: str) -> bytes:
+        """A whole blob in memory (for small blobs such as manifests)."""
+        return b"".join(self.iter_bytes(sha256))
+
+    def gc(self, grace_seconds: float = 3600.0) -> GcReport:
+        """Delete blobs no version refers to and not touched in the last ``grace_seconds``."""
+        cutoff = utcnow() - timedelta(seconds=grace_seconds)
+        referenced = sa.select(VersionArtifact.blob_sha256)
+        with self.db.session(write=True) as s:
+            rows = s.execute(
+                sa.select(Blob.sha256, Blob.size).where(
+                    Blob.sha256.not_in(referenced), Blob.touched_at < cutoff
+                )
+            ).all()
+            for sha, _ in rows:
+                s.execute(sa.delete(BlobChunk).where(BlobChunk.blob_sha256 == sha))
+                s.execute(sa.delete(Blob).where(Blob.sha256 == sha))
+        removed = sum(size for _, size in rows)
+        logger.info("gc removed %d blobs (%d bytes)", len(rows), removed)
+        return GcReport(blobs_removed=len(rows), bytes_removed=removed)

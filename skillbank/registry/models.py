@@ -1,0 +1,235 @@
+"""SQLAlchemy models of the registry (typed, every constraint named).
+
+These rows never leave :mod:`skillbank.registry`: the store converts them to frozen domain
+objects. The schema is created and changed only by the Alembic migrations in
+``skillbank/migrations`` (``skillbank db upgrade``); ``metadata`` here is what they are
+checked against.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy.dialects.postgresql import JSONB
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+NAMING_CONVENTION = {
+    "ix": "ix_%(table_name)s_%(column_0_N_name)s",
+    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+JSONType = sa.JSON().with_variant(JSONB(), "postgresql")
+JOB_STATUSES = ("queued", "running", "succeeded", "failed")
+
+
+def utcnow() -> datetime:
+    """Timezone-aware now (UTC)."""
+    return datetime.now(UTC)
+
+
+class Base(DeclarativeBase):
+    """Declarative base with the naming convention on its metadata."""
+
+    metadata = sa.MetaData(naming_convention=NAMING_CONVENTION)
+
+
+class World(Base):
+    """A world skills are trained in, with the state signature specs are checked against."""
+
+    __tablename__ = "worlds"
+    id: Mapped[str] = mapped_column(sa.String(128), primary_key=True)
+    signature: Mapped[dict[str, Any]] = mapped_column(JSONType)
+    created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+
+
+class Skill(Base):
+    """A skill name; ``next_version`` is the per-name counter versions are drawn from."""
+
+    __tablename__ = "skills"
+    id: Mapped[int] = mapped_column(sa.Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(sa.String(64), unique=True)
+    next_version: Mapped[int] = mapped_column(sa.Integer, default=1)
+    created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+
+
+class SkillVersion(Base):
+    """One immutable registered version of a skill."""
+
+    __tablename__ = "skill_versions"
+    __table_args__ = (
+        sa.UniqueConstraint("skill_id", "version"),
+        sa.CheckConstraint("version >= 1", name="version_positive"),
+    )
+    id: Mapped[int] = mapped_column(sa.Integer, primary_key=True)
+    skill_id: Mapped[int] = mapped_column(sa.ForeignKey("skills.id", ondelete="RESTRICT"))
+    version: Mapped[int] = mapped_column(sa.Integer)
+    version_label: Mapped[str] = mapped_column(sa.String(128), default="")
+    spec_text: Mapped[str] = mapped_column(sa.Text)
+    canonical_spec: Mapped[str] = mapped_column(sa.Text)
+    fspa: Mapped[dict[str, Any]] = mapped_column(JSONType)
+    world_id: Mapped[str] = mapped_column(sa.ForeignKey("worlds.id", ondelete="RESTRICT"))
+    observation_space: Mapped[dict[str, Any]] = mapped_column(JSONType)
+    action_space: Mapped[dict[str, Any]] = mapped_column(JSONType)
+    algorithm: Mapped[str] = mapped_column(sa.String(64))
+    config: Mapped[dict[str, Any]] = mapped_column(JSONType)
+    discount: Mapped[float] = mapped_column(sa.Float)
+    reward_mode: Mapped[str] = mapped_column(sa.String(64))
+    critic_kind: Mapped[str] = mapped_column(sa.String(64))
+    critic_arch: Mapped[dict[str, Any]] = mapped_column(JSONType)
+    actor_kind: Mapped[str | None] = mapped_column(sa.String(64))
+    actor_arch: Mapped[dict[str, Any] | None] = mapped_column(JSONType)
+    training_record: Mapped[dict[str, Any]] = mapped_column(JSONType)
+    bundle_sha256: Mapped[str] = mapped_column(sa.String(64), index=True)
+    bundle_size: Mapped[int] = mapped_column(sa.BigInteger)
+    created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+    created_by: Mapped[str | None] = mapped_column(sa.String(128))
+    archived: Mapped[bool] = mapped_column(sa.Boolean, default=False)
+
+
+class VersionPredicate(Base):
+    """A predicate a version's spec uses (for ``GET /skills?predicate=``)."""
+
+    __tablename__ = "version_predicates"
+    version_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("skill_versions.id", ondelete="CASCADE"), primary_key=True
+    )
+    predicate: Mapped[str] = mapped_column(sa.String(128), primary_key=True, index=True)
+
+
+class Alias(Base):
+    """A user-set name for a version of a skill (``latest`` is implicit, never stored)."""
+
+    __tablename__ = "aliases"
+    skill_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("skills.id", ondelete="CASCADE"), primary_key=True
+    )
+    alias: Mapped[str] = mapped_column(sa.String(64), primary_key=True)
+    version_id: Mapped[int] = mapped_column(sa.ForeignKey("skill_versions.id", ondelete="CASCADE"))
+    updated_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+
+
+class Tag(Base):
+    """A key/value tag on a version."""
+
+    __tablename__ = "tags"
+    version_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("skill_versions.id", ondelete="CASCADE"), primary_key=True
+    )
+    key: Mapped[str] = mapped_column(sa.String(64), primary_key=True)
+    value: Mapped[str] = mapped_column(sa.String(256))
+
+
+class Blob(Base):
+    """Content-addressed bytes; the content lives in :class:`BlobChunk` rows."""
+
+    __tablename__ = "blobs"
+    sha256: Mapped[str] = mapped_column(sa.String(64), primary_key=True)
+    size: Mapped[int] = mapped_column(sa.BigInteger)
+    crc32: Mapped[int] = mapped_column(sa.BigInteger)
+    chunk_size: Mapped[int] = mapped_column(sa.Integer)
+    n_chunks: Mapped[int] = mapped_column(sa.Integer)
+    created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+    # refreshed when an upload reuses the blob, so that `db gc` spares it during the upload
+    touched_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+
+
+class BlobChunk(Base):
+    """Chunk ``seq`` of a blob, with its own sha256 so that partial reads are checked too."""
+
+    __tablename__ = "blob_chunks"
+    blob_sha256: Mapped[str] = mapped_column(
+        sa.ForeignKey("blobs.sha256", ondelete="CASCADE"), primary_key=True
+    )
+    seq: Mapped[int] = mapped_column(sa.Integer, primary_key=True)
+    digest: Mapped[str] = mapped_column(sa.String(64))
+    data: Mapped[bytes] = mapped_column(sa.LargeBinary)
+
+
+class VersionArtifact(Base):
+    """The file ``filename`` of a version's bundle is the blob ``blob_sha256``."""
+
+    __tablename__ = "version_artifacts"
+    version_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("skill_versions.id", ondelete="CASCADE"), primary_key=True
+    )
+    role: Mapped[str] = mapped_column(sa.String(32), primary_key=True)
+    filename: Mapped[str] = mapped_column(sa.String(64))
+    blob_sha256: Mapped[str] = mapped_column(
+        sa.ForeignKey("blobs.sha256", ondelete="RESTRICT"), index=True
+    )
+
+
+class Token(Base):
+    """An API token, stored as the sha256 of its secret."""
+
+    __tablename__ = "tokens"
+    id: Mapped[int] = mapped_column(sa.Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(sa.String(128), default="")
+    token_hash: Mapped[str] = mapped_column(sa.String(64), unique=True)
+    scopes: Mapped[str] = mapped_column(sa.String(64))
+    created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+    revoked: Mapped[bool] = mapped_column(sa.Boolean, default=False)
+
+
+class Composition(Base):
+    """A composition query over skill versions and what was computed for it."""
+
+    __tablename__ = "compositions"
+    id: Mapped[str] = mapped_column(sa.String(36), primary_key=True)
+    formula: Mapped[str] = mapped_column(sa.Text)
+    # the normalised query + method + options: equal keys are the same composition
+    canonical_key: Mapped[str] = mapped_column(sa.String(512), unique=True)
+    method: Mapped[str] = mapped_column(sa.String(32))
+    options: Mapped[dict[str, Any]] = mapped_column(JSONType)
+    status: Mapped[str] = mapped_column(sa.String(16), default="pending")
+    product_fspa: Mapped[dict[str, Any] | None] = mapped_column(JSONType)
+    results: Mapped[dict[str, Any] | None] = mapped_column(JSONType)
+    error: Mapped[str | None] = mapped_column(sa.Text)
+    created_by: Mapped[str | None] = mapped_column(sa.String(128))
+    created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+
+
+class CompositionOperand(Base):
+    """Operand ``position`` of a composition is a skill version."""
+
+    __tablename__ = "composition_operands"
+    composition_id: Mapped[str] = mapped_column(
+        sa.ForeignKey("compositions.id", ondelete="CASCADE"), primary_key=True
+    )
+    position: Mapped[int] = mapped_column(sa.Integer, primary_key=True)
+    version_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("skill_versions.id", ondelete="RESTRICT"), index=True
+    )
+
+
+class Job(Base):
+    """Background work (training, extraction, validation) and its progress."""
+
+    __tablename__ = "jobs"
+    __table_args__ = (
+        sa.CheckConstraint(
+            "status IN ('queued', 'running', 'succeeded', 'failed')", name="status_known"
+        ),
+        sa.CheckConstraint("progress >= 0 AND progress <= 1", name="progress_fraction"),
+        sa.Index("ix_jobs_status_created_at", "status", "created_at"),
+    )
+    id: Mapped[str] = mapped_column(sa.String(36), primary_key=True)
+    kind: Mapped[str] = mapped_column(sa.String(32))
+    status: Mapped[str] = mapped_column(sa.String(16), default="queued")
+    progress: Mapped[float] = mapped_column(sa.Float, default=0.0)
+    message: Mapped[str] = mapped_column(sa.Text, default="")
+    payload: Mapped[dict[str, Any]] = mapped_column(JSONType)
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSONType)
+    error: Mapped[str | None] = mapped_column(sa.Text)
+    worker_id: Mapped[str | None] = mapped_column(sa.String(128))
+    heartbeat_at: Mapped[datetime | None] = mapped_column(sa.DateTime(timezone=True))
+    created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(sa.DateTime(timezone=True))
+    finished_at: Mapped[datetime | None] = mapped_column(sa.DateTime(timezone=True))
+    updated_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)

@@ -1,0 +1,151 @@
+"""Read queries of the store and the conversion of rows to domain values."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Sequence
+from datetime import UTC, datetime
+
+import sqlalchemy as sa
+from sqlalchemy.orm import Session
+
+from skillbank.registry.domain import Artifact, Skill, SkillVersion, VersionSummary
+from skillbank.registry.models import Alias, Blob, VersionArtifact, VersionPredicate
+from skillbank.registry.models import Skill as SkillRow
+from skillbank.registry.models import SkillVersion as VersionRow
+
+
+def aware(ts: datetime) -> datetime:
+    """SQLite hands back naive datetimes; everything stored is UTC."""
+    return ts if ts.tzinfo is not None else ts.replace(tzinfo=UTC)
+
+
+def version_to_domain(s: Session, row: VersionRow, name: str) -> SkillVersion:
+    """A version row, with its aliases, predicates and artifacts, as a frozen value."""
+    aliases = s.execute(
+        sa.select(Alias.alias).where(Alias.version_id == row.id).order_by(Alias.alias)
+    ).scalars()
+    predicates = s.execute(
+        sa.select(VersionPredicate.predicate)
+        .where(VersionPredicate.version_id == row.id)
+        .order_by(VersionPredicate.predicate)
+    ).scalars()
+    artifacts = s.execute(
+        sa.select(
+            VersionArtifact.role, VersionArtifact.filename, Blob.sha256, Blob.size, Blob.crc32
+        )
+        .join(Blob, Blob.sha256 == VersionArtifact.blob_sha256)
+        .where(VersionArtifact.version_id == row.id)
+        .order_by(VersionArtifact.filename)
+    ).all()
+    return SkillVersion(
+        name=name,
+        version=row.version,
+        version_label=row.version_label,
+        spec=row.spec_text,
+        canonical_spec=row.canonical_spec,
+        fspa=row.fspa,
+        world_id=row.world_id,
+        observation_space=row.observation_space,
+        action_space=row.action_space,
+        algorithm=row.algorithm,
+        config=row.config,
+        discount=row.discount,
+        reward_mode=row.reward_mode,
+        critic={"kind": row.critic_kind, "arch": row.critic_arch},
+        actor=None if row.actor_kind is None else {"kind": row.actor_kind, "arch": row.actor_arch},
+        training_record=row.training_record,
+        predicates=tuple(predicates),
+        bundle_sha256=row.bundle_sha256,
+        bundle_size=row.bundle_size,
+        created_at=aware(row.created_at),
+        created_by=row.created_by,
+        archived=row.archived,
+        aliases=tuple(aliases),
+        artifacts=tuple(Artifact(*a) for a in artifacts),
+        id=row.id,
+    )
+
+
+def skills_to_domain(s: Session, rows: Sequence[SkillRow]) -> list[Skill]:
+    """Skill rows with their versions and aliases (three queries for the whole page)."""
+    ids = [r.id for r in rows]
+    versions: dict[int, list[VersionRow]] = defaultdict(list)
+    for v in s.execute(
+        sa.select(VersionRow).where(VersionRow.skill_id.in_(ids)).order_by(VersionRow.version)
+    ).scalars():
+        versions[v.skill_id].append(v)
+    aliases: dict[int, dict[str, int]] = defaultdict(dict)
+    for skill_id, alias, number in s.execute(
+        sa.select(Alias.skill_id, Alias.alias, VersionRow.version)
+        .join(VersionRow, VersionRow.id == Alias.version_id)
+        .where(Alias.skill_id.in_(ids))
+    ).all():
+        aliases[skill_id][alias] = number
+    out = []
+    for r in rows:
+        vs = versions[r.id]
+        live = [v for v in vs if not v.archived]
+        latest = live[-1] if live else None
+        out.append(
+            Skill(
+                name=r.name,
+                created_at=aware(r.created_at),
+                latest=latest.version if latest else None,
+                versions=tuple(
+                    VersionSummary(
+                        v.version, v.version_label, aware(v.created_at), v.archived, v.bundle_sha256
+                    )
+                    for v in vs
+                ),
+                aliases=dict(sorted(aliases[r.id].items())),
+                world_ids=tuple(sorted({v.world_id for v in vs})),
+                spec=(latest or vs[-1]).spec_text if vs else "",
+            )
+        )
+    return out
+
+
+def _escape_like(text: str) -> str:
+    return text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
+
+
+def filter_skills(
+    s: Session,
+    world: str | None,
+    predicate: str | None,
+    prefix: str | None,
+    offset: int,
+    limit: int,
+) -> tuple[list[SkillRow], int]:
+    """Skills (by name) having a version in ``world`` / using ``predicate``, named ``prefix*``."""
+    conditions: list[sa.ColumnElement[bool]] = []
+    if prefix:
+        conditions.append(SkillRow.name.like(_escape_like(prefix) + "%", escape="\\"))
+    if world:
+        conditions.append(
+            sa.exists().where(VersionRow.skill_id == SkillRow.id, VersionRow.world_id == world)
+        )
+    if predicate:
+        conditions.append(
+            sa.exists().where(
+                VersionRow.skill_id == SkillRow.id,
+                VersionPredicate.version_id == VersionRow.id,
+                VersionPredicate.predicate == predicate,
+            )
+        )
+    count = s.execute(
+        sa.select(sa.func.count()).select_from(SkillRow).where(*conditions)
+    ).scalar_one()
+    rows = (
+        s.execute(
+            sa.select(SkillRow)
+            .where(*conditions)
+            .order_by(SkillRow.name)
+            .offset(offset)
+            .limit(limit)
+        )
+        .scalars()
+        .all()
+    )
+    return list(rows), int(count)

@@ -1,0 +1,328 @@
+"""The registry store: skills, versions, aliases and their bundles.
+
+Registration writes the bundle's files as blobs first (each blob in its own transaction),
+then the version row, its predicates and its artifact links in one short transaction. A
+crash in between leaves only unreachable blobs, which ``skillbank db gc`` removes; a version
+is therefore visible with all its artifacts or not at all.
+
+Version numbers come from a per-skill counter row incremented with ``UPDATE ... RETURNING``
+inside the registering transaction: PostgreSQL holds the row lock until commit and SQLite
+serialises writers (``BEGIN IMMEDIATE``), so concurrent registrations get 1, 2, 3, ... with
+no gap and no duplicate.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy.orm import Session
+
+from skillbank.config import Settings
+from skillbank.errors import ConflictError, SkillNotFoundError, close_matches
+from skillbank.registry import queries
+from skillbank.registry.admission import Admission, admit
+from skillbank.registry.blobs import BlobStore, insert_ignore
+from skillbank.registry.db import Database
+from skillbank.registry.domain import GcReport, Skill, SkillPage, SkillVersion, World
+from skillbank.registry.models import (
+    Alias,
+    CompositionOperand,
+    VersionArtifact,
+    VersionPredicate,
+    utcnow,
+)
+from skillbank.registry.models import Skill as SkillRow
+from skillbank.registry.models import SkillVersion as VersionRow
+from skillbank.registry.models import World as WorldRow
+from skillbank.skills.bundle import (
+    MANIFEST_FILE,
+    BundleLimits,
+    VerifiedBundle,
+    ZipSegment,
+    canonical_zip_layout,
+    iter_zip_range,
+    verify_bundle,
+)
+from skillbank.skills.bundle.zipformat import BundleFile, open_source
+
+logger = logging.getLogger(__name__)
+
+RESERVED_REFS = ("latest",)
+
+
+def _role(filename: str) -> str:
+    return filename.split(".", 1)[0]
+
+
+class Registry:
+    """Skills, versions, aliases and bundles over one database."""
+
+    def __init__(self, db: Database, *, chunk_size: int = 4 * 1024 * 1024) -> None:
+        self.db = db
+        self.blobs = BlobStore(db, chunk_size)
+
+    @classmethod
+    def from_settings(cls, settings: Settings) -> Registry:
+        """A registry on ``settings.database_url``."""
+        db = Database(settings.database_url, busy_timeout_ms=settings.sqlite_busy_timeout_ms)
+        return cls(db, chunk_size=settings.chunk_size)
+
+    def session(self, *, write: bool = False) -> Any:
+        """A managed session, for store extensions (compositions, jobs)."""
+        return self.db.session(write=write)
+
+    # -- worlds -------------------------------------------------------------------------
+
+    def list_worlds(self) -> tuple[World, ...]:
+        """Worlds skillbank.sim knows, with those only the database knows after them."""
+        from skillbank import sim
+
+        known = {
+            w: World(w, sim.world_signature(w).to_dict(), i.description)
+            for w, i in sim.WORLDS.items()
+        }
+        with self.db.session() as s:
+            for row in s.execute(sa.select(WorldRow).order_by(WorldRow.id)).scalars():
+                known.setdefault(row.id, World(row.id, row.signature))
+        return tuple(known.values())
+
+    # -- registration -------------------------------------------------------------------
+
+    def register_bundle(
+        self,
+        source: str | os.PathLike[str] | bytes,
+        created_by: str | None = None,
+        limits: BundleLimits | None = None,
+    ) -> SkillVersion:
+        """Verify, admit and store a bundle (directory, zip path or zip bytes)."""
+        limits = limits or BundleLimits()
+        verified = verify_bundle(source, limits)
+        return self.register(verified, source, admit(verified.manifest), created_by, limits)
+
+    def register(
+        self,
+        verified: VerifiedBundle,
+        source: str | os.PathLike[str] | bytes,
+        admission: Admission,
+        created_by: str | None = None,
+        limits: BundleLimits | None = None,
+    ) -> SkillVersion:
+        """Store a verified, admitted bundle read from ``source``; return the new version."""
+        src = open_source(source, limits or BundleLimits())
+        try:
+            for f in verified.files:
+                self.blobs.put(f.sha256, f.size, f.crc32, src.iter_chunks(f.name))
+        finally:
+            src.close()
+        manifest = verified.manifest
+        with self.db.session(write=True) as s:
+            insert_ignore(
+                s,
+                WorldRow,
+                {
+                    "id": admission.world_id,
+                    "signature": admission.signature,
+                    "created_at": utcnow(),
+                },
+            )
+            insert_ignore(
+                s,
+                SkillRow,
+                {"name": manifest.name, "next_version": 1, "created_at": utcnow()},
+            )
+            skill_id, number = s.execute(
+                sa.update(SkillRow)
+                .where(SkillRow.name == manifest.name)
+                .values(next_version=SkillRow.next_version + 1)
+                .returning(SkillRow.id, SkillRow.next_version - 1)
+            ).one()
+            row = VersionRow(
+                skill_id=skill_id,
+                version=number,
+                version_label=manifest.version_label,
+                spec_text=manifest.spec,
+                canonical_spec=admission.canonical_spec,
+                fspa=manifest.fspa,
+                world_id=admission.world_id,
+                observation_space=manifest.observation_space,
+                action_space=manifest.action_space,
+                algorithm=manifest.algorithm,
+                config=manifest.config,
+                discount=manifest.discount,
+                reward_mode=manifest.reward_mode,
+                critic_kind=manifest.critic.kind,
+                critic_arch=manifest.critic.arch,
+                actor_kind=manifest.actor.kind if manifest.actor else None,
+                actor_arch=manifest.actor.arch if manifest.actor else None,
+                training_record=manifest.training_record,
+                bundle_sha256=verified.sha256,
+                bundle_size=verified.size,
+                created_at=utcnow(),
+                created_by=created_by,
+                archived=False,
+            )
+            s.add(row)
+            s.flush()
+            s.add_all(
+                VersionPredicate(version_id=row.id, predicate=p) for p in admission.predicates
+            )
+            s.add_all(
+                VersionArtifact(
+                    version_id=row.id, role=_role(f.name), filename=f.name, blob_sha256=f.sha256
+                )
+                for f in verified.files
+            )
+            s.flush()
+            result = queries.version_to_domain(s, row, manifest.name)
+        logger.info("registered %s v%d (%s)", manifest.name, number, verified.sha256)
+        return result
+
+    # -- reads --------------------------------------------------------------------------
+
+    def _skill_row(self, s: Session, name: str) -> SkillRow:
+        row = s.execute(sa.select(SkillRow).where(SkillRow.name == name)).scalar_one_or_none()
+        if row is None:
+            names = s.execute(sa.select(SkillRow.name)).scalars().all()
+            raise SkillNotFoundError(
+                f"no skill named {name!r}", close=close_matches(name, names), name=name
+            )
+        return row
+
+    def get_skill(self, name: str) -> Skill:
+        """A skill with its versions and aliases; :class:`SkillNotFoundError` with close matches."""
+        with self.db.session() as s:
+            row = self._skill_row(s, name)
+            return queries.skills_to_domain(s, [row])[0]
+
+    def list_skills(
+        self,
+        *,
+        world: str | None = None,
+        predicate: str | None = None,
+        prefix: str | None = None,
+        offset: int = 0,
+        limit: int = 50,
+    ) -> SkillPage:
+        """Skills matching every filter given, by name; with the total count."""
+        with self.db.session() as s:
+            rows, count = queries.filter_skills(s, world, predicate, prefix, offset, limit)
+            return SkillPage(tuple(queries.skills_to_domain(s, rows)), count)
+
+    def _version_row(self, s: Session, name: str, ref: str | int) -> tuple[SkillRow, VersionRow]:
+        skill = self._skill_row(s, name)
+        ref_text = str(ref)
+        query = sa.select(VersionRow).where(VersionRow.skill_id == skill.id)
+        if ref_text == "latest":
+            query = query.where(~VersionRow.archived).order_by(VersionRow.version.desc()).limit(1)
+        elif ref_text.isdigit():
+            query = query.where(VersionRow.version == int(ref_text))
+        else:
+            alias = sa.select(Alias.version_id).where(
+                Alias.skill_id == skill.id, Alias.alias == ref_text
+            )
+            query = query.where(VersionRow.id.in_(alias.scalar_subquery()))
+        row = s.execute(query).scalar_one_or_none()
+        if row is None:
+            aliases = (
+                s.execute(sa.select(Alias.alias).where(Alias.skill_id == skill.id)).scalars().all()
+            )
+            numbers = (
+                s.execute(sa.select(VersionRow.version).where(VersionRow.skill_id == skill.id))
+                .scalars()
+                .all()
+            )
+            refs = ["latest", *aliases, *(str(n) for n in numbers)]
+            raise SkillNotFoundError(
+                f"skill {name!r} has no version {ref_text!r}",
+                close=close_matches(ref_text, refs),
+                name=name,
+                version=ref_text,
+            )
+        return skill, row
+
+    def get_version(self, name: str, ref: str | int = "latest") -> SkillVersion:
+        """A version by number, ``latest`` (newest not archived) or alias."""
+        with self.db.session() as s:
+            _, row = self._version_row(s, name, ref)
+            return queries.version_to_domain(s, row, name)
+
+    # -- changes ------------------------------------------------------------------------
+
+    def set_alias(self, name: str, alias: str, ref: str | int) -> SkillVersion:
+        """Point ``alias`` of skill ``name`` at a version (creating or moving it)."""
+        if alias in RESERVED_REFS or alias.isdigit():
+            raise ConflictError(f"alias {alias!r} is reserved", alias=alias)
+        with self.db.session(write=True) as s:
+            skill, row = self._version_row(s, name, ref)
+            existing = s.get(Alias, (skill.id, alias))
+            if existing is None:
+                s.add(Alias(skill_id=skill.id, alias=alias, version_id=row.id, updated_at=utcnow()))
+            else:
+                existing.version_id, existing.updated_at = row.id, utcnow()
+            s.flush()
+            return queries.version_to_domain(s, row, name)
+
+    def archive_version(self, name: str, ref: str | int) -> SkillVersion:
+        """Archive a version (it stays readable by number); refused while a composition uses it."""
+        with self.db.session(write=True) as s:
+            _, row = self._version_row(s, name, ref)
+            users = (
+                s.execute(
+                    sa.select(CompositionOperand.composition_id).where(
+                        CompositionOperand.version_id == row.id
+                    )
+                )
+                .scalars()
+                .all()
+            )
+            if users:
+                raise ConflictError(
+                    f"{name} v{row.version} is used by composition(s) {sorted(set(users))}",
+                    compositions=sorted(set(users)),
+                )
+            row.archived = True
+            s.flush()
+            return queries.version_to_domain(s, row, name)
+
+    # -- bundles ------------------------------------------------------------------------
+
+    def bundle_layout(self, version: SkillVersion) -> tuple[ZipSegment, ...]:
+        """Layout of the canonical zip of a version's bundle."""
+        files = [BundleFile(a.filename, a.size, a.sha256, a.crc32) for a in version.artifacts]
+        files.sort(key=lambda f: (f.name != MANIFEST_FILE, f.name))
+        return canonical_zip_layout(files)
+
+    def iter_bundle(
+        self, version: SkillVersion, start: int = 0, stop: int | None = None
+    ) -> Iterator[bytes]:
+        """Bytes ``[start, stop)`` of a version's canonical bundle zip, read from its blobs."""
+        by_name = {a.filename: a.sha256 for a in version.artifacts}
+
+        def read(name: str, offset: int, length: int) -> Iterator[bytes]:
+            return self.blobs.iter_bytes(by_name[name], offset, length)
+
+        return iter_zip_range(self.bundle_layout(version), read, start, stop)
+
+    def read_artifact(self, version: SkillVersion, filename: str) -> bytes:
+        """One file of a version's bundle, in memory (checked against its hash)."""
+        for a in version.artifacts:
+            if a.filename == filename:
+                return self.blobs.read(a.sha256)
+        raise SkillNotFoundError(f"{version.name} v{version.version} has no file {filename!r}")
+
+    def export_bundle(self, version: SkillVersion, dest: str | os.PathLike[str]) -> Path:
+        """Write a version's bundle zip to ``dest``."""
+        path = Path(dest)
+        with open(path, "wb") as out:
+            for piece in self.iter_bundle(version):
+                out.write(piece)
+        return path
+
+    def gc(self, grace_seconds: float = 3600.0) -> GcReport:
+        """Remove blobs no version refers to (see :meth:`BlobStore.gc`)."""
+        return self.blobs.gc(grace_seconds)
