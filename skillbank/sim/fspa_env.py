@@ -29,8 +29,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skillbank.automata import to_fspa
+from skillbank.automata.protocol import Automaton
 from skillbank.errors import ConfigError, UnknownPredicateError, WorldError
-from skillbank.sim.transition import Automaton, RewardMode, make_transition
+from skillbank.sim.transition import RewardMode, make_transition
 from skillbank.spec import StateSignature, parse
 
 logger = logging.getLogger(__name__)

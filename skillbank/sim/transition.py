@@ -19,33 +19,16 @@ Three evaluators compute the same thing at different costs:
 from __future__ import annotations
 
 import math
-from typing import Any, Literal, Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from skillbank.automata.fspa import FSPA
+from skillbank.automata.protocol import Automaton
 
 RewardMode = Literal["indicator", "dense"]
 FloatArray = NDArray[np.float64]
-
-
-class Automaton(Protocol):
-    """What the augmented MDP needs of an automaton (an FSPA or a product FSPA)."""
-
-    @property
-    def initial(self) -> int: ...
-    @property
-    def encoding_dim(self) -> int: ...
-    def step_batch(self, qs: Any, states: Any) -> NDArray[np.int64]: ...
-    def encode(self, qs: Any) -> NDArray[np.float32]: ...
-    def d_robustness(self, qs: Any, states: Any, actionable_only: bool = True) -> FloatArray: ...
-    def reward(
-        self, qs: Any, next_states: Any, mode: RewardMode = ..., step_penalty: float = ...
-    ) -> FloatArray: ...
-    def is_terminal(self, q: int) -> bool: ...
-    def is_accepting(self, q: int) -> bool: ...
-    def non_terminal_states(self) -> tuple[int, ...]: ...
 
 
 class Transition(Protocol):

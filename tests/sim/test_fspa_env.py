@@ -49,7 +49,7 @@ def test_observation_is_world_obs_then_one_hot() -> None:
 def test_the_automaton_reads_s0_at_reset() -> None:
     env = grid_env("F r & F g")
     fspa = env.automaton
-    obs, info = env.reset(seed=0, options={"cell": (2, 2)})  # starts on r
+    _, info = env.reset(seed=0, options={"cell": (2, 2)})  # starts on r
     assert info["fspa_prev_state"] == fspa.initial
     assert info["fspa_state"] == fspa.step(fspa.initial, np.array([2.0, 2.0]))
     assert info["fspa_state"] != fspa.initial
