@@ -1,0 +1,144 @@
+"""The composed critic of a product FSPA (THEORY.md sec. 4, the seed's Eq. 6.8 and 6.9).
+
+For product state ``q = (q_1, .., q_n)`` and the components ``R(q)`` still relevant there,
+
+    max:      Q(s, a, q) = max_{i in R(q)} Q_i(s, a, q_i)                  (the seed's method)
+    average:  Q(s, a, q) = 1/|R(q)| sum_{i in R(q)} Q_i(s, a, q_i)         (Haarnoja et al. 2018)
+    soft:     Q(s, a, q) = alpha log sum_{i in R(q)} exp(Q_i(s, a, q_i) / alpha)
+
+A terminal product state has no relevant component; its value is 0, as in the components.
+Each component critic is evaluated once per batch, so the cost is linear in the components.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from skillbank.automata.product import ProductFSPA
+from skillbank.errors import ConfigError, IncompatibleSkillsError, ShapeError
+from skillbank.skills.critics import Critic
+
+Method = Literal["max", "average", "soft"]
+METHODS: tuple[str, ...] = ("max", "average", "soft")
+
+
+class ComposedCritic:
+    """``Q(s, a, q)`` of a product FSPA from its components' critics."""
+
+    def __init__(
+        self,
+        critics: Sequence[Critic],
+        product: ProductFSPA,
+        method: str = "max",
+        alpha: float = 1.0,
+    ) -> None:
+        if method not in METHODS:
+            raise ConfigError(f"unknown composition method {method!r} (use one of {METHODS})")
+        if method == "soft" and not alpha > 0:
+            raise ConfigError(f"soft composition needs alpha > 0, got {alpha}")
+        if len(critics) != len(product.components):
+            raise IncompatibleSkillsError(
+                f"{len(critics)} critics for a product of {len(product.components)} automata"
+            )
+        kinds = {c.discrete for c in critics}
+        if len(kinds) != 1:
+            raise IncompatibleSkillsError("cannot compose discrete and continuous critics")
+        self.critics = tuple(critics)
+        self.product = product
+        self.method = method
+        self.alpha = float(alpha)
+        self.discrete = kinds.pop()
+
+    def _components(self, qs: NDArray[Any]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        """Component states ``(n, k)`` and relevance mask ``(n, k)`` of product states."""
+        unique, inverse = np.unique(np.asarray(qs, dtype=np.int64), return_inverse=True)
+        k = len(self.critics)
+        tuples = np.zeros((len(unique), k), dtype=np.int64)
+        relevant = np.zeros((len(unique), k), dtype=bool)
+        for row, q in enumerate(unique.tolist()):
+            tuples[row] = self.product.component_states(q)
+            relevant[row, list(self.product.relevant(q))] = True
+        inverse = inverse.reshape(-1)
+        return tuples[inverse], relevant[inverse]
+
+    def component_values(
+        self, obs: NDArray[Any], qs: NDArray[Any], actions: NDArray[Any] | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Every component's ``Q_i(s, a, q_i)`` stacked on axis 0, and the relevance mask."""
+        q_arr = np.asarray(qs)
+        if q_arr.ndim != 1 or np.asarray(obs).shape[0] != q_arr.shape[0]:
+            raise ShapeError(f"obs {np.asarray(obs).shape} and product states {q_arr.shape}")
+        tuples, relevant = self._components(q_arr)
+        values = np.stack(
+            [c.q_values(obs, tuples[:, i], actions) for i, c in enumerate(self.critics)]
+        )
+        return values, relevant
+
+    def q_values(
+        self, obs: NDArray[Any], qs: NDArray[Any], actions: NDArray[Any] | None = None
+    ) -> NDArray[np.float64]:
+        """Discrete: ``(n, n_actions)``; continuous: ``(n,)`` for the given actions."""
+        values, relevant = self.component_values(obs, qs, actions)
+        mask = relevant.T.reshape(relevant.shape[1], relevant.shape[0], *([1] * (values.ndim - 2)))
+        return combine_numpy(values, np.broadcast_to(mask, values.shape), self.method, self.alpha)
+
+    def greedy_actions(self, obs: NDArray[Any], qs: NDArray[Any]) -> NDArray[np.int64]:
+        """``argmax_a Q(s, a, q)`` for discrete critics (the extracted policy)."""
+        if not self.discrete:
+            raise ConfigError("greedy extraction needs discrete critics; train an actor instead")
+        return np.asarray(np.argmax(self.q_values(obs, qs), axis=1), dtype=np.int64)
+
+    def torch_q(self, obs: torch.Tensor, qs: NDArray[Any], actions: torch.Tensor) -> torch.Tensor:
+        """Composed ``Q`` differentiable in ``actions`` (continuous critics), shape ``(n,)``."""
+        tuples, relevant = self._components(np.asarray(qs))
+        values = []
+        for i, critic in enumerate(self.critics):
+            torch_q = getattr(critic, "torch_q", None)
+            n_states = getattr(critic, "n_fspa_states", None)
+            if torch_q is None or n_states is None:
+                raise ConfigError(f"critic of kind {critic.kind!r} is not differentiable")
+            one_hot = torch.zeros((obs.shape[0], int(n_states)), dtype=obs.dtype)
+            one_hot[torch.arange(obs.shape[0]), torch.from_numpy(tuples[:, i])] = 1.0
+            values.append(torch_q(torch.cat([obs, one_hot], dim=1), actions))
+        stacked = torch.stack(values)
+        mask = torch.from_numpy(relevant.T.copy())
+        return combine_torch(stacked, mask, self.method, self.alpha)
+
+
+def combine_numpy(
+    values: NDArray[np.float64], mask: NDArray[np.bool_], method: str, alpha: float
+) -> NDArray[np.float64]:
+    """Combine component values ``(k, ...)`` over the relevant ones (``mask``); 0 if none."""
+    any_relevant = mask.any(axis=0)
+    if method == "max":
+        out = np.where(mask, values, -np.inf).max(axis=0)
+    elif method == "average":
+        out = np.where(mask, values, 0.0).sum(axis=0) / np.maximum(mask.sum(axis=0), 1)
+    else:
+        scaled = np.where(mask, values / alpha, -np.inf)
+        top = scaled.max(axis=0)
+        safe_top = np.where(np.isfinite(top), top, 0.0)
+        total = np.where(mask, np.exp(scaled - safe_top), 0.0).sum(axis=0)
+        out = alpha * (safe_top + np.log(np.where(total > 0, total, 1.0)))
+    return np.where(any_relevant, out, 0.0).astype(np.float64)
+
+
+def combine_torch(
+    values: torch.Tensor, mask: torch.Tensor, method: str, alpha: float
+) -> torch.Tensor:
+    """:func:`combine_numpy` in torch, differentiable in ``values``."""
+    any_relevant = mask.any(dim=0)
+    neg_inf = torch.full_like(values, -torch.inf)
+    if method == "max":
+        out = torch.where(mask, values, neg_inf).max(dim=0).values
+    elif method == "average":
+        total = torch.where(mask, values, torch.zeros_like(values)).sum(dim=0)
+        out = total / mask.sum(dim=0).clamp(min=1)
+    else:
+        out = alpha * torch.logsumexp(torch.where(mask, values / alpha, neg_inf), dim=0)
+    return torch.where(any_relevant, out, torch.zeros_like(out))

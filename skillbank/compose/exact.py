@@ -1,0 +1,116 @@
+"""Exact composition on a world with a known model (the grid world).
+
+Value iteration on the product MDP gives the optimal policy of the composed task; the composed
+greedy policy is evaluated exactly on the same model. The difference is the composition's
+optimality gap, which THEORY.md sec. 4 says may be non-zero (``max_i Q*_i`` is in general only
+a lower bound of ``Q*`` of the product).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skillbank.compose.critic import ComposedCritic
+from skillbank.skills.exact import (
+    AugmentedModel,
+    GridModelLike,
+    augment,
+    greedy_policy,
+    optimal_success_probability,
+    success_probability,
+    value_iteration,
+)
+
+
+@dataclass(frozen=True)
+class ExactReport:
+    """Exact figures of a policy against the optimum of the same augmented MDP.
+
+    ``success`` / ``optimal_success``: probability of acceptance within ``horizon`` steps from a
+    uniformly random cell. ``value`` / ``optimal_value``: expected discounted return
+    ``E[V(s_0, q_0)]`` under the product reward. ``gap = optimal - policy`` for each.
+    """
+
+    horizon: int
+    discount: float
+    success: float
+    optimal_success: float
+    value: float
+    optimal_value: float
+
+    @property
+    def success_gap(self) -> float:
+        return self.optimal_success - self.success
+
+    @property
+    def value_gap(self) -> float:
+        return self.optimal_value - self.value
+
+    def to_dict(self) -> dict[str, float]:
+        out: dict[str, float] = dict(asdict(self))
+        out["success_gap"] = self.success_gap
+        out["value_gap"] = self.value_gap
+        return out
+
+
+def policy_values(
+    aug: AugmentedModel, policy: NDArray[Any], discount: float, tol: float = 1e-10
+) -> NDArray[np.float64]:
+    """``V^pi(s, q)`` of a deterministic policy by iterating the Bellman expectation operator."""
+    cells = np.arange(aug.n_cells)[:, None]
+    p_pi = aug.P[cells, np.asarray(policy, dtype=np.int64)]  # (s, q, s')
+    values = np.zeros((aug.n_cells, aug.n_q))
+    live = ~aug.terminal[None, :]
+    for _ in range(100_000):
+        new = np.einsum("sqt,qt->sq", p_pi, aug.continuation(values, discount)) * live
+        if float(np.abs(new - values).max()) < tol:
+            return np.asarray(new, dtype=np.float64)
+        values = new
+    return values
+
+
+def start_value(aug: AugmentedModel, values: NDArray[Any]) -> float:
+    """``E[V(s_0, q_0)]`` for ``s_0`` uniform over cells and ``q_0 = step(q_init, s_0)``."""
+    q0 = aug.initial_q
+    start = np.where(aug.terminal[q0], 0.0, values[np.arange(aug.n_cells), q0])
+    return float(start.mean())
+
+
+def tabulate_greedy(critic: ComposedCritic, aug: AugmentedModel) -> NDArray[np.int64]:
+    """The composed critic's greedy action in every ``(cell, product state)``."""
+    n_cells, n_q = aug.n_cells, aug.n_q
+    obs = np.repeat(aug.cell_obs, n_q, axis=0)
+    qs = np.tile(np.arange(n_q, dtype=np.int64), n_cells)
+    return critic.greedy_actions(obs, qs).reshape(n_cells, n_q)
+
+
+def exact_report(
+    policy: NDArray[Any], aug: AugmentedModel, discount: float, horizon: int
+) -> ExactReport:
+    """Exact success probability and value of ``policy[s, q]`` next to the optimal ones."""
+    optimum = value_iteration(aug, discount)
+    return ExactReport(
+        horizon=horizon,
+        discount=discount,
+        success=success_probability(policy, aug, horizon),
+        optimal_success=optimal_success_probability(aug, horizon),
+        value=start_value(aug, policy_values(aug, policy, discount)),
+        optimal_value=start_value(aug, optimum.values()),
+    )
+
+
+def exact_composition(
+    model: GridModelLike, critic: ComposedCritic, discount: float, horizon: int
+) -> tuple[ExactReport, NDArray[np.int64], NDArray[np.int64]]:
+    """Report of the composed greedy policy on the product MDP, with both policy tables.
+
+    Returns the report, the composed policy ``pi[s, q]`` and the optimal one of the product.
+    """
+    aug = augment(model, critic.product)
+    composed = tabulate_greedy(critic, aug)
+    optimal = greedy_policy(value_iteration(aug, discount).q_table)
+    return exact_report(composed, aug, discount, horizon), composed, optimal
