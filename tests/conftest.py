@@ -167,3 +167,16 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Any, postgres_ok: boo
         yield url
     finally:
         _drop_pg_database(name)
+
+
+@pytest.fixture
+def registry(database_url: str) -> Iterator[Any]:
+    """A migrated registry on a fresh database, with small chunks (multi-chunk blobs)."""
+    from skillbank.registry import Database, Registry, migrate
+
+    db = Database(database_url)
+    migrate.upgrade(db)
+    try:
+        yield Registry(db, chunk_size=64 * 1024)
+    finally:
+        db.dispose()

@@ -45,15 +45,19 @@ def insert_ignore(session: Session, model: type[Base], values: dict[str, object]
     if dialect == "postgresql":
         from sqlalchemy.dialects.postgresql import insert as pg_insert
 
-        stmt: sa.Executable = pg_insert(table).values(**values).on_conflict_do_nothing()
+        stmt: sa.Executable = (
+            pg_insert(table).values(**values).on_conflict_do_nothing().returning(sa.literal(1))
+        )
     elif dialect == "sqlite":
         from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 
-        stmt = sqlite_insert(table).values(**values).on_conflict_do_nothing()
+        stmt = (
+            sqlite_insert(table).values(**values).on_conflict_do_nothing().returning(sa.literal(1))
+        )
     else:  # pragma: no cover - only the two supported backends
         raise NotImplementedError(dialect)
-    result = session.execute(stmt)
-    return bool(getattr(result, "rowcount", 0))
+    # rowcount is not reliable for INSERT here; RETURNING yields a row only when inserted
+    return session.execute(stmt).first() is not None
 
 
 class BlobStore:

@@ -1,0 +1,147 @@
+"""Skill store: registration, lookups, listings, aliases, archiving, admission."""
+
+from __future__ import annotations
+
+import hashlib
+import uuid
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from skillbank.errors import (
+    ArtifactError,
+    ConflictError,
+    SkillNotFoundError,
+    UnknownPredicateError,
+    WorldError,
+)
+from skillbank.registry.models import Composition, CompositionOperand
+from skillbank.skills.bundle import SkillBundle, load_bundle, save_bundle
+
+
+def _register(registry: Any, bundle: SkillBundle, tmp_path: Path, who: str | None = None) -> Any:
+    path = tmp_path / f"{uuid.uuid4().hex}.zip"
+    save_bundle(bundle, path)
+    return registry.register_bundle(path, created_by=who)
+
+
+def test_registered_bundle_is_served_byte_for_byte(
+    registry: Any, bundle_factory: Any, tmp_path: Path
+) -> None:
+    bundle = bundle_factory(with_actor=True, replay_scale=500)
+    digest = save_bundle(bundle, tmp_path / "b.zip")
+    version = registry.register_bundle(tmp_path / "b.zip", created_by="alice")
+    assert (version.name, version.version, version.created_by) == ("reach_b", 1, "alice")
+    assert version.bundle_sha256 == digest
+    served = b"".join(registry.iter_bundle(version))
+    assert served == (tmp_path / "b.zip").read_bytes()
+    assert hashlib.sha256(served).hexdigest() == digest
+    middle = b"".join(registry.iter_bundle(version, 1000, 90_000))
+    assert middle == served[1000:90_000]
+    loaded = load_bundle(served)
+    assert loaded.critic["q_table"].tobytes() == bundle.critic["q_table"].tobytes()
+
+
+def test_registering_a_directory_gives_the_same_digest(
+    registry: Any, bundle_factory: Any, tmp_path: Path
+) -> None:
+    digest = save_bundle(bundle_factory(), tmp_path / "dir")
+    assert registry.register_bundle(tmp_path / "dir").bundle_sha256 == digest
+
+
+def test_versions_are_numbered_per_name(registry: Any, bundle_factory: Any, tmp_path: Path) -> None:
+    numbers = [_register(registry, bundle_factory(seed=i), tmp_path).version for i in range(3)]
+    other = _register(registry, bundle_factory(name="reach_r", spec="F r"), tmp_path)
+    assert numbers == [1, 2, 3]
+    assert other.version == 1
+    assert registry.get_version("reach_b", "latest").version == 3
+    assert registry.get_version("reach_b", 2).version == 2
+    assert registry.get_skill("reach_b").latest == 3
+
+
+def test_spec_facts_are_derived(registry: Any, bundle_factory: Any, tmp_path: Path) -> None:
+    version = _register(registry, bundle_factory(name="rg", spec="F r & F g"), tmp_path)
+    assert version.predicates == ("g", "r")
+    assert version.world_id == "skillbank/GridWorld-v0"
+    assert version.critic["kind"] == "tabular"
+    assert {a.role for a in version.artifacts} == {"manifest", "critic", "replay", "metrics"}
+
+
+def test_listing_filters_and_pages(registry: Any, bundle_factory: Any, tmp_path: Path) -> None:
+    for name, spec in [
+        ("reach_b", "F b"),
+        ("reach_r", "F r"),
+        ("avoid_b", "G !b"),
+        ("rg", "F r & F g"),
+    ]:
+        _register(registry, bundle_factory(name=name, spec=spec), tmp_path)
+    assert [s.name for s in registry.list_skills().data] == ["avoid_b", "reach_b", "reach_r", "rg"]
+    assert [s.name for s in registry.list_skills(predicate="b").data] == ["avoid_b", "reach_b"]
+    assert [s.name for s in registry.list_skills(prefix="reach").data] == ["reach_b", "reach_r"]
+    assert registry.list_skills(prefix="reach_%").count == 0  # LIKE wildcards are literal
+    assert registry.list_skills(world="skillbank/Plates-v0").count == 0
+    page = registry.list_skills(offset=1, limit=2)
+    assert (page.count, [s.name for s in page.data]) == (4, ["reach_b", "reach_r"])
+
+
+def test_unknown_names_suggest_close_matches(
+    registry: Any, bundle_factory: Any, tmp_path: Path
+) -> None:
+    _register(registry, bundle_factory(), tmp_path)
+    with pytest.raises(SkillNotFoundError, match="did you mean 'reach_b'") as err:
+        registry.get_skill("reach_bb")
+    assert err.value.close_matches == ["reach_b"]
+    with pytest.raises(SkillNotFoundError, match="has no version '7'"):
+        registry.get_version("reach_b", 7)
+
+
+def test_aliases_move_and_resolve(registry: Any, bundle_factory: Any, tmp_path: Path) -> None:
+    for i in range(2):
+        _register(registry, bundle_factory(seed=i), tmp_path)
+    registry.set_alias("reach_b", "production", 1)
+    assert registry.get_version("reach_b", "production").version == 1
+    registry.set_alias("reach_b", "production", 2)
+    assert registry.get_version("reach_b", "production").version == 2
+    assert registry.get_skill("reach_b").aliases == {"production": 2}
+    with pytest.raises(ConflictError, match="reserved"):
+        registry.set_alias("reach_b", "latest", 1)
+
+
+def test_archiving_hides_from_latest_and_is_refused_while_composed(
+    registry: Any, bundle_factory: Any, tmp_path: Path
+) -> None:
+    v1 = _register(registry, bundle_factory(seed=1), tmp_path)
+    _register(registry, bundle_factory(seed=2), tmp_path)
+    assert registry.archive_version("reach_b", 2).archived
+    assert registry.get_version("reach_b", "latest").version == 1
+    assert registry.get_version("reach_b", 2).archived  # still readable by number
+    with registry.session(write=True) as s:
+        s.add(Composition(id="c1", formula="reach_b", canonical_key="k", method="m", options={}))
+        s.flush()
+        s.add(CompositionOperand(composition_id="c1", position=0, version_id=v1.id))
+    with pytest.raises(ConflictError, match=r"used by composition\(s\) \['c1'\]"):
+        registry.archive_version("reach_b", 1)
+    assert not registry.get_version("reach_b", 1).archived
+
+
+def test_fspa_other_than_the_specs_is_refused(
+    registry: Any, bundle_factory: Any, tmp_path: Path
+) -> None:
+    wrong = bundle_factory(name="reach_r", spec="F r").manifest.fspa
+    with pytest.raises(ArtifactError, match="FSPA differs"):
+        _register(registry, bundle_factory(fspa=wrong), tmp_path)
+    assert registry.list_skills().count == 0
+
+
+def test_unknown_world_and_predicate_are_refused(
+    registry: Any, bundle_factory: Any, tmp_path: Path
+) -> None:
+    bundle = bundle_factory()
+    moved = bundle.manifest.model_copy(update={"world_id": "skillbank/GridWorld-v1"})
+    with pytest.raises(WorldError, match="did you mean 'skillbank/GridWorld-v0'"):
+        _register(registry, SkillBundle(moved, bundle.critic, None, bundle.replay), tmp_path)
+    bad_spec = bundle.manifest.model_copy(update={"spec": "F bb"})
+    with pytest.raises(UnknownPredicateError, match="did you mean 'b'"):
+        _register(registry, SkillBundle(bad_spec, bundle.critic, None, bundle.replay), tmp_path)
+    assert registry.list_skills().count == 0
