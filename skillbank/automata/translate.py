@@ -101,15 +101,7 @@ def _explore(table: FormulaTable, start: DNF) -> tuple[list[dict[int, int]], lis
         present = table.state_present(state)
         atoms = [a for a in range(n) if (present >> a) & 1]
         out: dict[int, int] = {}
-        for local in range(1 << len(atoms)):
-            v = 0
-            lits = []
-            for j, atom in enumerate(atoms):
-                bit = bool((local >> j) & 1)
-                lits.append((atom, bit))
-                if bit:
-                    v |= 1 << atom
-            succ = table.step_state(state, v)
+        for succ, lits in _split(table, state, atoms):
             dst = ids.get(succ)
             if dst is None:
                 dst = ids[succ] = len(order)
@@ -118,6 +110,26 @@ def _explore(table: FormulaTable, start: DNF) -> tuple[list[dict[int, int]], lis
         transitions.append(out)
     accepting = [table.accepts_empty(s) for s in order]
     return transitions, accepting
+
+
+def _split(
+    table: FormulaTable, state: DNF, atoms: list[int]
+) -> list[tuple[DNF, list[tuple[int, bool]]]]:
+    """Successors of ``state`` by cubes of a Shannon expansion that stops splitting as soon as
+    the successor no longer depends on the atoms not yet assigned (instead of all ``2**k``)."""
+    found: list[tuple[DNF, list[tuple[int, bool]]]] = []
+    stack: list[tuple[int, int, int, list[tuple[int, bool]]]] = [(0, 0, 0, [])]
+    while stack:
+        depth, care, v, lits = stack.pop()
+        succ = table.step_state_partial(state, care, v)
+        if succ is not None:
+            found.append((succ, lits))
+            continue
+        atom = atoms[depth]
+        bit = 1 << atom
+        stack.append((depth + 1, care | bit, v, [*lits, (atom, False)]))
+        stack.append((depth + 1, care | bit, v | bit, [*lits, (atom, True)]))
+    return found
 
 
 def _minimise_with_free_start(
