@@ -175,3 +175,15 @@ class JobError(SkillbankError):
     """A job failed or cannot be run."""
 
     code = "job_error"
+
+
+class DatabaseError(SkillbankError):
+    """The registry database is unreachable or its schema is not the one this code needs."""
+
+    code = "database_error"
+
+
+class InvalidRequestError(SkillbankError):
+    """A request that is malformed as such (bad parameters, bad multipart body)."""
+
+    code = "validation_error"
