@@ -132,26 +132,32 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         self._rng = np.random.default_rng()
         self._q = int(automaton.initial)
         self._episode = 0
-        self._codes: dict[int, Obs] = {}
+        # per automaton state: (one-hot code, terminal?, accepting?); states are few and fixed
+        self._known: dict[int, tuple[Obs, bool, bool]] = {}
         enumerate_states = getattr(env.unwrapped, "enumerate_states", None)
         finite = enumerate_states() if callable(enumerate_states) else None
         self._transition = make_transition(automaton, reward_mode, self.step_penalty, finite)
 
     # ---- helpers ------------------------------------------------------------------------------
 
+    def _facts(self, q: int) -> tuple[Obs, bool, bool]:
+        facts = self._known.get(q)
+        if facts is None:
+            a = self.automaton
+            code = a.encode(np.array([q], dtype=np.int64))[0].astype(np.float32)
+            facts = (code, bool(a.is_terminal(q)), bool(a.is_accepting(q)))
+            self._known[q] = facts
+        return facts
+
     def _augment(self, obs: NDArray[Any], q: int) -> Obs:
-        code = self._codes.get(q)
-        if code is None:
-            code = self.automaton.encode(np.array([q], dtype=np.int64))[0].astype(np.float32)
-            self._codes[q] = code
-        return np.concatenate([np.asarray(obs, dtype=np.float32), code])
+        return np.concatenate([np.asarray(obs, dtype=np.float32), self._facts(q)[0]])
 
     def _info(self, info: dict[str, Any], q_prev: int, q: int, rho: float) -> dict[str, Any]:
         info = dict(info)
         info["fspa_state"] = q
         info["fspa_prev_state"] = q_prev
         info["d_robustness"] = rho
-        info["satisfied"] = bool(self.automaton.is_accepting(q))
+        info["satisfied"] = self._facts(q)[2]
         return info
 
     def set_curriculum_episode(self, episode: int) -> None:
@@ -191,7 +197,7 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
             obs, info = self.env.reset(seed=world_seed, options=self._start_options(q_pre, options))
             state = np.asarray(obs, dtype=np.float64)
             q0, rho, _ = self._transition(q_pre, state, info.get("state_index"))
-            if not automaton.is_terminal(q0):
+            if not self._facts(q0)[1]:
                 break
         else:
             logger.warning("every start in %d tries was already decided by s_0", attempt + 1)
@@ -202,14 +208,13 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
     def step(self, action: Any) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
         """Step the world and the automaton; reward per THEORY.md section 3."""
         obs, _, world_terminated, truncated, info = self.env.step(action)
-        automaton = self.automaton
         state = np.asarray(obs, dtype=np.float64)
         q_prev = self._q
         q, rho, reward = self._transition(q_prev, state, info.get("state_index"))
         self._q = q
-        done = automaton.is_terminal(q)
+        _, done, accepted = self._facts(q)
         if done and q != q_prev:
-            reward += self.terminal_bonus if automaton.is_accepting(q) else -self.trap_penalty
+            reward += self.terminal_bonus if accepted else -self.trap_penalty
         terminated = bool(world_terminated) or bool(done)
         return (
             self._augment(obs, q),

@@ -117,6 +117,7 @@ class PlatesBaseEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             dtype=np.float32,
         )
         self.plates: dict[str, NDArray[np.float64]] = {}
+        self._plates_flat = np.zeros(9)
         self.hand = HandSchedule(None, SIGHT_LOW, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3)
         self._t = 0
         self._ee = self.scene.ee_position()
@@ -162,6 +163,7 @@ class PlatesBaseEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         for k, xy in dict(opts.get("plates", {})).items():
             plates[k] = np.array([float(xy[0]), float(xy[1]), PLATE_Z])
         self.plates = plates
+        self._plates_flat = np.concatenate([plates[k] for k in PLATE_NAMES])
         self.hand = self._draw_hand()
         if "hand_enter_step" in opts:
             enter = opts["hand_enter_step"]
@@ -182,7 +184,7 @@ class PlatesBaseEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != self.action_space.shape:
             raise WorldError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        self._apply(np.clip(a, -1.0, 1.0))
+        self._apply(np.minimum(np.maximum(a, -1.0), 1.0))
         self._ee = self.scene.ee_position()
         self._t += 1
         return self._obs(), 0.0, False, self._t >= self.episode_steps, self._info()
@@ -191,8 +193,7 @@ class PlatesBaseEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         raise NotImplementedError
 
     def _obs(self) -> NDArray[np.float32]:
-        parts = [self.scene.q, *(self.plates[k] for k in PLATE_NAMES)]
-        parts += [self.hand.position(self._t), self._ee]
+        parts = [self.scene.q, self._plates_flat, self.hand.position(self._t), self._ee]
         return np.concatenate(parts).astype(np.float32)
 
     def _info(self) -> dict[str, Any]:

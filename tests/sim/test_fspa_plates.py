@@ -185,8 +185,11 @@ def test_sync_and_async_vector_envs_step() -> None:
     try:
         obs, infos = vec.reset(seed=[0, 1])
         assert obs.shape == (2, 26) and not np.allclose(obs[0], obs[1])
+        ended = np.zeros(2, dtype=bool)
         for _ in range(25):  # crosses the 20-step truncation: workers reset themselves
-            obs, rewards, terminated, truncated, infos = vec.step(vec.action_space.sample())
+            obs, _, terminated, truncated, infos = vec.step(vec.action_space.sample())
+            ended |= terminated | truncated
+        assert ended.all()
         assert obs.shape == (2, 26) and infos["fspa_state"].shape == (2,)
     finally:
         vec.close()
