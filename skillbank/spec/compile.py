@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,10 +33,12 @@ from skillbank.spec.ast import (
 from skillbank.spec.expr import Array, ArrayFn, BoolFn, FieldSlot, compile_compare
 from skillbank.spec.signature import StateSignature
 
+_BLOCK = 8192
+
 
 def _const(value: float) -> tuple[ArrayFn, BoolFn]:
     truth = value > 0
-    return (lambda s: np.full(s.shape[:-1], value), lambda s: np.full(s.shape[:-1], truth))
+    return (lambda s: np.full(s.shape[1:], value), lambda s: np.full(s.shape[1:], truth))
 
 
 def _compile_propositional(
@@ -100,21 +103,25 @@ class CompiledAtoms:
 
     def robustness(self, states: object) -> Array:
         """``rho(s, atom_i)`` for every state: ``(..., dim) -> (..., n_atoms)`` float64."""
-        array = self._states(states)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            columns = [fn(array) for fn in self._robustness]
-        if not columns:
-            return np.zeros((*array.shape[:-1], 0))
-        return np.stack(columns, axis=-1).astype(np.float64, copy=False)
+        return self._evaluate(self._robustness, self._states(states), np.float64)
 
     def truth(self, states: object) -> NDArray[np.bool_]:
         """Exact Boolean value of every atom: ``(..., dim) -> (..., n_atoms)`` bool."""
-        array = self._states(states)
+        return self._evaluate(self._truth, self._states(states), np.bool_)
+
+    def _evaluate(
+        self, fns: Sequence[ArrayFn] | Sequence[BoolFn], array: Array, dtype: type[Any]
+    ) -> NDArray[Any]:
+        flat = array.reshape(-1, array.shape[-1])
+        out = np.empty((flat.shape[0], len(fns)), dtype=dtype)
+        # Blocks of states, transposed to field-major (see expr.py), keep each expression's
+        # temporaries small, dense and in cache: several times faster than one big batch.
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            columns = [fn(array) for fn in self._truth]
-        if not columns:
-            return np.zeros((*array.shape[:-1], 0), dtype=bool)
-        return np.stack(columns, axis=-1)
+            for start in range(0, flat.shape[0], _BLOCK):
+                block = np.ascontiguousarray(flat[start : start + _BLOCK].T)  # field-major
+                for j, fn in enumerate(fns):
+                    out[start : start + _BLOCK, j] = fn(block)
+        return out.reshape(*array.shape[:-1], len(fns))
 
 
 def compile_atoms(atoms: Sequence[AtomicFormula], signature: StateSignature) -> CompiledAtoms:

@@ -1,7 +1,10 @@
 """Predicate expressions compiled to vectorised numpy closures (built from the AST, never eval).
 
-A compiled expression maps a batch of states ``(..., dim)`` to ``(...)`` (a scalar value) or
-``(..., k)`` (a vector of length ``k``). Shapes are known when compiling, so every misuse (a
+Closures work on *field-major* states ``(dim, *batch)``: a compiled expression maps them to
+``(*batch)`` (a scalar value) or ``(k, *batch)`` (a vector of length ``k``). With the vector axis
+first, a field is a block of contiguous rows, a scalar broadcasts against a vector by numpy's
+ordinary rules, and ``norm`` adds rows; :class:`skillbank.spec.CompiledAtoms` transposes
+blocks of states into this layout. Shapes are known when compiling, so every misuse (a
 vector compared with a number, an index out of range, vectors of different lengths) is a
 :class:`SignatureError` before any data is seen.
 """
@@ -46,8 +49,8 @@ def _field(name: str, fields: Mapping[str, FieldSlot]) -> CompiledExpr:
         raise UnknownPredicateError(name, fields, kind="field")
     start, stop = fields[name]
     if stop is None:
-        return CompiledExpr(lambda s: s[..., start], None)
-    return CompiledExpr(lambda s: s[..., start:stop], stop - start)
+        return CompiledExpr(lambda s: s[start], None)
+    return CompiledExpr(lambda s: s[start:stop], stop - start)
 
 
 def _broadcast_width(a: int | None, b: int | None, where: Expr) -> int | None:
@@ -66,7 +69,7 @@ def _index(expr: Index, fields: Mapping[str, FieldSlot]) -> CompiledExpr:
             f"in {expr}: index {i} is out of range for {expr.base} of length {base.width}"
         )
     fn = base.fn
-    return CompiledExpr(lambda s: fn(s)[..., i], None)
+    return CompiledExpr(lambda s: fn(s)[i], None)
 
 
 def _call(expr: Call, fields: Mapping[str, FieldSlot]) -> CompiledExpr:
@@ -81,7 +84,7 @@ def _call(expr: Call, fields: Mapping[str, FieldSlot]) -> CompiledExpr:
         f0, width = fns[0], args[0].width
         if width is None:  # the norm of a scalar is its absolute value
             return CompiledExpr(lambda s: np.abs(f0(s)), None)
-        return CompiledExpr(lambda s: np.sqrt(np.sum(np.square(f0(s)), axis=-1)), None)
+        return CompiledExpr(lambda s: np.sqrt(np.add.reduce(np.square(f0(s)), axis=0)), None)
     if name == "dot":
         if args[0].width != args[1].width:
             raise SignatureError(
@@ -91,7 +94,7 @@ def _call(expr: Call, fields: Mapping[str, FieldSlot]) -> CompiledExpr:
         fa, fb = fns
         if args[0].width is None:
             return CompiledExpr(lambda s: fa(s) * fb(s), None)
-        return CompiledExpr(lambda s: np.sum(fa(s) * fb(s), axis=-1), None)
+        return CompiledExpr(lambda s: np.add.reduce(fa(s) * fb(s), axis=0), None)
     if name in ("min", "max"):
         return _extremum(expr, args)
     raise SignatureError(f"unknown function {name!r}")
@@ -106,12 +109,10 @@ def _extremum(expr: Call, args: list[CompiledExpr]) -> CompiledExpr:
         f0 = fns[0]
         if args[0].width is None:
             return args[0]
-        return CompiledExpr(lambda s: reduce_(f0(s), axis=-1), None)
+        return CompiledExpr(lambda s: reduce_(f0(s), axis=0), None)
     width: int | None = None
     for a in args:
         width = _broadcast_width(width, a.width, expr)
-    if width is not None:  # scalars broadcast over the vectors' last axis
-        fns = [a.fn if a.width is not None else _lift(a.fn) for a in args]
 
     def elementwise(s: Array) -> Array:
         result = fns[0](s)
@@ -122,10 +123,6 @@ def _extremum(expr: Call, args: list[CompiledExpr]) -> CompiledExpr:
     return CompiledExpr(elementwise, width)
 
 
-def _lift(fn: ArrayFn) -> ArrayFn:
-    return lambda s: fn(s)[..., None]
-
-
 def _describe(width: int | None) -> str:
     return "a scalar" if width is None else f"a vector of length {width}"
 
@@ -134,7 +131,7 @@ def compile_expr(expr: Expr, fields: Mapping[str, FieldSlot]) -> CompiledExpr:
     """Compile an expression over the named ``fields`` of a state vector."""
     if isinstance(expr, Num):
         value = float(expr.value)
-        return CompiledExpr(lambda s: np.full(s.shape[:-1], value), None)
+        return CompiledExpr(lambda s: np.full(s.shape[1:], value), None)
     if isinstance(expr, FieldRef):
         return _field(expr.name, fields)
     if isinstance(expr, Neg):
@@ -145,11 +142,6 @@ def compile_expr(expr: Expr, fields: Mapping[str, FieldSlot]) -> CompiledExpr:
         left, right = compile_expr(expr.left, fields), compile_expr(expr.right, fields)
         width = _broadcast_width(left.width, right.width, expr)
         op, fl, fr = _ARITH[expr.op], left.fn, right.fn
-        # A scalar next to a vector broadcasts over its last axis.
-        if left.width is None and right.width is not None:
-            return CompiledExpr(lambda s: op(fl(s)[..., None], fr(s)), width)
-        if right.width is None and left.width is not None:
-            return CompiledExpr(lambda s: op(fl(s), fr(s)[..., None]), width)
         return CompiledExpr(lambda s: op(fl(s), fr(s)), width)
     if isinstance(expr, Index):
         return _index(expr, fields)

@@ -51,7 +51,10 @@ def _until_or_then(phi: Values, psi: Values, inner: np.ufunc, empty: float) -> V
     return out
 
 
-def _naive(node: Formula, leaves: dict[AtomicFormula, Values], shape: tuple[int, ...]) -> Values:
+def naive_values(
+    node: Formula, leaves: dict[AtomicFormula, Values], shape: tuple[int, ...]
+) -> Values:
+    """``rho(node, t)`` for every ``t`` (time-major) from the atoms' values, by definition."""
     if isinstance(node, Atom | Compare):
         return leaves[node]
     if isinstance(node, TrueF):
@@ -59,9 +62,12 @@ def _naive(node: Formula, leaves: dict[AtomicFormula, Values], shape: tuple[int,
     if isinstance(node, FalseF):
         return np.full(shape, -np.inf)
     if isinstance(node, Not):
-        return -_naive(node.operand, leaves, shape)
+        return -naive_values(node.operand, leaves, shape)
     if isinstance(node, And | Or | Implies | Until | Then):
-        left, right = _naive(node.left, leaves, shape), _naive(node.right, leaves, shape)
+        left, right = (
+            naive_values(node.left, leaves, shape),
+            naive_values(node.right, leaves, shape),
+        )
         if isinstance(node, And):
             return np.minimum(left, right)
         if isinstance(node, Or):
@@ -71,7 +77,7 @@ def _naive(node: Formula, leaves: dict[AtomicFormula, Values], shape: tuple[int,
         if isinstance(node, Until):
             return _until_or_then(left, right, np.minimum, np.inf)
         return _until_or_then(left, right, np.maximum, -np.inf)
-    operand = _naive(node.operand, leaves, shape)  # type: ignore[attr-defined]
+    operand = naive_values(node.operand, leaves, shape)  # type: ignore[attr-defined]
     if isinstance(node, Next):
         out = np.full(shape, -np.inf)
         out[:-1] = operand[1:]
@@ -89,4 +95,4 @@ def robustness_naive(
     """Robustness by the nested max/min definition, O(T^2); same shapes as ``robustness``."""
     leaves, shape = prepare(formula, signature, traj, boolean=False)
     with np.errstate(invalid="ignore", over="ignore"):
-        return np.asarray(_naive(formula, leaves, shape)[0], dtype=np.float64)
+        return np.asarray(naive_values(formula, leaves, shape)[0], dtype=np.float64)
