@@ -75,11 +75,14 @@ class FormulaTable:
         self.nodes: list[tuple[int, ...]] = []
         self._present: list[int] = []
         self._prog_cache: dict[tuple[int, int], DNF] = {}
-        self._partial_cache: dict[tuple[int, int, int], DNF | None] = {}
         self.true = self._intern((TRUE,))
         self.false = self._intern((FALSE,))
 
     # -- construction ---------------------------------------------------------------------
+    def intern(self, node: tuple[int, ...]) -> int:
+        """The id of a node, creating it if new."""
+        return self._intern(node)
+
     def _intern(self, node: tuple[int, ...]) -> int:
         found = self._ids.get(node)
         if found is not None:
@@ -213,87 +216,6 @@ class FormulaTable:
                     break
             result = dnf_or(result, acc)
         return result
-
-    def prog_partial(self, node_id: int, care: int, valuation: int) -> DNF | None:
-        """``prog`` under a partial valuation (atoms in ``care`` known): None if it depends on
-        an unknown atom, else the DNF that every completion of the valuation gives."""
-        present = self._present[node_id]
-        if present & ~care == 0:
-            return self.prog(node_id, valuation)
-        key = (node_id, care & present, valuation & care & present)
-        if key in self._partial_cache:
-            return self._partial_cache[key]
-        found = self._prog_partial(node_id, care, valuation)
-        self._partial_cache[key] = found
-        return found
-
-    def _prog_partial(self, node_id: int, care: int, v: int) -> DNF | None:
-        node = self.nodes[node_id]
-        kind = node[0]
-        if kind == LIT:
-            return None  # present and not in care: unknown
-        if kind in (AND, OR):
-            parts = [self.prog_partial(child, care, v) for child in node[1:]]
-            absorbing = DNF_FALSE if kind == AND else DNF_TRUE
-            if any(p == absorbing for p in parts):
-                return absorbing
-            if any(p is None for p in parts):
-                return None
-            combine = dnf_and if kind == AND else dnf_or
-            acc = DNF_TRUE if kind == AND else DNF_FALSE
-            for p in parts:
-                acc = combine(acc, p)  # type: ignore[arg-type]
-            return acc
-        if kind in (F, G):
-            inner = self.prog_partial(node[1], care, v)
-            if inner is None:
-                return None
-            return (
-                dnf_or(inner, self._term(X, node_id))
-                if kind == F
-                else dnf_and(inner, self._term(WX, node_id))
-            )
-        # U / R: expand one step as in _prog, through the partial AND / OR above.
-        left = self.prog_partial(node[1], care, v)
-        right = self.prog_partial(node[2], care, v)
-        if kind == U:
-            if right == DNF_TRUE:
-                return DNF_TRUE
-            step = None if left is None else dnf_and(left, self._term(X, node_id))
-            if step is not None and right is not None:
-                return dnf_or(right, step)
-            return None
-        if right == DNF_FALSE:
-            return DNF_FALSE
-        step = None if left is None else dnf_or(left, self._term(WX, node_id))
-        if step is not None and right is not None:
-            return dnf_and(right, step)
-        return None
-
-    def step_state_partial(self, state: DNF, care: int, valuation: int) -> DNF | None:
-        """:meth:`step_state` under a partial valuation; None if it is not yet determined."""
-        result = DNF_FALSE
-        unknown = False
-        for clause in state:
-            acc: DNF | None = DNF_TRUE
-            clause_unknown = False
-            for term in clause:
-                part = self.prog_partial(self.nodes[term][1], care, valuation)
-                if part is None:
-                    clause_unknown = True
-                    continue
-                acc = dnf_and(acc, part) if acc is not None else None
-                if acc == DNF_FALSE:
-                    break
-            if acc == DNF_FALSE:
-                continue
-            if clause_unknown:
-                unknown = True
-                continue
-            result = dnf_or(result, acc)  # type: ignore[arg-type]
-            if result == DNF_TRUE:
-                return DNF_TRUE
-        return None if unknown else result
 
     def state_present(self, state: DNF) -> int:
         """Atoms that the successor of ``state`` may depend on."""

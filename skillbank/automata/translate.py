@@ -12,6 +12,7 @@ import logging
 from collections import deque
 from dataclasses import dataclass
 
+from skillbank.automata._dd import ProgressionDD
 from skillbank.automata._formula import DNF, FormulaTable
 from skillbank.automata.guards import cube_table, full_table
 from skillbank.errors import AutomatonError
@@ -94,14 +95,13 @@ def _explore(table: FormulaTable, start: DNF) -> tuple[list[dict[int, int]], lis
     order: list[DNF] = [start]
     transitions: list[dict[int, int]] = []
     n = table.n_atoms
+    dd = ProgressionDD(table)
     i = 0
     while i < len(order):
         state = order[i]
         i += 1
-        present = table.state_present(state)
-        atoms = [a for a in range(n) if (present >> a) & 1]
         out: dict[int, int] = {}
-        for succ, lits in _split(table, state, atoms):
+        for succ, lits in dd.paths(dd.successors(state)):
             dst = ids.get(succ)
             if dst is None:
                 dst = ids[succ] = len(order)
@@ -110,26 +110,6 @@ def _explore(table: FormulaTable, start: DNF) -> tuple[list[dict[int, int]], lis
         transitions.append(out)
     accepting = [table.accepts_empty(s) for s in order]
     return transitions, accepting
-
-
-def _split(
-    table: FormulaTable, state: DNF, atoms: list[int]
-) -> list[tuple[DNF, list[tuple[int, bool]]]]:
-    """Successors of ``state`` by cubes of a Shannon expansion that stops splitting as soon as
-    the successor no longer depends on the atoms not yet assigned (instead of all ``2**k``)."""
-    found: list[tuple[DNF, list[tuple[int, bool]]]] = []
-    stack: list[tuple[int, int, int, list[tuple[int, bool]]]] = [(0, 0, 0, [])]
-    while stack:
-        depth, care, v, lits = stack.pop()
-        succ = table.step_state_partial(state, care, v)
-        if succ is not None:
-            found.append((succ, lits))
-            continue
-        atom = atoms[depth]
-        bit = 1 << atom
-        stack.append((depth + 1, care | bit, v, [*lits, (atom, False)]))
-        stack.append((depth + 1, care | bit, v | bit, [*lits, (atom, True)]))
-    return found
 
 
 def _minimise_with_free_start(
