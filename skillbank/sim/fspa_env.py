@@ -122,12 +122,8 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         self.random_automaton_reset = bool(random_automaton_reset)
         self.curriculum = curriculum
         self.max_start_tries = max(1, int(max_start_tries))
-        world_space = cast(gym.spaces.Box, env.observation_space)  # checked by _check_fits
-        n_enc = int(automaton.encoding_dim)
-        self.observation_space = gym.spaces.Box(
-            low=np.concatenate([world_space.low, np.zeros(n_enc)]).astype(np.float32),
-            high=np.concatenate([world_space.high, np.ones(n_enc)]).astype(np.float32),
-            dtype=np.float32,
+        self.observation_space = _augmented_space(
+            cast(gym.spaces.Box, env.observation_space), int(automaton.encoding_dim)
         )
         self._rng = np.random.default_rng()
         self._q = int(automaton.initial)
@@ -226,6 +222,15 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
 
 
 # ---- construction -----------------------------------------------------------------------------
+
+
+def _augmented_space(world: gym.spaces.Box, n_code: int) -> gym.spaces.Box[np.float32]:
+    """The world's Box followed by ``n_code`` one-hot entries in ``[0, 1]``."""
+    return gym.spaces.Box(
+        low=np.concatenate([world.low, np.zeros(n_code)]).astype(np.float32),
+        high=np.concatenate([world.high, np.ones(n_code)]).astype(np.float32),
+        dtype=np.float32,
+    )
 
 
 def _world_signature(env: gym.Env[Any, Any]) -> StateSignature:
