@@ -20,17 +20,13 @@ from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.pool import StaticPool
 
-from skillbank.errors import ConflictError, SkillbankError
+from skillbank.errors import ConflictError, DatabaseError
 
 logger = logging.getLogger(__name__)
 
 _WRITE_OPTION = "skillbank_write"
 
-
-class DatabaseError(SkillbankError):
-    """The database cannot be reached or is not in a usable state."""
-
-    code = "database_error"
+__all__ = ["Database", "DatabaseError"]
 
 
 def _configure_sqlite(engine: Engine, busy_timeout_ms: int, memory: bool) -> None:

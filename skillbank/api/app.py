@@ -1,0 +1,62 @@
+"""The FastAPI application: ``create_app(settings)``."""
+
+from __future__ import annotations
+
+import logging
+
+from fastapi import FastAPI
+
+import skillbank
+from skillbank.api.errors import install_error_handlers
+from skillbank.api.routes import routers
+from skillbank.config import Settings
+from skillbank.errors import DatabaseError
+from skillbank.registry import Registry, migrate
+
+logger = logging.getLogger(__name__)
+
+API_PREFIX = "/api/v1"
+
+
+def prepare_database(registry: Registry) -> None:
+    """Bring the schema to head on SQLite; on PostgreSQL refuse a schema not at head.
+
+    The embedded SQLite database belongs to this process, so upgrading it is safe; a shared
+    PostgreSQL database is migrated deliberately by an operator.
+    """
+    db = registry.db
+    db.ping()
+    if db.is_sqlite:
+        if not migrate.is_at_head(db):
+            logger.info("upgrading SQLite schema to head")
+            migrate.upgrade(db)
+        return
+    current, head = migrate.current_revision(db), migrate.head_revision()
+    if current != head:
+        raise DatabaseError(
+            f"the database schema is at {current or 'nothing (empty database)'}, "
+            f"not at head {head}; run `skillbank db upgrade` (with SKILLBANK_DATABASE_URL set) "
+            "before `skillbank serve`",
+            current=current,
+            head=head,
+        )
+
+
+def create_app(settings: Settings, registry: Registry | None = None) -> FastAPI:
+    """The API app for ``settings`` (a registry may be passed to share a database)."""
+    registry = registry or Registry.from_settings(settings)
+    prepare_database(registry)
+    app = FastAPI(
+        title="skillbank",
+        version=getattr(skillbank, "__version__", "0"),
+        summary="A registry of robot-learning skills specified in TLTL",
+        openapi_url=f"{API_PREFIX}/openapi.json",
+        docs_url=f"{API_PREFIX}/docs",
+        redoc_url=None,
+    )
+    app.state.settings = settings
+    app.state.registry = registry
+    install_error_handlers(app)
+    for router in routers():
+        app.include_router(router, prefix=API_PREFIX)
+    return app

@@ -1,0 +1,150 @@
+"""Skills: register (POST), list, show, alias, archive."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Body, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
+
+from skillbank.api.deps import ReadAccess, RegistryDep, SettingsDep, WriteAccess
+from skillbank.api.errors import error_responses
+from skillbank.api.routes.params import AliasPath, NamePath, VersionPath
+from skillbank.api.schemas import (
+    PREDICATE_PATTERN,
+    PREFIX_PATTERN,
+    WORLD_ID_PATTERN,
+    AliasUpdate,
+    SkillPage,
+    SkillRead,
+    SkillVersionRead,
+)
+from skillbank.api.upload import FIELD, receive_bundle
+from skillbank.config import Settings
+from skillbank.registry import TokenInfo
+from skillbank.skills.bundle import BundleLimits
+
+router = APIRouter(tags=["skills"])
+
+_UPLOAD_BODY: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": [FIELD],
+                    "properties": {
+                        FIELD: {
+                            "type": "string",
+                            "format": "binary",
+                            "description": "The skill bundle (a zip, see skillbank.skills.bundle)",
+                        }
+                    },
+                }
+            }
+        },
+    }
+}
+
+
+def bundle_limits(settings: Settings) -> BundleLimits:
+    """Bundle limits derived from the settings."""
+    return BundleLimits(
+        max_total_bytes=min(BundleLimits().max_total_bytes, 4 * settings.max_upload_bytes),
+        max_ratio=settings.max_zip_ratio,
+    )
+
+
+def _who(token: TokenInfo | None) -> str | None:
+    if token is None:
+        return None
+    return token.name or f"token:{token.id}"
+
+
+@router.post(
+    "/skills",
+    status_code=201,
+    response_model=SkillVersionRead,
+    responses=error_responses(401, 403, 413, 422),
+    openapi_extra=_UPLOAD_BODY,
+)
+async def register_skill(
+    request: Request,
+    response: Response,
+    registry: RegistryDep,
+    settings: SettingsDep,
+    token: WriteAccess,
+) -> SkillVersionRead:
+    """Register a bundle as the next version of its skill.
+
+    The bundle is streamed to a temporary file (within the upload limit), verified in full
+    (hashes, tensors, zip safety), its spec re-parsed against its world's signature and its
+    FSPA rebuilt and compared, and only then stored. 201 with the new version, 422 with the
+    reason otherwise.
+    """
+    path = await receive_bundle(request, settings.max_upload_bytes)
+    try:
+        version = await run_in_threadpool(
+            registry.register_bundle, path, _who(token), bundle_limits(settings)
+        )
+    finally:
+        path.unlink(missing_ok=True)
+    response.headers["Location"] = f"{request.url.path}/{version.name}/versions/{version.version}"
+    return SkillVersionRead.of(version)
+
+
+@router.get("/skills", response_model=SkillPage, responses=error_responses(401, 403, 422))
+def list_skills(
+    registry: RegistryDep,
+    _token: ReadAccess,
+    world: Annotated[str | None, Query(pattern=WORLD_ID_PATTERN)] = None,
+    predicate: Annotated[str | None, Query(pattern=PREDICATE_PATTERN)] = None,
+    prefix: Annotated[str | None, Query(pattern=PREFIX_PATTERN)] = None,
+    offset: Annotated[int, Query(ge=0, le=1_000_000)] = 0,
+    limit: Annotated[int, Query(ge=1, le=200)] = 50,
+) -> SkillPage:
+    """Skills by name, filtered by world, predicate used and name prefix; paginated."""
+    page = registry.list_skills(
+        world=world, predicate=predicate, prefix=prefix, offset=offset, limit=limit
+    )
+    return SkillPage(data=[SkillRead.of(s) for s in page.data], count=page.count)
+
+
+@router.get(
+    "/skills/{name}", response_model=SkillRead, responses=error_responses(401, 403, 404, 422)
+)
+def get_skill(name: NamePath, registry: RegistryDep, _token: ReadAccess) -> SkillRead:
+    """A skill with its versions and aliases (404 with close matches)."""
+    return SkillRead.of(registry.get_skill(name))
+
+
+@router.put(
+    "/skills/{name}/aliases/{alias}",
+    response_model=SkillVersionRead,
+    responses=error_responses(401, 403, 404, 409, 422),
+)
+def set_alias(
+    name: NamePath,
+    alias: AliasPath,
+    body: Annotated[AliasUpdate, Body()],
+    registry: RegistryDep,
+    _token: WriteAccess,
+) -> SkillVersionRead:
+    """Point an alias (e.g. ``production``) at a version; ``latest`` is reserved."""
+    return SkillVersionRead.of(registry.set_alias(name, alias, body.version))
+
+
+@router.delete(
+    "/skills/{name}/versions/{version}",
+    response_model=SkillVersionRead,
+    responses=error_responses(401, 403, 404, 409, 422),
+)
+def archive_version(
+    name: NamePath, version: VersionPath, registry: RegistryDep, _token: WriteAccess
+) -> SkillVersionRead:
+    """Archive a version: it stays readable by number but is no longer ``latest``.
+
+    409 while a composition uses it.
+    """
+    return SkillVersionRead.of(registry.archive_version(name, version))

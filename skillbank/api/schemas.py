@@ -1,0 +1,205 @@
+"""Request and response models of the REST API (shared with :mod:`skillbank.client`)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from skillbank.registry.domain import Skill, SkillVersion, VersionSummary, World
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(frozen=True)
+
+
+class ErrorDetail(_Model):
+    """What went wrong: a stable code, a human message and structured details."""
+
+    code: str = Field(examples=["skill_not_found"])
+    message: str
+    details: dict[str, Any] = Field(default_factory=dict)
+
+
+class ErrorResponse(_Model):
+    """The shape of every error answer."""
+
+    error: ErrorDetail
+
+
+class HealthRead(_Model):
+    """The registry is up, its database reachable and its schema at head."""
+
+    status: Literal["ok"] = "ok"
+    database: str = Field(description="Database backend (sqlite or postgresql)")
+    schema_revision: str | None
+    schema_head: str
+
+
+class WorldRead(_Model):
+    """A world skills can be registered for."""
+
+    id: str
+    description: str = ""
+    signature: dict[str, Any]
+
+
+class WorldPage(_Model):
+    """Every known world."""
+
+    data: list[WorldRead]
+    count: int
+
+    @classmethod
+    def of(cls, worlds: tuple[World, ...]) -> WorldPage:
+        """From domain values."""
+        items = [
+            WorldRead(id=w.id, description=w.description, signature=dict(w.signature))
+            for w in worlds
+        ]
+        return cls(data=items, count=len(items))
+
+
+class ModelSpecRead(_Model):
+    """A critic's or actor's architecture description."""
+
+    kind: str
+    arch: dict[str, Any] = Field(default_factory=dict)
+
+
+class ArtifactRead(_Model):
+    """One file of a version's bundle."""
+
+    role: str
+    filename: str
+    sha256: str
+    size: int
+
+
+class SkillVersionRead(_Model):
+    """A registered (immutable) skill version. Its FSPA is at ``.../fspa``."""
+
+    name: str
+    version: int
+    version_label: str
+    spec: str
+    canonical_spec: str
+    world_id: str
+    observation_space: dict[str, Any]
+    action_space: dict[str, Any]
+    algorithm: str
+    config: dict[str, Any]
+    discount: float
+    reward_mode: str
+    critic: ModelSpecRead
+    actor: ModelSpecRead | None
+    training_record: dict[str, Any]
+    predicates: list[str]
+    bundle_sha256: str
+    bundle_size: int
+    created_at: datetime
+    created_by: str | None
+    archived: bool
+    aliases: list[str]
+    artifacts: list[ArtifactRead]
+
+    @classmethod
+    def of(cls, v: SkillVersion) -> SkillVersionRead:
+        """From a domain value."""
+        return cls(
+            name=v.name,
+            version=v.version,
+            version_label=v.version_label,
+            spec=v.spec,
+            canonical_spec=v.canonical_spec,
+            world_id=v.world_id,
+            observation_space=dict(v.observation_space),
+            action_space=dict(v.action_space),
+            algorithm=v.algorithm,
+            config=dict(v.config),
+            discount=v.discount,
+            reward_mode=v.reward_mode,
+            critic=ModelSpecRead(**v.critic),
+            actor=None if v.actor is None else ModelSpecRead(**v.actor),
+            training_record=dict(v.training_record),
+            predicates=list(v.predicates),
+            bundle_sha256=v.bundle_sha256,
+            bundle_size=v.bundle_size,
+            created_at=v.created_at,
+            created_by=v.created_by,
+            archived=v.archived,
+            aliases=list(v.aliases),
+            artifacts=[
+                ArtifactRead(role=a.role, filename=a.filename, sha256=a.sha256, size=a.size)
+                for a in v.artifacts
+            ],
+        )
+
+
+class VersionSummaryRead(_Model):
+    """A version as listed under its skill."""
+
+    version: int
+    version_label: str
+    created_at: datetime
+    archived: bool
+    bundle_sha256: str
+
+    @classmethod
+    def of(cls, v: VersionSummary) -> VersionSummaryRead:
+        """From a domain value."""
+        return cls(
+            version=v.version,
+            version_label=v.version_label,
+            created_at=v.created_at,
+            archived=v.archived,
+            bundle_sha256=v.bundle_sha256,
+        )
+
+
+class SkillRead(_Model):
+    """A skill: its versions, aliases and latest (newest not archived) version."""
+
+    name: str
+    created_at: datetime
+    latest: int | None
+    spec: str
+    world_ids: list[str]
+    aliases: dict[str, int]
+    versions: list[VersionSummaryRead]
+
+    @classmethod
+    def of(cls, s: Skill) -> SkillRead:
+        """From a domain value."""
+        return cls(
+            name=s.name,
+            created_at=s.created_at,
+            latest=s.latest,
+            spec=s.spec,
+            world_ids=list(s.world_ids),
+            aliases=dict(s.aliases),
+            versions=[VersionSummaryRead.of(v) for v in s.versions],
+        )
+
+
+class SkillPage(_Model):
+    """One page of skills and the number matching the filters."""
+
+    data: list[SkillRead]
+    count: int
+
+
+class AliasUpdate(_Model):
+    """Body of ``PUT /skills/{name}/aliases/{alias}``."""
+
+    version: Annotated[int, Field(ge=1, le=2**31 - 1)]
+
+
+#: Patterns of path and query parameters (restricting them keeps control characters out).
+SKILL_NAME_PATTERN = r"^[A-Za-z][A-Za-z0-9_]{0,63}$"
+ALIAS_PATTERN = r"^[A-Za-z][A-Za-z0-9_\-]{0,63}$"
+VERSION_REF_PATTERN = r"^(latest|[1-9][0-9]{0,8}|[A-Za-z][A-Za-z0-9_\-]{0,63})$"
+WORLD_ID_PATTERN = r"^[A-Za-z0-9_./\-]{1,128}$"
+PREDICATE_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]{0,127}$"
+PREFIX_PATTERN = r"^[A-Za-z0-9_]{0,64}$"
