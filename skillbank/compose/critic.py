@@ -21,10 +21,10 @@ from numpy.typing import NDArray
 
 from skillbank.automata.product import ProductFSPA
 from skillbank.errors import ConfigError, IncompatibleSkillsError, ShapeError
+from skillbank.runtime.combine import METHODS, combine_values
 from skillbank.skills.critics import Critic
 
 Method = Literal["max", "average", "soft"]
-METHODS: tuple[str, ...] = ("max", "average", "soft")
 
 
 class ComposedCritic:
@@ -85,7 +85,7 @@ class ComposedCritic:
         """Discrete: ``(n, n_actions)``; continuous: ``(n,)`` for the given actions."""
         values, relevant = self.component_values(obs, qs, actions)
         mask = relevant.T.reshape(relevant.shape[1], relevant.shape[0], *([1] * (values.ndim - 2)))
-        return combine_numpy(values, np.broadcast_to(mask, values.shape), self.method, self.alpha)
+        return combine_values(values, np.broadcast_to(mask, values.shape), self.method, self.alpha)
 
     def greedy_actions(self, obs: NDArray[Any], qs: NDArray[Any]) -> NDArray[np.int64]:
         """``argmax_a Q(s, a, q)`` for discrete critics (the extracted policy)."""
@@ -110,28 +110,10 @@ class ComposedCritic:
         return combine_torch(stacked, mask, self.method, self.alpha)
 
 
-def combine_numpy(
-    values: NDArray[np.float64], mask: NDArray[np.bool_], method: str, alpha: float
-) -> NDArray[np.float64]:
-    """Combine component values ``(k, ...)`` over the relevant ones (``mask``); 0 if none."""
-    any_relevant = mask.any(axis=0)
-    if method == "max":
-        out = np.where(mask, values, -np.inf).max(axis=0)
-    elif method == "average":
-        out = np.where(mask, values, 0.0).sum(axis=0) / np.maximum(mask.sum(axis=0), 1)
-    else:
-        scaled = np.where(mask, values / alpha, -np.inf)
-        top = scaled.max(axis=0)
-        safe_top = np.where(np.isfinite(top), top, 0.0)
-        total = np.where(mask, np.exp(scaled - safe_top), 0.0).sum(axis=0)
-        out = alpha * (safe_top + np.log(np.where(total > 0, total, 1.0)))
-    return np.where(any_relevant, out, 0.0).astype(np.float64)
-
-
 def combine_torch(
     values: torch.Tensor, mask: torch.Tensor, method: str, alpha: float
 ) -> torch.Tensor:
-    """:func:`combine_numpy` in torch, differentiable in ``values``."""
+    """:func:`skillbank.runtime.combine.combine_values` in torch, differentiable in ``values``."""
     any_relevant = mask.any(dim=0)
     neg_inf = torch.full_like(values, -torch.inf)
     if method == "max":

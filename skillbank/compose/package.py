@@ -1,0 +1,176 @@
+"""Write a composed policy as a bundle that :func:`skillbank.runtime.load_policy` runs.
+
+Predicates are stored as JSON trees (see ``skillbank.runtime.predicates``) so that the runtime
+needs no parser; weights are safetensors; every file is listed with its sha256.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import zipfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from safetensors.numpy import save as save_safetensors
+
+from skillbank.automata.acceptance import Acceptance
+from skillbank.automata.fspa import FSPA
+from skillbank.errors import ArtifactError
+from skillbank.runtime.policy import MANIFEST, POLICY_KIND, POLICY_SCHEMA_VERSION
+from skillbank.skills.actors import Actor
+from skillbank.skills.critics import Critic
+from skillbank.spec import ast
+from skillbank.spec.signature import StateSignature
+
+_EPOCH = (1980, 1, 1, 0, 0, 0)  # fixed zip timestamps: the same policy gives the same bytes
+
+
+@dataclass(frozen=True)
+class PolicyComponent:
+    """One operand of a composition: the pinned skill version, its FSPA and its critic."""
+
+    skill: str
+    version: int
+    fspa: FSPA
+    critic: Critic | None
+
+
+def expr_tree(expr: ast.Expr, signature: StateSignature) -> dict[str, Any]:
+    """The JSON tree of an arithmetic expression, with fields resolved to slices."""
+    if isinstance(expr, ast.Num):
+        return {"op": "num", "value": float(expr.value)}
+    if isinstance(expr, ast.FieldRef):
+        start, stop = signature.field_slots[expr.name]
+        return {"op": "field", "start": start, "stop": stop}
+    if isinstance(expr, ast.Index):
+        return {"op": "index", "base": expr_tree(expr.base, signature), "index": expr.index}
+    if isinstance(expr, ast.Neg):
+        return {"op": "neg", "arg": expr_tree(expr.operand, signature)}
+    if isinstance(expr, ast.BinOp):
+        left, right = expr_tree(expr.left, signature), expr_tree(expr.right, signature)
+        return {"op": expr.op, "left": left, "right": right}
+    if isinstance(expr, ast.Call):
+        args = [expr_tree(a, signature) for a in expr.args]
+        return {"op": "call", "func": expr.func, "args": args}
+    raise ArtifactError(f"cannot serialise expression {expr!r}")
+
+
+def formula_tree(formula: ast.Formula, signature: StateSignature) -> dict[str, Any]:
+    """The JSON tree of a propositional formula; named predicates are expanded."""
+    if isinstance(formula, ast.TrueF):
+        return {"op": "true"}
+    if isinstance(formula, ast.FalseF):
+        return {"op": "false"}
+    if isinstance(formula, ast.Atom):
+        return formula_tree(signature.predicate(formula.name).definition, signature)
+    if isinstance(formula, ast.Compare):
+        left, right = expr_tree(formula.left, signature), expr_tree(formula.right, signature)
+        return {"op": "cmp", "cmp": formula.op, "left": left, "right": right}
+    if isinstance(formula, ast.Not):
+        return {"op": "not", "arg": formula_tree(formula.operand, signature)}
+    if isinstance(formula, ast.And | ast.Or):
+        op = "and" if isinstance(formula, ast.And) else "or"
+        args = [formula_tree(formula.left, signature), formula_tree(formula.right, signature)]
+        return {"op": op, "args": args}
+    if isinstance(formula, ast.Implies):
+        left = {"op": "not", "arg": formula_tree(formula.left, signature)}
+        return {"op": "or", "args": [left, formula_tree(formula.right, signature)]}
+    raise ArtifactError(f"a predicate must be propositional, got {formula}")
+
+
+def acceptance_tree(acceptance: Acceptance) -> Any:
+    """``0``, ``["&", 0, ["|", 1, 2]]``: the JSON form the runtime reads."""
+    if acceptance.op == "var":
+        return acceptance.index
+    op = "&" if acceptance.op == "and" else "|"
+    return [op, *(acceptance_tree(child) for child in acceptance.children)]
+
+
+def _zip_bytes(files: dict[str, bytes]) -> bytes:
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+        for name in sorted(files):
+            info = zipfile.ZipInfo(name, date_time=_EPOCH)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            archive.writestr(info, files[name])
+    return buffer.getvalue()
+
+
+def _tensor_file(arrays: dict[str, np.ndarray[Any, Any]]) -> bytes:
+    return save_safetensors({k: np.ascontiguousarray(v) for k, v in arrays.items()})
+
+
+def policy_bundle_bytes(
+    *,
+    formula: str,
+    acceptance: Acceptance,
+    method: str,
+    alpha: float,
+    world_id: str,
+    action_space: dict[str, Any],
+    components: Sequence[PolicyComponent],
+    actor: Actor | None = None,
+    record: dict[str, Any] | None = None,
+) -> bytes:
+    """The zip bytes of a composed-policy bundle (greedy when ``actor`` is None)."""
+    signature = components[0].fspa.signature
+    files: dict[str, bytes] = {}
+    atoms: dict[str, Any] = {}
+    described = []
+    for i, comp in enumerate(components):
+        for text, atom in zip(comp.fspa.atoms, comp.fspa.atom_formulas, strict=True):
+            atoms[text] = formula_tree(atom, signature)
+        critic_doc = None
+        if actor is None:
+            if comp.critic is None:
+                raise ArtifactError(f"component {comp.skill} has no critic for a greedy policy")
+            name = f"critic_{i}.safetensors"
+            files[name] = _tensor_file(comp.critic.state_dict())
+            critic_doc = {"kind": comp.critic.kind, "arch": comp.critic.arch(), "file": name}
+        described.append(
+            {
+                "skill": comp.skill,
+                "version": comp.version,
+                "fspa": comp.fspa.to_json(),
+                "critic": critic_doc,
+            }
+        )
+    policy: dict[str, Any] = {"type": "greedy"}
+    if actor is not None:
+        files["actor.safetensors"] = _tensor_file(actor.state_dict())
+        actor_doc = {"kind": actor.kind, "arch": actor.arch(), "file": "actor.safetensors"}
+        policy = {"type": "actor", "actor": actor_doc}
+    manifest = {
+        "schema_version": POLICY_SCHEMA_VERSION,
+        "kind": POLICY_KIND,
+        "formula": formula,
+        "acceptance": acceptance_tree(acceptance),
+        "method": method,
+        "alpha": float(alpha),
+        "world_id": world_id,
+        "signature": signature.to_dict(),
+        "obs_dim": signature.dim,
+        "action_space": action_space,
+        "atoms": atoms,
+        "components": described,
+        "policy": policy,
+        "record": record or {},
+        "files": {
+            name: {"sha256": hashlib.sha256(data).hexdigest(), "size": len(data)}
+            for name, data in sorted(files.items())
+        },
+    }
+    files[MANIFEST] = json.dumps(manifest, sort_keys=True, indent=1).encode("utf-8")
+    return _zip_bytes(files)
+
+
+def write_policy_bundle(path: str | Path, **kwargs: Any) -> str:
+    """Write :func:`policy_bundle_bytes` to ``path``; returns the zip's sha256."""
+    data = policy_bundle_bytes(**kwargs)
+    Path(path).write_bytes(data)
+    return hashlib.sha256(data).hexdigest()

@@ -1,0 +1,217 @@
+"""The composed-policy bundle and the policy that runs it.
+
+A bundle (zip or directory) holds ``manifest.json`` and safetensors weights:
+
+* ``manifest.json``: ``schema_version``, ``kind = "composed_policy"``, the query ``formula``,
+  its ``acceptance`` tree over the components, the composition ``method`` and ``alpha``, the
+  ``world_id`` and its ``signature``, ``obs_dim``, the ``action_space``, the predicate ``atoms``
+  as JSON trees, the ``components`` (skill, version, FSPA document, critic description), the
+  ``policy`` (``{"type": "greedy"}`` for discrete worlds: ``argmax_a`` of the composed critic;
+  ``{"type": "actor", "actor": {...}}`` for continuous ones), ``files`` with each file's
+  sha256 and size, and an informational ``record``.
+* ``critic_<i>.safetensors`` per component (greedy policies), ``actor.safetensors`` (actors).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from skillbank.errors import ArtifactError, ShapeError
+from skillbank.runtime.automaton import ComponentTable, ProductTracker
+from skillbank.runtime.combine import METHODS, combine_values
+from skillbank.runtime.predicates import evaluate_truth
+from skillbank.runtime.tensors import read_safetensors
+from skillbank.skills.actors import Actor, actor_from_arrays
+from skillbank.skills.critics import Critic, critic_from_arrays
+
+POLICY_SCHEMA_VERSION = 1
+POLICY_KIND = "composed_policy"
+MANIFEST = "manifest.json"
+_MAX_FILE = 1 << 30
+_MAX_FILES = 256
+
+
+def read_policy_files(source: str | Path | bytes) -> dict[str, bytes]:
+    """The bundle's files by name, from a zip (path or bytes) or a directory, size-limited."""
+    if isinstance(source, bytes | bytearray):
+        return _read_zip(io.BytesIO(source))
+    path = Path(source)
+    if path.is_dir():
+        files = {}
+        for child in sorted(path.iterdir()):
+            if child.is_file() and child.stat().st_size <= _MAX_FILE:
+                files[child.name] = child.read_bytes()
+        return files
+    if not path.is_file():
+        raise ArtifactError(f"no policy bundle at {path}")
+    with path.open("rb") as handle:
+        return _read_zip(handle)
+
+
+def _read_zip(handle: Any) -> dict[str, bytes]:
+    try:
+        with zipfile.ZipFile(handle) as archive:
+            infos = archive.infolist()
+            if len(infos) > _MAX_FILES:
+                raise ArtifactError(f"policy bundle has {len(infos)} entries; too many")
+            files = {}
+            for info in infos:
+                name = info.filename
+                if "/" in name or "\\" in name or name.startswith(".") or info.is_dir():
+                    raise ArtifactError(f"policy bundle entry {name!r} is not a plain file name")
+                if info.file_size > _MAX_FILE:
+                    raise ArtifactError(f"policy bundle entry {name!r} is too large")
+                files[name] = archive.read(info)
+            return files
+    except zipfile.BadZipFile as exc:
+        raise ArtifactError(f"not a policy bundle (bad zip: {exc})") from None
+
+
+def _manifest(files: dict[str, bytes]) -> dict[str, Any]:
+    if MANIFEST not in files:
+        raise ArtifactError("policy bundle has no manifest.json")
+    try:
+        manifest = json.loads(files[MANIFEST].decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ArtifactError(f"policy manifest is not valid JSON: {exc}") from None
+    if not isinstance(manifest, dict) or manifest.get("kind") != POLICY_KIND:
+        raise ArtifactError("not a composed-policy manifest")
+    if manifest.get("schema_version") != POLICY_SCHEMA_VERSION:
+        raise ArtifactError(
+            f"unknown policy schema version {manifest.get('schema_version')!r} "
+            f"(this skillbank reads {POLICY_SCHEMA_VERSION})"
+        )
+    listed = manifest.get("files")
+    if not isinstance(listed, dict):
+        raise ArtifactError("policy manifest lists no files")
+    extra = set(files) - set(listed) - {MANIFEST}
+    if extra:
+        raise ArtifactError(f"policy bundle holds unlisted files: {sorted(extra)}")
+    for name, entry in listed.items():
+        if name not in files:
+            raise ArtifactError(f"policy bundle is missing {name}")
+        if hashlib.sha256(files[name]).hexdigest() != entry.get("sha256"):
+            raise ArtifactError(f"{name} does not match its sha256 in the manifest")
+    return manifest
+
+
+class ComposedPolicy:
+    """A composed policy that tracks its product automaton from observations.
+
+    Call :meth:`reset` with the first observation (the automaton reads ``s_0``), then
+    :meth:`act` with every observation, the first included. Observations are one state
+    ``(dim,)`` or a batch ``(n, dim)``; actions come back in the same form.
+    """
+
+    def __init__(self, manifest: dict[str, Any], files: dict[str, bytes]) -> None:
+        self.manifest = manifest
+        try:
+            self.method = str(manifest["method"])
+            self.alpha = float(manifest.get("alpha", 1.0))
+            self.obs_dim = int(manifest["obs_dim"])
+            self.policy_type = str(manifest["policy"]["type"])
+            self.atom_trees: dict[str, Any] = dict(manifest["atoms"])
+            components = manifest["components"]
+            tables = [ComponentTable.from_fspa_json(c["fspa"]) for c in components]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ArtifactError(f"malformed policy manifest: {exc}") from None
+        if self.method not in METHODS:
+            raise ArtifactError(f"unknown composition method {self.method!r} in policy")
+        missing = {a for t in tables for a in t.atoms} - set(self.atom_trees)
+        if missing:
+            raise ArtifactError(f"policy manifest has no predicate tree for {sorted(missing)}")
+        self.tracker = ProductTracker(tables, manifest.get("acceptance"))
+        self.critics: list[Critic] = []
+        self.actor: Actor | None = None
+        if self.policy_type == "greedy":
+            for c in components:
+                spec = c["critic"]
+                tensors = read_safetensors(files[spec["file"]], spec["file"])
+                self.critics.append(critic_from_arrays(spec["kind"], spec["arch"], tensors))
+        elif self.policy_type == "actor":
+            spec = manifest["policy"]["actor"]
+            tensors = read_safetensors(files[spec["file"]], spec["file"])
+            self.actor = actor_from_arrays(spec["kind"], spec["arch"], tensors)
+        else:
+            raise ArtifactError(f"unknown policy type {self.policy_type!r}")
+        self._qs = np.zeros((0, len(tables)), dtype=np.int64)
+        self._fresh = False
+        self._single = False
+
+    # -- automaton ------------------------------------------------------------------------
+    def _states(self, obs: Any) -> NDArray[np.float64]:
+        array = np.asarray(obs, dtype=np.float64)
+        single = array.ndim == 1
+        array = array[None, :] if single else array
+        if array.ndim != 2 or array.shape[1] != self.obs_dim:
+            raise ShapeError(f"observations must be ({self.obs_dim},) or (n, {self.obs_dim})")
+        return array
+
+    def _read(self, states: NDArray[np.float64]) -> None:
+        if len(states) != len(self._qs):
+            raise ShapeError(f"{len(states)} observations for {len(self._qs)} tracked episodes")
+        truth = {atom: evaluate_truth(tree, states) for atom, tree in self.atom_trees.items()}
+        self._qs = self.tracker.step(self._qs, truth)
+
+    def reset(self, obs: Any) -> None:
+        """Start new episodes: the automata read the first observation."""
+        states = self._states(obs)
+        self._single = np.asarray(obs).ndim == 1
+        self._qs = np.tile(np.array(self.tracker.initial(), dtype=np.int64), (len(states), 1))
+        self._read(states)
+        self._fresh = True
+
+    @property
+    def automaton_states(self) -> NDArray[np.int64]:
+        """Component states ``(n, k)`` of the tracked episodes."""
+        return self._qs.copy()
+
+    @property
+    def done(self) -> bool:
+        """Whether every tracked episode's product state is terminal."""
+        return all(self.tracker.status(row).terminal for row in self._qs.tolist())
+
+    @property
+    def satisfied(self) -> NDArray[np.bool_]:
+        """Per episode: whether the product automaton is final (the formula is satisfied)."""
+        return np.array([self.tracker.status(row).final for row in self._qs.tolist()])
+
+    # -- acting ---------------------------------------------------------------------------
+    def q_values(self, obs: Any, qs: NDArray[np.int64]) -> NDArray[np.float64]:
+        """Composed ``Q(s, ., q)`` for component states ``qs (n, k)`` (greedy policies)."""
+        states = self._states(obs)
+        values = np.stack([c.q_values(states, qs[:, i]) for i, c in enumerate(self.critics)])
+        mask = np.zeros(values.shape[:2], dtype=bool)
+        for row, q in enumerate(qs.tolist()):
+            mask[list(self.tracker.status(q).relevant), row] = True
+        mask = np.broadcast_to(mask[:, :, None], values.shape)
+        return combine_values(values, mask, self.method, self.alpha)
+
+    def act(self, obs: Any) -> Any:
+        """The action for each observation (the automata first read it, after the first)."""
+        states = self._states(obs)
+        if not self._fresh:
+            self._read(states)
+        self._fresh = False
+        if self.actor is not None:
+            x = np.concatenate([states.astype(np.float32), self.tracker.encode(self._qs)], 1)
+            with torch.no_grad():
+                actions: NDArray[Any] = self.actor.torch_act(torch.from_numpy(x)).numpy()
+        else:
+            actions = np.argmax(self.q_values(states, self._qs), axis=1)
+        return actions[0] if self._single else actions
+
+
+def load_policy(source: str | Path | bytes) -> ComposedPolicy:
+    """Load and verify a composed-policy bundle (zip path, zip bytes or directory)."""
+    files = read_policy_files(source)
+    return ComposedPolicy(_manifest(files), files)
