@@ -122,6 +122,9 @@ def parse(text: str, signature: StateSignature | None = None) -> Formula:
     :raises SpecSyntaxError: text that does not parse (with line, column and a caret snippet).
     :raises UnknownPredicateError: a predicate or field the signature does not define.
     :raises SignatureError: an index out of range, or a comparison of a vector.
+
+    Nesting deeper than 400 levels (including a chain of 400 binary operators) is refused
+    with a SpecSyntaxError, which keeps every recursive consumer of the AST safe.
     """
     formula = _Converter(text).formula(_parse_tree(text), 0)
     if signature is not None:
@@ -239,6 +242,8 @@ class _Converter:
         """``a < b <= c`` is ``(a < b) & (b <= c)``, folded to the left like ``&``."""
         operands = [self.expr(c, depth + 1) for c in node.children if isinstance(c, Tree)]
         ops = [cast(CompareOp, str(c)) for c in node.children if isinstance(c, Token)]
+        if depth + len(ops) > _MAX_DEPTH:
+            self.fail(f"formula nested more than {_MAX_DEPTH} levels deep", node)
         result: Formula = Compare(operands[0], ops[0], operands[1])
         for i in range(1, len(ops)):
             result = And(result, Compare(operands[i], ops[i], operands[i + 1]))

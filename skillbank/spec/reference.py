@@ -31,7 +31,7 @@ from skillbank.spec.ast import (
     TrueF,
     Until,
 )
-from skillbank.spec.semantics import Values, prepare
+from skillbank.spec.semantics import Values, as_formula, prepare
 from skillbank.spec.signature import StateSignature
 
 
@@ -90,9 +90,10 @@ def naive_values(
 
 
 def robustness_naive(
-    formula: Formula, signature: StateSignature, traj: object
+    formula: Formula | str, signature: StateSignature, traj: object
 ) -> NDArray[np.float64]:
     """Robustness by the nested max/min definition, O(T^2); same shapes as ``robustness``."""
+    formula = as_formula(formula, signature)
     leaves, shape = prepare(formula, signature, traj, boolean=False)
     with np.errstate(invalid="ignore", over="ignore"):
         return np.asarray(naive_values(formula, leaves, shape)[0], dtype=np.float64)

@@ -43,6 +43,7 @@ from skillbank.spec.ast import (
     atoms,
 )
 from skillbank.spec.compile import CompiledAtoms, compile_atoms
+from skillbank.spec.parser import parse
 from skillbank.spec.signature import StateSignature
 
 Values = NDArray[Any]
@@ -93,7 +94,7 @@ def smooth_algebra(beta: float) -> Algebra:
     ``numpy.logaddexp`` keeps this exact at infinities: ``smax(a, -inf) = a``,
     ``smax(a, +inf) = +inf``, so the constants and a strong ``X`` at the last step stay exact.
     """
-    if not isinstance(beta, int | float) or not np.isfinite(beta) or beta <= 0:
+    if isinstance(beta, bool) or not isinstance(beta, int | float) or not 0 < beta < np.inf:
         raise SpecError(f"beta must be a positive finite number, got {beta!r}")
     b = float(beta)
 
@@ -173,6 +174,11 @@ def _compiled(formula: Formula, signature: StateSignature) -> CompiledAtoms:
     return compile_atoms(atoms(formula), signature)
 
 
+def as_formula(formula: Formula | str, signature: StateSignature) -> Formula:
+    """``formula`` itself, or the text parsed and checked against ``signature``."""
+    return parse(formula, signature) if isinstance(formula, str) else formula
+
+
 def prepare(
     formula: Formula, signature: StateSignature, traj: object, boolean: bool
 ) -> tuple[dict[AtomicFormula, Values], tuple[int, ...]]:
@@ -196,22 +202,27 @@ def prepare(
 
 
 def _at_start(
-    formula: Formula, signature: StateSignature, traj: object, alg: Algebra, boolean: bool
+    text: Formula | str, signature: StateSignature, traj: object, alg: Algebra, boolean: bool
 ) -> Values:
+    formula = as_formula(text, signature)
     leaves, shape = prepare(formula, signature, traj, boolean)
     with np.errstate(invalid="ignore", over="ignore"):
         return np.asarray(evaluate(formula, leaves, alg, shape)[0])
 
 
-def satisfies(formula: Formula, signature: StateSignature, traj: object) -> NDArray[np.bool_]:
+def satisfies(formula: Formula | str, signature: StateSignature, traj: object) -> NDArray[np.bool_]:
     """Whether each trajectory satisfies ``formula`` (finite-trace semantics, X strong).
 
+    :param formula: a formula, or its text (parsed and checked against ``signature``).
     :param traj: ``(T, dim)`` gives shape ``()``; ``(batch, T, dim)`` gives ``(batch,)``.
+    :raises ShapeError: a trajectory of another shape (or with no step).
     """
     return _at_start(formula, signature, traj, BOOLEAN, boolean=True).astype(bool)
 
 
-def robustness(formula: Formula, signature: StateSignature, traj: object) -> NDArray[np.float64]:
+def robustness(
+    formula: Formula | str, signature: StateSignature, traj: object
+) -> NDArray[np.float64]:
     """``rho(s_{0:T}, formula)`` by O(T) recurrences: positive only if satisfied.
 
     ``rho(true) = +inf``, ``rho(f(s) < c) = c - f(s)``, ``rho(F phi, t) = max_{t'>=t} ...``;
@@ -221,7 +232,7 @@ def robustness(formula: Formula, signature: StateSignature, traj: object) -> NDA
 
 
 def smooth_robustness(
-    formula: Formula, signature: StateSignature, traj: object, beta: float
+    formula: Formula | str, signature: StateSignature, traj: object, beta: float
 ) -> NDArray[np.float64]:
     """Robustness with ``max``/``min`` replaced by log-sum-exp at temperature ``beta``.
 

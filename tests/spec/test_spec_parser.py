@@ -213,3 +213,16 @@ def test_parse_with_signature_checks_shapes(text: str, message: str) -> None:
 def test_non_text_is_refused() -> None:
     with pytest.raises(SpecSyntaxError, match="expected text"):
         parse(42)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "text", ["!" * 500 + "a", "(" * 500 + "a" + ")" * 500, "x < -" * 450 + "1"]
+)
+def test_too_deep_nesting_is_a_syntax_error(text: str) -> None:
+    with pytest.raises(SpecSyntaxError, match="nested more than 400 levels"):
+        parse(text)
+
+
+def test_moderate_nesting_round_trips() -> None:
+    formula = parse(" & ".join(f"F p{i}" for i in range(150)))
+    assert parse(str(formula)) == formula

@@ -180,7 +180,7 @@ def test_trajectory_shape_errors(bad: object) -> None:
             semantics(formula, GRID, bad)
 
 
-@pytest.mark.parametrize("beta", [0.0, -1.0, math.inf, math.nan])
+@pytest.mark.parametrize("beta", [0.0, -1.0, math.inf, math.nan, True])
 def test_bad_beta(beta: float) -> None:
     with pytest.raises(SpecError, match="beta"):
         smooth_robustness(parse("F r"), GRID, VISITS_R_THEN_G, beta)
@@ -189,3 +189,11 @@ def test_bad_beta(beta: float) -> None:
 def test_unknown_predicate_in_semantics() -> None:
     with pytest.raises(UnknownPredicateError):
         robustness(parse("F q"), GRID, VISITS_R_THEN_G)
+
+
+def test_text_is_parsed_against_the_signature() -> None:
+    assert float(robustness("F r & F g", GRID, VISITS_R_THEN_G)) == 1.0
+    assert bool(satisfies("F r", GRID, VISITS_R_THEN_G))
+    assert float(robustness_naive("F b", GRID, VISITS_R_THEN_G)) == -2.0
+    with pytest.raises(UnknownPredicateError, match="did you mean 'r'"):
+        robustness("F rr", GRID, VISITS_R_THEN_G)
