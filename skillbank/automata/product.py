@@ -37,6 +37,7 @@ logger = logging.getLogger(__name__)
 
 _MAX_KEY = 1 << 62  # product keys are mixed-radix int64
 _DENSE_KEYS = 1 << 24  # up to this many keys the eager search indexes them in an array
+_MAX_RENDER_ATOMS = 12
 
 
 def product(
@@ -275,6 +276,40 @@ class ProductFSPA:
         out = ids[inverse.reshape(-1)] if unique.size else keys
         terminal = np.array(self._terminal, dtype=bool)[q_arr]
         return np.where(terminal, q_arr, out)
+
+    def successor_tables(self, q: int) -> dict[int, int]:
+        """``dst -> truth table over the product's atoms`` of the edges out of ``q``.
+
+        Materialises the successors; terminal states loop on ``true``. For rendering and
+        small products: the tables have ``2**len(atoms)`` bits.
+        """
+        q = self._check_state(q)
+        n = len(self.atoms)
+        if n > _MAX_RENDER_ATOMS:
+            raise AutomatonError(
+                f"the product has {n} atoms; edges are listed up to {_MAX_RENDER_ATOMS}"
+            )
+        if self._terminal[q]:
+            return {q: (1 << (1 << n)) - 1}
+        u = np.arange(1 << n, dtype=np.int64)
+        keys = np.zeros_like(u)
+        for i, c in enumerate(self.components):
+            v = np.zeros_like(u)
+            for k, atom in enumerate(self._proj[i].tolist()):
+                v |= ((u >> atom) & 1) << k
+            keys += c.next_table[self._tuples[q][i], v] * self._strides[i]
+        out: dict[int, int] = {}
+        for key in np.unique(keys).tolist():
+            mask = np.packbits(keys == key, bitorder="little")
+            dst = self._materialise(key)
+            out[dst] = out.get(dst, 0) | int.from_bytes(mask.tobytes(), "little")
+        return out
+
+    def to_dot(self) -> str:
+        """Graphviz text of the product's states reached so far, guards over its atoms."""
+        from skillbank.automata.serialize import product_to_dot
+
+        return product_to_dot(self)
 
     # -- robustness and reward ------------------------------------------------------------
     def D(self, q: int) -> DNFClauses:

@@ -22,6 +22,7 @@ from typing import Any
 
 from skillbank.automata.fspa import FSPA, Edge, ast_text
 from skillbank.automata.guards import Guard, dnf_table, format_dnf, full_table
+from skillbank.automata.product import ProductFSPA
 from skillbank.automata.translate import MAX_ATOMS, DFACore
 from skillbank.errors import AutomatonError, SkillbankError
 from skillbank.spec import ast
@@ -283,5 +284,31 @@ def fspa_to_dot(fspa: FSPA) -> str:
     for e in fspa.edges:
         label = _dot_escape(e.guard.text(fspa.atoms))
         lines.append(f'  q{e.src} -> q{e.dst} [label="{label}"];')
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def product_to_dot(p: ProductFSPA) -> str:
+    """Graphviz ``digraph`` of a product: states labelled by their component tuples."""
+    lines = [
+        "digraph ProductFSPA {",
+        "  rankdir=LR;",
+        f'  label="{_dot_escape(str(p.acceptance))}";',
+        '  start [shape=point, label=""];',
+        f"  start -> q{p.initial};",
+    ]
+    edges: list[str] = []
+    i = 0
+    while i < p.n_states:  # successor_tables may materialise new states: iterate to a fixpoint
+        for dst, table in sorted(p.successor_tables(i).items()):
+            guard = Guard.from_table(table, len(p.atoms)).text(p.atoms)
+            edges.append(f'  q{i} -> q{dst} [label="{_dot_escape(guard)}"];')
+        i += 1
+    for q in range(p.n_states):
+        shape = "doublecircle" if p.is_accepting(q) else "circle"
+        extra = ", style=filled, fillcolor=lightgrey" if p.is_trap(q) else ""
+        label = "trap" if p.is_trap(q) else ",".join(map(str, p.component_states(q)))
+        lines.append(f'  q{q} [shape={shape}, label="{q}: ({label})"{extra}];')
+    lines += edges
     lines.append("}")
     return "\n".join(lines) + "\n"

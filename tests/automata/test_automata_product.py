@@ -190,3 +190,20 @@ def test_bad_products_are_refused_clearly() -> None:
         p.state_id((5, 5))
     with pytest.raises(AutomatonError, match="no product state"):
         p.is_final(99)
+
+
+def test_product_edges_and_dot() -> None:
+    a, b = fspa("F r & F g"), fspa("F b")
+    p = product([a, b], Acceptance.all(2))
+    full = (1 << (1 << len(p.atoms))) - 1
+    for q in range(p.n_states):
+        tables = p.successor_tables(q)
+        covered = 0
+        for table in tables.values():
+            assert covered & table == 0
+            covered |= table
+        assert covered == full
+    dot = p.to_dot()
+    assert dot.startswith("digraph ProductFSPA {")
+    assert "0 & 1" in dot
+    assert dot.count("doublecircle") == 1
