@@ -50,6 +50,61 @@ def best_time(fn: Callable[[], object], repeat: int) -> float:
     return min(times)
 
 
+def full_batch(traj: np.ndarray, repeat: int) -> None:
+    """Time the three semantics on the whole batch (the recurrences only)."""
+    formula = parse(TRAVERSE, ROBOT)
+    steps = traj.shape[0] * traj.shape[1]
+    compiled = compile_atoms(atoms(formula), ROBOT)
+    print(f"full batch ({steps} trajectory-steps):")
+    print(line("robustness, O(T) recurrences", robustness, formula, traj, repeat))
+    print(
+        line(
+            "  of which the atoms (3 norms)",
+            lambda *_: compiled.robustness(traj),
+            None,
+            traj,
+            repeat,
+        )
+    )
+    print(line("satisfies (Boolean)", satisfies, formula, traj, repeat))
+    smooth = lambda f, s, t: smooth_robustness(f, s, t, 50.0)  # noqa: E731
+    print(line("smooth robustness (beta = 50)", smooth, formula, traj, repeat))
+
+
+def same_subset(traj: np.ndarray, repeat: int) -> tuple[float, float]:
+    """Recurrences and naive definition on identical data; returns both end-to-end times."""
+    formula = parse(TRAVERSE, ROBOT)
+    steps = traj.shape[0] * traj.shape[1]
+    fast = best_time(lambda: robustness(formula, ROBOT, traj), repeat)
+    naive = best_time(lambda: robustness_naive(formula, ROBOT, traj), 1)
+    # Both first evaluate the atoms identically; time the temporal operators on their own too.
+    leaves, shape = prepare(formula, ROBOT, traj, boolean=False)
+    temporal_fast = best_time(lambda: evaluate(formula, leaves, ROBUST, shape), repeat)
+    temporal_naive = best_time(lambda: naive_values(formula, leaves, shape), 1)
+    same = np.array_equal(robustness(formula, ROBOT, traj), robustness_naive(formula, ROBOT, traj))
+    print(f"first {traj.shape[0]} trajectories, same data for both ({steps} trajectory-steps):")
+    print(row("robustness, O(T) recurrences", fast, steps))
+    print(row("robustness, naive nested max/min, O(T^2)", naive, steps))
+    print(row("temporal operators only, recurrences", temporal_fast, steps))
+    print(row("temporal operators only, naive", temporal_naive, steps))
+    print(
+        f"  ratio naive / recurrences: {naive / fast:.1f}x end to end, "
+        f"{temporal_naive / temporal_fast:.1f}x for the temporal operators (values equal: {same})"
+    )
+    return fast, naive
+
+
+def row(label: str, seconds: float, steps: int) -> str:
+    return f"  {label:<44} {seconds * 1e3:9.1f} ms  {seconds / steps * 1e9:8.1f} ns/step"
+
+
+def line(
+    label: str, fn: Callable[..., object], formula: object, traj: np.ndarray, repeat: int
+) -> str:
+    seconds = best_time(lambda: fn(formula, ROBOT, traj), repeat)
+    return row(label, seconds, traj.shape[0] * traj.shape[1])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=1024)
@@ -61,48 +116,16 @@ def main() -> None:
 
     rng = np.random.default_rng(args.seed)
     traj = rng.uniform(-0.5, 0.5, size=(args.batch, args.steps, ROBOT.dim))
-    formula = parse(TRAVERSE, ROBOT)
-    subset = traj[: args.subset]
-    steps_all, steps_sub = args.batch * args.steps, len(subset) * args.steps
-    fast = best_time(lambda: robustness(formula, ROBOT, traj), args.repeat)
-    boolean = best_time(lambda: satisfies(formula, ROBOT, traj), args.repeat)
-    smooth = best_time(lambda: smooth_robustness(formula, ROBOT, traj, 50.0), args.repeat)
-    compiled = compile_atoms(atoms(formula), ROBOT)
-    atoms_all = best_time(lambda: compiled.robustness(traj), args.repeat)
-
-    fast_sub = best_time(lambda: robustness(formula, ROBOT, subset), args.repeat)
-    naive_sub = best_time(lambda: robustness_naive(formula, ROBOT, subset), 1)
-    # Both first evaluate the atoms identically; time the temporal operators on their own too.
-    leaves, shape = prepare(formula, ROBOT, subset, boolean=False)
-    temporal_fast = best_time(lambda: evaluate(formula, leaves, ROBUST, shape), args.repeat)
-    temporal_naive = best_time(lambda: naive_values(formula, leaves, shape), 1)
-    same = np.array_equal(
-        robustness(formula, ROBOT, subset), robustness_naive(formula, ROBOT, subset)
-    )
-    scale = args.batch / len(subset)
-
-    def line(label: str, seconds: float, steps: int) -> str:
-        return f"  {label:<44} {seconds * 1e3:9.1f} ms  {seconds / steps * 1e9:8.1f} ns/step"
-
     print(f"formula: {TRAVERSE}")
     print(f"trajectories: {args.batch} x {args.steps} steps x {ROBOT.dim} dims (float64)")
-    print(f"full batch ({steps_all} trajectory-steps):")
-    print(line("robustness, O(T) recurrences", fast, steps_all))
-    print(line("  of which the atoms (3 norms)", atoms_all, steps_all))
-    print(line("satisfies (Boolean)", boolean, steps_all))
-    print(line("smooth robustness (beta = 50)", smooth, steps_all))
-    print(f"first {len(subset)} trajectories, same data for both ({steps_sub} trajectory-steps):")
-    print(line("robustness, O(T) recurrences", fast_sub, steps_sub))
-    print(line("robustness, naive nested max/min, O(T^2)", naive_sub, steps_sub))
-    print(line("temporal operators only, recurrences", temporal_fast, steps_sub))
-    print(line("temporal operators only, naive", temporal_naive, steps_sub))
-    print(
-        f"  ratio naive / recurrences: {naive_sub / fast_sub:.1f}x end to end, "
-        f"{temporal_naive / temporal_fast:.1f}x for the temporal operators (values equal: {same})"
-    )
+    full_batch(traj, args.repeat)
+    formula = parse(TRAVERSE, ROBOT)
+    fast_all = best_time(lambda: robustness(formula, ROBOT, traj), args.repeat)
+    _, naive = same_subset(traj[: args.subset], args.repeat)
+    scale = args.batch / min(args.subset, args.batch)
     print(
         f"full batch, naive ESTIMATED by scaling the subset's time by {scale:g} (linear in the "
-        f"batch): {naive_sub * scale:.2f} s, ratio {naive_sub * scale / fast:.1f}x"
+        f"batch): {naive * scale:.2f} s vs {fast_all:.2f} s, ratio {naive * scale / fast_all:.1f}x"
     )
 
 

@@ -47,6 +47,8 @@ from skillbank.spec.parser import parse
 from skillbank.spec.signature import StateSignature
 
 Values = NDArray[Any]
+#: Trajectory-steps evaluated together; larger batches are split into blocks of trajectories.
+BLOCK = 65536
 Binary = Callable[[Values, Values], Values]
 Unary = Callable[[Values], Values]
 
@@ -205,6 +207,21 @@ def _at_start(
     text: Formula | str, signature: StateSignature, traj: object, alg: Algebra, boolean: bool
 ) -> Values:
     formula = as_formula(text, signature)
+    if isinstance(traj, np.ndarray) and traj.ndim == 3 and traj.shape[0] * traj.shape[1] > BLOCK:
+        # Blocks of trajectories bound the memory of the intermediates (one (T, block) array
+        # per subformula) whatever the batch size; the values are the same.
+        size = max(1, BLOCK // max(1, traj.shape[1]))
+        parts = [
+            _evaluate_start(formula, signature, traj[i : i + size], alg, boolean)
+            for i in range(0, traj.shape[0], size)
+        ]
+        return np.concatenate(parts)
+    return _evaluate_start(formula, signature, traj, alg, boolean)
+
+
+def _evaluate_start(
+    formula: Formula, signature: StateSignature, traj: object, alg: Algebra, boolean: bool
+) -> Values:
     leaves, shape = prepare(formula, signature, traj, boolean)
     with np.errstate(invalid="ignore", over="ignore"):
         return np.asarray(evaluate(formula, leaves, alg, shape)[0])

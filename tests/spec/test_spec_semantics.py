@@ -197,3 +197,19 @@ def test_text_is_parsed_against_the_signature() -> None:
     assert float(robustness_naive("F b", GRID, VISITS_R_THEN_G)) == -2.0
     with pytest.raises(UnknownPredicateError, match="did you mean 'r'"):
         robustness("F rr", GRID, VISITS_R_THEN_G)
+
+
+def test_large_batches_are_evaluated_in_blocks_with_the_same_values(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import skillbank.spec.semantics as semantics
+
+    traj = np.random.default_rng(1).integers(0, 8, size=(37, 20, 2)).astype(float)
+    formula = parse("(F r & F g) U b | G !b", GRID)
+    whole = robustness(formula, GRID, traj), satisfies(formula, GRID, traj)
+    monkeypatch.setattr(semantics, "BLOCK", 50)  # blocks of 2 trajectories, the last one short
+    blocked = robustness(formula, GRID, traj), satisfies(formula, GRID, traj)
+    assert blocked[0].shape == (37,)
+    np.testing.assert_array_equal(blocked[0], whole[0])
+    np.testing.assert_array_equal(blocked[1], whole[1])
+    np.testing.assert_array_equal(blocked[0], robustness_naive(formula, GRID, traj))
