@@ -41,8 +41,8 @@ class _ConfigBase:
                 raise ConfigError(f"{self.algorithm}: {f.name} must be positive, got {value}")
             if f.name in ("learning_rate", "lr_final") and value is not None and not value > 0.0:
                 raise ConfigError(f"{self.algorithm}: {f.name} must be positive, got {value}")
-            if f.name == "curriculum_fraction" and not 0.0 < value <= 1.0:
-                raise ConfigError(f"{self.algorithm}: curriculum_fraction must lie in (0, 1]")
+            if f.name in ("curriculum_fraction", "curriculum_probability") and not 0 < value <= 1:
+                raise ConfigError(f"{self.algorithm}: {f.name} must lie in (0, 1]")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe form, with the algorithm name under ``"algorithm"``."""
@@ -157,8 +157,11 @@ class _DeepConfig(_ConfigBase):
 
     :param budget: environment steps (SB3's ``total_timesteps``).
     :param net_arch: hidden layer sizes of every network (the seed's 300-200-100).
+    :param terminal_bonus: added on entering a final automaton state (FSPAEnv's option).
+    :param trap_penalty: subtracted on entering the trap.
     :param curriculum: reverse curriculum of FSPAEnv (start near progress-making states, widen).
     :param curriculum_fraction: fraction of the budget over which the curriculum widens fully.
+    :param curriculum_probability: share of training episodes that start by the curriculum.
     :param random_automaton_reset: reset into a random non-terminal automaton state.
     :param eval_episodes: greedy episodes on the plain (no curriculum) env for the record.
     :param horizon: episode length of the world.
@@ -176,8 +179,11 @@ class _DeepConfig(_ConfigBase):
     net_arch: tuple[int, ...] = (300, 200, 100)
     reward_mode: str = "indicator"
     step_penalty: float = 0.0
+    terminal_bonus: float = 0.0
+    trap_penalty: float = 0.0
     curriculum: bool = False
     curriculum_fraction: float = 0.5
+    curriculum_probability: float = 0.8
     random_automaton_reset: bool = False
     horizon: int = 100
     eval_episodes: int = 100

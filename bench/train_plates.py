@@ -1,0 +1,170 @@
+"""Benchmark: SAC on the plates worlds until 90% success (the seed's sec 6.6.2 skills).
+
+Run (long; one CPU thread)::
+
+    .venv/bin/python bench/train_plates.py --tasks traverse,interrupt,joint --budget 200000
+
+For each task it trains SAC (300-200-100 by default) on the FSPA-augmented world in chunks of
+``--chunk`` steps, evaluates the deterministic policy on ``--eval-episodes`` fresh episodes of the
+plain env (no curriculum, no random automaton reset, no penalty) after each chunk, and stops at
+``--target`` success or at ``--budget``. It prints, per task: the budget needed (or reached),
+the wall time, the success rate, and the baseline measured in the same run: a uniformly random
+policy's success rate on the same evaluation episodes, and the training throughput as a ratio of
+the raw world's step rate.
+
+Tasks: ``traverse`` = F(psi_r & F(psi_g & F psi_b)) and ``interrupt`` =
+(hand_in_sight -> F psi_h) U psi_b on PlatesEE-v0; ``joint`` = traverse on Plates-v0 (joint
+velocity control).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from typing import Any
+
+import torch
+
+from skillbank.skills.config import SACConfig
+from skillbank.skills.sb3 import build_model, evaluate, make_env, progress_callback
+from skillbank.skills.skill import build_fspa
+
+TASKS = {
+    "traverse": ("skillbank/PlatesEE-v0", "F(psi_r & F(psi_g & F psi_b))"),
+    "interrupt": ("skillbank/PlatesEE-v0", "(hand_in_sight -> F psi_h) U psi_b"),
+    "joint": ("skillbank/Plates-v0", "F(psi_r & F(psi_g & F psi_b))"),
+}
+
+
+class _RandomPolicy:
+    """The baseline: uniformly random actions, with SB3's ``predict`` signature."""
+
+    def __init__(self, space: Any, seed: int) -> None:
+        self.space = space
+        self.space.seed(seed)
+
+    def predict(self, obs: Any, deterministic: bool = True) -> tuple[Any, None]:
+        return self.space.sample(), None
+
+
+def _raw_steps_per_second(world_id: str, steps: int = 500) -> float:
+    import gymnasium as gym
+
+    env = gym.make(world_id)
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    env.close()
+    return steps / (time.perf_counter() - start)
+
+
+def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
+    """Train one task in chunks until the target success; return its figures."""
+    world_id, spec = TASKS[task]
+    _, _, fspa = build_fspa(world_id, spec)
+    config = SACConfig(
+        budget=args.budget,
+        net_arch=tuple(int(v) for v in args.net_arch.split(",")),
+        batch_size=args.batch_size,
+        learning_starts=args.learning_starts,
+        reward_mode=args.reward_mode,
+        step_penalty=args.step_penalty,
+        terminal_bonus=args.terminal_bonus,
+        curriculum=args.curriculum,
+        curriculum_fraction=args.curriculum_fraction,
+        random_automaton_reset=args.random_automaton_reset,
+        eval_episodes=args.eval_episodes,
+        seed=args.seed,
+    )
+    train_env = make_env(world_id, fspa, config)
+    eval_env = make_env(world_id, fspa, config, training=False)
+    baseline, _, _ = evaluate(
+        _RandomPolicy(eval_env.action_space, args.seed), eval_env, args.eval_episodes, 10_000
+    )
+    model = build_model(config, train_env)
+    start = time.perf_counter()
+    steps, history, reached = 0, [], None
+    while steps < args.budget:
+        chunk = min(args.chunk, args.budget - steps)
+        callback = progress_callback(chunk, None, False)
+        model.learn(total_timesteps=chunk, callback=callback, reset_num_timesteps=False)
+        steps += chunk
+        train_wall = time.perf_counter() - start
+        rate, mean_ret, _ = evaluate(model, eval_env, args.eval_episodes, 10_000)
+        history.append({"steps": steps, "wall_s": train_wall, "success": rate, "return": mean_ret})
+        print(
+            f"  {task:9s} steps {steps:7d}  train wall {train_wall:7.0f}s  "
+            f"success {rate:5.2f}  eval return {mean_ret:6.2f}",
+            flush=True,
+        )
+        if rate >= args.target:
+            reached = steps
+            break
+    wall = time.perf_counter() - start
+    train_env.close()
+    eval_env.close()
+    return {
+        "task": task,
+        "world": world_id,
+        "spec": spec,
+        "budget_needed": reached,
+        "steps_run": steps,
+        "wall_s": wall,
+        "final_success": history[-1]["success"] if history else 0.0,
+        "best_success": max((h["success"] for h in history), default=0.0),
+        "random_success": baseline,
+        "train_steps_per_s": steps / wall,
+        "raw_world_steps_per_s": _raw_steps_per_second(world_id),
+        "history": history,
+        "config": config.to_dict(),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--tasks", default="traverse,interrupt,joint")
+    parser.add_argument("--budget", type=int, default=200_000, help="max env steps per task")
+    parser.add_argument("--chunk", type=int, default=10_000, help="steps between evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=100)
+    parser.add_argument("--target", type=float, default=0.9)
+    parser.add_argument("--net-arch", default="300,200,100")
+    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--learning-starts", type=int, default=1_000)
+    parser.add_argument("--reward-mode", default="indicator", choices=["indicator", "dense"])
+    parser.add_argument("--step-penalty", type=float, default=0.0)
+    parser.add_argument("--terminal-bonus", type=float, default=0.0)
+    parser.add_argument("--curriculum", action=argparse.BooleanOptionalAction, default=True)
+    parser.add_argument("--curriculum-fraction", type=float, default=0.5)
+    parser.add_argument(
+        "--random-automaton-reset", action=argparse.BooleanOptionalAction, default=True
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (be polite)")
+    parser.add_argument("--json", default=None, help="also write the figures to this file")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    print(f"train_plates: {vars(args)}", flush=True)
+    results = [run_task(task, args) for task in args.tasks.split(",")]
+    print(
+        "\ntask       world          budget needed  steps run   wall s  success  random  "
+        "train/raw step rate"
+    )
+    for r in results:
+        needed = str(r["budget_needed"]) if r["budget_needed"] is not None else "not reached"
+        ratio = r["train_steps_per_s"] / r["raw_world_steps_per_s"]
+        print(
+            f"{r['task']:10s} {r['world'].split('/')[-1]:14s} {needed:>13s}  {r['steps_run']:9d}  "
+            f"{r['wall_s']:7.0f}  {r['final_success']:7.2f}  {r['random_success']:6.2f}  "
+            f"{r['train_steps_per_s']:.0f}/{r['raw_world_steps_per_s']:.0f} = {ratio:.4f}"
+        )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(results, fh, indent=2, default=float)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,260 @@
+"""A trained skill as a value, its conversion to and from a bundle, and ``train_skill``.
+
+A :class:`TrainedSkill` holds everything the registry stores and composition reuses: the spec and
+its FSPA, the world and its signature, the critic (and actor), the replay arrays, the training
+config and record. :func:`to_bundle` / :func:`skill_from_bundle` convert it losslessly to the
+bundle format (safetensors + manifest); nothing of the trainer (SB3) is kept.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from skillbank.errors import ArtifactError, ConfigError, SkillbankError, WorldError
+from skillbank.skills.actors import Actor, actor_from_arrays
+from skillbank.skills.config import (
+    DDPGConfig,
+    DQNConfig,
+    SACConfig,
+    TabularQConfig,
+    TD3Config,
+    TrainingConfig,
+    ValueIterationConfig,
+    config_from_dict,
+)
+from skillbank.skills.critics import Critic, TabularCritic, critic_from_arrays
+from skillbank.skills.record import Replay, TrainingRecord
+from skillbank.skills.tabular import ProgressHook
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class TrainedSkill:
+    """A policy and critic for one TLTL spec on one world.
+
+    ``observation_space`` and ``action_space`` are the *world's* spaces as bundle dicts: the
+    critic and actor read the world observation and the FSPA state separately.
+    """
+
+    spec: str
+    world_id: str
+    signature: Any
+    fspa: Any
+    critic: Critic
+    actor: Actor | None
+    replay: Replay
+    config: TrainingConfig
+    record: TrainingRecord
+    observation_space: dict[str, Any]
+    action_space: dict[str, Any]
+
+    @property
+    def algorithm(self) -> str:
+        return self.config.algorithm
+
+    @property
+    def discount(self) -> float:
+        return float(self.config.discount)
+
+    @property
+    def reward_mode(self) -> str:
+        return str(self.config.reward_mode)
+
+
+def to_bundle(skill: TrainedSkill, name: str, version_label: str = "") -> Any:
+    """The skill as a :class:`~skillbank.skills.bundle.SkillBundle` (manifest + tensors)."""
+    from pydantic import ValidationError
+
+    from skillbank.skills.bundle import BundleManifest, SkillBundle
+
+    try:
+        manifest = BundleManifest(
+            name=name,
+            version_label=version_label,
+            spec=skill.spec,
+            world_id=skill.world_id,
+            signature=skill.signature.to_dict(),
+            fspa=skill.fspa.to_json(),
+            observation_space=skill.observation_space,
+            action_space=skill.action_space,
+            algorithm=skill.algorithm,
+            config=skill.config.to_dict(),
+            discount=skill.discount,
+            reward_mode=skill.reward_mode,
+            critic={"kind": skill.critic.kind, "arch": skill.critic.arch()},
+            actor=None
+            if skill.actor is None
+            else {"kind": skill.actor.kind, "arch": skill.actor.arch()},
+            training_record=skill.record.to_dict(),
+        )
+    except ValidationError as exc:
+        raise ArtifactError(f"the skill does not fit a bundle manifest: {exc}") from None
+    actor = None if skill.actor is None else skill.actor.state_dict()
+    return SkillBundle(manifest, skill.critic.state_dict(), actor, skill.replay.to_arrays(), None)
+
+
+def skill_from_bundle(bundle: Any) -> TrainedSkill:
+    """Rebuild a skill from a loaded bundle; ArtifactError when its parts disagree."""
+    from skillbank.automata import FSPA
+    from skillbank.spec import StateSignature
+
+    m = bundle.manifest
+    try:
+        signature = StateSignature.from_dict(m.signature)
+        fspa = FSPA.from_json(m.fspa, signature=signature)
+        config = config_from_dict(dict(m.config))
+    except SkillbankError as exc:
+        raise ArtifactError(f"bundle {m.name!r}: {exc}") from exc
+    critic = critic_from_arrays(m.critic.kind, m.critic.arch, bundle.critic)
+    actor = None
+    if m.actor is not None:
+        if bundle.actor is None:
+            raise ArtifactError(f"bundle {m.name!r} names an actor but holds no actor tensors")
+        actor = actor_from_arrays(m.actor.kind, m.actor.arch, bundle.actor)
+    _check_consistent(m.name, critic, fspa, signature)
+    return TrainedSkill(
+        spec=m.spec,
+        world_id=m.world_id,
+        signature=signature,
+        fspa=fspa,
+        critic=critic,
+        actor=actor,
+        replay=Replay.from_arrays(bundle.replay),
+        config=config,
+        record=TrainingRecord.from_dict(m.training_record),
+        observation_space=dict(m.observation_space),
+        action_space=dict(m.action_space),
+    )
+
+
+def _check_consistent(name: str, critic: Critic, fspa: Any, signature: Any) -> None:
+    arch = critic.arch()
+    if int(arch["n_fspa_states"]) != int(fspa.encoding_dim):
+        raise ArtifactError(
+            f"bundle {name!r}: the critic reads {arch['n_fspa_states']} automaton states, "
+            f"the FSPA has {fspa.encoding_dim}"
+        )
+    obs_dim = 2 if isinstance(critic, TabularCritic) else int(arch["obs_dim"])
+    if obs_dim != int(signature.dim):
+        raise ArtifactError(
+            f"bundle {name!r}: the critic reads {obs_dim} observation values, "
+            f"the signature describes {signature.dim}"
+        )
+
+
+def build_fspa(world_id: str, spec_text: str) -> tuple[str, Any, Any]:
+    """(registered world id, signature, FSPA) of a spec on a world, with the world's errors."""
+    from skillbank.automata import to_fspa
+    from skillbank.sim import resolve_world_id, world_signature
+    from skillbank.sim.fspa_env import parse_for_world
+
+    wid = resolve_world_id(world_id)
+    signature = world_signature(wid)
+    return wid, signature, to_fspa(parse_for_world(wid, spec_text, signature), signature)
+
+
+def _spaces(world_id: str) -> tuple[dict[str, Any], dict[str, Any], gym.Env[Any, Any]]:
+    from skillbank.skills.spaces import space_to_dict
+
+    env = gym.make(world_id)
+    return space_to_dict(env.observation_space), space_to_dict(env.action_space), env
+
+
+def train_skill(
+    world_id: str,
+    spec_text: str,
+    config: TrainingConfig,
+    progress: ProgressHook | None = None,
+    show_progress_bar: bool = False,
+) -> TrainedSkill:
+    """Train a skill for ``spec_text`` on ``world_id``, dispatching on the config's type.
+
+    Tabular Q-learning and value iteration need a world with an exact model (the grid world);
+    DQN needs discrete actions; SAC/TD3/DDPG continuous ones.
+    """
+    wid, signature, fspa = build_fspa(world_id, spec_text)
+    obs_space, act_space, env = _spaces(wid)
+    try:
+        if isinstance(config, TabularQConfig | ValueIterationConfig):
+            critic, replay, record = _train_exact_model(env, fspa, config, progress)
+            actor: Actor | None = None
+        elif isinstance(config, DQNConfig | SACConfig | TD3Config | DDPGConfig):
+            from skillbank.skills.sb3 import train_sb3
+
+            out = train_sb3(wid, fspa, config, progress, show_progress_bar)
+            critic, actor, replay, record = out.critic, out.actor, out.replay, out.record
+        else:
+            raise ConfigError(f"no trainer for config type {type(config).__name__}")
+    finally:
+        env.close()
+    return TrainedSkill(
+        spec_text, wid, signature, fspa, critic, actor, replay, config, record, obs_space, act_space
+    )
+
+
+def _train_exact_model(
+    env: gym.Env[Any, Any],
+    fspa: Any,
+    config: TabularQConfig | ValueIterationConfig,
+    progress: ProgressHook | None,
+) -> tuple[Critic, Replay, TrainingRecord]:
+    from skillbank.skills.exact import augment
+    from skillbank.skills.tabular import q_learning
+
+    exact_model = getattr(env.unwrapped, "exact_model", None)
+    if exact_model is None:
+        raise WorldError(f"{config.algorithm} needs a world with an exact model (the grid world)")
+    model = exact_model()
+    aug = augment(model, fspa, config.reward_mode, config.step_penalty)
+    if isinstance(config, TabularQConfig):
+        out = q_learning(aug, config, model.width, model.height, progress)
+        return out.critic, out.replay, out.record
+    return _solve(aug, config, model.width, model.height)
+
+
+def _solve(
+    aug: Any, config: ValueIterationConfig, width: int, height: int
+) -> tuple[Critic, Replay, TrainingRecord]:
+    """Value iteration as a "trainer": the exact table, one transition per (s, q, a)."""
+    import time
+
+    from skillbank.skills.exact import greedy_policy, success_probability, value_iteration
+    from skillbank.skills.tabular import evaluate_policy, sample_next_cells
+
+    start = time.perf_counter()
+    vi = value_iteration(aug, config.discount, config.tol, config.max_iterations)
+    rng = np.random.default_rng(config.seed)
+    s, q, a = (g.ravel() for g in np.meshgrid(*map(np.arange, vi.q_table.shape), indexing="ij"))
+    s2 = sample_next_cells(np.cumsum(aug.P, axis=2), s, a, rng)
+    q2 = aug.next_q[q, s2]
+    replay = Replay(
+        aug.cell_obs[s],
+        a.astype(np.int64),
+        aug.reward[q, s2].astype(np.float32),
+        aug.cell_obs[s2],
+        aug.terminal[q2],
+        q.astype(np.int64),
+        q2.astype(np.int64),
+    )
+    policy = greedy_policy(vi.q_table)
+    rate, mean_ret = evaluate_policy(aug, policy, config.eval_episodes, config.horizon, rng)
+    record = TrainingRecord(
+        algorithm=config.algorithm,
+        budget=vi.iterations,
+        wall_time_s=time.perf_counter() - start,
+        eval_episodes=config.eval_episodes,
+        eval_success_rate=rate,
+        eval_mean_return=mean_ret,
+        metrics={
+            "exact_success_probability": success_probability(policy, aug, config.horizon),
+            "residual": vi.residual,
+        },
+    )
+    critic = TabularCritic(vi.q_table.astype(np.float32), width, height, "y_major")
+    return critic, replay, record

@@ -1,0 +1,87 @@
+"""SB3 training on the augmented MDP: DQN on the grid world, SAC on PlatesEE (pipeline only)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from skills_cases import PHI_1, PHI_2, grid_augmented, grid_fspa
+
+from skillbank.skills.config import DQNConfig, SACConfig
+from skillbank.skills.critics import MLPQCritic, TwinQCritic
+from skillbank.skills.exact import optimal_success_probability, success_probability
+from skillbank.skills.sb3 import greedy_policy_of, train_sb3
+from skillbank.skills.skill import build_fspa
+from skillbank.skills.tabular import TrainingProgress
+
+GRID = "skillbank/GridWorld-v0"
+
+
+@pytest.fixture(autouse=True)
+def _one_thread() -> None:
+    torch.set_num_threads(1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("spec", "budget"), [(PHI_1, 15_000), (PHI_2, 10_000)])
+def test_dqn_reaches_the_optimal_success_probability(spec: str, budget: int) -> None:
+    reports: list[TrainingProgress] = []
+    config = DQNConfig(budget=budget, eval_episodes=20, seed=0)
+    out = train_sb3(GRID, grid_fspa(spec), config, progress=reports.append)
+    aug = grid_augmented(spec)
+    assert isinstance(out.critic, MLPQCritic)
+    # The rebuilt critic's greedy policy, judged exactly on the model.
+    policy = greedy_policy_of(out.critic, aug.cell_obs, aug.n_q)
+    exact = success_probability(policy, aug, 200)
+    assert exact >= 0.95 * optimal_success_probability(aug, 200)
+    assert out.record.metrics["exact_success_probability"] == pytest.approx(exact)
+    assert out.record.budget == budget
+    assert reports and reports[-1].step == budget
+    # The rebuilt critic acts like the SB3 model on the augmented observations.
+    obs = np.concatenate([aug.cell_obs, np.eye(aug.n_q, dtype=np.float32)[aug.initial_q]], 1)
+    sb3_actions, _ = out.model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(sb3_actions, policy[np.arange(aug.n_cells), aug.initial_q])
+
+
+def test_dqn_replay_is_the_buffer_in_world_units() -> None:
+    fspa = grid_fspa(PHI_2)
+    out = train_sb3(GRID, fspa, DQNConfig(budget=1_500, learning_starts=500, eval_episodes=2))
+    replay = out.replay
+    assert len(replay) == 1_500
+    assert replay.obs.shape == (1_500, 2) and replay.actions.dtype == np.int64
+    # Automaton states decoded from the one-hots agree with the FSPA's own step.
+    stepped = fspa.step_batch(replay.fspa_q, replay.next_obs.astype(np.float64))
+    np.testing.assert_array_equal(stepped, replay.fspa_next_q)
+    np.testing.assert_array_equal(replay.terminated, [fspa.is_terminal(q) for q in stepped])
+    expected = fspa.reward(replay.fspa_q, replay.next_obs.astype(np.float64))
+    np.testing.assert_allclose(replay.rewards, expected)
+
+
+@pytest.mark.pybullet
+def test_sac_on_plates_ee_runs_end_to_end() -> None:
+    """A tiny budget: the pipeline (env, SB3, extraction, evaluation), not the success rate."""
+    world = "skillbank/PlatesEE-v0"
+    _, signature, fspa = build_fspa(world, "F(psi_r & F(psi_g & F psi_b))")
+    config = SACConfig(
+        budget=300,
+        learning_starts=100,
+        batch_size=32,
+        net_arch=(32, 32),
+        horizon=30,
+        eval_episodes=2,
+        curriculum=True,
+        random_automaton_reset=True,
+    )
+    out = train_sb3(world, fspa, config)
+    assert isinstance(out.critic, TwinQCritic) and out.actor is not None
+    assert out.record.eval_episodes == 2 and 0.0 <= out.record.eval_success_rate <= 1.0
+    replay = out.replay
+    assert replay.obs.shape == (300, signature.dim) and replay.actions.shape == (300, 3)
+    assert np.all(np.abs(replay.actions) <= 1.0 + 1e-6)  # PlatesEE's bounds, world units
+    values = out.critic.q_values(replay.obs[:10], replay.fspa_q[:10], replay.actions[:10])
+    assert values.shape == (10,) and np.all(np.isfinite(values))
+    obs = np.concatenate([replay.obs[:10], fspa.encode(replay.fspa_q[:10])], axis=1)
+    sb3_actions, _ = out.model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(
+        out.actor.act(replay.obs[:10], replay.fspa_q[:10]), sb3_actions, atol=1e-5
+    )
