@@ -50,25 +50,21 @@ def best_time(fn: Callable[[], object], repeat: int) -> float:
     return min(times)
 
 
-def full_batch(traj: np.ndarray, repeat: int) -> None:
-    """Time the three semantics on the whole batch (the recurrences only)."""
+def full_batch(traj: np.ndarray, repeat: int) -> float:
+    """Time the three semantics on the whole batch; returns the robustness time."""
     formula = parse(TRAVERSE, ROBOT)
     steps = traj.shape[0] * traj.shape[1]
     compiled = compile_atoms(atoms(formula), ROBOT)
+    fast = best_time(lambda: robustness(formula, ROBOT, traj), repeat)
+    atoms_time = best_time(lambda: compiled.robustness(traj), repeat)
+    boolean = best_time(lambda: satisfies(formula, ROBOT, traj), repeat)
+    smooth = best_time(lambda: smooth_robustness(formula, ROBOT, traj, 50.0), repeat)
     print(f"full batch ({steps} trajectory-steps):")
-    print(line("robustness, O(T) recurrences", robustness, formula, traj, repeat))
-    print(
-        line(
-            "  of which the atoms (3 norms)",
-            lambda *_: compiled.robustness(traj),
-            None,
-            traj,
-            repeat,
-        )
-    )
-    print(line("satisfies (Boolean)", satisfies, formula, traj, repeat))
-    smooth = lambda f, s, t: smooth_robustness(f, s, t, 50.0)  # noqa: E731
-    print(line("smooth robustness (beta = 50)", smooth, formula, traj, repeat))
+    print(row("robustness, O(T) recurrences", fast, steps))
+    print(row("  of which the atoms (3 norms)", atoms_time, steps))
+    print(row("satisfies (Boolean)", boolean, steps))
+    print(row("smooth robustness (beta = 50)", smooth, steps))
+    return fast
 
 
 def same_subset(traj: np.ndarray, repeat: int) -> tuple[float, float]:
@@ -98,13 +94,6 @@ def row(label: str, seconds: float, steps: int) -> str:
     return f"  {label:<44} {seconds * 1e3:9.1f} ms  {seconds / steps * 1e9:8.1f} ns/step"
 
 
-def line(
-    label: str, fn: Callable[..., object], formula: object, traj: np.ndarray, repeat: int
-) -> str:
-    seconds = best_time(lambda: fn(formula, ROBOT, traj), repeat)
-    return row(label, seconds, traj.shape[0] * traj.shape[1])
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=1024)
@@ -118,9 +107,7 @@ def main() -> None:
     traj = rng.uniform(-0.5, 0.5, size=(args.batch, args.steps, ROBOT.dim))
     print(f"formula: {TRAVERSE}")
     print(f"trajectories: {args.batch} x {args.steps} steps x {ROBOT.dim} dims (float64)")
-    full_batch(traj, args.repeat)
-    formula = parse(TRAVERSE, ROBOT)
-    fast_all = best_time(lambda: robustness(formula, ROBOT, traj), args.repeat)
+    fast_all = full_batch(traj, args.repeat)
     _, naive = same_subset(traj[: args.subset], args.repeat)
     scale = args.batch / min(args.subset, args.batch)
     print(
