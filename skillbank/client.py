@@ -1,0 +1,226 @@
+"""Python client of the skillbank REST API.
+
+Results are the API's own pydantic models (:mod:`skillbank.api.schemas`); error answers are
+raised as the domain error classes the server raised (mapped by their ``code``), so that
+``except SkillNotFoundError`` works the same locally and over HTTP.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import httpx
+
+from skillbank import errors
+from skillbank.api.schemas import (
+    HealthRead,
+    SkillPage,
+    SkillRead,
+    SkillVersionRead,
+    WorldPage,
+)
+
+logger = logging.getLogger(__name__)
+
+API_PREFIX = "/api/v1"
+_HTTP_CODES: dict[str, type[errors.SkillbankError]] = {
+    "not_found": errors.NotFoundError,
+    "unauthorized": errors.AuthError,
+    "forbidden": errors.PermissionDeniedError,
+    "validation_error": errors.InvalidRequestError,
+    "limit_exceeded": errors.LimitExceededError,
+}
+
+
+def _error_classes() -> dict[str, type[errors.SkillbankError]]:
+    """Every SkillbankError subclass by code (those defined anywhere in skillbank)."""
+    found: dict[str, type[errors.SkillbankError]] = {}
+    stack: list[type[errors.SkillbankError]] = [errors.SkillbankError]
+    while stack:
+        cls = stack.pop()
+        found.setdefault(cls.code, cls)
+        stack.extend(cls.__subclasses__())
+    return {**found, **_HTTP_CODES}
+
+
+def error_from_response(response: httpx.Response) -> errors.SkillbankError:
+    """The domain error an error answer stands for (with ``status_code`` set)."""
+    try:
+        body = response.json()["error"]
+        code, message, details = str(body["code"]), str(body["message"]), body.get("details")
+    except (ValueError, KeyError, TypeError):
+        code, message, details = "http_error", f"HTTP {response.status_code}", {}
+    cls = _error_classes().get(code, errors.SkillbankError)
+    details = details if isinstance(details, dict) else {}
+    # subclasses have their own constructors; rebuild the common state without them
+    exc = cls.__new__(cls)
+    errors.SkillbankError.__init__(exc, message, **details)
+    for key, value in details.items():
+        if not hasattr(exc, key):
+            setattr(exc, key, value)
+    exc.status_code = response.status_code  # type: ignore[attr-defined]
+    return exc
+
+
+def zip_directory(directory: Path, dest: Path) -> Path:
+    """Zip a bundle directory's files (stored, flat) for upload."""
+    with zipfile.ZipFile(dest, "w", compression=zipfile.ZIP_STORED) as zf:
+        for path in sorted(directory.iterdir()):
+            if path.is_file() and not path.is_symlink():
+                zf.write(path, arcname=path.name)
+    return dest
+
+
+class Client:
+    """Client of a skillbank registry at ``base_url`` (e.g. ``http://127.0.0.1:8000``)."""
+
+    def __init__(
+        self,
+        base_url: str,
+        token: str | None = None,
+        transport: httpx.BaseTransport | None = None,
+        timeout: float = 300.0,
+    ) -> None:
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        self._http = httpx.Client(
+            base_url=base_url.rstrip("/") + API_PREFIX,
+            headers=headers,
+            transport=transport,
+            timeout=timeout,
+        )
+
+    def close(self) -> None:
+        """Close the connection pool."""
+        self._http.close()
+
+    def __enter__(self) -> Client:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def _request(self, method: str, url: str, **kwargs: Any) -> httpx.Response:
+        response = self._http.request(method, url, **kwargs)
+        if response.status_code >= 400:
+            raise error_from_response(response)
+        return response
+
+    def health(self) -> HealthRead:
+        """GET /healthz."""
+        return HealthRead.model_validate(self._request("GET", "/healthz").json())
+
+    def list_worlds(self) -> WorldPage:
+        """GET /worlds."""
+        return WorldPage.model_validate(self._request("GET", "/worlds").json())
+
+    def register_skill(self, path: str | os.PathLike[str]) -> SkillVersionRead:
+        """Upload a bundle (a zip, or a directory zipped on the fly) as a new version."""
+        source = Path(path)
+        with tempfile.TemporaryDirectory() as tmp:
+            if source.is_dir():
+                source = zip_directory(source, Path(tmp) / "bundle.zip")
+            with open(source, "rb") as fh:
+                files = {"bundle": (source.name, fh, "application/zip")}
+                response = self._request("POST", "/skills", files=files)
+        return SkillVersionRead.model_validate(response.json())
+
+    def list_skills(
+        self,
+        *,
+        world: str | None = None,
+        predicate: str | None = None,
+        prefix: str | None = None,
+        offset: int = 0,
+        limit: int = 50,
+    ) -> SkillPage:
+        """GET /skills with filters."""
+        params: dict[str, Any] = {"offset": offset, "limit": limit}
+        params.update(
+            {k: v for k, v in (("world", world), ("predicate", predicate), ("prefix", prefix)) if v}
+        )
+        return SkillPage.model_validate(self._request("GET", "/skills", params=params).json())
+
+    def get_skill(self, name: str) -> SkillRead:
+        """GET /skills/{name}."""
+        return SkillRead.model_validate(self._request("GET", f"/skills/{name}").json())
+
+    def get_version(self, name: str, version: str | int = "latest") -> SkillVersionRead:
+        """GET /skills/{name}/versions/{version} (number, ``latest`` or alias)."""
+        response = self._request("GET", f"/skills/{name}/versions/{version}")
+        return SkillVersionRead.model_validate(response.json())
+
+    def get_fspa(self, name: str, version: str | int = "latest") -> dict[str, Any]:
+        """The version's FSPA JSON."""
+        data: dict[str, Any] = self._request(
+            "GET", f"/skills/{name}/versions/{version}/fspa"
+        ).json()
+        return data
+
+    def get_fspa_dot(self, name: str, version: str | int = "latest") -> str:
+        """The version's FSPA as Graphviz DOT."""
+        url = f"/skills/{name}/versions/{version}/fspa"
+        return self._request("GET", url, params={"format": "dot"}).text
+
+    def set_alias(self, name: str, alias: str, version: int) -> SkillVersionRead:
+        """PUT /skills/{name}/aliases/{alias}."""
+        url = f"/skills/{name}/aliases/{alias}"
+        response = self._request("PUT", url, json={"version": version})
+        return SkillVersionRead.model_validate(response.json())
+
+    def archive_version(self, name: str, version: str | int) -> SkillVersionRead:
+        """DELETE /skills/{name}/versions/{version} (archives it)."""
+        response = self._request("DELETE", f"/skills/{name}/versions/{version}")
+        return SkillVersionRead.model_validate(response.json())
+
+    def download_bundle(self, name: str, version: str | int, dest: str | os.PathLike[str]) -> Path:
+        """Stream a version's bundle zip to ``dest`` (a file, or a directory to put it in).
+
+        The bytes are checked against the ETag (the bundle's sha256) before the file is moved
+        into place; a mismatch raises :class:`ArtifactError` and leaves nothing behind.
+        """
+        target = Path(dest)
+        with self._http.stream("GET", f"/skills/{name}/versions/{version}/bundle") as response:
+            if response.status_code >= 400:
+                response.read()
+                raise error_from_response(response)
+            if target.is_dir():
+                target = target / _attachment_name(response, name, version)
+            expected = response.headers.get("etag", "").strip('"')
+            digest = hashlib.sha256()
+            fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=".download-")
+            try:
+                with os.fdopen(fd, "wb") as out:
+                    for chunk in response.iter_bytes(1024 * 1024):
+                        digest.update(chunk)
+                        out.write(chunk)
+                if expected and digest.hexdigest() != expected:
+                    raise errors.ArtifactError(
+                        f"downloaded bundle has sha256 {digest.hexdigest()}, the registry "
+                        f"announced {expected}"
+                    )
+                os.replace(tmp, target)
+            except BaseException:
+                Path(tmp).unlink(missing_ok=True)
+                raise
+        return target
+
+
+def _attachment_name(response: httpx.Response, name: str, version: str | int) -> str:
+    disposition = str(response.headers.get("content-disposition", ""))
+    if 'filename="' in disposition:
+        candidate: str = disposition.split('filename="', 1)[1].split('"', 1)[0]
+        if candidate and "/" not in candidate and not candidate.startswith("."):
+            return candidate
+    return f"{name}-v{version}.zip"
