@@ -88,6 +88,11 @@ def tabulate_greedy(critic: ComposedCritic, aug: AugmentedModel) -> NDArray[np.i
     return critic.greedy_actions(obs, qs).reshape(n_cells, n_q)
 
 
+def _probability(p: float) -> float:
+    """Clip the last bits of rounding that dynamic programming leaves above 1 or below 0."""
+    return min(1.0, max(0.0, p))
+
+
 def exact_report(
     policy: NDArray[Any], aug: AugmentedModel, discount: float, horizon: int
 ) -> ExactReport:
@@ -96,8 +101,8 @@ def exact_report(
     return ExactReport(
         horizon=horizon,
         discount=discount,
-        success=success_probability(policy, aug, horizon),
-        optimal_success=optimal_success_probability(aug, horizon),
+        success=_probability(success_probability(policy, aug, horizon)),
+        optimal_success=_probability(optimal_success_probability(aug, horizon)),
         value=start_value(aug, policy_values(aug, policy, discount)),
         optimal_value=start_value(aug, optimum.values()),
     )

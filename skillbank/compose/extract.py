@@ -1,0 +1,155 @@
+"""Policy extraction from a frozen composed critic (the seed's Algorithm 3, step 6).
+
+Discrete worlds need no training: the policy is ``argmax_a Q(s, a, q)``
+(:meth:`ComposedCritic.greedy_actions`). Continuous worlds train an actor against the frozen
+composed critic, with no new exploration: observations come from the union of the operands'
+replay buffers, each paired with a product state drawn uniformly from the reachable
+non-terminal ones. Two objectives:
+
+    ddpg:  minimise  -Q(s, pi(s, q), q)                           (Lillicrap et al. 2015)
+    sac:   minimise  E_a~pi [ c log pi(a | s, q) - Q(s, a, q) ]    (Haarnoja et al. 2018)
+
+The actor reads ``obs ++ encode(q)`` (the concatenated one-hots of the component states).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from skillbank.compose.critic import ComposedCritic
+from skillbank.errors import ConfigError
+from skillbank.skills.actors import DeterministicActor, GaussianActor
+
+ProgressFn = Callable[[float, str], None]
+OBJECTIVES = ("ddpg", "sac")
+
+
+@dataclass(frozen=True)
+class ExtractionConfig:
+    """:param updates: actor gradient steps (the seed used 40K).
+    :param objective: ``"ddpg"`` (deterministic actor) or ``"sac"`` (squashed Gaussian).
+    :param entropy_coef: SAC's temperature ``c``.
+    """
+
+    updates: int = 40_000
+    objective: str = "ddpg"
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    hidden: tuple[int, ...] = (300, 200, 100)
+    entropy_coef: float = 0.01
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise ConfigError(f"unknown extraction objective {self.objective!r} ({OBJECTIVES})")
+        if self.updates < 0 or self.batch_size < 1 or not self.learning_rate > 0:
+            raise ConfigError("extraction needs updates >= 0, batch_size >= 1, learning_rate > 0")
+
+
+@dataclass(frozen=True)
+class ExtractionRecord:
+    updates: int
+    objective: str
+    final_q: float | None
+    q_history: tuple[float, ...]
+    updates_per_second: float
+    wall_time_s: float
+    n_observations: int
+    n_product_states: int
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["q_history"] = list(self.q_history)
+        return out
+
+
+def _sac_sample(actor: GaussianActor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """A reparameterised squashed-Gaussian action in world units and its log-probability."""
+    latent = actor.latent(x)
+    mean, log_std = actor.mu(latent), actor.log_std(latent).clamp(-20.0, 2.0)
+    noise = torch.randn_like(mean)
+    pre = mean + noise * log_std.exp()
+    unit = torch.tanh(pre)
+    logp = (-0.5 * noise.pow(2) - log_std - 0.5 * math.log(2 * math.pi)).sum(dim=1)
+    logp = logp - torch.log(1.0 - unit.pow(2) + 1e-6).sum(dim=1)
+    low, high = torch.from_numpy(actor.action_low), torch.from_numpy(actor.action_high)
+    return low + 0.5 * (unit + 1.0) * (high - low), logp
+
+
+def extract_actor(
+    critic: ComposedCritic,
+    observations: NDArray[Any],
+    action_low: Sequence[float],
+    action_high: Sequence[float],
+    config: ExtractionConfig,
+    progress: ProgressFn | None = None,
+) -> tuple[DeterministicActor | GaussianActor, ExtractionRecord]:
+    """Train an actor to ascend the frozen composed critic; returns it and its record."""
+    if critic.discrete:
+        raise ConfigError("discrete critics need no actor: use the greedy policy")
+    states = np.array(critic.product.non_terminal_states(), dtype=np.int64)
+    if len(states) == 0 or len(observations) == 0:
+        raise ConfigError("extraction needs replay observations and a non-terminal product state")
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    obs_all = torch.from_numpy(np.asarray(observations, dtype=np.float32))
+    cls = DeterministicActor if config.objective == "ddpg" else GaussianActor
+    actor = cls(
+        obs_all.shape[1],
+        critic.product.encoding_dim,
+        len(action_low),
+        list(config.hidden),
+        np.asarray(action_low, dtype=np.float32),
+        np.asarray(action_high, dtype=np.float32),
+    )
+    modules = (
+        [actor.mu]
+        if isinstance(actor, DeterministicActor)
+        else [actor.latent, actor.mu, actor.log_std]
+    )
+    params = [p for m in modules for p in m.parameters()]
+    for m in modules:
+        m.train()
+    optimiser = torch.optim.Adam(params, lr=config.learning_rate)
+    start, history = time.perf_counter(), []
+    report_every = max(1, config.updates // 20)
+    for step in range(config.updates):
+        obs = obs_all[torch.from_numpy(rng.integers(0, len(obs_all), config.batch_size))]
+        qs = states[rng.integers(0, len(states), config.batch_size)]
+        x = torch.cat([obs, torch.from_numpy(critic.product.encode(qs))], dim=1)
+        if isinstance(actor, DeterministicActor):
+            q_value = critic.torch_q(obs, qs, actor.torch_act(x))
+            loss = -q_value.mean()
+        else:
+            action, logp = _sac_sample(actor, x)
+            q_value = critic.torch_q(obs, qs, action)
+            loss = (config.entropy_coef * logp - q_value).mean()
+        optimiser.zero_grad()
+        loss.backward()  # type: ignore[no-untyped-call]
+        optimiser.step()
+        if (step + 1) % report_every == 0 or step + 1 == config.updates:
+            history.append(float(q_value.mean().detach()))
+            if progress is not None:
+                progress((step + 1) / config.updates, f"extraction {step + 1}/{config.updates}")
+    for m in modules:
+        m.eval()
+    wall = time.perf_counter() - start
+    record = ExtractionRecord(
+        updates=config.updates,
+        objective=config.objective,
+        final_q=history[-1] if history else None,
+        q_history=tuple(history),
+        updates_per_second=config.updates / wall if wall > 0 else 0.0,
+        wall_time_s=wall,
+        n_observations=len(obs_all),
+        n_product_states=len(states),
+    )
+    return actor, record

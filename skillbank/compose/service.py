@@ -1,0 +1,302 @@
+"""Compose stored skills: compatibility, product automaton, composed critic, policy, report.
+
+This is the work a composition job does (``skillbank.workers`` runs it outside any request):
+
+1. check that the operands can be combined (:func:`check_compatible`);
+2. build the product FSPA of their automata under the query's acceptance (lazy when large);
+3. compose their critics (``max`` by default, THEORY.md sec. 4);
+4. extract a policy: greedy for discrete actions, an actor trained against the frozen composed
+   critic on the operands' replay observations for continuous ones;
+5. on a world with a known model, report the composed policy's exact success probability and
+   value next to the product optimum (the optimality gap);
+6. write the policy bundle that :func:`skillbank.runtime.load_policy` runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from skillbank.automata.acceptance import Acceptance
+from skillbank.automata.product import ProductFSPA, product
+from skillbank.compose.critic import ComposedCritic
+from skillbank.compose.exact import exact_composition, exact_report
+from skillbank.compose.extract import OBJECTIVES, ExtractionConfig, extract_actor
+from skillbank.compose.package import PolicyComponent, policy_bundle_bytes
+from skillbank.compose.query import Query, QueryAnd, QueryNode, QueryOr, SkillRef
+from skillbank.errors import ConfigError, IncompatibleSkillsError
+from skillbank.runtime.combine import METHODS
+from skillbank.skills.bundle import SkillBundle
+from skillbank.skills.exact import augment, greedy_policy
+from skillbank.skills.skill import TrainedSkill, skill_from_bundle
+
+logger = logging.getLogger(__name__)
+
+ProgressFn = Callable[[float, str], None]
+#: Products whose full state space could exceed this stay lazy (materialised as reached).
+LAZY_LIMIT = 50_000
+#: Composition of more distinct skills than this is refused (the product would not be usable).
+MAX_COMPONENTS = 10
+DISCRETE_CRITICS = frozenset({"tabular", "mlp_q"})
+
+
+@dataclass(frozen=True)
+class Operand:
+    """A pinned skill version and its loaded bundle."""
+
+    skill: str
+    version: int
+    bundle: SkillBundle
+
+    @property
+    def label(self) -> str:
+        return f"{self.skill}@{self.version}"
+
+
+@dataclass(frozen=True)
+class CompositionOptions:
+    """:param method: ``max`` (the seed's), ``average`` or ``soft``.
+    :param alpha: temperature of ``soft``.
+    :param extraction_updates: actor updates for continuous worlds (the seed's 40K).
+    :param objective: ``ddpg`` or ``sac`` actor objective.
+    :param exact: on a world with a known model, report the exact optimality gap.
+    """
+
+    method: str = "max"
+    alpha: float = 1.0
+    extraction_updates: int = 40_000
+    objective: str = "ddpg"
+    seed: int = 0
+    exact: bool = True
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ConfigError(f"unknown composition method {self.method!r} (use one of {METHODS})")
+        if not (math.isfinite(self.alpha) and self.alpha > 0):
+            raise ConfigError(f"alpha must be a positive number, got {self.alpha}")
+        if not 0 <= self.extraction_updates <= 10_000_000:
+            raise ConfigError("extraction_updates must lie in [0, 10_000_000]")
+        if self.objective not in OBJECTIVES:
+            raise ConfigError(f"unknown objective {self.objective!r} (use one of {OBJECTIVES})")
+
+    @staticmethod
+    def from_dict(data: dict[str, Any] | None) -> CompositionOptions:
+        """Options from JSON, refusing unknown keys and wrong types."""
+        data = dict(data or {})
+        known = {f.name: f for f in fields(CompositionOptions)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ConfigError(f"unknown composition option(s) {unknown}; known: {sorted(known)}")
+        types = {"method": str, "objective": str, "exact": bool, "seed": int}
+        for key, value in data.items():
+            want = types.get(key, (int, float) if key == "alpha" else int)
+            if isinstance(value, bool) and want is not bool:
+                raise ConfigError(f"option {key!r} must not be a boolean")
+            if not isinstance(value, want):
+                raise ConfigError(f"option {key!r} has the wrong type: {value!r}")
+        return CompositionOptions(**data)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class CompositionOutcome:
+    product: dict[str, Any]
+    policy_zip: bytes
+    policy_sha256: str
+    record: dict[str, Any]
+
+
+def _describe(value: Any) -> str:
+    text = str(value)
+    return text if len(text) < 80 else text[:77] + "..."
+
+
+def check_compatible(operands: Sequence[Operand]) -> None:
+    """Refuse operands that cannot be composed, naming the offending pair and field.
+
+    Same world and signature, same observation and action spaces, same discount and reward
+    mode, and critics that are all discrete or all continuous.
+    """
+    if not operands:
+        raise IncompatibleSkillsError("a composition needs at least one skill")
+    if len(operands) > MAX_COMPONENTS:
+        raise IncompatibleSkillsError(
+            f"{len(operands)} skills exceed the limit of {MAX_COMPONENTS} per composition"
+        )
+    first = operands[0].bundle.manifest
+    checks = ("world_id", "signature", "observation_space", "action_space", "discount")
+    for other in operands[1:]:
+        m = other.bundle.manifest
+        for name in (*checks, "reward_mode"):
+            if getattr(m, name) != getattr(first, name):
+                mine, theirs = _describe(getattr(first, name)), _describe(getattr(m, name))
+                raise IncompatibleSkillsError(
+                    f"{operands[0].label} and {other.label} differ in {name}: {mine} vs {theirs}",
+                    skills=[operands[0].label, other.label],
+                    field=name,
+                )
+    kinds = {op.label: op.bundle.manifest.critic.kind for op in operands}
+    discrete = {label for label, kind in kinds.items() if kind in DISCRETE_CRITICS}
+    if discrete and len(discrete) != len(kinds):
+        raise IncompatibleSkillsError(
+            f"critics of kinds {kinds} cannot be combined: discrete and continuous mixed",
+            skills=sorted(kinds),
+            field="critic",
+        )
+
+
+def resolve_query(
+    query: Query, resolved: Sequence[tuple[SkillRef, int]]
+) -> tuple[Query, list[int]]:
+    """Rewrite ``query`` so refs that resolve to the same version become one component.
+
+    ``resolved`` gives each of ``query.refs`` (in order) its version number. Returns the
+    rewritten query (refs ``name@version``) and the distinct versions' positions in
+    ``resolved`` (the operands to load, in component order).
+    """
+    pinned = {ref: SkillRef(ref.name, str(v)) for ref, v in resolved}
+    order: list[int] = []
+    seen: dict[SkillRef, int] = {}
+    for i, (ref, _) in enumerate(resolved):
+        if pinned[ref] not in seen:
+            seen[pinned[ref]] = i
+            order.append(i)
+
+    def pin(node: QueryNode) -> QueryNode:
+        if isinstance(node, SkillRef):
+            return pinned[node]
+        kind = QueryAnd if isinstance(node, QueryAnd) else QueryOr
+        return kind(tuple(pin(child) for child in node.operands))
+
+    tree = pin(query.tree)
+    return Query(text=str(Query("", tree)), tree=tree), order
+
+
+def _build_product(skills: Sequence[TrainedSkill], query: Query) -> ProductFSPA:
+    acceptance = Acceptance.parse(query.acceptance_text())
+    size = math.prod(s.fspa.n_states for s in skills)
+    return product([s.fspa for s in skills], acceptance, lazy=size > LAZY_LIMIT)
+
+
+def product_summary(prod: ProductFSPA, query: Query, operands: Sequence[Operand]) -> dict[str, Any]:
+    states = range(prod.n_states)
+    return {
+        "n_components": len(prod.components),
+        "n_states": prod.n_states,
+        "lazy": prod.lazy,
+        "n_final": sum(prod.is_final(q) for q in states),
+        "has_trap": prod.trap is not None,
+        "acceptance": str(prod.acceptance),
+        "formula": str(query),
+        "components": [
+            {"skill": op.skill, "version": op.version, "n_states": c.n_states}
+            for op, c in zip(operands, prod.components, strict=True)
+        ],
+    }
+
+
+def product_dot(operands: Sequence[Operand], query: Query) -> str:
+    """DOT of the product automaton of the operands under the query's acceptance."""
+    skills = [skill_from_bundle(op.bundle) for op in operands]
+    return _build_product(skills, query).to_dot()
+
+
+def _exact_figures(
+    skills: Sequence[TrainedSkill], critic: ComposedCritic, world_id: str
+) -> dict[str, Any] | None:
+    """Exact composed-vs-optimal figures, and each skill's own, on a world with a model."""
+    env = gym.make(world_id)
+    try:
+        model_fn = getattr(env.unwrapped, "exact_model", None)
+        horizon = int(getattr(env.unwrapped, "horizon", 200))
+    finally:
+        env.close()
+    if model_fn is None or critic.product.lazy:
+        return None
+    model = model_fn()
+    discount = skills[0].discount
+    report, composed, optimal = exact_composition(model, critic, discount, horizon)
+    per_skill = []
+    for s in skills:
+        aug = augment(model, s.fspa, reward_mode=s.reward_mode)
+        n_q = aug.n_q
+        obs = np.repeat(aug.cell_obs, n_q, axis=0)
+        qs = np.tile(np.arange(n_q, dtype=np.int64), aug.n_cells)
+        values = s.critic.q_values(obs, qs).reshape(aug.n_cells, n_q, -1)
+        per_skill.append(exact_report(greedy_policy(values), aug, discount, horizon).to_dict())
+    agreement = float(np.mean(composed == optimal))
+    return {"composed": report.to_dict(), "skills": per_skill, "policy_agreement": agreement}
+
+
+def compose(
+    operands: Sequence[Operand],
+    query: Query,
+    options: CompositionOptions,
+    progress: ProgressFn | None = None,
+) -> CompositionOutcome:
+    """Run a composition; see the module docstring for the steps."""
+    say = progress or (lambda fraction, message: None)
+    start = time.perf_counter()
+    check_compatible(operands)
+    if len(query.refs) != len(operands):
+        raise ConfigError(f"the query names {len(query.refs)} skills, {len(operands)} given")
+    say(0.02, "loading skills")
+    skills = [skill_from_bundle(op.bundle) for op in operands]
+    prod = _build_product(skills, query)
+    say(0.1, f"product automaton: {prod.n_states} states{' (lazy)' if prod.lazy else ''}")
+    critic = ComposedCritic([s.critic for s in skills], prod, options.method, options.alpha)
+    world_id = skills[0].world_id
+    record: dict[str, Any] = {"method": options.method, "options": options.to_dict()}
+    actor = None
+    if critic.discrete:
+        record["extraction"] = {"kind": "greedy"}
+        if options.exact:
+            say(0.3, "exact evaluation on the world's model")
+            record["exact"] = _exact_figures(skills, critic, world_id)
+    else:
+        space = skills[0].action_space
+        observations = np.concatenate([s.replay.obs for s in skills], axis=0)
+        config = ExtractionConfig(
+            updates=options.extraction_updates, objective=options.objective, seed=options.seed
+        )
+
+        def extraction_progress(fraction: float, message: str) -> None:
+            say(0.1 + 0.8 * fraction, message)
+
+        actor, extraction = extract_actor(
+            critic, observations, space["low"], space["high"], config, extraction_progress
+        )
+        record["extraction"] = {"kind": "actor", **extraction.to_dict()}
+    record["wall_time_s"] = time.perf_counter() - start
+    say(0.95, "writing the policy bundle")
+    policy = policy_bundle_bytes(
+        formula=str(query),
+        acceptance=prod.acceptance,
+        method=options.method,
+        alpha=options.alpha,
+        world_id=world_id,
+        action_space=skills[0].action_space,
+        components=[
+            PolicyComponent(op.skill, op.version, s.fspa, s.critic)
+            for op, s in zip(operands, skills, strict=True)
+        ],
+        actor=actor,
+        record=record,
+    )
+    say(1.0, "done")
+    return CompositionOutcome(
+        product=product_summary(prod, query, operands),
+        policy_zip=policy,
+        policy_sha256=hashlib.sha256(policy).hexdigest(),
+        record=record,
+    )
