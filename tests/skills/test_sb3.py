@@ -7,7 +7,7 @@ import pytest
 import torch
 from skills_cases import PHI_1, PHI_2, grid_augmented, grid_fspa
 
-from skillbank.skills.config import DQNConfig, SACConfig
+from skillbank.skills.config import DDPGConfig, DQNConfig, SACConfig, TD3Config
 from skillbank.skills.critics import MLPQCritic, TwinQCritic
 from skillbank.skills.exact import optimal_success_probability, success_probability
 from skillbank.skills.sb3 import greedy_policy_of, train_sb3
@@ -58,12 +58,13 @@ def test_dqn_replay_is_the_buffer_in_world_units() -> None:
 
 
 @pytest.mark.pybullet
-def test_sac_on_plates_ee_runs_end_to_end() -> None:
+@pytest.mark.parametrize("config_type", [SACConfig, TD3Config, DDPGConfig])
+def test_actor_critic_on_plates_ee_runs_end_to_end(config_type: type) -> None:
     """A tiny budget: the pipeline (env, SB3, extraction, evaluation), not the success rate."""
     world = "skillbank/PlatesEE-v0"
     _, signature, fspa = build_fspa(world, "F(psi_r & F(psi_g & F psi_b))")
-    config = SACConfig(
-        budget=300,
+    config = config_type(
+        budget=200,
         learning_starts=100,
         batch_size=32,
         net_arch=(32, 32),
@@ -74,9 +75,11 @@ def test_sac_on_plates_ee_runs_end_to_end() -> None:
     )
     out = train_sb3(world, fspa, config)
     assert isinstance(out.critic, TwinQCritic) and out.actor is not None
+    assert out.critic.n_critics == (1 if config_type is DDPGConfig else 2)
+    assert out.actor.kind == ("gaussian" if config_type is SACConfig else "deterministic")
     assert out.record.eval_episodes == 2 and 0.0 <= out.record.eval_success_rate <= 1.0
     replay = out.replay
-    assert replay.obs.shape == (300, signature.dim) and replay.actions.shape == (300, 3)
+    assert replay.obs.shape == (200, signature.dim) and replay.actions.shape == (200, 3)
     assert np.all(np.abs(replay.actions) <= 1.0 + 1e-6)  # PlatesEE's bounds, world units
     values = out.critic.q_values(replay.obs[:10], replay.fspa_q[:10], replay.actions[:10])
     assert values.shape == (10,) and np.all(np.isfinite(values))
