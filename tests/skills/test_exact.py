@@ -9,6 +9,7 @@ from skills_cases import PHI_1, PHI_2, grid_augmented, grid_fspa
 from skillbank.errors import ConfigError, ShapeError
 from skillbank.sim.gridworld import GridWorldEnv, build_grid_model
 from skillbank.skills.exact import (
+    augment,
     greedy_policy,
     optimal_success_probability,
     state_visitation,
@@ -134,3 +135,25 @@ def test_model_and_env_agree_on_cell_numbering() -> None:
     model = build_grid_model()
     assert model.cell_index(3, 7) == 7 * 8 + 3
     np.testing.assert_array_equal(model.cell_obs[7 * 8 + 3], [3, 7])
+
+
+def test_product_optimum_bounds_the_max_of_the_components() -> None:
+    """THEORY sec 4: ``Q*_and(s, a, (q1, q2)) >= max_i Q*_i(s, a, q_i)`` (AND acceptance)."""
+    from skillbank.automata.acceptance import Acceptance
+    from skillbank.automata.product import product
+
+    fspas = [grid_fspa(PHI_1), grid_fspa(PHI_2)]
+    prod = product(fspas, Acceptance.all(2))
+    model = build_grid_model()
+    q_prod = value_iteration(augment(model, prod), 0.95).q_table
+    q_each = [value_iteration(grid_augmented(spec), 0.95).q_table for spec in (PHI_1, PHI_2)]
+    gaps = []
+    for p in range(prod.n_states):
+        if prod.is_terminal(p):
+            continue
+        parts = prod.component_states(p)
+        best = np.max([q_each[i][:, parts[i]] for i in prod.relevant(p)], axis=0)
+        assert np.all(q_prod[:, p] >= best - 1e-9)
+        gaps.append(float((q_prod[:, p] - best).max()))
+    # The bound is strict here (the product collects both skills' rewards): max is no optimum.
+    assert max(gaps) > 0.1
