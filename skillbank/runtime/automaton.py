@@ -32,6 +32,7 @@ class ComponentTable:
     atoms: tuple[str, ...]
     next: IntArray  # (n_states, 2 ** n_atoms)
     initial: int
+    accepting: frozenset[int]
     final: frozenset[int]
     trap: int | None
 
@@ -58,9 +59,11 @@ class ComponentTable:
                     table[src, v] = dst
         if (table < 0).any():
             raise ArtifactError("FSPA document in policy: guards are not exhaustive")
+        accepting = frozenset(int(s["id"]) for s in states if s["accepting"])
         final = frozenset(int(s["id"]) for s in states if s["final"])
         traps = [int(s["id"]) for s in states if s["trap"]]
-        return ComponentTable(atoms, table, initial, final, traps[0] if traps else None)
+        trap = traps[0] if traps else None
+        return ComponentTable(atoms, table, initial, accepting, final, trap)
 
 
 def evaluate_acceptance(tree: Any, values: Sequence[bool]) -> bool:
@@ -142,6 +145,11 @@ class ProductTracker:
             found = product_status(self.acceptance, done, failed)
             self._cache[key] = found
         return found
+
+    def accepting(self, states: Sequence[int]) -> bool:
+        """Whether a trajectory ending here satisfies the composed formula."""
+        flags = [int(q) in c.accepting for q, c in zip(states, self.components, strict=True)]
+        return evaluate_acceptance(self.acceptance, flags)
 
     def step(self, qs: IntArray, truth: dict[str, NDArray[np.bool_]]) -> IntArray:
         """Component states ``(n, k)`` after reading states whose atom truths are given.

@@ -170,6 +170,11 @@ class ComposedPolicy:
         self._read(states)
         self._fresh = True
 
+    def observe(self, obs: Any) -> None:
+        """Read an observation without acting (the next :meth:`act` will not read it again)."""
+        self._read(self._states(obs))
+        self._fresh = True
+
     @property
     def automaton_states(self) -> NDArray[np.int64]:
         """Component states ``(n, k)`` of the tracked episodes."""
@@ -182,8 +187,15 @@ class ComposedPolicy:
 
     @property
     def satisfied(self) -> NDArray[np.bool_]:
-        """Per episode: whether the product automaton is final (the formula is satisfied)."""
-        return np.array([self.tracker.status(row).final for row in self._qs.tolist()])
+        """Per episode: whether the trajectory so far satisfies the composed formula."""
+        return np.array([self.tracker.accepting(row) for row in self._qs.tolist()], dtype=bool)
+
+    @property
+    def terminal(self) -> NDArray[np.bool_]:
+        """Per episode: whether the product automaton is final or trapped (nothing can change)."""
+        return np.array(
+            [self.tracker.status(row).terminal for row in self._qs.tolist()], dtype=bool
+        )
 
     # -- acting ---------------------------------------------------------------------------
     def q_values(self, obs: Any, qs: NDArray[np.int64]) -> NDArray[np.float64]:
