@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from typing import Any
 
 from fastapi import FastAPI
 
@@ -42,6 +43,26 @@ def prepare_database(registry: Registry) -> None:
         )
 
 
+def _document_anonymous_reads(app: FastAPI, settings: Settings) -> None:
+    """Mark GET operations as usable without a token when anonymous reads are on.
+
+    OpenAPI spells "optional" authentication as an extra, empty security requirement.
+    """
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            schema = FastAPI.openapi(app)
+            if settings.allow_anonymous_reads:
+                for item in schema.get("paths", {}).values():
+                    get = item.get("get")
+                    if get is not None and get.get("security") and {} not in get["security"]:
+                        get["security"].append({})
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
+
 def create_app(settings: Settings, registry: Registry | None = None) -> FastAPI:
     """The API app for ``settings`` (a registry may be passed to share a database)."""
     registry = registry or Registry.from_settings(settings)
@@ -59,4 +80,5 @@ def create_app(settings: Settings, registry: Registry | None = None) -> FastAPI:
     install_error_handlers(app)
     for router in routers():
         app.include_router(router, prefix=API_PREFIX)
+    _document_anonymous_reads(app, settings)
     return app
