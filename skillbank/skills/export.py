@@ -24,7 +24,7 @@ from skillbank.errors import ArtifactError, ConfigError
 from skillbank.skills.config import DDPGConfig, DQNConfig, SACConfig, TD3Config
 from skillbank.skills.record import Replay, TrainingRecord
 from skillbank.skills.sb3_weights import actor_from_sb3, critic_from_sb3, sb3_algorithm
-from skillbank.skills.skill import TrainedSkill, build_fspa, to_bundle
+from skillbank.skills.skill import TrainedSkill, build_fspa, to_bundle, world_spaces
 
 logger = logging.getLogger(__name__)
 
@@ -129,9 +129,7 @@ def skill_from_sb3(
     actor = actor_from_sb3(model, n_q)
     config = config_of_model(model, list(critic.arch()["hidden"]))
     record = _export_record(model, wid, fspa, config, eval_episodes)
-    from skillbank.skills.skill import _spaces
-
-    obs_space, act_space, env = _spaces(wid)
+    obs_space, act_space, env = world_spaces(wid)
     env.close()
     replay = _replay_of(model, n_q, replay_keep)
     return TrainedSkill(

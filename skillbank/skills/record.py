@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -10,6 +10,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skillbank.errors import ArtifactError
+
+
+@dataclass(frozen=True)
+class TrainingProgress:
+    """A progress report: ``step`` of ``total`` and the latest mean episode return."""
+
+    step: int
+    total: int
+    mean_return: float | None = None
+    success_rate: float | None = None
+
+
+ProgressHook = Callable[[TrainingProgress], None]
 
 REPLAY_KEYS = ("obs", "actions", "rewards", "next_obs", "terminated", "fspa_q", "fspa_next_q")
 

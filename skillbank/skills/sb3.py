@@ -24,9 +24,14 @@ from skillbank.errors import ConfigError
 from skillbank.skills.actors import Actor
 from skillbank.skills.config import DDPGConfig, DQNConfig, SACConfig, TD3Config
 from skillbank.skills.critics import Critic
-from skillbank.skills.record import Replay, TrainingRecord, summarise_curve
+from skillbank.skills.record import (
+    ProgressHook,
+    Replay,
+    TrainingProgress,
+    TrainingRecord,
+    summarise_curve,
+)
 from skillbank.skills.sb3_weights import actor_from_sb3, critic_from_sb3, unscale_sb3_actions
-from skillbank.skills.tabular import ProgressHook, TrainingProgress
 
 logger = logging.getLogger(__name__)
 

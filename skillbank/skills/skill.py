@@ -28,8 +28,7 @@ from skillbank.skills.config import (
     config_from_dict,
 )
 from skillbank.skills.critics import Critic, TabularCritic, critic_from_arrays
-from skillbank.skills.record import Replay, TrainingRecord
-from skillbank.skills.tabular import ProgressHook
+from skillbank.skills.record import ProgressHook, Replay, TrainingRecord
 
 logger = logging.getLogger(__name__)
 
@@ -159,7 +158,7 @@ def build_fspa(world_id: str, spec_text: str) -> tuple[str, Any, Any]:
     return wid, signature, to_fspa(parse_for_world(wid, spec_text, signature), signature)
 
 
-def _spaces(world_id: str) -> tuple[dict[str, Any], dict[str, Any], gym.Env[Any, Any]]:
+def world_spaces(world_id: str) -> tuple[dict[str, Any], dict[str, Any], gym.Env[Any, Any]]:
     from skillbank.skills.spaces import space_to_dict
 
     env = gym.make(world_id)
@@ -179,7 +178,7 @@ def train_skill(
     DQN needs discrete actions; SAC/TD3/DDPG continuous ones.
     """
     wid, signature, fspa = build_fspa(world_id, spec_text)
-    obs_space, act_space, env = _spaces(wid)
+    obs_space, act_space, env = world_spaces(wid)
     try:
         if isinstance(config, TabularQConfig | ValueIterationConfig):
             critic, replay, record = _train_exact_model(env, fspa, config, progress)

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,22 +25,15 @@ from skillbank.errors import ConfigError
 from skillbank.skills.config import TabularQConfig
 from skillbank.skills.critics import TabularCritic
 from skillbank.skills.exact import AugmentedModel, greedy_policy, success_probability
-from skillbank.skills.record import Replay, TrainingRecord, summarise_curve
+from skillbank.skills.record import (
+    ProgressHook,
+    Replay,
+    TrainingProgress,
+    TrainingRecord,
+    summarise_curve,
+)
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class TrainingProgress:
-    """A progress report: ``step`` of ``total`` and the latest mean episode return."""
-
-    step: int
-    total: int
-    mean_return: float | None = None
-    success_rate: float | None = None
-
-
-ProgressHook = Callable[[TrainingProgress], None]
 
 
 @dataclass(frozen=True)

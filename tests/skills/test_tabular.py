@@ -16,7 +16,8 @@ from skillbank.skills.exact import (
     success_probability,
     value_iteration,
 )
-from skillbank.skills.tabular import TabularOutcome, TrainingProgress, q_learning
+from skillbank.skills.record import TrainingProgress
+from skillbank.skills.tabular import TabularOutcome, q_learning
 
 
 @cache
