@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session
 from skillbank.errors import ArtifactError, NotFoundError
 from skillbank.registry.db import Database
 from skillbank.registry.domain import BlobInfo, GcReport
-from skillbank.registry.models import Base, Blob, BlobChunk, VersionArtifact, utcnow
+from skillbank.registry.models import Base, Blob, BlobChunk, utcnow
 
 logger = logging.getLogger(__name__)
 
@@ -162,16 +162,32 @@ class BlobStore:
         """A whole blob in memory (for small blobs such as manifests)."""
         return b"".join(self.iter_bytes(sha256))
 
+    def _referencing(self) -> list[tuple[str, str]]:
+        """(table, column) pairs that refer to blobs, from the database's own foreign keys.
+
+        Reflection, rather than the models imported here, also keeps the blobs that tables
+        added by later migrations refer to.
+        """
+        inspector = sa.inspect(self.db.engine)
+        pairs: list[tuple[str, str]] = []
+        for table in inspector.get_table_names():
+            if table == BlobChunk.__tablename__:
+                continue
+            for fk in inspector.get_foreign_keys(table):
+                if fk["referred_table"] == Blob.__tablename__:
+                    pairs += [(table, c) for c in fk["constrained_columns"]]
+        return pairs
+
     def gc(self, grace_seconds: float = 3600.0) -> GcReport:
-        """Delete blobs no version refers to and not touched in the last ``grace_seconds``."""
+        """Delete blobs nothing refers to and not touched in the last ``grace_seconds``."""
         cutoff = utcnow() - timedelta(seconds=grace_seconds)
-        referenced = sa.select(VersionArtifact.blob_sha256)
+        conditions = [Blob.touched_at < cutoff]
+        for table, column in self._referencing():
+            conditions.append(
+                Blob.sha256.not_in(sa.select(sa.column(column)).select_from(sa.table(table)))
+            )
         with self.db.session(write=True) as s:
-            rows = s.execute(
-                sa.select(Blob.sha256, Blob.size).where(
-                    Blob.sha256.not_in(referenced), Blob.touched_at < cutoff
-                )
-            ).all()
+            rows = s.execute(sa.select(Blob.sha256, Blob.size).where(*conditions)).all()
             for sha, _ in rows:
                 s.execute(sa.delete(BlobChunk).where(BlobChunk.blob_sha256 == sha))
                 s.execute(sa.delete(Blob).where(Blob.sha256 == sha))

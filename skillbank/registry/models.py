@@ -233,3 +233,20 @@ class Job(Base):
     started_at: Mapped[datetime | None] = mapped_column(sa.DateTime(timezone=True))
     finished_at: Mapped[datetime | None] = mapped_column(sa.DateTime(timezone=True))
     updated_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+
+
+def load_models() -> sa.MetaData:
+    """Import every ``*models`` module of :mod:`skillbank.registry`; the complete metadata.
+
+    Later work keeps its tables in sibling modules (``work_models.py``) on the same ``Base``;
+    migrations and schema checks need all of them registered.
+    """
+    import importlib
+    import pkgutil
+
+    import skillbank.registry as package
+
+    for module in pkgutil.iter_modules(package.__path__):
+        if module.name.endswith("models"):
+            importlib.import_module(f"{package.__name__}.{module.name}")
+    return Base.metadata

@@ -7,7 +7,7 @@ from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 
 from skillbank.registry import Database, migrate
-from skillbank.registry.models import Base
+from skillbank.registry.models import load_models
 
 
 def _tables(db: Database) -> set[str]:
@@ -21,7 +21,7 @@ def test_upgrade_then_downgrade(database_url: str) -> None:
         assert not migrate.is_at_head(db)
         migrate.upgrade(db)
         assert migrate.is_at_head(db)
-        assert set(Base.metadata.tables) <= _tables(db)
+        assert set(load_models().tables) <= _tables(db)
         migrate.upgrade(db)  # idempotent at head
         migrate.downgrade(db, "base")
         assert migrate.current_revision(db) is None
@@ -38,7 +38,7 @@ def test_head_schema_matches_the_models(database_url: str) -> None:
         migrate.upgrade(db)
         with db.engine.connect() as conn:
             diff = compare_metadata(
-                MigrationContext.configure(conn, opts={"compare_type": True}), Base.metadata
+                MigrationContext.configure(conn, opts={"compare_type": True}), load_models()
             )
         assert diff == []
     finally:
