@@ -46,6 +46,7 @@ class ExtractionConfig:
     hidden: tuple[int, ...] = (300, 200, 100)
     entropy_coef: float = 0.01
     seed: int = 0
+    threads: int = 1
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
@@ -84,6 +85,14 @@ def _sac_sample(actor: GaussianActor, x: torch.Tensor) -> tuple[torch.Tensor, to
     return low + 0.5 * (unit + 1.0) * (high - low), logp
 
 
+def _freeze(critic: ComposedCritic) -> None:
+    """The composed critic is frozen: no gradient is kept for its parameters."""
+    for component in critic.critics:
+        for value in vars(component).values():
+            if isinstance(value, torch.nn.Module):
+                value.requires_grad_(False)
+
+
 def extract_actor(
     critic: ComposedCritic,
     observations: NDArray[Any],
@@ -98,6 +107,25 @@ def extract_actor(
     states = np.array(critic.product.non_terminal_states(), dtype=np.int64)
     if len(states) == 0 or len(observations) == 0:
         raise ConfigError("extraction needs replay observations and a non-terminal product state")
+    _freeze(critic)
+    threads = torch.get_num_threads()
+    # Small networks: one thread each is fastest, and workers share the machine's cores.
+    torch.set_num_threads(config.threads)
+    try:
+        return _train(critic, states, observations, action_low, action_high, config, progress)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train(
+    critic: ComposedCritic,
+    states: NDArray[np.int64],
+    observations: NDArray[Any],
+    action_low: Sequence[float],
+    action_high: Sequence[float],
+    config: ExtractionConfig,
+    progress: ProgressFn | None,
+) -> tuple[DeterministicActor | GaussianActor, ExtractionRecord]:
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     obs_all = torch.from_numpy(np.asarray(observations, dtype=np.float32))
