@@ -88,8 +88,9 @@ def test_runtime_tracks_the_product_like_the_library(tmp_path: Path) -> None:
         got = policy.automaton_states
         terminal = np.array([prod.is_terminal(q) for q in qs])  # type: ignore[attr-defined]
         np.testing.assert_array_equal(got[~terminal], expected[~terminal])
-        final = np.array([prod.is_final(q) for q in qs])  # type: ignore[attr-defined]
-        np.testing.assert_array_equal(policy.satisfied, final)
+        accepting = np.array([prod.is_accepting(q) for q in qs])  # type: ignore[attr-defined]
+        np.testing.assert_array_equal(policy.satisfied, accepting)
+        np.testing.assert_array_equal(policy.terminal, terminal)
 
 
 _ACC = st.recursive(
