@@ -174,3 +174,26 @@ def write_policy_bundle(path: str | Path, **kwargs: Any) -> str:
     data = policy_bundle_bytes(**kwargs)
     Path(path).write_bytes(data)
     return hashlib.sha256(data).hexdigest()
+
+
+def skill_policy_bytes(bundle: Any, version: int = 0) -> bytes:
+    """A single skill as a policy bundle: greedy on its critic, or its own actor.
+
+    A one-component product encodes its state as the skill's one-hot, so the skill's actor
+    reads exactly what it was trained on.
+    """
+    from skillbank.skills.skill import skill_from_bundle
+
+    skill = skill_from_bundle(bundle)
+    name = bundle.manifest.name
+    return policy_bundle_bytes(
+        formula=f"{name}@{version}" if version else name,
+        acceptance=Acceptance.var(0),
+        method="max",
+        alpha=1.0,
+        world_id=skill.world_id,
+        action_space=skill.action_space,
+        components=[PolicyComponent(name, version, skill.fspa, skill.critic)],
+        actor=skill.actor,
+        record={"skill": name, "version": version, "training": skill.record.to_dict()},
+    )

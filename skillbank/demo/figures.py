@@ -1,0 +1,97 @@
+"""Pictures of greedy grid-world policies, like the seed's Figure 6.2.
+
+One panel per (product) automaton state that is not terminal: the grid with its regions and
+the greedy action in every cell (arrows for moves, a dot for "stay").
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skillbank.automata import FSPA
+from skillbank.automata.product import product
+from skillbank.runtime import ComposedPolicy
+from skillbank.sim.gridworld import MOVES, REGION_COLORS, GridWorldEnv
+from skillbank.spec import StateSignature
+
+
+def greedy_panels(policy: ComposedPolicy) -> list[tuple[str, NDArray[np.int64]]]:
+    """``(label, action per cell)`` for each reachable non-terminal product state."""
+    manifest = policy.manifest
+    signature = StateSignature.from_dict(manifest["signature"])
+    fspas = [FSPA.from_json(c["fspa"], signature=signature) for c in manifest["components"]]
+    prod = product(fspas, _acceptance_text(manifest["acceptance"]))
+    cells = GridWorldEnv().exact_model().cell_obs.astype(np.float64)
+    panels = []
+    for q in prod.non_terminal_states():
+        states = prod.component_states(q)
+        tuples = np.tile(np.array(states), (len(cells), 1))
+        actions = np.argmax(policy.q_values(cells, tuples), axis=1).astype(np.int64)
+        panels.append((f"q = {states if len(states) > 1 else states[0]}", actions))
+    return panels
+
+
+def _acceptance_text(tree: Any) -> str:
+    if isinstance(tree, int):
+        return str(tree)
+    op, *children = tree
+    return "(" + f" {op} ".join(_acceptance_text(c) for c in children) + ")"
+
+
+def save_policy_figure(policy: ComposedPolicy, title: str, path: str | Path) -> Path:
+    """Draw :func:`greedy_panels` into one PNG and return its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    env = GridWorldEnv()
+    masks = env.region_cells()
+    width, height = env.model.width, env.model.height
+    panels = greedy_panels(policy)
+    ncols = min(4, len(panels))
+    nrows = -(-len(panels) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(2.6 * ncols, 3.2 * nrows), squeeze=False)
+    for ax in axes.flat[len(panels) :]:
+        ax.set_visible(False)
+    for ax, (label, actions) in zip(axes.flat, panels, strict=False):
+        for name, mask in masks.items():
+            colour = np.array(REGION_COLORS.get(name, (200, 170, 60))) / 255
+            for s in np.flatnonzero(mask):
+                ax.add_patch(Rectangle((s % width - 0.5, s // width - 0.5), 1, 1, color=colour))
+                ax.text(s % width, s // width + 0.3, name, ha="center", fontsize=7)
+        for cell, a in enumerate(actions.tolist()):
+            x, y = cell % width, cell // width
+            dx, dy = (int(v) for v in MOVES[a])
+            if dx == 0 and dy == 0:
+                ax.plot(x, y, "o", color="#1f4e9c", markersize=3)
+            else:
+                ax.arrow(
+                    x - 0.3 * dx,
+                    y - 0.3 * dy,
+                    0.45 * dx,
+                    0.45 * dy,
+                    head_width=0.18,
+                    length_includes_head=True,
+                    color="#222222",
+                )
+        ax.set_xlim(-0.5, width - 0.5)
+        ax.set_ylim(-0.5, height - 0.5)
+        ax.set_xticks(range(width))
+        ax.set_yticks(range(height))
+        ax.tick_params(labelsize=6)
+        ax.grid(True, linewidth=0.3)
+        ax.set_aspect("equal")
+        ax.set_title(label, fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
