@@ -13,7 +13,7 @@ import logging
 import zlib
 from collections.abc import Iterable, Iterator
 from datetime import timedelta
-from typing import cast
+from typing import Any, cast
 
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
@@ -30,6 +30,9 @@ def rechunk(chunks: Iterable[bytes], size: int) -> Iterator[bytes]:
     """Regroup a byte stream into pieces of exactly ``size`` bytes (the last may be shorter)."""
     buf = bytearray()
     for chunk in chunks:
+        if not buf and len(chunk) == size:  # already the right size: no copy
+            yield chunk
+            continue
         buf += chunk
         while len(buf) >= size:
             yield bytes(buf[:size])
@@ -120,16 +123,30 @@ class BlobStore:
                 raise NotFoundError(f"no blob {sha256}")
             return BlobInfo(blob.sha256, blob.size, blob.crc32, blob.chunk_size, blob.n_chunks)
 
-    def _chunk(self, sha256: str, seq: int) -> bytes:
-        with self.db.session() as s:
-            row = s.execute(
+    def _fetch(self, s: Session, sha256: str, seq: int) -> tuple[bytes, str] | None:
+        if self.db.dialect == "postgresql":
+            # binary result format: the chunk arrives as its bytes, not as twice as much hex text
+            raw: Any = s.connection().connection.driver_connection
+            with raw.cursor(binary=True) as cur:
+                cur.execute(
+                    "SELECT data, digest FROM blob_chunks WHERE blob_sha256 = %s AND seq = %s",
+                    (sha256, seq),
+                )
+                found = cur.fetchone()
+        else:
+            found = s.execute(
                 sa.select(BlobChunk.data, BlobChunk.digest).where(
                     BlobChunk.blob_sha256 == sha256, BlobChunk.seq == seq
                 )
             ).one_or_none()
+        return None if found is None else (bytes(found[0]), str(found[1]))
+
+    def _chunk(self, sha256: str, seq: int) -> bytes:
+        with self.db.session() as s:
+            row = self._fetch(s, sha256, seq)
         if row is None:
             raise ArtifactError(f"blob {sha256} is missing chunk {seq}")
-        data, digest = bytes(row[0]), row[1]
+        data, digest = row
         if hashlib.sha256(data).hexdigest() != digest:
             raise ArtifactError(f"blob {sha256} chunk {seq} is corrupt (sha256 mismatch)")
         return data

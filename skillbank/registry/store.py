@@ -116,7 +116,8 @@ class Registry:
         src = open_source(source, limits or BundleLimits())
         try:
             for f in verified.files:
-                self.blobs.put(f.sha256, f.size, f.crc32, src.iter_chunks(f.name))
+                chunks = src.iter_chunks(f.name, self.blobs.chunk_size)
+                self.blobs.put(f.sha256, f.size, f.crc32, chunks)
         finally:
             src.close()
         manifest = verified.manifest
