@@ -1,0 +1,172 @@
+"""The Ray executor: each claimed job runs as a Ray task that opens its own database connection.
+
+A dispatcher thread in this process claims jobs (never more than ``max_in_flight`` at once)
+and submits each as a task; the task rebuilds a :class:`Registry` from the database URL and
+runs the job with :func:`run_job` exactly as a local worker would (heartbeats, progress,
+failure handling). The dispatcher beats for its tasks while they are pending, and a task
+that dies with its worker (a crashed or killed Ray worker) fails its job as "worker lost".
+Ray never retries a task by itself: a job is run once, or failed with the reason.
+
+``address`` connects to a running cluster (``SKILLBANK_RAY_ADDRESS``); without it a local
+Ray instance is started (``ray.init(num_cpus=1, include_dashboard=False)``) and shut down
+with the executor. The database must be reachable from the Ray workers: a PostgreSQL URL,
+or a SQLite file on the same machine (never ``sqlite://`` in memory).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from skillbank.errors import ConfigError
+from skillbank.registry import Database, Registry
+from skillbank.registry.jobs import JobInfo, JobStore
+from skillbank.workers.executor import Executor, Timing
+from skillbank.workers.handlers import Handler
+from skillbank.workers.identity import ProcessIdentity
+from skillbank.workers.runner import describe_error, record_failure, run_job
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class DatabaseSpec:
+    """How a Ray task reaches the registry: the URL and the store's parameters."""
+
+    url: str
+    chunk_size: int
+    busy_timeout_ms: int = 30_000
+
+    @classmethod
+    def of(cls, registry: Registry) -> DatabaseSpec:
+        """The spec of a registry's database; refuses an in-memory SQLite database."""
+        db = registry.db
+        if db.is_sqlite and db.url.database in (None, "", ":memory:"):
+            raise ConfigError("the Ray executor needs a database its workers can open, not memory")
+        return cls(db.url.render_as_string(hide_password=False), registry.blobs.chunk_size)
+
+
+def run_remote(
+    spec: DatabaseSpec,
+    job_id: str,
+    worker_id: str,
+    handlers: Mapping[str, Handler],
+    heartbeat_s: float,
+) -> str:
+    """The body of a Ray task: run one claimed job against its own connection; its status."""
+    db = Database(spec.url, busy_timeout_ms=spec.busy_timeout_ms)
+    try:
+        registry = Registry(db, chunk_size=spec.chunk_size)
+        job = JobStore(db).get(job_id)
+        return run_job(registry, job, worker_id, handlers, heartbeat_s).status
+    finally:
+        db.dispose()
+
+
+class RayExecutor(Executor):
+    """Runs jobs as Ray tasks, at most ``max_in_flight`` at a time."""
+
+    kind = "ray"
+
+    def __init__(
+        self,
+        registry: Registry,
+        *,
+        address: str | None = None,
+        max_in_flight: int = 1,
+        num_cpus: int = 1,
+        handlers: Mapping[str, Handler] | None = None,
+        timing: Timing | None = None,
+        identity: ProcessIdentity | None = None,
+    ) -> None:
+        super().__init__(registry, handlers=handlers, timing=timing, identity=identity)
+        self.spec = DatabaseSpec.of(registry)
+        self.address = address
+        self.max_in_flight = max(max_in_flight, 1)
+        self.num_cpus = num_cpus
+        self._owns_ray = False
+        self._in_flight: dict[Any, tuple[JobInfo, str]] = {}
+        self._serial = 0
+
+    def _init_ray(self) -> None:
+        import ray
+
+        if ray.is_initialized():
+            return
+        if self.address:
+            ray.init(address=self.address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=self.num_cpus, include_dashboard=False, log_to_driver=False)
+            self._owns_ray = True
+        logger.info("Ray executor connected (%s)", self.address or "local instance")
+
+    def _start_workers(self) -> None:
+        self._init_ray()
+        self._spawn("ray-dispatcher", self._dispatch)
+
+    def _submit(self, task: Any) -> bool:
+        self._serial += 1
+        worker_id = self.identity.worker_id(self.kind, self._serial)
+        job = self.store.claim(worker_id, self.kinds)
+        if job is None:
+            return False
+        ref = task.remote(self.spec, job.id, worker_id, self.handlers, self.timing.heartbeat_s)
+        self._in_flight[ref] = (job, worker_id)
+        logger.info("job %s (%s) submitted to Ray as %s", job.id, job.kind, worker_id)
+        return True
+
+    def _reap(self, refs: list[Any]) -> None:
+        import ray
+
+        for ref in refs:
+            job, worker_id = self._in_flight.pop(ref)
+            try:
+                ray.get(ref)
+            except Exception as exc:  # the task died (worker crashed, killed, unpicklable...)
+                reason = f"Ray task of {worker_id} failed: {describe_error(exc)}"
+                if self.store.mark_lost(job, reason):
+                    record_failure(
+                        self.registry, self.handlers.get(job.kind), job, f"worker lost: {reason}"
+                    )
+
+    def _beat(self) -> None:
+        for job, worker_id in list(self._in_flight.values()):
+            self.store.heartbeat(job.id, worker_id)
+
+    def _dispatch(self) -> None:
+        import ray
+
+        task = ray.remote(num_cpus=1, max_retries=0)(run_remote)
+        last_beat = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                while len(self._in_flight) < self.max_in_flight and self._submit(task):
+                    pass
+                if time.monotonic() - last_beat >= self.timing.heartbeat_s:
+                    self._beat()
+                    last_beat = time.monotonic()
+            except Exception as exc:  # keep dispatching through database hiccups
+                logger.warning("Ray dispatcher: %s", describe_error(exc))
+            if not self._in_flight:
+                self._idle()
+                continue
+            ready, _ = ray.wait(
+                list(self._in_flight), num_returns=1, timeout=self.timing.poll_interval
+            )
+            self._reap(ready)
+
+    def stop(self, timeout: float | None = 10.0) -> None:
+        """Stop dispatching; a local Ray instance is shut down and its unfinished jobs failed."""
+        super().stop(timeout)
+        if not self._owns_ray:
+            return
+        import ray
+
+        for job, worker_id in self._in_flight.values():
+            self.store.fail(job.id, "worker lost: the Ray executor was stopped", worker_id)
+        self._in_flight.clear()
+        ray.shutdown()
+        self._owns_ray = False

@@ -1,0 +1,119 @@
+"""Running one claimed job, and recovering the jobs of workers that are gone.
+
+:func:`run_job` never lets a job get lost: whatever the handler raises fails the job with the
+error's message (and calls the handler's ``on_failure``); an interrupt of the worker itself
+fails it as well before the interrupt goes on. While the handler runs, a heartbeat thread
+beats every ``heartbeat_s`` seconds, so a long computation that reports no progress is not
+taken for a dead one; when a beat finds the job taken away (recovered meanwhile), the
+handler's next progress report raises :class:`JobAborted`.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Mapping
+
+from skillbank.errors import SkillbankError
+from skillbank.registry import Registry
+from skillbank.registry.jobs import JobInfo, JobStore
+from skillbank.workers.handlers import Handler, Handlers, JobAborted, JobContext, json_safe
+from skillbank.workers.identity import ProcessIdentity
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_HEARTBEAT_S = 5.0
+DEFAULT_STALE_AFTER_S = 60.0
+
+
+def describe_error(exc: BaseException) -> str:
+    """The text a failed job shows: the domain message, or the type and message otherwise."""
+    if isinstance(exc, SkillbankError):
+        return f"{type(exc).__name__}: {exc.message}"
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
+
+def _beat(ctx: JobContext, stop: threading.Event, every_s: float) -> None:
+    while not stop.wait(every_s):
+        try:
+            if not ctx.store.heartbeat(ctx.job.id, ctx.worker_id):
+                ctx.lost.set()
+                return
+        except SkillbankError as exc:  # a database hiccup: try again at the next beat
+            logger.warning("heartbeat of job %s failed: %s", ctx.job.id, exc)
+
+
+def record_failure(registry: Registry, handler: Handler | None, job: JobInfo, error: str) -> None:
+    """Call the handler's ``on_failure`` (a failure there is logged, never raised)."""
+    if handler is None or handler.on_failure is None:
+        return
+    try:
+        handler.on_failure(registry, job, error)
+    except Exception:  # the job is failed already; the subject's status follows the job's
+        logger.exception("on_failure of job %s (%s) raised", job.id, job.kind)
+
+
+def run_job(
+    registry: Registry,
+    job: JobInfo,
+    worker_id: str,
+    handlers: Handlers,
+    heartbeat_s: float = DEFAULT_HEARTBEAT_S,
+) -> JobInfo:
+    """Run a job claimed by ``worker_id`` to its end; the job as stored afterwards."""
+    store = JobStore(registry.db)
+    handler = handlers.get(job.kind)
+    if handler is None:
+        known = ", ".join(sorted(handlers)) or "none"
+        store.fail(job.id, f"no handler for job kind {job.kind!r} (known: {known})", worker_id)
+        return store.get(job.id)
+    ctx = JobContext(registry, job, worker_id)
+    stop = threading.Event()
+    beater = threading.Thread(
+        target=_beat, args=(ctx, stop, heartbeat_s), name=f"beat-{job.id[:8]}", daemon=True
+    )
+    beater.start()
+    try:
+        result = handler.run(ctx)
+        ctx.check()
+    except JobAborted as exc:
+        logger.warning("%s", exc)
+    except Exception as exc:
+        error = describe_error(exc)
+        logger.info("job %s (%s) failed: %s", job.id, job.kind, error, exc_info=exc)
+        if store.fail(job.id, error, worker_id):
+            record_failure(registry, handler, job, error)
+    except BaseException as exc:  # interrupted: the job must not stay "running" forever
+        error = f"worker interrupted ({type(exc).__name__})"
+        if store.fail(job.id, error, worker_id):
+            record_failure(registry, handler, job, error)
+        raise
+    else:
+        store.succeed(job.id, json_safe(dict(result)), worker_id)
+    finally:
+        stop.set()
+        beater.join(timeout=heartbeat_s + 1.0)
+    return store.get(job.id)
+
+
+def recover_jobs(
+    registry: Registry,
+    handlers: Mapping[str, Handler],
+    identity: ProcessIdentity,
+    stale_after_s: float = DEFAULT_STALE_AFTER_S,
+) -> tuple[JobInfo, ...]:
+    """Fail the running jobs of workers that are gone; the jobs failed.
+
+    Workers on this host whose process is gone (or an earlier incarnation of this process)
+    are recognised at once; any other worker once its heartbeat is ``stale_after_s`` old.
+    """
+    store = JobStore(registry.db)
+    lost: list[JobInfo] = []
+    for job in store.running():
+        reason = identity.lost_reason(job.worker_id)
+        if reason is not None and store.mark_lost(job, reason):
+            lost.append(store.get(job.id))
+    lost.extend(store.recover(stale_after_s))
+    for job in lost:
+        record_failure(registry, handlers.get(job.kind), job, job.error or "worker lost")
+    return tuple(lost)

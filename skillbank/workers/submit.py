@@ -1,0 +1,137 @@
+"""Submitting work from a request: resolve, check and enqueue, never compute.
+
+:func:`submit_composition` parses the query (syntax errors with their column), refuses more
+than :data:`MAX_OPERANDS` distinct skills, resolves every reference to a pinned version
+(unknown skills with close matches; archived versions refused), checks the operands'
+compatibility on their manifests with the very check the composition runs
+(:func:`skillbank.compose.service.check_compatible`), and creates the composition and its job
+in one transaction, or returns the existing composition of the same pinned query, method and
+options. Only manifests are read (a few kilobytes each), never critics or replay buffers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from skillbank.compose.query import parse_query
+from skillbank.compose.service import (
+    MAX_COMPONENTS,
+    CompositionOptions,
+    Operand,
+    check_compatible,
+    resolve_query,
+)
+from skillbank.compose.validate import ValidationOptions
+from skillbank.errors import ConfigError, ConflictError
+from skillbank.registry import Registry, SkillVersion
+from skillbank.registry.compositions import CompositionInfo, CompositionStore
+from skillbank.registry.validations import ValidationInfo, ValidationStore
+from skillbank.skills.bundle import MANIFEST_FILE, SkillBundle, parse_manifest
+
+MAX_OPERANDS = MAX_COMPONENTS
+
+
+@dataclass(frozen=True)
+class Submission:
+    """What a submission did: the composition, whether a job was queued, any validation."""
+
+    composition: CompositionInfo
+    queued: bool
+    validation: ValidationInfo | None = None
+
+
+def _options(method: str | None, options: Mapping[str, Any] | None) -> CompositionOptions:
+    data = dict(options or {})
+    if method is not None:
+        if data.get("method", method) != method:
+            raise ConfigError(f"method {method!r} disagrees with options.method {data['method']!r}")
+        data["method"] = method
+    return CompositionOptions.from_dict(data)
+
+
+def _manifest_operand(registry: Registry, version: SkillVersion) -> Operand:
+    manifest = parse_manifest(registry.read_artifact(version, MANIFEST_FILE))
+    # only the manifest is needed by the compatibility check; no tensors are loaded
+    return Operand(version.name, version.version, SkillBundle(manifest, {}, None, {}, None))
+
+
+def _resolve(registry: Registry, formula: str) -> tuple[str, list[SkillVersion]]:
+    query = parse_query(formula)
+    if len(query.refs) > MAX_OPERANDS:
+        raise ConfigError(
+            f"a composition combines at most {MAX_OPERANDS} distinct skills; this query names "
+            f"{len(query.refs)}",
+            limit=MAX_OPERANDS,
+            count=len(query.refs),
+        )
+    versions = [registry.get_version(ref.name, ref.selector) for ref in query.refs]
+    archived = [f"{v.name}@{v.version}" for v in versions if v.archived]
+    if archived:
+        raise ConflictError(
+            f"archived version(s) cannot be composed: {', '.join(archived)}; "
+            "pin a live version or use `latest`",
+            archived=archived,
+        )
+    resolved = [(r, v.version) for r, v in zip(query.refs, versions, strict=True)]
+    pinned, order = resolve_query(query, resolved)
+    return str(pinned), [versions[i] for i in order]
+
+
+def submit_composition(
+    registry: Registry,
+    formula: str,
+    *,
+    method: str | None = None,
+    options: Mapping[str, Any] | None = None,
+    validate: Mapping[str, Any] | None = None,
+    created_by: str | None = None,
+) -> Submission:
+    """Queue the composition of ``formula`` (or return the same one composed before).
+
+    ``validate`` (validation options) queues a validation once the policy is stored; for a
+    composition that already succeeded, the validation is queued now.
+    """
+    opts = _options(method, options)
+    validation_options = None
+    if validate is not None:
+        validation_options = dict(validate)
+        ValidationOptions.from_dict(validation_options)  # refuse bad options now, not later
+    pinned, versions = _resolve(registry, formula)
+    check_compatible([_manifest_operand(registry, v) for v in versions])
+    composition, queued = CompositionStore(registry).create_or_get(
+        formula=pinned,
+        method=opts.method,
+        options=opts.to_dict(),
+        version_ids=[v.id for v in versions],
+        payload={"validate": validation_options},
+        created_by=created_by,
+    )
+    validation = None
+    if validation_options is not None and composition.status == "succeeded":
+        validation = ValidationStore(registry.db).create(
+            options=validation_options, composition_id=composition.id, created_by=created_by
+        )
+    return Submission(composition, queued, validation)
+
+
+def submit_validation(
+    registry: Registry,
+    *,
+    options: Mapping[str, Any],
+    composition_id: str | None = None,
+    skill: str | None = None,
+    version: str | int | None = None,
+    created_by: str | None = None,
+) -> ValidationInfo:
+    """Queue a validation of a composition or of a skill version (``latest`` by default)."""
+    ValidationOptions.from_dict(dict(options))
+    if (composition_id is None) == (skill is None):
+        raise ConfigError("give exactly one of composition_id or skill (with an optional version)")
+    store = ValidationStore(registry.db)
+    if skill is None:
+        CompositionStore(registry).get(composition_id or "")  # 404 for an unknown composition
+        return store.create(options=options, composition_id=composition_id, created_by=created_by)
+    stored = registry.get_version(skill, "latest" if version is None else version)
+    return store.create(options=options, version_id=stored.id, created_by=created_by)
