@@ -179,6 +179,10 @@ class JobStore:
         if kinds is not None:
             candidate = candidate.where(Job.kind.in_(list(kinds)))
         candidate = candidate.order_by(Job.created_at, Job.id).limit(1)
+        # an idle poll only reads: on SQLite a write transaction would take the database lock
+        with self.db.session() as s:
+            if s.execute(candidate).first() is None:
+                return None
         with self.db.session(write=True) as s:
             if not self.db.is_sqlite:
                 candidate = candidate.with_for_update(skip_locked=True)

@@ -13,6 +13,8 @@ import secrets
 import socket
 from dataclasses import dataclass, field
 
+#: Drawn once per process: every executor of this process shares it (and so its jobs).
+PROCESS_TOKEN = secrets.token_hex(4)
 _PATTERN = re.compile(r"^(?P<kind>[a-z]+)@(?P<host>[^:]+):(?P<pid>\d+):(?P<token>[0-9a-f]+)/")
 
 
@@ -30,11 +32,11 @@ def _pid_alive(pid: int) -> bool:
 
 @dataclass(frozen=True)
 class ProcessIdentity:
-    """This process: host name, pid and a random per-process token."""
+    """This process: host name, pid and a random per-process token (:data:`PROCESS_TOKEN`)."""
 
     host: str = field(default_factory=socket.gethostname)
     pid: int = field(default_factory=os.getpid)
-    token: str = field(default_factory=lambda: secrets.token_hex(4))
+    token: str = PROCESS_TOKEN
 
     def worker_id(self, kind: str, slot: int | str) -> str:
         """The id of worker ``slot`` of an executor of ``kind`` (``local``, ``ray``) here."""

@@ -51,6 +51,16 @@ def _options(method: str | None, options: Mapping[str, Any] | None) -> Compositi
     return CompositionOptions.from_dict(data)
 
 
+def check_validation_options(options: Mapping[str, Any]) -> dict[str, Any]:
+    """The options as a plain dict, refused now (:class:`ConfigError`) if they cannot run."""
+    data = dict(options)
+    try:
+        ValidationOptions.from_dict(data)
+    except (TypeError, ValueError) as exc:  # wrong types reach the dataclass's comparisons
+        raise ConfigError(f"invalid validation options: {exc}") from None
+    return data
+
+
 def _manifest_operand(registry: Registry, version: SkillVersion) -> Operand:
     manifest = parse_manifest(registry.read_artifact(version, MANIFEST_FILE))
     # only the manifest is needed by the compatibility check; no tensors are loaded
@@ -94,10 +104,7 @@ def submit_composition(
     composition that already succeeded, the validation is queued now.
     """
     opts = _options(method, options)
-    validation_options = None
-    if validate is not None:
-        validation_options = dict(validate)
-        ValidationOptions.from_dict(validation_options)  # refuse bad options now, not later
+    validation_options = None if validate is None else check_validation_options(validate)
     pinned, versions = _resolve(registry, formula)
     check_compatible([_manifest_operand(registry, v) for v in versions])
     composition, queued = CompositionStore(registry).create_or_get(
@@ -126,7 +133,7 @@ def submit_validation(
     created_by: str | None = None,
 ) -> ValidationInfo:
     """Queue a validation of a composition or of a skill version (``latest`` by default)."""
-    ValidationOptions.from_dict(dict(options))
+    options = check_validation_options(options)
     if (composition_id is None) == (skill is None):
         raise ConfigError("give exactly one of composition_id or skill (with an optional version)")
     store = ValidationStore(registry.db)
