@@ -1,0 +1,36 @@
+"""Entry point of ``python -m skillbank.demo`` (see the package docstring)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from skillbank.errors import SkillbankError
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m skillbank.demo")
+    parser.add_argument("--world", choices=["grid", "plates"], default="grid")
+    parser.add_argument("--out", default="demo-out", help="folder for the database and figures")
+    parser.add_argument("--episodes", type=int, default=200, help="validation episodes")
+    parser.add_argument("--budget", type=int, default=None, help="plates: SAC steps per skill")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        if args.world == "grid":
+            from skillbank.demo.grid import run_grid
+
+            run_grid(args.out, args.episodes)
+        else:
+            from skillbank.demo.plates import run_plates
+
+            run_plates(args.out, args.episodes, args.budget)
+    except SkillbankError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,31 @@
+"""The seed's grid-world case study (its section 6.6.1), end to end through the REST API."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from skillbank.demo.case import CaseStudy, run_case
+from skillbank.skills.config import TabularQConfig
+
+GRID = CaseStudy(
+    world="skillbank/GridWorld-v0",
+    skills={
+        "phi1": ("F r & F g", TabularQConfig(seed=0)),
+        "phi2": ("F b", TabularQConfig(seed=0)),
+    },
+    compositions=("phi1 & phi2", "phi1 | phi2"),
+    methods=("max", "average"),
+)
+
+
+def _draw(policy: bytes, title: str, path: Path) -> None:
+    from skillbank.demo.figures import save_policy_figure
+    from skillbank.runtime import load_policy
+
+    save_policy_figure(load_policy(policy), title, path)
+
+
+def run_grid(out_dir: str, episodes: int) -> dict[str, Any]:
+    """The grid-world demo; returns the details written to ``results.json``."""
+    return run_case(GRID, Path(out_dir), episodes, _draw)
