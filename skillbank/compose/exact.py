@@ -33,6 +33,8 @@ class ExactReport:
     ``success`` / ``optimal_success``: probability of acceptance within ``horizon`` steps from a
     uniformly random cell. ``value`` / ``optimal_value``: expected discounted return
     ``E[V(s_0, q_0)]`` under the product reward. ``gap = optimal - policy`` for each.
+    ``success_short`` / ``optimal_success_short``: the same within ``short_horizon`` steps,
+    where speed shows (within the world's long horizon nearly every policy succeeds).
     """
 
     horizon: int
@@ -41,6 +43,9 @@ class ExactReport:
     optimal_success: float
     value: float
     optimal_value: float
+    short_horizon: int = 20
+    success_short: float = 0.0
+    optimal_success_short: float = 0.0
 
     @property
     def success_gap(self) -> float:
@@ -94,10 +99,15 @@ def _probability(p: float) -> float:
 
 
 def exact_report(
-    policy: NDArray[Any], aug: AugmentedModel, discount: float, horizon: int
+    policy: NDArray[Any],
+    aug: AugmentedModel,
+    discount: float,
+    horizon: int,
+    short_horizon: int = 20,
 ) -> ExactReport:
     """Exact success probability and value of ``policy[s, q]`` next to the optimal ones."""
     optimum = value_iteration(aug, discount)
+    short = min(short_horizon, horizon)
     return ExactReport(
         horizon=horizon,
         discount=discount,
@@ -105,6 +115,9 @@ def exact_report(
         optimal_success=_probability(optimal_success_probability(aug, horizon)),
         value=start_value(aug, policy_values(aug, policy, discount)),
         optimal_value=start_value(aug, optimum.values()),
+        short_horizon=short,
+        success_short=_probability(success_probability(policy, aug, short)),
+        optimal_success_short=_probability(optimal_success_probability(aug, short)),
     )
 
 

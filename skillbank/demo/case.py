@@ -121,8 +121,8 @@ def run_case(case: CaseStudy, out: Path, episodes: int, draw: Drawer | None) -> 
     print()
     print("success: validated episodes (seeded resets); 95% CI: Wilson interval;")
     print("exact: the policy's success probability computed on the world's model; optimum: the")
-    print("optimal success probability of the (product) MDP; gap = optimum - exact; value gap:")
-    print("optimal minus achieved discounted value (max-composition is a lower bound).")
+    print("optimal success probability of the (product) MDP; gap = optimum - exact; <=20: the")
+    print("same within 20 steps; value gap: optimal minus achieved discounted value.")
     print(f"figures in {out / 'figures'}; results in {out / 'results.md'} and results.json")
     print(f"wall time {details['wall_time_s']:.1f} s")
     return details

@@ -6,7 +6,18 @@ import json
 from pathlib import Path
 from typing import Any
 
-COLUMNS = ("task", "kind", "success", "95% CI", "exact", "optimum", "gap", "value gap")
+COLUMNS = (
+    "task",
+    "kind",
+    "success",
+    "95% CI",
+    "exact",
+    "optimum",
+    "gap",
+    "exact <=20",
+    "optimum <=20",
+    "value gap",
+)
 
 
 def _fmt(value: Any, digits: int = 3) -> str:
@@ -28,6 +39,8 @@ def row(task: str, kind: str, report: dict[str, Any], exact: dict[str, Any] | No
         _fmt(report.get("exact_success"), 4),
         _fmt(exact["optimal_success"], 4) if exact else "-",
         _fmt(exact["success_gap"], 4) if exact else "-",
+        _fmt(exact.get("success_short"), 4) if exact else "-",
+        _fmt(exact.get("optimal_success_short"), 4) if exact else "-",
         _fmt(exact["value_gap"], 4) if exact else "-",
     ]
 
