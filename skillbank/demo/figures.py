@@ -31,8 +31,22 @@ def greedy_panels(policy: ComposedPolicy) -> list[tuple[str, NDArray[np.int64]]]
         states = prod.component_states(q)
         tuples = np.tile(np.array(states), (len(cells), 1))
         actions = np.argmax(policy.q_values(cells, tuples), axis=1).astype(np.int64)
-        panels.append((f"q = {states if len(states) > 1 else states[0]}", actions))
+        todo = " ; ".join(
+            _progress(c["fspa"]["states"][qi])
+            for c, qi in zip(manifest["components"], states, strict=True)
+        )
+        name = states if len(states) > 1 else states[0]
+        panels.append((f"q = {name}\nD(q): {todo}", actions))
     return panels
+
+
+def _progress(state: dict[str, Any]) -> str:
+    """What makes progress from an automaton state: its ``D(q)``, or that it is decided."""
+    if state.get("final"):
+        return "done"
+    if state.get("trap"):
+        return "failed"
+    return str(state.get("progress") or "-")
 
 
 def _acceptance_text(tree: Any) -> str:
