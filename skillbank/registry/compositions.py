@@ -226,9 +226,11 @@ class CompositionStore:
                 "updated_at": now,
             }
             inserted = insert_ignore(s, Composition, values)
-            row = s.execute(
-                sa.select(Composition).where(Composition.canonical_key == key)
-            ).scalar_one()
+            existing = sa.select(Composition).where(Composition.canonical_key == key)
+            if not self.db.is_sqlite:
+                # two requests retrying the same failed composition queue one job, not two
+                existing = existing.with_for_update()
+            row = s.execute(existing).scalar_one()
             if inserted:
                 s.add_all(
                     CompositionOperand(composition_id=row.id, position=i, version_id=v)

@@ -132,13 +132,15 @@ def submit_validation(
     version: str | int | None = None,
     created_by: str | None = None,
 ) -> ValidationInfo:
-    """Queue a validation of a composition or of a skill version (``latest`` by default)."""
+    """Queue a validation of a composition (once its policy is stored) or of a skill version
+    (``latest`` by default)."""
     options = check_validation_options(options)
     if (composition_id is None) == (skill is None):
         raise ConfigError("give exactly one of composition_id or skill (with an optional version)")
     store = ValidationStore(registry.db)
     if skill is None:
-        CompositionStore(registry).get(composition_id or "")  # 404 for an unknown composition
+        # 404 for an unknown composition, 409 while its policy is not ready
+        CompositionStore(registry).policy(composition_id or "")
         return store.create(options=options, composition_id=composition_id, created_by=created_by)
     stored = registry.get_version(skill, "latest" if version is None else version)
     return store.create(options=options, version_id=stored.id, created_by=created_by)

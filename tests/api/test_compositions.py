@@ -213,6 +213,8 @@ def test_a_failing_composition_reports_why_and_can_be_retried(
     comp = client.get(f"/api/v1/compositions/{first['composition']['id']}").json()
     assert comp["status"] == "failed" and comp["error"] == "RuntimeError: extraction diverged"
     assert client.get(f"/api/v1/compositions/{comp['id']}/policy").status_code == 409
+    validation = {"composition_id": comp["id"], "episodes": 4}
+    assert client.post("/api/v1/validations", json=validation, headers=headers).status_code == 409
 
     monkeypatch.undo()
     retry = compose(client, headers, "phi1")

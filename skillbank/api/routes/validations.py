@@ -110,7 +110,7 @@ def _who(token: TokenInfo | None) -> str | None:
     "/validations",
     status_code=202,
     response_model=ValidationRead,
-    responses=error_responses(401, 403, 404, 422),
+    responses=error_responses(401, 403, 404, 409, 422),
 )
 def create_validation(
     body: Annotated[ValidationCreate, Body()],
@@ -119,7 +119,10 @@ def create_validation(
     registry: RegistryDep,
     token: WriteAccess,
 ) -> ValidationRead:
-    """Queue a validation in simulation; nothing runs here."""
+    """Queue a validation in simulation; nothing runs here.
+
+    409 while the composition's policy is not ready.
+    """
     from skillbank.workers.submit import submit_validation
 
     validation = submit_validation(
