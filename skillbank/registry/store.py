@@ -272,6 +272,9 @@ class Registry:
         """Archive a version (it stays readable by number); refused while a composition uses it."""
         with self.db.session(write=True) as s:
             _, row = self._version_row(s, name, ref)
+            # Lock the version row (PostgreSQL) so that a composition being created on it
+            # waits for, or is seen by, this check; SQLite serialises writers already.
+            s.execute(sa.select(VersionRow.id).where(VersionRow.id == row.id).with_for_update())
             users = (
                 s.execute(
                     sa.select(CompositionOperand.composition_id).where(
