@@ -53,18 +53,31 @@ class ComposedCritic:
         self.method = method
         self.alpha = float(alpha)
         self.discrete = kinds.pop()
+        self._tuple_table = np.zeros((0, len(critics)), dtype=np.int64)
+        self._relevant_table = np.zeros((0, len(critics)), dtype=bool)
 
     def _components(self, qs: NDArray[Any]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-        """Component states ``(n, k)`` and relevance mask ``(n, k)`` of product states."""
-        unique, inverse = np.unique(np.asarray(qs, dtype=np.int64), return_inverse=True)
+        """Component states ``(n, k)`` and relevance mask ``(n, k)`` of product states.
+
+        Both are tabulated once per product state (a lazy product grows as it is stepped),
+        so a batch costs one indexing, not a Python loop.
+        """
+        q_arr = np.asarray(qs, dtype=np.int64)
+        known = len(self._relevant_table)
+        if q_arr.size and int(q_arr.max()) >= known:
+            self._grow(int(q_arr.max()) + 1)
+        return self._tuple_table[q_arr], self._relevant_table[q_arr]
+
+    def _grow(self, n_states: int) -> None:
         k = len(self.critics)
-        tuples = np.zeros((len(unique), k), dtype=np.int64)
-        relevant = np.zeros((len(unique), k), dtype=bool)
-        for row, q in enumerate(unique.tolist()):
-            tuples[row] = self.product.component_states(q)
-            relevant[row, list(self.product.relevant(q))] = True
-        inverse = inverse.reshape(-1)
-        return tuples[inverse], relevant[inverse]
+        start = len(self._relevant_table)
+        tuples = np.zeros((n_states, k), dtype=np.int64)
+        relevant = np.zeros((n_states, k), dtype=bool)
+        tuples[:start], relevant[:start] = self._tuple_table, self._relevant_table
+        for q in range(start, n_states):
+            tuples[q] = self.product.component_states(q)
+            relevant[q, list(self.product.relevant(q))] = True
+        self._tuple_table, self._relevant_table = tuples, relevant
 
     def component_values(
         self, obs: NDArray[Any], qs: NDArray[Any], actions: NDArray[Any] | None = None

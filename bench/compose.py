@@ -1,0 +1,145 @@
+"""Benchmark: composition latency through the API, composed-Q throughput, extraction speed.
+
+Run: ``.venv/bin/python bench/compose.py``. Prints
+
+1. ``POST /api/v1/compositions`` to composed-policy-ready latency for 2, 4 and 8 grid-world
+   skills (a registry served on loopback with SQLite and its in-process worker; the exact
+   optimality report is included in the work, as the API does it by default);
+2. composed-Q evaluation of a batch of 4096 states for k = 1, 2, 4, 8 critics against a single
+   critic's cost measured in the same run (target: at most k times the single cost);
+3. policy-extraction updates per second against the frozen composed critic of
+   ``traverse & interrupt`` on the plates worlds (networks 300-200-100, batch 256).
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from skillbank.automata import to_fspa
+from skillbank.automata.product import product
+from skillbank.compose.critic import ComposedCritic
+from skillbank.compose.extract import ExtractionConfig, extract_actor
+from skillbank.demo.server import Api, serve
+from skillbank.sim.signatures import grid_signature, plates_signature
+from skillbank.skills.bundle import save_bundle
+from skillbank.skills.config import TabularQConfig
+from skillbank.skills.critics import MLPQCritic
+from skillbank.skills.skill import to_bundle, train_skill
+from skillbank.spec import parse
+
+GRID_SPECS = {
+    "reach_r": "F r",
+    "reach_g": "F g",
+    "reach_b": "F b",
+    "r_then_g": "F(r & F g)",
+    "g_then_b": "F(g & F b)",
+    "b_then_r": "F(b & F r)",
+    "r_and_g": "F r & F g",
+    "g_then_r": "F(g & F r)",
+}
+
+
+def latency(repeats: int = 3) -> None:
+    print("1. POST /compositions -> policy ready (grid world, SQLite, in-process worker)")
+    with tempfile.TemporaryDirectory() as tmp, serve(f"sqlite:///{tmp}/bench.db") as (url, token):
+        api = Api(url, token)
+        config = TabularQConfig(n_updates=300_000, seed=0)
+        for name, spec in GRID_SPECS.items():
+            path = Path(tmp) / f"{name}.zip"
+            save_bundle(to_bundle(train_skill("grid", spec, config), name), path)
+            with path.open("rb") as fh:
+                api.call("POST", "/skills", files={"bundle": (path.name, fh)})
+        names = list(GRID_SPECS)
+        print(f"   {'skills':>6}  {'product states':>14}  {'median s':>9}  {'min s':>7}")
+        for k in (2, 4, 8):
+            times, states = [], 0
+            for r in range(repeats):
+                # a different alpha each time, so that no earlier composition is reused
+                body = {
+                    "formula": " & ".join(names[:k]),
+                    "method": "soft",
+                    "options": {"alpha": 0.1 + 0.01 * r},
+                }
+                start = time.perf_counter()
+                cid = api.call("POST", "/compositions", json=body)["composition"]["id"]
+                while True:
+                    comp = api.call("GET", f"/compositions/{cid}")
+                    if comp["status"] in ("succeeded", "failed"):
+                        break
+                    time.sleep(0.02)
+                times.append(time.perf_counter() - start)
+                if comp["status"] == "failed":
+                    raise SystemExit(f"composition failed: {comp['error']}")
+                states = comp["product"]["n_states"]
+            print(f"   {k:>6}  {states:>14}  {statistics.median(times):>9.2f}  {min(times):>7.2f}")
+
+
+def throughput(batch: int = 4096, rounds: int = 30) -> None:
+    print(f"2. composed-Q evaluation, batch {batch} (DQN-style critics, 64-64, one thread)")
+    torch.set_num_threads(1)
+    sig = grid_signature()
+    fspas = [to_fspa(parse(text, sig), sig) for text in GRID_SPECS.values()]
+    critics = [MLPQCritic(2, f.n_states, 5, [64, 64]) for f in fspas]
+    rng = np.random.default_rng(0)
+    obs = rng.integers(0, [8, 10], size=(batch, 2)).astype(np.float32)
+    singles = [rng.integers(0, f.n_states, size=batch) for f in fspas]
+    print(f"   {'k':>3}  {'composed ms':>11}  {'single ms':>9}  {'ratio':>6}  {'target':>6}")
+    for k in (1, 2, 4, 8):
+        prod = product(fspas[:k], " & ".join(map(str, range(k))))
+        composed = ComposedCritic(critics[:k], prod, "max")
+        qs = rng.choice(np.array(prod.non_terminal_states()), size=batch)
+        composed.q_values(obs, qs)  # tabulate the product states once
+        # Interleaved rounds, best of each: both sides see the same machine load.
+        single_t, composed_t = [], []
+        for _ in range(rounds):
+            start = time.perf_counter()
+            critics[0].q_values(obs, singles[0])
+            single_t.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            composed.q_values(obs, qs)
+            composed_t.append(time.perf_counter() - start)
+        c, s1 = min(composed_t), min(single_t)
+        print(f"   {k:>3}  {1e3 * c:>11.2f}  {1e3 * s1:>9.2f}  {c / s1:>6.2f}  {k:>6}")
+
+
+def extraction(updates: int = 300) -> None:
+    print("3. extraction updates/s, traverse & interrupt, networks 300-200-100, batch 256")
+    from skillbank.skills.critics import TwinQCritic
+
+    sig = plates_signature()
+    specs = ["F(psi_r & F(psi_g & F psi_b))", "(hand_in_sight -> F psi_h) U psi_b"]
+    fspas = [to_fspa(parse(text, sig), sig) for text in specs]
+    prod = product(fspas, "0 & 1")
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-0.5, 0.8, size=(20_000, 22)).astype(np.float32)
+    for world, action_dim in (("PlatesEE-v0", 3), ("Plates-v0", 7)):
+        critics = [
+            TwinQCritic(
+                22,
+                f.n_states,
+                action_dim,
+                [300, 200, 100],
+                -np.ones(action_dim),
+                np.ones(action_dim),
+            )
+            for f in fspas
+        ]
+        composed = ComposedCritic(critics, prod, "max")
+        for objective in ("ddpg", "sac"):
+            config = ExtractionConfig(updates=updates, objective=objective)
+            _, record = extract_actor(
+                composed, obs, [-1.0] * action_dim, [1.0] * action_dim, config
+            )
+            print(f"   {world:<12} {objective:<5} {record.updates_per_second:7.1f} updates/s")
+
+
+if __name__ == "__main__":
+    latency()
+    throughput()
+    extraction()
