@@ -38,8 +38,10 @@ logger = logging.getLogger(__name__)
 DeepConfig = DQNConfig | SACConfig | TD3Config | DDPGConfig
 
 # Default reverse-curriculum radii in each world's unit (cells; metres of end-effector distance).
+# The plates' regions are 5 cm balls: a start radius of 5 cm lands most curriculum starts inside
+# the region, so the automaton advances at reset and the start teaches nothing; 10 cm does not.
 _CURRICULUM_RADII = {"skillbank/GridWorld-v0": (1.0, 15.0)}
-_PLATES_RADII = (0.05, 0.6)
+_PLATES_RADII = (0.1, 0.6)
 
 
 @dataclass(frozen=True)
