@@ -29,6 +29,8 @@ from skillbank.errors import ConfigError
 from skillbank.skills.actors import DeterministicActor, GaussianActor
 
 ProgressFn = Callable[[float, str], None]
+#: Called at every report point with the updates done so far and the actor (in eval mode).
+CheckpointFn = Callable[[int, "DeterministicActor | GaussianActor"], None]
 OBJECTIVES = ("ddpg", "sac")
 
 
@@ -100,8 +102,12 @@ def extract_actor(
     action_high: Sequence[float],
     config: ExtractionConfig,
     progress: ProgressFn | None = None,
+    checkpoint: CheckpointFn | None = None,
 ) -> tuple[DeterministicActor | GaussianActor, ExtractionRecord]:
-    """Train an actor to ascend the frozen composed critic; returns it and its record."""
+    """Train an actor to ascend the frozen composed critic; returns it and its record.
+
+    ``checkpoint`` (for learning curves) sees the actor at each of 20 report points.
+    """
     if critic.discrete:
         raise ConfigError("discrete critics need no actor: use the greedy policy")
     states = np.array(critic.product.non_terminal_states(), dtype=np.int64)
@@ -112,7 +118,9 @@ def extract_actor(
     # Small networks: one thread each is fastest, and workers share the machine's cores.
     torch.set_num_threads(config.threads)
     try:
-        return _train(critic, states, observations, action_low, action_high, config, progress)
+        return _train(
+            critic, states, observations, action_low, action_high, config, progress, checkpoint
+        )
     finally:
         torch.set_num_threads(threads)
 
@@ -125,6 +133,7 @@ def _train(
     action_high: Sequence[float],
     config: ExtractionConfig,
     progress: ProgressFn | None,
+    checkpoint: CheckpointFn | None,
 ) -> tuple[DeterministicActor | GaussianActor, ExtractionRecord]:
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
@@ -167,6 +176,12 @@ def _train(
             history.append(float(q_value.mean().detach()))
             if progress is not None:
                 progress((step + 1) / config.updates, f"extraction {step + 1}/{config.updates}")
+            if checkpoint is not None:
+                for m in modules:
+                    m.eval()
+                checkpoint(step + 1, actor)
+                for m in modules:
+                    m.train()
     for m in modules:
         m.eval()
     wall = time.perf_counter() - start
