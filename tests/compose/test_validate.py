@@ -89,3 +89,19 @@ def test_bad_options_are_refused(options: dict[str, object]) -> None:
 def test_a_policy_for_another_world_is_refused(stay_policy: Stay) -> None:
     with pytest.raises(WorldError, match="GridWorld"):
         validate_policy(stay_policy("F b"), ValidationOptions(episodes=5), world_id="plates")
+
+
+@pytest.mark.ray
+def test_ray_fan_out_gives_the_same_counts(stay_policy: Stay) -> None:
+    policy = stay_policy("F b")
+    options = {"episodes": 30, "seed": 11, "exact": False}
+    single = validate_policy(policy, ValidationOptions(**options))
+    import ray
+
+    started_here = not ray.is_initialized()
+    try:
+        fanned = validate_policy(policy, ValidationOptions(**options, workers=2, executor="ray"))
+    finally:
+        if started_here:
+            ray.shutdown()
+    assert (single.successes, single.mean_length) == (fanned.successes, fanned.mean_length)
