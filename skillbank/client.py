@@ -197,24 +197,33 @@ class Client:
                 raise error_from_response(response)
             if target.is_dir():
                 target = target / _attachment_name(response, name, version)
-            expected = response.headers.get("etag", "").strip('"')
-            digest = hashlib.sha256()
-            fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=".download-")
-            try:
-                with os.fdopen(fd, "wb") as out:
-                    for chunk in response.iter_bytes(1024 * 1024):
-                        digest.update(chunk)
-                        out.write(chunk)
-                if expected and digest.hexdigest() != expected:
-                    raise errors.ArtifactError(
-                        f"downloaded bundle has sha256 {digest.hexdigest()}, the registry "
-                        f"announced {expected}"
-                    )
-                os.replace(tmp, target)
-            except BaseException:
-                Path(tmp).unlink(missing_ok=True)
-                raise
-        return target
+            return save_verified(response, target, "bundle")
+
+
+def save_verified(response: httpx.Response, target: Path, what: str) -> Path:
+    """Stream ``response`` to ``target`` through a temporary file, checked against its ETag.
+
+    The file is moved into place only when its sha256 matches the announced one; otherwise
+    :class:`ArtifactError` is raised and nothing is left behind.
+    """
+    expected = response.headers.get("etag", "").strip('"')
+    digest = hashlib.sha256()
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=".download-")
+    try:
+        with os.fdopen(fd, "wb") as out:
+            for chunk in response.iter_bytes(1024 * 1024):
+                digest.update(chunk)
+                out.write(chunk)
+        if expected and digest.hexdigest() != expected:
+            raise errors.ArtifactError(
+                f"downloaded {what} has sha256 {digest.hexdigest()}, the registry "
+                f"announced {expected}"
+            )
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return target
 
 
 def _attachment_name(response: httpx.Response, name: str, version: str | int) -> str:

@@ -25,9 +25,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 import skillbank.sim  # noqa: F401  (registers the worlds)
+from skillbank.automata.product import ProductFSPA
 from skillbank.compose.stats import SPRT, clopper_pearson_interval, wilson_interval
 from skillbank.errors import ConfigError, WorldError
 from skillbank.runtime import ComposedPolicy, load_policy
+from skillbank.runtime.automaton import format_acceptance
 
 logger = logging.getLogger(__name__)
 ProgressFn = Callable[[float, str], None]
@@ -162,14 +164,7 @@ def _run_wave(
 def composed_formula(manifest: dict[str, Any]) -> str:
     """The TLTL text of a policy's task: the component specs under its acceptance."""
     specs = [str(c["fspa"]["spec"]) for c in manifest["components"]]
-
-    def text(tree: Any) -> str:
-        if isinstance(tree, int):
-            return f"({specs[tree]})"
-        op, *children = tree
-        return "(" + f" {op} ".join(text(child) for child in children) + ")"
-
-    return text(manifest["acceptance"])
+    return format_acceptance(manifest["acceptance"], lambda i: f"({specs[i]})")
 
 
 @dataclass(frozen=True)
@@ -227,12 +222,20 @@ def _check_world(manifest: dict[str, Any], world_id: str | None) -> str:
     return wid
 
 
-def exact_success(policy: ComposedPolicy) -> float | None:
-    """Exact success probability of a greedy policy on a world with a model (else None)."""
+def policy_product(manifest: dict[str, Any]) -> ProductFSPA:
+    """The (eager) product automaton of a policy bundle's components, with the library."""
     from skillbank.automata import FSPA
     from skillbank.automata.product import product
-    from skillbank.skills.exact import augment, success_probability
     from skillbank.spec import StateSignature
+
+    signature = StateSignature.from_dict(manifest["signature"])
+    fspas = [FSPA.from_json(c["fspa"], signature=signature) for c in manifest["components"]]
+    return product(fspas, format_acceptance(manifest["acceptance"]))
+
+
+def exact_success(policy: ComposedPolicy) -> float | None:
+    """Exact success probability of a greedy policy on a world with a model (else None)."""
+    from skillbank.skills.exact import augment, success_probability
 
     if policy.policy_type != "greedy":
         return None
@@ -246,9 +249,7 @@ def exact_success(policy: ComposedPolicy) -> float | None:
     if model_fn is None:
         return None
     model = model_fn()
-    signature = StateSignature.from_dict(manifest["signature"])
-    fspas = [FSPA.from_json(c["fspa"], signature=signature) for c in manifest["components"]]
-    prod = product(fspas, _acceptance_text(manifest["acceptance"]))
+    prod = policy_product(manifest)
     aug = augment(model, prod)
     table = np.zeros((aug.n_cells, aug.n_q), dtype=np.int64)
     cells = np.asarray(aug.cell_obs, dtype=np.float64)
@@ -257,13 +258,6 @@ def exact_success(policy: ComposedPolicy) -> float | None:
             tuples = np.tile(np.array(prod.component_states(q)), (aug.n_cells, 1))
             table[:, q] = np.argmax(policy.q_values(cells, tuples), axis=1)
     return min(1.0, max(0.0, success_probability(table, aug, horizon)))
-
-
-def _acceptance_text(tree: Any) -> str:
-    if isinstance(tree, int):
-        return str(tree)
-    op, *children = tree
-    return "(" + f" {op} ".join(_acceptance_text(c) for c in children) + ")"
 
 
 def _chunks(seeds: list[int], k: int) -> list[list[int]]:

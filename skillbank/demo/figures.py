@@ -12,19 +12,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skillbank.automata import FSPA
-from skillbank.automata.product import product
+from skillbank.compose.validate import policy_product
 from skillbank.runtime import ComposedPolicy
 from skillbank.sim.gridworld import MOVES, REGION_COLORS, GridWorldEnv
-from skillbank.spec import StateSignature
 
 
 def greedy_panels(policy: ComposedPolicy) -> list[tuple[str, NDArray[np.int64]]]:
     """``(label, action per cell)`` for each reachable non-terminal product state."""
     manifest = policy.manifest
-    signature = StateSignature.from_dict(manifest["signature"])
-    fspas = [FSPA.from_json(c["fspa"], signature=signature) for c in manifest["components"]]
-    prod = product(fspas, _acceptance_text(manifest["acceptance"]))
+    prod = policy_product(manifest)
     cells = GridWorldEnv().exact_model().cell_obs.astype(np.float64)
     panels = []
     for q in prod.non_terminal_states():
@@ -47,13 +43,6 @@ def _progress(state: dict[str, Any]) -> str:
     if state.get("trap"):
         return "failed"
     return str(state.get("progress") or "-")
-
-
-def _acceptance_text(tree: Any) -> str:
-    if isinstance(tree, int):
-        return str(tree)
-    op, *children = tree
-    return "(" + f" {op} ".join(_acceptance_text(c) for c in children) + ")"
 
 
 def save_policy_figure(policy: ComposedPolicy, title: str, path: str | Path) -> Path:

@@ -12,7 +12,7 @@ the formula's value depend on it. Terminal product states are absorbing.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -73,6 +73,14 @@ def evaluate_acceptance(tree: Any, values: Sequence[bool]) -> bool:
     op, *children = tree
     parts = (evaluate_acceptance(child, values) for child in children)
     return all(parts) if op == "&" else any(parts)
+
+
+def format_acceptance(tree: Any, leaf: Callable[[int], str] = str) -> str:
+    """Text of an acceptance tree, each component written by ``leaf`` (its index by default)."""
+    if isinstance(tree, int):
+        return leaf(tree)
+    op, *children = tree
+    return "(" + f" {op} ".join(format_acceptance(c, leaf) for c in children) + ")"
 
 
 def check_acceptance(tree: Any, n: int) -> None:

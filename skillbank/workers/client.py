@@ -6,9 +6,7 @@ are the API's own models and error answers are raised as domain errors, as in th
 
 from __future__ import annotations
 
-import hashlib
 import os
-import tempfile
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -18,7 +16,7 @@ from skillbank import errors
 from skillbank.api.routes.compositions import CompositionRead, CompositionSubmitted
 from skillbank.api.routes.jobs import JobRead
 from skillbank.api.routes.validations import ValidationRead
-from skillbank.client import Client, error_from_response
+from skillbank.client import Client, error_from_response, save_verified
 
 ProgressFn = Callable[[JobRead], None]
 
@@ -119,21 +117,4 @@ class CompositionClient(Client):
                 raise error_from_response(response)
             if target.is_dir():
                 target = target / f"composition-{composition_id}.zip"
-            expected = response.headers.get("etag", "").strip('"')
-            digest = hashlib.sha256()
-            fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=".policy-")
-            try:
-                with os.fdopen(fd, "wb") as out:
-                    for chunk in response.iter_bytes(1024 * 1024):
-                        digest.update(chunk)
-                        out.write(chunk)
-                if expected and digest.hexdigest() != expected:
-                    raise errors.ArtifactError(
-                        f"downloaded policy has sha256 {digest.hexdigest()}, the registry "
-                        f"announced {expected}"
-                    )
-                os.replace(tmp, target)
-            except BaseException:
-                Path(tmp).unlink(missing_ok=True)
-                raise
-        return target
+            return save_verified(response, target, "policy")
