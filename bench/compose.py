@@ -89,14 +89,17 @@ def throughput(batch: int = 4096, rounds: int = 30) -> None:
     rng = np.random.default_rng(0)
     obs = rng.integers(0, [8, 10], size=(batch, 2)).astype(np.float32)
     singles = [rng.integers(0, f.n_states, size=batch) for f in fspas]
-    print(f"   {'k':>3}  {'composed ms':>11}  {'single ms':>9}  {'ratio':>6}  {'target':>6}")
+    print(
+        f"   {'k':>3}  {'composed ms':>11}  {'single ms':>9}  {'ratio':>6}  {'target':>6}"
+        f"  {'k critics alone ms':>18}"
+    )
     for k in (1, 2, 4, 8):
         prod = product(fspas[:k], " & ".join(map(str, range(k))))
         composed = ComposedCritic(critics[:k], prod, "max")
         qs = rng.choice(np.array(prod.non_terminal_states()), size=batch)
         composed.q_values(obs, qs)  # tabulate the product states once
         # Interleaved rounds, best of each: both sides see the same machine load.
-        single_t, composed_t = [], []
+        single_t, composed_t, alone_t = [], [], []
         for _ in range(rounds):
             start = time.perf_counter()
             critics[0].q_values(obs, singles[0])
@@ -104,8 +107,15 @@ def throughput(batch: int = 4096, rounds: int = 30) -> None:
             start = time.perf_counter()
             composed.q_values(obs, qs)
             composed_t.append(time.perf_counter() - start)
-        c, s1 = min(composed_t), min(single_t)
-        print(f"   {k:>3}  {1e3 * c:>11.2f}  {1e3 * s1:>9.2f}  {c / s1:>6.2f}  {k:>6}")
+            start = time.perf_counter()
+            for i in range(k):
+                critics[i].q_values(obs, singles[i])
+            alone_t.append(time.perf_counter() - start)
+        c, s1, alone = min(composed_t), min(single_t), min(alone_t)
+        print(
+            f"   {k:>3}  {1e3 * c:>11.2f}  {1e3 * s1:>9.2f}  {c / s1:>6.2f}  {k:>6}"
+            f"  {1e3 * alone:>18.2f}"
+        )
 
 
 def extraction(updates: int = 300) -> None:

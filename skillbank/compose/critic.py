@@ -97,8 +97,7 @@ class ComposedCritic:
     ) -> NDArray[np.float64]:
         """Discrete: ``(n, n_actions)``; continuous: ``(n,)`` for the given actions."""
         values, relevant = self.component_values(obs, qs, actions)
-        mask = relevant.T.reshape(relevant.shape[1], relevant.shape[0], *([1] * (values.ndim - 2)))
-        return combine_values(values, np.broadcast_to(mask, values.shape), self.method, self.alpha)
+        return combine_values(values, relevant.T, self.method, self.alpha)
 
     def greedy_actions(self, obs: NDArray[Any], qs: NDArray[Any]) -> NDArray[np.int64]:
         """``argmax_a Q(s, a, q)`` for discrete critics (the extracted policy)."""

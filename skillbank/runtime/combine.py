@@ -15,20 +15,31 @@ METHODS: tuple[str, ...] = ("max", "average", "soft")
 
 
 def combine_values(
-    values: NDArray[np.float64], mask: NDArray[np.bool_], method: str, alpha: float = 1.0
+    values: NDArray[np.float64], relevant: NDArray[np.bool_], method: str, alpha: float = 1.0
 ) -> NDArray[np.float64]:
-    """Combine ``values (k, ...)`` over the components where ``mask (k, ...)`` holds."""
-    any_relevant = mask.any(axis=0)
-    if method == "max":
-        out = np.where(mask, values, -np.inf).max(axis=0)
-    elif method == "average":
-        out = np.where(mask, values, 0.0).sum(axis=0) / np.maximum(mask.sum(axis=0), 1)
-    elif method == "soft":
-        scaled = np.where(mask, values / alpha, -np.inf)
-        top = scaled.max(axis=0)
-        safe_top = np.where(np.isfinite(top), top, 0.0)
-        total = np.where(mask, np.exp(scaled - safe_top), 0.0).sum(axis=0)
-        out = alpha * (safe_top + np.log(np.where(total > 0, total, 1.0)))
-    else:
+    """Combine ``values (k, n, ...)`` over the components where ``relevant (k, n)`` holds.
+
+    Irrelevant entries are excluded by adding ``-inf`` (max, soft) or a zero weight (average),
+    one pass over the values each.
+    """
+    if method not in METHODS:
         raise ConfigError(f"unknown composition method {method!r} (use one of {METHODS})")
-    return np.where(any_relevant, out, 0.0).astype(np.float64)
+    shape = relevant.shape + (1,) * (values.ndim - 2)
+    none = ~relevant.any(axis=0)
+    if method == "average":
+        weights = relevant.reshape(shape)
+        count = np.maximum(relevant.sum(axis=0), 1).reshape(shape[1:])
+        out = (values * weights).sum(axis=0) / count
+    else:
+        penalty = np.where(relevant, 0.0, -np.inf).reshape(shape)
+        if method == "max":
+            out = (values + penalty).max(axis=0)
+        else:
+            scaled = values / alpha + penalty
+            top = scaled.max(axis=0)
+            safe = np.where(np.isfinite(top), top, 0.0)
+            with np.errstate(divide="ignore"):
+                out = alpha * (safe + np.log(np.exp(scaled - safe).sum(axis=0)))
+    out = np.asarray(out, dtype=np.float64)
+    out[none] = 0.0
+    return out

@@ -205,7 +205,6 @@ class ComposedPolicy:
         mask = np.zeros(values.shape[:2], dtype=bool)
         for row, q in enumerate(qs.tolist()):
             mask[list(self.tracker.status(q).relevant), row] = True
-        mask = np.broadcast_to(mask[:, :, None], values.shape)
         return combine_values(values, mask, self.method, self.alpha)
 
     def act(self, obs: Any) -> Any:
