@@ -26,7 +26,12 @@ INTERRUPT = "(hand_in_sight -> F psi_h) U psi_b"
 @pytest.fixture(scope="module")
 def plates_operands() -> list[Operand]:
     config = SACConfig(
-        budget=300, learning_starts=100, batch_size=32, net_arch=(32, 32), eval_episodes=1
+        budget=300,
+        learning_starts=100,
+        batch_size=32,
+        buffer_size=1_000,
+        net_arch=(32, 32),
+        eval_episodes=1,
     )
     operands = []
     for name, spec in (("traverse", TRAVERSE), ("interrupt", INTERRUPT)):
