@@ -33,7 +33,9 @@ def register(groups: Groups) -> None:
     train.set_defaults(func=cmd_train)
 
     export = groups["skill"].add_parser("export", help="turn a trained SB3 model into a bundle")
-    export.add_argument("model", help="the SB3 model's .zip (your own file)")
+    export.add_argument(
+        "model", help="your own SB3 model .zip (SB3 unpickles it: never a file from elsewhere)"
+    )
     export.add_argument("spec", help="the TLTL specification it was trained for")
     export.add_argument("--world", required=True)
     export.add_argument("--name", required=True)
