@@ -23,7 +23,7 @@ GRID_CELLS = 8 * 10
 GRID_ACTIONS = 5
 GRID_PREDICATES = {
     "r": "(1 < x < 3) & (1 < y < 3)",
-    "g": "(4 < x < 6) & (1 < y < 3)",
+    "g": "(4 < x < 6) & (4 < y < 6)",
     "b": "(1 < x < 3) & (6 < y < 8)",
 }
 POSTGRES_URL = os.environ.get(
@@ -159,6 +159,8 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Any, postgres_ok: boo
         yield f"sqlite:///{tmp_path / 'registry.db'}"
         return
     if not postgres_ok:
+        if os.environ.get("SKILLBANK_REQUIRE_POSTGRES"):
+            pytest.fail(f"PostgreSQL not reachable at {POSTGRES_URL} (required in CI)")
         pytest.skip(f"PostgreSQL not reachable at {POSTGRES_URL}")
     worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
     name = f"skillbank_test_{worker}_{uuid.uuid4().hex[:10]}"
