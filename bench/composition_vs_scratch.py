@@ -188,7 +188,15 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cache", default="bench/out/skills")
     parser.add_argument("--out", default="bench/out")
+    parser.add_argument("--only-skill", choices=list(SPECS), help="train one skill and stop")
     args = parser.parse_args()
+    if args.only_skill:
+        SPECS_ONLY = {args.only_skill: SPECS[args.only_skill]}
+        SPECS.clear()
+        SPECS.update(SPECS_ONLY)
+        torch.set_num_threads(1)
+        learn_skills(args)
+        return
     torch.set_num_threads(1)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

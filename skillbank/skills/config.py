@@ -211,11 +211,17 @@ class DQNConfig(_DeepConfig):
 
 @dataclass(frozen=True)
 class SACConfig(_DeepConfig):
-    """SB3 SAC (Haarnoja et al. 2018) with automatic entropy tuning."""
+    """SB3 SAC (Haarnoja et al. 2018) with automatic entropy tuning.
+
+    :param ent_coef: SB3's entropy coefficient; ``"auto_0.01"`` tunes it automatically from
+        0.01. With the default start of 1.0 the entropy bonus dwarfs the sparse automaton
+        rewards of the plates worlds and SAC learned nothing in 10K steps of a single reach
+        (``F psi_r``); started at 0.01 it reached 15% in 8K steps on the same budget.
+    """
 
     algorithm: ClassVar[str] = "sac"
     tau: float = 0.005
-    ent_coef: str = "auto"
+    ent_coef: str = "auto_0.01"
 
 
 @dataclass(frozen=True)
