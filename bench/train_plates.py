@@ -79,6 +79,7 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
         random_automaton_reset=args.random_automaton_reset,
         eval_episodes=args.eval_episodes,
         seed=args.seed,
+        ent_coef=args.ent_coef,
     )
     train_env = make_env(world_id, fspa, config)
     eval_env = make_env(world_id, fspa, config, training=False)
@@ -142,6 +143,7 @@ def main() -> None:
     parser.add_argument(
         "--random-automaton-reset", action=argparse.BooleanOptionalAction, default=True
     )
+    parser.add_argument("--ent-coef", default="auto", help="SB3 SAC entropy coefficient")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (be polite)")
     parser.add_argument("--json", default=None, help="also write the figures to this file")
