@@ -7,6 +7,7 @@ guards to the states of ``Omega(q) = {q' != q, q' not the trap}``, as a minimal 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -59,6 +60,33 @@ def dnf_robustness(clauses: DNFClauses, rho: FloatArray) -> FloatArray:
         for atom, positive in clause:
             value = np.minimum(value, rho[..., atom] if positive else -rho[..., atom])
         out = np.maximum(out, value)
+    return out
+
+
+def gated_dnf_robustness(
+    clauses: DNFClauses, rho: FloatArray, truth: NDArray[np.bool_], actionable: Sequence[bool]
+) -> FloatArray:
+    """``rho(s, D(q))`` over actionable literals, each clause gated by its other literals.
+
+    A clause's non-actionable literals are decided by the environment, not by the agent: the
+    clause counts (with the min over its actionable literals) only where they hold at ``s``,
+    and a clause with no actionable literal is dropped. Dropping the non-actionable literals
+    outright, the literal reading of THEORY.md sec. 3, turns ``hand_in_sight & !psi_h`` into
+    ``!psi_h`` and rewards interrupt's agent on nearly every step for staying in place.
+    """
+    out = np.full(rho.shape[:-1], -np.inf)
+    for clause in clauses:
+        value = np.full(rho.shape[:-1], np.inf)
+        gate = np.ones(rho.shape[:-1], dtype=bool)
+        acts = 0
+        for atom, positive in clause:
+            if actionable[atom]:
+                acts += 1
+                value = np.minimum(value, rho[..., atom] if positive else -rho[..., atom])
+            else:
+                gate &= truth[..., atom] if positive else ~truth[..., atom]
+        if acts:
+            out = np.maximum(out, np.where(gate, value, -np.inf))
     return out
 
 
@@ -228,8 +256,9 @@ class FSPA:
     def d_robustness(self, qs: object, states: object, actionable_only: bool = True) -> FloatArray:
         """``rho(s, D(q)) = max_i min_j rho(s, l_ij)``; ``-inf`` where ``D(q)`` has no clause.
 
-        With ``actionable_only`` each clause keeps its actionable literals only and a clause
-        left with none is dropped (THEORY.md sec. 3).
+        With ``actionable_only`` (the reward's form) each clause takes the min over its
+        actionable literals, counts only where its non-actionable literals hold at ``s``
+        (:func:`gated_dnf_robustness`), and is dropped if it has no actionable literal.
         """
         q_arr = self._check_states(qs)
         rho = self.atom_robustness(states)
@@ -237,14 +266,22 @@ class FSPA:
             raise ShapeError(
                 f"automaton states {q_arr.shape} and MDP states {rho.shape[:-1]} do not match"
             )
+        truth = self._compiled.truth(states) if actionable_only else None
         out = np.full(q_arr.shape, -np.inf)
         for q in np.unique(q_arr).tolist():
             mask = q_arr == q
-            out[mask] = dnf_robustness(self.reward_clauses(q, actionable_only), rho[mask])
+            if truth is None:
+                out[mask] = dnf_robustness(self.D(q), rho[mask])
+            else:
+                out[mask] = gated_dnf_robustness(self.D(q), rho[mask], truth[mask], self.actionable)
         return out
 
     def reward_clauses(self, q: int, actionable_only: bool = True) -> DNFClauses:
-        """The clauses of ``D(q)`` the reward follows (actionable literals only, if asked)."""
+        """The clauses of ``D(q)`` the reward follows (actionable literals only, if asked).
+
+        The reward also gates each clause by its non-actionable literals; see
+        :func:`gated_dnf_robustness` and :meth:`d_robustness`.
+        """
         clauses = self.D(q)
         if not actionable_only:
             return clauses

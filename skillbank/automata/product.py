@@ -25,6 +25,7 @@ from skillbank.automata.fspa import (
     FloatArray,
     IntArray,
     dnf_robustness,
+    gated_dnf_robustness,
     rewards_from_robustness,
     valuations,
 )
@@ -74,6 +75,7 @@ class ProductFSPA:
             union.update(zip(c.atoms, c.atom_formulas, strict=True))
         self.atoms: tuple[str, ...] = tuple(sorted(union))
         self.atom_formulas = tuple(union[t] for t in self.atoms)
+        self.actionable = tuple(self.signature.is_actionable(a) for a in self.atom_formulas)
         position = {t: i for i, t in enumerate(self.atoms)}
         self._proj = [np.array([position[t] for t in c.atoms], dtype=np.int64) for c in components]
         self._compiled = compile_atoms(self.atom_formulas, self.signature)
@@ -333,15 +335,23 @@ class ProductFSPA:
         return result
 
     def d_robustness(self, qs: object, states: object, actionable_only: bool = True) -> FloatArray:
-        """``rho(s, D(q))``: ``max`` over the relevant components of ``rho(s, D_i(q_i))``."""
+        """``rho(s, D(q))``: ``max`` over the relevant components of ``rho(s, D_i(q_i))``.
+
+        With ``actionable_only`` clauses are gated by their non-actionable literals, as in
+        :meth:`FSPA.d_robustness`; the gate is per clause, so the identity still holds.
+        """
         q_arr = self._check_states(qs)
         rho = self._compiled.robustness(states)
         if rho.shape[:-1] != q_arr.shape:
             raise ShapeError(f"{q_arr.shape} product states for states {rho.shape[:-1]}")
+        truth = self._compiled.truth(states) if actionable_only else None
         out = np.full(q_arr.shape, -np.inf)
         for q in np.unique(q_arr).tolist():
             mask = q_arr == q
-            out[mask] = dnf_robustness(self.reward_clauses(q, actionable_only), rho[mask])
+            if truth is None:
+                out[mask] = dnf_robustness(self.D(q), rho[mask])
+            else:
+                out[mask] = gated_dnf_robustness(self.D(q), rho[mask], truth[mask], self.actionable)
         return out
 
     def reward(

@@ -67,7 +67,19 @@ class FSPATransition:
         self.mode: RewardMode = mode
         self.step_penalty = step_penalty
         self._next: list[list[int]] = fspa.next_table.tolist()
-        self._clauses = [fspa.reward_clauses(q) for q in range(fspa.n_states)]
+        # Per state: each clause of D(q) as (actionable literals, gating literals), the form
+        # the reward takes (see skillbank.automata.fspa.gated_dnf_robustness).
+        self._clauses = [
+            [
+                (
+                    [lit for lit in clause if fspa.actionable[lit[0]]],
+                    [lit for lit in clause if not fspa.actionable[lit[0]]],
+                )
+                for clause in fspa.D(q)
+                if any(fspa.actionable[lit[0]] for lit in clause)
+            ]
+            for q in range(fspa.n_states)
+        ]
 
     def __call__(
         self, q: int, state: FloatArray, index: int | None = None
@@ -80,9 +92,11 @@ class FSPATransition:
         else:  # on a predicate's boundary (or NaN) the sign does not decide: exact truth
             valuation = int(fspa.valuation(state[None, :])[0])
         d_rho = -math.inf  # rho(D(q)) = max over clauses of min over literals (THEORY sec. 3)
-        for clause in self._clauses[q]:
+        for acts, gates in self._clauses[q]:
+            if any(bool((valuation >> atom) & 1) != positive for atom, positive in gates):
+                continue  # a non-actionable literal is false here: the clause is not in force
             value = math.inf
-            for atom, positive in clause:
+            for atom, positive in acts:
                 value = min(value, rho[atom] if positive else -rho[atom])
             d_rho = max(d_rho, value)
         if self.mode == "indicator":

@@ -120,8 +120,12 @@ def test_product_reward_is_the_max_of_the_relevant_component_rewards(
             for i in rel
         ]
         assert indicator[k] == (max(ind) if ind else -penalty)
-        clauses = [bool(p.components[i].reward_clauses(comp[i])) for i in rel]
-        if rel and all(clauses):
+        # Dense rewards are 0 where a component has no clause in force at s (none, or all
+        # gated off by non-actionable literals); the max identity holds where each has one.
+        active = [
+            np.isfinite(p.components[i].d_robustness([comp[i]], states[k : k + 1])[0]) for i in rel
+        ]
+        if rel and all(active):
             den = [
                 p.components[i].reward([comp[i]], states[k : k + 1], "dense", penalty)[0]
                 for i in rel
