@@ -60,9 +60,20 @@ def grid_bundle(replay_bytes: int, name: str = "reach_b") -> SkillBundle:
         observation_space={"type": "box", "shape": [2], "low": [0, 0], "high": [7, 9]},
         action_space={"type": "discrete", "n": 5},
         algorithm="tabular_q",
+        config={"algorithm": "tabular_q"},
         discount=0.95,
         reward_mode="indicator",
-        critic={"kind": "tabular", "arch": {"n_cells": 80, "n_q": fspa.n_states}},
+        critic={
+            "kind": "tabular",
+            "arch": {
+                "n_cells": 80,
+                "n_fspa_states": fspa.n_states,
+                "n_actions": 5,
+                "width": 8,
+                "height": 10,
+                "order": "y_major",
+            },
+        },
     )
     replay = {
         "obs": rng.random((n, 2), dtype=np.float32),
@@ -73,7 +84,7 @@ def grid_bundle(replay_bytes: int, name: str = "reach_b") -> SkillBundle:
         "fspa_q": rng.integers(0, 2, n),
         "fspa_next_q": rng.integers(0, 2, n),
     }
-    critic = {"q_table": rng.random((80 * fspa.n_states, 5), dtype=np.float32)}
+    critic = {"table": rng.random((80, fspa.n_states, 5), dtype=np.float32)}
     return SkillBundle(manifest, critic, None, replay)
 
 

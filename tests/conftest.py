@@ -1,7 +1,7 @@
 """Shared fixtures: small hand-made skill bundles and registry databases (SQLite, PostgreSQL).
 
 ``make_bundle(...)`` builds a grid-world skill for a spec (default ``F b``) with a tabular
-critic ``q_table`` of shape ``(n_cells * n_q, 5)`` and a tiny replay buffer. Database fixtures
+critic ``table`` of shape ``(n_cells, n_q, 5)`` and a tiny replay buffer. Database fixtures
 give each test a fresh database: a SQLite file in ``tmp_path``, or a PostgreSQL database
 created per test (named after the xdist worker) and dropped afterwards.
 """
@@ -57,6 +57,33 @@ def fspa_json(spec: str) -> tuple[dict[str, Any], dict[str, Any], int]:
     return signature.to_dict(), fspa.to_json(), int(fspa.n_states)
 
 
+TABULAR_ARCH = {
+    "n_cells": GRID_CELLS,
+    "n_actions": GRID_ACTIONS,
+    "width": 8,
+    "height": 10,
+    "order": "y_major",
+}
+ACTOR_ARCH = {
+    "obs_dim": 2,
+    "action_dim": 1,
+    "hidden": [4],
+    "activation": "relu",
+    "action_low": [-1.0],
+    "action_high": [1.0],
+}
+
+
+def _actor_tensors(n_q: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Weights of a small deterministic actor (the layout the skills package rebuilds)."""
+    from skillbank.skills.actors import DeterministicActor
+
+    actor = DeterministicActor(2, n_q, 1, [4], np.array([-1.0]), np.array([1.0]))
+    return {
+        k: v + rng.normal(size=v.shape).astype(np.float32) for k, v in actor.state_dict().items()
+    }
+
+
 def make_bundle(
     name: str = "reach_b",
     spec: str = "F b",
@@ -87,14 +114,16 @@ def make_bundle(
         },
         action_space={"type": "discrete", "n": GRID_ACTIONS},
         algorithm="tabular_q",
-        config={"learning_rate": 0.1, "horizon": 200},
+        config={"algorithm": "tabular_q", "learning_rate": 0.1, "horizon": 200},
         discount=0.95,
         reward_mode="indicator",
-        critic={"kind": "tabular", "arch": {"n_cells": GRID_CELLS, "n_q": n_q}},
-        actor={"kind": "mlp_actor", "arch": {"hidden": [4]}} if with_actor else None,
+        critic={"kind": "tabular", "arch": TABULAR_ARCH | {"n_fspa_states": n_q}},
+        actor={"kind": "deterministic", "arch": ACTOR_ARCH | {"n_fspa_states": n_q}}
+        if with_actor
+        else None,
         training_record={"episodes": 10, "success_rate": 1.0},
     )
-    critic = {"q_table": rng.random((GRID_CELLS * n_q, GRID_ACTIONS), dtype=np.float32)}
+    critic = {"table": rng.random((GRID_CELLS, n_q, GRID_ACTIONS), dtype=np.float32)}
     replay = {
         "obs": rng.integers(0, 8, (n, 2)).astype(np.float32),
         "actions": rng.integers(0, GRID_ACTIONS, n).astype(np.int64),
@@ -104,7 +133,7 @@ def make_bundle(
         "fspa_q": rng.integers(0, n_q, n).astype(np.int64),
         "fspa_next_q": rng.integers(0, n_q, n).astype(np.int64),
     }
-    actor = {"w": rng.random((2, 4), dtype=np.float32)} if with_actor else None
+    actor = _actor_tensors(n_q, rng) if with_actor else None
     return SkillBundle(manifest, critic, actor, replay, {"returns": [1.0, 2.0]})
 
 

@@ -69,3 +69,41 @@ def admit(manifest: BundleManifest) -> Admission:
         )
     predicates = tuple(sorted({a.name for a in atoms(formula) if isinstance(a, Atom)}))
     return Admission(manifest.world_id, expected, str(formula), predicates)
+
+
+def check_models(source: Any, manifest: BundleManifest, limits: Any) -> None:
+    """Rebuild the bundle's critic, actor and training config from what it holds.
+
+    A bundle whose tensors match its manifest but whose critic description does not fit them
+    (or names an unknown kind, or a config no trainer reads) could be stored but never
+    composed: refuse it now. Only the critic and actor files are read (they are small);
+    safetensors parses them without unpickling anything.
+    """
+    from safetensors import SafetensorError
+    from safetensors.numpy import load as load_tensors
+
+    from skillbank.errors import SkillbankError
+    from skillbank.skills.actors import actor_from_arrays
+    from skillbank.skills.bundle import ACTOR_FILE, CRITIC_FILE
+    from skillbank.skills.bundle.zipformat import open_source
+    from skillbank.skills.config import config_from_dict
+    from skillbank.skills.critics import critic_from_arrays
+
+    src = open_source(source, limits)
+    try:
+
+        def tensors(name: str) -> dict[str, Any]:
+            try:
+                return dict(load_tensors(b"".join(src.iter_chunks(name))))
+            except SafetensorError as exc:
+                raise ArtifactError(f"{name}: {exc}") from None
+
+        try:
+            critic_from_arrays(manifest.critic.kind, manifest.critic.arch, tensors(CRITIC_FILE))
+            if manifest.actor is not None:
+                actor_from_arrays(manifest.actor.kind, manifest.actor.arch, tensors(ACTOR_FILE))
+            config_from_dict({**manifest.config, "algorithm": manifest.algorithm})
+        except SkillbankError as exc:
+            raise ArtifactError(f"the bundle's models cannot be rebuilt: {exc.message}") from exc
+    finally:
+        src.close()

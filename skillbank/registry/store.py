@@ -25,7 +25,7 @@ from sqlalchemy.orm import Session
 from skillbank.config import Settings
 from skillbank.errors import ConflictError, SkillNotFoundError, close_matches
 from skillbank.registry import queries
-from skillbank.registry.admission import Admission, admit
+from skillbank.registry.admission import Admission, admit, check_models
 from skillbank.registry.blobs import BlobStore, insert_ignore
 from skillbank.registry.db import Database
 from skillbank.registry.domain import GcReport, Skill, SkillPage, SkillVersion, World
@@ -102,7 +102,9 @@ class Registry:
         """Verify, admit and store a bundle (directory, zip path or zip bytes)."""
         limits = limits or BundleLimits()
         verified = verify_bundle(source, limits)
-        return self.register(verified, source, admit(verified.manifest), created_by, limits)
+        admission = admit(verified.manifest)
+        check_models(source, verified.manifest, limits)
+        return self.register(verified, source, admission, created_by, limits)
 
     def register(
         self,

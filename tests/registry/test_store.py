@@ -40,7 +40,7 @@ def test_registered_bundle_is_served_byte_for_byte(
     middle = b"".join(registry.iter_bundle(version, 1000, 90_000))
     assert middle == served[1000:90_000]
     loaded = load_bundle(served)
-    assert loaded.critic["q_table"].tobytes() == bundle.critic["q_table"].tobytes()
+    assert loaded.critic["table"].tobytes() == bundle.critic["table"].tobytes()
 
 
 def test_registering_a_directory_gives_the_same_digest(

@@ -77,7 +77,7 @@ def test_round_trip_keeps_every_tensor(
     _assert_same(loaded.actor, bundle.actor)
     assert loaded.metrics == bundle.metrics
     assert loaded.manifest.spec == "F b"
-    assert loaded.manifest.files["critic.safetensors"].tensors["q_table"].dtype == "float32"
+    assert loaded.manifest.files["critic.safetensors"].tensors["table"].dtype == "float32"
 
 
 def test_dir_and_zip_have_the_same_canonical_digest(
@@ -131,9 +131,9 @@ def test_flipped_byte_in_zip_is_refused(tmp_path: Path, bundle_factory: BundleFa
 
 def test_wrong_shape_is_refused(bundle_dir: Path) -> None:
     q = np.zeros((3, 5), np.float32)
-    (bundle_dir / "critic.safetensors").write_bytes(safetensors.numpy.save({"q_table": q}))
+    (bundle_dir / "critic.safetensors").write_bytes(safetensors.numpy.save({"table": q}))
     _redeclare(bundle_dir, "critic.safetensors")
-    with pytest.raises(ArtifactError, match=r"tensor 'q_table' is float32\[3, 5\].*manifest says"):
+    with pytest.raises(ArtifactError, match=r"tensor 'table' is float32\[3, 5\].*manifest says"):
         load_bundle(bundle_dir)
     with pytest.raises(ArtifactError, match="manifest says"):
         verify_bundle(bundle_dir)
@@ -141,8 +141,8 @@ def test_wrong_shape_is_refused(bundle_dir: Path) -> None:
 
 def test_wrong_dtype_is_refused(bundle_dir: Path) -> None:
     loaded = load_bundle(bundle_dir)
-    q = loaded.critic["q_table"].astype(np.float64)
-    (bundle_dir / "critic.safetensors").write_bytes(safetensors.numpy.save({"q_table": q}))
+    q = loaded.critic["table"].astype(np.float64)
+    (bundle_dir / "critic.safetensors").write_bytes(safetensors.numpy.save({"table": q}))
     _redeclare(bundle_dir, "critic.safetensors")
     with pytest.raises(ArtifactError, match="float64"):
         load_bundle(bundle_dir)
@@ -173,7 +173,7 @@ def test_truncated_zip_is_refused(tmp_path: Path, bundle_factory: BundleFactory)
 
 @pytest.mark.parametrize("redeclared", [False, True])
 def test_pickle_renamed_safetensors_is_refused(bundle_dir: Path, redeclared: bool) -> None:
-    payload = pickle.dumps({"q_table": np.zeros((4, 5), np.float32)})
+    payload = pickle.dumps({"table": np.zeros((4, 5), np.float32)})
     (bundle_dir / "critic.safetensors").write_bytes(payload)
     if redeclared:
         _redeclare(bundle_dir, "critic.safetensors")
