@@ -180,7 +180,8 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Obs, dict[str, Any]]:
-        """Reset the world, let the automaton read ``s_0``; redraw starts decided by ``s_0``."""
+        """Reset the world, let the automaton read ``s_0``; redraw starts decided by ``s_0``
+        and curriculum starts that already made their progress."""
         if seed is not None:
             self._rng = np.random.default_rng(np.random.SeedSequence([seed, 0xF5FA]))
         automaton = self.automaton
@@ -190,10 +191,14 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
             if self.random_automaton_reset:
                 q_pre = int(non_terminal[int(self._rng.integers(len(non_terminal)))])
             world_seed = seed if attempt == 0 else None
-            obs, info = self.env.reset(seed=world_seed, options=self._start_options(q_pre, options))
+            start = self._start_options(q_pre, options)
+            near = "start_near" in start and "start_near" not in (options or {})
+            obs, info = self.env.reset(seed=world_seed, options=start)
             state = np.asarray(obs, dtype=np.float64)
             q0, rho, _ = self._transition(q_pre, state, info.get("state_index"))
-            if not self._facts(q0)[1]:
+            # A curriculum start that already made the progress it was placed near teaches
+            # nothing: redraw it, like a start decided by s_0.
+            if not self._facts(q0)[1] and not (near and q0 != q_pre):
                 break
         else:
             logger.warning("every start in %d tries was already decided by s_0", attempt + 1)

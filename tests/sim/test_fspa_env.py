@@ -193,3 +193,17 @@ def test_custom_regions_need_a_matching_automaton() -> None:
     _, info = env.reset(seed=0, options={"cell": (1, 0)})
     _, reward, terminated, _, info = env.step(2)
     assert reward == 1.0 and terminated and info["satisfied"]
+
+
+def test_curriculum_starts_that_already_made_progress_are_redrawn() -> None:
+    from skillbank.sim.fspa_env import ReverseCurriculum, make_fspa_env
+
+    curriculum = ReverseCurriculum(initial_radius=1.0, final_radius=1.0, widen_episodes=1)
+    env = make_fspa_env("skillbank/GridWorld-v0", "F(r & F g)", curriculum=curriculum)
+    starts = []
+    for seed in range(60):
+        obs, info = env.reset(seed=seed)
+        starts.append((tuple(obs[:2].tolist()), info["fspa_state"]))
+    # every start is within one cell of r, none on it (that would have advanced the automaton)
+    assert all(q == 0 for _, q in starts)
+    assert all(abs(x - 2) + abs(y - 2) == 1 for (x, y), _ in starts)
