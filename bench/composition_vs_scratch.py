@@ -82,7 +82,8 @@ def learn_skills(args: argparse.Namespace) -> tuple[list[TrainedSkill], dict[str
             config = SACConfig(budget=args.skill_budget, seed=args.seed, **SHAPING)
             skill = train_skill(args.world, spec, config, show_progress_bar=False)
             save_bundle(to_bundle(skill, name), path)
-        times[name] = time.perf_counter() - start
+        # a cached skill reports the wall time its training took
+        times[name] = skill.record.wall_time_s if path.exists() else time.perf_counter() - start
         rate = skill.record.eval_success_rate
         print(f"  {name}: SAC {args.skill_budget} steps, {times[name]:.0f} s, success {rate}")
         skills.append(skill)
