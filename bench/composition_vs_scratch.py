@@ -68,11 +68,14 @@ def _policy(skills: list[TrainedSkill], names: list[str], actor: Actor, method: 
     )
 
 
-def learn_skills(args: argparse.Namespace) -> tuple[list[TrainedSkill], dict[str, float]]:
+def learn_skills(
+    args: argparse.Namespace, names: list[str] | None = None
+) -> tuple[list[TrainedSkill], dict[str, float]]:
     skills, times = [], {}
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
-    for name, spec in SPECS.items():
+    for name in names or list(SPECS):
+        spec = SPECS[name]
         path = cache / f"{name}_{args.world.split('/')[-1]}_{args.skill_budget}.zip"
         start = time.perf_counter()
         if path.exists():
@@ -192,11 +195,8 @@ def main() -> None:
     parser.add_argument("--only-skill", choices=list(SPECS), help="train one skill and stop")
     args = parser.parse_args()
     if args.only_skill:
-        SPECS_ONLY = {args.only_skill: SPECS[args.only_skill]}
-        SPECS.clear()
-        SPECS.update(SPECS_ONLY)
         torch.set_num_threads(1)
-        learn_skills(args)
+        learn_skills(args, [args.only_skill])
         return
     torch.set_num_threads(1)
     out = Path(args.out)
