@@ -20,6 +20,7 @@ from skillbank.skills.exact import (
     GridModelLike,
     augment,
     greedy_policy,
+    greedy_policy_of,
     optimal_success_probability,
     success_probability,
     value_iteration,
@@ -85,14 +86,6 @@ def start_value(aug: AugmentedModel, values: NDArray[Any]) -> float:
     return float(start.mean())
 
 
-def tabulate_greedy(critic: ComposedCritic, aug: AugmentedModel) -> NDArray[np.int64]:
-    """The composed critic's greedy action in every ``(cell, product state)``."""
-    n_cells, n_q = aug.n_cells, aug.n_q
-    obs = np.repeat(aug.cell_obs, n_q, axis=0)
-    qs = np.tile(np.arange(n_q, dtype=np.int64), n_cells)
-    return critic.greedy_actions(obs, qs).reshape(n_cells, n_q)
-
-
 def _probability(p: float) -> float:
     """Clip the last bits of rounding that dynamic programming leaves above 1 or below 0."""
     return min(1.0, max(0.0, p))
@@ -129,6 +122,6 @@ def exact_composition(
     Returns the report, the composed policy ``pi[s, q]`` and the optimal one of the product.
     """
     aug = augment(model, critic.product)
-    composed = tabulate_greedy(critic, aug)
+    composed = greedy_policy_of(critic, aug.cell_obs, aug.n_q)
     optimal = greedy_policy(value_iteration(aug, discount).q_table)
     return exact_report(composed, aug, discount, horizon), composed, optimal

@@ -22,7 +22,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from skillbank.automata.acceptance import Acceptance
@@ -32,10 +31,11 @@ from skillbank.compose.exact import exact_composition, exact_report
 from skillbank.compose.extract import OBJECTIVES, ExtractionConfig, extract_actor
 from skillbank.compose.package import PolicyComponent, policy_bundle_bytes
 from skillbank.compose.query import Query, QueryAnd, QueryNode, QueryOr, SkillRef
+from skillbank.compose.validate import world_model
 from skillbank.errors import ConfigError, IncompatibleSkillsError
 from skillbank.runtime.combine import METHODS
 from skillbank.skills.bundle import SkillBundle
-from skillbank.skills.exact import augment, greedy_policy
+from skillbank.skills.exact import augment, greedy_policy_of
 from skillbank.skills.skill import TrainedSkill, skill_from_bundle
 
 logger = logging.getLogger(__name__)
@@ -215,25 +215,21 @@ def _exact_figures(
     skills: Sequence[TrainedSkill], critic: ComposedCritic, world_id: str
 ) -> dict[str, Any] | None:
     """Exact composed-vs-optimal figures, and each skill's own, on a world with a model."""
-    env = gym.make(world_id)
-    try:
-        model_fn = getattr(env.unwrapped, "exact_model", None)
-        horizon = int(getattr(env.unwrapped, "horizon", 200))
-    finally:
-        env.close()
-    if model_fn is None or critic.product.lazy:
+    if critic.product.lazy:
         return None
-    model = model_fn()
+    model, horizon = world_model(world_id)
+    if model is None:
+        return None
     discount = skills[0].discount
     report, composed, optimal = exact_composition(model, critic, discount, horizon)
     per_skill = []
     for s in skills:
         aug = augment(model, s.fspa, reward_mode=s.reward_mode)
-        n_q = aug.n_q
-        obs = np.repeat(aug.cell_obs, n_q, axis=0)
-        qs = np.tile(np.arange(n_q, dtype=np.int64), aug.n_cells)
-        values = s.critic.q_values(obs, qs).reshape(aug.n_cells, n_q, -1)
-        per_skill.append(exact_report(greedy_policy(values), aug, discount, horizon).to_dict())
+        per_skill.append(
+            exact_report(
+                greedy_policy_of(s.critic, aug.cell_obs, aug.n_q), aug, discount, horizon
+            ).to_dict()
+        )
     agreement = float(np.mean(composed == optimal))
     return {"composed": report.to_dict(), "skills": per_skill, "policy_agreement": agreement}
 

@@ -127,6 +127,16 @@ class _Episode:
     automaton: tuple[int, ...] = ()
 
 
+def world_model(world_id: str) -> tuple[Any, int]:
+    """A world's exact model (None when it has none) and its episode horizon."""
+    env = gym.make(world_id)
+    try:
+        model_fn = getattr(env.unwrapped, "exact_model", None)
+        return (None if model_fn is None else model_fn()), _world_horizon(env)
+    finally:
+        env.close()
+
+
 def _run_wave(
     policy: ComposedPolicy, envs: list[gym.Env[Any, Any]], seeds: list[int], horizon: int
 ) -> list[_Episode]:
@@ -240,24 +250,25 @@ def exact_success(policy: ComposedPolicy) -> float | None:
     if policy.policy_type != "greedy":
         return None
     manifest = policy.manifest
-    env = gym.make(manifest["world_id"])
-    try:
-        model_fn = getattr(env.unwrapped, "exact_model", None)
-        horizon = _world_horizon(env)
-    finally:
-        env.close()
-    if model_fn is None:
+    model, horizon = world_model(manifest["world_id"])
+    if model is None:
         return None
-    model = model_fn()
     prod = policy_product(manifest)
     aug = augment(model, prod)
-    table = np.zeros((aug.n_cells, aug.n_q), dtype=np.int64)
-    cells = np.asarray(aug.cell_obs, dtype=np.float64)
-    for q in range(aug.n_q):
-        if q < prod.n_states and not prod.is_terminal(q):
-            tuples = np.tile(np.array(prod.component_states(q)), (aug.n_cells, 1))
-            table[:, q] = np.argmax(policy.q_values(cells, tuples), axis=1)
+    table = greedy_table(policy, prod, aug.cell_obs, aug.n_q)
     return min(1.0, max(0.0, success_probability(table, aug, horizon)))
+
+
+def greedy_table(
+    policy: ComposedPolicy, prod: ProductFSPA, cell_obs: NDArray[Any], n_q: int | None = None
+) -> NDArray[np.int64]:
+    """A greedy policy's action in every (cell, product state); terminal states get 0."""
+    cells = np.asarray(cell_obs, dtype=np.float64)
+    table = np.zeros((len(cells), prod.n_states if n_q is None else n_q), dtype=np.int64)
+    for q in prod.non_terminal_states():
+        tuples = np.tile(np.array(prod.component_states(q)), (len(cells), 1))
+        table[:, q] = np.argmax(policy.q_values(cells, tuples), axis=1)
+    return table
 
 
 def _chunks(seeds: list[int], k: int) -> list[list[int]]:

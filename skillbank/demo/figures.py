@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skillbank.compose.validate import policy_product
+from skillbank.compose.validate import greedy_table, policy_product
 from skillbank.runtime import ComposedPolicy
 from skillbank.sim.gridworld import MOVES, REGION_COLORS, GridWorldEnv
 
@@ -21,12 +21,12 @@ def greedy_panels(policy: ComposedPolicy) -> list[tuple[str, NDArray[np.int64]]]
     """``(label, action per cell)`` for each reachable non-terminal product state."""
     manifest = policy.manifest
     prod = policy_product(manifest)
-    cells = GridWorldEnv().exact_model().cell_obs.astype(np.float64)
+    cells = GridWorldEnv().exact_model().cell_obs
+    table = greedy_table(policy, prod, cells)
     panels = []
     for q in prod.non_terminal_states():
         states = prod.component_states(q)
-        tuples = np.tile(np.array(states), (len(cells), 1))
-        actions = np.argmax(policy.q_values(cells, tuples), axis=1).astype(np.int64)
+        actions = table[:, q]
         todo = " ; ".join(
             _progress(c["fspa"]["states"][qi])
             for c, qi in zip(manifest["components"], states, strict=True)

@@ -254,3 +254,12 @@ def state_visitation(
         )
         visits += mass
     return visits
+
+
+def greedy_policy_of(critic: Any, cell_obs: NDArray[np.float32], n_q: int) -> NDArray[np.int64]:
+    """``pi[s, q] = argmax_a Q(cell_obs[s], q, a)`` of a discrete critic over every cell."""
+    n_cells = len(cell_obs)
+    obs = np.repeat(cell_obs, n_q, axis=0)
+    qs = np.tile(np.arange(n_q), n_cells)
+    values = critic.q_values(obs, qs)
+    return np.asarray(values.argmax(axis=1).reshape(n_cells, n_q), dtype=np.int64)

@@ -18,12 +18,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from numpy.typing import NDArray
 
 from skillbank.errors import ConfigError
 from skillbank.skills.actors import Actor
 from skillbank.skills.config import DDPGConfig, DQNConfig, SACConfig, TD3Config
 from skillbank.skills.critics import Critic
+from skillbank.skills.exact import greedy_policy_of
 from skillbank.skills.record import (
     ProgressHook,
     Replay,
@@ -271,12 +271,3 @@ def _exact_success(
         "exact_success_probability": success_probability(policy, aug, horizon),
         "optimal_success_probability": optimal_success_probability(aug, horizon),
     }
-
-
-def greedy_policy_of(critic: Critic, cell_obs: NDArray[np.float32], n_q: int) -> NDArray[np.int64]:
-    """``pi[s, q] = argmax_a Q(cell_obs[s], q, a)`` of a discrete critic over every cell."""
-    n_cells = len(cell_obs)
-    obs = np.repeat(cell_obs, n_q, axis=0)
-    qs = np.tile(np.arange(n_q), n_cells)
-    values = critic.q_values(obs, qs)
-    return np.asarray(values.argmax(axis=1).reshape(n_cells, n_q), dtype=np.int64)

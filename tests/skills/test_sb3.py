@@ -9,9 +9,13 @@ from skills_cases import PHI_1, PHI_2, grid_augmented, grid_fspa
 
 from skillbank.skills.config import DDPGConfig, DQNConfig, SACConfig, TD3Config
 from skillbank.skills.critics import MLPQCritic, TwinQCritic
-from skillbank.skills.exact import optimal_success_probability, success_probability
+from skillbank.skills.exact import (
+    greedy_policy_of,
+    optimal_success_probability,
+    success_probability,
+)
 from skillbank.skills.record import TrainingProgress
-from skillbank.skills.sb3 import greedy_policy_of, train_sb3
+from skillbank.skills.sb3 import train_sb3
 from skillbank.skills.skill import build_fspa
 
 GRID = "skillbank/GridWorld-v0"
