@@ -276,22 +276,6 @@ class FSPA:
                 out[mask] = gated_dnf_robustness(self.D(q), rho[mask], truth[mask], self.actionable)
         return out
 
-    def reward_clauses(self, q: int, actionable_only: bool = True) -> DNFClauses:
-        """The clauses of ``D(q)`` the reward follows (actionable literals only, if asked).
-
-        The reward also gates each clause by its non-actionable literals; see
-        :func:`gated_dnf_robustness` and :meth:`d_robustness`.
-        """
-        clauses = self.D(q)
-        if not actionable_only:
-            return clauses
-        kept = []
-        for clause in clauses:
-            lits = tuple(lit for lit in clause if self.actionable[lit[0]])
-            if lits:
-                kept.append(lits)
-        return tuple(kept)
-
     def reward(
         self,
         qs: object,

@@ -94,7 +94,7 @@ class ProductFSPA:
         self._final: list[bool] = []
         self._trap_flags: list[bool] = []
         self._relevant: list[tuple[int, ...]] = []
-        self._clauses: dict[tuple[int, bool], DNFClauses] = {}
+        self._clauses: dict[int, DNFClauses] = {}
         self.trap: int | None = None
         self._materialise(self._key(tuple(c.initial for c in components)))
         if not lazy:
@@ -316,22 +316,18 @@ class ProductFSPA:
     # -- robustness and reward ------------------------------------------------------------
     def D(self, q: int) -> DNFClauses:
         """``OR_{i relevant} D_i(q_i)``, clauses over the product's atoms, not re-simplified."""
-        return self.reward_clauses(q, actionable_only=False)
-
-    def reward_clauses(self, q: int, actionable_only: bool = True) -> DNFClauses:
-        """The structural disjunction of the relevant components' reward clauses."""
         q = self._check_state(q)
-        cached = self._clauses.get((q, actionable_only))
+        cached = self._clauses.get(q)
         if cached is not None:
             return cached
         clauses: list[tuple[tuple[int, bool], ...]] = []
         states = self._tuples[q]
         for i in self._relevant[q]:
             proj = self._proj[i].tolist()
-            for clause in self.components[i].reward_clauses(states[i], actionable_only):
+            for clause in self.components[i].D(states[i]):
                 clauses.append(tuple((proj[a], p) for a, p in clause))
         result = tuple(clauses)
-        self._clauses[(q, actionable_only)] = result
+        self._clauses[q] = result
         return result
 
     def d_robustness(self, qs: object, states: object, actionable_only: bool = True) -> FloatArray:

@@ -154,17 +154,18 @@ def test_d_robustness_and_rewards_by_hand() -> None:
         a.reward(qs, states, mode="sparse")
 
 
-def test_non_actionable_literals_are_left_out_of_the_reward() -> None:
+def test_non_actionable_literals_gate_the_reward() -> None:
     a = fspa("(hand_in_sight -> F psi_h) U psi_b")
-    full = a.D(0)
-    kept = a.reward_clauses(0)
     hand = a.atoms.index("hand_in_sight")
-    assert any(lit[0] == hand for clause in full for lit in clause)
-    assert all(lit[0] != hand for clause in kept for lit in clause)
+    assert any(lit[0] == hand for clause in a.D(0) for lit in clause)
+    # D(0) = psi_b | (hand_in_sight & !psi_h): out of sight only psi_b counts (z - 1 = -1);
+    # in sight the second clause counts with its actionable part, -rho(psi_h) = 1 + x = 1.
+    out_of_sight, in_sight = [0.0, 0.0, 0.0], [0.0, -5.0, 0.0]
+    np.testing.assert_array_equal(a.d_robustness([0, 0], [out_of_sight, in_sight]), [-1.0, 1.0])
+    np.testing.assert_array_equal(a.reward([0, 0], [out_of_sight, in_sight]), [0.0, 1.0])
     # A clause of non-actionable literals only is dropped: D = hand gives no clause at all.
     b = fspa("F hand_in_sight")
     assert b.D(0) == (((0, True),),)
-    assert b.reward_clauses(0) == ()
     assert np.isneginf(b.d_robustness([0], [[0.0, -5.0, 0.0]]))[0]
     assert b.d_robustness([0], [[0.0, -5.0, 0.0]], actionable_only=False)[0] == 4.0
 
