@@ -16,6 +16,7 @@ from __future__ import annotations
 import statistics
 import tempfile
 import time
+from contextlib import closing
 from pathlib import Path
 
 import numpy as np
@@ -25,13 +26,14 @@ from skillbank.automata import to_fspa
 from skillbank.automata.product import product
 from skillbank.compose.critic import ComposedCritic
 from skillbank.compose.extract import ExtractionConfig, extract_actor
-from skillbank.demo.server import Api, serve
+from skillbank.demo.server import serve
 from skillbank.sim.signatures import grid_signature, plates_signature
 from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import TabularQConfig
 from skillbank.skills.critics import MLPQCritic
 from skillbank.skills.skill import to_bundle, train_skill
 from skillbank.spec import parse
+from skillbank.workers.client import CompositionClient
 
 GRID_SPECS = {
     "reach_r": "F r",
@@ -47,36 +49,32 @@ GRID_SPECS = {
 
 def latency(repeats: int = 3) -> None:
     print("1. POST /compositions -> policy ready (grid world, SQLite, in-process worker)")
-    with tempfile.TemporaryDirectory() as tmp, serve(f"sqlite:///{tmp}/bench.db") as (url, token):
-        api = Api(url, token)
+    with (
+        tempfile.TemporaryDirectory() as tmp,
+        serve(f"sqlite:///{tmp}/bench.db") as (url, token),
+        closing(CompositionClient(url, token=token)) as client,
+    ):
         config = TabularQConfig(n_updates=300_000, seed=0)
         for name, spec in GRID_SPECS.items():
             path = Path(tmp) / f"{name}.zip"
             save_bundle(to_bundle(train_skill("grid", spec, config), name), path)
-            with path.open("rb") as fh:
-                api.call("POST", "/skills", files={"bundle": (path.name, fh)})
+            client.register_skill(path)
         names = list(GRID_SPECS)
         print(f"   {'skills':>6}  {'product states':>14}  {'median s':>9}  {'min s':>7}")
         for k in (2, 4, 8):
             times, states = [], 0
             for r in range(repeats):
                 # a different alpha each time, so that no earlier composition is reused
-                body = {
-                    "formula": " & ".join(names[:k]),
-                    "method": "soft",
-                    "options": {"alpha": 0.1 + 0.01 * r},
-                }
+                formula, options = " & ".join(names[:k]), {"alpha": 0.1 + 0.01 * r}
                 start = time.perf_counter()
-                cid = api.call("POST", "/compositions", json=body)["composition"]["id"]
-                while True:
-                    comp = api.call("GET", f"/compositions/{cid}")
-                    if comp["status"] in ("succeeded", "failed"):
-                        break
-                    time.sleep(0.02)
+                answer = client.compose(formula, method="soft", options=options)
+                if answer.job is not None:
+                    client.wait_job(answer.job.id, poll=0.02)
                 times.append(time.perf_counter() - start)
-                if comp["status"] == "failed":
-                    raise SystemExit(f"composition failed: {comp['error']}")
-                states = comp["product"]["n_states"]
+                comp = client.get_composition(answer.composition.id)
+                if comp.status != "succeeded":
+                    raise SystemExit(f"composition failed: {comp.error}")
+                states = (comp.product or {})["n_states"]
             print(f"   {k:>6}  {states:>14}  {statistics.median(times):>9.2f}  {min(times):>7.2f}")
 
 

@@ -5,15 +5,18 @@ from __future__ import annotations
 import shutil
 import time
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import closing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from skillbank.demo.report import row, text_table, write_results
-from skillbank.demo.server import Api, serve
+from skillbank.demo.server import serve
+from skillbank.errors import JobError
 from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import TrainingConfig
 from skillbank.skills.skill import to_bundle, train_skill
+from skillbank.workers.client import CompositionClient
 
 #: Draws a policy bundle's picture: (policy zip, title, path).
 Drawer = Callable[[bytes, str, Path], None]
@@ -49,6 +52,32 @@ def _slug(formula: str, method: str) -> str:
     return formula.replace(" ", "").replace("&", "_and_").replace("|", "_or_") + f"_{method}"
 
 
+def _waiter(label: str) -> Callable[[Any], None]:
+    """A progress printer for ``CompositionClient.wait_job``: one line per change."""
+    last = [""]
+
+    def show(job: Any) -> None:
+        line = f"  {label}: {job.status} {100 * job.progress:.0f}%"
+        if line != last[0]:
+            print(line, flush=True)
+            last[0] = line
+
+    return show
+
+
+def _finished(client: CompositionClient, job_id: str, label: str) -> None:
+    job = client.wait_job(job_id, poll=0.25, progress=_waiter(label))
+    if job.status != "succeeded":
+        raise JobError(f"{label} failed: {job.error}")
+
+
+def _register(client: CompositionClient, bundles: Mapping[str, Path]) -> None:
+    for name, path in bundles.items():
+        version = client.register_skill(path)
+        fspa = client.get_fspa(name, version.version)
+        print(f"  {name}@{version.version}: FSPA with {fspa['n_states']} states")
+
+
 def run_case(case: CaseStudy, out: Path, episodes: int, draw: Drawer | None) -> dict[str, Any]:
     """Run ``case``; writes bundles, policies, figures and results under ``out``."""
     if out.exists():
@@ -59,51 +88,51 @@ def run_case(case: CaseStudy, out: Path, episodes: int, draw: Drawer | None) -> 
     bundles = _train(case, out)
     details: dict[str, Any] = {"skills": {}, "compositions": {}}
     skill_rows, composed_rows = [], []
-    validate = {"episodes": episodes, "seed": 0, "threshold": case.threshold}
-    with serve(f"sqlite:///{out / 'skillbank.db'}") as (url, token):
-        api = Api(url, token)
+    validate: dict[str, Any] = {"episodes": episodes, "seed": 0, "threshold": case.threshold}
+    with (
+        serve(f"sqlite:///{out / 'skillbank.db'}") as (url, token),
+        closing(CompositionClient(url, token=token)) as client,
+    ):
         print(f"2. registering them with the registry at {url}", flush=True)
-        for name, path in bundles.items():
-            with path.open("rb") as fh:
-                version = api.call("POST", "/skills", files={"bundle": (path.name, fh)})
-            fspa = api.call("GET", f"/skills/{name}/versions/{version['version']}/fspa")
-            print(f"  {name}@{version['version']}: FSPA with {fspa['n_states']} states")
+        _register(client, bundles)
         print("3. composing through POST /compositions, validating through POST /validations")
-        submitted = {}
-        for formula in case.compositions:
-            for method in case.methods:
-                body = {
-                    "formula": formula,
-                    "method": method,
-                    "options": dict(case.composition_options),
-                    "validate": validate,
-                }
-                answer = api.call("POST", "/compositions", json=body)
-                submitted[(formula, method)] = answer["composition"]["id"]
+        submitted = {
+            (formula, method): client.compose(
+                formula, method=method, options=case.composition_options, validate=validate
+            )
+            for formula in case.compositions
+            for method in case.methods
+        }
         skill_validations = {
-            name: api.call("POST", "/validations", json={"skill": name, **validate})["id"]
-            for name in case.skills
+            name: client.create_validation(skill=name, **validate) for name in case.skills
         }
         exact_of_skill: dict[str, Any] = {}
-        for (formula, method), cid in submitted.items():
+        for (formula, method), answer in submitted.items():
             label = f"{formula} ({method})"
-            comp = api.wait(f"/compositions/{cid}", f"composition {label}")
-            exact = (comp["record"] or {}).get("exact") or {}
+            cid = answer.composition.id
+            if answer.job is not None:
+                _finished(client, answer.job.id, f"composition {label}")
+            comp = client.get_composition(cid)
+            exact = (comp.record or {}).get("exact") or {}
             for name, figures in zip(case.skills, exact.get("skills", []), strict=False):
                 exact_of_skill.setdefault(name, figures)
-            vid = comp["validations"][0]["id"]
-            report = api.wait(f"/validations/{vid}", f"validation of {label}")["report"]
-            policy = api.call("GET", f"/compositions/{cid}/policy").content
+            validation = comp.validations[0]
+            _finished(client, validation.job.id, f"validation of {label}")
+            report = client.get_validation(validation.id).report or {}
             slug = _slug(formula, method)
-            (out / f"policy_{slug}.zip").write_bytes(policy)
-            details["compositions"][label] = {"composition": comp, "validation": report}
+            policy = client.download_policy(cid, out / f"policy_{slug}.zip").read_bytes()
+            details["compositions"][label] = {
+                "composition": comp.model_dump(mode="json"),
+                "validation": report,
+            }
             composed_rows.append(
                 row(formula, f"composed ({method})", report, exact.get("composed"))
             )
             if draw is not None:
                 draw(policy, f"{formula} (composed by {method})", out / "figures" / f"{slug}.png")
-        for name, vid in skill_validations.items():
-            report = api.wait(f"/validations/{vid}", f"validation of {name}")["report"]
+        for name, validation in skill_validations.items():
+            _finished(client, validation.job.id, f"validation of {name}")
+            report = client.get_validation(validation.id).report or {}
             details["skills"][name] = {"validation": report, "exact": exact_of_skill.get(name)}
             skill_rows.append(row(name, "learned", report, exact_of_skill.get(name)))
             if draw is not None:

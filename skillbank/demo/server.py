@@ -7,14 +7,12 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Any
 
-import httpx
 import uvicorn
 
 from skillbank.api import create_app
 from skillbank.config import Settings
-from skillbank.errors import JobError, SkillbankError
+from skillbank.errors import SkillbankError
 from skillbank.registry import Registry, tokens
 
 
@@ -48,35 +46,3 @@ def serve(database_url: str) -> Iterator[tuple[str, str]]:
         server.should_exit = True
         thread.join(timeout=30)
         registry.db.dispose()
-
-
-class Api:
-    """The few REST calls the demo makes, with errors raised as SkillbankError."""
-
-    def __init__(self, url: str, token: str) -> None:
-        self.http = httpx.Client(
-            base_url=f"{url}/api/v1", headers={"Authorization": f"Bearer {token}"}, timeout=120
-        )
-
-    def call(self, method: str, path: str, **kwargs: Any) -> Any:
-        response = self.http.request(method, path, **kwargs)
-        if response.status_code >= 400:
-            raise SkillbankError(f"{method} {path}: {response.status_code} {response.text[:300]}")
-        return response.json() if "json" in response.headers.get("content-type", "") else response
-
-    def wait(self, path: str, what: str, timeout: float = 1800.0) -> dict[str, Any]:
-        """Poll ``path`` until its status is final; print progress as it changes."""
-        deadline, last = time.monotonic() + timeout, ""
-        while True:
-            data: dict[str, Any] = self.call("GET", path)
-            line = f"  {what}: {data['status']} {100 * data.get('progress', 0):.0f}%"
-            if line != last:
-                print(line, flush=True)
-                last = line
-            if data["status"] == "succeeded":
-                return data
-            if data["status"] == "failed":
-                raise JobError(f"{what} failed: {data.get('error')}")
-            if time.monotonic() > deadline:
-                raise JobError(f"{what} did not finish within {timeout:.0f} s")
-            time.sleep(0.25)
