@@ -99,52 +99,41 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def _policy_bytes(args: argparse.Namespace) -> bytes:
     """The policy to validate: a local bundle, a skill version or a composition's policy."""
+    import tempfile
+
     path = Path(args.target)
     if path.exists():
         return path.read_bytes()
-    from skillbank.client import Client
+    from skillbank.workers.client import CompositionClient
 
-    with Client(args.url, token=args.token) as client:
-        if "@" in args.target:
-            import tempfile
-
+    client = CompositionClient(args.url, token=args.token)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            if "@" not in args.target:
+                return client.download_policy(args.target, Path(tmp) / "policy.zip").read_bytes()
             from skillbank.compose.package import skill_policy_bytes
             from skillbank.skills.bundle import load_bundle
 
             name, version = args.target.split("@", 1)
             info = client.get_version(name, version)
-            with tempfile.TemporaryDirectory() as tmp:
-                bundle_path = client.download_bundle(name, info.version, tmp)
-                return skill_policy_bytes(load_bundle(bundle_path), info.version)
-    return _composition_policy(args.url, args.token, args.target)
-
-
-def _composition_policy(url: str, token: str | None, composition_id: str) -> bytes:
-    import httpx
-
-    from skillbank.errors import NotFoundError, SkillbankError
-
-    headers = {"Authorization": f"Bearer {token}"} if token else {}
-    target = f"{url.rstrip('/')}/api/v1/compositions/{composition_id}/policy"
-    try:
-        response = httpx.get(target, headers=headers, timeout=60.0)
-    except httpx.HTTPError as exc:
-        raise SkillbankError(f"cannot reach {url}: {exc}") from None
-    if response.status_code == 404:
-        raise NotFoundError(f"no composition {composition_id!r} (and no file of that name)")
-    if response.status_code != 200:
-        raise SkillbankError(f"{target} answered {response.status_code}: {response.text[:200]}")
-    return response.content
+            bundle_path = client.download_bundle(name, info.version, tmp)
+            return skill_policy_bytes(load_bundle(bundle_path), info.version)
+    finally:
+        client.close()
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Exit 0 (passed), 1 (failed the threshold) or 2 (could not validate)."""
+    import httpx
+
     try:
         return _validate(args)
     except SkillbankError as exc:
         message = " ".join(exc.message.split())
-        print(f"error: {message}", file=sys.stderr)
-        return EXIT_ERROR
+    except httpx.TransportError as exc:
+        message = f"cannot reach {args.url}: {exc}"
+    print(f"error: {message}", file=sys.stderr)
+    return EXIT_ERROR
 
 
 def _validate(args: argparse.Namespace) -> int:
