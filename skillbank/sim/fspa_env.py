@@ -9,11 +9,16 @@ a step ``(s_t, q_t) -> (s_{t+1}, q_{t+1})`` is the seed's Eq. 6.3,
     r = rho(s_{t+1}, D(q_t))                 (``reward_mode="dense"``)
 
 minus ``step_penalty``, plus ``terminal_bonus`` on entering a final state and minus
-``trap_penalty`` on entering the trap. The episode terminates on a final or trap state.
+``trap_penalty`` on entering the trap. The episode terminates on a final or trap state. With
+``shaping`` (a :class:`~skillbank.automata.shaping.Potential`) the reward also gets the
+potential-based term ``discount * Phi(s_{t+1}, q_{t+1}) - Phi(s_t, q_t)`` (``Phi = 0`` once the
+episode terminates), which leaves the optimal policies unchanged and shifts the optimal critic by
+exactly ``-Phi(s, q)`` (see :mod:`skillbank.automata.shaping`).
 
 ``info`` of every reset and step carries ``fspa_state`` (``q_t``), ``fspa_prev_state``
 (``q_{t-1}``; at reset the state before ``s_0`` was read), ``d_robustness``
-(``rho(s_t, D(q_{t-1}))``, the value the reward thresholds) and ``satisfied`` (``q_t`` accepting).
+(``rho(s_t, D(q_{t-1}))``, the value the reward thresholds) and ``satisfied`` (``q_t`` accepting);
+with shaping also ``potential`` (``Phi(s_t, q_t)``).
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from numpy.typing import NDArray
 
 from skillbank.automata import to_fspa
 from skillbank.automata.protocol import Automaton
+from skillbank.automata.shaping import Potential, ShapingPotential
 from skillbank.errors import ConfigError, UnknownPredicateError, WorldError
 from skillbank.sim.transition import RewardMode, make_transition
 from skillbank.spec import StateSignature, parse
@@ -84,6 +90,9 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
     :param curriculum: a :class:`ReverseCurriculum`, or ``None``.
     :param max_start_tries: a start whose ``q_0`` is already terminal (the task was decided by
         ``s_0`` alone) is redrawn up to this many times; the last draw is kept regardless.
+    :param shaping: weights of a shaping potential, or ``None`` for the plain reward.
+    :param discount: the learner's discount; required with ``shaping`` (the shaping term must
+        use the learner's own discount to leave its optimal policies unchanged).
     """
 
     def __init__(
@@ -97,6 +106,8 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         random_automaton_reset: bool = False,
         curriculum: ReverseCurriculum | None = None,
         max_start_tries: int = 100,
+        shaping: Potential | None = None,
+        discount: float | None = None,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
             self,
@@ -108,6 +119,8 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
             random_automaton_reset=random_automaton_reset,
             curriculum=curriculum,
             max_start_tries=max_start_tries,
+            shaping=shaping,
+            discount=discount,
         )
         gym.Wrapper.__init__(self, env)
         if reward_mode not in ("indicator", "dense"):
@@ -122,6 +135,14 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         self.random_automaton_reset = bool(random_automaton_reset)
         self.curriculum = curriculum
         self.max_start_tries = max(1, int(max_start_tries))
+        self.potential: ShapingPotential | None = None
+        self.discount = 1.0
+        if shaping is not None:
+            if discount is None or not 0.0 <= float(discount) <= 1.0:
+                raise ConfigError(f"shaping needs the learner's discount in [0, 1], got {discount}")
+            self.potential = ShapingPotential(automaton, shaping)
+            self.discount = float(discount)
+        self._phi = 0.0
         self.observation_space = _augmented_space(
             cast(gym.spaces.Box, env.observation_space), int(automaton.encoding_dim)
         )
@@ -154,7 +175,23 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         info["fspa_prev_state"] = q_prev
         info["d_robustness"] = rho
         info["satisfied"] = self._facts(q)[2]
+        if self.potential is not None:
+            info["potential"] = self._phi
         return info
+
+    def _potential_at(
+        self, q_prev: int, q: int, rho_prev: float, state: NDArray[np.float64]
+    ) -> float:
+        """``Phi(s, q)``; ``rho_prev = rho(s, D(q_prev))`` is reused when ``q == q_prev``."""
+        potential = self.potential
+        assert potential is not None
+        if self._facts(q)[1]:
+            return 0.0
+        if q == q_prev:
+            rho = rho_prev
+        else:
+            rho = float(self.automaton.d_robustness(np.array([q]), state[None, :])[0])
+        return potential.from_robustness(q, rho)
 
     def set_curriculum_episode(self, episode: int) -> None:
         """Set the episode count that drives the curriculum's radius (e.g. from a trainer)."""
@@ -204,6 +241,8 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
             logger.warning("every start in %d tries was already decided by s_0", attempt + 1)
         self._episode += 1
         self._q = q0
+        if self.potential is not None:
+            self._phi = self._potential_at(q_pre, q0, rho, state)
         return self._augment(obs, q0), self._info(info, q_pre, q0, rho)
 
     def step(self, action: Any) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
@@ -217,6 +256,10 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         if done and q != q_prev:
             reward += self.terminal_bonus if accepted else -self.trap_penalty
         terminated = bool(world_terminated) or bool(done)
+        if self.potential is not None:
+            phi = 0.0 if terminated else self._potential_at(q_prev, q, rho, state)
+            reward += self.discount * phi - self._phi
+            self._phi = phi
         return (
             self._augment(obs, q),
             reward,

@@ -166,6 +166,13 @@ class _DeepConfig(_ConfigBase):
     :param eval_episodes: greedy episodes on the plain (no curriculum) env for the record.
     :param horizon: episode length of the world.
     :param replay_keep: transitions kept in the skill's replay arrays (the most recent ones).
+    :param shaping: add the potential-based shaping term of
+        :mod:`skillbank.automata.shaping` to the training reward (continuous learners only).
+        The optimal policies stay the same; the stored critic is read back as the task reward's
+        critic, ``Q = Q_shaped + Phi`` (:class:`skillbank.skills.shaped.ShapedCritic`).
+    :param shaping_hop_weight: the potential's value of one literal of remaining progress.
+    :param shaping_distance_weight: the potential's value of one unit of robustness.
+    :param shaping_clip: robustness below ``-shaping_clip`` counts as ``-shaping_clip``.
     """
 
     discount: float = 0.95
@@ -189,6 +196,23 @@ class _DeepConfig(_ConfigBase):
     eval_episodes: int = 100
     replay_keep: int = 100_000
     seed: int = 0
+    shaping: bool = False
+    shaping_hop_weight: float = 1.0
+    shaping_distance_weight: float = 1.0
+    shaping_clip: float = 1.0
+
+    def _validate(self) -> None:
+        super()._validate()
+        if self.shaping:
+            self.potential()  # the weights' own checks
+
+    def potential(self) -> Any:
+        """The shaping potential's weights, or ``None`` without shaping."""
+        if not self.shaping:
+            return None
+        from skillbank.automata.shaping import Potential
+
+        return Potential(self.shaping_hop_weight, self.shaping_distance_weight, self.shaping_clip)
 
 
 @dataclass(frozen=True)
@@ -207,6 +231,13 @@ class DQNConfig(_DeepConfig):
     train_freq: int = 4
     horizon: int = 200
     random_automaton_reset: bool = True
+
+    def _validate(self) -> None:
+        super()._validate()
+        if self.shaping:
+            # a discrete skill's critic goes into greedy policies, whose standalone runtime
+            # evaluates the stored critic as it is, without the potential
+            raise ConfigError("dqn: shaping is for the continuous learners (sac, td3, ddpg)")
 
 
 @dataclass(frozen=True)

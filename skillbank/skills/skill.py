@@ -111,12 +111,16 @@ def skill_from_bundle(bundle: Any) -> TrainedSkill:
     except SkillbankError as exc:
         raise ArtifactError(f"bundle {m.name!r}: {exc}") from exc
     critic = critic_from_arrays(m.critic.kind, m.critic.arch, bundle.critic)
+    _check_consistent(m.name, critic, fspa, signature)
+    if isinstance(config, DQNConfig | SACConfig | TD3Config | DDPGConfig):
+        from skillbank.skills.sb3 import shaped_critic
+
+        critic = shaped_critic(critic, fspa, config)
     actor = None
     if m.actor is not None:
         if bundle.actor is None:
             raise ArtifactError(f"bundle {m.name!r} names an actor but holds no actor tensors")
         actor = actor_from_arrays(m.actor.kind, m.actor.arch, bundle.actor)
-    _check_consistent(m.name, critic, fspa, signature)
     return TrainedSkill(
         spec=m.spec,
         world_id=m.world_id,

@@ -1,0 +1,63 @@
+"""The critic of a skill trained with a shaped reward, read back as the task reward's critic.
+
+A learner on the shaped MDP (:mod:`skillbank.automata.shaping`) estimates ``Q_shaped = Q - Phi``.
+:class:`ShapedCritic` stores those weights unchanged (``arch`` and ``state_dict`` are the inner
+critic's, so the bundle holds exactly what was learned) and answers ``q_values`` with
+``Q_shaped + Phi``: every consumer (composition's max, extraction, validation) sees values of
+the task reward, comparable with skills trained without shaping. The potential is rebuilt from
+the skill's FSPA and its training config, both stored in the bundle.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skillbank.automata.shaping import Potential, ShapingPotential
+from skillbank.errors import ShapeError
+from skillbank.skills.critics import Critic
+from skillbank.skills.nets import FloatArray
+
+
+class ShapedCritic:
+    """``Q(s, q, a) = Q_shaped(s, q, a) + Phi(s, q)`` over an inner critic."""
+
+    def __init__(self, inner: Critic, automaton: Any, weights: Potential) -> None:
+        self.inner = inner
+        self.weights = weights
+        self.potential = ShapingPotential(automaton, weights)
+
+    @property
+    def kind(self) -> str:
+        return self.inner.kind
+
+    @property
+    def discrete(self) -> bool:
+        return self.inner.discrete
+
+    def arch(self) -> dict[str, Any]:
+        return self.inner.arch()
+
+    def state_dict(self) -> dict[str, FloatArray]:
+        return self.inner.state_dict()
+
+    def shaped_q_values(
+        self, obs: NDArray[Any], q: NDArray[Any], actions: NDArray[Any] | None = None
+    ) -> NDArray[np.float64]:
+        """The values as learned, on the shaped reward."""
+        return self.inner.q_values(obs, q, actions)
+
+    def q_values(
+        self, obs: NDArray[Any], q: NDArray[Any], actions: NDArray[Any] | None = None
+    ) -> NDArray[np.float64]:
+        """The task reward's values: the inner critic's plus ``Phi(obs, q)``."""
+        values = self.inner.q_values(obs, q, actions)
+        states = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+        qs = np.atleast_1d(np.asarray(q, dtype=np.int64))
+        if len(states) != len(qs):
+            raise ShapeError(f"{len(states)} observations but {len(qs)} automaton states")
+        phi = self.potential(qs, states)
+        out: NDArray[np.float64] = values + (phi[:, None] if values.ndim == 2 else phi)
+        return out
