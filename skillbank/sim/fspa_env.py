@@ -212,6 +212,44 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         opts.setdefault("start_radius", cur.radius(self._episode))
         return opts
 
+    def counterfactuals(
+        self, obs: NDArray[Any], next_obs: NDArray[Any], world_terminated: bool = False
+    ) -> list[tuple[int, int, float, bool]]:
+        """The world transition ``obs -> next_obs`` read from every other non-terminal
+        automaton state (counterfactual experience, Toro Icarte et al. 2022).
+
+        ``obs`` and ``next_obs`` are augmented observations as this wrapper returns them; for
+        each non-terminal automaton state ``q`` other than the one ``obs`` encodes, the result
+        holds ``(q, q', reward, terminated)``: exactly what :meth:`step` would have returned had
+        the automaton been in ``q`` (same bonus, penalties and shaping). The automaton and the
+        reward are known functions, so these transitions are as real as the one observed.
+        """
+        n_world = int(self.signature.dim)
+        code = np.asarray(obs, dtype=np.float64)[n_world:]
+        state = np.asarray(obs, dtype=np.float64)[:n_world]
+        nxt = np.asarray(next_obs, dtype=np.float64)[:n_world]
+        out: list[tuple[int, int, float, bool]] = []
+        for q in self.automaton.non_terminal_states():
+            q = int(q)
+            if np.array_equal(self._facts(q)[0], code):
+                continue  # the observed transition itself
+            q2, rho, reward = self._transition(q, nxt, None)
+            _, done, accepted = self._facts(q2)
+            if done and q2 != q:
+                reward += self.terminal_bonus if accepted else -self.trap_penalty
+            terminated = bool(world_terminated) or bool(done)
+            if self.potential is not None:
+                rho_here = float(self.automaton.d_robustness(np.array([q]), state[None, :])[0])
+                phi = self.potential.from_robustness(q, rho_here)
+                phi_next = 0.0 if terminated else self._potential_at(q, q2, rho, nxt)
+                reward += self.discount * phi_next - phi
+            out.append((q, int(q2), float(reward), terminated))
+        return out
+
+    def encode_state(self, world_obs: NDArray[Any], q: int) -> Obs:
+        """The augmented observation of a world observation and an automaton state."""
+        return self._augment(world_obs, q)
+
     # ---- gymnasium API ------------------------------------------------------------------------
 
     def reset(

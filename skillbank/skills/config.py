@@ -173,6 +173,10 @@ class _DeepConfig(_ConfigBase):
     :param shaping_hop_weight: the potential's value of one literal of remaining progress.
     :param shaping_distance_weight: the potential's value of one unit of robustness.
     :param shaping_clip: robustness below ``-shaping_clip`` counts as ``-shaping_clip``.
+    :param counterfactual: store every world transition once per non-terminal automaton state
+        (counterfactual experience; :meth:`skillbank.sim.FSPAEnv.counterfactuals`), so each
+        stage of the task learns from every step taken. The skill's replay keeps the observed
+        transitions only.
     """
 
     discount: float = 0.95
@@ -200,6 +204,7 @@ class _DeepConfig(_ConfigBase):
     shaping_hop_weight: float = 1.0
     shaping_distance_weight: float = 1.0
     shaping_clip: float = 1.0
+    counterfactual: bool = False
 
     def _validate(self) -> None:
         super()._validate()

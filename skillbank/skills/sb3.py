@@ -110,6 +110,9 @@ def build_model(config: DeepConfig, env: gym.Env[Any, Any]) -> Any:
         "device": "cpu",
         "verbose": 0,
     }
+    if config.counterfactual:
+        common["replay_buffer_class"] = counterfactual_buffer_class()
+        common["replay_buffer_kwargs"] = {"fspa_env": _fspa_env_of(env)}
     space = env.action_space
     discrete = isinstance(space, gym.spaces.Discrete)
     if isinstance(config, DQNConfig) != discrete:
@@ -132,6 +135,65 @@ def build_model(config: DeepConfig, env: gym.Env[Any, Any]) -> Any:
     noise = NormalActionNoise(np.zeros(space.shape), sigma)
     cls = sb3.TD3 if isinstance(config, TD3Config) else sb3.DDPG
     return cls("MlpPolicy", env, tau=config.tau, action_noise=noise, **common)
+
+
+def _fspa_env_of(env: gym.Env[Any, Any]) -> Any:
+    from skillbank.sim.fspa_env import FSPAEnv
+
+    inner: Any = env
+    while not isinstance(inner, FSPAEnv):
+        if not hasattr(inner, "env"):
+            raise ConfigError("counterfactual experience needs an FSPAEnv-wrapped world")
+        inner = inner.env
+    return inner
+
+
+def counterfactual_buffer_class() -> type:
+    """An SB3 replay buffer that stores each observed transition and its counterfactual copies
+    from the other non-terminal automaton states (:meth:`FSPAEnv.counterfactuals`).
+
+    ``observed[i]`` tells the transitions that were taken from the ones read off them.
+    """
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    class CounterfactualReplayBuffer(ReplayBuffer):
+        def __init__(self, *args: Any, fspa_env: Any = None, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            if fspa_env is None or self.n_envs != 1:
+                raise ConfigError("counterfactual experience needs one FSPAEnv (n_envs = 1)")
+            self.fspa_env = fspa_env
+            self.observed = np.zeros(self.buffer_size, dtype=bool)
+
+        def add(
+            self,
+            obs: np.ndarray[Any, Any],
+            next_obs: np.ndarray[Any, Any],
+            action: np.ndarray[Any, Any],
+            reward: np.ndarray[Any, Any],
+            done: np.ndarray[Any, Any],
+            infos: list[dict[str, Any]],
+        ) -> None:
+            self.observed[self.pos] = True
+            super().add(obs, next_obs, action, reward, done, infos)
+            env = self.fspa_env
+            truncated = bool(infos[0].get("TimeLimit.truncated", False))
+            # our worlds never terminate by themselves; any other termination is the automaton's
+            q_next = int(infos[0].get("fspa_state", -1))
+            world_done = bool(done[0]) and not truncated and q_next >= 0
+            world_done = world_done and not env.automaton.is_terminal(q_next)
+            n = int(env.signature.dim)
+            for q, q2, r, terminated in env.counterfactuals(obs[0], next_obs[0], world_done):
+                self.observed[self.pos] = False
+                super().add(
+                    env.encode_state(obs[0, :n], q)[None, :],
+                    env.encode_state(next_obs[0, :n], q2)[None, :],
+                    action,
+                    np.array([r], dtype=np.float32),
+                    np.array([terminated or truncated]),
+                    [{"TimeLimit.truncated": truncated and not terminated}],
+                )
+
+    return CounterfactualReplayBuffer
 
 
 def progress_callback(total: int, hook: ProgressHook | None, show_bar: bool) -> Any:
@@ -191,6 +253,9 @@ def replay_from_sb3(model: Any, n_fspa_states: int, keep: int) -> Replay:
     buf = model.replay_buffer
     size = buf.buffer_size if buf.full else buf.pos
     order = (np.arange(size) + (buf.pos if buf.full else 0)) % buf.buffer_size
+    observed = getattr(buf, "observed", None)
+    if observed is not None:  # counterfactual copies are not the skill's experience
+        order = order[observed[order]]
     order = order[-keep:]
     obs = buf.observations[order, 0].astype(np.float32)
     nxt = buf.next_observations[order, 0].astype(np.float32)

@@ -149,3 +149,65 @@ def test_a_shaped_sac_skill_keeps_the_task_critic_and_replay(tmp_path: Path) -> 
     back = skill_from_bundle(load_bundle(tmp_path / "traverse.zip"))
     assert isinstance(back.critic, ShapedCritic) and back.config == config
     np.testing.assert_allclose(back.critic.q_values(obs, q, act), critic.q_values(obs, q, act))
+
+
+def test_counterfactuals_are_what_the_automaton_says_from_every_other_state() -> None:
+    env = make_fspa_env("grid", PHI_1, shaping=WEIGHTS, discount=GAMMA, terminal_bonus=0.5)
+    fspa = env.automaton
+    potential = ShapingPotential(fspa, WEIGHTS)
+    rng = np.random.default_rng(1)
+    obs, _ = env.reset(seed=0)
+    seen_progress = 0
+    for _ in range(400):
+        nxt, _, terminated, truncated, info = env.step(int(rng.integers(5)))
+        out = env.counterfactuals(obs, nxt)
+        assert [q for q, *_ in out] == [
+            q for q in fspa.non_terminal_states() if q != info["fspa_prev_state"]
+        ]
+        s, s2 = obs[None, :2].astype(float), nxt[None, :2].astype(float)
+        for q, q2, reward, done in out:
+            assert q2 == fspa.step(q, s2[0]) and done == fspa.is_terminal(q2)
+            expected = float(fspa.reward(np.array([q]), s2)[0])
+            expected += 0.5 if fspa.is_final(q2) else 0.0
+            phi_next = 0.0 if done else float(potential(np.array([q2]), s2)[0])
+            expected += GAMMA * phi_next - float(potential(np.array([q]), s)[0])
+            assert reward == pytest.approx(expected, abs=1e-9)
+            seen_progress += q2 != q
+        obs = nxt
+        if terminated or truncated:
+            obs, _ = env.reset()
+    assert seen_progress > 0
+
+
+@pytest.mark.pybullet
+def test_counterfactual_buffer_stores_copies_and_the_skill_keeps_the_observed() -> None:
+    from skillbank.skills.sb3 import train_sb3
+    from skillbank.skills.skill import build_fspa
+
+    world = "skillbank/PlatesEE-v0"
+    _, _, fspa = build_fspa(world, "F(psi_r & F(psi_g & F psi_b))")
+    config = SACConfig(
+        budget=200,
+        learning_starts=100,
+        batch_size=32,
+        net_arch=(32, 32),
+        horizon=30,
+        eval_episodes=1,
+        random_automaton_reset=True,
+        counterfactual=True,
+    )
+    out = train_sb3(world, fspa, config)
+    buf = out.model.replay_buffer
+    copies = len(fspa.non_terminal_states()) - 1
+    assert buf.pos == 200 * (1 + copies) and int(buf.observed[: buf.pos].sum()) == 200
+    stored = buf.observations[: buf.pos, 0]
+    q_stored = np.argmax(stored[:, 22:], axis=1)
+    n = fspa.encoding_dim
+    q_next = np.argmax(buf.next_observations[: buf.pos, 0, 22 : 22 + n], axis=1)
+    expected = fspa.reward(q_stored, buf.next_observations[: buf.pos, 0, :22].astype(float))
+    np.testing.assert_allclose(buf.rewards[: buf.pos, 0], expected, atol=1e-6)
+    np.testing.assert_array_equal(
+        q_next, fspa.step_batch(q_stored, buf.next_observations[: buf.pos, 0, :22].astype(float))
+    )
+    assert len(out.replay) == 200
+    np.testing.assert_array_equal(out.replay.obs, stored[buf.observed[: buf.pos], :22])
