@@ -80,6 +80,11 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
         eval_episodes=args.eval_episodes,
         seed=args.seed,
         ent_coef=args.ent_coef,
+        discount=args.discount,
+        shaping=args.shaping,
+        shaping_hop_weight=args.hop_weight,
+        shaping_distance_weight=args.distance_weight,
+        counterfactual=args.counterfactual,
     )
     train_env = make_env(world_id, fspa, config)
     eval_env = make_env(world_id, fspa, config, training=False)
@@ -143,7 +148,22 @@ def main() -> None:
     parser.add_argument(
         "--random-automaton-reset", action=argparse.BooleanOptionalAction, default=True
     )
-    parser.add_argument("--ent-coef", default="auto", help="SB3 SAC entropy coefficient")
+    parser.add_argument("--ent-coef", default="auto_0.01", help="SB3 SAC entropy coefficient")
+    parser.add_argument("--discount", type=float, default=0.95)
+    parser.add_argument(
+        "--shaping",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="potential-based shaping (skillbank.automata.shaping)",
+    )
+    parser.add_argument("--hop-weight", type=float, default=1.0)
+    parser.add_argument("--distance-weight", type=float, default=1.0)
+    parser.add_argument(
+        "--counterfactual",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="store each transition from every non-terminal automaton state",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (be polite)")
     parser.add_argument("--json", default=None, help="also write the figures to this file")

@@ -233,18 +233,49 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
             q = int(q)
             if np.array_equal(self._facts(q)[0], code):
                 continue  # the observed transition itself
-            q2, rho, reward = self._transition(q, nxt, None)
-            _, done, accepted = self._facts(q2)
-            if done and q2 != q:
-                reward += self.terminal_bonus if accepted else -self.trap_penalty
-            terminated = bool(world_terminated) or bool(done)
-            if self.potential is not None:
-                rho_here = float(self.automaton.d_robustness(np.array([q]), state[None, :])[0])
-                phi = self.potential.from_robustness(q, rho_here)
-                phi_next = 0.0 if terminated else self._potential_at(q, q2, rho, nxt)
-                reward += self.discount * phi_next - phi
-            out.append((q, int(q2), float(reward), terminated))
+            out.append((q, *self.transition_from(q, state, nxt, world_terminated)))
         return out
+
+    def transition_from(
+        self,
+        q: int,
+        state: NDArray[np.float64],
+        next_state: NDArray[np.float64],
+        world_terminated: bool = False,
+    ) -> tuple[int, float, bool]:
+        """``(q', reward, terminated)`` of the world step ``state -> next_state`` (world
+        observations) taken in automaton state ``q``, exactly as :meth:`step` computes them."""
+        q2, rho, reward = self._transition(q, next_state, None)
+        _, done, accepted = self._facts(q2)
+        if done and q2 != q:
+            reward += self.terminal_bonus if accepted else -self.trap_penalty
+        terminated = bool(world_terminated) or bool(done)
+        if self.potential is not None:
+            rho_here = float(self.automaton.d_robustness(np.array([q]), state[None, :])[0])
+            phi = self.potential.from_robustness(q, rho_here)
+            phi_next = 0.0 if terminated else self._potential_at(q, q2, rho, next_state)
+            reward += self.discount * phi_next - phi
+        return int(q2), float(reward), terminated
+
+    def goal_slices(self) -> tuple[list[tuple[int, int]], tuple[int, int]] | None:
+        """The world's relabelable goal fields and its achieved field, as state slices, or
+        ``None`` when the world declares none (``goal_fields`` / ``achieved_field``)."""
+        world = self.env.unwrapped
+        names = getattr(world, "goal_fields", ())
+        achieved = getattr(world, "achieved_field", None)
+        if not names or achieved is None:
+            return None
+        slots = self.signature.field_slots
+
+        def span(name: str) -> tuple[int, int]:
+            start, stop = slots[name]
+            return (start, start + 1) if stop is None else (start, stop)
+
+        goals = [span(n) for n in names]
+        reach = span(achieved)
+        if any(stop - start != reach[1] - reach[0] for start, stop in goals):
+            raise WorldError("goal fields and the achieved field must have the same size")
+        return goals, reach
 
     def encode_state(self, world_obs: NDArray[Any], q: int) -> Obs:
         """The augmented observation of a world observation and an automaton state."""

@@ -89,6 +89,11 @@ class PlatesBaseEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}  # noqa: RUF012
+    #: Fields constant within an episode that no action or dynamics depend on (the plates):
+    #: a learner may relabel them with positions the end effector reached (hindsight).
+    goal_fields: tuple[str, ...] = ("p_r", "p_g", "p_b")
+    #: The field whose values reach the goal fields.
+    achieved_field = "p_ee"
 
     def __init__(
         self,

@@ -177,6 +177,9 @@ class _DeepConfig(_ConfigBase):
         (counterfactual experience; :meth:`skillbank.sim.FSPAEnv.counterfactuals`), so each
         stage of the task learns from every step taken. The skill's replay keeps the observed
         transitions only.
+    :param hindsight: relabelled copies of each step (HER's "future" strategy over the
+        world's goal fields, the plates; each copy from every non-terminal automaton state);
+        0 for none. Needs a world that declares ``goal_fields``.
     """
 
     discount: float = 0.95
@@ -205,11 +208,14 @@ class _DeepConfig(_ConfigBase):
     shaping_distance_weight: float = 1.0
     shaping_clip: float = 1.0
     counterfactual: bool = False
+    hindsight: int = 0
 
     def _validate(self) -> None:
         super()._validate()
         if self.shaping:
             self.potential()  # the weights' own checks
+        if self.hindsight < 0:
+            raise ConfigError(f"{self.algorithm}: hindsight must be >= 0, got {self.hindsight}")
 
     def potential(self) -> Any:
         """The shaping potential's weights, or ``None`` without shaping."""

@@ -110,9 +110,14 @@ def build_model(config: DeepConfig, env: gym.Env[Any, Any]) -> Any:
         "device": "cpu",
         "verbose": 0,
     }
-    if config.counterfactual:
+    if config.counterfactual or config.hindsight:
         common["replay_buffer_class"] = counterfactual_buffer_class()
-        common["replay_buffer_kwargs"] = {"fspa_env": _fspa_env_of(env)}
+        common["replay_buffer_kwargs"] = {
+            "fspa_env": _fspa_env_of(env),
+            "counterfactual": config.counterfactual,
+            "hindsight": config.hindsight,
+            "seed": config.seed,
+        }
     space = env.action_space
     discrete = isinstance(space, gym.spaces.Discrete)
     if isinstance(config, DQNConfig) != discrete:
@@ -149,20 +154,57 @@ def _fspa_env_of(env: gym.Env[Any, Any]) -> Any:
 
 
 def counterfactual_buffer_class() -> type:
-    """An SB3 replay buffer that stores each observed transition and its counterfactual copies
-    from the other non-terminal automaton states (:meth:`FSPAEnv.counterfactuals`).
+    """An SB3 replay buffer that stores each observed transition plus transitions read off it.
+
+    * ``counterfactual``: the same world step from every other non-terminal automaton state
+      (:meth:`FSPAEnv.counterfactuals`);
+    * ``hindsight = k``: at the end of each episode, ``k`` copies of each of its steps with one
+      of the world's goal fields (the plates) moved to where the achieved field (the end
+      effector) was at that step or a later one of the episode (HER's "future" strategy,
+      Andrychowicz et al. 2017), each from every non-terminal automaton state. The goal fields
+      are constant within an episode and nothing in the dynamics depends on them, so the
+      relabelled steps are steps of the same world.
 
     ``observed[i]`` tells the transitions that were taken from the ones read off them.
     """
     from stable_baselines3.common.buffers import ReplayBuffer
 
     class CounterfactualReplayBuffer(ReplayBuffer):
-        def __init__(self, *args: Any, fspa_env: Any = None, **kwargs: Any) -> None:
+        def __init__(
+            self,
+            *args: Any,
+            fspa_env: Any = None,
+            counterfactual: bool = True,
+            hindsight: int = 0,
+            seed: int = 0,
+            **kwargs: Any,
+        ) -> None:
             super().__init__(*args, **kwargs)
             if fspa_env is None or self.n_envs != 1:
                 raise ConfigError("counterfactual experience needs one FSPAEnv (n_envs = 1)")
             self.fspa_env = fspa_env
+            self.counterfactual = bool(counterfactual)
+            self.hindsight = int(hindsight)
+            self.slices = fspa_env.goal_slices() if self.hindsight else None
+            if self.hindsight and self.slices is None:
+                raise ConfigError("hindsight relabelling needs a world with goal fields")
+            self.rng = np.random.default_rng(seed)
             self.observed = np.zeros(self.buffer_size, dtype=bool)
+            self.episode: list[tuple[Any, ...]] = []
+
+        def _put(
+            self, state: Any, q: int, nxt: Any, q2: int, action: Any, r: float, end: bool, cut: bool
+        ) -> None:
+            env = self.fspa_env
+            self.observed[self.pos] = False
+            super().add(
+                env.encode_state(state, q)[None, :],
+                env.encode_state(nxt, q2)[None, :],
+                action,
+                np.array([r], dtype=np.float32),
+                np.array([end or cut]),
+                [{"TimeLimit.truncated": cut and not end}],
+            )
 
         def add(
             self,
@@ -182,16 +224,32 @@ def counterfactual_buffer_class() -> type:
             world_done = bool(done[0]) and not truncated and q_next >= 0
             world_done = world_done and not env.automaton.is_terminal(q_next)
             n = int(env.signature.dim)
-            for q, q2, r, terminated in env.counterfactuals(obs[0], next_obs[0], world_done):
-                self.observed[self.pos] = False
-                super().add(
-                    env.encode_state(obs[0, :n], q)[None, :],
-                    env.encode_state(next_obs[0, :n], q2)[None, :],
-                    action,
-                    np.array([r], dtype=np.float32),
-                    np.array([terminated or truncated]),
-                    [{"TimeLimit.truncated": truncated and not terminated}],
-                )
+            state, nxt = obs[0, :n].astype(np.float64), next_obs[0, :n].astype(np.float64)
+            if self.counterfactual:
+                for q, q2, r, terminated in env.counterfactuals(obs[0], next_obs[0], world_done):
+                    self._put(state, q, nxt, q2, action, r, terminated, truncated)
+            if self.hindsight:
+                self.episode.append((state, nxt, action.copy(), world_done, truncated))
+                if bool(done[0]):
+                    self._relabel_episode()
+                    self.episode = []
+
+        def _relabel_episode(self) -> None:
+            env = self.fspa_env
+            assert self.slices is not None
+            goals, (a0, a1) = self.slices
+            steps = len(self.episode)
+            states = env.automaton.non_terminal_states()
+            for t, (state, nxt, action, world_done, truncated) in enumerate(self.episode):
+                for _ in range(self.hindsight):
+                    reached = self.episode[int(self.rng.integers(t, steps))][1][a0:a1]
+                    g0, g1 = goals[int(self.rng.integers(len(goals)))]
+                    s, s2 = state.copy(), nxt.copy()
+                    s[g0:g1] = reached
+                    s2[g0:g1] = reached
+                    for q in states:
+                        q2, r, terminated = env.transition_from(int(q), s, s2, world_done)
+                        self._put(s, int(q), s2, q2, action, r, terminated, truncated)
 
     return CounterfactualReplayBuffer
 

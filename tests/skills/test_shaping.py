@@ -211,3 +211,45 @@ def test_counterfactual_buffer_stores_copies_and_the_skill_keeps_the_observed() 
     )
     assert len(out.replay) == 200
     np.testing.assert_array_equal(out.replay.obs, stored[buf.observed[: buf.pos], :22])
+
+
+@pytest.mark.pybullet
+def test_hindsight_moves_a_plate_to_where_the_end_effector_went() -> None:
+    from skillbank.skills.sb3 import train_sb3
+    from skillbank.skills.skill import build_fspa
+
+    world = "skillbank/PlatesEE-v0"
+    _, _, fspa = build_fspa(world, "F(psi_r & F(psi_g & F psi_b))")
+    config = SACConfig(
+        budget=200,
+        learning_starts=100,
+        batch_size=32,
+        net_arch=(32, 32),
+        horizon=25,  # 8 whole episodes (or more, where the automaton ends one early)
+        eval_episodes=1,
+        random_automaton_reset=True,
+        hindsight=2,
+        shaping=True,
+    )
+    out = train_sb3(world, fspa, config)
+    buf = out.model.replay_buffer
+    seen = buf.observed[: buf.pos]
+    obs, nxt = buf.observations[: buf.pos, 0], buf.next_observations[: buf.pos, 0]
+    n_q = len(fspa.non_terminal_states())
+    relabelled = ~seen
+    assert int(seen.sum()) == 200 and int(relabelled.sum()) % (2 * n_q) == 0
+    assert int(relabelled.sum()) >= 2 * n_q * 8 * 20
+    reached = nxt[seen, 19:22]
+    plates_r, plates_n = obs[relabelled, 7:16], nxt[relabelled, 7:16]
+    np.testing.assert_array_equal(plates_r, plates_n)  # plates do not move
+    for row in plates_r[:: max(1, len(plates_r) // 50)]:
+        moved = [row[3 * i : 3 * i + 3] for i in range(3)]
+        assert any(np.min(np.abs(reached - p).max(axis=1)) == 0.0 for p in moved)
+    q, q2 = np.argmax(obs[relabelled, 22:], axis=1), np.argmax(nxt[relabelled, 22:], axis=1)
+    s, s2 = obs[relabelled, :22].astype(float), nxt[relabelled, :22].astype(float)
+    np.testing.assert_array_equal(q2, fspa.step_batch(q, s2))
+    potential = ShapingPotential(fspa, config.potential())
+    ends = np.array([fspa.is_terminal(int(v)) for v in q2])
+    expected = fspa.reward(q, s2) + config.discount * potential(q2, s2) * ~ends - potential(q, s)
+    np.testing.assert_allclose(buf.rewards[: buf.pos, 0][relabelled], expected, atol=1e-4)
+    assert np.mean(q2 != q) > np.mean(np.argmax(nxt[seen, 22:], 1) != np.argmax(obs[seen, 22:], 1))
