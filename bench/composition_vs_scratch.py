@@ -77,6 +77,8 @@ def learn_skills(
     for name in names or list(SPECS):
         spec = SPECS[name]
         path = cache / f"{name}_{args.world.split('/')[-1]}_{args.skill_budget}.zip"
+        if args.skills and (Path(args.skills) / f"{name}.zip").exists():
+            path = Path(args.skills) / f"{name}.zip"  # e.g. from bench/train_plates.py
         start = time.perf_counter()
         if path.exists():
             skill = skill_from_bundle(load_bundle(path))
@@ -191,6 +193,9 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cache", default="bench/out/skills")
+    parser.add_argument(
+        "--skills", default=None, help="a folder of <name>.zip skill bundles to use as they are"
+    )
     parser.add_argument("--out", default="bench/out")
     parser.add_argument("--only-skill", choices=list(SPECS), help="train one skill and stop")
     args = parser.parse_args()

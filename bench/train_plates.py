@@ -22,13 +22,25 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 from typing import Any
 
 import torch
 
+from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import SACConfig
-from skillbank.skills.sb3 import build_model, evaluate, make_env, progress_callback
-from skillbank.skills.skill import build_fspa
+from skillbank.skills.record import TrainingRecord
+from skillbank.skills.sb3 import (
+    build_model,
+    evaluate,
+    make_env,
+    progress_callback,
+    replay_from_sb3,
+    shaped_critic,
+    task_rewards,
+)
+from skillbank.skills.sb3_weights import actor_from_sb3, critic_from_sb3
+from skillbank.skills.skill import TrainedSkill, build_fspa, to_bundle, world_spaces
 
 TASKS = {
     "traverse": ("skillbank/PlatesEE-v0", "F(psi_r & F(psi_g & F psi_b))"),
@@ -62,6 +74,51 @@ def _raw_steps_per_second(world_id: str, steps: int = 500) -> float:
     return steps / (time.perf_counter() - start)
 
 
+def save_skill(
+    model: Any,
+    task: str,
+    fspa: Any,
+    config: SACConfig,
+    history: list[dict[str, Any]],
+    wall: float,
+    out_dir: Path,
+) -> Path:
+    """The trained model as a skill bundle (what ``train_skill`` would have returned)."""
+    world_id, spec = TASKS[task]
+    n_q = int(fspa.encoding_dim)
+    critic = shaped_critic(critic_from_sb3(model, n_q), fspa, config)
+    replay = task_rewards(replay_from_sb3(model, n_q, config.replay_keep), fspa, config)
+    last = history[-1]
+    record = TrainingRecord(
+        algorithm=config.algorithm,
+        budget=int(last["steps"]),
+        wall_time_s=wall,
+        eval_episodes=config.eval_episodes,
+        eval_success_rate=float(last["success"]),
+        eval_mean_return=float(last["return"]),
+        metrics={"train_time_s": float(last["wall_s"])},
+    )
+    obs_space, act_space, env = world_spaces(world_id)
+    env.close()
+    skill = TrainedSkill(
+        spec,
+        world_id,
+        fspa.signature,
+        fspa,
+        critic,
+        actor_from_sb3(model, n_q),
+        replay,
+        config,
+        record,
+        obs_space,
+        act_space,
+    )
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"{task}.zip"
+    save_bundle(to_bundle(skill, task), path)
+    return path
+
+
 def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     """Train one task in chunks until the target success; return its figures."""
     world_id, spec = TASKS[task]
@@ -85,6 +142,9 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
         shaping_hop_weight=args.hop_weight,
         shaping_distance_weight=args.distance_weight,
         counterfactual=args.counterfactual,
+        hindsight=args.hindsight,
+        learning_rate=args.learning_rate,
+        tau=args.tau,
     )
     train_env = make_env(world_id, fspa, config)
     eval_env = make_env(world_id, fspa, config, training=False)
@@ -111,6 +171,9 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
             reached = steps
             break
     wall = time.perf_counter() - start
+    if args.save_skills:
+        path = save_skill(model, task, fspa, config, history, wall, Path(args.save_skills))
+        print(f"  {task}: skill bundle written to {path}", flush=True)
     train_env.close()
     eval_env.close()
     return {
@@ -164,9 +227,17 @@ def main() -> None:
         default=False,
         help="store each transition from every non-terminal automaton state",
     )
+    parser.add_argument(
+        "--hindsight", type=int, default=0, help="relabelled copies per step (HER, future)"
+    )
+    parser.add_argument("--learning-rate", type=float, default=3e-4)
+    parser.add_argument("--tau", type=float, default=0.005, help="target network update rate")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (be polite)")
     parser.add_argument("--json", default=None, help="also write the figures to this file")
+    parser.add_argument(
+        "--save-skills", default=None, help="write each trained skill as DIR/<task>.zip"
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(f"train_plates: {vars(args)}", flush=True)
