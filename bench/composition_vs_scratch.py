@@ -38,14 +38,13 @@ from skillbank.compose.package import PolicyComponent, policy_bundle_bytes
 from skillbank.compose.validate import ValidationOptions, validate_policy
 from skillbank.skills.actors import Actor
 from skillbank.skills.bundle import load_bundle, save_bundle
-from skillbank.skills.config import DDPGConfig, SACConfig
+from skillbank.skills.config import PLATES_SAC, DDPGConfig, SACConfig
 from skillbank.skills.skill import TrainedSkill, skill_from_bundle, to_bundle, train_skill
 
 SPECS = {
     "traverse": "F(psi_r & F(psi_g & F psi_b))",
     "interrupt": "(hand_in_sight -> F psi_h) U psi_b",
 }
-SHAPING: dict[str, Any] = {"step_penalty": 0.01, "curriculum": True, "random_automaton_reset": True}
 
 
 def _success(policy: bytes, episodes: int) -> float:
@@ -84,7 +83,7 @@ def learn_skills(
             skill = skill_from_bundle(load_bundle(path))
             print(f"  {name}: loaded from {path}")
         else:
-            config = SACConfig(budget=args.skill_budget, seed=args.seed, **SHAPING)
+            config = SACConfig(budget=args.skill_budget, seed=args.seed, **PLATES_SAC)
             skill = train_skill(args.world, spec, config, show_progress_bar=False)
             save_bundle(to_bundle(skill, name), path)
         # a cached skill reports the wall time its training took
@@ -140,7 +139,7 @@ def scratch_curves(
     chunk = max(1, budget // args.points)
     out = {}
     for name, cls in (("sac", SACConfig), ("ddpg", DDPGConfig)):
-        config = cls(budget=budget, seed=args.seed, **SHAPING)
+        config = cls(budget=budget, seed=args.seed, **PLATES_SAC)
         env = make_env(args.world, prod, config)
         model = build_model(config, env)
         curve: list[tuple[int, float]] = []

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from skillbank.demo.case import CaseStudy, run_case
-from skillbank.skills.config import SACConfig
+from skillbank.skills.config import PLATES_SAC, SACConfig
 
 TRAVERSE = "F(psi_r & F(psi_g & F psi_b))"
 INTERRUPT = "(hand_in_sight -> F psi_h) U psi_b"
@@ -19,9 +19,7 @@ DEFAULT_BUDGET = 30_000
 
 
 def plates_case(budget: int, extraction_updates: int) -> CaseStudy:
-    config = SACConfig(
-        budget=budget, step_penalty=0.01, curriculum=True, random_automaton_reset=True, seed=0
-    )
+    config = SACConfig(budget=budget, seed=0, **PLATES_SAC)
     return CaseStudy(
         world="skillbank/PlatesEE-v0",
         skills={"traverse": (TRAVERSE, config), "interrupt": (INTERRUPT, config)},

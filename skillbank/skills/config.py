@@ -284,6 +284,22 @@ class DDPGConfig(_DeepConfig):
     action_noise_std: float = 0.1
 
 
+#: The SAC settings that learn the plates tasks at a CPU budget (``bench/train_plates.py``
+#: measures them): potential-based shaping, counterfactual automaton states and hindsight
+#: plates, a faster learning rate and target update than SB3's defaults, no reverse
+#: curriculum. ``SACConfig(budget=..., **PLATES_SAC)``.
+PLATES_SAC: dict[str, Any] = {
+    "shaping": True,
+    "shaping_hop_weight": 5.0,
+    "shaping_distance_weight": 5.0,
+    "counterfactual": True,
+    "hindsight": 1,
+    "learning_rate": 1e-3,
+    "tau": 0.05,
+    "random_automaton_reset": True,
+    "curriculum": False,
+}
+
 TrainingConfig = (
     TabularQConfig | ValueIterationConfig | DQNConfig | SACConfig | TD3Config | DDPGConfig
 )
