@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import torch
 from numpy.typing import NDArray
 
 from skillbank.automata.shaping import Potential, ShapingPotential
@@ -42,6 +43,24 @@ class ShapedCritic:
 
     def state_dict(self) -> dict[str, FloatArray]:
         return self.inner.state_dict()
+
+    @property
+    def n_fspa_states(self) -> int:
+        return int(self.inner.arch()["n_fspa_states"])
+
+    def torch_q(self, x: torch.Tensor, *actions: torch.Tensor) -> torch.Tensor:
+        """The inner critic's differentiable values of ``x = obs ++ one_hot(q)`` plus
+        ``Phi(obs, q)``, a constant in the actions (policy extraction ascends this)."""
+        inner_q = getattr(self.inner, "torch_q", None)
+        if inner_q is None:
+            raise ShapeError(f"critic of kind {self.inner.kind!r} is not differentiable")
+        values: torch.Tensor = inner_q(x, *actions)
+        n_q = self.n_fspa_states
+        with torch.no_grad():
+            raw = x.detach().to(torch.float64).numpy()
+            qs = np.argmax(raw[:, -n_q:], axis=1)
+            phi = torch.from_numpy(self.potential(qs, raw[:, :-n_q])).to(values.dtype)
+        return values + (phi[:, None] if values.dim() == 2 else phi)
 
     def shaped_q_values(
         self, obs: NDArray[Any], q: NDArray[Any], actions: NDArray[Any] | None = None

@@ -253,3 +253,29 @@ def test_hindsight_moves_a_plate_to_where_the_end_effector_went() -> None:
     expected = fspa.reward(q, s2) + config.discount * potential(q2, s2) * ~ends - potential(q, s)
     np.testing.assert_allclose(buf.rewards[: buf.pos, 0][relabelled], expected, atol=1e-4)
     assert np.mean(q2 != q) > np.mean(np.argmax(nxt[seen, 22:], 1) != np.argmax(obs[seen, 22:], 1))
+
+
+def test_shaped_critic_is_differentiable_for_extraction() -> None:
+    """Policy extraction ascends ``torch_q``: it must equal ``q_values`` and keep the inner
+    critic's gradient in the actions (the potential does not depend on them)."""
+    import torch
+
+    from skillbank.skills.skill import build_fspa
+
+    _, _, fspa = build_fspa("skillbank/PlatesEE-v0", "F(psi_r & F(psi_g & F psi_b))")
+    torch.manual_seed(0)
+    inner = TwinQCritic(22, fspa.encoding_dim, 3, [16, 16], -np.ones(3), np.ones(3))
+    critic = ShapedCritic(inner, fspa, Potential(5.0, 5.0, 1.0))
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-0.5, 0.8, size=(8, 22)).astype(np.float32)
+    qs = rng.integers(0, 3, size=8)
+    acts = rng.uniform(-1, 1, size=(8, 3)).astype(np.float32)
+    x = torch.from_numpy(np.concatenate([obs, fspa.encode(qs)], axis=1))
+    a = torch.from_numpy(acts).requires_grad_(True)
+    values = critic.torch_q(x, a)
+    np.testing.assert_allclose(values.detach().numpy(), critic.q_values(obs, qs, acts), rtol=1e-5)
+    values.sum().backward()
+    a2 = torch.from_numpy(acts).requires_grad_(True)
+    inner.torch_q(x, a2).sum().backward()
+    assert a.grad is not None and a2.grad is not None
+    np.testing.assert_allclose(a.grad.numpy(), a2.grad.numpy())
