@@ -89,7 +89,8 @@ def learn_skills(
         # a cached skill reports the wall time its training took
         times[name] = skill.record.wall_time_s if path.exists() else time.perf_counter() - start
         rate = skill.record.eval_success_rate
-        print(f"  {name}: SAC {args.skill_budget} steps, {times[name]:.0f} s, success {rate}")
+        steps = skill.record.budget
+        print(f"  {name}: SAC {steps} steps, {times[name]:.0f} s, success {rate}")
         skills.append(skill)
     return skills, times
 
@@ -187,7 +188,9 @@ def main() -> None:
     parser.add_argument("--world", default="skillbank/PlatesEE-v0")
     parser.add_argument("--skill-budget", type=int, default=30_000)
     parser.add_argument("--updates", type=int, default=8_000, help="extraction updates")
-    parser.add_argument("--scratch-factor", type=float, default=2.5)
+    parser.add_argument(
+        "--scratch-factor", type=float, default=2.5, help="0: skip the from-scratch runs"
+    )
     parser.add_argument("--points", type=int, default=8)
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--seed", type=int, default=0)
@@ -209,8 +212,10 @@ def main() -> None:
     skills, skill_times = learn_skills(args)
     print("2. composition (no new exploration)")
     composed = compose_curves(skills, args)
-    print("3. the conjunction from scratch")
-    scratch = scratch_curves(skills, args)
+    scratch: dict[str, dict[str, Any]] = {}
+    if args.scratch_factor > 0:
+        print("3. the conjunction from scratch")
+        scratch = scratch_curves(skills, args)
     results = {
         "args": vars(args),
         "skills_wall_time_s": skill_times,
