@@ -26,6 +26,19 @@ GAMMA = 0.95
 WEIGHTS = Potential(hop_weight=1.0, distance_weight=0.3, clip=10.0)
 
 
+def _tiny_sac(**options: object) -> SACConfig:
+    """A budget that checks the pipeline on the plates world, not the success rate."""
+    base: dict[str, object] = {
+        "budget": 200,
+        "learning_starts": 100,
+        "batch_size": 32,
+        "net_arch": (32, 32),
+        "eval_episodes": 1,
+        "random_automaton_reset": True,
+    }
+    return SACConfig(**{**base, **options})  # type: ignore[arg-type]
+
+
 def _shaped_value_iteration(aug: object, phi: np.ndarray, tol: float = 1e-12) -> np.ndarray:
     """Value iteration of the shaped MDP, written out independently of the library's solver:
     ``Q(s,q,a) = sum_s' P(s,a,s') [r(q,s') + g (1-term q') (Phi(s',q') + V(s',q'))] - Phi(s,q)``."""
@@ -121,17 +134,7 @@ def test_a_shaped_sac_skill_keeps_the_task_critic_and_replay(tmp_path: Path) -> 
     """A tiny budget: the critic answers ``Q_shaped + Phi``, the replay holds the task's 0/1
     rewards (the buffer held shaped ones), and both survive the bundle round trip."""
     spec = "F(psi_r & F(psi_g & F psi_b))"
-    config = SACConfig(
-        budget=300,
-        learning_starts=100,
-        batch_size=32,
-        net_arch=(32, 32),
-        horizon=40,
-        eval_episodes=2,
-        curriculum=True,
-        random_automaton_reset=True,
-        shaping=True,
-    )
+    config = _tiny_sac(budget=300, horizon=40, eval_episodes=2, curriculum=True, shaping=True)
     skill = train_skill("skillbank/PlatesEE-v0", spec, config)
     critic = skill.critic
     assert isinstance(critic, ShapedCritic) and isinstance(critic.inner, TwinQCritic)
@@ -186,16 +189,7 @@ def test_counterfactual_buffer_stores_copies_and_the_skill_keeps_the_observed() 
 
     world = "skillbank/PlatesEE-v0"
     _, _, fspa = build_fspa(world, "F(psi_r & F(psi_g & F psi_b))")
-    config = SACConfig(
-        budget=200,
-        learning_starts=100,
-        batch_size=32,
-        net_arch=(32, 32),
-        horizon=30,
-        eval_episodes=1,
-        random_automaton_reset=True,
-        counterfactual=True,
-    )
+    config = _tiny_sac(horizon=30, counterfactual=True)
     out = train_sb3(world, fspa, config)
     buf = out.model.replay_buffer
     copies = len(fspa.non_terminal_states()) - 1
@@ -220,17 +214,8 @@ def test_hindsight_moves_a_plate_to_where_the_end_effector_went() -> None:
 
     world = "skillbank/PlatesEE-v0"
     _, _, fspa = build_fspa(world, "F(psi_r & F(psi_g & F psi_b))")
-    config = SACConfig(
-        budget=200,
-        learning_starts=100,
-        batch_size=32,
-        net_arch=(32, 32),
-        horizon=25,  # 8 whole episodes (or more, where the automaton ends one early)
-        eval_episodes=1,
-        random_automaton_reset=True,
-        hindsight=2,
-        shaping=True,
-    )
+    # horizon 25: 8 whole episodes (or more, where the automaton ends one early)
+    config = _tiny_sac(horizon=25, hindsight=2, shaping=True)
     out = train_sb3(world, fspa, config)
     buf = out.model.replay_buffer
     seen = buf.observed[: buf.pos]
