@@ -30,16 +30,7 @@ import torch
 from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import SACConfig
 from skillbank.skills.record import TrainingRecord
-from skillbank.skills.sb3 import (
-    build_model,
-    evaluate,
-    make_env,
-    progress_callback,
-    replay_from_sb3,
-    shaped_critic,
-    task_rewards,
-)
-from skillbank.skills.sb3_weights import actor_from_sb3, critic_from_sb3
+from skillbank.skills.sb3 import build_model, evaluate, make_env, progress_callback, sb3_parts
 from skillbank.skills.skill import TrainedSkill, build_fspa, to_bundle, world_spaces
 
 TASKS = {
@@ -85,9 +76,7 @@ def save_skill(
 ) -> Path:
     """The trained model as a skill bundle (what ``train_skill`` would have returned)."""
     world_id, spec = TASKS[task]
-    n_q = int(fspa.encoding_dim)
-    critic = shaped_critic(critic_from_sb3(model, n_q), fspa, config)
-    replay = task_rewards(replay_from_sb3(model, n_q, config.replay_keep), fspa, config)
+    critic, actor, replay = sb3_parts(model, fspa, config)
     last = history[-1]
     record = TrainingRecord(
         algorithm=config.algorithm,
@@ -106,7 +95,7 @@ def save_skill(
         fspa.signature,
         fspa,
         critic,
-        actor_from_sb3(model, n_q),
+        actor,
         replay,
         config,
         record,

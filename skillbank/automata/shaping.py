@@ -152,10 +152,6 @@ class ShapingPotential:
             self._facts[q] = fact
         return fact
 
-    def offset(self, q: int) -> float:
-        """The hop part of ``Phi`` at automaton state ``q``."""
-        return self._fact(q)[1]
-
     def from_robustness(self, q: int, rho: float) -> float:
         """``Phi(s, q)`` given ``rho(s, D(q))`` (``-inf`` where ``D(q)`` has no clause)."""
         zero, offset = self._fact(q)

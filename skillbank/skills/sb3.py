@@ -11,7 +11,6 @@ buffer into :class:`Replay` arrays (actions back in world units, FSPA states dec
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import time
 from dataclasses import dataclass
@@ -358,9 +357,7 @@ def train_sb3(
     callback = progress_callback(config.budget, progress, show_progress_bar)
     model.learn(total_timesteps=config.budget, callback=callback)
     train_time = time.perf_counter() - start
-    n_q = int(automaton.encoding_dim)
-    critic = shaped_critic(critic_from_sb3(model, n_q), automaton, config)
-    actor = actor_from_sb3(model, n_q)
+    critic, actor, replay = sb3_parts(model, automaton, config)
     eval_env = make_env(world_id, automaton, config, training=False)
     rate, mean_ret, _ = evaluate(model, eval_env, config.eval_episodes, config.seed + 10_000)
     metrics: dict[str, float] = {"train_time_s": train_time}
@@ -378,33 +375,20 @@ def train_sb3(
         metrics=metrics,
     )
     logger.info("%s on %s: success %.3f in %.1fs", config.algorithm, world_id, rate, train_time)
-    replay = task_rewards(replay_from_sb3(model, n_q, config.replay_keep), automaton, config)
     return SB3Outcome(model, critic, actor, replay, record)
 
 
-def shaped_critic(critic: Critic, automaton: Any, config: DeepConfig) -> Critic:
-    """The task reward's critic: ``critic`` itself, or ``Q_shaped + Phi`` with shaping."""
-    weights = config.potential()
-    if weights is None:
-        return critic
-    from skillbank.skills.shaped import ShapedCritic
+def sb3_parts(
+    model: Any, automaton: Any, config: DeepConfig
+) -> tuple[Critic, Actor | None, Replay]:
+    """What a skill keeps of a trained SB3 model: the task reward's critic (corrected back when
+    shaped), the actor and the observed transitions with their task rewards."""
+    from skillbank.skills.shaped import shaped_critic, task_rewards
 
-    return ShapedCritic(critic, automaton, weights)
-
-
-def task_rewards(replay: Replay, automaton: Any, config: DeepConfig) -> Replay:
-    """Replay rewards with the shaping term taken out again: a skill's replay always holds the
-    task reward (THEORY.md sec. 3), whatever the learner was fed."""
-    weights = config.potential()
-    if weights is None or len(replay.rewards) == 0:
-        return replay
-    from skillbank.automata.shaping import ShapingPotential
-
-    phi = ShapingPotential(automaton, weights)
-    before = phi(replay.fspa_q, replay.obs.astype(np.float64))
-    after = phi(replay.fspa_next_q, replay.next_obs.astype(np.float64)) * ~replay.terminated
-    rewards = replay.rewards.astype(np.float64) - config.discount * after + before
-    return dataclasses.replace(replay, rewards=rewards.astype(np.float32))
+    n_q = int(automaton.encoding_dim)
+    critic = shaped_critic(critic_from_sb3(model, n_q), automaton, config)
+    replay = task_rewards(replay_from_sb3(model, n_q, config.replay_keep), automaton, config)
+    return critic, actor_from_sb3(model, n_q), replay
 
 
 def _exact_success(

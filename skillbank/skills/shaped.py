@@ -10,6 +10,7 @@ the skill's FSPA and its training config, both stored in the bundle.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,7 @@ from skillbank.automata.shaping import Potential, ShapingPotential
 from skillbank.errors import ShapeError
 from skillbank.skills.critics import Critic
 from skillbank.skills.nets import FloatArray
+from skillbank.skills.record import Replay
 
 
 class ShapedCritic:
@@ -27,7 +29,6 @@ class ShapedCritic:
 
     def __init__(self, inner: Critic, automaton: Any, weights: Potential) -> None:
         self.inner = inner
-        self.weights = weights
         self.potential = ShapingPotential(automaton, weights)
 
     @property
@@ -60,13 +61,7 @@ class ShapedCritic:
             raw = x.detach().to(torch.float64).numpy()
             qs = np.argmax(raw[:, -n_q:], axis=1)
             phi = torch.from_numpy(self.potential(qs, raw[:, :-n_q])).to(values.dtype)
-        return values + (phi[:, None] if values.dim() == 2 else phi)
-
-    def shaped_q_values(
-        self, obs: NDArray[Any], q: NDArray[Any], actions: NDArray[Any] | None = None
-    ) -> NDArray[np.float64]:
-        """The values as learned, on the shaped reward."""
-        return self.inner.q_values(obs, q, actions)
+        return values + (phi[:, None] if values.dim() == 2 else phi)  # all actions, or given
 
     def q_values(
         self, obs: NDArray[Any], q: NDArray[Any], actions: NDArray[Any] | None = None
@@ -80,3 +75,24 @@ class ShapedCritic:
         phi = self.potential(qs, states)
         out: NDArray[np.float64] = values + (phi[:, None] if values.ndim == 2 else phi)
         return out
+
+
+def shaped_critic(critic: Critic, automaton: Any, config: Any) -> Critic:
+    """The task reward's critic of a skill: ``critic`` itself, or ``Q_shaped + Phi`` when its
+    training config (any config with a ``potential()``) asked for shaping."""
+    potential = getattr(config, "potential", None)
+    weights = potential() if potential is not None else None
+    return critic if weights is None else ShapedCritic(critic, automaton, weights)
+
+
+def task_rewards(replay: Replay, automaton: Any, config: Any) -> Replay:
+    """Replay rewards with the shaping term taken out again: a skill's replay always holds the
+    task reward (THEORY.md sec. 3), whatever the learner was fed."""
+    weights = config.potential()
+    if weights is None or len(replay.rewards) == 0:
+        return replay
+    phi = ShapingPotential(automaton, weights)
+    before = phi(replay.fspa_q, replay.obs.astype(np.float64))
+    after = phi(replay.fspa_next_q, replay.next_obs.astype(np.float64)) * ~replay.terminated
+    rewards = replay.rewards.astype(np.float64) - config.discount * after + before
+    return dataclasses.replace(replay, rewards=rewards.astype(np.float32))

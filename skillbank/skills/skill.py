@@ -29,6 +29,7 @@ from skillbank.skills.config import (
 )
 from skillbank.skills.critics import Critic, TabularCritic, critic_from_arrays
 from skillbank.skills.record import ProgressHook, Replay, TrainingRecord
+from skillbank.skills.shaped import shaped_critic
 
 logger = logging.getLogger(__name__)
 
@@ -112,10 +113,7 @@ def skill_from_bundle(bundle: Any) -> TrainedSkill:
         raise ArtifactError(f"bundle {m.name!r}: {exc}") from exc
     critic = critic_from_arrays(m.critic.kind, m.critic.arch, bundle.critic)
     _check_consistent(m.name, critic, fspa, signature)
-    if isinstance(config, DQNConfig | SACConfig | TD3Config | DDPGConfig):
-        from skillbank.skills.sb3 import shaped_critic
-
-        critic = shaped_critic(critic, fspa, config)
+    critic = shaped_critic(critic, fspa, config)
     actor = None
     if m.actor is not None:
         if bundle.actor is None:

@@ -74,8 +74,8 @@ def test_lazy_product_measures_states_as_they_are_met() -> None:
     p = product([a, b], Acceptance.all(2), lazy=True)
     phi = ShapingPotential(p, Potential())
     q = p.step(p.initial, np.array([6.0, 0.0]))  # r seen: one literal fewer
-    assert phi.offset(q) == -2.0
-    assert phi.offset(p.initial) == -3.0
+    assert phi.from_robustness(q, 0.0) == -2.0  # at rho = 0 only the hop part is left
+    assert phi.from_robustness(p.initial, 0.0) == -3.0
 
 
 def test_potential_values_follow_the_definition() -> None:
