@@ -33,10 +33,18 @@ from skillbank.skills.record import TrainingRecord
 from skillbank.skills.sb3 import build_model, evaluate, make_env, progress_callback, sb3_parts
 from skillbank.skills.skill import TrainedSkill, build_fspa, to_bundle, world_spaces
 
+_EE, _JOINTS = "skillbank/PlatesEE-v0", "skillbank/Plates-v0"
+_TRAVERSE = "F(psi_r & F(psi_g & F psi_b))"
+_INTERRUPT = "(hand_in_sight -> F psi_h) U psi_b"
+#: The zoo's tasks: end-effector control by task name, joint control with a ``_joints`` suffix.
 TASKS = {
-    "traverse": ("skillbank/PlatesEE-v0", "F(psi_r & F(psi_g & F psi_b))"),
-    "interrupt": ("skillbank/PlatesEE-v0", "(hand_in_sight -> F psi_h) U psi_b"),
-    "joint": ("skillbank/Plates-v0", "F(psi_r & F(psi_g & F psi_b))"),
+    "traverse": (_EE, _TRAVERSE),
+    "interrupt": (_EE, _INTERRUPT),
+    "reach_green": (_EE, "F psi_g"),
+    "traverse_joints": (_JOINTS, _TRAVERSE),
+    "interrupt_joints": (_JOINTS, _INTERRUPT),
+    "reach_green_joints": (_JOINTS, "F psi_g"),
+    "joint": (_JOINTS, _TRAVERSE),  # the older name of traverse_joints
 }
 
 
@@ -77,7 +85,7 @@ def save_skill(
     """The trained model as a skill bundle (what ``train_skill`` would have returned)."""
     world_id, spec = TASKS[task]
     critic, actor, replay = sb3_parts(model, fspa, config)
-    last = history[-1]
+    last = history[-1]  # the checkpoint being saved is the one evaluated last
     record = TrainingRecord(
         algorithm=config.algorithm,
         budget=int(last["steps"]),
@@ -134,6 +142,7 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
         hindsight=args.hindsight,
         learning_rate=args.learning_rate,
         tau=args.tau,
+        replay_keep=args.replay_keep,
     )
     train_env = make_env(world_id, fspa, config)
     eval_env = make_env(world_id, fspa, config, training=False)
@@ -143,6 +152,7 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     model = build_model(config, train_env)
     start = time.perf_counter()
     steps, history, reached = 0, [], None
+    best, saved = -1.0, None
     while steps < args.budget:
         chunk = min(args.chunk, args.budget - steps)
         callback = progress_callback(chunk, None, False)
@@ -156,13 +166,17 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
             f"success {rate:5.2f}  eval return {mean_ret:6.2f}",
             flush=True,
         )
+        if args.save_skills and rate > best:
+            # The best evaluated checkpoint is kept, not the last: a later chunk may unlearn.
+            best = rate
+            saved = save_skill(
+                model, task, fspa, config, history, train_wall, Path(args.save_skills)
+            )
+            print(f"  {task}: best so far, skill bundle written to {saved}", flush=True)
         if rate >= args.target:
             reached = steps
             break
     wall = time.perf_counter() - start
-    if args.save_skills:
-        path = save_skill(model, task, fspa, config, history, wall, Path(args.save_skills))
-        print(f"  {task}: skill bundle written to {path}", flush=True)
     train_env.close()
     eval_env.close()
     return {
@@ -221,6 +235,9 @@ def main() -> None:
     )
     parser.add_argument("--learning-rate", type=float, default=3e-4)
     parser.add_argument("--tau", type=float, default=0.005, help="target network update rate")
+    parser.add_argument(
+        "--replay-keep", type=int, default=100_000, help="observed transitions kept in a bundle"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (be polite)")
     parser.add_argument("--json", default=None, help="also write the figures to this file")
