@@ -152,6 +152,26 @@ class ShapingPotential:
             self._facts[q] = fact
         return fact
 
+    def tabulate(self) -> dict[str, Any]:
+        """``Phi`` of an FSPA per state, as ``skillbank.runtime.shaping`` reads it."""
+        fspa = self.automaton
+        if not isinstance(fspa, FSPA):
+            raise AutomatonError("only a skill's own FSPA tabulates its potential")
+        offsets: list[float | None] = []
+        for q in range(fspa.n_states):
+            zero, offset = self._fact(q)
+            offsets.append(None if zero else offset)
+        return {
+            "distance_weight": self.weights.distance_weight,
+            "clip": self.weights.clip,
+            "offsets": offsets,
+            "clauses": [
+                [[[fspa.atoms[a], bool(p)] for a, p in clause] for clause in fspa.D(q)]
+                for q in range(fspa.n_states)
+            ],
+            "actionable": {a: bool(v) for a, v in zip(fspa.atoms, fspa.actionable, strict=True)},
+        }
+
     def from_robustness(self, q: int, rho: float) -> float:
         """``Phi(s, q)`` given ``rho(s, D(q))`` (``-inf`` where ``D(q)`` has no clause)."""
         zero, offset = self._fact(q)

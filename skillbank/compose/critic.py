@@ -56,7 +56,7 @@ class ComposedCritic:
         self._tuple_table = np.zeros((0, len(critics)), dtype=np.int64)
         self._relevant_table = np.zeros((0, len(critics)), dtype=bool)
 
-    def _components(self, qs: NDArray[Any]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    def components_of(self, qs: NDArray[Any]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
         """Component states ``(n, k)`` and relevance mask ``(n, k)`` of product states.
 
         Both are tabulated once per product state (a lazy product grows as it is stepped),
@@ -86,7 +86,7 @@ class ComposedCritic:
         q_arr = np.asarray(qs)
         if q_arr.ndim != 1 or np.asarray(obs).shape[0] != q_arr.shape[0]:
             raise ShapeError(f"obs {np.asarray(obs).shape} and product states {q_arr.shape}")
-        tuples, relevant = self._components(q_arr)
+        tuples, relevant = self.components_of(q_arr)
         values = np.stack(
             [c.q_values(obs, tuples[:, i], actions) for i, c in enumerate(self.critics)]
         )
@@ -107,7 +107,7 @@ class ComposedCritic:
 
     def torch_q(self, obs: torch.Tensor, qs: NDArray[Any], actions: torch.Tensor) -> torch.Tensor:
         """Composed ``Q`` differentiable in ``actions`` (continuous critics), shape ``(n,)``."""
-        tuples, relevant = self._components(np.asarray(qs))
+        tuples, relevant = self.components_of(np.asarray(qs))
         values = []
         for i, critic in enumerate(self.critics):
             torch_q = getattr(critic, "torch_q", None)

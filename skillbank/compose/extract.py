@@ -10,6 +10,11 @@ non-terminal ones. Two objectives:
     sac:   minimise  E_a~pi [ c log pi(a | s, q) - Q(s, a, q) ]    (Haarnoja et al. 2018)
 
 The actor reads ``obs ++ encode(q)`` (the concatenated one-hots of the component states).
+
+With a ``teacher`` (the zero-shot policy of :mod:`skillbank.compose.gpi`) and
+``distill_updates > 0``, the actor first imitates the teacher's actions on a fixed set of
+(observation, product state) pairs drawn the same way (mean squared error of the deterministic
+action), then ascends the critic from there: a warm start, not a different objective.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -49,12 +54,22 @@ class ExtractionConfig:
     entropy_coef: float = 0.01
     seed: int = 0
     threads: int = 1
+    distill_updates: int = 0
+    distill_pairs: int = 8192
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
             raise ConfigError(f"unknown extraction objective {self.objective!r} ({OBJECTIVES})")
         if self.updates < 0 or self.batch_size < 1 or not self.learning_rate > 0:
             raise ConfigError("extraction needs updates >= 0, batch_size >= 1, learning_rate > 0")
+        if self.distill_updates < 0 or self.distill_pairs < 1:
+            raise ConfigError("extraction needs distill_updates >= 0 and distill_pairs >= 1")
+
+
+class Teacher(Protocol):
+    """What distillation imitates: actions at observations and product states."""
+
+    def act(self, obs: NDArray[Any], qs: NDArray[Any]) -> NDArray[Any]: ...
 
 
 @dataclass(frozen=True)
@@ -67,6 +82,8 @@ class ExtractionRecord:
     wall_time_s: float
     n_observations: int
     n_product_states: int
+    distill_updates: int = 0
+    distill_wall_time_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
@@ -103,6 +120,7 @@ def extract_actor(
     config: ExtractionConfig,
     progress: ProgressFn | None = None,
     checkpoint: CheckpointFn | None = None,
+    teacher: Teacher | None = None,
 ) -> tuple[DeterministicActor | GaussianActor, ExtractionRecord]:
     """Train an actor to ascend the frozen composed critic; returns it and its record.
 
@@ -119,7 +137,15 @@ def extract_actor(
     torch.set_num_threads(config.threads)
     try:
         return _train(
-            critic, states, observations, action_low, action_high, config, progress, checkpoint
+            critic,
+            states,
+            observations,
+            action_low,
+            action_high,
+            config,
+            progress,
+            checkpoint,
+            teacher,
         )
     finally:
         torch.set_num_threads(threads)
@@ -134,6 +160,7 @@ def _train(
     config: ExtractionConfig,
     progress: ProgressFn | None,
     checkpoint: CheckpointFn | None,
+    teacher: Teacher | None = None,
 ) -> tuple[DeterministicActor | GaussianActor, ExtractionRecord]:
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
@@ -156,6 +183,16 @@ def _train(
     for m in modules:
         m.train()
     optimiser = torch.optim.Adam(params, lr=config.learning_rate)
+    distill_start = time.perf_counter()
+    if teacher is not None and config.distill_updates > 0:
+        _distill(actor, params, critic, states, obs_all, teacher, config, rng)
+    distill_wall = time.perf_counter() - distill_start
+    if checkpoint is not None:
+        for m in modules:
+            m.eval()
+        checkpoint(0, actor)
+        for m in modules:
+            m.train()
     start, history = time.perf_counter(), []
     report_every = max(1, config.updates // 20)
     for step in range(config.updates):
@@ -194,5 +231,40 @@ def _train(
         wall_time_s=wall,
         n_observations=len(obs_all),
         n_product_states=len(states),
+        distill_updates=config.distill_updates if teacher is not None else 0,
+        distill_wall_time_s=distill_wall,
     )
     return actor, record
+
+
+def _distill(
+    actor: DeterministicActor | GaussianActor,
+    params: list[torch.nn.Parameter],
+    critic: ComposedCritic,
+    states: NDArray[np.int64],
+    obs_all: torch.Tensor,
+    teacher: Teacher,
+    config: ExtractionConfig,
+    rng: np.random.Generator,
+) -> None:
+    """Fit the actor's deterministic action to the teacher's on fixed (obs, q) pairs."""
+    n = config.distill_pairs
+    obs = obs_all[torch.from_numpy(rng.integers(0, len(obs_all), n))]
+    qs = states[rng.integers(0, len(states), n)]
+    targets = torch.from_numpy(
+        np.concatenate(
+            [
+                np.asarray(teacher.act(obs[i : i + 512].numpy(), qs[i : i + 512]))
+                for i in range(0, n, 512)
+            ]
+        ).astype(np.float32)
+    )
+    x_all = torch.cat([obs, torch.from_numpy(critic.product.encode(qs))], dim=1)
+    scale = torch.from_numpy((actor.action_high - actor.action_low) / 2.0)
+    optimiser = torch.optim.Adam(params, lr=config.learning_rate)
+    for _ in range(config.distill_updates):
+        batch = torch.from_numpy(rng.integers(0, n, config.batch_size))
+        loss = ((actor.torch_act(x_all[batch]) - targets[batch]) / scale).pow(2).mean()
+        optimiser.zero_grad()
+        loss.backward()  # type: ignore[no-untyped-call]
+        optimiser.step()

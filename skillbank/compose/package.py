@@ -21,6 +21,7 @@ from safetensors.numpy import save as save_safetensors
 from skillbank.automata.acceptance import Acceptance
 from skillbank.automata.fspa import FSPA
 from skillbank.errors import ArtifactError
+from skillbank.runtime.gpi import GPIConfig
 from skillbank.runtime.policy import MANIFEST, POLICY_KIND, POLICY_SCHEMA_VERSION
 from skillbank.skills.actors import Actor
 from skillbank.skills.critics import Critic
@@ -32,12 +33,20 @@ _EPOCH = (1980, 1, 1, 0, 0, 0)  # fixed zip timestamps: the same policy gives th
 
 @dataclass(frozen=True)
 class PolicyComponent:
-    """One operand of a composition: the pinned skill version, its FSPA and its critic."""
+    """One operand of a composition: the pinned skill version, its FSPA, its critic and (for
+    zero-shot policies) its actor."""
 
     skill: str
     version: int
     fspa: FSPA
     critic: Critic | None
+    actor: Actor | None = None
+
+
+def _potential_doc(critic: Critic) -> dict[str, Any] | None:
+    """A shaped critic's potential tabulated for the runtime; None for an unshaped critic."""
+    potential = getattr(critic, "potential", None)
+    return None if potential is None else dict(potential.tabulate())
 
 
 def expr_tree(expr: ast.Expr, signature: StateSignature) -> dict[str, Any]:
@@ -115,9 +124,13 @@ def policy_bundle_bytes(
     action_space: dict[str, Any],
     components: Sequence[PolicyComponent],
     actor: Actor | None = None,
+    gpi: GPIConfig | None = None,
     record: dict[str, Any] | None = None,
 ) -> bytes:
-    """The zip bytes of a composed-policy bundle (greedy when ``actor`` is None)."""
+    """The zip bytes of a composed-policy bundle: greedy (no ``actor``, no ``gpi``), an
+    extracted ``actor``, or zero-shot ``gpi`` over the components' critics and actors."""
+    if actor is not None and gpi is not None:
+        raise ArtifactError("a policy is an extracted actor or a zero-shot search, not both")
     signature = components[0].fspa.signature
     files: dict[str, bytes] = {}
     atoms: dict[str, Any] = {}
@@ -125,22 +138,27 @@ def policy_bundle_bytes(
     for i, comp in enumerate(components):
         for text, atom in zip(comp.fspa.atoms, comp.fspa.atom_formulas, strict=True):
             atoms[text] = formula_tree(atom, signature)
-        critic_doc = None
+        critic_doc: dict[str, Any] | None = None
+        entry: dict[str, Any] = {"skill": comp.skill, "version": comp.version}
         if actor is None:
             if comp.critic is None:
-                raise ArtifactError(f"component {comp.skill} has no critic for a greedy policy")
+                raise ArtifactError(f"component {comp.skill} has no critic for this policy")
             name = f"critic_{i}.safetensors"
             files[name] = _tensor_file(comp.critic.state_dict())
             critic_doc = {"kind": comp.critic.kind, "arch": comp.critic.arch(), "file": name}
-        described.append(
-            {
-                "skill": comp.skill,
-                "version": comp.version,
-                "fspa": comp.fspa.to_json(),
-                "critic": critic_doc,
-            }
-        )
+            potential = _potential_doc(comp.critic)
+            if potential is not None:
+                critic_doc["potential"] = potential
+        if gpi is not None:
+            if comp.actor is None:
+                raise ArtifactError(f"component {comp.skill} has no actor for a zero-shot policy")
+            name = f"actor_{i}.safetensors"
+            files[name] = _tensor_file(comp.actor.state_dict())
+            entry["actor"] = {"kind": comp.actor.kind, "arch": comp.actor.arch(), "file": name}
+        described.append({**entry, "fspa": comp.fspa.to_json(), "critic": critic_doc})
     policy: dict[str, Any] = {"type": "greedy"}
+    if gpi is not None:
+        policy = {"type": "gpi", "gpi": gpi.to_dict()}
     if actor is not None:
         files["actor.safetensors"] = _tensor_file(actor.state_dict())
         actor_doc = {"kind": actor.kind, "arch": actor.arch(), "file": "actor.safetensors"}

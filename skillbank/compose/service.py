@@ -5,8 +5,10 @@ This is the work a composition job does (``skillbank.workers`` runs it outside a
 1. check that the operands can be combined (:func:`check_compatible`);
 2. build the product FSPA of their automata under the query's acceptance (lazy when large);
 3. compose their critics (``max`` by default, THEORY.md sec. 4);
-4. extract a policy: greedy for discrete actions, an actor trained against the frozen composed
-   critic on the operands' replay observations for continuous ones;
+4. extract a policy: greedy for discrete actions; for continuous ones the zero-shot search over
+   the operands' own actors (``gpi``, the default: no training) or an actor trained against the
+   frozen composed critic on the operands' replay observations (``actor``, warm-started by
+   distilling the zero-shot policy);
 5. on a world with a known model, report the composed policy's exact success probability and
    value next to the product optimum (the optimality gap);
 6. write the policy bundle that :func:`skillbank.runtime.load_policy` runs.
@@ -29,11 +31,13 @@ from skillbank.automata.product import ProductFSPA, product
 from skillbank.compose.critic import ComposedCritic
 from skillbank.compose.exact import exact_composition, exact_report
 from skillbank.compose.extract import OBJECTIVES, ExtractionConfig, extract_actor
+from skillbank.compose.gpi import GPIPolicy
 from skillbank.compose.package import PolicyComponent, policy_bundle_bytes
 from skillbank.compose.query import Query, QueryAnd, QueryNode, QueryOr, SkillRef
 from skillbank.compose.validate import world_model
 from skillbank.errors import ConfigError, IncompatibleSkillsError
 from skillbank.runtime.combine import METHODS
+from skillbank.runtime.gpi import GPIConfig
 from skillbank.skills.bundle import SkillBundle
 from skillbank.skills.exact import augment, greedy_policy_of
 from skillbank.skills.skill import TrainedSkill, skill_from_bundle
@@ -46,6 +50,8 @@ LAZY_LIMIT = 50_000
 #: Composition of more distinct skills than this is refused (the product would not be usable).
 MAX_COMPONENTS = 10
 DISCRETE_CRITICS = frozenset({"tabular", "mlp_q"})
+#: Policy extraction for continuous worlds (discrete ones are always greedy).
+EXTRACTIONS: tuple[str, ...] = ("gpi", "actor")
 
 
 @dataclass(frozen=True)
@@ -65,17 +71,31 @@ class Operand:
 class CompositionOptions:
     """:param method: ``max`` (the seed's), ``average`` or ``soft``.
     :param alpha: temperature of ``soft``.
-    :param extraction_updates: actor updates for continuous worlds (the seed's 40K).
+    :param extraction: continuous worlds: ``gpi`` (zero-shot search over the skills' actors)
+        or ``actor`` (an actor trained against the frozen composed critic).
+    :param gpi_samples, gpi_iterations, gpi_elite, gpi_noise: the zero-shot search
+        (:class:`skillbank.runtime.gpi.GPIConfig`).
+    :param extraction_updates: ``actor``: gradient steps ascending the critic (the thesis' 40K).
+    :param distill_updates: ``actor``: steps imitating the zero-shot policy first (0: none).
     :param objective: ``ddpg`` or ``sac`` actor objective.
     :param exact: on a world with a known model, report the exact optimality gap.
+    :param accept_mismatched_rewards: compose skills whose reward parameters differ (the
+        composed critic is then a heuristic; the record says so).
     """
 
     method: str = "max"
     alpha: float = 1.0
+    extraction: str = "gpi"
+    gpi_samples: int = 16
+    gpi_iterations: int = 2
+    gpi_elite: int = 4
+    gpi_noise: float = 0.3
     extraction_updates: int = 40_000
+    distill_updates: int = 2_000
     objective: str = "ddpg"
     seed: int = 0
     exact: bool = True
+    accept_mismatched_rewards: bool = False
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -86,6 +106,20 @@ class CompositionOptions:
             raise ConfigError("extraction_updates must lie in [0, 10_000_000]")
         if self.objective not in OBJECTIVES:
             raise ConfigError(f"unknown objective {self.objective!r} (use one of {OBJECTIVES})")
+        if self.extraction not in EXTRACTIONS:
+            raise ConfigError(f"unknown extraction {self.extraction!r} (use one of {EXTRACTIONS})")
+        if not 0 <= self.distill_updates <= 10_000_000:
+            raise ConfigError("distill_updates must lie in [0, 10_000_000]")
+        self.gpi_config()  # the search's own checks
+
+    def gpi_config(self) -> GPIConfig:
+        return GPIConfig(
+            samples=self.gpi_samples,
+            iterations=self.gpi_iterations,
+            elite=self.gpi_elite,
+            noise=self.gpi_noise,
+            seed=self.seed,
+        )
 
     @staticmethod
     def from_dict(data: dict[str, Any] | None) -> CompositionOptions:
@@ -95,9 +129,17 @@ class CompositionOptions:
         unknown = sorted(set(data) - set(known))
         if unknown:
             raise ConfigError(f"unknown composition option(s) {unknown}; known: {sorted(known)}")
-        types = {"method": str, "objective": str, "exact": bool, "seed": int}
+        types: dict[str, Any] = {
+            "method": str,
+            "objective": str,
+            "extraction": str,
+            "exact": bool,
+            "accept_mismatched_rewards": bool,
+            "alpha": (int, float),
+            "gpi_noise": (int, float),
+        }
         for key, value in data.items():
-            want = types.get(key, (int, float) if key == "alpha" else int)
+            want = types.get(key, int)
             if isinstance(value, bool) and want is not bool:
                 raise ConfigError(f"option {key!r} must not be a boolean")
             if not isinstance(value, want):
@@ -261,18 +303,32 @@ def compose(
             record["exact"] = _exact_figures(skills, critic, world_id)
     else:
         space = skills[0].action_space
-        observations = np.concatenate([s.replay.obs for s in skills], axis=0)
-        config = ExtractionConfig(
-            updates=options.extraction_updates, objective=options.objective, seed=options.seed
-        )
+        gpi = options.gpi_config()
+        teacher = GPIPolicy(critic, [s.actor for s in skills], space["low"], space["high"], gpi)
+        if options.extraction == "gpi":
+            record["extraction"] = {"kind": "gpi", **gpi.to_dict()}
+        else:
+            observations = np.concatenate([s.replay.obs for s in skills], axis=0)
+            config = ExtractionConfig(
+                updates=options.extraction_updates,
+                objective=options.objective,
+                seed=options.seed,
+                distill_updates=options.distill_updates,
+            )
 
-        def extraction_progress(fraction: float, message: str) -> None:
-            say(0.1 + 0.8 * fraction, message)
+            def extraction_progress(fraction: float, message: str) -> None:
+                say(0.1 + 0.8 * fraction, message)
 
-        actor, extraction = extract_actor(
-            critic, observations, space["low"], space["high"], config, extraction_progress
-        )
-        record["extraction"] = {"kind": "actor", **extraction.to_dict()}
+            actor, extraction = extract_actor(
+                critic,
+                observations,
+                space["low"],
+                space["high"],
+                config,
+                extraction_progress,
+                teacher=teacher if options.distill_updates else None,
+            )
+            record["extraction"] = {"kind": "actor", **extraction.to_dict()}
     record["wall_time_s"] = time.perf_counter() - start
     say(0.95, "writing the policy bundle")
     policy = policy_bundle_bytes(
@@ -283,10 +339,11 @@ def compose(
         world_id=world_id,
         action_space=skills[0].action_space,
         components=[
-            PolicyComponent(op.skill, op.version, s.fspa, s.critic)
+            PolicyComponent(op.skill, op.version, s.fspa, s.critic, s.actor)
             for op, s in zip(operands, skills, strict=True)
         ],
         actor=actor,
+        gpi=gpi if not critic.discrete and options.extraction == "gpi" else None,
         record=record,
     )
     say(1.0, "done")

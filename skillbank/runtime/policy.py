@@ -7,9 +7,13 @@ A bundle (zip or directory) holds ``manifest.json`` and safetensors weights:
   ``world_id`` and its ``signature``, ``obs_dim``, the ``action_space``, the predicate ``atoms``
   as JSON trees, the ``components`` (skill, version, FSPA document, critic description), the
   ``policy`` (``{"type": "greedy"}`` for discrete worlds: ``argmax_a`` of the composed critic;
-  ``{"type": "actor", "actor": {...}}`` for continuous ones), ``files`` with each file's
-  sha256 and size, and an informational ``record``.
-* ``critic_<i>.safetensors`` per component (greedy policies), ``actor.safetensors`` (actors).
+  ``{"type": "actor", "actor": {...}}`` for an actor extracted for a continuous world;
+  ``{"type": "gpi", "gpi": {...}}`` for the zero-shot search of :mod:`skillbank.runtime.gpi`
+  over the components' own actors and critics), ``files`` with each file's sha256 and size,
+  and an informational ``record``. A shaped component's critic carries its ``potential``
+  (:mod:`skillbank.runtime.shaping`), so that it answers with the task reward's values.
+* ``critic_<i>.safetensors`` per component (greedy and gpi policies), ``actor_<i>.safetensors``
+  per component (gpi), ``actor.safetensors`` (an extracted actor).
 """
 
 from __future__ import annotations
@@ -28,7 +32,9 @@ from numpy.typing import NDArray
 from skillbank.errors import ArtifactError, ShapeError
 from skillbank.runtime.automaton import ComponentTable, ProductTracker
 from skillbank.runtime.combine import METHODS, combine_values
+from skillbank.runtime.gpi import GPIConfig, gpi_actions, noise_table
 from skillbank.runtime.predicates import evaluate_truth
+from skillbank.runtime.shaping import TabulatedPotential
 from skillbank.runtime.tensors import read_safetensors
 from skillbank.skills.actors import Actor, actor_from_arrays
 from skillbank.skills.critics import Critic, critic_from_arrays
@@ -131,21 +137,45 @@ class ComposedPolicy:
             raise ArtifactError(f"policy manifest has no predicate tree for {sorted(missing)}")
         self.tracker = ProductTracker(tables, manifest.get("acceptance"))
         self.critics: list[Critic] = []
+        self.potentials: list[TabulatedPotential | None] = []
         self.actor: Actor | None = None
-        if self.policy_type == "greedy":
-            for c in components:
-                spec = c["critic"]
-                tensors = read_safetensors(files[spec["file"]], spec["file"])
-                self.critics.append(critic_from_arrays(spec["kind"], spec["arch"], tensors))
-        elif self.policy_type == "actor":
-            spec = manifest["policy"]["actor"]
-            tensors = read_safetensors(files[spec["file"]], spec["file"])
-            self.actor = actor_from_arrays(spec["kind"], spec["arch"], tensors)
-        else:
-            raise ArtifactError(f"unknown policy type {self.policy_type!r}")
+        self.actors: list[Actor] = []
+        self.gpi: GPIConfig | None = None
+        try:
+            self._load_weights(manifest, components, files)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ArtifactError(f"malformed policy manifest: {exc}") from None
         self._qs = np.zeros((0, len(tables)), dtype=np.int64)
         self._fresh = False
         self._single = False
+
+    def _load_weights(
+        self, manifest: dict[str, Any], components: list[Any], files: dict[str, bytes]
+    ) -> None:
+        def arrays(spec: dict[str, Any]) -> dict[str, Any]:
+            return read_safetensors(files[spec["file"]], spec["file"])
+
+        if self.policy_type in ("greedy", "gpi"):
+            for c in components:
+                spec = c["critic"]
+                self.critics.append(critic_from_arrays(spec["kind"], spec["arch"], arrays(spec)))
+                doc = spec.get("potential")
+                potential = None if doc is None else TabulatedPotential(doc, self.atom_trees)
+                self.potentials.append(potential)
+        if self.policy_type == "gpi":
+            self.gpi = GPIConfig.from_dict(manifest["policy"]["gpi"])
+            for c in components:
+                spec = c["actor"]
+                self.actors.append(actor_from_arrays(spec["kind"], spec["arch"], arrays(spec)))
+            space = manifest["action_space"]
+            self._low = np.asarray(space["low"], dtype=np.float64)
+            self._high = np.asarray(space["high"], dtype=np.float64)
+            self._table = noise_table(self.gpi, len(self._low))
+        elif self.policy_type == "actor":
+            spec = manifest["policy"]["actor"]
+            self.actor = actor_from_arrays(spec["kind"], spec["arch"], arrays(spec))
+        elif self.policy_type != "greedy":
+            raise ArtifactError(f"unknown policy type {self.policy_type!r}")
 
     # -- automaton ------------------------------------------------------------------------
     def _states(self, obs: Any) -> NDArray[np.float64]:
@@ -198,14 +228,55 @@ class ComposedPolicy:
         )
 
     # -- acting ---------------------------------------------------------------------------
-    def q_values(self, obs: Any, qs: NDArray[np.int64]) -> NDArray[np.float64]:
-        """Composed ``Q(s, ., q)`` for component states ``qs (n, k)`` (greedy policies)."""
-        states = self._states(obs)
-        values = np.stack([c.q_values(states, qs[:, i]) for i, c in enumerate(self.critics)])
-        mask = np.zeros(values.shape[:2], dtype=bool)
+    def _relevant(self, qs: NDArray[np.int64]) -> NDArray[np.bool_]:
+        """``(k, n)``: the components still relevant at each row's product state."""
+        mask = np.zeros((len(self.tracker.components), len(qs)), dtype=bool)
         for row, q in enumerate(qs.tolist()):
             mask[list(self.tracker.status(q).relevant), row] = True
-        return combine_values(values, mask, self.method, self.alpha)
+        return mask
+
+    def _component_q(
+        self, i: int, states: NDArray[np.float64], q: NDArray[np.int64], actions: Any = None
+    ) -> NDArray[np.float64]:
+        values = self.critics[i].q_values(states, q, actions)
+        potential = self.potentials[i]
+        if potential is None:
+            return values
+        phi = potential(q, states)
+        return values + (phi[:, None] if values.ndim == 2 else phi)
+
+    def q_values(self, obs: Any, qs: NDArray[np.int64], actions: Any = None) -> NDArray[np.float64]:
+        """Composed ``Q(s, ., q)`` for component states ``qs (n, k)``: ``(n, n_actions)`` for
+        discrete critics, ``(n,)`` for continuous ones at ``actions (n, A)``."""
+        states = self._states(obs)
+        values = np.stack(
+            [self._component_q(i, states, qs[:, i], actions) for i in range(len(self.critics))]
+        )
+        return combine_values(values, self._relevant(qs), self.method, self.alpha)
+
+    def gpi_act(self, obs: Any, qs: NDArray[np.int64]) -> NDArray[np.float64]:
+        """The zero-shot action at component states ``qs (n, k)`` (gpi policies)."""
+        if self.gpi is None:
+            raise ArtifactError("this policy is not a zero-shot (gpi) policy")
+        states = self._states(obs)
+        n, k = len(states), len(self.actors)
+        proposals = np.stack(
+            [self.actors[i].act(states.astype(np.float32), qs[:, i]) for i in range(k)], axis=1
+        ).astype(np.float64)
+        relevant = self._relevant(qs)
+
+        def score(cands: NDArray[np.float64]) -> NDArray[np.float64]:
+            m = cands.shape[1]
+            rows = np.repeat(np.arange(n), m)
+            flat = cands.reshape(n * m, -1)
+            values = np.stack(
+                [self._component_q(i, states[rows], qs[rows, i], flat) for i in range(k)]
+            )
+            return combine_values(values, relevant[:, rows], self.method, self.alpha).reshape(n, m)
+
+        return gpi_actions(
+            proposals, relevant.T, score, self._low, self._high, self.gpi, self._table
+        )
 
     def act(self, obs: Any) -> Any:
         """The action for each observation (the automata first read it, after the first)."""
@@ -217,6 +288,8 @@ class ComposedPolicy:
             x = np.concatenate([states.astype(np.float32), self.tracker.encode(self._qs)], 1)
             with torch.no_grad():
                 actions: NDArray[Any] = self.actor.torch_act(torch.from_numpy(x)).numpy()
+        elif self.gpi is not None:
+            actions = self.gpi_act(states, self._qs).astype(np.float32)
         else:
             actions = np.argmax(self.q_values(states, self._qs), axis=1)
         return actions[0] if self._single else actions

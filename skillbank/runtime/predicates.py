@@ -119,3 +119,33 @@ def evaluate_truth(tree: Any, states: Array) -> NDArray[np.bool_]:
         right, _ = evaluate_expr(_node(tree, "right"), states)
         return np.asarray(cmp(left, right), dtype=bool)
     raise ArtifactError(f"malformed predicate tree: unknown formula op {op!r}")
+
+
+def evaluate_robustness(tree: Any, states: Array) -> Array:
+    """Robustness of a propositional tree over ``states (n, dim)``, shape ``(n,)``.
+
+    The semantics of ``skillbank.spec``: ``b - a`` for ``a < b`` (and ``<=``), ``a - b`` for
+    ``a > b`` (and ``>=``); ``not`` negates, ``and`` is the min, ``or`` the max; ``true`` and
+    ``false`` are ``+inf`` and ``-inf``.
+    """
+    op = _node(tree, "op")
+    n = states.shape[:-1]
+    if op in ("true", "false"):
+        return np.full(n, np.inf if op == "true" else -np.inf)
+    if op == "not":
+        return -evaluate_robustness(_node(tree, "arg"), states)
+    if op in ("and", "or"):
+        parts = [evaluate_robustness(t, states) for t in _node(tree, "args")]
+        pick = np.minimum if op == "and" else np.maximum
+        out = parts[0]
+        for part in parts[1:]:
+            out = pick(out, part)
+        return out
+    if op == "cmp":
+        cmp = str(_node(tree, "cmp"))
+        if cmp not in _CMP:
+            raise ArtifactError(f"malformed predicate tree: unknown comparison {cmp!r}")
+        left, _ = evaluate_expr(_node(tree, "left"), states)
+        right, _ = evaluate_expr(_node(tree, "right"), states)
+        return np.asarray(right - left if cmp in ("<", "<=") else left - right, dtype=np.float64)
+    raise ArtifactError(f"malformed predicate tree: unknown formula op {op!r}")

@@ -44,7 +44,9 @@ def plates_operands() -> list[Operand]:
 def test_continuous_composition_gives_a_runnable_actor(
     plates_operands: list[Operand], method: str
 ) -> None:
-    options = CompositionOptions(method=method, extraction_updates=40, objective="ddpg")
+    options = CompositionOptions(
+        method=method, extraction="actor", extraction_updates=40, objective="ddpg"
+    )
     outcome = compose(plates_operands, parse_query("traverse & interrupt"), options)
     assert outcome.record["extraction"]["kind"] == "actor"
     assert outcome.record["extraction"]["updates"] == 40

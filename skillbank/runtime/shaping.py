@@ -1,0 +1,81 @@
+"""The shaping potential of a shaped skill's critic, for the downloaded runtime.
+
+A skill trained with potential-based shaping stores the critic of the shaped reward; its task
+critic is ``Q = Q_shaped + Phi(s, q)`` with
+
+    Phi(s, q) = offset(q) + distance_weight * clip(rho(s, D(q)), -clip, 0)
+
+and ``Phi = 0`` on the states whose ``offset`` is ``null`` (terminal ones and those that cannot
+reach acceptance). The bundle carries ``Phi`` tabulated per automaton state: ``offsets``
+(``-hop_weight * hops(q)``), ``clauses`` (``D(q)`` as lists of ``[atom, positive]``) and which
+atoms are ``actionable``; ``rho(s, D(q))`` is the gated robustness of ``skillbank.automata``
+(a clause counts where its non-actionable literals hold, with the min over its actionable ones).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from skillbank.errors import ArtifactError
+from skillbank.runtime.predicates import evaluate_robustness, evaluate_truth
+
+FloatArray = NDArray[np.float64]
+
+
+class TabulatedPotential:
+    """``Phi(s, q)`` from its tabulated document (see the module docstring)."""
+
+    def __init__(self, doc: Mapping[str, Any], atom_trees: Mapping[str, Any]) -> None:
+        try:
+            self.distance_weight = float(doc["distance_weight"])
+            self.clip = float(doc["clip"])
+            self.offsets = [None if o is None else float(o) for o in doc["offsets"]]
+            self.clauses = [
+                [[(str(atom), bool(positive)) for atom, positive in clause] for clause in d]
+                for d in doc["clauses"]
+            ]
+            self.actionable = {str(a): bool(v) for a, v in dict(doc["actionable"]).items()}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ArtifactError(f"malformed shaping potential in policy: {exc}") from None
+        if len(self.clauses) != len(self.offsets):
+            raise ArtifactError("shaping potential: offsets and clauses differ in length")
+        used = {atom for d in self.clauses for clause in d for atom, _ in clause}
+        missing = used - set(atom_trees) | used - set(self.actionable)
+        if missing:
+            raise ArtifactError(f"shaping potential names unknown atoms {sorted(missing)}")
+        self.trees = {atom: atom_trees[atom] for atom in used}
+
+    def __call__(self, qs: NDArray[np.int64], states: FloatArray) -> FloatArray:
+        q_arr = np.asarray(qs, dtype=np.int64)
+        out = np.zeros(len(q_arr))
+        if len(q_arr) and (q_arr.min() < 0 or q_arr.max() >= len(self.offsets)):
+            raise ArtifactError("shaping potential: automaton state out of range")
+        rho = {a: evaluate_robustness(t, states) for a, t in self.trees.items()}
+        truth = {a: evaluate_truth(t, states) for a, t in self.trees.items()}
+        for q in np.unique(q_arr).tolist():
+            offset = self.offsets[q]
+            if offset is None:
+                continue
+            mask = q_arr == q
+            best = np.full(int(mask.sum()), -np.inf)
+            for clause in self.clauses[q]:
+                value = np.full(len(best), np.inf)
+                gate = np.ones(len(best), dtype=bool)
+                acts = 0
+                for atom, positive in clause:
+                    if self.actionable[atom]:
+                        acts += 1
+                        r = rho[atom][mask]
+                        value = np.minimum(value, r if positive else -r)
+                    else:
+                        t = truth[atom][mask]
+                        gate &= t if positive else ~t
+                if acts:
+                    best = np.maximum(best, np.where(gate, value, -np.inf))
+            clipped = np.clip(np.nan_to_num(best, nan=-self.clip, neginf=-self.clip), -self.clip, 0)
+            out[mask] = offset + self.distance_weight * clipped
+        return out
