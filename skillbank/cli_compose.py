@@ -33,6 +33,10 @@ def register(groups: Groups) -> None:
     compose.add_argument("formula", help='skills combined with & and |, e.g. "a & (b | c@2)"')
     compose.add_argument("--method", choices=["max", "average", "soft"])
     compose.add_argument(
+        "--extraction",
+        help="continuous worlds: gpi (zero-shot, the default) or actor (trained on the critic)",
+    )
+    compose.add_argument(
         "--option", action="append", default=[], metavar="KEY=VALUE", help="composition option"
     )
     compose.add_argument("--validate", action="store_true", help="validate once composed")
@@ -97,6 +101,7 @@ def cmd_compose(args: argparse.Namespace) -> int:
         submitted = client.compose(
             args.formula,
             method=args.method,
+            extraction=args.extraction,
             options=parse_options(args.option),
             validate=True if args.validate else None,
         )

@@ -163,11 +163,59 @@ def _describe(value: Any) -> str:
     return text if len(text) < 80 else text[:77] + "..."
 
 
-def check_compatible(operands: Sequence[Operand]) -> None:
+#: Training-config fields that enter a critic's values: the reward the critic estimates and its
+#: discount. Composition by max or average compares values, so these must agree (THEORY.md sec.
+#: 3: only a shared reward form keeps the product identity).
+REWARD_FIELDS: tuple[str, ...] = (
+    "reward_mode",
+    "step_penalty",
+    "terminal_bonus",
+    "trap_penalty",
+    "discount",
+)
+
+
+def reward_parameters(operand: Operand) -> dict[str, Any]:
+    """The reward parameters of a skill: its manifest's, with the training config's defaults
+    (a config without a field, e.g. tabular Q-learning's terminal bonus, pays none: 0)."""
+    m = operand.bundle.manifest
+    config = dict(m.config or {})
+    out: dict[str, Any] = {}
+    for name in REWARD_FIELDS:
+        if name in ("reward_mode", "discount"):
+            out[name] = getattr(m, name)
+        else:
+            value = config.get(name, 0.0)
+            out[name] = float(value) if isinstance(value, int | float) else value
+    return out
+
+
+def reward_mismatches(operands: Sequence[Operand]) -> list[dict[str, Any]]:
+    """Every (skill, field) whose reward parameter differs from the first operand's."""
+    first = reward_parameters(operands[0])
+    out = []
+    for other in operands[1:]:
+        theirs = reward_parameters(other)
+        for name in REWARD_FIELDS:
+            if theirs[name] != first[name]:
+                out.append(
+                    {
+                        "field": name,
+                        "skills": [operands[0].label, other.label],
+                        "values": [first[name], theirs[name]],
+                    }
+                )
+    return out
+
+
+def check_compatible(
+    operands: Sequence[Operand], accept_mismatched_rewards: bool = False
+) -> list[dict[str, Any]]:
     """Refuse operands that cannot be composed, naming the offending pair and field.
 
-    Same world and signature, same observation and action spaces, same discount and reward
-    mode, and critics that are all discrete or all continuous.
+    Same world and signature, same observation and action spaces, critics that are all
+    discrete or all continuous, and the same reward parameters (:data:`REWARD_FIELDS`) unless
+    ``accept_mismatched_rewards``. Returns the reward mismatches that were accepted.
     """
     if not operands:
         raise IncompatibleSkillsError("a composition needs at least one skill")
@@ -176,10 +224,10 @@ def check_compatible(operands: Sequence[Operand]) -> None:
             f"{len(operands)} skills exceed the limit of {MAX_COMPONENTS} per composition"
         )
     first = operands[0].bundle.manifest
-    checks = ("world_id", "signature", "observation_space", "action_space", "discount")
+    checks = ("world_id", "signature", "observation_space", "action_space")
     for other in operands[1:]:
         m = other.bundle.manifest
-        for name in (*checks, "reward_mode"):
+        for name in checks:
             if getattr(m, name) != getattr(first, name):
                 mine, theirs = _describe(getattr(first, name)), _describe(getattr(m, name))
                 raise IncompatibleSkillsError(
@@ -195,6 +243,20 @@ def check_compatible(operands: Sequence[Operand]) -> None:
             skills=sorted(kinds),
             field="critic",
         )
+    mismatches = reward_mismatches(operands)
+    if mismatches and not accept_mismatched_rewards:
+        first_bad = mismatches[0]
+        a, b = first_bad["skills"]
+        mine, theirs = first_bad["values"]
+        raise IncompatibleSkillsError(
+            f"{a} and {b} differ in {first_bad['field']}: {mine} vs {theirs} (their critics "
+            "estimate different rewards; set the option accept_mismatched_rewards to compose "
+            "them anyway, as a heuristic)",
+            skills=list(first_bad["skills"]),
+            field=first_bad["field"],
+            mismatches=mismatches,
+        )
+    return mismatches
 
 
 def resolve_query(
@@ -285,7 +347,7 @@ def compose(
     """Run a composition; see the module docstring for the steps."""
     say = progress or (lambda fraction, message: None)
     start = time.perf_counter()
-    check_compatible(operands)
+    mismatches = check_compatible(operands, options.accept_mismatched_rewards)
     if len(query.refs) != len(operands):
         raise ConfigError(f"the query names {len(query.refs)} skills, {len(operands)} given")
     say(0.02, "loading skills")
@@ -295,6 +357,8 @@ def compose(
     critic = ComposedCritic([s.critic for s in skills], prod, options.method, options.alpha)
     world_id = skills[0].world_id
     record: dict[str, Any] = {"method": options.method, "options": options.to_dict()}
+    if mismatches:
+        record["mismatched_rewards"] = mismatches
     actor = None
     if critic.discrete:
         record["extraction"] = {"kind": "greedy"}

@@ -29,6 +29,7 @@ class CompositionClient(Client):
         formula: str,
         *,
         method: str | None = None,
+        extraction: str | None = None,
         options: Mapping[str, Any] | None = None,
         validate: bool | Mapping[str, Any] | None = None,
     ) -> CompositionSubmitted:
@@ -36,6 +37,8 @@ class CompositionClient(Client):
         body: dict[str, Any] = {"formula": formula}
         if method is not None:
             body["method"] = method
+        if extraction is not None:
+            body["extraction"] = extraction
         if options:
             body["options"] = dict(options)
         if validate is not None and validate is not False:

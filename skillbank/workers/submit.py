@@ -42,12 +42,15 @@ class Submission:
     validation: ValidationInfo | None = None
 
 
-def _options(method: str | None, options: Mapping[str, Any] | None) -> CompositionOptions:
+def _options(options: Mapping[str, Any] | None, **fields: str | None) -> CompositionOptions:
+    """The options, with top-level fields of the request (``method``, ``extraction``) merged."""
     data = dict(options or {})
-    if method is not None:
-        if data.get("method", method) != method:
-            raise ConfigError(f"method {method!r} disagrees with options.method {data['method']!r}")
-        data["method"] = method
+    for name, value in fields.items():
+        if value is None:
+            continue
+        if data.get(name, value) != value:
+            raise ConfigError(f"{name} {value!r} disagrees with options.{name} {data[name]!r}")
+        data[name] = value
     return CompositionOptions.from_dict(data)
 
 
@@ -94,6 +97,7 @@ def submit_composition(
     formula: str,
     *,
     method: str | None = None,
+    extraction: str | None = None,
     options: Mapping[str, Any] | None = None,
     validate: Mapping[str, Any] | None = None,
     created_by: str | None = None,
@@ -103,10 +107,12 @@ def submit_composition(
     ``validate`` (validation options) queues a validation once the policy is stored; for a
     composition that already succeeded, the validation is queued now.
     """
-    opts = _options(method, options)
+    opts = _options(options, method=method, extraction=extraction)
     validation_options = None if validate is None else check_validation_options(validate)
     pinned, versions = _resolve(registry, formula)
-    check_compatible([_manifest_operand(registry, v) for v in versions])
+    check_compatible(
+        [_manifest_operand(registry, v) for v in versions], opts.accept_mismatched_rewards
+    )
     composition, queued = CompositionStore(registry).create_or_get(
         formula=pinned,
         method=opts.method,

@@ -189,6 +189,15 @@ def test_refusals_come_before_anything_is_queued(
     bad_validate = compose(client, headers, "phi1", validate={"episodes": "many"})
     assert bad_validate.status_code == 422
 
+    extraction = compose(client, headers, "phi1", extraction="telepathy")
+    assert extraction.status_code == 422
+    assert "'gpi'" in error_of(extraction)["message"]
+    assert "'actor'" in error_of(extraction)["message"]
+    for bad in ({"gpi_samples": 0}, {"gpi_iterations": -1}, {"extraction": 3}):
+        assert compose(client, headers, "phi1", options=bad).status_code == 422
+    disagree = compose(client, headers, "phi1", extraction="gpi", options={"extraction": "actor"})
+    assert disagree.status_code == 422
+
     assert compose(client, {}, "phi1").status_code == 401
     assert client.get("/api/v1/jobs").json()["data"] == []
 

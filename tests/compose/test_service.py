@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -149,3 +151,49 @@ def test_actor_extraction_ascends_the_composed_critic() -> None:
     assert np.all(np.abs(learned) <= 1.0 + 1e-6)
     with pytest.raises(ConfigError):
         ExtractionConfig(objective="ppo")
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("reward_mode", "dense"),
+        ("step_penalty", 0.01),
+        ("terminal_bonus", 10.0),
+        ("trap_penalty", 1.0),
+        ("discount", 0.9),
+    ],
+)
+def test_mismatched_reward_parameters_are_refused_then_accepted_and_recorded(
+    grid_operands: dict[str, Operand], field: str, value: Any
+) -> None:
+    a, b = grid_operands["phi1"], grid_operands["phi2"]
+    manifest = b.bundle.manifest
+    if field in ("reward_mode", "discount"):
+        manifest = manifest.model_copy(update={field: value})
+    else:
+        manifest = manifest.model_copy(update={"config": {**manifest.config, field: value}})
+    other = Operand("other", 3, type(b.bundle)(manifest, b.bundle.critic, None, b.bundle.replay))
+    with pytest.raises(IncompatibleSkillsError) as info:
+        check_compatible([a, other])
+    assert info.value.details["field"] == field
+    assert "phi1@1" in str(info.value) and "other@3" in str(info.value)
+    assert "accept_mismatched_rewards" in str(info.value)
+    accepted = check_compatible([a, other], accept_mismatched_rewards=True)
+    assert [m["field"] for m in accepted] == [field]
+    if field in ("terminal_bonus", "trap_penalty"):
+        return  # a tabular config holds neither: the bundle would not load to be composed
+    query = parse_query("phi1 & other@3")
+    with pytest.raises(IncompatibleSkillsError):
+        compose([a, other], query, CompositionOptions(exact=False))
+    outcome = compose(
+        [a, other], query, CompositionOptions(exact=False, accept_mismatched_rewards=True)
+    )
+    assert outcome.record["mismatched_rewards"] == accepted
+    assert outcome.record["mismatched_rewards"][0]["skills"] == ["phi1@1", "other@3"]
+
+
+def test_matching_reward_parameters_record_no_mismatch(grid_operands: dict[str, Operand]) -> None:
+    operands = [grid_operands["phi1"], grid_operands["phi2"]]
+    assert check_compatible(operands) == []
+    outcome = compose(operands, parse_query("phi1 & phi2"), CompositionOptions(exact=False))
+    assert "mismatched_rewards" not in outcome.record

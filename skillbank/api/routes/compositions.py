@@ -50,10 +50,19 @@ class CompositionCreate(_Model):
     method: Literal["max", "average", "soft"] | None = Field(
         default=None, description="How the critics are combined (default `max`)"
     )
+    extraction: str | None = Field(
+        default=None,
+        max_length=32,
+        description="Continuous worlds: `gpi` (zero-shot search over the skills' actors, the "
+        "default) or `actor` (an actor trained against the composed critic)",
+        examples=["gpi"],
+    )
     options: dict[str, Any] | None = Field(
         default=None,
-        description="Composition options: alpha, extraction_updates, objective, seed, exact",
-        examples=[{"alpha": 0.5, "extraction_updates": 40000}],
+        description="Composition options: alpha, extraction, gpi_samples, gpi_iterations, "
+        "gpi_elite, gpi_noise, extraction_updates, distill_updates, objective, seed, exact, "
+        "accept_mismatched_rewards",
+        examples=[{"alpha": 0.5, "gpi_samples": 16}],
     )
     validate_: bool | dict[str, Any] | None = Field(
         default=None,
@@ -173,6 +182,7 @@ def create_composition(
         registry,
         body.formula,
         method=body.method,
+        extraction=body.extraction,
         options=body.options,
         validate=validate,
         created_by=_who(token),
