@@ -25,7 +25,7 @@ from skillbank.errors import SkillbankError
 logger = logging.getLogger(__name__)
 
 #: Modules contributing commands (``register(groups)``), imported when the parser is built.
-COMMAND_MODULES: list[str] = ["skillbank.cli_skills", "skillbank.cli_compose"]
+COMMAND_MODULES: list[str] = ["skillbank.cli_skills", "skillbank.cli_compose", "skillbank.cli_zoo"]
 
 Groups = dict[str, "argparse._SubParsersAction[argparse.ArgumentParser]"]
 DEFAULT_URL = "http://127.0.0.1:8000"

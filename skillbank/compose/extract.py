@@ -121,10 +121,13 @@ def extract_actor(
     progress: ProgressFn | None = None,
     checkpoint: CheckpointFn | None = None,
     teacher: Teacher | None = None,
+    checkpoint_at: Sequence[int] = (),
 ) -> tuple[DeterministicActor | GaussianActor, ExtractionRecord]:
     """Train an actor to ascend the frozen composed critic; returns it and its record.
 
-    ``checkpoint`` (for learning curves) sees the actor at each of 20 report points.
+    ``checkpoint`` (for learning curves) sees the actor before the first ascent update (after
+    distillation) and after the updates listed in ``checkpoint_at``, or, when that is empty,
+    at each of 20 report points.
     """
     if critic.discrete:
         raise ConfigError("discrete critics need no actor: use the greedy policy")
@@ -146,6 +149,7 @@ def extract_actor(
             progress,
             checkpoint,
             teacher,
+            frozenset(checkpoint_at),
         )
     finally:
         torch.set_num_threads(threads)
@@ -161,6 +165,7 @@ def _train(
     progress: ProgressFn | None,
     checkpoint: CheckpointFn | None,
     teacher: Teacher | None = None,
+    checkpoint_at: frozenset[int] = frozenset(),
 ) -> tuple[DeterministicActor | GaussianActor, ExtractionRecord]:
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
@@ -209,16 +214,18 @@ def _train(
         optimiser.zero_grad()
         loss.backward()  # type: ignore[no-untyped-call]
         optimiser.step()
-        if (step + 1) % report_every == 0 or step + 1 == config.updates:
+        report = (step + 1) % report_every == 0 or step + 1 == config.updates
+        if report:
             history.append(float(q_value.mean().detach()))
             if progress is not None:
                 progress((step + 1) / config.updates, f"extraction {step + 1}/{config.updates}")
-            if checkpoint is not None:
-                for m in modules:
-                    m.eval()
-                checkpoint(step + 1, actor)
-                for m in modules:
-                    m.train()
+        wanted = step + 1 in checkpoint_at or (report and not checkpoint_at)
+        if checkpoint is not None and wanted:
+            for m in modules:
+                m.eval()
+            checkpoint(step + 1, actor)
+            for m in modules:
+                m.train()
     for m in modules:
         m.eval()
     wall = time.perf_counter() - start
