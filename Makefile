@@ -5,6 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 WORLD  ?= grid
 PYTEST_ARGS ?=
+DEMO_ARGS ?=
 
 .PHONY: install test lint format demo bench clean
 
@@ -29,7 +30,7 @@ format: $(STAMP)
 	$(BIN)/ruff format skillbank tests bench
 
 demo: $(STAMP)
-	$(BIN)/python -m skillbank.demo --world $(WORLD)
+	$(BIN)/python -m skillbank.demo --world $(WORLD) $(DEMO_ARGS)
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -14,7 +14,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--world", choices=["grid", "plates"], default="grid")
     parser.add_argument("--out", default="demo-out", help="folder for the database and figures")
     parser.add_argument("--episodes", type=int, default=200, help="validation episodes")
-    parser.add_argument("--budget", type=int, default=None, help="plates: SAC steps per skill")
+    parser.add_argument(
+        "--retrain",
+        action="store_true",
+        help="plates: train the zoo's skills anew first (about 80 minutes on 2 cores)",
+    )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
@@ -25,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             from skillbank.demo.plates import run_plates
 
-            run_plates(args.out, args.episodes, args.budget)
+            run_plates(args.out, args.episodes, args.retrain)
     except SkillbankError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

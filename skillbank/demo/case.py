@@ -1,4 +1,5 @@
-"""A case study end to end through the REST API: train, register, compose, validate, report."""
+"""A case study end to end through the REST API: train (or take from the zoo), register,
+compose, validate, report."""
 
 from __future__ import annotations
 
@@ -24,17 +25,35 @@ Drawer = Callable[[bytes, str, Path], None]
 
 @dataclass(frozen=True)
 class CaseStudy:
+    """:param skills: name -> (spec, training config), or None for the zoo's skill of that name.
+    :param compositions: composed with every one of ``methods``; ``extra``: (formula, method).
+    """
+
     world: str
-    skills: Mapping[str, tuple[str, TrainingConfig]]
+    skills: Mapping[str, tuple[str, TrainingConfig] | None]
     compositions: Sequence[str]
     composition_options: Mapping[str, Any] = field(default_factory=dict)
     methods: Sequence[str] = ("max",)
     threshold: float = 0.9
+    extra: Sequence[tuple[str, str]] = ()
+
+    def submissions(self) -> list[tuple[str, str]]:
+        return [(f, m) for f in self.compositions for m in self.methods] + list(self.extra)
 
 
 def _train(case: CaseStudy, out: Path) -> dict[str, Path]:
     paths = {}
-    for name, (spec, config) in case.skills.items():
+    for name, trained in case.skills.items():
+        if trained is None:
+            from skillbank.zoo import zoo_entry
+
+            entry = zoo_entry(name)
+            entry.read_verified()
+            paths[name] = entry.path
+            rate = entry.success
+            print(f"  {name} = {entry.spec!r}: from the zoo (validated success {rate})")
+            continue
+        spec, config = trained
         start = time.perf_counter()
         skill = train_skill(case.world, spec, config, show_progress_bar=False)
         paths[name] = out / f"{name}.zip"
@@ -46,6 +65,12 @@ def _train(case: CaseStudy, out: Path) -> dict[str, Path]:
             flush=True,
         )
     return paths
+
+
+def _specs(case: CaseStudy) -> dict[str, str]:
+    from skillbank.zoo import zoo_entry
+
+    return {n: zoo_entry(n).spec if t is None else t[0] for n, t in case.skills.items()}
 
 
 def _slug(formula: str, method: str) -> str:
@@ -78,17 +103,24 @@ def _register(client: CompositionClient, bundles: Mapping[str, Path]) -> None:
         print(f"  {name}@{version.version}: FSPA with {fspa['n_states']} states")
 
 
-def run_case(case: CaseStudy, out: Path, episodes: int, draw: Drawer | None) -> dict[str, Any]:
-    """Run ``case``; writes bundles, policies, figures and results under ``out``."""
+def run_case(
+    cases: CaseStudy | Sequence[CaseStudy], out: Path, episodes: int, draw: Drawer | None
+) -> dict[str, Any]:
+    """Run the case studies in one registry; writes bundles, policies, figures and results
+    under ``out``."""
+    cases = [cases] if isinstance(cases, CaseStudy) else list(cases)
     if out.exists():
         shutil.rmtree(out)
     (out / "figures").mkdir(parents=True)
     start = time.perf_counter()
-    print(f"1. training the skills on {case.world}", flush=True)
-    bundles = _train(case, out)
+    bundles: dict[str, Path] = {}
+    for case in cases:
+        print(f"1. the skills on {case.world}", flush=True)
+        bundles.update(_train(case, out))
     details: dict[str, Any] = {"skills": {}, "compositions": {}}
     skill_rows, composed_rows = [], []
-    validate: dict[str, Any] = {"episodes": episodes, "seed": 0, "threshold": case.threshold}
+    validate: dict[str, Any] = {"episodes": episodes, "seed": 0}
+    specs = {name: spec for case in cases for name, spec in _specs(case).items()}
     with (
         serve(f"sqlite:///{out / 'skillbank.db'}") as (url, token),
         closing(CompositionClient(url, token=token)) as client,
@@ -98,13 +130,18 @@ def run_case(case: CaseStudy, out: Path, episodes: int, draw: Drawer | None) -> 
         print("3. composing through POST /compositions, validating through POST /validations")
         submitted = {
             (formula, method): client.compose(
-                formula, method=method, options=case.composition_options, validate=validate
+                formula,
+                method=method,
+                options=case.composition_options,
+                validate={**validate, "threshold": case.threshold},
             )
-            for formula in case.compositions
-            for method in case.methods
+            for case in cases
+            for formula, method in case.submissions()
         }
         skill_validations = {
-            name: client.create_validation(skill=name, **validate) for name in case.skills
+            name: client.create_validation(skill=name, **validate, threshold=case.threshold)
+            for case in cases
+            for name in case.skills
         }
         exact_of_skill: dict[str, Any] = {}
         for (formula, method), answer in submitted.items():
@@ -114,7 +151,8 @@ def run_case(case: CaseStudy, out: Path, episodes: int, draw: Drawer | None) -> 
                 _finished(client, answer.job.id, f"composition {label}")
             comp = client.get_composition(cid)
             exact = (comp.record or {}).get("exact") or {}
-            for name, figures in zip(case.skills, exact.get("skills", []), strict=False):
+            operands = [op.skill for op in comp.operands]
+            for name, figures in zip(operands, exact.get("skills", []), strict=False):
                 exact_of_skill.setdefault(name, figures)
             validation = comp.validations[0]
             _finished(client, validation.job.id, f"validation of {label}")
@@ -125,9 +163,13 @@ def run_case(case: CaseStudy, out: Path, episodes: int, draw: Drawer | None) -> 
                 "composition": comp.model_dump(mode="json"),
                 "validation": report,
             }
-            composed_rows.append(
-                row(formula, f"composed ({method})", report, exact.get("composed"))
+            extraction = (comp.record or {}).get("extraction", {}).get("kind", "greedy")
+            kind = (
+                f"composed ({method})"
+                if extraction == "greedy"
+                else (f"composed ({method}, {'zero-shot' if extraction == 'gpi' else extraction})")
             )
+            composed_rows.append(row(formula, kind, report, exact.get("composed")))
             if draw is not None:
                 draw(policy, f"{formula} (composed by {method})", out / "figures" / f"{slug}.png")
         for name, validation in skill_validations.items():
@@ -140,8 +182,7 @@ def run_case(case: CaseStudy, out: Path, episodes: int, draw: Drawer | None) -> 
                 from skillbank.skills.bundle import load_bundle
 
                 policy = skill_policy_bytes(load_bundle(bundles[name]), 1)
-                spec = case.skills[name][0]
-                draw(policy, f"{name} = {spec} (learned)", out / "figures" / f"{name}.png")
+                draw(policy, f"{name} = {specs[name]} (learned)", out / "figures" / f"{name}.png")
     details["wall_time_s"] = time.perf_counter() - start
     rows = skill_rows + composed_rows
     write_results(out, rows, details)

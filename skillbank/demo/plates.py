@@ -1,35 +1,62 @@
-"""The seed's robot case study (its section 6.6.2) on ``PlatesEE-v0``, through the REST API.
+"""The thesis' robot case study (its section 6.6.2) from the zoo's skills, through the REST API.
 
-``traverse`` and ``interrupt`` are learned with SAC on the FSPA-augmented world, registered,
-composed (``traverse & interrupt``, by max and by average) with an actor extracted from the
-frozen composed critic on the skills' replay data, and validated in simulation.
+No training: the zoo's ``traverse``, ``interrupt`` and ``reach_green`` (and their ``_joints``
+versions, for the thesis' own joint-velocity control) are registered, composed zero-shot
+(``traverse & interrupt`` by max and by average, ``traverse | interrupt``, and the three-skill
+``traverse & interrupt & reach_green``), and every skill and composition is validated on seeded
+episodes. ``--retrain`` trains the zoo anew first (``bench/train_zoo.sh``: long).
 """
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import time
 from pathlib import Path
 from typing import Any
 
 from skillbank.demo.case import CaseStudy, run_case
-from skillbank.skills.config import PLATES_SAC, SACConfig
+from skillbank.errors import ConfigError
 
-TRAVERSE = "F(psi_r & F(psi_g & F psi_b))"
-INTERRUPT = "(hand_in_sight -> F psi_h) U psi_b"
-DEFAULT_BUDGET = 30_000
+EE = CaseStudy(
+    world="skillbank/PlatesEE-v0",
+    skills={"traverse": None, "interrupt": None, "reach_green": None},
+    compositions=("traverse & interrupt", "traverse | interrupt"),
+    methods=("max", "average"),
+    extra=(("traverse & interrupt & reach_green", "max"),),
+)
+JOINTS = CaseStudy(
+    world="skillbank/Plates-v0",
+    skills={"traverse_joints": None, "interrupt_joints": None},
+    compositions=("traverse_joints & interrupt_joints",),
+    methods=("max",),
+)
+#: Minutes the zoo's training took on a 2-core machine (``bench/train_zoo.sh``).
+RETRAIN_MINUTES = 80
 
 
-def plates_case(budget: int, extraction_updates: int) -> CaseStudy:
-    config = SACConfig(budget=budget, seed=0, **PLATES_SAC)
-    return CaseStudy(
-        world="skillbank/PlatesEE-v0",
-        skills={"traverse": (TRAVERSE, config), "interrupt": (INTERRUPT, config)},
-        compositions=("traverse & interrupt",),
-        composition_options={"extraction_updates": extraction_updates},
-        methods=("max", "average"),
+def _draw(policy: bytes, title: str, path: Path) -> None:
+    from skillbank.demo.plates_figures import save_paths_figure
+
+    save_paths_figure(policy, title, path)
+
+
+def retrain() -> None:
+    script = Path(__file__).resolve().parents[2] / "bench" / "train_zoo.sh"
+    if not script.exists():
+        raise ConfigError(f"--retrain needs a source checkout ({script} is missing)")
+    print(
+        f"retraining the zoo with {script}: about {RETRAIN_MINUTES} minutes on 2 cores", flush=True
     )
+    start = time.perf_counter()
+    subprocess.run(["bash", str(script)], check=True)
+    build = script.parent / "build_zoo.py"
+    subprocess.run([sys.executable, str(build)], check=True)
+    print(f"zoo retrained in {(time.perf_counter() - start) / 60:.0f} minutes", flush=True)
 
 
-def run_plates(out_dir: str, episodes: int, budget: int | None) -> dict[str, Any]:
-    """The robot demo; ``budget`` SAC steps per skill (default :data:`DEFAULT_BUDGET`)."""
-    steps = budget or DEFAULT_BUDGET
-    return run_case(plates_case(steps, max(2_000, steps // 5)), Path(out_dir), episodes, None)
+def run_plates(out_dir: str, episodes: int, retrain_zoo: bool = False) -> dict[str, Any]:
+    """The robot demo on both plates worlds; returns the details written to results.json."""
+    if retrain_zoo:
+        retrain()
+    return run_case([EE, JOINTS], Path(out_dir), episodes, _draw)
