@@ -244,6 +244,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="bench/out")
     parser.add_argument("--skip-compose", action="store_true", help="from scratch only")
+    parser.add_argument(
+        "--scratch-from", default=None, help="take the from-scratch curves from this JSON result"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     out = Path(args.out)
@@ -255,7 +258,10 @@ def main() -> None:
         print("2. composition (no new exploration)")
         composed = compose_curves(skills, args)
     scratch: dict[str, Any] = {}
-    if args.scratch_steps != 0:
+    if args.scratch_from:
+        scratch = json.loads(Path(args.scratch_from).read_text())["scratch"]
+        print(f"3. the conjunction from scratch: from {args.scratch_from}")
+    elif args.scratch_steps != 0:
         print("3. the conjunction from scratch")
         scratch = scratch_curves(skills, args)
     results = {
@@ -268,6 +274,8 @@ def main() -> None:
         "scratch": scratch,
     }
     stem = f"composition_vs_scratch_{args.world.split('-')[0].lower()}"
+    if args.skip_compose:
+        stem += "_scratch_only"
     (out / f"{stem}.json").write_text(json.dumps(results, indent=2))
     if composed:
         plot(results, out / f"{stem}.png")
