@@ -35,7 +35,7 @@ def _chain(op: str, names: list[str]) -> str:
 
 
 def suite() -> list[str]:
-    """The fixed suite: the seed's specs and common robot-task patterns (>= 50 formulas)."""
+    """The fixed suite: the thesis' specs and common robot-task patterns (>= 50 formulas)."""
     p = [f"p{i}" for i in range(1, 9)]
     out = [
         "F r & F g",

@@ -1,4 +1,4 @@
-"""Benchmark: SAC on the plates worlds until 90% success (the seed's sec 6.6.2 skills).
+"""Benchmark: SAC on the plates worlds until 90% success (the thesis' sec 6.6.2 skills).
 
 Run (long; one CPU thread)::
 

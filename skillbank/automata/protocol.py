@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 @runtime_checkable
 class Automaton(Protocol):
-    """A deterministic automaton over MDP states with THEORY.md's rewards.
+    """A deterministic automaton over MDP states with docs/theory.md's rewards.
 
     States are ints; ``initial`` is the state before reading ``s_0``.
     """

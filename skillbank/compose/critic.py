@@ -1,8 +1,8 @@
-"""The composed critic of a product FSPA (THEORY.md sec. 4, the seed's Eq. 6.8 and 6.9).
+"""The composed critic of a product FSPA (docs/theory.md sec. 4, the thesis' Eq. 6.8 and 6.9).
 
 For product state ``q = (q_1, .., q_n)`` and the components ``R(q)`` still relevant there,
 
-    max:      Q(s, a, q) = max_{i in R(q)} Q_i(s, a, q_i)                  (the seed's method)
+    max:      Q(s, a, q) = max_{i in R(q)} Q_i(s, a, q_i)                  (the thesis' method)
     average:  Q(s, a, q) = 1/|R(q)| sum_{i in R(q)} Q_i(s, a, q_i)         (Haarnoja et al. 2018)
     soft:     Q(s, a, q) = alpha log sum_{i in R(q)} exp(Q_i(s, a, q_i) / alpha)
 

@@ -1,4 +1,4 @@
-"""Policy extraction from a frozen composed critic (the seed's Algorithm 3, step 6).
+"""Policy extraction from a frozen composed critic (the thesis' Algorithm 3, step 6).
 
 Discrete worlds need no training: the policy is ``argmax_a Q(s, a, q)``
 (:meth:`ComposedCritic.greedy_actions`). Continuous worlds train an actor against the frozen
@@ -41,7 +41,7 @@ OBJECTIVES = ("ddpg", "sac")
 
 @dataclass(frozen=True)
 class ExtractionConfig:
-    """:param updates: actor gradient steps (the seed used 40K).
+    """:param updates: actor gradient steps (the thesis used 40K).
     :param objective: ``"ddpg"`` (deterministic actor) or ``"sac"`` (squashed Gaussian).
     :param entropy_coef: SAC's temperature ``c``.
     """

@@ -1,4 +1,4 @@
-"""Pictures of greedy grid-world policies, like the seed's Figure 6.2.
+"""Pictures of greedy grid-world policies, like the thesis' Figure 6.2.
 
 One panel per (product) automaton state that is not terminal: the grid with its regions and
 the greedy action in every cell (arrows for moves, a dot for "stay").

@@ -1,4 +1,4 @@
-"""The seed's grid-world case study (its section 6.6.1), end to end through the REST API."""
+"""The thesis' grid-world case study (its section 6.6.1), end to end through the REST API."""
 
 from __future__ import annotations
 

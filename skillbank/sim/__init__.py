@@ -1,4 +1,4 @@
-"""skillbank.sim: Gymnasium worlds of the seed's experiments and the FSPA-augmented wrapper.
+"""skillbank.sim: Gymnasium worlds of the thesis' experiments and the FSPA-augmented wrapper.
 
 Importing this package registers ``skillbank/GridWorld-v0``, ``skillbank/Plates-v0`` and
 ``skillbank/PlatesEE-v0`` with Gymnasium. Simulators start only when an env is made; a world's

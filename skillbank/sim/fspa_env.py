@@ -1,9 +1,9 @@
-"""The FSPA-augmented MDP (THEORY.md section 3) as a Gymnasium wrapper.
+"""The FSPA-augmented MDP (docs/theory.md section 3) as a Gymnasium wrapper.
 
 The augmented state is ``(s, q)``: the world's observation followed by the automaton's encoding
 of ``q`` (a one-hot for an FSPA; concatenated one-hots for a product). The automaton reads
 ``s_0`` at reset, so ``q_t`` is the automaton state after reading ``s_0 .. s_t``. The reward of
-a step ``(s_t, q_t) -> (s_{t+1}, q_{t+1})`` is the seed's Eq. 6.3,
+a step ``(s_t, q_t) -> (s_{t+1}, q_{t+1})`` is the thesis' Eq. 6.3,
 
     r = 1( rho(s_{t+1}, D(q_t)) > 0 )        (``reward_mode="indicator"``)
     r = rho(s_{t+1}, D(q_t))                 (``reward_mode="dense"``)
@@ -48,7 +48,7 @@ Obs = NDArray[np.float32]
 @dataclass(frozen=True)
 class ReverseCurriculum:
     """Start episodes near the states that make automaton progress, farther away as training
-    goes on (the seed's reverse curriculum, after Florensa et al. 2017).
+    goes on (the thesis' reverse curriculum, after Florensa et al. 2017).
 
     The start radius grows linearly from ``initial_radius`` to ``final_radius`` over
     ``widen_episodes`` episodes (``radius(e) = r0 + (r1 - r0) min(1, e / widen_episodes)``), in
@@ -80,7 +80,7 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
 
     :param env: a world whose ``unwrapped.signature`` describes its (1-D Box) observation.
     :param automaton: the task; its signature must be the world's.
-    :param reward_mode: ``"indicator"`` (the seed's Eq. 6.3) or ``"dense"`` (robustness).
+    :param reward_mode: ``"indicator"`` (the thesis' Eq. 6.3) or ``"dense"`` (robustness).
     :param step_penalty: subtracted from every step's reward.
     :param terminal_bonus: added when a final (accepting, absorbing) state is entered.
     :param trap_penalty: subtracted when the trap is entered.
@@ -315,7 +315,7 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         return self._augment(obs, q0), self._info(info, q_pre, q0, rho)
 
     def step(self, action: Any) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
-        """Step the world and the automaton; reward per THEORY.md section 3."""
+        """Step the world and the automaton; reward per docs/theory.md section 3."""
         obs, _, world_terminated, truncated, info = self.env.step(action)
         state = np.asarray(obs, dtype=np.float64)
         q_prev = self._q

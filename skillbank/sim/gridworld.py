@@ -1,8 +1,8 @@
-"""The seed's 8 x 10 grid world (thesis section 6.6.1), with its exact model.
+"""The thesis' 8 x 10 grid world (thesis section 6.6.1), with its exact model.
 
 The agent sits on an integer cell ``(x, y)``, ``x in 0..7``, ``y in 0..9``. Actions are
 ``0`` up (``y + 1``), ``1`` down (``y - 1``), ``2`` left (``x - 1``), ``3`` right (``x + 1``) and
-``4`` stay. The seed says the agent "follows that command with probability 0.8 or chooses a random
+``4`` stay. The thesis says the agent "follows that command with probability 0.8 or chooses a random
 action with probability 0.2": with probability ``1 - slip`` the commanded action is taken, with
 probability ``slip`` an action drawn uniformly from *all five* (so the random draw may equal the
 command, and the command is executed with probability ``1 - slip + slip / 5``). A move off the
@@ -106,12 +106,12 @@ def build_grid_model(width: int = WIDTH, height: int = HEIGHT, slip: float = 0.2
 
 
 class GridWorldEnv(gym.Env[NDArray[np.float32], np.int64]):
-    """``skillbank/GridWorld-v0``: the seed's grid world.
+    """``skillbank/GridWorld-v0``: the thesis' grid world.
 
     :param slip: probability that the commanded action is replaced by one drawn uniformly from
-        all five actions (the draw may equal the command). The seed's value is 0.2.
-    :param regions: predicate name -> definition over ``x`` and ``y`` (the seed's r, g, b).
-    :param horizon: steps after which an episode is truncated (the seed's 200).
+        all five actions (the draw may equal the command). The thesis' value is 0.2.
+    :param regions: predicate name -> definition over ``x`` and ``y`` (the thesis' r, g, b).
+    :param horizon: steps after which an episode is truncated (the thesis' 200).
     :param render_mode: ``None`` or ``"rgb_array"``.
 
     Reset options: ``{"cell": (x, y)}`` starts on that cell; ``{"start_near": goal_test,

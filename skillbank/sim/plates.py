@@ -1,8 +1,8 @@
-"""The seed's plates task (thesis section 6.6.2) on a simulated KUKA iiwa.
+"""The thesis' plates task (thesis section 6.6.2) on a simulated KUKA iiwa.
 
 Three plates (red, green, blue) lie on a table in front of a 7-DoF arm; a tracked hand comes into
 a "sight" box at a random step of the episode and then moves about inside it until the episode
-ends. The state is exactly the seed's 22 values::
+ends. The state is exactly the thesis' 22 values::
 
     q (7 joint angles) | p_r | p_g | p_b | p_h | p_ee      (positions in metres, world frame)
 
@@ -75,7 +75,7 @@ class HandSchedule:
 class PlatesBaseEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """Shared scene, randomisation, observation and reset hooks of the two plates worlds.
 
-    :param episode_steps: steps after which an episode is truncated (the seed's 100).
+    :param episode_steps: steps after which an episode is truncated (the thesis' 100).
     :param hand_enter_range: the hand enters at a step drawn uniformly from this inclusive
         range; a step at or after ``episode_steps`` means it stays away for the episode (with
         the default ``(10, 150)``, about a third of the episodes have no hand).

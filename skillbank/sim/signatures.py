@@ -6,7 +6,7 @@ from collections.abc import Mapping
 
 from skillbank.spec import StateSignature
 
-#: The seed's grid regions. On an integer grid each is one cell: r = (2, 2), g = (5, 5), b = (2, 7).
+#: The thesis' grid regions. On an integer grid each is one cell: r = (2, 2), g = (5, 5), b = (2, 7).
 GRID_REGIONS: Mapping[str, str] = {
     "r": "(1 < x < 3) & (1 < y < 3)",
     "g": "(4 < x < 6) & (4 < y < 6)",
@@ -16,7 +16,7 @@ GRID_REGIONS: Mapping[str, str] = {
 #: The plates worlds' "sight" box: ``hand_in_sight`` holds when ``p_h`` is strictly inside.
 SIGHT_LOW: tuple[float, float, float] = (0.35, -0.25, 0.25)
 SIGHT_HIGH: tuple[float, float, float] = (0.65, 0.25, 0.50)
-#: The seed's reach threshold of 5 cm.
+#: The thesis' reach threshold of 5 cm.
 REACH = 0.05
 PLATES_DIM = 22
 PLATES_FIELDS: Mapping[str, tuple[int, int]] = {

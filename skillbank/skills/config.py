@@ -2,7 +2,7 @@
 
 Each config knows its ``algorithm`` name and round-trips through ``to_dict``/``from_dict``
 (JSON-safe; unknown keys and wrong types are refused with ConfigError, naming close matches).
-Defaults follow the seed (THEORY.md sec 5): discount 0.95, learning rate 0.1, horizon 200 and
+Defaults follow the thesis (docs/theory.md sec 5): discount 0.95, learning rate 0.1, horizon 200 and
 random exploration for tabular Q-learning on the grid world; 300-200-100 ReLU networks for the
 plates worlds.
 """
@@ -98,21 +98,21 @@ def _coerce(algo: str, key: str, f: dataclasses.Field[Any], value: Any) -> Any:
 
 @dataclass(frozen=True)
 class TabularQConfig(_ConfigBase):
-    """Tabular Q-learning on the FSPA-augmented grid MDP (Watkins; the seed's settings).
+    """Tabular Q-learning on the FSPA-augmented grid MDP (Watkins; the thesis' settings).
 
     ``Q(s,q,a) += lr * (r + discount * (1 - terminal') * max_a' Q(s',q',a') - Q(s,q,a))``
     under a uniformly random behaviour policy, with ``n_envs`` episodes stepped in parallel.
     Duplicate ``(s, q, a)`` entries within one parallel step are averaged.
 
-    :param discount: the seed's 0.95.
-    :param learning_rate: the seed's 0.1 (constant unless ``lr_final`` is set).
+    :param discount: the thesis' 0.95.
+    :param learning_rate: the thesis' 0.1 (constant unless ``lr_final`` is set).
     :param lr_final: if set, the rate decays linearly to it over the run (sharper estimates).
-    :param horizon: episode length (the seed's 200); episodes are truncated, not terminated.
+    :param horizon: episode length (the thesis' 200); episodes are truncated, not terminated.
     :param n_updates: total single-transition updates (all parallel episodes together).
     :param n_envs: parallel episodes per numpy step.
     :param random_automaton_reset: start episodes in a uniformly random (cell, non-terminal q)
         so every augmented state is visited; otherwise in (random cell, q0 after reading it).
-    :param reward_mode: ``"indicator"`` (the seed's Eq. 6.3) or ``"dense"`` (robustness).
+    :param reward_mode: ``"indicator"`` (the thesis' Eq. 6.3) or ``"dense"`` (robustness).
     :param step_penalty: subtracted from every reward.
     :param eval_episodes: sampled greedy episodes for the training record.
     """
@@ -156,7 +156,7 @@ class _DeepConfig(_ConfigBase):
     """Common fields of the Stable-Baselines3 trainers.
 
     :param budget: environment steps (SB3's ``total_timesteps``).
-    :param net_arch: hidden layer sizes of every network (the seed's 300-200-100).
+    :param net_arch: hidden layer sizes of every network (the thesis' 300-200-100).
     :param terminal_bonus: added on entering a final automaton state (FSPAEnv's option).
     :param trap_penalty: subtracted on entering the trap.
     :param curriculum: reverse curriculum of FSPAEnv (start near progress-making states, widen).

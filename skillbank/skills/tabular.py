@@ -1,4 +1,4 @@
-"""Tabular Q-learning on the FSPA-augmented grid MDP (Watkins 1989; the seed's sec 6.6.1).
+"""Tabular Q-learning on the FSPA-augmented grid MDP (Watkins 1989; the thesis' sec 6.6.1).
 
 Many episodes run in parallel in numpy. Transitions are sampled from the world's exact model
 ``P(s' | s, a)`` (the same dynamics the grid world env samples, which its tests check) and the
@@ -6,7 +6,7 @@ automaton's own step and reward, tabulated once per ``(q, cell)``:
 
     Q(s,q,a) += lr * (r(q,s') + discount (1 - terminal(q')) max_a' Q(s',q',a') - Q(s,q,a))
 
-Exploration is uniformly random (off-policy, as in the seed), and episodes start in a random
+Exploration is uniformly random (off-policy, as in the thesis), and episodes start in a random
 ``(cell, q)`` so every augmented state is visited. Episodes are truncated at the horizon (the
 target still bootstraps there: truncation is not termination).
 """

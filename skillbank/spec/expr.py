@@ -155,7 +155,7 @@ class CompiledCompare:
     """Robustness and exact truth of one comparison ``left op right``.
 
     ``a < b`` and ``a <= b`` have robustness ``b - a``; ``a > b`` and ``a >= b`` have ``a - b``
-    (THEORY.md: ``rho(f(s) < c) = c - f(s)``). Truth uses the exact operator, so ``x <= 3`` is
+    (docs/theory.md: ``rho(f(s) < c) = c - f(s)``). Truth uses the exact operator, so ``x <= 3`` is
     true at 3 where its robustness is 0.
     """
 

@@ -19,7 +19,7 @@ GRID = "skillbank/GridWorld-v0"
 
 @pytest.fixture(scope="session")
 def grid_skills() -> dict[str, TrainedSkill]:
-    """The seed's grid-world skills, learned by tabular Q-learning (about a second each)."""
+    """The thesis' grid-world skills, learned by tabular Q-learning (about a second each)."""
     config = TabularQConfig(n_updates=1_000_000, seed=0)
     return {
         "phi1": train_skill(GRID, "F r & F g", config),

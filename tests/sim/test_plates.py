@@ -114,7 +114,7 @@ def test_hand_enters_at_its_step_and_stays_in_the_box(ee_env: PlatesEEEnv) -> No
         assert in_box == (t >= 12) == info["hand_in_sight"] == truth(ee_env, obs)["hand_in_sight"]
         if in_box:
             seen.append(obs[16:19].copy())
-        assert truncated == (t == 100)  # the seed's 100-step episodes
+        assert truncated == (t == 100)  # the thesis' 100-step episodes
     path = np.stack(seen)
     assert np.ptp(path, axis=0).max() > 0.02, "the hand should move about inside the box"
     assert np.linalg.norm(np.diff(path, axis=0), axis=1).max() < 0.5 * 0.05

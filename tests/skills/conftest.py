@@ -8,5 +8,5 @@ from skills_cases import PHI_1, PHI_2
 
 @pytest.fixture(params=[PHI_1, PHI_2])
 def seed_spec(request: pytest.FixtureRequest) -> str:
-    """Each of the seed's two grid-world skills."""
+    """Each of the thesis' two grid-world skills."""
     return str(request.param)

@@ -1,4 +1,4 @@
-"""Grid-world cases of the skills tests: the seed's specs, their FSPAs and exact models."""
+"""Grid-world cases of the skills tests: the thesis' specs, their FSPAs and exact models."""
 
 from __future__ import annotations
 
@@ -23,5 +23,5 @@ def grid_fspa(spec: str) -> Any:
 
 @cache
 def grid_augmented(spec: str, slip: float = 0.2) -> AugmentedModel:
-    """The augmented model of ``spec`` on the seed's grid world."""
+    """The augmented model of ``spec`` on the thesis' grid world."""
     return augment(build_grid_model(slip=slip), grid_fspa(spec))

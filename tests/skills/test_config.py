@@ -1,4 +1,4 @@
-"""Training configs: defaults from the seed, JSON round trip, refusal of bad values."""
+"""Training configs: defaults from the thesis, JSON round trip, refusal of bad values."""
 
 from __future__ import annotations
 

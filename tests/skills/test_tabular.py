@@ -27,7 +27,7 @@ def _learned(spec: str) -> TabularOutcome:
 
 @pytest.mark.parametrize("horizon", [200, 20])
 def test_greedy_policy_is_near_optimal(seed_spec: str, horizon: int) -> None:
-    """The seed's target (horizon 200) and a short horizon where success is not a given."""
+    """The thesis' target (horizon 200) and a short horizon where success is not a given."""
     aug = grid_augmented(seed_spec)
     policy = greedy_policy(_learned(seed_spec).critic.table)
     optimum = optimal_success_probability(aug, horizon)

@@ -1,4 +1,4 @@
-"""The seed's formulas on small trajectories with hand-computed robustness; edge cases."""
+"""The thesis' formulas on small trajectories with hand-computed robustness; edge cases."""
 
 from __future__ import annotations
 

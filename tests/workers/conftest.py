@@ -25,7 +25,7 @@ def train_grid_bundle(name: str, spec: str, discount: float = 0.95) -> SkillBund
 
 @pytest.fixture(scope="session")
 def grid_bundles() -> dict[str, SkillBundle]:
-    """The seed's phi_1 = F r & F g and phi_2 = F b, and phi_2 at another discount."""
+    """The thesis' phi_1 = F r & F g and phi_2 = F b, and phi_2 at another discount."""
     return {
         "phi1": train_grid_bundle("phi1", "F r & F g"),
         "phi2": train_grid_bundle("phi2", "F b"),
