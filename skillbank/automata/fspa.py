@@ -1,4 +1,4 @@
-"""The FSPA (docs/theory.md sec. 2-3): a minimal DFA over predicate valuations, with rewards.
+"""The FSPA (theory sec. 2-3): a minimal DFA over predicate valuations, with rewards.
 
 States are ints ``0 .. n_states-1`` (0 is initial). Guards decide transitions exactly through
 their truth tables; robustness follows their minimal DNFs. ``D(q)`` is the disjunction of the
@@ -52,7 +52,7 @@ def valuations(truth: NDArray[np.bool_]) -> IntArray:
 def dnf_robustness(clauses: DNFClauses, rho: FloatArray) -> FloatArray:
     """``max_i min_j rho(l_ij)`` over rows of atom robustness (``-inf`` with no clause).
 
-    A negative literal's robustness is ``-rho`` (docs/theory.md sec. 1); an empty clause is ``true``.
+    A negative literal's robustness is ``-rho`` (theory sec. 1); an empty clause is ``true``.
     """
     out = np.full(rho.shape[:-1], -np.inf)
     for clause in clauses:
@@ -71,7 +71,7 @@ def gated_dnf_robustness(
     A clause's non-actionable literals are decided by the environment, not by the agent: the
     clause counts (with the min over its actionable literals) only where they hold at ``s``,
     and a clause with no actionable literal is dropped. Dropping the non-actionable literals
-    outright, the literal reading of docs/theory.md sec. 3, turns ``hand_in_sight & !psi_h`` into
+    outright, the literal reading of theory sec. 3, turns ``hand_in_sight & !psi_h`` into
     ``!psi_h`` and rewards interrupt's agent on nearly every step for staying in place.
     """
     out = np.full(rho.shape[:-1], -np.inf)
@@ -91,7 +91,7 @@ def gated_dnf_robustness(
 
 
 def rewards_from_robustness(rho: FloatArray, mode: str, step_penalty: float) -> FloatArray:
-    """docs/theory.md sec. 3: ``1(rho > 0) - penalty`` or ``rho - penalty`` (0 where no clause)."""
+    """theory sec. 3: ``1(rho > 0) - penalty`` or ``rho - penalty`` (0 where no clause)."""
     if mode == "indicator":
         return (rho > 0).astype(np.float64) - step_penalty
     if mode == "dense":
@@ -283,7 +283,7 @@ class FSPA:
         mode: str = "indicator",
         step_penalty: float = 0.0,
     ) -> FloatArray:
-        """docs/theory.md sec. 3: ``r = 1(rho(s', D(q)) > 0)`` or ``rho(s', D(q))``, minus a penalty.
+        """theory sec. 3: ``r = 1(rho(s', D(q)) > 0)`` or ``rho(s', D(q))``, minus a penalty.
 
         With no clause left in ``D(q)`` the reward is ``0 - step_penalty``.
         """

@@ -1,4 +1,4 @@
-"""Product FSPAs (docs/theory.md sec. 4): states ``(q_1, .., q_n)``, acceptance a positive formula.
+"""Product FSPAs (theory sec. 4): states ``(q_1, .., q_n)``, acceptance a positive formula.
 
 Product states are ints in order of discovery (0 = initial). A product state is *final* when
 the acceptance formula holds with "component final" for each component, and a *trap* when it
@@ -353,7 +353,7 @@ class ProductFSPA:
     def reward(
         self, qs: object, next_states: object, mode: str = "indicator", step_penalty: float = 0.0
     ) -> FloatArray:
-        """docs/theory.md sec. 3 with the product's ``D``; for the indicator reward this is
+        """theory sec. 3 with the product's ``D``; for the indicator reward this is
         ``max_i r_i`` over the relevant components."""
         return rewards_from_robustness(self.d_robustness(qs, next_states), mode, step_penalty)
 

@@ -1,6 +1,6 @@
 """Potential-based shaping of the augmented MDP's reward (Ng, Harada and Russell 1999).
 
-The automaton reward of docs/theory.md sec. 3 is sparse: it pays only on the step that makes automaton
+The automaton reward of theory sec. 3 is sparse: it pays only on the step that makes automaton
 progress. Shaping adds ``F = discount * Phi(s', q') - Phi(s, q)`` to it, with ``Phi = 0`` on
 terminal (final or trap) states, for the potential
 

@@ -1,4 +1,4 @@
-"""The composed critic of a product FSPA (docs/theory.md sec. 4, the thesis' Eq. 6.8 and 6.9).
+"""The composed critic of a product FSPA (theory sec. 4, the thesis' Eq. 6.8 and 6.9).
 
 For product state ``q = (q_1, .., q_n)`` and the components ``R(q)`` still relevant there,
 

@@ -2,7 +2,7 @@
 
 Value iteration on the product MDP gives the optimal policy of the composed task; the composed
 greedy policy is evaluated exactly on the same model. The difference is the composition's
-optimality gap, which docs/theory.md sec. 4 says may be non-zero (``max_i Q*_i`` is in general only
+optimality gap, which theory sec. 4 says may be non-zero (``max_i Q*_i`` is in general only
 a lower bound of ``Q*`` of the product).
 """
 

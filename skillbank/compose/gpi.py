@@ -1,4 +1,4 @@
-"""The zero-shot composed policy on the library side (docs/theory.md sec. 4, extraction).
+"""The zero-shot composed policy on the library side (theory sec. 4, extraction).
 
 :class:`GPIPolicy` acts on product states with the search of :mod:`skillbank.runtime.gpi`:
 candidates from each relevant component's own actor at its own automaton state, scored by the

@@ -4,7 +4,7 @@ This is the work a composition job does (``skillbank.workers`` runs it outside a
 
 1. check that the operands can be combined (:func:`check_compatible`);
 2. build the product FSPA of their automata under the query's acceptance (lazy when large);
-3. compose their critics (``max`` by default, docs/theory.md sec. 4);
+3. compose their critics (``max`` by default, theory sec. 4);
 4. extract a policy: greedy for discrete actions; for continuous ones the zero-shot search over
    the operands' own actors (``gpi``, the default: no training) or an actor trained against the
    frozen composed critic on the operands' replay observations (``actor``, warm-started by
@@ -164,7 +164,7 @@ def _describe(value: Any) -> str:
 
 
 #: Training-config fields that enter a critic's values: the reward the critic estimates and its
-#: discount. Composition by max or average compares values, so these must agree (docs/theory.md sec.
+#: discount. Composition by max or average compares values, so these must agree (theory sec.
 #: 3: only a shared reward form keeps the product identity).
 REWARD_FIELDS: tuple[str, ...] = (
     "reward_mode",

@@ -2,7 +2,7 @@
 
 Each component is stepped by its transition table ``next[q][v]`` (``v`` the valuation of its
 atoms: bit ``k`` for its ``k``-th atom), rebuilt from the edges' truth tables. The product's
-status follows docs/theory.md sec. 4 and ``skillbank.automata.product``: a component is *done* when
+status follows theory sec. 4 and ``skillbank.automata.product``: a component is *done* when
 final, *failed* when trapped; the product is final when the acceptance formula holds with the
 done components true, a trap when it fails even with every undecided component true; a
 component is relevant when undecided and some outcome of the other undecided components makes

@@ -1,4 +1,4 @@
-"""How component values combine into a composed value (docs/theory.md sec. 4).
+"""How component values combine into a composed value (theory sec. 4).
 
 ``max`` (the thesis' method), ``average`` (Haarnoja et al. 2018) and ``soft``
 (``alpha log sum exp(Q_i / alpha)``), each over the components still relevant; 0 where none is.

@@ -1,4 +1,4 @@
-"""The FSPA-augmented MDP (docs/theory.md section 3) as a Gymnasium wrapper.
+"""The FSPA-augmented MDP (theory section 3) as a Gymnasium wrapper.
 
 The augmented state is ``(s, q)``: the world's observation followed by the automaton's encoding
 of ``q`` (a one-hot for an FSPA; concatenated one-hots for a product). The automaton reads
@@ -315,7 +315,7 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         return self._augment(obs, q0), self._info(info, q_pre, q0, rho)
 
     def step(self, action: Any) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
-        """Step the world and the automaton; reward per docs/theory.md section 3."""
+        """Step the world and the automaton; reward per theory section 3."""
         obs, _, world_terminated, truncated, info = self.env.step(action)
         state = np.asarray(obs, dtype=np.float64)
         q_prev = self._q

@@ -6,7 +6,7 @@ from collections.abc import Mapping
 
 from skillbank.spec import StateSignature
 
-#: The thesis' grid regions. On an integer grid each is one cell: r = (2, 2), g = (5, 5), b = (2, 7).
+#: The thesis' grid regions; on an integer grid each is one cell: r (2, 2), g (5, 5), b (2, 7).
 GRID_REGIONS: Mapping[str, str] = {
     "r": "(1 < x < 3) & (1 < y < 3)",
     "g": "(4 < x < 6) & (4 < y < 6)",

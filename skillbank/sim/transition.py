@@ -8,7 +8,7 @@ Three evaluators compute the same thing at different costs:
 * :class:`FSPATransition` evaluates the atoms' robustness once and reads the Boolean valuation
   off its signs, which the spec's contract makes exact (``rho > 0 => true``, ``true => rho >=
   0``); only when some atom's robustness is exactly 0 (or NaN) is the exact truth evaluated.
-  ``D(q)`` and the reward follow docs/theory.md section 3 on plain floats.
+  ``D(q)`` and the reward follow theory section 3 on plain floats.
 * :class:`TableTransition` is for worlds with finitely many states (the grid world): the three
   quantities are tabulated per automaton state over all world states on first use, and a step
   is a lookup.

@@ -2,7 +2,7 @@
 
 Each config knows its ``algorithm`` name and round-trips through ``to_dict``/``from_dict``
 (JSON-safe; unknown keys and wrong types are refused with ConfigError, naming close matches).
-Defaults follow the thesis (docs/theory.md sec 5): discount 0.95, learning rate 0.1, horizon 200 and
+Defaults follow the thesis (theory sec 5): discount 0.95, learning rate 0.1, horizon 200 and
 random exploration for tabular Q-learning on the grid world; 300-200-100 ReLU networks for the
 plates worlds.
 """

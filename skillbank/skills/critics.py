@@ -1,7 +1,7 @@
 """Critics: Q-functions of the FSPA-augmented MDP, one interface for every kind.
 
 A critic answers ``Q(s, q, a)`` for batches, where ``s`` is the world observation and ``q`` the
-FSPA state (docs/theory.md sec 3). Discrete critics return every action's value, ``(n, n_actions)``;
+FSPA state (theory sec 3). Discrete critics return every action's value, ``(n, n_actions)``;
 continuous ones the value of the given actions, ``(n,)``. Each kind is rebuilt by
 :func:`critic_from_arrays` from its JSON-able ``arch()`` and ``state_dict()`` alone, in plain
 torch/numpy (no Stable-Baselines3 at load time), validated against the description.

@@ -1,6 +1,6 @@
 """Exact solutions of the FSPA-augmented MDP on a world with a known model (the grid world).
 
-The augmented state is ``(s, q)`` (docs/theory.md sec 3). From ``(s, q)`` under action ``a`` the world
+The augmented state is ``(s, q)`` (theory sec 3). From ``(s, q)`` under action ``a`` the world
 moves to ``s' ~ P(. | s, a)``, the automaton to ``q' = step(q, s')`` and the reward is
 ``r(q, s') = 1(rho(s', D(q)) > 0)`` (or the dense / penalised variants of the automaton's
 ``reward``). Terminal automaton states (final or trap) are absorbing with value 0.

@@ -87,7 +87,7 @@ def shaped_critic(critic: Critic, automaton: Any, config: Any) -> Critic:
 
 def task_rewards(replay: Replay, automaton: Any, config: Any) -> Replay:
     """Replay rewards with the shaping term taken out again: a skill's replay always holds the
-    task reward (docs/theory.md sec. 3), whatever the learner was fed."""
+    task reward (theory sec. 3), whatever the learner was fed."""
     weights = config.potential()
     if weights is None or len(replay.rewards) == 0:
         return replay

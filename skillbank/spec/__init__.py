@@ -4,7 +4,7 @@
 * :class:`StateSignature`: the named fields of a state vector and the predicates over them.
 * :func:`compile_atoms`: atomic propositions to vectorised robustness and truth over states.
 * :func:`satisfies`, :func:`robustness`, :func:`smooth_robustness`: Boolean, robust and smooth
-  semantics of a formula on trajectories ``(T, dim)`` or ``(batch, T, dim)`` (docs/theory.md sec. 1).
+  semantics of a formula on trajectories ``(T, dim)`` or ``(batch, T, dim)`` (theory sec. 1).
 """
 
 from skillbank.spec.ast import (

@@ -128,7 +128,7 @@ def compile_atoms(atoms: Sequence[AtomicFormula], signature: StateSignature) -> 
     """Compile ``atoms`` (named predicates or inline comparisons) against ``signature``.
 
     Robustness of a comparison is ``b - a`` for ``a < b`` and ``a <= b`` and ``a - b`` for
-    ``a > b`` and ``a >= b`` (docs/theory.md sec. 1: ``rho(f(s) < c) = c - f(s)``).
+    ``a > b`` and ``a >= b`` (theory sec. 1: ``rho(f(s) < c) = c - f(s)``).
 
     :raises UnknownPredicateError: a predicate or field the signature lacks.
     :raises SignatureError: an index out of range or a comparison of vectors.

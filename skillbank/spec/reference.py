@@ -1,7 +1,7 @@
 """Robustness straight from the nested max/min definitions, O(T^2): the oracle for tests.
 
 Nothing here is clever on purpose: every temporal operator is evaluated at every position ``t``
-by its defining formula over the suffix ``t..T`` (docs/theory.md sec. 1), e.g.
+by its defining formula over the suffix ``t..T`` (theory sec. 1), e.g.
 
     rho(phi U psi, t) = max_{t' in [t,T]} min(rho(psi, t'), min_{t'' in [t,t')} rho(phi, t''))
 

@@ -1,4 +1,4 @@
-"""Boolean, robust and smooth semantics of TLTL on finite trajectories (docs/theory.md sec. 1).
+"""Boolean, robust and smooth semantics of TLTL on finite trajectories (theory sec. 1).
 
 All three share one evaluator over an *algebra* (join, meet, negation, top, bottom): ``or/and``
 on bools for satisfaction, ``max/min`` for robustness, and log-sum-exp for smooth robustness.
@@ -243,7 +243,7 @@ def robustness(
     """``rho(s_{0:T}, formula)`` by O(T) recurrences: positive only if satisfied.
 
     ``rho(true) = +inf``, ``rho(f(s) < c) = c - f(s)``, ``rho(F phi, t) = max_{t'>=t} ...``;
-    see docs/theory.md sec. 1 for every operator. Shapes as in :func:`satisfies`.
+    see theory sec. 1 for every operator. Shapes as in :func:`satisfies`.
     """
     return _at_start(formula, signature, traj, ROBUST, boolean=False).astype(np.float64)
 

@@ -36,7 +36,7 @@ def test_grid_case_study_is_near_the_product_optimum(
     outcome = compose([grid_operands["phi1"], grid_operands["phi2"]], query, CompositionOptions())
     exact = outcome.record["exact"]["composed"]
     assert exact["optimal_success"] - exact["success"] <= 0.05
-    # max-composition is a lower bound of the product optimum (docs/theory.md sec. 4).
+    # max-composition is a lower bound of the product optimum (theory sec. 4).
     assert exact["value"] <= exact["optimal_value"] + 1e-9
     assert exact["value_gap"] == pytest.approx(exact["optimal_value"] - exact["value"])
     assert outcome.product["n_states"] == 8

@@ -95,7 +95,7 @@ def test_entering_the_trap_terminates_unsatisfied_with_a_penalty() -> None:
     _, reward, terminated, _, info = env.step(0)
     assert terminated and not info["satisfied"]
     assert info["fspa_state"] == env.automaton.trap
-    # D(q) leaves out edges into the trap (docs/theory.md sec. 3): no clause, so only the penalty
+    # D(q) leaves out edges into the trap (theory sec. 3): no clause, so only the penalty
     assert reward == pytest.approx(-2.0)
 
 
