@@ -247,6 +247,9 @@ def main() -> None:
     parser.add_argument(
         "--scratch-from", default=None, help="take the from-scratch curves from this JSON result"
     )
+    parser.add_argument(
+        "--compose-from", default=None, help="take the composition curves from this JSON result"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     out = Path(args.out)
@@ -254,7 +257,10 @@ def main() -> None:
     print("1. skills")
     skills = load_skills(args)
     composed: dict[str, Any] = {}
-    if not args.skip_compose:
+    if args.compose_from:
+        composed = json.loads(Path(args.compose_from).read_text())["compose"]
+        print(f"2. composition: from {args.compose_from}")
+    elif not args.skip_compose:
         print("2. composition (no new exploration)")
         composed = compose_curves(skills, args)
     scratch: dict[str, Any] = {}
@@ -276,6 +282,8 @@ def main() -> None:
     stem = f"composition_vs_scratch_{args.world.split('-')[0].lower()}"
     if args.skip_compose:
         stem += "_scratch_only"
+    elif args.scratch_steps == 0 and not args.scratch_from:
+        stem += "_compose_only"
     (out / f"{stem}.json").write_text(json.dumps(results, indent=2))
     if composed:
         plot(results, out / f"{stem}.png")
