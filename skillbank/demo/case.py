@@ -36,6 +36,7 @@ class CaseStudy:
     methods: Sequence[str] = ("max",)
     threshold: float = 0.9
     extra: Sequence[tuple[str, str]] = ()
+    validation_options: Mapping[str, Any] = field(default_factory=dict)
 
     def submissions(self) -> list[tuple[str, str]]:
         return [(f, m) for f in self.compositions for m in self.methods] + list(self.extra)
@@ -133,13 +134,15 @@ def run_case(
                 formula,
                 method=method,
                 options=case.composition_options,
-                validate={**validate, "threshold": case.threshold},
+                validate={**validate, **case.validation_options, "threshold": case.threshold},
             )
             for case in cases
             for formula, method in case.submissions()
         }
         skill_validations = {
-            name: client.create_validation(skill=name, **validate, threshold=case.threshold)
+            name: client.create_validation(
+                skill=name, **validate, **case.validation_options, threshold=case.threshold
+            )
             for case in cases
             for name in case.skills
         }

@@ -24,12 +24,14 @@ EE = CaseStudy(
     compositions=("traverse & interrupt", "traverse | interrupt"),
     methods=("max", "average"),
     extra=(("traverse & interrupt & reach_green", "max"),),
+    validation_options={"n_envs": 25},
 )
 JOINTS = CaseStudy(
     world="skillbank/Plates-v0",
     skills={"traverse_joints": None, "interrupt_joints": None},
     compositions=("traverse_joints & interrupt_joints",),
     methods=("max",),
+    validation_options={"n_envs": 25},
 )
 #: Minutes the zoo's training took on a 2-core machine (``bench/train_zoo.sh``).
 RETRAIN_MINUTES = 80
