@@ -80,8 +80,12 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(data, indent=2, default=str))
     else:
-        rate = record.get("success_rate")
-        print(f"{args.name}: {args.algorithm} on {skill.world_id}, success rate {rate}")
+        r = skill.record
+        rate = "not evaluated" if r.eval_success_rate is None else f"{r.eval_success_rate:.3f}"
+        print(
+            f"{args.name}: {args.algorithm} on {skill.world_id}, success rate {rate} "
+            f"({r.eval_episodes} evaluation episodes)"
+        )
         print(f"bundle written to {args.out} (sha256 {digest})")
     return 0
 
