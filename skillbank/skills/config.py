@@ -284,11 +284,14 @@ class DDPGConfig(_DeepConfig):
     action_noise_std: float = 0.1
 
 
-#: The SAC settings that learn the plates tasks at a CPU budget (``bench/train_plates.py``
-#: measures them): potential-based shaping, counterfactual automaton states and hindsight
-#: plates, a faster learning rate and target update than SB3's defaults, no reverse
-#: curriculum. ``SACConfig(budget=..., **PLATES_SAC)``.
+#: The SAC settings that learn the plates tasks at a CPU budget, as the zoo's skills were trained
+#: (``bench/train_zoo.sh``): potential-based shaping, counterfactual automaton states and
+#: hindsight plates, a faster learning rate and target update than SB3's defaults, no reverse
+#: curriculum, and the zoo's shared reward (indicator, discount 0.95, terminal bonus 10; theory
+#: sec. 3 says why the bonus). ``SACConfig(budget=..., **PLATES_SAC)``.
 PLATES_SAC: dict[str, Any] = {
+    "terminal_bonus": 10.0,
+    "replay_keep": 10_000,
     "shaping": True,
     "shaping_hop_weight": 5.0,
     "shaping_distance_weight": 5.0,
