@@ -4,6 +4,10 @@
 version number or an alias with ``@``) with ``&`` (all must be satisfied) and ``|`` (any). The
 query's acceptance formula ranges over the distinct references, so naming a skill twice adds
 one component, not two.
+
+Parentheses may nest at most :data:`~skillbank.bounds.MAX_NESTING_DEPTH` deep and a version
+number must fit a database integer (:data:`~skillbank.bounds.MAX_DB_INT`); either excess is a
+:class:`QuerySyntaxError` at its column, before anything else reads the query.
 """
 
 from __future__ import annotations
@@ -11,9 +15,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib import resources
 
-from lark import Lark, Token, Transformer, UnexpectedCharacters, UnexpectedEOF, UnexpectedInput
+from lark import (
+    Lark,
+    Token,
+    Transformer_NonRecursive,
+    UnexpectedCharacters,
+    UnexpectedEOF,
+    UnexpectedInput,
+)
+from lark.exceptions import VisitError
 
-from skillbank.errors import QuerySyntaxError
+from skillbank.bounds import MAX_NESTING_DEPTH, db_int
+from skillbank.errors import InvalidRequestError, QuerySyntaxError
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,10 +101,24 @@ def _format(node: QueryNode, index: dict[SkillRef, int] | None, *, top: bool) ->
     return text if top else f"({text})"
 
 
-class _ToQuery(Transformer[Token, QueryNode]):
+class _ToQuery(Transformer_NonRecursive[Token, QueryNode]):
+    """Parse tree to query nodes, iteratively (the tree is as deep as the parentheses)."""
+
+    def __init__(self, text: str) -> None:
+        super().__init__()
+        self.text = text
+
     def ref(self, items: list[Token]) -> SkillRef:
         name = str(items[0])
-        return SkillRef(name, str(items[1])) if len(items) > 1 else SkillRef(name)
+        if len(items) == 1:
+            return SkillRef(name)
+        selector = items[1]
+        if str(selector).isdigit():
+            try:
+                db_int(str(selector), "version number")
+            except InvalidRequestError as exc:
+                raise QuerySyntaxError(exc.message, self.text, selector.column or 1) from None
+        return SkillRef(name, str(selector))
 
     def and_(self, items: list[QueryNode]) -> QueryNode:
         return _flatten(QueryAnd, items)
@@ -113,12 +140,30 @@ _GRAMMAR = resources.files("skillbank.compose").joinpath("query.lark").read_text
 _PARSER = Lark(_GRAMMAR, parser="lalr", maybe_placeholders=False)
 
 
+def _check_nesting(text: str) -> None:
+    """Refuse parentheses nested deeper than the shared bound, at the first one too deep."""
+    depth = 0
+    for column, char in enumerate(text, 1):
+        if char == "(":
+            depth += 1
+            if depth > MAX_NESTING_DEPTH:
+                message = f"parentheses nested more than {MAX_NESTING_DEPTH} levels deep"
+                raise QuerySyntaxError(message, text, column)
+        elif char == ")":
+            depth -= 1
+
+
 def parse_query(text: str) -> Query:
     """Parse a composition query; raise :class:`QuerySyntaxError` with the column of the fault."""
     if not text.strip():
         raise QuerySyntaxError("empty query", text, 1)
+    _check_nesting(text)
     try:
-        tree = _ToQuery().transform(_PARSER.parse(text))
+        tree = _ToQuery(text).transform(_PARSER.parse(text))
+    except VisitError as exc:
+        if isinstance(exc.orig_exc, QuerySyntaxError):
+            raise exc.orig_exc from None
+        raise
     except UnexpectedEOF:
         raise QuerySyntaxError("unexpected end of query", text, len(text) + 1) from None
     except UnexpectedCharacters as exc:
