@@ -19,6 +19,7 @@ import lark
 from lark import Token, Tree
 from lark.exceptions import LarkError, UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 
+from skillbank.bounds import MAX_NESTING_DEPTH
 from skillbank.errors import SpecSyntaxError, close_matches
 from skillbank.spec.ast import (
     FUNCTIONS,
@@ -103,8 +104,6 @@ _UNARY_FORMULAS: dict[str, type[Not | Next | Eventually | Always]] = {
     "eventually": Eventually,
     "always": Always,
 }
-# Deeper nesting than this is refused rather than risking Python's recursion limit.
-_MAX_DEPTH = 400
 
 
 @functools.cache
@@ -123,8 +122,9 @@ def parse(text: str, signature: StateSignature | None = None) -> Formula:
     :raises UnknownPredicateError: a predicate or field the signature does not define.
     :raises SignatureError: an index out of range, or a comparison of a vector.
 
-    Nesting deeper than 400 levels (including a chain of 400 binary operators) is refused
-    with a SpecSyntaxError, which keeps every recursive consumer of the AST safe.
+    A syntax tree deeper than :data:`~skillbank.bounds.MAX_NESTING_DEPTH` (counting each
+    operator of a chain, since the AST is binary) is refused with a SpecSyntaxError, which
+    keeps every recursive consumer of the AST safe.
     """
     formula = _Converter(text).formula(_parse_tree(text), 0)
     if signature is not None:
@@ -215,8 +215,8 @@ class _Converter:
         raise SpecSyntaxError(message, self.text, line or 1, column or 1)
 
     def formula(self, node: Tree[Token] | Token, depth: int) -> Formula:
-        if depth > _MAX_DEPTH:
-            self.fail(f"formula nested more than {_MAX_DEPTH} levels deep", node)
+        if depth > MAX_NESTING_DEPTH:
+            self.fail(f"formula nested more than {MAX_NESTING_DEPTH} levels deep", node)
         if isinstance(node, Token):  # not produced by the grammar; defensive
             self.fail(f"unexpected {str(node)!r}", node)
         kind = str(node.data)
@@ -242,16 +242,16 @@ class _Converter:
         """``a < b <= c`` is ``(a < b) & (b <= c)``, folded to the left like ``&``."""
         operands = [self.expr(c, depth + 1) for c in node.children if isinstance(c, Tree)]
         ops = [cast(CompareOp, str(c)) for c in node.children if isinstance(c, Token)]
-        if depth + len(ops) > _MAX_DEPTH:
-            self.fail(f"formula nested more than {_MAX_DEPTH} levels deep", node)
+        if depth + len(ops) > MAX_NESTING_DEPTH:
+            self.fail(f"formula nested more than {MAX_NESTING_DEPTH} levels deep", node)
         result: Formula = Compare(operands[0], ops[0], operands[1])
         for i in range(1, len(ops)):
             result = And(result, Compare(operands[i], ops[i], operands[i + 1]))
         return result
 
     def expr(self, node: Tree[Token] | Token, depth: int) -> Expr:
-        if depth > _MAX_DEPTH:
-            self.fail(f"expression nested more than {_MAX_DEPTH} levels deep", node)
+        if depth > MAX_NESTING_DEPTH:
+            self.fail(f"expression nested more than {MAX_NESTING_DEPTH} levels deep", node)
         if isinstance(node, Token):
             self.fail(f"unexpected {str(node)!r}", node)
         kind = str(node.data)

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import pytest
 
+from skillbank.bounds import MAX_NESTING_DEPTH
 from skillbank.errors import SignatureError, SpecSyntaxError, UnknownPredicateError
 from skillbank.spec import (
     Always,
@@ -219,10 +222,37 @@ def test_non_text_is_refused() -> None:
     "text", ["!" * 500 + "a", "(" * 500 + "a" + ")" * 500, "x < -" * 450 + "1"]
 )
 def test_too_deep_nesting_is_a_syntax_error(text: str) -> None:
-    with pytest.raises(SpecSyntaxError, match="nested more than 400 levels"):
+    with pytest.raises(SpecSyntaxError, match=f"nested more than {MAX_NESTING_DEPTH} levels"):
         parse(text)
 
 
 def test_moderate_nesting_round_trips() -> None:
     formula = parse(" & ".join(f"F p{i}" for i in range(150)))
     assert parse(str(formula)) == formula
+
+
+def _unary(levels: int) -> str:
+    return "!" * levels + "a"
+
+
+def _alternating(levels: int) -> str:
+    """``a & (b | (a & ...))``: each level is a binary node and its parentheses (two deep)."""
+    text = "c"
+    for level in range(levels // 2):
+        text = f"{'a &' if level % 2 else 'b |'} ({text})"
+    return text
+
+
+@pytest.mark.parametrize("build", [_unary, _alternating])
+def test_nesting_is_bounded_by_the_shared_limit(build: Callable[[int], str]) -> None:
+    formula = parse(build(MAX_NESTING_DEPTH))
+    assert parse(str(formula)) == formula
+    with pytest.raises(SpecSyntaxError, match=f"nested more than {MAX_NESTING_DEPTH} levels"):
+        parse(build(MAX_NESTING_DEPTH + 2))
+
+
+def test_thousands_of_parentheses_are_a_syntax_error() -> None:
+    with pytest.raises(SpecSyntaxError, match="nested more than"):
+        parse("(" * 1990 + "a" + ")" * 1990)
+    with pytest.raises(SpecSyntaxError):
+        parse("(" * 20000)
