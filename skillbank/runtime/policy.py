@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from skillbank.bounds import check_json_depth
 from skillbank.errors import ArtifactError, ShapeError
 from skillbank.runtime.automaton import ComponentTable, ProductTracker
 from skillbank.runtime.combine import METHODS, combine_values
@@ -86,8 +87,13 @@ def _manifest(files: dict[str, bytes]) -> dict[str, Any]:
     if MANIFEST not in files:
         raise ArtifactError("policy bundle has no manifest.json")
     try:
-        manifest = json.loads(files[MANIFEST].decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        text = files[MANIFEST].decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ArtifactError(f"policy manifest is not valid JSON: {exc}") from None
+    check_json_depth(text, "policy manifest")
+    try:
+        manifest = json.loads(text)
+    except json.JSONDecodeError as exc:
         raise ArtifactError(f"policy manifest is not valid JSON: {exc}") from None
     if not isinstance(manifest, dict) or manifest.get("kind") != POLICY_KIND:
         raise ArtifactError("not a composed-policy manifest")

@@ -2,8 +2,9 @@
 
 The format is an 8-byte little-endian header length, a JSON header mapping tensor names to
 ``{dtype, shape, data_offsets}`` and the raw little-endian bytes. The reader refuses anything
-that is not exactly that: a header that does not parse, unknown dtypes, offsets outside the
-buffer or overlapping, sizes that do not match the shapes. Nothing is ever unpickled.
+that is not exactly that: a header that does not parse or nests too deeply, unknown dtypes,
+offsets outside the buffer or overlapping, sizes that do not match the shapes. Nothing is
+ever unpickled.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from skillbank.bounds import check_json_depth
 from skillbank.errors import ArtifactError
 
 _DTYPES: dict[str, str] = {
@@ -41,8 +43,13 @@ def read_safetensors(data: bytes, what: str = "tensor file") -> dict[str, NDArra
     if header_len > min(len(data) - 8, _MAX_HEADER):
         raise ArtifactError(f"{what}: header length {header_len} exceeds the file")
     try:
-        header = json.loads(data[8 : 8 + header_len].decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        text = data[8 : 8 + header_len].decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ArtifactError(f"{what}: the header is not valid JSON ({exc})") from None
+    check_json_depth(text, f"{what}: the header")
+    try:
+        header = json.loads(text)
+    except json.JSONDecodeError as exc:
         raise ArtifactError(f"{what}: the header is not valid JSON ({exc})") from None
     if not isinstance(header, dict):
         raise ArtifactError(f"{what}: the header is not a JSON object")

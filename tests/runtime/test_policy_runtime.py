@@ -165,6 +165,9 @@ def test_safetensors_reader_agrees_and_refuses_corruption() -> None:
     bad[8 : 8 + header_len] = data[8 : 8 + header_len].replace(b"F32", b"X32")
     with pytest.raises(ArtifactError):
         read_safetensors(bytes(bad))
+    deep = b"[" * 100_000 + b"]" * 100_000
+    with pytest.raises(ArtifactError, match="the header nests 99999 levels deep"):
+        read_safetensors(len(deep).to_bytes(8, "little") + deep)
 
 
 def test_tampered_bundles_are_refused(tmp_path: Path) -> None:
@@ -193,6 +196,20 @@ def test_tampered_bundles_are_refused(tmp_path: Path) -> None:
             load_policy(rewrite(name, mutate))
     with pytest.raises(ArtifactError):
         load_policy(tmp_path / "missing.zip")
+
+
+def test_deeply_nested_policy_manifest_is_refused(tmp_path: Path) -> None:
+    path, _, _ = _write(tmp_path, "0 & 1")
+    with zipfile.ZipFile(path) as archive:
+        files = {name: archive.read(name) for name in archive.namelist()}
+    text = files["manifest.json"].decode().rstrip().rstrip("}")
+    files["manifest.json"] = (text + ', "nested": ' + "[" * 5000 + "]" * 5000 + "}").encode()
+    deep = tmp_path / "deep.zip"
+    with zipfile.ZipFile(deep, "w") as archive:
+        for name, data in files.items():
+            archive.writestr(name, data)
+    with pytest.raises(ArtifactError, match="policy manifest nests 5000 levels deep"):
+        load_policy(deep)
 
 
 def test_policy_runs_in_a_process_without_the_rest_of_the_stack(tmp_path: Path) -> None:

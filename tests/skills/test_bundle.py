@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import safetensors.numpy
 
+from skillbank.bounds import MAX_NESTING_DEPTH
 from skillbank.errors import ArtifactError
 from skillbank.skills.bundle import (
     BundleLimits,
@@ -275,3 +276,43 @@ def test_not_a_zip_is_refused(tmp_path: Path) -> None:
     (tmp_path / "b.zip").write_bytes(pickle.dumps("hello"))
     with pytest.raises(ArtifactError, match="not a valid bundle zip"):
         load_bundle(tmp_path / "b.zip")
+
+
+def _nested(levels: int) -> Any:
+    value: Any = 1
+    for _ in range(levels):
+        value = [value]
+    return value
+
+
+def test_manifest_nested_beyond_the_bound_is_refused(bundle_dir: Path) -> None:
+    # Below the manifest's own object: the training_record object, then the lists.
+    record = {"deep": _nested(MAX_NESTING_DEPTH - 1)}
+    _rewrite_manifest(bundle_dir, lambda m: m.update(training_record=record))
+    assert load_bundle(bundle_dir).manifest.training_record == record
+    deeper = {"deep": _nested(MAX_NESTING_DEPTH)}
+    _rewrite_manifest(bundle_dir, lambda m: m.update(training_record=deeper))
+    with pytest.raises(ArtifactError, match=rf"manifest\.json nests {MAX_NESTING_DEPTH + 1} "):
+        load_bundle(bundle_dir)
+    text = (bundle_dir / "manifest.json").read_text().rstrip().rstrip("}")
+    (bundle_dir / "manifest.json").write_text(text + ', "x": ' + "[" * 5000 + "]" * 5000 + "}")
+    with pytest.raises(ArtifactError, match="nests 5000 levels deep"):
+        verify_bundle(bundle_dir)
+    (bundle_dir / "manifest.json").write_text("[" * 100_000)
+    with pytest.raises(ArtifactError, match="nests 99999 levels deep"):
+        verify_bundle(bundle_dir)
+
+
+def test_metrics_nested_beyond_the_bound_is_refused(bundle_dir: Path) -> None:
+    (bundle_dir / "metrics.json").write_text('{"m": ' + "[" * 5000 + "]" * 5000 + "}")
+    _redeclare(bundle_dir, "metrics.json")
+    with pytest.raises(ArtifactError, match=r"metrics\.json nests 5000 levels deep"):
+        load_bundle(bundle_dir)
+
+
+def test_safetensors_header_nested_beyond_the_bound_is_refused(bundle_dir: Path) -> None:
+    header = ('{"__metadata__": {"x": ' + "[" * 5000 + "]" * 5000 + "}}").encode()
+    (bundle_dir / "critic.safetensors").write_bytes(len(header).to_bytes(8, "little") + header)
+    _redeclare(bundle_dir, "critic.safetensors")
+    with pytest.raises(ArtifactError, match=r"header of critic\.safetensors nests 5001 levels"):
+        verify_bundle(bundle_dir)

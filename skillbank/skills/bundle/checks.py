@@ -15,6 +15,7 @@ import zlib
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+from skillbank.bounds import check_json_depth
 from skillbank.errors import ArtifactError
 from skillbank.skills.bundle.manifest import METRICS_FILE, FileInfo, TensorInfo
 from skillbank.skills.bundle.zipformat import BundleFile, BundleLimits
@@ -51,8 +52,13 @@ def _safetensors_header(name: str, prefix: bytes, size: int) -> dict[str, Tensor
     if len(prefix) < 8 + n:
         return None
     try:
-        header = json.loads(prefix[8 : 8 + n].decode("utf-8"))
-    except (UnicodeDecodeError, ValueError):
+        text = prefix[8 : 8 + n].decode("utf-8")
+    except UnicodeDecodeError:
+        raise ArtifactError(f"{name} is not a safetensors file (header is not JSON)") from None
+    check_json_depth(text, f"the safetensors header of {name}")
+    try:
+        header = json.loads(text)
+    except ValueError:
         raise ArtifactError(f"{name} is not a safetensors file (header is not JSON)") from None
     if not isinstance(header, dict):
         raise ArtifactError(f"{name} is not a safetensors file (header is not an object)")

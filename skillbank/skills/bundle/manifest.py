@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from skillbank.bounds import check_json_depth
 from skillbank.errors import ArtifactError
 from skillbank.skills.spaces import normalize_space
 
@@ -130,10 +131,15 @@ def _reject_constant(name: str) -> Any:
 
 
 def parse_json_object(data: bytes, what: str) -> dict[str, Any]:
-    """Parse strict JSON (no NaN/Infinity) that must be an object."""
+    """Parse strict JSON (no NaN/Infinity, bounded nesting) that must be an object."""
     try:
-        value = json.loads(data.decode("utf-8"), parse_constant=_reject_constant)
-    except (UnicodeDecodeError, ValueError) as exc:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ArtifactError(f"{what} is not valid JSON: {exc}") from None
+    check_json_depth(text, what)
+    try:
+        value = json.loads(text, parse_constant=_reject_constant)
+    except ValueError as exc:
         raise ArtifactError(f"{what} is not valid JSON: {exc}") from None
     if not isinstance(value, dict):
         raise ArtifactError(f"{what} must be a JSON object, not {type(value).__name__}")
