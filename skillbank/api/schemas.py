@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from skillbank.bounds import MAX_DB_INT
 from skillbank.registry.domain import Skill, SkillVersion, VersionSummary, World
 
 
@@ -193,13 +194,17 @@ class SkillPage(_Model):
 class AliasUpdate(_Model):
     """Body of ``PUT /skills/{name}/aliases/{alias}``."""
 
-    version: Annotated[int, Field(ge=1, le=2**31 - 1)]
+    version: Annotated[int, Field(ge=1, le=MAX_DB_INT)]
 
 
 #: Patterns of path and query parameters (restricting them keeps control characters out).
 SKILL_NAME_PATTERN = r"^[A-Za-z][A-Za-z0-9_]{0,63}$"
 ALIAS_PATTERN = r"^[A-Za-z][A-Za-z0-9_\-]{0,63}$"
-VERSION_REF_PATTERN = r"^(latest|[1-9][0-9]{0,8}|[A-Za-z][A-Za-z0-9_\-]{0,63})$"
+#: A version number has at most as many digits as MAX_DB_INT; its value is checked where it is
+#: read (:func:`skillbank.bounds.db_int`), so that a longer number never reaches a query.
+VERSION_REF_PATTERN = (
+    rf"^(latest|[1-9][0-9]{{0,{len(str(MAX_DB_INT)) - 1}}}|[A-Za-z][A-Za-z0-9_\-]{{0,63}})$"
+)
 WORLD_ID_PATTERN = r"^[A-Za-z0-9_./\-]{1,128}$"
 PREDICATE_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]{0,127}$"
 PREFIX_PATTERN = r"^[A-Za-z0-9_]{0,64}$"

@@ -22,6 +22,7 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
+from skillbank.bounds import db_int
 from skillbank.config import Settings
 from skillbank.errors import ConflictError, SkillNotFoundError, close_matches
 from skillbank.registry import queries
@@ -222,8 +223,8 @@ class Registry:
         query = sa.select(VersionRow).where(VersionRow.skill_id == skill.id)
         if ref_text == "latest":
             query = query.where(~VersionRow.archived).order_by(VersionRow.version.desc()).limit(1)
-        elif ref_text.isdigit():
-            query = query.where(VersionRow.version == int(ref_text))
+        elif ref_text.isascii() and ref_text.isdigit():
+            query = query.where(VersionRow.version == db_int(ref_text, "version number"))
         else:
             alias = sa.select(Alias.version_id).where(
                 Alias.skill_id == skill.id, Alias.alias == ref_text

@@ -21,7 +21,8 @@ import sqlalchemy as sa
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
-from skillbank.bounds import MAX_NESTING_DEPTH
+from skillbank.bounds import MAX_DB_INT, MAX_NESTING_DEPTH
+from skillbank.errors import InvalidRequestError
 from skillbank.registry.models import Blob, Composition, Job, Skill, SkillVersion
 from skillbank.runtime import load_policy
 from skillbank.skills.bundle import SkillBundle, save_bundle
@@ -255,3 +256,92 @@ def test_manifest_nested_to_the_bound_is_stored_and_reads_back(
     assert created.status_code == 201, created.text
     again = strict.get(f"{V1}/skills/reach_b/versions/1")
     assert again.status_code == 200 and again.json()["training_record"] == record
+
+
+# -- class 4: integers that reach the database --------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "formula",
+    ["reach_b@9999999999", "reach_b@" + "9" * 30, f"reach_b & reach_b@{MAX_DB_INT + 1}"],
+)
+def test_version_number_beyond_a_database_integer_in_a_formula_is_422(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    formula: str,
+) -> None:
+    _register(app, bundle_factory(), tmp_path)
+    before = _counts(app)
+    answer = strict.post(f"{V1}/compositions", json={"formula": formula}, headers=auth["write"])
+    error = _refused(answer, error_of, "query_syntax_error", before, app)
+    assert "out of range" in error["message"]
+    assert error["details"]["column"] == formula.rindex("@") + 2
+
+
+def test_version_number_at_the_bound_reaches_the_database(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+) -> None:
+    _register(app, bundle_factory(), tmp_path)
+    formula = f"reach_b@{MAX_DB_INT}"
+    answer = strict.post(f"{V1}/compositions", json={"formula": formula}, headers=auth["write"])
+    assert answer.status_code == 404 and error_of(answer)["code"] == "skill_not_found"
+    answer = strict.get(f"{V1}/skills/reach_b/versions/{MAX_DB_INT}")
+    assert answer.status_code == 404 and error_of(answer)["code"] == "skill_not_found"
+
+
+@pytest.mark.parametrize("number", [str(MAX_DB_INT + 1), "9999999999", "9" * 30])
+@pytest.mark.parametrize("route", ["", "/fspa", "/bundle"])
+def test_version_number_beyond_a_database_integer_in_a_path_is_422(
+    app: FastAPI,
+    strict: TestClient,
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    number: str,
+    route: str,
+) -> None:
+    _register(app, bundle_factory(), tmp_path)
+    answer = strict.get(f"{V1}/skills/reach_b/versions/{number}{route}")
+    assert answer.status_code == 422, answer.text
+    assert error_of(answer)["code"] == "validation_error"
+
+
+def test_version_number_beyond_a_database_integer_in_a_body_is_422(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+) -> None:
+    _register(app, bundle_factory(), tmp_path)
+    before = _counts(app)
+    for version in (MAX_DB_INT + 1, 10**30):
+        answer = strict.put(
+            f"{V1}/skills/reach_b/aliases/prod", json={"version": version}, headers=auth["write"]
+        )
+        _refused(answer, error_of, "validation_error", before, app)
+    for body in ({"version": "9999999999"}, {"version": "9" * 30}, {"seed": MAX_DB_INT + 1}):
+        answer = strict.post(
+            f"{V1}/validations", json={"skill": "reach_b", **body}, headers=auth["write"]
+        )
+        _refused(answer, error_of, "validation_error", before, app)
+    assert strict.get(f"{V1}/skills/reach_b").json()["aliases"] == {}
+
+
+def test_the_registry_refuses_a_version_number_beyond_a_database_integer(
+    app: FastAPI, bundle_factory: Any, tmp_path: Path
+) -> None:
+    _register(app, bundle_factory(), tmp_path)
+    for number in (str(MAX_DB_INT + 1), "9" * 30, MAX_DB_INT + 1):
+        with pytest.raises(InvalidRequestError, match="out of range"):
+            app.state.registry.get_version("reach_b", number)

@@ -17,6 +17,7 @@ from skillbank.api.deps import ReadAccess, RegistryDep, WriteAccess
 from skillbank.api.errors import error_responses
 from skillbank.api.routes.jobs import ID_PATTERN, JobRead, wake_executor
 from skillbank.api.schemas import SKILL_NAME_PATTERN, VERSION_REF_PATTERN
+from skillbank.bounds import MAX_DB_INT
 from skillbank.registry import TokenInfo
 from skillbank.registry.validations import ValidationInfo, ValidationStore
 
@@ -38,7 +39,7 @@ class ValidationCreate(_Model):
         default=None, pattern=VERSION_REF_PATTERN, description="Number, alias or `latest`"
     )
     episodes: int = Field(default=200, ge=1, le=1_000_000)
-    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+    seed: int = Field(default=0, ge=0, le=MAX_DB_INT)
     threshold: float | None = Field(
         default=None, ge=0.0, le=1.0, description="Minimum success rate (on the lower bound)"
     )
