@@ -39,6 +39,7 @@ from skillbank.runtime.shaping import TabulatedPotential
 from skillbank.runtime.tensors import read_safetensors
 from skillbank.skills.actors import Actor, actor_from_arrays
 from skillbank.skills.critics import Critic, critic_from_arrays
+from skillbank.zipentry import check_regular_entry
 
 POLICY_SCHEMA_VERSION = 1
 POLICY_KIND = "composed_policy"
@@ -55,6 +56,8 @@ def read_policy_files(source: str | Path | bytes) -> dict[str, bytes]:
     if path.is_dir():
         files = {}
         for child in sorted(path.iterdir()):
+            if child.is_symlink():
+                raise ArtifactError(f"policy bundle entry {child.name!r} is a symbolic link")
             if child.is_file() and child.stat().st_size <= _MAX_FILE:
                 files[child.name] = child.read_bytes()
         return files
@@ -75,6 +78,7 @@ def _read_zip(handle: Any) -> dict[str, bytes]:
                 name = info.filename
                 if "/" in name or "\\" in name or name.startswith(".") or info.is_dir():
                     raise ArtifactError(f"policy bundle entry {name!r} is not a plain file name")
+                check_regular_entry(info)
                 if info.file_size > _MAX_FILE:
                     raise ArtifactError(f"policy bundle entry {name!r} is too large")
                 files[name] = archive.read(info)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import stat
 import time
 import zipfile
 from collections.abc import Callable, Iterator
@@ -345,3 +346,47 @@ def test_the_registry_refuses_a_version_number_beyond_a_database_integer(
     for number in (str(MAX_DB_INT + 1), "9" * 30, MAX_DB_INT + 1):
         with pytest.raises(InvalidRequestError, match="out of range"):
             app.state.registry.get_version("reach_b", number)
+
+
+# -- class 7: links in zips ---------------------------------------------------------------
+
+
+def _with_modes(data: bytes, modes: dict[str, int], extra: dict[str, bytes]) -> bytes:
+    with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        entries = {i.filename: zf.read(i) for i in zf.infolist()}
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w") as zf:
+        for name, content in {**entries, **extra}.items():
+            info = zipfile.ZipInfo(name)
+            info.create_system = 3
+            info.external_attr = modes.get(name, stat.S_IFREG | 0o644) << 16
+            zf.writestr(info, content)
+    return out.getvalue()
+
+
+@pytest.mark.parametrize(
+    ("modes", "extra", "needle"),
+    [
+        ({"metrics.json": stat.S_IFLNK | 0o777}, {}, "'metrics.json' is a symbolic link"),
+        ({"manifest.json": stat.S_IFLNK | 0o777}, {}, "'manifest.json' is a symbolic link"),
+        ({"x": stat.S_IFLNK | 0o777}, {"x": b"/etc/passwd"}, "'x' is a symbolic link"),
+        ({"metrics.json": stat.S_IFIFO | 0o644}, {}, "'metrics.json' is not a regular file"),
+    ],
+)
+def test_zip_entries_marked_as_links_are_refused_at_upload(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    modes: dict[str, int],
+    extra: dict[str, bytes],
+    needle: str,
+) -> None:
+    data = _zip_bytes(bundle_factory(), tmp_path)
+    before = _counts(app)
+    answer = _upload(strict, _with_modes(data, modes, extra), auth)
+    error = _refused(answer, error_of, "artifact_error", before, app)
+    assert needle in error["message"]
+    assert _upload(strict, _with_modes(data, {}, {}), auth).status_code == 201

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import stat
 import subprocess
 import sys
 import textwrap
@@ -210,6 +211,31 @@ def test_deeply_nested_policy_manifest_is_refused(tmp_path: Path) -> None:
             archive.writestr(name, data)
     with pytest.raises(ArtifactError, match="policy manifest nests 5000 levels deep"):
         load_policy(deep)
+
+
+def test_policy_entries_marked_as_links_are_refused(tmp_path: Path) -> None:
+    path, _, _ = _write(tmp_path, "0 & 1")
+    with zipfile.ZipFile(path) as archive:
+        files = {name: archive.read(name) for name in archive.namelist()}
+    for mode, needle in [(stat.S_IFLNK | 0o777, "symbolic link"), (stat.S_IFIFO, "not a regular")]:
+        linked = tmp_path / "linked.zip"
+        with zipfile.ZipFile(linked, "w") as archive:
+            for name, data in files.items():
+                info = zipfile.ZipInfo(name)
+                info.create_system = 3
+                info.external_attr = (mode if name == "critic_0.safetensors" else 0o644) << 16
+                archive.writestr(info, data)
+        with pytest.raises(ArtifactError, match=needle):
+            load_policy(linked)
+    unpacked = tmp_path / "unpacked"
+    unpacked.mkdir()
+    for name, data in files.items():
+        (unpacked / name).write_bytes(data)
+    assert load_policy(unpacked).obs_dim == 2
+    (unpacked / "critic_0.safetensors").rename(tmp_path / "elsewhere")
+    (unpacked / "critic_0.safetensors").symlink_to(tmp_path / "elsewhere")
+    with pytest.raises(ArtifactError, match="symbolic link"):
+        load_policy(unpacked)
 
 
 def test_policy_runs_in_a_process_without_the_rest_of_the_stack(tmp_path: Path) -> None:

@@ -6,6 +6,7 @@ import hashlib
 import io
 import json
 import pickle
+import stat
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -316,3 +317,43 @@ def test_safetensors_header_nested_beyond_the_bound_is_refused(bundle_dir: Path)
     _redeclare(bundle_dir, "critic.safetensors")
     with pytest.raises(ArtifactError, match=r"header of critic\.safetensors nests 5001 levels"):
         verify_bundle(bundle_dir)
+
+
+def _zip_with_modes(entries: dict[str, bytes], modes: dict[str, int]) -> bytes:
+    """A zip of ``entries``, the Unix mode of some recorded in their external attributes."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        for name, data in entries.items():
+            info = zipfile.ZipInfo(name)
+            info.create_system = 3
+            info.external_attr = modes.get(name, stat.S_IFREG | 0o644) << 16
+            zf.writestr(info, data)
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize("name", ["metrics.json", "critic.safetensors", "manifest.json"])
+def test_zip_entry_marked_as_symlink_is_refused(bundle_dir: Path, name: str) -> None:
+    entries = _entries(bundle_dir)
+    assert load_bundle(_zip_with_modes(entries, {})).manifest.name == "reach_b"
+    link = _zip_with_modes(entries, {name: stat.S_IFLNK | 0o777})
+    with pytest.raises(ArtifactError, match=f"zip entry '{name}' is a symbolic link"):
+        verify_bundle(link)
+
+
+def test_zip_entry_marked_as_a_link_outside_the_bundle_is_refused(bundle_dir: Path) -> None:
+    entries = {**_entries(bundle_dir), "replay.link": b"../../etc/passwd"}
+    with pytest.raises(ArtifactError, match="is a symbolic link"):
+        verify_bundle(_zip_with_modes(entries, {"replay.link": stat.S_IFLNK | 0o777}))
+
+
+@pytest.mark.parametrize("mode", [stat.S_IFIFO, stat.S_IFCHR, stat.S_IFBLK, stat.S_IFDIR])
+def test_zip_entry_marked_as_a_special_file_is_refused(bundle_dir: Path, mode: int) -> None:
+    entries = _entries(bundle_dir)
+    with pytest.raises(ArtifactError, match="is not a regular file"):
+        verify_bundle(_zip_with_modes(entries, {"metrics.json": mode | 0o644}))
+
+
+def test_directory_entries_may_carry_a_directory_mode(bundle_dir: Path) -> None:
+    entries = {"skill/": b"", **{f"skill/{k}": v for k, v in _entries(bundle_dir).items()}}
+    zipped = _zip_with_modes(entries, {"skill/": stat.S_IFDIR | 0o755})
+    assert load_bundle(zipped).manifest.name == "reach_b"

@@ -6,8 +6,10 @@ sorted by name. Its layout is a pure function of ``(name, size, crc32)`` per mem
 the registry serve byte ranges of a zip it never materialises.
 
 Readers (:func:`open_source`) accept a directory, a zip path, zip bytes or a binary file
-object, and refuse symlinks, sub-directories, absolute or ``..`` names, encrypted entries,
-unknown compression methods, and entries whose size or compression ratio exceed the limits.
+object, and refuse symlinks (in a zip: entries whose Unix mode, in the external attributes,
+is a link or any other non-regular file), sub-directories, absolute or ``..`` names, encrypted
+entries, unknown compression methods, and entries whose size or compression ratio exceed the
+limits.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from pathlib import Path, PurePosixPath
 from typing import BinaryIO, Protocol
 
 from skillbank.errors import ArtifactError
+from skillbank.zipentry import check_regular_entry
 
 GiB = 1024**3
 MiB = 1024**2
@@ -228,6 +231,7 @@ class ZipSource:
             raise ArtifactError(f"zip has {len(infos)} entries; at most {limits.max_entries}")
         for info in infos:
             _check_entry_name(info.filename)
+            check_regular_entry(info)
         files = [i for i in infos if not i.is_dir()]
         prefix = _common_dir(files)
         self._infos: dict[str, zipfile.ZipInfo] = {}
