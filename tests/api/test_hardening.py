@@ -390,3 +390,49 @@ def test_zip_entries_marked_as_links_are_refused_at_upload(
     error = _refused(answer, error_of, "artifact_error", before, app)
     assert needle in error["message"]
     assert _upload(strict, _with_modes(data, {}, {}), auth).status_code == 201
+
+
+# -- class 9: conditional downloads and HEAD ----------------------------------------------
+
+
+@pytest.mark.parametrize("tag", ["*", "{etag}", "W/{etag}", '"other", W/{etag}', '"x",{etag}'])
+@pytest.mark.parametrize("method", ["GET", "HEAD"])
+def test_if_none_match_gives_304_on_the_bundle(
+    app: FastAPI, strict: TestClient, bundle_factory: Any, tmp_path: Path, tag: str, method: str
+) -> None:
+    _register(app, bundle_factory(), tmp_path)
+    url = f"{V1}/skills/reach_b/versions/1/bundle"
+    etag = strict.get(url).headers["etag"]
+    answer = strict.request(
+        method, url, headers={"If-None-Match": tag.format(etag=etag), "Range": "bytes=0-9"}
+    )
+    assert answer.status_code == 304 and answer.content == b""
+    assert answer.headers["etag"] == etag
+
+
+@pytest.mark.parametrize("tag", ['"other"', 'W/"other"'])
+def test_if_none_match_that_does_not_match_gives_the_bundle(
+    app: FastAPI, strict: TestClient, bundle_factory: Any, tmp_path: Path, tag: str
+) -> None:
+    _register(app, bundle_factory(), tmp_path)
+    url = f"{V1}/skills/reach_b/versions/1/bundle"
+    whole = strict.get(url)
+    answer = strict.get(url, headers={"If-None-Match": tag})
+    assert answer.status_code == 200 and answer.content == whole.content
+
+
+def test_head_on_the_bundle_answers_like_get_without_a_body(
+    app: FastAPI, strict: TestClient, bundle_factory: Any, tmp_path: Path, error_of: ErrorOf
+) -> None:
+    _register(app, bundle_factory(), tmp_path)
+    url = f"{V1}/skills/reach_b/versions/1/bundle"
+    got = strict.get(url)
+    head = strict.head(url)
+    assert head.status_code == 200 and head.content == b""
+    for name in ("etag", "content-length", "content-type", "accept-ranges", "content-disposition"):
+        assert head.headers[name] == got.headers[name], name
+    assert int(head.headers["content-length"]) == len(got.content)
+    ranged = strict.head(url, headers={"Range": "bytes=0-9"})  # Range is defined for GET only
+    assert ranged.status_code == 200 and ranged.headers["content-length"] == str(len(got.content))
+    assert strict.head(f"{V1}/skills/reach_b/versions/2/bundle").status_code == 404
+    assert strict.head(f"{V1}/skills/reach_b/versions/9999999999/bundle").status_code == 422

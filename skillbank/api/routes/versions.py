@@ -8,10 +8,13 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Header, Query
 from fastapi.responses import JSONResponse, PlainTextResponse, Response, StreamingResponse
 
+from skillbank.api.conditional import none_match
 from skillbank.api.deps import ReadAccess, RegistryDep
 from skillbank.api.errors import error_body, error_responses
 from skillbank.api.routes.params import NamePath, VersionPath
 from skillbank.api.schemas import SkillVersionRead
+from skillbank.registry import Registry
+from skillbank.registry.domain import SkillVersion
 
 router = APIRouter(tags=["versions"])
 
@@ -83,8 +86,11 @@ def parse_range(header: str | None, size: int) -> tuple[int, int] | Literal["inv
     return start, stop
 
 
+_BUNDLE = "/skills/{name}/versions/{version}/bundle"
+
+
 @router.get(
-    "/skills/{name}/versions/{version}/bundle",
+    _BUNDLE,
     response_class=Response,
     responses={
         200: {"description": "The bundle zip (ETag = its sha256)", "content": _ZIP_CONTENT},
@@ -102,14 +108,46 @@ def download_bundle(
     if_none_match: Annotated[str | None, Header()] = None,
 ) -> Response:
     """Stream the version's canonical bundle zip, read from the chunk store and verified."""
+    return _bundle(registry, registry.get_version(name, version), range, if_none_match)
+
+
+@router.head(
+    _BUNDLE,
+    response_class=Response,
+    responses={
+        200: {"description": "The headers of the bundle's GET (ETag = its sha256), no body"},
+        304: {"description": "Not modified (If-None-Match matched the ETag)"},
+        **error_responses(401, 403, 404, 422),
+    },
+)
+def bundle_headers(
+    name: NamePath,
+    version: VersionPath,
+    registry: RegistryDep,
+    _token: ReadAccess,
+    if_none_match: Annotated[str | None, Header()] = None,
+) -> Response:
+    """What a GET of the bundle answers, without the body (a Range header does not apply)."""
     v = registry.get_version(name, version)
+    return _bundle(registry, v, None, if_none_match, with_body=False)
+
+
+def _bundle(
+    registry: Registry,
+    v: SkillVersion,
+    range: str | None,
+    if_none_match: str | None,
+    *,
+    with_body: bool = True,
+) -> Response:
+    """The bundle's answer: 304 when If-None-Match matches, 416, 206 for a range, or 200."""
     etag = f'"{v.bundle_sha256}"'
     headers: dict[str, Any] = {
         "ETag": etag,
         "Accept-Ranges": "bytes",
         "Content-Disposition": f'attachment; filename="{v.name}-v{v.version}.zip"',
     }
-    if if_none_match is not None and etag in [t.strip() for t in if_none_match.split(",")]:
+    if none_match(if_none_match, etag):
         return Response(status_code=304, headers={"ETag": etag})
     wanted = parse_range(range, v.bundle_size)
     if wanted == "invalid":
@@ -123,6 +161,8 @@ def download_bundle(
     if wanted is not None:
         status = 206
         headers["Content-Range"] = f"bytes {start}-{stop - 1}/{v.bundle_size}"
+    if not with_body:
+        return Response(status_code=status, media_type="application/zip", headers=headers)
     return StreamingResponse(
         registry.iter_bundle(v, start, stop),
         status_code=status,
