@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from skillbank.bounds import check_json_depth
 from skillbank.errors import ArtifactError, ShapeError
 from skillbank.runtime.automaton import ComponentTable, ProductTracker
 from skillbank.runtime.combine import METHODS, combine_values
@@ -38,6 +39,7 @@ from skillbank.runtime.shaping import TabulatedPotential
 from skillbank.runtime.tensors import read_safetensors
 from skillbank.skills.actors import Actor, actor_from_arrays
 from skillbank.skills.critics import Critic, critic_from_arrays
+from skillbank.zipentry import check_regular_entry
 
 POLICY_SCHEMA_VERSION = 1
 POLICY_KIND = "composed_policy"
@@ -54,6 +56,8 @@ def read_policy_files(source: str | Path | bytes) -> dict[str, bytes]:
     if path.is_dir():
         files = {}
         for child in sorted(path.iterdir()):
+            if child.is_symlink():
+                raise ArtifactError(f"policy bundle entry {child.name!r} is a symbolic link")
             if child.is_file() and child.stat().st_size <= _MAX_FILE:
                 files[child.name] = child.read_bytes()
         return files
@@ -74,6 +78,7 @@ def _read_zip(handle: Any) -> dict[str, bytes]:
                 name = info.filename
                 if "/" in name or "\\" in name or name.startswith(".") or info.is_dir():
                     raise ArtifactError(f"policy bundle entry {name!r} is not a plain file name")
+                check_regular_entry(info)
                 if info.file_size > _MAX_FILE:
                     raise ArtifactError(f"policy bundle entry {name!r} is too large")
                 files[name] = archive.read(info)
@@ -86,8 +91,13 @@ def _manifest(files: dict[str, bytes]) -> dict[str, Any]:
     if MANIFEST not in files:
         raise ArtifactError("policy bundle has no manifest.json")
     try:
-        manifest = json.loads(files[MANIFEST].decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        text = files[MANIFEST].decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ArtifactError(f"policy manifest is not valid JSON: {exc}") from None
+    check_json_depth(text, "policy manifest")
+    try:
+        manifest = json.loads(text)
+    except json.JSONDecodeError as exc:
         raise ArtifactError(f"policy manifest is not valid JSON: {exc}") from None
     if not isinstance(manifest, dict) or manifest.get("kind") != POLICY_KIND:
         raise ArtifactError("not a composed-policy manifest")
