@@ -127,6 +127,14 @@ def test_composition_runs_and_its_policy_downloads_and_runs(
         ).status_code
         == 304
     )
+    url = f"/api/v1/compositions/{cid}/policy"
+    for header in ("*", f"W/{download.headers['etag']}", f'"other", {download.headers["etag"]}'):
+        assert client.get(url, headers={"If-None-Match": header}).status_code == 304
+    assert client.get(url, headers={"If-None-Match": '"other"'}).status_code == 200
+    head = client.head(url)
+    assert head.status_code == 200 and head.content == b""
+    assert head.headers["etag"] == download.headers["etag"]
+    assert head.headers["content-length"] == str(len(download.content))
     policy = load_policy(download.content)
     obs = np.array([[0.0, 0.0]])
     policy.reset(obs)

@@ -17,6 +17,7 @@ from fastapi import APIRouter, Body, Header, Path, Query, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
+from skillbank.api.conditional import none_match
 from skillbank.api.deps import ReadAccess, RegistryDep, WriteAccess
 from skillbank.api.errors import error_responses
 from skillbank.api.routes.jobs import ID_PATTERN, JobRead, wake_executor
@@ -290,8 +291,11 @@ def get_product_fspa(
     return PlainTextResponse(_product_dot(documents), media_type="text/vnd.graphviz")
 
 
+_POLICY = "/compositions/{composition_id}/policy"
+
+
 @router.get(
-    "/compositions/{composition_id}/policy",
+    _POLICY,
     response_class=Response,
     responses={
         200: {"description": "The composed-policy zip (ETag = its sha256)", "content": _ZIP},
@@ -307,15 +311,43 @@ def download_policy(
     if_none_match: Annotated[str | None, Header()] = None,
 ) -> Response:
     """Stream the composed-policy bundle (``skillbank.runtime.load_policy`` runs it)."""
+    return _policy(registry, composition_id, if_none_match, with_body=True)
+
+
+@router.head(
+    _POLICY,
+    response_class=Response,
+    responses={
+        200: {"description": "The headers of the policy's GET (ETag = its sha256), no body"},
+        304: {"description": "Not modified (If-None-Match matched the ETag)"},
+        409: error_responses(409)[409] | {"description": "The policy is not ready (yet)"},
+        **error_responses(401, 403, 404, 422),
+    },
+)
+def policy_headers(
+    composition_id: CompositionPath,
+    registry: RegistryDep,
+    _token: ReadAccess,
+    if_none_match: Annotated[str | None, Header()] = None,
+) -> Response:
+    """What a GET of the policy answers, without the body."""
+    return _policy(registry, composition_id, if_none_match, with_body=False)
+
+
+def _policy(
+    registry: Registry, composition_id: str, if_none_match: str | None, with_body: bool
+) -> Response:
     policy = CompositionStore(registry).policy(composition_id)
     etag = f'"{policy.sha256}"'
-    if if_none_match is not None and etag in [t.strip() for t in if_none_match.split(",")]:
+    if none_match(if_none_match, etag):
         return Response(status_code=304, headers={"ETag": etag})
     headers = {
         "ETag": etag,
         "Content-Length": str(policy.size),
         "Content-Disposition": f'attachment; filename="composition-{composition_id}.zip"',
     }
+    if not with_body:
+        return Response(status_code=200, headers=headers, media_type="application/zip")
     return StreamingResponse(
         registry.blobs.iter_bytes(policy.sha256), media_type="application/zip", headers=headers
     )
