@@ -70,10 +70,11 @@ def main() -> None:
         )
     base = rows[0][2].wall_time_s
     print(f"\n{' & '.join(names)} by {args.method} on {args.world}, {args.episodes} episodes")
-    print("samples  iterations  candidates/component  success  95% CI            wall s  x base")
+    print("samples  iterations  actions scored/state  success  95% CI            wall s  x base")
     for samples, iterations, r in rows:
+        scored = 2 * (1 + samples) + (iterations - 1) * samples  # two relevant components
         print(
-            f"{samples:7d}  {iterations:10d}  {(1 + samples) * iterations:20d}  "
+            f"{samples:7d}  {iterations:10d}  {scored:20d}  "
             f"{r.success_rate:7.3f}  [{r.ci_low:.3f}, {r.ci_high:.3f}]  {r.wall_time_s:6.1f}  "
             f"{r.wall_time_s / base:6.2f}"
         )

@@ -3,8 +3,10 @@
 At ``(s, q)`` the composed policy acts with the candidate action of highest composed value
 ``Q(s, a, q)``. The candidates are each relevant component's own actor action at ``(s, q_i)``
 (Barreto et al. 2017 take the max over several policies' values in the same way), each with
-``samples`` Gaussian perturbations, then ``iterations - 1`` rounds of the cross-entropy method
-around the ``elite`` best candidates. The perturbations come from a fixed table of standard
+``samples`` Gaussian perturbations, then ``iterations - 1`` rounds of the cross-entropy method:
+``samples`` draws from the Gaussian fitted to the ``elite`` best candidates so far. A state with
+``k`` relevant components scores ``k (1 + samples) + (iterations - 1) samples`` actions. The
+perturbations come from a fixed table of standard
 normal draws (:func:`noise_table`, seeded), so the policy is a deterministic function of the
 state: the library's policy and the downloaded runtime's choose the same actions.
 
@@ -27,7 +29,7 @@ from skillbank.errors import ConfigError
 FloatArray = NDArray[np.float64]
 #: ``score(candidates (n, m, A)) -> (n, m)`` composed values at each row's state.
 ScoreFn = Callable[[FloatArray], FloatArray]
-#: Candidates scored per state are bounded: ``k * (1 + samples) * iterations`` stays below this.
+#: Work per state and relevant component is bounded: ``(1 + samples) * iterations`` at most this.
 MAX_CANDIDATES = 4096
 
 
@@ -95,7 +97,7 @@ def gpi_actions(
     :param relevant: ``(n, k)`` components still relevant (only their proposals seed the
         search); a row with none (a terminal product state) takes component 0's proposal.
     """
-    n, k, dim = proposals.shape
+    n, _, dim = proposals.shape
     low = np.asarray(low, dtype=np.float64).reshape(1, 1, dim)
     high = np.asarray(high, dtype=np.float64).reshape(1, 1, dim)
     half = 0.5 * (high - low)
@@ -116,8 +118,7 @@ def gpi_actions(
         mean = np.where(ok, chosen, 0.0).sum(axis=1) / weight
         var = np.where(ok, (chosen - mean[:, None, :]) ** 2, 0.0).sum(axis=1) / weight
         std = np.maximum(np.sqrt(var), 0.05 * half[:, 0, :])
-        draws = np.tile(table[round_], (k, 1))  # (k * S, A): as many samples as round 0
-        fresh = np.clip(mean[:, None, :] + std[:, None, :] * draws[None], low, high)
+        fresh = np.clip(mean[:, None, :] + std[:, None, :] * table[round_][None], low, high)
         fresh_values = score(fresh)
         any_ok = ok.any(axis=1)  # (n, 1): rows with no relevant component keep -inf
         fresh_values = np.where(any_ok, fresh_values, -np.inf)
