@@ -86,10 +86,10 @@ class CompositionOptions:
     method: str = "max"
     alpha: float = 1.0
     extraction: str = "gpi"
-    gpi_samples: int = 16
-    gpi_iterations: int = 2
-    gpi_elite: int = 4
-    gpi_noise: float = 0.3
+    gpi_samples: int = GPIConfig.samples
+    gpi_iterations: int = GPIConfig.iterations
+    gpi_elite: int = GPIConfig.elite
+    gpi_noise: float = GPIConfig.noise
     extraction_updates: int = 40_000
     distill_updates: int = 2_000
     objective: str = "ddpg"

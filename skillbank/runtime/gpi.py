@@ -41,10 +41,13 @@ class GPIConfig:
     :param elite: candidates kept to fit each CEM round's Gaussian.
     :param noise: the first round's standard deviation, as a fraction of half the action range.
     :param seed: seed of the fixed perturbation table.
+
+    The defaults are measured (``bench/gpi_settings.py``): on the plates worlds more
+    perturbations or rounds of refinement brought no measurable success, and cost time.
     """
 
-    samples: int = 16
-    iterations: int = 2
+    samples: int = 4
+    iterations: int = 1
     elite: int = 4
     noise: float = 0.3
     seed: int = 0
