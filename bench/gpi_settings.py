@@ -36,6 +36,12 @@ def main() -> None:
     parser.add_argument("--skills", default=str(ZOO_DIR / "skills"))
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--method", default="max")
+    parser.add_argument(
+        "--settings",
+        nargs="+",
+        default=[f"{s}x{i}" for s, i in SETTINGS],
+        help="SAMPLESxITERATIONS, the first is the baseline",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     suffix = "_joints" if args.world == "Plates-v0" else ""
@@ -45,7 +51,8 @@ def main() -> None:
         episodes=args.episodes, seed=20_000, exact=False, keep_trajectories=0
     )
     rows = []
-    for samples, iterations in SETTINGS:
+    settings = [tuple(int(v) for v in text.split("x")) for text in args.settings]
+    for samples, iterations in settings:
         gpi = GPIConfig(samples=samples, iterations=iterations)
         policy = policy_bundle_bytes(
             formula=" & ".join(names),

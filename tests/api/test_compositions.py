@@ -183,6 +183,8 @@ def test_refusals_come_before_anything_is_queued(
     error = error_of(incompatible)
     assert error["code"] == "incompatible_skills" and "discount" in error["message"]
     assert error["details"]["skills"] == ["phi2@2", "far@1"]
+    assert error["details"]["field"] == "discount"
+    assert "accept_mismatched_rewards" in error["message"]
 
     archived = compose(client, headers, "phi1 & phi2@1")
     assert archived.status_code == 409
@@ -264,3 +266,22 @@ def test_a_restarted_server_fails_the_composition_its_worker_was_running(
     assert comp["status"] == "failed"
     assert comp["error"].startswith("worker lost:") and "earlier process" in comp["error"]
     assert comp["job"]["status"] == "failed"
+
+
+def test_mismatched_rewards_compose_only_when_accepted_and_the_record_says_so(
+    served: tuple[FastAPI, TestClient], headers: dict[str, str], register: Callable[[str], Any]
+) -> None:
+    _, client = served
+    register("phi2"), register("far")
+    assert compose(client, headers, "phi2 | far").status_code == 422
+    answer = compose(
+        client, headers, "phi2 | far", options={"accept_mismatched_rewards": True, "exact": False}
+    )
+    assert answer.status_code == 202, answer.text
+    job = wait_job(client, answer.json()["job"]["id"])
+    assert job["status"] == "succeeded", job["error"]
+    comp = client.get(f"/api/v1/compositions/{answer.json()['composition']['id']}").json()
+    assert comp["options"]["accept_mismatched_rewards"] is True
+    assert comp["record"]["mismatched_rewards"] == [
+        {"field": "discount", "skills": ["phi2@1", "far@1"], "values": [0.95, 0.9]}
+    ]
