@@ -42,12 +42,14 @@ class GPIConfig:
     :param noise: the first round's standard deviation, as a fraction of half the action range.
     :param seed: seed of the fixed perturbation table.
 
-    The defaults are measured (``bench/gpi_settings.py``): on the plates worlds more
-    perturbations or rounds of refinement brought no measurable success, and cost time.
+    The defaults are measured (``bench/gpi_settings.py``): with end-effector control the
+    actors' own proposals already do as well as any search; with joint control (7 dimensions)
+    perturbations and a round of refinement raise success (0.66 with one perturbation and no
+    refinement, 0.76 with these defaults, 0.77-0.78 with 2-4x more work), at 1.9x the time.
     """
 
-    samples: int = 4
-    iterations: int = 1
+    samples: int = 16
+    iterations: int = 2
     elite: int = 4
     noise: float = 0.3
     seed: int = 0
