@@ -88,7 +88,9 @@ def main() -> None:
     doc = {"command": COMMAND, "entries": entries}
     INDEX.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
     total = sum(e["size"] for e in entries)
-    print(f"zoo: {len(entries)} skills, {total / 1e6:.1f} MB (limit {MAX_BYTES / 1e6:.0f} MB)")
+    print(
+        f"zoo: {len(entries)} skills, {total / 2**20:.1f} MiB (limit {MAX_BYTES / 2**20:.0f} MiB)"
+    )
     if total > MAX_BYTES:
         raise SystemExit("the zoo is over its size limit")
 
