@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Trains the zoo's six robot skills (skillbank/zoo/) with one shared reward configuration, in two
-# lanes of one CPU thread each. Long: about 80 minutes on a 2-core machine.
+# lanes of one CPU thread each. Long: about 95 minutes on a 2-core machine shared with other work.
 #
 #   bash bench/train_zoo.sh [OUT_DIR]      (default bench/out/zoo; logs in OUT_DIR/*.log)
 #

@@ -17,7 +17,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--retrain",
         action="store_true",
-        help="plates: train the zoo's skills anew first (about 80 minutes on 2 cores)",
+        help="plates: train the zoo's skills anew first (about 95 minutes on 2 cores)",
     )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")

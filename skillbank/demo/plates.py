@@ -34,7 +34,7 @@ JOINTS = CaseStudy(
     validation_options={"n_envs": 25},
 )
 #: Minutes the zoo's training took on a 2-core machine (``bench/train_zoo.sh``).
-RETRAIN_MINUTES = 80
+RETRAIN_MINUTES = 95
 
 
 def _draw(policy: bytes, title: str, path: Path) -> None:
