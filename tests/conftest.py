@@ -211,3 +211,79 @@ def registry(database_url: str) -> Iterator[Any]:
         yield Registry(db, chunk_size=64 * 1024)
     finally:
         db.dispose()
+
+
+@pytest.fixture(scope="session")
+def tiny_sac() -> Callable[..., Any]:
+    """``tiny_sac(**options)``: a SAC config whose budget checks a pipeline on the plates world,
+    not a success rate."""
+    from skillbank.skills.config import SACConfig
+
+    def make(**options: Any) -> SACConfig:
+        base: dict[str, Any] = {
+            "budget": 300,
+            "learning_starts": 100,
+            "batch_size": 32,
+            "net_arch": (32, 32),
+            "eval_episodes": 1,
+        }
+        return SACConfig(**{**base, **options})
+
+    return make
+
+
+#: What a downloaded policy must run without: the rest of skillbank's stack.
+HEAVY_IMPORTS = (
+    "lark",
+    "safetensors",
+    "sqlalchemy",
+    "fastapi",
+    "pydantic",
+    "gymnasium",
+    "pybullet",
+    "stable_baselines3",
+    "alembic",
+    "skillbank.spec",
+    "skillbank.automata",
+    "skillbank.sim",
+    "skillbank.registry",
+    "skillbank.api",
+    "skillbank.compose",
+    "skillbank.skills.shaped",
+)
+
+
+@pytest.fixture(scope="session")
+def without_heavy_imports() -> Callable[[str, str], str]:
+    """``run(script, stdin)``: run ``script`` in a fresh interpreter where importing any of
+    :data:`HEAVY_IMPORTS` fails; returns its standard output."""
+    import subprocess
+    import sys
+    import textwrap
+
+    guard = textwrap.dedent(
+        f"""
+        import importlib.abc, sys
+        BLOCKED = {HEAVY_IMPORTS!r}
+        class Block(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path, target=None):
+                if any(name == b or name.startswith(b + ".") for b in BLOCKED):
+                    raise ImportError("blocked: " + name)
+                return None
+        sys.meta_path.insert(0, Block())
+        """
+    )
+
+    def run(script: str, stdin: str = "") -> str:
+        code = guard + textwrap.dedent(script)
+        out = subprocess.run(
+            [sys.executable, "-c", code],
+            input=stdin,
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=120,
+        )
+        return out.stdout
+
+    return run

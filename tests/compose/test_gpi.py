@@ -5,9 +5,7 @@ runtime's tabulated potential is exercised); success rates come from the benchma
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-import textwrap
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -36,17 +34,9 @@ INTERRUPT = "(hand_in_sight -> F psi_h) U psi_b"
 
 
 @pytest.fixture(scope="module")
-def shaped_operands() -> list[Operand]:
-    config = SACConfig(
-        budget=300,
-        learning_starts=100,
-        batch_size=32,
-        buffer_size=1_000,
-        net_arch=(32, 32),
-        eval_episodes=1,
-        shaping=True,
-        shaping_hop_weight=5.0,
-        shaping_distance_weight=5.0,
+def shaped_operands(tiny_sac: Callable[..., SACConfig]) -> list[Operand]:
+    config = tiny_sac(
+        buffer_size=1_000, shaping=True, shaping_hop_weight=5.0, shaping_distance_weight=5.0
     )
     return [
         Operand(name, 1, to_bundle(train_skill("plates_ee", spec, config), name))
@@ -154,7 +144,7 @@ def test_one_component_acts_like_its_actor_where_the_actor_is_best(
 
 
 def test_a_gpi_policy_runs_without_the_rest_of_the_stack(
-    shaped_operands: list[Operand], tmp_path: Path
+    shaped_operands: list[Operand], tmp_path: Path, without_heavy_imports: Callable[[str, str], str]
 ) -> None:
     outcome = compose(shaped_operands, parse_query("traverse & interrupt"), CompositionOptions())
     path = tmp_path / "policy.zip"
@@ -163,36 +153,19 @@ def test_a_gpi_policy_runs_without_the_rest_of_the_stack(
     policy = load_policy(path)
     policy.reset(states)
     expected = policy.act(states)
-    script = textwrap.dedent(
+    out = without_heavy_imports(
         f"""
-        import sys, json, importlib.abc
-        BLOCKED = ("lark", "safetensors", "sqlalchemy", "fastapi", "pydantic", "gymnasium",
-                   "pybullet", "stable_baselines3", "alembic", "skillbank.spec",
-                   "skillbank.automata", "skillbank.sim", "skillbank.registry", "skillbank.api",
-                   "skillbank.compose", "skillbank.skills.shaped")
-        class Block(importlib.abc.MetaPathFinder):
-            def find_spec(self, name, path, target=None):
-                if any(name == b or name.startswith(b + ".") for b in BLOCKED):
-                    raise ImportError("blocked: " + name)
-                return None
-        sys.meta_path.insert(0, Block())
+        import json, sys
         import numpy as np
         from skillbank.runtime import load_policy
         policy = load_policy({str(path)!r})
         states = np.array(json.loads(sys.stdin.read()))
         policy.reset(states)
         print(json.dumps(policy.act(states).tolist()))
-        """
+        """,
+        json.dumps(states.tolist()),
     )
-    out = subprocess.run(
-        [sys.executable, "-c", script],
-        input=json.dumps(states.tolist()),
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=120,
-    )
-    np.testing.assert_allclose(np.array(json.loads(out.stdout)), expected, rtol=1e-6)
+    np.testing.assert_allclose(np.array(json.loads(out)), expected, rtol=1e-6)
 
 
 @pytest.mark.parametrize(

@@ -6,6 +6,8 @@ extract, package, run, validate), not success rates (bench/composition_vs_scratc
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 import torch
@@ -24,15 +26,8 @@ INTERRUPT = "(hand_in_sight -> F psi_h) U psi_b"
 
 
 @pytest.fixture(scope="module")
-def plates_operands() -> list[Operand]:
-    config = SACConfig(
-        budget=300,
-        learning_starts=100,
-        batch_size=32,
-        buffer_size=1_000,
-        net_arch=(32, 32),
-        eval_episodes=1,
-    )
+def plates_operands(tiny_sac: Callable[..., SACConfig]) -> list[Operand]:
+    config = tiny_sac(buffer_size=1_000)
     operands = []
     for name, spec in (("traverse", TRAVERSE), ("interrupt", INTERRUPT)):
         skill = train_skill("plates_ee", spec, config)

@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import json
 import stat
-import subprocess
-import sys
-import textwrap
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -238,33 +236,24 @@ def test_policy_entries_marked_as_links_are_refused(tmp_path: Path) -> None:
         load_policy(unpacked)
 
 
-def test_policy_runs_in_a_process_without_the_rest_of_the_stack(tmp_path: Path) -> None:
+def test_policy_runs_in_a_process_without_the_rest_of_the_stack(
+    tmp_path: Path, without_heavy_imports: Callable[[str, str], str]
+) -> None:
     path, prod, composed = _write(tmp_path, "0 | 1 | 2")
     cells = np.array([[x, y] for y in range(10) for x in range(8)], dtype=np.float64)
     composed_actions = []
     qs = prod.step_batch(np.zeros(len(cells), dtype=np.int64), cells)  # type: ignore[attr-defined]
     composed_actions = composed.greedy_actions(cells, qs)
-    script = textwrap.dedent(
+    out = without_heavy_imports(
         f"""
-        import sys, json, importlib.abc
-        BLOCKED = ("lark", "safetensors", "sqlalchemy", "fastapi", "pydantic", "gymnasium",
-                   "pybullet", "stable_baselines3", "alembic", "skillbank.spec",
-                   "skillbank.automata", "skillbank.sim", "skillbank.registry", "skillbank.api")
-        class Block(importlib.abc.MetaPathFinder):
-            def find_spec(self, name, path, target=None):
-                if any(name == b or name.startswith(b + ".") for b in BLOCKED):
-                    raise ImportError("blocked: " + name)
-                return None
-        sys.meta_path.insert(0, Block())
+        import json
         import numpy as np
         from skillbank.runtime import load_policy
         policy = load_policy({str(path)!r})
         cells = np.array([[x, y] for y in range(10) for x in range(8)], dtype=np.float64)
         policy.reset(cells)
         print(json.dumps(policy.act(cells).tolist()))
-        """
+        """,
+        "",
     )
-    out = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, check=True, timeout=120
-    )
-    assert json.loads(out.stdout) == composed_actions.tolist()
+    assert json.loads(out) == composed_actions.tolist()

@@ -3,6 +3,7 @@ skills that keep the task reward's critic and replay."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -24,19 +25,6 @@ GAMMA = 0.95
 # the grid's regions are single cells, so a robustness clip of 1 would flatten the distance
 # term almost everywhere; 10 cells keeps it informative
 WEIGHTS = Potential(hop_weight=1.0, distance_weight=0.3, clip=10.0)
-
-
-def _tiny_sac(**options: object) -> SACConfig:
-    """A budget that checks the pipeline on the plates world, not the success rate."""
-    base: dict[str, object] = {
-        "budget": 200,
-        "learning_starts": 100,
-        "batch_size": 32,
-        "net_arch": (32, 32),
-        "eval_episodes": 1,
-        "random_automaton_reset": True,
-    }
-    return SACConfig(**{**base, **options})  # type: ignore[arg-type]
 
 
 def _shaped_value_iteration(aug: object, phi: np.ndarray, tol: float = 1e-12) -> np.ndarray:
@@ -130,11 +118,15 @@ def test_configs_carry_shaping_and_dqn_refuses_it() -> None:
 
 
 @pytest.mark.pybullet
-def test_a_shaped_sac_skill_keeps_the_task_critic_and_replay(tmp_path: Path) -> None:
+def test_a_shaped_sac_skill_keeps_the_task_critic_and_replay(
+    tmp_path: Path, tiny_sac: Callable[..., SACConfig]
+) -> None:
     """A tiny budget: the critic answers ``Q_shaped + Phi``, the replay holds the task's 0/1
     rewards (the buffer held shaped ones), and both survive the bundle round trip."""
     spec = "F(psi_r & F(psi_g & F psi_b))"
-    config = _tiny_sac(budget=300, horizon=40, eval_episodes=2, curriculum=True, shaping=True)
+    config = tiny_sac(
+        horizon=40, eval_episodes=2, curriculum=True, shaping=True, random_automaton_reset=True
+    )
     skill = train_skill("skillbank/PlatesEE-v0", spec, config)
     critic = skill.critic
     assert isinstance(critic, ShapedCritic) and isinstance(critic.inner, TwinQCritic)
@@ -183,13 +175,15 @@ def test_counterfactuals_are_what_the_automaton_says_from_every_other_state() ->
 
 
 @pytest.mark.pybullet
-def test_counterfactual_buffer_stores_copies_and_the_skill_keeps_the_observed() -> None:
+def test_counterfactual_buffer_stores_copies_and_the_skill_keeps_the_observed(
+    tiny_sac: Callable[..., SACConfig],
+) -> None:
     from skillbank.skills.sb3 import train_sb3
     from skillbank.skills.skill import build_fspa
 
     world = "skillbank/PlatesEE-v0"
     _, _, fspa = build_fspa(world, "F(psi_r & F(psi_g & F psi_b))")
-    config = _tiny_sac(horizon=30, counterfactual=True)
+    config = tiny_sac(budget=200, horizon=30, counterfactual=True, random_automaton_reset=True)
     out = train_sb3(world, fspa, config)
     buf = out.model.replay_buffer
     copies = len(fspa.non_terminal_states()) - 1
@@ -208,14 +202,18 @@ def test_counterfactual_buffer_stores_copies_and_the_skill_keeps_the_observed() 
 
 
 @pytest.mark.pybullet
-def test_hindsight_moves_a_plate_to_where_the_end_effector_went() -> None:
+def test_hindsight_moves_a_plate_to_where_the_end_effector_went(
+    tiny_sac: Callable[..., SACConfig],
+) -> None:
     from skillbank.skills.sb3 import train_sb3
     from skillbank.skills.skill import build_fspa
 
     world = "skillbank/PlatesEE-v0"
     _, _, fspa = build_fspa(world, "F(psi_r & F(psi_g & F psi_b))")
     # horizon 25: 8 whole episodes (or more, where the automaton ends one early)
-    config = _tiny_sac(horizon=25, hindsight=2, shaping=True)
+    config = tiny_sac(
+        budget=200, horizon=25, hindsight=2, shaping=True, random_automaton_reset=True
+    )
     out = train_sb3(world, fspa, config)
     buf = out.model.replay_buffer
     seen = buf.observed[: buf.pos]
