@@ -216,7 +216,10 @@ def cmd_token(args: argparse.Namespace) -> int:
                 "scopes": sorted(info.scopes),
                 "token": secret,
             }
-            emit(args, data, [data], ["id", "name", "scopes", "token"])
+            if args.quiet:
+                print(secret)  # for TOKEN=$(skillbank token create ... --quiet)
+            else:
+                emit(args, data, [data], ["id", "name", "scopes", "token"])
         elif args.token_command == "list":
             rows = [
                 {
@@ -300,6 +303,7 @@ def _register_builtin(groups: Groups) -> None:
     p = token_sub.add_parser("create", help="create a token (the secret is shown once)")
     p.add_argument("--scope", action="append", required=True, choices=["read", "write", "admin"])
     p.add_argument("--name", default="")
+    p.add_argument("--quiet", action="store_true", help="print only the secret")
     token_sub.add_parser("list", help="tokens that are not revoked")
     p = token_sub.add_parser("revoke", help="revoke a token by id")
     p.add_argument("id", type=int)

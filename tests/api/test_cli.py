@@ -85,6 +85,9 @@ def test_token_create_prints_the_secret_once(
     assert status == 0 and created["scopes"] == ["write"] and created["token"].startswith("sbk_")
     listed = json.loads(_run(capsys, "token", "list", "--json", *db)[1])
     assert [t["name"] for t in listed] == ["ci"] and "token" not in listed[0]
+    status, out, _ = _run(capsys, "token", "create", "--scope", "read", "--quiet", *db)
+    assert status == 0 and out.strip().startswith("sbk_") and len(out.strip().split()) == 1
+    assert out.strip() != created["token"]
 
 
 def test_parser_accepts_command_modules() -> None:
