@@ -15,11 +15,12 @@ py=${PYTHON:-.venv/bin/python}
 common=(--chunk 5000 --eval-episodes 100 --target 0.95 --no-curriculum --terminal-bonus 10
   --shaping --hop-weight 5 --distance-weight 5 --counterfactual --hindsight 1
   --learning-rate 1e-3 --tau 0.05 --replay-keep 10000 --seed 0 --save-skills "$out")
-train() {  # task budget
-  "$py" bench/train_plates.py --tasks "$1" --budget "$2" "${common[@]}" \
+train() {  # task budget [more train_plates.py options]
+  "$py" bench/train_plates.py --tasks "$1" --budget "$2" "${common[@]}" "${@:3}" \
     --json "$out/$1.json" >"$out/$1.log" 2>&1
 }
-(train traverse 60000; train traverse_joints 60000; train reach_green_joints 30000) &
+# traverse_joints needs the most steps (60,000 left it at 0.87 in training, 0.78 validated)
+(train traverse 60000; train traverse_joints 100000 --threads 2; train reach_green_joints 30000) &
 (train interrupt 50000; train interrupt_joints 60000; train reach_green 30000) &
 wait
 echo "zoo trained into $out"
