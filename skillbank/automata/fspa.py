@@ -7,7 +7,6 @@ guards to the states of ``Omega(q) = {q' != q, q' not the trap}``, as a minimal 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -16,6 +15,7 @@ from numpy.typing import NDArray
 
 from skillbank.automata.guards import DNFClauses, Guard, full_table, minimal_dnf
 from skillbank.automata.translate import DFACore, translate
+from skillbank.dnf import gated_dnf_robustness
 from skillbank.errors import AutomatonError, ShapeError
 from skillbank.spec import ast
 from skillbank.spec.compile import CompiledAtoms, compile_atoms
@@ -60,33 +60,6 @@ def dnf_robustness(clauses: DNFClauses, rho: FloatArray) -> FloatArray:
         for atom, positive in clause:
             value = np.minimum(value, rho[..., atom] if positive else -rho[..., atom])
         out = np.maximum(out, value)
-    return out
-
-
-def gated_dnf_robustness(
-    clauses: DNFClauses, rho: FloatArray, truth: NDArray[np.bool_], actionable: Sequence[bool]
-) -> FloatArray:
-    """``rho(s, D(q))`` over actionable literals, each clause gated by its other literals.
-
-    A clause's non-actionable literals are decided by the environment, not by the agent: the
-    clause counts (with the min over its actionable literals) only where they hold at ``s``,
-    and a clause with no actionable literal is dropped. Dropping the non-actionable literals
-    outright, the literal reading of theory sec. 3, turns ``hand_in_sight & !psi_h`` into
-    ``!psi_h`` and rewards interrupt's agent on nearly every step for staying in place.
-    """
-    out = np.full(rho.shape[:-1], -np.inf)
-    for clause in clauses:
-        value = np.full(rho.shape[:-1], np.inf)
-        gate = np.ones(rho.shape[:-1], dtype=bool)
-        acts = 0
-        for atom, positive in clause:
-            if actionable[atom]:
-                acts += 1
-                value = np.minimum(value, rho[..., atom] if positive else -rho[..., atom])
-            else:
-                gate &= truth[..., atom] if positive else ~truth[..., atom]
-        if acts:
-            out = np.maximum(out, np.where(gate, value, -np.inf))
     return out
 
 

@@ -25,11 +25,11 @@ from skillbank.automata.fspa import (
     FloatArray,
     IntArray,
     dnf_robustness,
-    gated_dnf_robustness,
     rewards_from_robustness,
     valuations,
 )
 from skillbank.automata.guards import DNFClauses
+from skillbank.dnf import gated_dnf_robustness
 from skillbank.errors import AutomatonError, ShapeError
 from skillbank.spec import ast
 from skillbank.spec.compile import compile_atoms

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from skillbank.dnf import gated_dnf_robustness
 from skillbank.errors import ArtifactError
 from skillbank.runtime.predicates import evaluate_robustness, evaluate_truth
 
@@ -34,48 +35,39 @@ class TabulatedPotential:
             self.distance_weight = float(doc["distance_weight"])
             self.clip = float(doc["clip"])
             self.offsets = [None if o is None else float(o) for o in doc["offsets"]]
-            self.clauses = [
+            named = [
                 [[(str(atom), bool(positive)) for atom, positive in clause] for clause in d]
                 for d in doc["clauses"]
             ]
-            self.actionable = {str(a): bool(v) for a, v in dict(doc["actionable"]).items()}
+            actionable = {str(a): bool(v) for a, v in dict(doc["actionable"]).items()}
         except (KeyError, TypeError, ValueError) as exc:
             raise ArtifactError(f"malformed shaping potential in policy: {exc}") from None
-        if len(self.clauses) != len(self.offsets):
+        if len(named) != len(self.offsets):
             raise ArtifactError("shaping potential: offsets and clauses differ in length")
-        used = {atom for d in self.clauses for clause in d for atom, _ in clause}
-        missing = used - set(atom_trees) | used - set(self.actionable)
+        atoms = sorted({atom for d in named for clause in d for atom, _ in clause})
+        missing = [a for a in atoms if a not in atom_trees or a not in actionable]
         if missing:
-            raise ArtifactError(f"shaping potential names unknown atoms {sorted(missing)}")
-        self.trees = {atom: atom_trees[atom] for atom in used}
+            raise ArtifactError(f"shaping potential names unknown atoms {missing}")
+        index = {atom: k for k, atom in enumerate(atoms)}
+        self.clauses = [[[(index[a], p) for a, p in clause] for clause in d] for d in named]
+        self.actionable = [actionable[a] for a in atoms]
+        self.trees = [atom_trees[a] for a in atoms]
 
     def __call__(self, qs: NDArray[np.int64], states: FloatArray) -> FloatArray:
         q_arr = np.asarray(qs, dtype=np.int64)
         out = np.zeros(len(q_arr))
         if len(q_arr) and (q_arr.min() < 0 or q_arr.max() >= len(self.offsets)):
             raise ArtifactError("shaping potential: automaton state out of range")
-        rho = {a: evaluate_robustness(t, states) for a, t in self.trees.items()}
-        truth = {a: evaluate_truth(t, states) for a, t in self.trees.items()}
+        shape = (len(states), len(self.trees))
+        rho, truth = np.zeros(shape), np.zeros(shape, dtype=bool)
+        for k, tree in enumerate(self.trees):
+            rho[:, k], truth[:, k] = evaluate_robustness(tree, states), evaluate_truth(tree, states)
         for q in np.unique(q_arr).tolist():
             offset = self.offsets[q]
             if offset is None:
                 continue
             mask = q_arr == q
-            best = np.full(int(mask.sum()), -np.inf)
-            for clause in self.clauses[q]:
-                value = np.full(len(best), np.inf)
-                gate = np.ones(len(best), dtype=bool)
-                acts = 0
-                for atom, positive in clause:
-                    if self.actionable[atom]:
-                        acts += 1
-                        r = rho[atom][mask]
-                        value = np.minimum(value, r if positive else -r)
-                    else:
-                        t = truth[atom][mask]
-                        gate &= t if positive else ~t
-                if acts:
-                    best = np.maximum(best, np.where(gate, value, -np.inf))
+            best = gated_dnf_robustness(self.clauses[q], rho[mask], truth[mask], self.actionable)
             clipped = np.clip(np.nan_to_num(best, nan=-self.clip, neginf=-self.clip), -self.clip, 0)
             out[mask] = offset + self.distance_weight * clipped
         return out

@@ -68,7 +68,7 @@ class FSPATransition:
         self.step_penalty = step_penalty
         self._next: list[list[int]] = fspa.next_table.tolist()
         # Per state: each clause of D(q) as (actionable literals, gating literals), the form
-        # the reward takes (see skillbank.automata.fspa.gated_dnf_robustness).
+        # the reward takes (see skillbank.dnf.gated_dnf_robustness).
         self._clauses = [
             [
                 (
