@@ -53,16 +53,12 @@ class GPIPolicy:
         states = np.asarray(obs, dtype=np.float64)
         q_arr = np.asarray(qs, dtype=np.int64)
         tuples, relevant = self.critic.components_of(q_arr)
-        n = len(states)
         proposals = np.stack(
             [a.act(states.astype(np.float32), tuples[:, i]) for i, a in enumerate(self.actors)],
             axis=1,
         ).astype(np.float64)
 
-        def score(cands: FloatArray) -> FloatArray:
-            m = cands.shape[1]
-            rows = np.repeat(np.arange(n), m)
-            values = self.critic.q_values(states[rows], q_arr[rows], cands.reshape(n * m, -1))
-            return values.reshape(n, m)
+        def score(rows: NDArray[np.int64], actions: FloatArray) -> FloatArray:
+            return self.critic.q_values(states[rows], q_arr[rows], actions)
 
         return gpi_actions(proposals, relevant, score, self.low, self.high, self.config, self.table)

@@ -27,8 +27,9 @@ from numpy.typing import NDArray
 from skillbank.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
-#: ``score(candidates (n, m, A)) -> (n, m)`` composed values at each row's state.
-ScoreFn = Callable[[FloatArray], FloatArray]
+#: ``score(rows (N,), actions (N, A)) -> (N,)``: the composed value of each action at the state
+#: of the row it belongs to (the search flattens its candidates into one batch).
+ScoreFn = Callable[[NDArray[np.int64], FloatArray], FloatArray]
 #: Work per state and relevant component is bounded: ``(1 + samples) * iterations`` at most this.
 MAX_CANDIDATES = 4096
 
@@ -103,6 +104,12 @@ def gpi_actions(
         search); a row with none (a terminal product state) takes component 0's proposal.
     """
     n, _, dim = proposals.shape
+
+    def scored(candidates: FloatArray) -> FloatArray:
+        m = candidates.shape[1]
+        rows = np.repeat(np.arange(n), m)
+        return score(rows, candidates.reshape(n * m, dim)).reshape(n, m)
+
     low = np.asarray(low, dtype=np.float64).reshape(1, 1, dim)
     high = np.asarray(high, dtype=np.float64).reshape(1, 1, dim)
     half = 0.5 * (high - low)
@@ -113,7 +120,7 @@ def gpi_actions(
     cands = np.concatenate([seeds[:, :, None, :], perturbed], axis=2).reshape(n, -1, dim)
     cands = np.clip(cands, low, high)
     origin = np.repeat(np.asarray(relevant, dtype=bool), 1 + config.samples, axis=1)
-    values = np.where(origin, score(cands), -np.inf)
+    values = np.where(origin, scored(cands), -np.inf)
     for round_ in range(1, config.iterations):
         elite = min(config.elite, cands.shape[1])
         top = np.argsort(-values, axis=1)[:, :elite]
@@ -124,7 +131,7 @@ def gpi_actions(
         var = np.where(ok, (chosen - mean[:, None, :]) ** 2, 0.0).sum(axis=1) / weight
         std = np.maximum(np.sqrt(var), 0.05 * half[:, 0, :])
         fresh = np.clip(mean[:, None, :] + std[:, None, :] * table[round_][None], low, high)
-        fresh_values = score(fresh)
+        fresh_values = scored(fresh)
         any_ok = ok.any(axis=1)  # (n, 1): rows with no relevant component keep -inf
         fresh_values = np.where(any_ok, fresh_values, -np.inf)
         cands = np.concatenate([cands, fresh], axis=1)

@@ -269,20 +269,17 @@ class ComposedPolicy:
         if self.gpi is None:
             raise ArtifactError("this policy is not a zero-shot (gpi) policy")
         states = self._states(obs)
-        n, k = len(states), len(self.actors)
+        k = len(self.actors)
         proposals = np.stack(
             [self.actors[i].act(states.astype(np.float32), qs[:, i]) for i in range(k)], axis=1
         ).astype(np.float64)
         relevant = self._relevant(qs)
 
-        def score(cands: NDArray[np.float64]) -> NDArray[np.float64]:
-            m = cands.shape[1]
-            rows = np.repeat(np.arange(n), m)
-            flat = cands.reshape(n * m, -1)
+        def score(rows: NDArray[np.int64], actions: NDArray[np.float64]) -> NDArray[np.float64]:
             values = np.stack(
-                [self._component_q(i, states[rows], qs[rows, i], flat) for i in range(k)]
+                [self._component_q(i, states[rows], qs[rows, i], actions) for i in range(k)]
             )
-            return combine_values(values, relevant[:, rows], self.method, self.alpha).reshape(n, m)
+            return combine_values(values, relevant[:, rows], self.method, self.alpha)
 
         return gpi_actions(
             proposals, relevant.T, score, self._low, self._high, self.gpi, self._table
