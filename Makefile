@@ -12,7 +12,8 @@ DEMO_ARGS ?=
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -c constraints.txt -e '.[dev,ray]'
+	@echo "installing skillbank and its dependencies into $(VENV) (a minute or two on a fresh machine)"
+	$(BIN)/python -m pip install --progress-bar on -c constraints.txt -e '.[dev,ray]'
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -8,6 +8,7 @@ from typing import Any
 from fastapi import FastAPI
 
 import skillbank
+from skillbank.api.docs import install_docs
 from skillbank.api.errors import install_error_handlers
 from skillbank.api.routes import routers
 from skillbank.config import Settings
@@ -72,7 +73,7 @@ def create_app(settings: Settings, registry: Registry | None = None) -> FastAPI:
         version=getattr(skillbank, "__version__", "0"),
         summary="A registry of robot-learning skills specified in TLTL",
         openapi_url=f"{API_PREFIX}/openapi.json",
-        docs_url=f"{API_PREFIX}/docs",
+        docs_url=None,
         redoc_url=None,
     )
     app.state.settings = settings
@@ -80,5 +81,6 @@ def create_app(settings: Settings, registry: Registry | None = None) -> FastAPI:
     install_error_handlers(app)
     for router in routers():
         app.include_router(router, prefix=API_PREFIX)
+    install_docs(app, API_PREFIX)
     _document_anonymous_reads(app, settings)
     return app

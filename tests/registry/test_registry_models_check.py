@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -9,7 +11,7 @@ from typing import Any
 import pytest
 
 from skillbank.errors import ArtifactError, SkillNotFoundError
-from skillbank.skills.bundle import SkillBundle, save_bundle
+from skillbank.skills.bundle import MANIFEST_FILE, SkillBundle, save_bundle
 
 
 @pytest.mark.parametrize(
@@ -27,13 +29,17 @@ def test_unbuildable_models_are_refused(
     change: dict[str, Any],
 ) -> None:
     good = bundle_factory()
-    manifest = good.manifest.model_copy(update=change)
-    bad = SkillBundle(manifest, good.critic, good.actor, good.replay, good.metrics)
+    save_bundle(good, tmp_path / "good.zip")
+    # The bad manifest is written as another tool would, outside the manifest model.
     path = tmp_path / "bad.zip"
-    save_bundle(bad, path)
+    with zipfile.ZipFile(tmp_path / "good.zip") as src, zipfile.ZipFile(path, "w") as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == MANIFEST_FILE:
+                data = json.dumps({**json.loads(data), **change}).encode()
+            dst.writestr(info, data)
     with pytest.raises(ArtifactError, match="cannot be rebuilt"):
         registry.register_bundle(path)
     with pytest.raises(SkillNotFoundError):
-        registry.get_skill(manifest.name)
-    save_bundle(good, tmp_path / "good.zip")
+        registry.get_skill(good.manifest.name)
     assert registry.register_bundle(tmp_path / "good.zip").version == 1
