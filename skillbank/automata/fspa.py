@@ -7,6 +7,7 @@ guards to the states of ``Omega(q) = {q' != q, q' not the trap}``, as a minimal 
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -178,6 +179,15 @@ class FSPA:
     def valuation(self, states: object) -> IntArray:
         """Valuation ints of MDP states: ``(..., dim) -> (...)``."""
         return valuations(self._compiled.truth(states))
+
+    @property
+    def atom_robustness_one(self) -> Callable[[Sequence[float]], list[float]]:
+        """``rho(s, atom_i)`` of one state given as floats, on plain floats (no numpy)."""
+        return self._compiled.robustness_one
+
+    def valuation_one(self, state: Sequence[float]) -> int:
+        """The valuation int of one state given as floats (bit ``i``: atom ``i`` is true)."""
+        return sum(1 << i for i, true in enumerate(self._compiled.truth_one(state)) if true)
 
     def atom_robustness(self, states: object) -> FloatArray:
         """``rho(s, atom_i)``: ``(..., dim) -> (..., n_atoms)``."""

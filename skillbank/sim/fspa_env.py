@@ -127,6 +127,7 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
             raise ConfigError(f"reward_mode must be 'indicator' or 'dense', got {reward_mode!r}")
         self.automaton = automaton
         self.signature = _world_signature(env)
+        self._n_world = int(self.signature.dim)
         _check_fits(self.signature, env, automaton)
         self.reward_mode: RewardMode = reward_mode
         self.step_penalty = float(step_penalty)
@@ -167,7 +168,11 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         return facts
 
     def _augment(self, obs: NDArray[Any], q: int) -> Obs:
-        return np.concatenate([np.asarray(obs, dtype=np.float32), self._facts(q)[0]])
+        code = self._facts(q)[0]
+        out = np.empty(self._n_world + len(code), dtype=np.float32)
+        out[: self._n_world] = obs
+        out[self._n_world :] = code
+        return out
 
     def _info(self, info: dict[str, Any], q_prev: int, q: int, rho: float) -> dict[str, Any]:
         info = dict(info)

@@ -5,9 +5,10 @@ Three evaluators compute the same thing at different costs:
 * :class:`ProtocolTransition` calls the automaton's public methods (``step_batch``,
   ``d_robustness``, ``reward``): works for any automaton, a product FSPA included, but evaluates
   the atoms three times per step.
-* :class:`FSPATransition` evaluates the atoms' robustness once and reads the Boolean valuation
-  off its signs, which the spec's contract makes exact (``rho > 0 => true``, ``true => rho >=
-  0``); only when some atom's robustness is exactly 0 (or NaN) is the exact truth evaluated.
+* :class:`FSPATransition` evaluates the atoms' robustness once, on plain floats
+  (:mod:`skillbank.spec.scalar`), and reads the Boolean valuation off its signs, which the
+  spec's contract makes exact (``rho > 0 => true``, ``true => rho >= 0``); only when some
+  atom's robustness is exactly 0 (or NaN) is the exact truth evaluated.
   ``D(q)`` and the reward follow theory section 3 on plain floats.
 * :class:`TableTransition` is for worlds with finitely many states (the grid world): the three
   quantities are tabulated per automaton state over all world states on first use, and a step
@@ -67,38 +68,53 @@ class FSPATransition:
         self.mode: RewardMode = mode
         self.step_penalty = step_penalty
         self._next: list[list[int]] = fspa.next_table.tolist()
-        # Per state: each clause of D(q) as (actionable literals, gating literals), the form
-        # the reward takes (see skillbank.dnf.gated_dnf_robustness).
-        self._clauses = [
-            [
-                (
-                    [lit for lit in clause if fspa.actionable[lit[0]]],
-                    [lit for lit in clause if not fspa.actionable[lit[0]]],
-                )
-                for clause in fspa.D(q)
-                if any(fspa.actionable[lit[0]] for lit in clause)
-            ]
-            for q in range(fspa.n_states)
-        ]
+        self._bits = [1 << i for i in range(fspa.n_atoms)]
+        self._rho = fspa.atom_robustness_one
+        # Per state: each clause of D(q) in the form the reward takes (see
+        # skillbank.dnf.gated_dnf_robustness): its gating (non-actionable) literals as a bit
+        # mask and the bits they need, and its actionable literals as (atom, positive).
+        self._clauses: list[list[tuple[int, int, list[tuple[int, bool]]]]] = []
+        for q in range(fspa.n_states):
+            row = []
+            for clause in fspa.D(q):
+                acts = [(a, bool(p)) for a, p in clause if fspa.actionable[a]]
+                if not acts:
+                    continue
+                gates = [(a, bool(p)) for a, p in clause if not fspa.actionable[a]]
+                mask = sum(1 << a for a, _ in gates)
+                want = sum(1 << a for a, p in gates if p)
+                row.append((mask, want, acts))
+            self._clauses.append(row)
 
     def __call__(
         self, q: int, state: FloatArray, index: int | None = None
     ) -> tuple[int, float, float]:
-        fspa = self.fspa
-        rho: list[float] = fspa.atom_robustness(state[None, :])[0].tolist()
-        # plain floats from here on: for a handful of atoms numpy's per-call cost dominates
-        if all(r > 0.0 or r < 0.0 for r in rho):
-            valuation = sum(1 << i for i, r in enumerate(rho) if r > 0.0)
-        else:  # on a predicate's boundary (or NaN) the sign does not decide: exact truth
-            valuation = int(fspa.valuation(state[None, :])[0])
-        d_rho = -math.inf  # rho(D(q)) = max over clauses of min over literals (THEORY sec. 3)
-        for acts, gates in self._clauses[q]:
-            if any(bool((valuation >> atom) & 1) != positive for atom, positive in gates):
+        # plain floats throughout: for a handful of atoms numpy's per-call cost would dominate
+        values: list[float] = state.tolist()
+        rho = self._rho(values)
+        valuation, decided = 0, True
+        for bit, r in zip(self._bits, rho, strict=True):
+            if r > 0.0:
+                valuation |= bit
+            elif not r < 0.0:
+                decided = False
+        if not decided:  # on a predicate's boundary (or NaN) the sign does not decide
+            valuation = self.fspa.valuation_one(values)  # the exact truth
+        d_rho = -math.inf  # rho(D(q)) = max over clauses of min over literals (theory sec. 3)
+        for mask, want, acts in self._clauses[q]:
+            if valuation & mask != want:
                 continue  # a non-actionable literal is false here: the clause is not in force
             value = math.inf
             for atom, positive in acts:
-                value = min(value, rho[atom] if positive else -rho[atom])
-            d_rho = max(d_rho, value)
+                r = rho[atom] if positive else -rho[atom]
+                if r < value or r != r:  # NaN propagates, as in numpy's minimum
+                    value = r
+                    if r != r:
+                        break
+            if value > d_rho or value != value:
+                d_rho = value
+                if value != value:
+                    break
         if self.mode == "indicator":
             reward = (1.0 if d_rho > 0.0 else 0.0) - self.step_penalty
         else:  # dense; no clause left gives 0

@@ -31,6 +31,7 @@ from skillbank.spec.ast import (
     TrueF,
 )
 from skillbank.spec.expr import Array, ArrayFn, BoolFn, FieldSlot, compile_compare
+from skillbank.spec.scalar import AtomsFn, TruthsFn, compile_scalar_atoms
 from skillbank.spec.signature import StateSignature
 
 _BLOCK = 8192
@@ -77,6 +78,11 @@ class CompiledAtoms:
     signature: StateSignature
     _robustness: tuple[ArrayFn, ...] = field(repr=False, compare=False)
     _truth: tuple[BoolFn, ...] = field(repr=False, compare=False)
+    #: ``rho(s, atom_i)`` of one state given as floats (a list is fastest), on plain floats:
+    #: the same values as :meth:`robustness` without numpy's per-call cost.
+    robustness_one: AtomsFn = field(repr=False, compare=False)
+    #: The exact Boolean value of every atom on one state given as floats.
+    truth_one: TruthsFn = field(repr=False, compare=False)
 
     @property
     def n_atoms(self) -> int:
@@ -135,6 +141,7 @@ def compile_atoms(atoms: Sequence[AtomicFormula], signature: StateSignature) -> 
     """
     robustness: list[ArrayFn] = []
     truth: list[BoolFn] = []
+    definitions: list[Formula] = []
     for atom in atoms:
         if isinstance(atom, Atom):
             definition = signature.predicate(atom.name).definition
@@ -142,7 +149,11 @@ def compile_atoms(atoms: Sequence[AtomicFormula], signature: StateSignature) -> 
             definition = atom
         else:
             raise SignatureError(f"not an atomic formula (a predicate or a comparison): {atom}")
-        r, t = _compile_propositional(definition, signature.field_slots)
+        r, t = _compile_propositional(definition, signature.field_slots)  # checks the shapes
         robustness.append(r)
         truth.append(t)
-    return CompiledAtoms(tuple(atoms), signature, tuple(robustness), tuple(truth))
+        definitions.append(definition)
+    robustness_one, truth_one = compile_scalar_atoms(definitions, signature.field_slots)
+    return CompiledAtoms(
+        tuple(atoms), signature, tuple(robustness), tuple(truth), robustness_one, truth_one
+    )
