@@ -6,7 +6,12 @@ Other modules add commands by being listed in :data:`COMMAND_MODULES`: each expo
 ``argparse`` sub-parsers, e.g. ``groups["skill"].add_parser("export")``. Use
 :func:`add_output_options` and :func:`emit` for the common ``--json`` / table output.
 
-Errors are printed as one line on stderr with a non-zero exit status, never a traceback.
+Errors are printed as one line on stderr with a non-zero exit status, never a traceback;
+pydantic's validation errors as ``field: message``
+(:func:`skillbank.errors.format_validation_error`).
+Every parser is a :class:`Parser`, whose help shows each option's default. Commands that open
+the registry database directly use :func:`open_registry`: it says on stderr which database it
+opened and brings it to the schema the server needs.
 """
 
 from __future__ import annotations
@@ -18,9 +23,10 @@ import logging
 import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from pathlib import Path
+from typing import Any, cast
 
-from skillbank.errors import SkillbankError
+from skillbank.errors import ConfigError, DatabaseError, SkillbankError, format_validation_error
 
 logger = logging.getLogger(__name__)
 
@@ -29,6 +35,99 @@ COMMAND_MODULES: list[str] = ["skillbank.cli_skills", "skillbank.cli_compose", "
 
 Groups = dict[str, "argparse._SubParsersAction[argparse.ArgumentParser]"]
 DEFAULT_URL = "http://127.0.0.1:8000"
+#: Where ``skillbank serve`` mounts the API, and its interactive docs below it.
+API_PATH = "/api/v1"
+DOCS_PATH = f"{API_PATH}/docs"
+
+
+# -- parsers ---------------------------------------------------------------------------------
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Help that ends each option with ``(default: ...)`` when it has a default worth showing.
+
+    Options whose help already says ``default:`` (those read from the environment, whose value
+    may be a secret) and those defaulting to nothing (``None``, ``False``, ``[]``) are left as
+    they are.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if (
+            "%(default)" in text
+            or "default:" in text
+            or default is None
+            or default is False
+            or default == []
+            or default is argparse.SUPPRESS
+        ):
+            return text
+        if action.option_strings or action.nargs in (argparse.OPTIONAL, argparse.ZERO_OR_MORE):
+            return f"{text} (default: %(default)s)" if text else "(default: %(default)s)"
+        return text
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser with :class:`HelpFormatter`; its sub-parsers are ``Parser`` too.
+
+    :meth:`lazy_help` sets an option's help text when help is shown, for texts generated from
+    modules too slow to import on every command.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+        self._on_help: list[Callable[[], None]] = []
+
+    def on_help(self, hook: Callable[[], None]) -> None:
+        """Run ``hook`` before this parser's help is first formatted."""
+        self._on_help.append(hook)
+
+    def lazy_help(self, action: argparse.Action, text: Callable[[], str]) -> None:
+        """Set ``action.help`` to ``text()`` when this parser's help is formatted."""
+
+        def hook() -> None:
+            action.help = text().replace("%", "%%")
+
+        self.on_help(hook)
+
+    def format_help(self) -> str:
+        hooks, self._on_help = self._on_help, []
+        for hook in hooks:
+            hook()
+        return super().format_help()
+
+
+def lazy_help(
+    parser: argparse.ArgumentParser, action: argparse.Action, text: Callable[[], str]
+) -> None:
+    """:meth:`Parser.lazy_help`, or the text now for a plain ``ArgumentParser``."""
+    if isinstance(parser, Parser):
+        parser.lazy_help(action, text)
+    else:
+        action.help = text().replace("%", "%%")
+
+
+def setting_default(name: str) -> Any:
+    """The default of a :class:`skillbank.config.Settings` field (for help texts)."""
+    from skillbank.config import Settings
+
+    return Settings.model_fields[name].default
+
+
+ENVIRONMENT = """\
+environment:
+  SKILLBANK_URL           the registry the client commands (skill, compose, compositions,
+                          policy, validate, zoo register) talk to; --url overrides it
+                          (default {url})
+  SKILLBANK_TOKEN         their API token (create one with `skillbank token create --scope
+                          write --quiet`); --token overrides it
+  SKILLBANK_DATABASE_URL  the database that serve, worker, db and token open directly;
+                          --database-url overrides it (default {database},
+                          a file in the current directory)
+  SKILLBANK_<SETTING>     any other setting of skillbank.config.Settings (e.g. SKILLBANK_PORT)
+"""
 
 
 # -- output --------------------------------------------------------------------------------
@@ -75,11 +174,19 @@ def _dump(model: Any) -> Any:
 # -- settings and clients -----------------------------------------------------------------
 
 
-def _settings(args: argparse.Namespace) -> Any:
+def load_settings(args: argparse.Namespace, **extra: Any) -> Any:
+    """The settings from the environment, with ``--database-url`` and ``extra`` over them."""
+    from pydantic import ValidationError
+
     from skillbank.config import Settings
 
     overrides = {"database_url": args.database_url} if getattr(args, "database_url", None) else {}
-    return Settings(**overrides)
+    try:
+        return Settings(**overrides, **extra)
+    except ValidationError as exc:
+        raise ConfigError(
+            format_validation_error(exc, "settings (SKILLBANK_<SETTING> environment variables)")
+        ) from None
 
 
 def _client(args: argparse.Namespace) -> Any:
@@ -90,13 +197,81 @@ def _client(args: argparse.Namespace) -> Any:
 
 def add_client_options(parser: argparse.ArgumentParser) -> None:
     """``--url`` and ``--token`` (defaults from SKILLBANK_URL and SKILLBANK_TOKEN)."""
-    parser.add_argument("--url", default=os.environ.get("SKILLBANK_URL", DEFAULT_URL))
-    parser.add_argument("--token", default=os.environ.get("SKILLBANK_TOKEN"))
+    parser.add_argument(
+        "--url",
+        default=os.environ.get("SKILLBANK_URL", DEFAULT_URL),
+        help=f"the registry's base URL (default: $SKILLBANK_URL, else {DEFAULT_URL})",
+    )
+    parser.add_argument(
+        "--token",
+        default=os.environ.get("SKILLBANK_TOKEN"),
+        help="API token (default: $SKILLBANK_TOKEN, else none: anonymous reads only); "
+        "`skillbank token create --quiet` makes one",
+    )
     add_output_options(parser)
 
 
-def _add_db_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--database-url", help="overrides SKILLBANK_DATABASE_URL")
+def add_database_option(parser: argparse.ArgumentParser) -> None:
+    """``--database-url`` (default from SKILLBANK_DATABASE_URL)."""
+    action = parser.add_argument("--database-url", help="SQLAlchemy URL of the registry database")
+    lazy_help(
+        parser,
+        action,
+        lambda: (
+            "SQLAlchemy URL of the registry database (default: $SKILLBANK_DATABASE_URL, "
+            f"else {setting_default('database_url')}, relative to the current directory)"
+        ),
+    )
+
+
+_add_db_option = add_database_option
+
+
+def describe_database(url: str) -> str:
+    """The database URL without its password; a relative SQLite file also as absolute path."""
+    import sqlalchemy as sa
+
+    parsed = sa.make_url(url)
+    text = parsed.render_as_string(hide_password=True)
+    path = parsed.database
+    local = parsed.get_backend_name() == "sqlite" and path not in (None, "", ":memory:")
+    if local and not Path(str(path)).is_absolute():
+        text += f" ({Path(str(path)).resolve()})"
+    return text
+
+
+def announce_database(settings: Any) -> None:
+    """Say on stderr which database a command opens (stdout stays the command's output)."""
+    print(f"database: {describe_database(settings.database_url)}", file=sys.stderr)
+
+
+def open_registry(args: argparse.Namespace, command: str, settings: Any = None) -> Any:
+    """The registry on the settings' database, at the schema the server needs.
+
+    Says on stderr which database it is, then prepares it as ``skillbank serve`` does
+    (:func:`skillbank.api.app.prepare_database`): SQLite is created or upgraded to head,
+    PostgreSQL not at head is refused with the ``skillbank db upgrade`` to run.
+    """
+    from skillbank.api.app import prepare_database
+    from skillbank.registry import Registry
+
+    settings = settings or load_settings(args)
+    announce_database(settings)
+    registry = Registry.from_settings(settings)
+    try:
+        prepare_database(registry)
+    except DatabaseError as exc:
+        registry.db.dispose()
+        if "head" not in exc.details:
+            raise
+        current = exc.details.get("current")
+        raise DatabaseError(
+            f"the database schema is at {current or 'nothing (empty database)'}, not at head "
+            f"{exc.details['head']}; run `skillbank db upgrade` (with the same "
+            f"SKILLBANK_DATABASE_URL or --database-url) before `skillbank {command}`",
+            **exc.details,
+        ) from None
+    return registry
 
 
 # -- serve and db -------------------------------------------------------------------------
@@ -108,21 +283,26 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     from skillbank.api import create_app
 
-    settings = _settings(args)
+    settings = load_settings(args)
+    announce_database(settings)
     app = create_app(settings)
-    uvicorn.run(
-        app,
-        host=args.host or settings.host,
-        port=args.port or settings.port,
-        log_level=args.log_level,
-    )
+    host = args.host or settings.host
+    port = settings.port if args.port is None else args.port
+    base = f"http://{_url_host(host)}:{port}"
+    print(f"skillbank API at {base}{API_PATH}, docs at {base}{DOCS_PATH}", file=sys.stderr)
+    uvicorn.run(app, host=host, port=port, log_level=args.log_level)
     return 0
+
+
+def _url_host(host: str) -> str:
+    return f"[{host}]" if ":" in host and not host.startswith("[") else host
 
 
 def _database(args: argparse.Namespace) -> Any:
     from skillbank.registry import Database
 
-    settings = _settings(args)
+    settings = load_settings(args)
+    announce_database(settings)
     return Database(settings.database_url, busy_timeout_ms=settings.sqlite_busy_timeout_ms)
 
 
@@ -130,14 +310,15 @@ def cmd_db(args: argparse.Namespace) -> int:
     """db upgrade | downgrade | current | gc."""
     from skillbank.registry import BlobStore, migrate
 
-    db = _database(args)
+    # gc needs the tables; the migration commands are what brings them
+    db = open_registry(args, "db gc").db if args.db_command == "gc" else _database(args)
     try:
         if args.db_command == "upgrade":
             migrate.upgrade(db, args.revision)
         elif args.db_command == "downgrade":
             migrate.downgrade(db, args.revision)
         elif args.db_command == "gc":
-            settings = _settings(args)
+            settings = load_settings(args)
             grace = (
                 settings.blob_gc_grace_seconds if args.grace_seconds is None else args.grace_seconds
             )
@@ -206,7 +387,7 @@ def cmd_token(args: argparse.Namespace) -> int:
     """token create | list | revoke (directly on the database)."""
     from skillbank.registry import tokens
 
-    db = _database(args)
+    db = open_registry(args, f"token {args.token_command}").db
     try:
         if args.token_command == "create":
             secret, info = tokens.create_token(db, args.scope, args.name)
@@ -245,9 +426,24 @@ def cmd_token(args: argparse.Namespace) -> int:
 def _register_builtin(groups: Groups) -> None:
     top = groups[""]
     serve = top.add_parser("serve", help="run the REST API")
-    serve.add_argument("--host")
-    serve.add_argument("--port", type=int)
-    serve.add_argument("--log-level", default="info")
+    host = serve.add_argument("--host", help="address to bind")
+    lazy_help(
+        serve,
+        host,
+        lambda: f"address to bind (default: $SKILLBANK_HOST, else {setting_default('host')})",
+    )
+    port = serve.add_argument("--port", type=int, help="port to listen on")
+    lazy_help(
+        serve,
+        port,
+        lambda: f"port to listen on (default: $SKILLBANK_PORT, else {setting_default('port')})",
+    )
+    serve.add_argument(
+        "--log-level",
+        default="info",
+        choices=["critical", "error", "warning", "info", "debug", "trace"],
+        help="uvicorn's log level",
+    )
     _add_db_option(serve)
     serve.set_defaults(func=cmd_serve)
 
@@ -258,7 +454,7 @@ def _register_builtin(groups: Groups) -> None:
         ("downgrade", "-1", "migrate down"),
     ):
         p = db_sub.add_parser(name, help=text)
-        p.add_argument("--revision", default=default)
+        p.add_argument("--revision", default=default, help="Alembic revision to reach")
         _add_db_option(p)
         add_output_options(p)
         p.set_defaults(func=cmd_db)
@@ -271,42 +467,59 @@ def _register_builtin(groups: Groups) -> None:
         add_output_options(p)
         p.set_defaults(func=cmd_db)
         if name == "gc":
-            p.add_argument("--grace-seconds", type=float, help="spare blobs touched this recently")
+            grace = p.add_argument(
+                "--grace-seconds", type=float, help="spare blobs touched this recently"
+            )
+            lazy_help(
+                p,
+                grace,
+                lambda: (
+                    "spare blobs touched this recently, in seconds (default: "
+                    "$SKILLBANK_BLOB_GC_GRACE_SECONDS, else "
+                    f"{setting_default('blob_gc_grace_seconds')})"
+                ),
+            )
 
     skill = top.add_parser("skill", help="register, list, show and download skills")
     groups["skill"] = skill_sub = skill.add_subparsers(
         dest="skill_command", required=True, metavar="COMMAND"
     )
     p = skill_sub.add_parser("register", help="upload a bundle (zip or directory)")
-    p.add_argument("path")
+    p.add_argument("path", help="the bundle: a .zip file or a directory")
     p = skill_sub.add_parser("list", help="list skills")
-    p.add_argument("--world")
-    p.add_argument("--predicate")
-    p.add_argument("--prefix")
-    p.add_argument("--offset", type=int, default=0)
-    p.add_argument("--limit", type=int, default=50)
+    p.add_argument("--world", help="only skills of this world id")
+    p.add_argument("--predicate", help="only skills whose spec uses this predicate")
+    p.add_argument("--prefix", help="only names starting with this")
+    p.add_argument("--offset", type=int, default=0, help="skip this many skills")
+    p.add_argument("--limit", type=int, default=50, help="list at most this many (1 to 200)")
     p = skill_sub.add_parser("show", help="a skill, or one version with --version")
-    p.add_argument("name")
-    p.add_argument("--version")
+    p.add_argument("name", help="the skill's name")
+    p.add_argument("--version", help="a version number, alias or latest (default: all versions)")
     p = skill_sub.add_parser("download", help="download a version's bundle zip")
-    p.add_argument("name")
-    p.add_argument("--version", default="latest")
-    p.add_argument("--dest", default=".")
+    p.add_argument("name", help="the skill's name")
+    p.add_argument("--version", default="latest", help="a version number, alias or latest")
+    p.add_argument("--dest", default=".", help="file or directory to write the zip to")
     for leaf in skill_sub.choices.values():
         add_client_options(leaf)
         leaf.set_defaults(func=cmd_skill)
 
-    token = top.add_parser("token", help="API tokens")
+    token = top.add_parser("token", help="API tokens (directly on the database)")
     groups["token"] = token_sub = token.add_subparsers(
         dest="token_command", required=True, metavar="COMMAND"
     )
     p = token_sub.add_parser("create", help="create a token (the secret is shown once)")
-    p.add_argument("--scope", action="append", required=True, choices=["read", "write", "admin"])
-    p.add_argument("--name", default="")
+    p.add_argument(
+        "--scope",
+        action="append",
+        required=True,
+        choices=["read", "write", "admin"],
+        help="a scope of the token (repeat for several)",
+    )
+    p.add_argument("--name", default="", help="a label to recognise the token by")
     p.add_argument("--quiet", action="store_true", help="print only the secret")
     token_sub.add_parser("list", help="tokens that are not revoked")
     p = token_sub.add_parser("revoke", help="revoke a token by id")
-    p.add_argument("id", type=int)
+    p.add_argument("id", type=int, help="the token's id (see `skillbank token list`)")
     for leaf in token_sub.choices.values():
         _add_db_option(leaf)
         add_output_options(leaf)
@@ -315,11 +528,17 @@ def _register_builtin(groups: Groups) -> None:
 
 def build_parser(modules: Sequence[str] | None = None) -> argparse.ArgumentParser:
     """The full parser: built-in commands, then those of ``modules`` (:data:`COMMAND_MODULES`)."""
-    parser = argparse.ArgumentParser(
-        prog="skillbank", description="skillbank: TLTL skills registry"
-    )
+    parser = Parser(prog="skillbank", description="skillbank: TLTL skills registry")
+
+    def epilog() -> None:
+        parser.epilog = ENVIRONMENT.format(
+            url=DEFAULT_URL, database=setting_default("database_url")
+        )
+
+    parser.on_help(epilog)
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
-    groups: Groups = {"": parser.add_subparsers(dest="command", required=True, metavar="COMMAND")}
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    groups: Groups = {"": cast("argparse._SubParsersAction[argparse.ArgumentParser]", commands)}
     _register_builtin(groups)
     for name in COMMAND_MODULES if modules is None else modules:
         register: Callable[[Groups], None] = importlib.import_module(name).register
@@ -329,6 +548,20 @@ def build_parser(modules: Sequence[str] | None = None) -> argparse.ArgumentParse
 
 def _one_line(text: str) -> str:
     return " ".join(part.strip() for part in str(text).splitlines() if part.strip())
+
+
+def error_message(exc: BaseException) -> str:
+    """The one line the CLI prints for an error (without the ``error: `` prefix)."""
+    import httpx
+    from pydantic import ValidationError
+
+    if isinstance(exc, SkillbankError):
+        return _one_line(exc.message)
+    if isinstance(exc, ValidationError):
+        return _one_line(format_validation_error(exc))
+    if isinstance(exc, httpx.TransportError):
+        return f"cannot reach the registry: {_one_line(str(exc))}"
+    return f"{type(exc).__name__}: {_one_line(str(exc))}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -342,20 +575,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         status: int = args.func(args)
         return status
-    except SkillbankError as exc:
-        print(f"error: {_one_line(exc.message)}", file=sys.stderr)
-        return 1
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:  # the CLI never shows a traceback; -v logs it
-        import httpx
-
-        logger.debug("unexpected error", exc_info=exc)
-        if isinstance(exc, httpx.TransportError):
-            print(f"error: cannot reach the registry: {_one_line(str(exc))}", file=sys.stderr)
-        else:
-            print(f"error: {type(exc).__name__}: {_one_line(str(exc))}", file=sys.stderr)
+        if not isinstance(exc, SkillbankError):
+            logger.debug("unexpected error", exc_info=exc)
+        print(f"error: {error_message(exc)}", file=sys.stderr)
         return 1
 
 

@@ -1,64 +1,131 @@
-"""``skillbank compose``, ``skillbank policy download`` and ``skillbank worker``.
+"""``skillbank compose``, ``compositions``, ``policy download`` and ``worker``.
 
 * ``compose "traverse & interrupt" --method max [--option alpha=0.5] [--validate] [--wait]``
   queues a composition on the server (``--url`` / ``SKILLBANK_URL``) and, with ``--wait``,
-  follows its job to the end (exit 1 if it failed).
+  follows its job, and with ``--validate`` then its validation's, to the end (exit 1 if either
+  failed) and prints the success rate with its interval.
+* ``compositions list [--offset N] [--limit N]`` and ``compositions show ID``.
 * ``policy download <composition-id> -o policy.zip`` fetches the composed policy, checked
   against its sha256.
 * ``worker [--once]`` runs jobs in this process against the shared database
   (``SKILLBANK_DATABASE_URL``), with the executor ``SKILLBANK_EXECUTOR`` names; ``--once``
   runs what is queued and exits.
+
+An id that is not a composition's (a job's or a validation's) is answered with what it is and
+which composition it belongs to (:func:`composition_call`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import signal
 import sys
 import threading
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
-from skillbank.cli import Groups, add_client_options, add_output_options, emit
-from skillbank.errors import ConfigError
+from skillbank.cli import (
+    Groups,
+    add_client_options,
+    add_database_option,
+    add_output_options,
+    emit,
+    lazy_help,
+    load_settings,
+    open_registry,
+    setting_default,
+)
+from skillbank.errors import ConfigError, NotFoundError
 
 EXIT_JOB_FAILED = 1
 _COLUMNS = ["id", "status", "formula", "method", "progress", "job", "error"]
+_VALIDATION_COLUMNS = ["id", "status", "episodes", "success", "interval", "passed", "error"]
+_DONE = ("succeeded", "failed")
+#: A composition, job or validation id (the API's ``ID_PATTERN``).
+UUID_RE = re.compile(r"^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$")
+T = TypeVar("T")
+
+
+def option_keys_help() -> str:
+    """The help of ``--option``: every key of :class:`CompositionOptions` with its default."""
+    from dataclasses import fields
+
+    from skillbank.compose.service import CompositionOptions
+
+    keys = ", ".join(f"{f.name} ({f.default})" for f in fields(CompositionOptions))
+    return (
+        "a composition option, repeatable; VALUE is read as JSON when it parses (1e-3, true), "
+        f"else as text. Keys (default): {keys}"
+    )
 
 
 def register(groups: Groups) -> None:
-    """Add ``compose``, ``policy download`` and ``worker``."""
+    """Add ``compose``, ``compositions``, ``policy download`` and ``worker``."""
     top = groups[""]
     compose = top.add_parser("compose", help="compose stored skills into a policy (a job)")
     compose.add_argument("formula", help='skills combined with & and |, e.g. "a & (b | c@2)"')
-    compose.add_argument("--method", choices=["max", "average", "soft"])
+    compose.add_argument(
+        "--method",
+        choices=["max", "average", "soft"],
+        help="how the critics are combined (default: the option method, max)",
+    )
     compose.add_argument(
         "--extraction",
         help="continuous worlds: gpi (zero-shot, the default) or actor (trained on the critic)",
     )
-    compose.add_argument(
+    option = compose.add_argument(
         "--option", action="append", default=[], metavar="KEY=VALUE", help="composition option"
     )
-    compose.add_argument("--validate", action="store_true", help="validate once composed")
-    compose.add_argument("--wait", action="store_true", help="follow the job to its end")
-    compose.add_argument("--timeout", type=float, default=3600.0, help="seconds --wait waits")
+    lazy_help(compose, option, option_keys_help)
+    compose.add_argument(
+        "--validate", action="store_true", help="validate the policy once composed (a job)"
+    )
+    compose.add_argument(
+        "--wait",
+        action="store_true",
+        help="follow the composition's job, and with --validate the validation's, to the end",
+    )
+    compose.add_argument(
+        "--timeout", type=float, default=3600.0, help="seconds --wait waits for each job"
+    )
     add_client_options(compose)
     compose.set_defaults(func=cmd_compose)
+
+    compositions = top.add_parser("compositions", help="list and show compositions")
+    groups["compositions"] = comp_sub = compositions.add_subparsers(
+        dest="compositions_command", required=True, metavar="COMMAND"
+    )
+    listing = comp_sub.add_parser("list", help="compositions, newest first (paged)")
+    listing.add_argument("--offset", type=int, default=0, help="skip this many compositions")
+    listing.add_argument("--limit", type=int, default=50, help="list at most this many (1-200)")
+    add_client_options(listing)
+    listing.set_defaults(func=cmd_compositions_list)
+    show = comp_sub.add_parser("show", help="a composition: status, operands, validations")
+    show.add_argument("composition_id", help="the composition's id (a UUID)")
+    add_client_options(show)
+    show.set_defaults(func=cmd_compositions_show)
 
     policy = top.add_parser("policy", help="composed policies")
     groups["policy"] = policy_sub = policy.add_subparsers(
         dest="policy_command", required=True, metavar="COMMAND"
     )
     download = policy_sub.add_parser("download", help="download a composition's policy zip")
-    download.add_argument("composition_id")
+    download.add_argument("composition_id", help="the composition's id (a UUID)")
     download.add_argument("-o", "--out", default=".", help="file or directory")
     add_client_options(download)
     download.set_defaults(func=cmd_policy_download)
 
     worker = top.add_parser("worker", help="run jobs against the shared database")
     worker.add_argument("--once", action="store_true", help="run what is queued, then exit")
-    worker.add_argument("--workers", type=int, help="overrides SKILLBANK_WORKERS")
-    worker.add_argument("--database-url", help="overrides SKILLBANK_DATABASE_URL")
+    threads = worker.add_argument("--workers", type=int, help="job threads")
+    lazy_help(
+        worker,
+        threads,
+        lambda: f"job threads (default: $SKILLBANK_WORKERS, else {setting_default('workers')})",
+    )
+    add_database_option(worker)
     add_output_options(worker)
     worker.set_defaults(func=cmd_worker)
 
@@ -69,7 +136,10 @@ def parse_options(pairs: list[str]) -> dict[str, Any]:
     for pair in pairs:
         key, sep, text = pair.partition("=")
         if not sep or not key:
-            raise ConfigError(f"--option wants KEY=VALUE, got {pair!r}")
+            raise ConfigError(
+                f"--option wants KEY=VALUE, got {pair!r} (`skillbank compose --help` lists the "
+                "keys)"
+            )
         try:
             options[key] = json.loads(text)
         except json.JSONDecodeError:
@@ -89,43 +159,206 @@ def _row(composition: Any) -> dict[str, Any]:
     }
 
 
+def validation_row(validation: Any) -> dict[str, Any]:
+    """A validation as a table row: success rate and its interval once it ran."""
+    report = validation.report or {}
+    row: dict[str, Any] = {
+        "id": validation.id,
+        "status": validation.status,
+        "episodes": report.get("episodes"),
+        "success": None,
+        "interval": None,
+        "passed": validation.passed,
+        "error": validation.error,
+    }
+    if report:
+        row["success"] = (
+            f"{report['successes']}/{report['episodes']} = {report['success_rate']:.3f}"
+        )
+        row["interval"] = (
+            f"95% {report['interval']} [{report['ci_low']:.3f}, {report['ci_high']:.3f}]"
+        )
+    return row
+
+
+def validation_line(validation: Any) -> str:
+    """One line saying how a validation ended."""
+    if validation.status != "succeeded" or not validation.report:
+        reason = f": {validation.error}" if validation.error else ""
+        return f"validation {validation.id} {validation.status}{reason}"
+    row = validation_row(validation)
+    verdict = {True: ", passed", False: ", FAILED the threshold", None: ""}[validation.passed]
+    return f"validation {validation.id}: success {row['success']}, {row['interval']}{verdict}"
+
+
 def _client(args: argparse.Namespace) -> Any:
     from skillbank.workers.client import CompositionClient
 
     return CompositionClient(args.url, token=args.token)
 
 
+def check_composition_id(value: str) -> None:
+    """:class:`ConfigError` unless ``value`` has the form of a composition id (a UUID)."""
+    if not UUID_RE.match(value):
+        raise ConfigError(
+            f"{value!r} is not a composition id (a UUID such as "
+            "0b6f1c2e-5d4a-4f3e-9c8b-7a6d5e4f3a2b); `skillbank compositions list` shows them"
+        )
+
+
+def not_a_composition(client: Any, ident: str, original: NotFoundError) -> NotFoundError:
+    """What ``ident`` is, when it is no composition's id: a job's or a validation's."""
+    try:
+        job = client.get_job(ident)
+    except NotFoundError:
+        job = None
+    if job is not None:
+        what = f"{ident} is the id of a {job.kind} job, not of a composition"
+        composition_id = job.payload.get("composition_id")
+        if job.kind == "validation" and job.payload.get("validation_id"):
+            return _validation_says(client, str(job.payload["validation_id"]), what)
+        if composition_id:
+            return NotFoundError(
+                f"{what}; its composition is {composition_id} "
+                f"(`skillbank compositions show {composition_id}`)",
+                job_id=ident,
+                composition_id=composition_id,
+            )
+        return NotFoundError(f"{what}; the job has no composition (yet)", job_id=ident)
+    try:
+        client.get_validation(ident)
+    except NotFoundError:
+        return original
+    return _validation_says(client, ident, f"{ident} is a validation id, not a composition's")
+
+
+def _validation_says(client: Any, validation_id: str, what: str) -> NotFoundError:
+    validation = client.get_validation(validation_id)
+    if validation.composition_id:
+        cid = validation.composition_id
+        return NotFoundError(
+            f"{what}; it validates composition {cid} (`skillbank compositions show {cid}`)",
+            composition_id=cid,
+        )
+    return NotFoundError(
+        f"{what}; it validates skill {validation.skill}@{validation.version}, which has no "
+        "composition",
+        skill=validation.skill,
+    )
+
+
+def composition_call(client: Any, ident: str, call: Callable[[], T]) -> T:
+    """``call()``, a request about composition ``ident``; a job's or validation's id, or one
+    that is no UUID, is refused saying what it is."""
+    check_composition_id(ident)
+    try:
+        return call()
+    except NotFoundError as exc:
+        if "no composition" not in exc.message:
+            raise
+        raise not_a_composition(client, ident, exc) from None
+
+
+def _follow(client: Any, job_id: str, args: argparse.Namespace, what: str) -> Any:
+    def show(current: Any) -> None:
+        if not args.json:
+            line = f"{what}: {current.status} {current.progress:4.0%} {current.message}"
+            print(f"\r{line[:100]:<100}", end="", file=sys.stderr, flush=True)
+
+    job = client.wait_job(job_id, timeout=args.timeout, progress=show)
+    if not args.json:
+        print(file=sys.stderr)
+    return job
+
+
 def cmd_compose(args: argparse.Namespace) -> int:
-    """Queue a composition; with ``--wait``, follow it to its end."""
+    """Queue a composition; with ``--wait``, follow it (and its validation) to the end."""
+    options = parse_options(args.option)
     with _client(args) as client:
         submitted = client.compose(
             args.formula,
             method=args.method,
             extraction=args.extraction,
-            options=parse_options(args.option),
+            options=options,
             validate=True if args.validate else None,
         )
         composition = submitted.composition
+        validation = submitted.validation
+        if not args.wait:
+            emit(args, composition.model_dump(mode="json"), [_row(composition)], _COLUMNS)
+            return EXIT_JOB_FAILED if composition.status == "failed" else 0
         job = composition.job
-        if args.wait and job is not None and job.status not in ("succeeded", "failed"):
-
-            def show(current: Any) -> None:
-                if not args.json:
-                    line = f"{current.status} {current.progress:4.0%} {current.message}"
-                    print(f"\r{line[:100]:<100}", end="", file=sys.stderr, flush=True)
-
-            client.wait_job(job.id, timeout=args.timeout, progress=show)
-            if not args.json:
-                print(file=sys.stderr)
-            composition = client.get_composition(composition.id)
+        validation_id = None if validation is None else validation.id
+        if job is not None and job.status not in _DONE:
+            job = _follow(client, job.id, args, "composition")
+        if validation_id is None and job is not None and job.result:
+            validation_id = job.result.get("validation_id")
+        composition = client.get_composition(composition.id)
+        if args.validate and composition.status == "succeeded":
+            if validation_id is None:
+                print(
+                    "note: no validation was queued (the same composition was being composed "
+                    f"without --validate); run `skillbank validate {composition.id}`",
+                    file=sys.stderr,
+                )
+            else:
+                validation = client.get_validation(validation_id)
+                if validation.status not in _DONE:
+                    _follow(client, validation.job.id, args, "validation")
+                validation = client.get_validation(validation_id)
+                composition = client.get_composition(composition.id)
+        else:
+            validation = None
     emit(args, composition.model_dump(mode="json"), [_row(composition)], _COLUMNS)
-    return EXIT_JOB_FAILED if composition.status == "failed" else 0
+    if validation is not None and not args.json:
+        print(validation_line(validation))
+    if composition.status == "failed":
+        return EXIT_JOB_FAILED
+    if validation is not None and (validation.status == "failed" or validation.passed is False):
+        return EXIT_JOB_FAILED
+    return 0
+
+
+def cmd_compositions_list(args: argparse.Namespace) -> int:
+    """A page of compositions, newest first."""
+    with _client(args) as client:
+        page = client.list_compositions(offset=args.offset, limit=args.limit)
+    emit(args, page.model_dump(mode="json"), [_row(c) for c in page.data], _COLUMNS)
+    if not args.json:
+        shown = len(page.data)
+        first = args.offset + 1 if shown else args.offset
+        more = (
+            f"; --offset {args.offset + shown} for more" if args.offset + shown < page.count else ""
+        )
+        print(f"compositions {first}-{args.offset + shown} of {page.count}{more}", file=sys.stderr)
+    return 0
+
+
+def cmd_compositions_show(args: argparse.Namespace) -> int:
+    """One composition: its row, operands and validations."""
+    ident = args.composition_id
+    with _client(args) as client:
+        composition = composition_call(client, ident, lambda: client.get_composition(ident))
+    data = composition.model_dump(mode="json")
+    if args.json:
+        emit(args, data, [], [])
+        return 0
+    emit(args, data, [_row(composition)], _COLUMNS)
+    operands = ", ".join(f"{o.skill}@{o.version}" for o in composition.operands)
+    print(f"\noperands: {operands or '-'}")
+    if composition.policy is not None:
+        print(f"policy: {composition.policy.filename} ({composition.policy.size} bytes)")
+    if composition.validations:
+        print()
+        emit(args, data, [validation_row(v) for v in composition.validations], _VALIDATION_COLUMNS)
+    return 0
 
 
 def cmd_policy_download(args: argparse.Namespace) -> int:
     """Download a composition's policy zip (checked against its sha256)."""
+    ident = args.composition_id
     with _client(args) as client:
-        path = client.download_policy(args.composition_id, args.out)
+        path = composition_call(client, ident, lambda: client.download_policy(ident, args.out))
     data = {"path": str(path), "size": path.stat().st_size}
     emit(args, data, [data], ["path", "size"])
     return 0
@@ -133,20 +366,14 @@ def cmd_policy_download(args: argparse.Namespace) -> int:
 
 def cmd_worker(args: argparse.Namespace) -> int:
     """Run jobs in this process until interrupted (or, with ``--once``, until none is left)."""
-    from skillbank.api.app import prepare_database
-    from skillbank.config import Settings
-    from skillbank.registry import Registry
     from skillbank.workers import LocalExecutor, make_executor
 
     overrides: dict[str, Any] = {}
-    if args.database_url:
-        overrides["database_url"] = args.database_url
     if args.workers is not None:
         overrides["workers"] = args.workers
-    settings = Settings(**overrides)
-    registry = Registry.from_settings(settings)
+    settings = load_settings(args, **overrides)
+    registry = open_registry(args, "worker", settings)
     try:
-        prepare_database(registry)
         if args.once:
             executor = LocalExecutor(registry)
             lost = executor.recover()

@@ -1,8 +1,12 @@
 """``skillbank train``, ``skillbank skill export`` and ``skillbank validate`` (the CI gate).
 
-``validate`` takes a downloaded policy bundle (a path), a skill version (``name@version``,
-fetched from the server) or a composition id (its policy fetched from the server). It exits 0
-when the policy passes, 1 when it fails the threshold, 2 on bad input.
+``validate`` takes a local composed policy (e.g. downloaded) or skill bundle (e.g. trained), a
+skill version (``name@version``, fetched from the server) or a composition id (its policy
+fetched from the server). It exits 0 when the policy passes, 1 when it fails the threshold, 2
+on bad input (saying what the argument was taken for; ``--junit-xml`` then writes an error).
+
+``train`` checks every argument (name, world, spec, algorithm and options, output path) before
+it starts training.
 """
 
 from __future__ import annotations
@@ -25,10 +29,18 @@ def register(groups: Groups) -> None:
     train = top.add_parser("train", help="train a skill and write its bundle")
     train.add_argument("world", help="world id or alias (grid, plates, plates_ee)")
     train.add_argument("spec", help="TLTL specification")
-    train.add_argument("--name", required=True, help="skill name stored in the bundle")
-    train.add_argument("--algorithm", default="tabular_q", help="tabular_q, dqn, sac, td3, ddpg")
-    train.add_argument("--config", default="{}", help="JSON of training options")
-    train.add_argument("-o", "--out", required=True, help="bundle path (.zip or directory)")
+    train.add_argument(
+        "--name",
+        required=True,
+        help="skill name stored in the bundle: a letter, then letters, digits or _ (64 at most)",
+    )
+    train.add_argument(
+        "--algorithm",
+        default="tabular_q",
+        help="tabular_q, value_iteration, dqn, sac, td3 or ddpg",
+    )
+    train.add_argument("--config", default="{}", help="JSON object of training options")
+    train.add_argument("-o", "--out", required=True, help="bundle path (.zip, else a directory)")
     add_output_options(train)
     train.set_defaults(func=cmd_train)
 
@@ -37,22 +49,45 @@ def register(groups: Groups) -> None:
         "model", help="your own SB3 model .zip (SB3 unpickles it: never a file from elsewhere)"
     )
     export.add_argument("spec", help="the TLTL specification it was trained for")
-    export.add_argument("--world", required=True)
-    export.add_argument("--name", required=True)
-    export.add_argument("--eval-episodes", type=int, default=0)
-    export.add_argument("-o", "--out", required=True)
+    export.add_argument("--world", required=True, help="the world id or alias it was trained in")
+    export.add_argument("--name", required=True, help="skill name stored in the bundle")
+    export.add_argument(
+        "--eval-episodes", type=int, default=0, help="episodes to evaluate the skill on"
+    )
+    export.add_argument("-o", "--out", required=True, help="bundle path (.zip, else a directory)")
     add_output_options(export)
     export.set_defaults(func=cmd_export)
 
-    validate = top.add_parser("validate", help="validate a policy in simulation (CI gate)")
-    validate.add_argument("target", help="policy.zip, skill@version or a composition id")
-    validate.add_argument("--episodes", type=int, default=200)
-    validate.add_argument("--min-success", type=float, help="fail below this lower bound")
-    validate.add_argument("--seed", type=int, default=0)
+    validate = top.add_parser(
+        "validate",
+        help="validate a policy in simulation (CI gate)",
+        description="Roll a policy out in its world for seeded episodes and judge its success "
+        "rate. Exit status: 0 passed, 1 below --min-success, 2 could not validate (with "
+        "--junit-xml, the report then holds an error test case saying why).",
+    )
+    validate.add_argument(
+        "target",
+        help="what to validate: a local file or directory (a composed policy, e.g. from "
+        "`skillbank policy download`, or a skill bundle, e.g. from `skillbank train`), a "
+        "composition id (a UUID) or a registered skill version NAME@VERSION (VERSION: a number, "
+        "an alias or latest)",
+    )
+    validate.add_argument(
+        "--episodes", type=int, default=200, help="episodes to roll out (the most, with --sprt)"
+    )
+    validate.add_argument(
+        "--min-success", type=float, help="fail when the interval's lower bound is below this"
+    )
+    validate.add_argument("--seed", type=int, default=0, help="episode i resets with seed + i")
     validate.add_argument("--sprt", action="store_true", help="stop once the test decides")
-    validate.add_argument("--interval", default="wilson", choices=["wilson", "clopper-pearson"])
+    validate.add_argument(
+        "--interval",
+        default="wilson",
+        choices=["wilson", "clopper-pearson"],
+        help="the 95%% confidence interval of the success rate",
+    )
     validate.add_argument("--workers", type=int, default=1, help="rollout processes")
-    validate.add_argument("--junit-xml", help="write a JUnit report here")
+    validate.add_argument("--junit-xml", help="write a JUnit report here (also when exiting 2)")
     add_client_options(validate)
     validate.set_defaults(func=cmd_validate)
 
@@ -67,12 +102,41 @@ def _options(text: str) -> dict[str, Any]:
     return data
 
 
+def _check_out(out: str) -> None:
+    """Refuse now an output path that ``save_bundle`` would refuse after training."""
+    path = Path(out)
+    parent = path.parent if path.parent != Path("") else Path(".")
+    if not parent.is_dir():
+        raise ConfigError(f"-o {out}: the directory {parent} does not exist")
+    if path.suffix.lower() == ".zip" and path.is_dir():
+        raise ConfigError(f"-o {out}: a directory is there, not a .zip file")
+    if path.suffix.lower() != ".zip" and path.exists() and not path.is_dir():
+        raise ConfigError(f"-o {out}: a file is there; a bundle is a .zip file or a directory")
+
+
+def check_skill_name(name: str, option: str = "--name") -> None:
+    """Refuse a name a bundle manifest would refuse (:data:`NAME_PATTERN`)."""
+    import re
+
+    from skillbank.skills.bundle.manifest import NAME_PATTERN
+
+    if not re.match(NAME_PATTERN, name):
+        raise ConfigError(
+            f"{option} {name!r} is not a skill name: a letter, then letters, digits or _ "
+            "(64 characters at most), e.g. reach_b"
+        )
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from skillbank.skills.bundle import save_bundle
     from skillbank.skills.config import config_from_dict
-    from skillbank.skills.skill import to_bundle, train_skill
+    from skillbank.skills.skill import build_fspa, to_bundle, train_skill
 
+    # every argument is checked before training starts (training may take hours)
+    check_skill_name(args.name)
     config = config_from_dict({**_options(args.config), "algorithm": args.algorithm})
+    build_fspa(args.world, args.spec)
+    _check_out(args.out)
     skill = train_skill(args.world, args.spec, config, show_progress_bar=not args.json)
     digest = save_bundle(to_bundle(skill, args.name), args.out)
     record = skill.record.to_dict()
@@ -92,6 +156,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     from skillbank.skills.export import export_sb3
+    from skillbank.skills.skill import build_fspa
+
+    check_skill_name(args.name)
+    build_fspa(args.world, args.spec)
+    _check_out(args.out)
 
     digest = export_sb3(
         args.model, args.spec, args.world, args.name, args.out, eval_episodes=args.eval_episodes
@@ -101,24 +170,104 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _not_a_target(target: str) -> ConfigError:
+    import re
+
+    from skillbank.skills.bundle.manifest import NAME_PATTERN
+
+    message = f"{target!r} is not a file, a composition id (UUID) or a skill reference NAME@VERSION"
+    if re.match(NAME_PATTERN, target):
+        message += f"; to validate the registered skill {target!r}, give {target}@latest"
+    elif "/" in target or "\\" in target or target.lower().endswith(".zip"):
+        message += f"; there is no file {Path(target).resolve()}"
+    return ConfigError(message)
+
+
+def _local_kind(path: Path) -> str:
+    """``policy`` or ``skill``: what the bundle at ``path`` is, by its ``manifest.json``."""
+    import zipfile
+
+    from skillbank.runtime.policy import MANIFEST, POLICY_KIND
+
+    what = f"{path} is neither a composed policy nor a skill bundle"
+    try:
+        if path.is_dir():
+            if not (path / MANIFEST).is_file():
+                raise ConfigError(f"{what}: the directory has no {MANIFEST}")
+            raw = (path / MANIFEST).read_bytes()
+        else:
+            with zipfile.ZipFile(path) as archive:
+                info = archive.getinfo(MANIFEST)
+                if info.file_size > 64 * 1024 * 1024:
+                    raise ConfigError(f"{what}: its {MANIFEST} is too large")
+                raw = archive.read(info)
+        manifest = json.loads(raw)
+    except zipfile.BadZipFile:
+        raise ConfigError(f"{what}: it is not a zip file") from None
+    except KeyError:
+        raise ConfigError(f"{what}: the zip has no {MANIFEST}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, OSError) as exc:
+        raise ConfigError(f"{what}: its {MANIFEST} does not read ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise ConfigError(f"{what}: its {MANIFEST} is not a JSON object")
+    return "policy" if manifest.get("kind") == POLICY_KIND else "skill"
+
+
+def _local_policy(path: Path) -> bytes:
+    """The policy zip to validate from a local composed policy or skill bundle."""
+    import io
+    import zipfile
+
+    if _local_kind(path) == "policy":
+        if path.is_file():
+            return path.read_bytes()
+        from skillbank.runtime.policy import read_policy_files
+
+        buffer = io.BytesIO()
+        with zipfile.ZipFile(buffer, "w") as archive:
+            for name, data in read_policy_files(path).items():
+                archive.writestr(name, data)
+        return buffer.getvalue()
+    from skillbank.compose.package import skill_policy_bytes
+    from skillbank.skills.bundle import load_bundle
+
+    try:
+        bundle = load_bundle(path)
+    except SkillbankError as exc:
+        raise ConfigError(f"{path} is a skill bundle that does not load: {exc.message}") from None
+    return skill_policy_bytes(bundle)
+
+
 def _policy_bytes(args: argparse.Namespace) -> bytes:
     """The policy to validate: a local bundle, a skill version or a composition's policy."""
+    import re
     import tempfile
 
     path = Path(args.target)
     if path.exists():
-        return path.read_bytes()
+        return _local_policy(path)
+    from skillbank.api.schemas import VERSION_REF_PATTERN
+    from skillbank.cli_compose import UUID_RE, composition_call
+    from skillbank.skills.bundle.manifest import NAME_PATTERN
+
+    target = args.target
+    name, at, version = target.partition("@")
+    is_skill = bool(at) and re.match(NAME_PATTERN, name) and re.match(VERSION_REF_PATTERN, version)
+    if not UUID_RE.match(target) and not is_skill:
+        raise _not_a_target(target)
     from skillbank.workers.client import CompositionClient
 
     client = CompositionClient(args.url, token=args.token)
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            if "@" not in args.target:
-                return client.download_policy(args.target, Path(tmp) / "policy.zip").read_bytes()
+            if not is_skill:
+                out = Path(tmp) / "policy.zip"
+                return composition_call(
+                    client, target, lambda: client.download_policy(target, out)
+                ).read_bytes()
             from skillbank.compose.package import skill_policy_bytes
             from skillbank.skills.bundle import load_bundle
 
-            name, version = args.target.split("@", 1)
             info = client.get_version(name, version)
             bundle_path = client.download_bundle(name, info.version, tmp)
             return skill_policy_bytes(load_bundle(bundle_path), info.version)
@@ -127,16 +276,26 @@ def _policy_bytes(args: argparse.Namespace) -> bytes:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    """Exit 0 (passed), 1 (failed the threshold) or 2 (could not validate)."""
+    """Exit 0 (passed), 1 (failed the threshold) or 2 (could not validate).
+
+    With ``--junit-xml``, exit 2 writes a report too: one test case in error with the reason.
+    """
     import httpx
+    from pydantic import ValidationError
+
+    from skillbank.cli import error_message
 
     try:
         return _validate(args)
-    except SkillbankError as exc:
-        message = " ".join(exc.message.split())
+    except (SkillbankError, ValidationError) as exc:
+        message = error_message(exc)
     except httpx.TransportError as exc:
         message = f"cannot reach {args.url}: {exc}"
     print(f"error: {message}", file=sys.stderr)
+    if args.junit_xml:
+        from skillbank.compose.gate import junit_error_xml
+
+        Path(args.junit_xml).write_text(junit_error_xml(args.target, message), encoding="utf-8")
     return EXIT_ERROR
 
 

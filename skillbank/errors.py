@@ -16,6 +16,31 @@ def close_matches(name: str, candidates: Iterable[str], n: int = 3) -> list[str]
     return difflib.get_close_matches(name, list(candidates), n=n, cutoff=0.5)
 
 
+def validation_problems(exc: Any) -> str:
+    """``field: message; ...`` of a pydantic ``ValidationError`` (with short inputs)."""
+    parts: list[str] = []
+    for err in exc.errors(include_url=False):
+        loc = ".".join(str(p) for p in err.get("loc", ()))
+        text = str(err.get("msg", "invalid"))
+        value = err.get("input")
+        if isinstance(value, str | int | float) and not isinstance(value, bool):
+            shown = repr(value)
+            if len(shown) <= 60 and err.get("type") != "missing":
+                text += f", got {shown}"
+        parts.append(f"{loc}: {text}" if loc else text)
+    return "; ".join(parts or ["invalid"])
+
+
+def format_validation_error(exc: Any, what: str | None = None) -> str:
+    """One line of a pydantic ``ValidationError``: ``invalid WHAT: field: message; ...``.
+
+    Only each error's location and message (and a short input) are kept, never pydantic's own
+    multi-line text with its links; ``what`` defaults to the model's title.
+    """
+    title = what or getattr(exc, "title", None) or "value"
+    return f"invalid {title}: {validation_problems(exc)}"
+
+
 class SkillbankError(Exception):
     """Base class of every error skillbank raises on purpose."""
 

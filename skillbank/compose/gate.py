@@ -2,7 +2,8 @@
 
 A build fails when the lower bound of the success rate's 95% interval is below the threshold
 (or the sequential test rejects). :func:`junit_xml` writes the verdict as a JUnit report that
-CI systems display; :func:`summary` is the one-screen text the command prints.
+CI systems display, :func:`junit_error_xml` a target that could not be validated (a test case
+in error with the reason); :func:`summary` is the one-screen text the command prints.
 """
 
 from __future__ import annotations
@@ -75,4 +76,15 @@ def junit_xml(report: ValidationReport, target: str) -> str:
         failure.text = summary(report, target)
     out = ET.SubElement(case, "system-out")
     out.text = summary(report, target)
+    return ET.tostring(suite, encoding="unicode", xml_declaration=True)
+
+
+def junit_error_xml(target: str, message: str) -> str:
+    """A JUnit document with one test case in error: the target could not be validated."""
+    suite = ET.Element(
+        "testsuite", name="skillbank.validate", tests="1", failures="0", errors="1", time="0"
+    )
+    case = ET.SubElement(suite, "testcase", classname="skillbank.validate", name=target, time="0")
+    error = ET.SubElement(case, "error", message=message, type="CannotValidate")
+    error.text = message
     return ET.tostring(suite, encoding="unicode", xml_declaration=True)

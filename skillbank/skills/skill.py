@@ -15,7 +15,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from skillbank.errors import ArtifactError, ConfigError, SkillbankError, WorldError
+from skillbank.errors import (
+    ArtifactError,
+    ConfigError,
+    SkillbankError,
+    WorldError,
+    validation_problems,
+)
 from skillbank.skills.actors import Actor, actor_from_arrays
 from skillbank.skills.config import (
     DDPGConfig,
@@ -94,7 +100,8 @@ def to_bundle(skill: TrainedSkill, name: str, version_label: str = "") -> Any:
             training_record=skill.record.to_dict(),
         )
     except ValidationError as exc:
-        raise ArtifactError(f"the skill does not fit a bundle manifest: {exc}") from None
+        problems = validation_problems(exc)
+        raise ArtifactError(f"the skill does not fit a bundle manifest: {problems}") from None
     actor = None if skill.actor is None else skill.actor.state_dict()
     return SkillBundle(manifest, skill.critic.state_dict(), actor, skill.replay.to_arrays(), None)
 

@@ -13,7 +13,11 @@ from pathlib import Path
 from typing import Any
 
 from skillbank import errors
-from skillbank.api.routes.compositions import CompositionRead, CompositionSubmitted
+from skillbank.api.routes.compositions import (
+    CompositionPage,
+    CompositionRead,
+    CompositionSubmitted,
+)
 from skillbank.api.routes.jobs import JobRead
 from skillbank.api.routes.validations import ValidationRead
 from skillbank.client import Client, error_from_response, save_verified
@@ -50,6 +54,12 @@ class CompositionClient(Client):
         """GET /compositions/{id}."""
         response = self._request("GET", f"/compositions/{composition_id}")
         return CompositionRead.model_validate(response.json())
+
+    def list_compositions(self, *, offset: int = 0, limit: int = 50) -> CompositionPage:
+        """GET /compositions: a page of compositions, newest first, and their total count."""
+        params = {"offset": offset, "limit": limit}
+        response = self._request("GET", "/compositions", params=params)
+        return CompositionPage.model_validate(response.json())
 
     def get_product_fspa(self, composition_id: str) -> dict[str, Any]:
         """The composition's product automaton: components' FSPAs and acceptance."""

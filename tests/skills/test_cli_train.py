@@ -22,3 +22,55 @@ def test_train_prints_the_evaluated_success_rate(
     assert rate is not None
     assert f"success rate {rate:.3f} (20 evaluation episodes)" in printed
     assert "None" not in printed
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (
+            ["grid", "F b", "--name", "phi 2"],
+            "error: --name 'phi 2' is not a skill name: a letter, then letters, digits or _ "
+            "(64 characters at most), e.g. reach_b\n",
+        ),
+        (["grid", "F zz", "--name", "phi2"], "error: unknown predicate for world"),
+        (["nowhere", "F b", "--name", "phi2"], "error: unknown world 'nowhere'"),
+        (["grid", "F b", "--name", "phi2", "--algorithm", "ppo"], "unknown training algorithm"),
+        (["grid", "F b", "--name", "phi2", "--config", '{"n_updates": "x"}'], "n_updates"),
+        (["grid", "F b", "--name", "phi2", "-o", "no/such/dir/b.zip"], "does not exist"),
+    ],
+)
+def test_arguments_are_refused_before_training(
+    argv: list[str],
+    says: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import skillbank.skills.skill as skill_module
+
+    def no_training(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError("training started")
+
+    monkeypatch.setattr(skill_module, "train_skill", no_training)
+    monkeypatch.chdir(tmp_path)
+    if "-o" not in argv:
+        argv = [*argv, "-o", str(tmp_path / "b.zip")]
+    assert main(["train", *argv]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(says) if says.startswith("error:") else says in err
+    assert err.count("\n") == 1 and "pydantic" not in err and "validation error" not in err
+    assert not (tmp_path / "b.zip").exists()
+
+
+def test_a_name_the_manifest_refuses_is_field_and_message() -> None:
+    from skillbank.errors import ArtifactError
+    from skillbank.skills.config import ValueIterationConfig
+    from skillbank.skills.skill import to_bundle, train_skill
+
+    skill = train_skill("grid", "F b", ValueIterationConfig(eval_episodes=2))
+    with pytest.raises(ArtifactError) as refused:
+        to_bundle(skill, "9lives")
+    assert str(refused.value) == (
+        "the skill does not fit a bundle manifest: name: String should match pattern "
+        "'^[A-Za-z][A-Za-z0-9_]{0,63}$', got '9lives'"
+    )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import socket
 import threading
 import time
@@ -92,3 +93,119 @@ def test_worker_once_runs_what_a_server_without_workers_queued(
         assert cli.main(["policy", "download", queued["id"], "-o", str(target), *client]) == 0
         assert load_policy(target).manifest["formula"] == "phi1@1 | phi2@1"
     app.state.registry.db.dispose()
+
+
+def test_compose_validate_wait_prints_the_validation(
+    tmp_path: Path, grid_bundles: dict[str, SkillBundle], capsys: pytest.CaptureFixture[str]
+) -> None:
+    app, _, secret = _server(tmp_path, grid_bundles, workers=1)
+    for base in _serve(app):
+        client = ["--url", base, "--token", secret]
+        status = cli.main(["compose", "phi1 & phi2", "--validate", "--wait", *client])
+        out, err = capsys.readouterr()
+        assert status == 0, err
+        line = next(x for x in out.splitlines() if x.startswith("validation "))
+        # "validation ID: success 200/200 = 1.000, 95% wilson [0.981, 1.000]"
+        assert re.fullmatch(
+            r"validation [0-9a-f-]{36}: success (\d+)/200 = [01]\.\d{3}, "
+            r"95% wilson \[[01]\.\d{3}, [01]\.\d{3}\]",
+            line,
+        ), line
+        assert "validation: succeeded" in err  # its job was followed
+        # --json: the composition as the API shows it, with the finished validation
+        status = cli.main(["compose", "phi1 & phi2", "--validate", "--wait", *client, "--json"])
+        composition = json.loads(capsys.readouterr().out)
+        assert status == 0
+        assert [v["status"] for v in composition["validations"]] == ["succeeded", "succeeded"]
+        assert all(v["report"]["episodes"] == 200 for v in composition["validations"])
+    app.state.registry.db.dispose()
+
+
+def test_compositions_list_show_and_ids_that_are_not_compositions(
+    tmp_path: Path, grid_bundles: dict[str, SkillBundle], capsys: pytest.CaptureFixture[str]
+) -> None:
+    app, _, secret = _server(tmp_path, grid_bundles, workers=1)
+    for base in _serve(app):
+        client = ["--url", base, "--token", secret]
+        ids = []
+        for formula in ("phi1 & phi2", "phi1 | phi2", "phi2"):
+            assert cli.main(["compose", formula, "--wait", *client, "--json"]) == 0
+            ids.append(json.loads(capsys.readouterr().out)["id"])
+        # paged like the API, newest first
+        assert cli.main(["compositions", "list", "--limit", "2", *client, "--json"]) == 0
+        page = json.loads(capsys.readouterr().out)
+        assert page["count"] == 3 and [c["id"] for c in page["data"]] == ids[::-1][:2]
+        assert cli.main(["compositions", "list", "--offset", "2", "--limit", "2", *client]) == 0
+        out, err = capsys.readouterr()
+        assert out.splitlines()[0].split()[:3] == ["ID", "STATUS", "FORMULA"]
+        assert ids[0] in out and ids[2] not in out
+        assert "compositions 3-3 of 3" in err
+        assert cli.main(["compositions", "list", "--limit", "1", *client]) == 0
+        assert "compositions 1-1 of 3; --offset 1 for more" in capsys.readouterr().err
+
+        assert cli.main(["compositions", "show", ids[0], *client]) == 0
+        out = capsys.readouterr().out
+        assert ids[0] in out and "operands: phi1@1, phi2@1" in out
+        assert cli.main(["compositions", "show", ids[0], *client, "--json"]) == 0
+        assert json.loads(capsys.readouterr().out)["formula"] == "phi1@1 & phi2@1"
+
+        # a job id where a composition id is expected says whose job it is
+        job_id = _job_of(app, ids[1])
+        for argv in (
+            ["compositions", "show", job_id],
+            ["policy", "download", job_id, "-o", str(tmp_path)],
+        ):
+            assert cli.main([*argv, *client]) == 1
+            err = capsys.readouterr().err
+            assert err == (
+                f"error: {job_id} is the id of a composition job, not of a composition; its "
+                f"composition is {ids[1]} (`skillbank compositions show {ids[1]}`)\n"
+            )
+        assert cli.main(["validate", job_id, *client]) == 2
+        assert f"its composition is {ids[1]}" in capsys.readouterr().err
+        # a validation's job and the validation itself name the composition validated
+        assert cli.main(["compose", "phi2", "--validate", "--wait", *client, "--json"]) == 0
+        validation = json.loads(capsys.readouterr().out)["validations"][0]
+        for ident, what in (
+            (validation["job"]["id"], "is the id of a validation job"),
+            (validation["id"], "is a validation id"),
+        ):
+            assert cli.main(["compositions", "show", ident, *client]) == 1
+            err = capsys.readouterr().err
+            assert f"{ident} {what}" in err and f"it validates composition {ids[2]}" in err
+        # an unknown UUID, and text that is no UUID at all
+        unknown = "00000000-0000-4000-8000-000000000000"
+        assert cli.main(["compositions", "show", unknown, *client]) == 1
+        assert capsys.readouterr().err == f"error: no composition '{unknown}'\n"
+        assert cli.main(["compositions", "show", "phi2", *client]) == 1
+        err = capsys.readouterr().err
+        assert "'phi2' is not a composition id (a UUID" in err and "pattern" not in err
+    app.state.registry.db.dispose()
+
+
+def _job_of(app: Any, composition_id: str) -> str:
+    from skillbank.registry.compositions import CompositionStore
+
+    job = CompositionStore(app.state.registry).get(composition_id).job
+    assert job is not None
+    return str(job.id)
+
+
+def test_compose_help_lists_every_option_key(capsys: pytest.CaptureFixture[str]) -> None:
+    from dataclasses import fields
+
+    from skillbank.compose.service import CompositionOptions
+
+    with pytest.raises(SystemExit) as done:
+        cli.main(["compose", "--help"])
+    assert done.value.code == 0
+    help_text = " ".join(capsys.readouterr().out.split())
+    keys = [f"{field.name} ({field.default})" for field in fields(CompositionOptions)]
+    assert "accept_mismatched_rewards (False)" in keys
+    for key in keys:
+        assert key in help_text
+
+
+def test_bad_option_says_where_the_keys_are(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["compose", "a & b", "--option", "alpha", "--url", "http://127.0.0.1:9"]) == 1
+    assert "`skillbank compose --help` lists the keys" in capsys.readouterr().err
