@@ -47,8 +47,8 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """Help that ends each option with ``(default: ...)`` when it has a default worth showing.
 
     Options whose help already says ``default:`` (those read from the environment, whose value
-    may be a secret) and those defaulting to nothing (``None``, ``False``, ``[]``) are left as
-    they are.
+    may be a secret) and those defaulting to nothing (``None``, ``False``, ``[]``, ``""``) are
+    left as they are. Descriptions and epilogs keep their own line breaks.
     """
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
@@ -60,6 +60,7 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
             or default is None
             or default is False
             or default == []
+            or default == ""
             or default is argparse.SUPPRESS
         ):
             return text

@@ -61,8 +61,8 @@ def register(groups: Groups) -> None:
     validate = top.add_parser(
         "validate",
         help="validate a policy in simulation (CI gate)",
-        description="Roll a policy out in its world for seeded episodes and judge its success "
-        "rate. Exit status: 0 passed, 1 below --min-success, 2 could not validate (with "
+        description="Roll a policy out in its world for seeded episodes and judge its success\n"
+        "rate. Exit status: 0 passed, 1 below --min-success, 2 could not validate (with\n"
         "--junit-xml, the report then holds an error test case saying why).",
     )
     validate.add_argument(

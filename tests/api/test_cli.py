@@ -230,7 +230,7 @@ def test_every_option_has_help_and_shows_its_default(monkeypatch: pytest.MonkeyP
             if isinstance(action, argparse._HelpAction):
                 continue
             assert action.help, (path, action.dest)
-            shown = action.default not in (None, False, [], argparse.SUPPRESS)
+            shown = action.default not in (None, False, [], "", argparse.SUPPRESS)
             if action.option_strings and shown and "default:" not in action.help:
                 assert f"(default: {action.default})" in text, (path, action.dest)
     serve = dict(leaves)[("serve",)]
