@@ -88,6 +88,12 @@ def register(groups: Groups) -> None:
         help="follow the composition's job, and with --validate the validation's, to the end",
     )
     compose.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        help="print only the composition's id (for scripts: ID=$(skillbank compose ... -q))",
+    )
+    compose.add_argument(
         "--timeout", type=float, default=3600.0, help="seconds --wait waits for each job"
     )
     add_client_options(compose)
@@ -271,6 +277,13 @@ def _follow(client: Any, job_id: str, args: argparse.Namespace, what: str) -> An
     return job
 
 
+def _show(args: argparse.Namespace, composition: Any) -> None:
+    if args.quiet:
+        print(composition.id)
+    else:
+        emit(args, composition.model_dump(mode="json"), [_row(composition)], _COLUMNS)
+
+
 def cmd_compose(args: argparse.Namespace) -> int:
     """Queue a composition; with ``--wait``, follow it (and its validation) to the end."""
     options = parse_options(args.option)
@@ -285,7 +298,7 @@ def cmd_compose(args: argparse.Namespace) -> int:
         composition = submitted.composition
         validation = submitted.validation
         if not args.wait:
-            emit(args, composition.model_dump(mode="json"), [_row(composition)], _COLUMNS)
+            _show(args, composition)
             return EXIT_JOB_FAILED if composition.status == "failed" else 0
         job = composition.job
         validation_id = None if validation is None else validation.id
@@ -309,9 +322,9 @@ def cmd_compose(args: argparse.Namespace) -> int:
                 composition = client.get_composition(composition.id)
         else:
             validation = None
-    emit(args, composition.model_dump(mode="json"), [_row(composition)], _COLUMNS)
+    _show(args, composition)
     if validation is not None and not args.json:
-        print(validation_line(validation))
+        print(validation_line(validation), file=sys.stderr if args.quiet else sys.stdout)
     if composition.status == "failed":
         return EXIT_JOB_FAILED
     if validation is not None and (validation.status == "failed" or validation.passed is False):

@@ -11,6 +11,7 @@ import hashlib
 import logging
 import os
 import tempfile
+import time
 import zipfile
 from pathlib import Path
 from types import TracebackType
@@ -79,7 +80,12 @@ def zip_directory(directory: Path, dest: Path) -> Path:
 
 
 class Client:
-    """Client of a skillbank registry at ``base_url`` (e.g. ``http://127.0.0.1:8000``)."""
+    """Client of a skillbank registry at ``base_url`` (e.g. ``http://127.0.0.1:8000``).
+
+    A registry that refuses the connection (one still starting, as right after
+    ``skillbank serve &``) is tried again for up to ``connect_wait`` seconds; every other
+    error is raised at once.
+    """
 
     def __init__(
         self,
@@ -87,7 +93,9 @@ class Client:
         token: str | None = None,
         transport: httpx.BaseTransport | None = None,
         timeout: float = 300.0,
+        connect_wait: float = 10.0,
     ) -> None:
+        self.connect_wait = float(connect_wait)
         headers = {"Authorization": f"Bearer {token}"} if token else {}
         self._http = httpx.Client(
             base_url=base_url.rstrip("/") + API_PREFIX,
@@ -111,8 +119,27 @@ class Client:
     ) -> None:
         self.close()
 
+    def _send(self, method: str, url: str, **kwargs: Any) -> httpx.Response:
+        deadline = time.monotonic() + self.connect_wait
+        delay = 0.05
+        while True:
+            try:
+                return self._http.request(method, url, **kwargs)
+            except httpx.ConnectError:
+                # nothing was sent: the server is not (yet) listening
+                if time.monotonic() + delay > deadline:
+                    raise
+                if delay == 0.05:
+                    logger.info("waiting for the registry at %s", self._http.base_url)
+                time.sleep(delay)
+                delay = min(delay * 2, 1.0)
+                for value in kwargs.get("files", {}).values():
+                    handle = value[1] if isinstance(value, tuple) else value
+                    if hasattr(handle, "seek"):
+                        handle.seek(0)
+
     def _request(self, method: str, url: str, **kwargs: Any) -> httpx.Response:
-        response = self._http.request(method, url, **kwargs)
+        response = self._send(method, url, **kwargs)
         if response.status_code >= 400:
             raise error_from_response(response)
         return response

@@ -72,6 +72,10 @@ def test_compose_wait_then_download(
         assert cli.main(["policy", "download", composition["id"], "-o", str(target), *client]) == 0
         assert json.loads(capsys.readouterr().out)["path"] == str(target)
         assert load_policy(target).manifest["formula"] == "phi1@1 & phi2@1"
+        # --quiet prints the id alone, for scripts
+        quiet = ["--url", base, "--token", secret]
+        assert cli.main(["compose", "phi1 & phi2", "--method", "max", "--wait", "-q", *quiet]) == 0
+        assert capsys.readouterr().out == f"{composition['id']}\n"
         # refusals are one line on stderr and a non-zero exit
         assert cli.main(["compose", "phi1 & nope", *client]) == 1
         assert "no skill named 'nope'" in capsys.readouterr().err
