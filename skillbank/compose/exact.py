@@ -18,11 +18,11 @@ from skillbank.compose.critic import ComposedCritic
 from skillbank.skills.exact import (
     AugmentedModel,
     GridModelLike,
+    ValueIterationResult,
     augment,
     greedy_policy,
     greedy_policy_of,
-    optimal_success_probability,
-    success_probability,
+    success_probabilities,
     value_iteration,
 )
 
@@ -72,7 +72,7 @@ def policy_values(
     values = np.zeros((aug.n_cells, aug.n_q))
     live = ~aug.terminal[None, :]
     for _ in range(100_000):
-        new = np.einsum("sqt,qt->sq", p_pi, aug.continuation(values, discount)) * live
+        new = (p_pi * aug.continuation(values, discount)[None, :, :]).sum(axis=2) * live
         if float(np.abs(new - values).max()) < tol:
             return np.asarray(new, dtype=np.float64)
         values = new
@@ -97,20 +97,24 @@ def exact_report(
     discount: float,
     horizon: int,
     short_horizon: int = 20,
+    optimum: ValueIterationResult | None = None,
 ) -> ExactReport:
-    """Exact success probability and value of ``policy[s, q]`` next to the optimal ones."""
-    optimum = value_iteration(aug, discount)
+    """Exact success probability and value of ``policy[s, q]`` next to the optimal ones
+    (``optimum``: the product's value iteration, when the caller has it already)."""
+    optimum = optimum or value_iteration(aug, discount)
     short = min(short_horizon, horizon)
+    success, success_short = success_probabilities(policy, aug, (horizon, short))
+    optimal, optimal_short = success_probabilities(None, aug, (horizon, short))
     return ExactReport(
         horizon=horizon,
         discount=discount,
-        success=_probability(success_probability(policy, aug, horizon)),
-        optimal_success=_probability(optimal_success_probability(aug, horizon)),
+        success=_probability(success),
+        optimal_success=_probability(optimal),
         value=start_value(aug, policy_values(aug, policy, discount)),
         optimal_value=start_value(aug, optimum.values()),
         short_horizon=short,
-        success_short=_probability(success_probability(policy, aug, short)),
-        optimal_success_short=_probability(optimal_success_probability(aug, short)),
+        success_short=_probability(success_short),
+        optimal_success_short=_probability(optimal_short),
     )
 
 
@@ -123,5 +127,6 @@ def exact_composition(
     """
     aug = augment(model, critic.product)
     composed = greedy_policy_of(critic, aug.cell_obs, aug.n_q)
-    optimal = greedy_policy(value_iteration(aug, discount).q_table)
-    return exact_report(composed, aug, discount, horizon), composed, optimal
+    optimum = value_iteration(aug, discount)
+    optimal = greedy_policy(optimum.q_table)
+    return exact_report(composed, aug, discount, horizon, optimum=optimum), composed, optimal

@@ -11,6 +11,7 @@ by tabulating ``next_q[q, s']`` and ``r[q, s']`` once over every cell.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -143,9 +144,11 @@ def value_iteration(
     q_table = np.zeros((aug.n_cells, aug.n_q, aug.n_actions))
     live = ~aug.terminal
     residual = np.inf
+    n_s, n_a, n_t = aug.P.shape
+    p_flat = np.ascontiguousarray(aug.P.reshape(n_s * n_a, n_t))
     for it in range(1, max_iterations + 1):
         w = aug.continuation(q_table.max(axis=2), discount)
-        new = np.einsum("sat,qt->sqa", aug.P, w) * live[None, :, None]
+        new = (p_flat @ w.T).reshape(n_s, n_a, -1).transpose(0, 2, 1) * live[None, :, None]
         residual = float(np.abs(new - q_table).max())
         q_table = new
         if residual < tol:
@@ -185,18 +188,36 @@ def _success_values(
     ``W(q, s') = accepting(q')`` when ``q'`` is terminal (the episode stops there), else
     ``V_{t+1}(s', q')``.
     """
+    return _success_values_at(aug, (horizon,), policy)[0]
+
+
+def _success_values_at(
+    aug: AugmentedModel, horizons: Sequence[int], policy: NDArray[np.int64] | None
+) -> list[NDArray[np.float64]]:
+    """:func:`_success_values` for several horizons in one backward pass: the recursion is
+    the same at every step, so the values within ``k`` steps are its ``k``-th iterate."""
     cells = np.arange(aug.n_cells)[None, :]
     values = np.tile(aug.accepting.astype(np.float64)[None, :], (aug.n_cells, 1))
     term_next = aug.terminal[aug.next_q]
     acc_next = aug.accepting[aug.next_q].astype(np.float64)
-    p_pi = None if policy is None else aug.P[np.arange(aug.n_cells)[:, None], policy]  # (s,q,t)
-    for _ in range(horizon):
-        w = np.where(term_next, acc_next, values[cells, aug.next_q])
+    n_s, n_a, n_t = aug.P.shape
+    # matrix products per step ((s a) x t times t x q; per q for a policy) instead of an
+    # einsum, whose set-up alone costs more than the product on these small shapes
+    p_flat = np.ascontiguousarray(aug.P.transpose(1, 0, 2).reshape(n_a * n_s, n_t))
+    p_pi = None
+    if policy is not None:  # (q, s, t): the policy's transition matrix in each automaton state
+        p_pi = np.ascontiguousarray(aug.P[np.arange(n_s)[:, None], policy].transpose(1, 0, 2))
+    wanted = {int(h) for h in horizons}
+    found = {0: values} if 0 in wanted else {}
+    for step in range(1, max(wanted, default=0) + 1):
+        w = np.where(term_next, acc_next, values[cells, aug.next_q])  # (q, t)
         if p_pi is None:
-            values = np.einsum("sat,qt->sqa", aug.P, w).max(axis=2)
+            values = (p_flat @ w.T).reshape(n_a, n_s, -1).max(axis=0)  # (s, q)
         else:
-            values = np.einsum("sqt,qt->sq", p_pi, w)
-    return values
+            values = np.matmul(p_pi, w[:, :, None])[:, :, 0].T  # (s, q)
+        if step in wanted:
+            found[step] = values
+    return [found[int(h)] for h in horizons]
 
 
 def _start_value(aug: AugmentedModel, values: NDArray[Any], initial: NDArray[Any] | None) -> float:
@@ -222,6 +243,18 @@ def optimal_success_probability(
 ) -> float:
     """``max_pi P(accepted within horizon)`` over all (time-dependent) policies."""
     return _start_value(aug, _success_values(aug, horizon, None), initial)
+
+
+def success_probabilities(
+    policy: NDArray[Any] | None,
+    aug: AugmentedModel,
+    horizons: Sequence[int],
+    initial: NDArray[Any] | None = None,
+) -> list[float]:
+    """:func:`success_probability` (or, with ``policy=None``, the optimal one) within each of
+    ``horizons`` steps, from one backward pass."""
+    pol = None if policy is None else _check_policy(aug, policy)
+    return [_start_value(aug, v, initial) for v in _success_values_at(aug, horizons, pol)]
 
 
 def success_values(
