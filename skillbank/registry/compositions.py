@@ -99,62 +99,87 @@ def canonical_key(pinned_formula: str, method: str, options: Mapping[str, Any]) 
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def _latest_job(s: Session, composition_id: str) -> Job | None:
-    query = (
-        sa.select(Job)
-        .join(CompositionJob, CompositionJob.job_id == Job.id)
-        .where(CompositionJob.composition_id == composition_id)
-        .order_by(Job.created_at.desc(), Job.id.desc())
-        .limit(1)
-    )
-    return s.execute(query).scalar_one_or_none()
-
-
 def _effective(row: Composition, job: JobInfo | None) -> tuple[str, str | None]:
     if row.status == "succeeded" or job is None:
         return row.status, row.error
     return job.status, job.error if job.status == "failed" else None
 
 
-def _operands(s: Session, composition_id: str) -> tuple[OperandInfo, ...]:
-    rows = s.execute(
-        sa.select(CompositionOperand.position, SkillRow.name, VersionRow.version, VersionRow.id)
-        .join(VersionRow, VersionRow.id == CompositionOperand.version_id)
-        .join(SkillRow, SkillRow.id == VersionRow.skill_id)
-        .where(CompositionOperand.composition_id == composition_id)
-        .order_by(CompositionOperand.position)
-    ).all()
-    return tuple(OperandInfo(int(p), str(n), int(v), int(i)) for p, n, v, i in rows)
-
-
 def composition_to_domain(s: Session, row: Composition) -> CompositionInfo:
     """A composition row with its operands, newest job and policy, as a frozen value."""
-    job_row = _latest_job(s, row.id)
-    job = None if job_row is None else job_to_domain(job_row)
-    status, error = _effective(row, job)
-    artifact = s.get(CompositionArtifact, (row.id, POLICY_ROLE))
-    policy = (
-        None
-        if artifact is None
-        else PolicyInfo(artifact.blob_sha256, int(artifact.size), artifact.filename)
-    )
-    return CompositionInfo(
-        id=row.id,
-        formula=row.formula,
-        canonical_key=row.canonical_key,
-        method=row.method,
-        options=dict(row.options),
-        status=status,
-        operands=_operands(s, row.id),
-        product=None if row.product_fspa is None else dict(row.product_fspa),
-        record=None if row.results is None else dict(row.results),
-        error=error,
-        policy=policy,
-        job=job,
-        created_by=row.created_by,
-        created_at=aware(row.created_at),
-        updated_at=aware(row.updated_at),
-    )
+    return compositions_to_domain(s, [row])[0]
+
+
+def compositions_to_domain(s: Session, rows: Sequence[Composition]) -> list[CompositionInfo]:
+    """:func:`composition_to_domain` of many rows with three queries in all, not per row."""
+    ids = [r.id for r in rows]
+    if not ids:
+        return []
+    jobs: dict[str, Job] = {}
+    job_rows = s.execute(
+        sa.select(CompositionJob.composition_id, Job)
+        .join(Job, CompositionJob.job_id == Job.id)
+        .where(CompositionJob.composition_id.in_(ids))
+        .order_by(Job.created_at.desc(), Job.id.desc())
+    ).all()
+    for composition_id, newest in job_rows:
+        jobs.setdefault(str(composition_id), newest)  # the first is the newest
+    operands: dict[str, list[OperandInfo]] = {i: [] for i in ids}
+    operand_rows = s.execute(
+        sa.select(
+            CompositionOperand.composition_id,
+            CompositionOperand.position,
+            SkillRow.name,
+            VersionRow.version,
+            VersionRow.id,
+        )
+        .join(VersionRow, VersionRow.id == CompositionOperand.version_id)
+        .join(SkillRow, SkillRow.id == VersionRow.skill_id)
+        .where(CompositionOperand.composition_id.in_(ids))
+        .order_by(CompositionOperand.composition_id, CompositionOperand.position)
+    ).all()
+    for c, p, n, v, i in operand_rows:
+        operands[str(c)].append(OperandInfo(int(p), str(n), int(v), int(i)))
+    artifacts = {
+        a.composition_id: a
+        for a in s.execute(
+            sa.select(CompositionArtifact).where(
+                CompositionArtifact.composition_id.in_(ids),
+                CompositionArtifact.role == POLICY_ROLE,
+            )
+        ).scalars()
+    }
+    out = []
+    for row in rows:
+        job_row = jobs.get(row.id)
+        job = None if job_row is None else job_to_domain(job_row)
+        status, error = _effective(row, job)
+        artifact = artifacts.get(row.id)
+        policy = (
+            None
+            if artifact is None
+            else PolicyInfo(artifact.blob_sha256, int(artifact.size), artifact.filename)
+        )
+        out.append(
+            CompositionInfo(
+                id=row.id,
+                formula=row.formula,
+                canonical_key=row.canonical_key,
+                method=row.method,
+                options=dict(row.options),
+                status=status,
+                operands=tuple(operands[row.id]),
+                product=None if row.product_fspa is None else dict(row.product_fspa),
+                record=None if row.results is None else dict(row.results),
+                error=error,
+                policy=policy,
+                job=job,
+                created_by=row.created_by,
+                created_at=aware(row.created_at),
+                updated_at=aware(row.updated_at),
+            )
+        )
+    return out
 
 
 class CompositionStore:
@@ -265,7 +290,7 @@ class CompositionStore:
                 .offset(offset)
                 .limit(limit)
             ).scalars()
-            return tuple(composition_to_domain(s, r) for r in rows), int(count)
+            return tuple(compositions_to_domain(s, list(rows))), int(count)
 
     # -- the worker's side ----------------------------------------------------------------
 

@@ -8,7 +8,7 @@ succeeds.
 from __future__ import annotations
 
 import uuid
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
@@ -148,13 +148,30 @@ class ValidationStore:
 
     def of_composition(self, composition_id: str) -> tuple[ValidationInfo, ...]:
         """The validations of a composition, oldest first."""
+        return self.of_compositions([composition_id])[composition_id]
+
+    def of_compositions(
+        self, composition_ids: Sequence[str]
+    ) -> dict[str, tuple[ValidationInfo, ...]]:
+        """The validations of each composition, oldest first, with two queries in all."""
+        found: dict[str, list[ValidationInfo]] = {c: [] for c in composition_ids}
+        if not composition_ids:
+            return {}
         with self.db.session() as s:
-            rows = s.execute(
-                sa.select(Validation)
-                .where(Validation.composition_id == composition_id)
-                .order_by(Validation.created_at, Validation.id)
-            ).scalars()
-            return tuple(_to_domain(s, r) for r in rows)
+            rows = list(
+                s.execute(
+                    sa.select(Validation)
+                    .where(Validation.composition_id.in_(list(composition_ids)))
+                    .order_by(Validation.created_at, Validation.id)
+                ).scalars()
+            )
+            # their jobs in one query; _to_domain then finds them in the session
+            job_ids = [r.job_id for r in rows]
+            if job_ids:
+                list(s.execute(sa.select(Job).where(Job.id.in_(job_ids))).scalars())
+            for r in rows:
+                found[str(r.composition_id)].append(_to_domain(s, r))
+        return {c: tuple(v) for c, v in found.items()}
 
     def record(self, validation_id: str, report: Mapping[str, Any], passed: bool | None) -> None:
         """Store the report of a finished validation."""

@@ -285,3 +285,53 @@ def test_mismatched_rewards_compose_only_when_accepted_and_the_record_says_so(
     assert comp["record"]["mismatched_rewards"] == [
         {"field": "discount", "skills": ["phi2@1", "far@1"], "values": [0.95, 0.9]}
     ]
+
+
+def test_listing_compositions_costs_the_same_queries_for_any_page_size(
+    database_url: str, bundles: dict[str, SkillBundle], tmp_path: Path
+) -> None:
+    """GET /compositions loads related rows in batches: no query per composition (N+1)."""
+    import sqlalchemy as sa
+
+    from skillbank.registry import tokens
+
+    app = make_app(database_url, workers=0)  # queued, never run: only the listing is measured
+    try:
+        registry = app.state.registry
+        for key in ("phi1", "phi2"):
+            save_bundle(bundles[key], tmp_path / f"{key}.zip")
+            registry.register_bundle(tmp_path / f"{key}.zip")
+        secret = tokens.create_token(registry.db, ["write"], "lister")[0]
+        headers = {"Authorization": f"Bearer {secret}"}
+        statements: list[str] = []
+
+        def count(conn: Any, cursor: Any, statement: str, *args: Any) -> None:
+            statements.append(statement)
+
+        with TestClient(app) as client:
+
+            def listing_queries() -> tuple[int, int]:
+                statements.clear()
+                sa.event.listen(registry.db.engine, "before_cursor_execute", count)
+                try:
+                    page = client.get("/api/v1/compositions?limit=200", headers=headers).json()
+                finally:
+                    sa.event.remove(registry.db.engine, "before_cursor_execute", count)
+                return len(page["data"]), len(statements)
+
+            made = 0
+            seen = []
+            for target in (2, 12):
+                while made < target:
+                    answer = compose(
+                        client, headers, "phi1 & phi2", method="soft", options={"alpha": 1 + made}
+                    )
+                    assert answer.status_code == 202, answer.text
+                    made += 1
+                seen.append(listing_queries())
+        (small, small_queries), (large, large_queries) = seen
+        assert (small, large) == (2, 12)
+        assert large_queries == small_queries, (small_queries, large_queries)
+        assert large_queries <= 10
+    finally:
+        app.state.registry.db.dispose()

@@ -10,6 +10,7 @@ version (with close matches); ``409`` for an archived version.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
@@ -25,7 +26,7 @@ from skillbank.api.routes.validations import ValidationRead
 from skillbank.errors import ConfigError
 from skillbank.registry import Registry, TokenInfo
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
-from skillbank.registry.validations import ValidationStore
+from skillbank.registry.validations import ValidationInfo, ValidationStore
 
 router = APIRouter(tags=["compositions"])
 
@@ -131,9 +132,14 @@ def _who(token: TokenInfo | None) -> str | None:
     return None if token is None else token.name or f"token:{token.id}"
 
 
-def composition_read(registry: Registry, c: CompositionInfo) -> CompositionRead:
-    """The API view of a composition, with its validations."""
-    validations = ValidationStore(registry.db).of_composition(c.id)
+def composition_read(
+    registry: Registry,
+    c: CompositionInfo,
+    validations: Sequence[ValidationInfo] | None = None,
+) -> CompositionRead:
+    """The API view of a composition, with its validations (loaded here unless given)."""
+    if validations is None:
+        validations = ValidationStore(registry.db).of_composition(c.id)
     job = c.job
     done = c.status == "succeeded"
     return CompositionRead(
@@ -213,7 +219,10 @@ def list_compositions(
 ) -> CompositionPage:
     """Compositions, newest first."""
     items, count = CompositionStore(registry).list(offset=offset, limit=limit)
-    return CompositionPage(data=[composition_read(registry, c) for c in items], count=count)
+    validations = ValidationStore(registry.db).of_compositions([c.id for c in items])
+    return CompositionPage(
+        data=[composition_read(registry, c, validations[c.id]) for c in items], count=count
+    )
 
 
 @router.get(
