@@ -278,20 +278,49 @@ def open_registry(args: argparse.Namespace, command: str, settings: Any = None) 
 # -- serve and db -------------------------------------------------------------------------
 
 
+def _default_processes() -> int:
+    from skillbank.api.serve import default_processes
+
+    return default_processes()
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
-    """Run the API with uvicorn."""
+    """Run the API with uvicorn, on ``--workers`` processes."""
     import uvicorn
 
     from skillbank.api import create_app
+    from skillbank.api.serve import PARENT_ENV
 
     settings = load_settings(args)
     announce_database(settings)
-    app = create_app(settings)
+    processes = _default_processes() if args.workers is None else args.workers
+    if processes < 1:
+        raise ConfigError(f"--workers must be at least 1, got {processes}")
     host = args.host or settings.host
     port = settings.port if args.port is None else args.port
     base = f"http://{_url_host(host)}:{port}"
-    print(f"skillbank API at {base}{API_PATH}, docs at {base}{DOCS_PATH}", file=sys.stderr)
-    uvicorn.run(app, host=host, port=port, log_level=args.log_level)
+    if processes == 1:
+        app = create_app(settings)
+        print(f"skillbank API at {base}{API_PATH}, docs at {base}{DOCS_PATH}", file=sys.stderr)
+        uvicorn.run(app, host=host, port=port, log_level=args.log_level)
+        return 0
+    # Prepare the database once here (an SQLite file is created or upgraded, a PostgreSQL
+    # schema not at head refused) before the processes start; they read these settings.
+    create_app(settings).state.registry.db.dispose()
+    os.environ["SKILLBANK_DATABASE_URL"] = settings.database_url
+    os.environ[PARENT_ENV] = str(os.getpid())
+    print(
+        f"skillbank API at {base}{API_PATH}, docs at {base}{DOCS_PATH} ({processes} processes)",
+        file=sys.stderr,
+    )
+    uvicorn.run(
+        "skillbank.api.serve:worker_app",
+        factory=True,
+        workers=processes,
+        host=host,
+        port=port,
+        log_level=args.log_level,
+    )
     return 0
 
 
@@ -444,6 +473,13 @@ def _register_builtin(groups: Groups) -> None:
         default="info",
         choices=["critical", "error", "warning", "info", "debug", "trace"],
         help="uvicorn's log level",
+    )
+    workers = serve.add_argument("--workers", type=int, help="server processes")
+    lazy_help(
+        serve,
+        workers,
+        lambda: "server processes sharing the port, each with its own $SKILLBANK_WORKERS job "
+        f"threads (default: the cores this machine gives, here {_default_processes()})",
     )
     _add_db_option(serve)
     serve.set_defaults(func=cmd_serve)

@@ -1,0 +1,185 @@
+"""Several server processes: jobs claimed exactly once, and a server that leaves nothing behind.
+
+On SQLite and PostgreSQL: claimers in separate processes race for one set of queued jobs and
+every job is taken by exactly one of them; ``skillbank serve --workers 2`` composes a batch
+through both of its processes and, killed with ``kill -9``, takes its processes with it.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from skillbank.registry import Database, migrate
+from skillbank.registry.jobs import JobStore
+from skillbank.skills.bundle import SkillBundle, save_bundle
+
+CLAIMER = """
+import sys, time
+from skillbank.registry import Database
+from skillbank.registry.jobs import JobStore
+store = JobStore(Database(sys.argv[1]))
+taken = []
+while True:
+    job = store.claim(sys.argv[2])
+    if job is None:
+        break
+    taken.append(job.id)
+print(" ".join(taken))
+"""
+
+
+def test_claimers_in_separate_processes_take_each_job_once(database_url: str) -> None:
+    db = Database(database_url)
+    migrate.upgrade(db)
+    try:
+        with db.session(write=True) as s:
+            ids = {JobStore.add(s, "noop", {"i": i}).id for i in range(60)}
+        claimers = [
+            subprocess.Popen(
+                [sys.executable, "-c", CLAIMER, database_url, f"claimer-{k}"],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            for k in range(4)
+        ]
+        taken: list[str] = []
+        by: dict[str, str] = {}
+        for k, p in enumerate(claimers):
+            out, err = p.communicate(timeout=180)
+            assert p.returncode == 0, err
+            taken += out.split()
+            by.update((job_id, f"claimer-{k}") for job_id in out.split())
+        assert sorted(taken) == sorted(ids)  # every job once: none missed, none twice
+        # and the database agrees on who took each
+        rows = {j.id: j for j in JobStore(db).list(limit=100)}
+        assert {i: (rows[i].status, rows[i].worker_id) for i in ids} == {
+            i: ("running", by[i]) for i in ids
+        }
+    finally:
+        db.dispose()
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                status = (entry / "status").read_text()
+            except OSError:
+                continue
+            ppid = next(x for x in status.splitlines() if x.startswith("PPid:")).split()[1]
+            if int(ppid) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    return "\nState:\tZ" not in state
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.timeout(600)
+def test_serve_on_two_processes_composes_and_dies_whole(
+    database_url: str, tmp_path: Path, grid_bundles: dict[str, SkillBundle]
+) -> None:
+    grid_bundle_files = {}
+    for name in ("phi1", "phi2"):
+        grid_bundle_files[name] = tmp_path / f"{name}.zip"
+        save_bundle(grid_bundles[name], grid_bundle_files[name])
+    if not database_url.startswith("sqlite"):
+        db = Database(database_url)
+        migrate.upgrade(db)
+        db.dispose()
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {**os.environ, "SKILLBANK_DATABASE_URL": database_url, "SKILLBANK_WORKERS": "2"}
+    token = subprocess.run(
+        [sys.executable, "-m", "skillbank", "token", "create", "--scope", "write", "--quiet"],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=tmp_path,
+    ).stdout.strip()
+    server = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "skillbank",
+            "serve",
+            "--workers",
+            "2",
+            "--port",
+            str(port),
+            "--log-level",
+            "warning",
+        ],
+        env=env,
+        cwd=tmp_path,
+    )
+    base = f"http://127.0.0.1:{port}/api/v1"
+    headers = {"Authorization": f"Bearer {token}"}
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                if httpx.get(f"{base}/healthz", timeout=2).status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            assert server.poll() is None and time.monotonic() < deadline, "server did not start"
+            time.sleep(0.2)
+        with httpx.Client(base_url=base, headers=headers, timeout=60) as client:
+            for path in grid_bundle_files.values():
+                with open(path, "rb") as fh:
+                    answer = client.post("/skills", files={"bundle": (path.name, fh)})
+                assert answer.status_code == 201, answer.text
+            submitted: list[dict[str, Any]] = []
+            for k in range(6):
+                answer = client.post(
+                    "/compositions",
+                    json={
+                        "formula": "phi1 & phi2",
+                        "method": "soft",
+                        "options": {"alpha": 1 + k, "exact": False},
+                    },
+                )
+                assert answer.status_code == 202, answer.text
+                submitted.append(answer.json()["composition"])
+            deadline = time.monotonic() + 300
+            pending = {c["id"] for c in submitted}
+            while pending:
+                assert time.monotonic() < deadline, f"not done: {pending}"
+                for cid in list(pending):
+                    status = client.get(f"/compositions/{cid}").json()["status"]
+                    assert status != "failed", client.get(f"/compositions/{cid}").json()
+                    if status == "succeeded":
+                        pending.discard(cid)
+                time.sleep(0.2)
+            jobs = client.get("/jobs", params={"limit": 50}).json()["data"]
+        assert len(jobs) == 6 and all(j["status"] == "succeeded" for j in jobs)
+        children = [c for c in _children(server.pid) if _alive(c)]
+        assert len(children) >= 2  # the worker processes (and multiprocessing's tracker)
+    finally:
+        os.kill(server.pid, signal.SIGKILL)
+        server.wait(timeout=30)
+    deadline = time.monotonic() + 30
+    while any(_alive(c) for c in children):
+        assert time.monotonic() < deadline, "worker processes outlived the killed server"
+        time.sleep(0.1)
