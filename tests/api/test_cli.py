@@ -198,12 +198,24 @@ def test_serve_prints_where_the_api_and_its_docs_are(
     ran: dict[str, Any] = {}
     monkeypatch.setattr(uvicorn, "run", lambda app, **kwargs: ran.update(kwargs))
     url = f"sqlite:///{tmp_path / 'serve.db'}"
-    status, _, err = _run(capsys, "serve", "--port", "8123", "--database-url", url)
+    where = (
+        "skillbank API at http://127.0.0.1:8123/api/v1, docs at http://127.0.0.1:8123/api/v1/docs"
+    )
+    serve = ["serve", "--port", "8123", "--database-url", url]
+    status, _, err = _run(capsys, *serve, "--workers", "1")
     assert status == 0 and ran == {"host": "127.0.0.1", "port": 8123, "log_level": "info"}
-    assert err.splitlines() == [
-        f"database: {url}",
-        "skillbank API at http://127.0.0.1:8123/api/v1, docs at http://127.0.0.1:8123/api/v1/docs",
-    ]
+    assert err.splitlines() == [f"database: {url}", where]
+    ran.clear()
+    status, _, err = _run(capsys, *serve, "--workers", "3")
+    assert status == 0 and ran == {
+        "host": "127.0.0.1",
+        "port": 8123,
+        "log_level": "info",
+        "factory": True,
+        "workers": 3,
+    }
+    assert err.splitlines() == [f"database: {url}", f"{where} (3 processes)"]
+    assert _run(capsys, *serve, "--workers", "0")[0] != 0
 
 
 def _leaf_parsers(parser: Any, path: tuple[str, ...] = ()) -> Any:
