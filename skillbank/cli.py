@@ -107,6 +107,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from skillbank.api import create_app
+    from skillbank.api.protocol import SkillbankH11Protocol
 
     settings = _settings(args)
     app = create_app(settings)
@@ -115,6 +116,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         host=args.host or settings.host,
         port=args.port or settings.port,
         log_level=args.log_level,
+        http=SkillbankH11Protocol,
+        h11_max_incomplete_event_size=settings.max_header_bytes,
     )
     return 0
 
@@ -129,6 +132,7 @@ def _database(args: argparse.Namespace) -> Any:
 def cmd_db(args: argparse.Namespace) -> int:
     """db upgrade | downgrade | current | gc."""
     from skillbank.registry import BlobStore, migrate
+    from skillbank.registry.scratch import ScratchDir, temp_dir_of
 
     db = _database(args)
     try:
@@ -142,8 +146,14 @@ def cmd_db(args: argparse.Namespace) -> int:
                 settings.blob_gc_grace_seconds if args.grace_seconds is None else args.grace_seconds
             )
             report = BlobStore(db, settings.chunk_size).gc(grace)
-            removed = {"blobs_removed": report.blobs_removed, "bytes_removed": report.bytes_removed}
-            emit(args, removed, [removed], ["blobs_removed", "bytes_removed"])
+            cleaned = ScratchDir(temp_dir_of(settings)).clean()
+            removed = {
+                "blobs_removed": report.blobs_removed,
+                "bytes_removed": report.bytes_removed,
+                "temp_files_removed": cleaned.files_removed,
+                "temp_bytes_removed": cleaned.bytes_removed,
+            }
+            emit(args, removed, [removed], list(removed))
             return 0
         data = {"current": migrate.current_revision(db), "head": migrate.head_revision()}
         emit(args, data, [data], ["current", "head"])
@@ -264,7 +274,7 @@ def _register_builtin(groups: Groups) -> None:
         p.set_defaults(func=cmd_db)
     for name, text in (
         ("current", "show the schema revision"),
-        ("gc", "remove blobs no version uses"),
+        ("gc", "remove blobs no version uses and temporary files of killed servers"),
     ):
         p = db_sub.add_parser(name, help=text)
         _add_db_option(p)

@@ -40,6 +40,11 @@ class Settings(BaseSettings):
         ge=1,
         description="Largest bundle upload accepted, in bytes.",
     )
+    max_body_bytes: int = Field(
+        default=1 * MiB,
+        ge=1,
+        description="Largest request body accepted by every route but the bundle upload, in bytes.",
+    )
     max_zip_ratio: float = Field(
         default=200.0,
         gt=1.0,
@@ -57,6 +62,19 @@ class Settings(BaseSettings):
         default=3600,
         ge=0,
         description="Unreachable blobs younger than this are kept by `db gc` (uploads in flight).",
+    )
+    max_header_bytes: int = Field(
+        default=16 * 1024,
+        ge=1024,
+        description="Largest request head (request line and headers) `skillbank serve` reads.",
+    )
+    temp_dir: str | None = Field(
+        default=None,
+        description=(
+            "Directory of the registry's temporary files (uploads in flight); by default "
+            "beside a SQLite database file (`skillbank.db` -> `skillbank.tmp/`), else under the "
+            "system's temporary directory, named after the database URL."
+        ),
     )
     sqlite_busy_timeout_ms: int = Field(
         default=30_000, ge=0, description="How long SQLite waits on a locked database."

@@ -9,6 +9,7 @@ from fastapi import FastAPI
 
 import skillbank
 from skillbank.api.errors import install_error_handlers
+from skillbank.api.guard import RequestGuard
 from skillbank.api.routes import routers
 from skillbank.config import Settings
 from skillbank.errors import DatabaseError
@@ -67,6 +68,7 @@ def create_app(settings: Settings, registry: Registry | None = None) -> FastAPI:
     """The API app for ``settings`` (a registry may be passed to share a database)."""
     registry = registry or Registry.from_settings(settings)
     prepare_database(registry)
+    registry.scratch.clean()  # temporary files of servers killed before they removed them
     app = FastAPI(
         title="skillbank",
         version=getattr(skillbank, "__version__", "0"),
@@ -78,6 +80,7 @@ def create_app(settings: Settings, registry: Registry | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.registry = registry
     install_error_handlers(app)
+    app.add_middleware(RequestGuard, settings=settings, registry=registry)
     for router in routers():
         app.include_router(router, prefix=API_PREFIX)
     _document_anonymous_reads(app, settings)

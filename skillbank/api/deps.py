@@ -1,9 +1,16 @@
-"""Dependencies of the routes: the registry, the settings, and scoped authentication."""
+"""Dependencies of the routes: the registry, the settings, and scoped authentication.
+
+Access is decided once per request by :func:`decide_access`: by the route's dependencies, or
+earlier by the request guard (:mod:`skillbank.api.guard`) when the route reads a body, so that
+an unauthenticated client is refused before its body is read. The token found is kept in the
+request's scope under :data:`TOKEN_KEY`; the dependencies reuse it instead of asking the
+database again.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Annotated
+from collections.abc import Callable, Iterator
+from typing import Annotated, Any
 
 from fastapi import Depends, Request
 from fastapi.concurrency import run_in_threadpool
@@ -15,6 +22,9 @@ from skillbank.registry import Registry, TokenInfo
 from skillbank.registry import tokens as token_store
 
 _bearer = HTTPBearer(auto_error=False, description="An API token (`skillbank token create`)")
+
+#: Key of the request scope holding the token access was decided with (``None``: anonymous).
+TOKEN_KEY = "skillbank.token"
 
 
 def get_registry(request: Request) -> Registry:
@@ -33,16 +43,59 @@ RegistryDep = Annotated[Registry, Depends(get_registry)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
+async def authenticate(request: Request, registry: Registry) -> TokenInfo | None:
+    """The token the request presents, if any (kept in its scope); an invalid one is refused."""
+    if TOKEN_KEY in request.scope:
+        token: TokenInfo | None = request.scope[TOKEN_KEY]
+        return token
+    credentials = await _bearer(request)
+    if credentials is None:
+        token = None
+    elif credentials.scheme.lower() != "bearer" or not credentials.credentials:
+        raise AuthError("expected `Authorization: Bearer <token>`")
+    else:
+        token = await run_in_threadpool(
+            token_store.authenticate, registry.db, credentials.credentials
+        )
+    request.scope[TOKEN_KEY] = token
+    return token
+
+
+def check_access(settings: Settings, token: TokenInfo | None, scope: str) -> None:
+    """Refuse ``token`` (``None``: anonymous) for a request needing ``scope``."""
+    if token is None:
+        if scope == "read" and settings.allow_anonymous_reads:
+            return
+        raise AuthError(f"this request needs a bearer token with scope {scope!r}")
+    if not token.allows(scope):
+        raise PermissionDeniedError(
+            f"token {token.name or token.id!r} lacks scope {scope!r}",
+            scopes=sorted(token.scopes),
+            needed=scope,
+        )
+
+
+async def decide_access(
+    request: Request, registry: Registry, settings: Settings, scopes: Iterator[str]
+) -> TokenInfo | None:
+    """The request's token, after checking it grants every scope of ``scopes``."""
+    token = await authenticate(request, registry)
+    for scope in scopes:
+        check_access(settings, token, scope)
+    return token
+
+
 async def current_token(
+    request: Request,
     registry: RegistryDep,
-    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+    _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> TokenInfo | None:
     """The token presented, if any; an invalid one is refused even where none is needed."""
-    if credentials is None:
-        return None
-    if credentials.scheme.lower() != "bearer" or not credentials.credentials:
-        raise AuthError("expected `Authorization: Bearer <token>`")
-    return await run_in_threadpool(token_store.authenticate, registry.db, credentials.credentials)
+    return await authenticate(request, registry)
+
+
+#: The access dependencies :func:`require` made, with the scope each demands.
+_SCOPE_OF: dict[Callable[..., object], str] = {}
 
 
 def require(scope: str) -> Callable[..., object]:
@@ -52,19 +105,20 @@ def require(scope: str) -> Callable[..., object]:
         settings: SettingsDep,
         token: Annotated[TokenInfo | None, Depends(current_token)],
     ) -> TokenInfo | None:
-        if token is None:
-            if scope == "read" and settings.allow_anonymous_reads:
-                return None
-            raise AuthError(f"this request needs a bearer token with scope {scope!r}")
-        if not token.allows(scope):
-            raise PermissionDeniedError(
-                f"token {token.name or token.id!r} lacks scope {scope!r}",
-                scopes=sorted(token.scopes),
-                needed=scope,
-            )
+        check_access(settings, token, scope)
         return token
 
+    _SCOPE_OF[dependency] = scope
     return dependency
+
+
+def scopes_required(dependant: Any) -> Iterator[str]:
+    """The scopes demanded by the access dependencies of a route's ``dependant`` (FastAPI's)."""
+    for sub in getattr(dependant, "dependencies", ()):
+        scope = _SCOPE_OF.get(sub.call)
+        if scope is not None:
+            yield scope
+        yield from scopes_required(sub)
 
 
 ReadAccess = Annotated[TokenInfo | None, Depends(require("read"))]

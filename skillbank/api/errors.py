@@ -66,7 +66,7 @@ _DESCRIPTIONS = {
     403: "The token lacks the scope this request needs",
     404: "No such skill, version, alias or resource (with close matches)",
     409: "Conflicts with the registry's state",
-    413: "Upload larger than the configured limit",
+    413: "Request body or upload larger than the configured limit",
     416: "Requested range not satisfiable",
     422: "Invalid input (request, bundle, spec or FSPA), with the reason",
     503: "Database unreachable or schema not at head",
@@ -113,13 +113,17 @@ def _json(status: int, body: dict[str, Any], headers: dict[str, str] | None = No
     return JSONResponse(status_code=status, content=body, headers=headers)
 
 
-async def _domain_error(_request: Request, raised: Exception) -> JSONResponse:
-    exc = cast(e.SkillbankError, raised)  # registered for this class only
+def error_response(exc: e.SkillbankError) -> JSONResponse:
+    """The answer to a domain error: its status from the table, the error shape."""
     status = status_for(exc)
     headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
     if status >= 500:
         logger.error("%s: %s", type(exc).__name__, exc)
     return _json(status, error_body(exc.code, exc.message, exc.details), headers)
+
+
+async def _domain_error(_request: Request, raised: Exception) -> JSONResponse:
+    return error_response(cast(e.SkillbankError, raised))  # registered for this class only
 
 
 async def _validation_error(_request: Request, raised: Exception) -> JSONResponse:

@@ -1,25 +1,48 @@
 """Streaming multipart upload of a bundle to a temporary file, within the size limit.
 
 The body is parsed as it arrives (python-multipart's push parser) so that a large bundle
-never sits in memory and an oversized one is refused as soon as it crosses the limit.
+never sits in memory and an oversized one is refused as soon as it crosses the limit. The
+temporary file is one of the registry's (:class:`skillbank.registry.scratch.ScratchDir`), so
+that one left by a killed server is removed at the next start or by ``skillbank db gc``.
+
+Routes that stream an upload are marked with :func:`streams_upload`: the request guard
+(:mod:`skillbank.api.guard`) gives their body the upload limit instead of the JSON one.
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
+import contextlib
+from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
+from typing import BinaryIO, TypeVar
 
 from fastapi import Request
 from python_multipart.exceptions import MultipartParseError
 from python_multipart.multipart import MultipartParser, parse_options_header
 
+from skillbank.config import Settings
 from skillbank.errors import InvalidRequestError, LimitExceededError
+from skillbank.registry.scratch import ScratchDir
 
 FIELD = "bundle"
-_FORM_OVERHEAD = 64 * 1024  # boundaries, part headers and small fields around the file
+FORM_OVERHEAD = 64 * 1024  # boundaries, part headers and small fields around the file
+
+Endpoint = TypeVar("Endpoint", bound=Callable[..., object])
+_STREAMING: set[Callable[..., object]] = set()
+
+
+def streams_upload(endpoint: Endpoint) -> Endpoint:
+    """Mark a route's endpoint as one that streams a bundle upload (see :func:`body_limit`)."""
+    _STREAMING.add(endpoint)
+    return endpoint
+
+
+def body_limit(endpoint: object, settings: Settings) -> int:
+    """The largest request body the route of ``endpoint`` accepts, in bytes."""
+    if endpoint in _STREAMING:
+        return settings.max_upload_bytes + FORM_OVERHEAD
+    return settings.max_body_bytes
 
 
 @dataclass
@@ -76,37 +99,25 @@ def _boundary(request: Request) -> bytes:
     return params[b"boundary"]
 
 
-async def receive_bundle(request: Request, limit: int, directory: str | None = None) -> Path:
-    """Stream the ``bundle`` field of a multipart request to a temporary file; its path.
+@contextlib.asynccontextmanager
+async def receive_bundle(request: Request, limit: int, scratch: ScratchDir) -> AsyncIterator[Path]:
+    """Stream the ``bundle`` field of a multipart request to a temporary file of ``scratch``.
 
-    The caller deletes the file. Raises :class:`LimitExceededError` (413) beyond ``limit``
-    bytes and :class:`InvalidRequestError` (422) for anything but one ``bundle`` field.
+    The file exists while the block runs. Raises :class:`LimitExceededError` (413) beyond
+    ``limit`` bytes and :class:`InvalidRequestError` (422) for anything but one ``bundle``
+    field. The body as a whole is bounded by the request guard.
     """
     boundary = _boundary(request)
-    declared = request.headers.get("content-length")
-    if declared is not None and declared.isdigit() and int(declared) > limit + _FORM_OVERHEAD:
-        raise LimitExceededError(
-            f"upload of {declared} bytes exceeds the limit of {limit} bytes", limit=limit
-        )
-    fd, name = tempfile.mkstemp(prefix="skillbank-upload-", suffix=".zip", dir=directory)
-    path = Path(name)
-    try:
-        with os.fdopen(fd, "wb") as dest:
-            collector = _Collector(dest, limit)
-            parser = MultipartParser(boundary, _callbacks(collector))  # type: ignore[arg-type]
-            received = 0
-            async for chunk in request.stream():
-                received += len(chunk)
-                if received > limit + _FORM_OVERHEAD:
-                    raise LimitExceededError(f"upload exceeds the limit of {limit} bytes")
-                _feed(parser, chunk)
-            _feed(parser, None)
+    with scratch.file(suffix=".zip") as (path, dest):
+        collector = _Collector(dest, limit)
+        parser = MultipartParser(boundary, _callbacks(collector))  # type: ignore[arg-type]
+        async for chunk in request.stream():
+            _feed(parser, chunk)
+        _feed(parser, None)
         if not collector.found:
             raise InvalidRequestError(f"the upload has no {FIELD!r} file field")
-    except BaseException:
-        path.unlink(missing_ok=True)
-        raise
-    return path
+        dest.flush()
+        yield path
 
 
 def _feed(parser: MultipartParser, chunk: bytes | None) -> None:

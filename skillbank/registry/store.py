@@ -40,6 +40,7 @@ from skillbank.registry.models import (
 from skillbank.registry.models import Skill as SkillRow
 from skillbank.registry.models import SkillVersion as VersionRow
 from skillbank.registry.models import World as WorldRow
+from skillbank.registry.scratch import ScratchDir, default_temp_dir, temp_dir_of
 from skillbank.skills.bundle import (
     MANIFEST_FILE,
     BundleLimits,
@@ -63,15 +64,23 @@ def _role(filename: str) -> str:
 class Registry:
     """Skills, versions, aliases and bundles over one database."""
 
-    def __init__(self, db: Database, *, chunk_size: int = 4 * 1024 * 1024) -> None:
+    def __init__(
+        self,
+        db: Database,
+        *,
+        chunk_size: int = 4 * 1024 * 1024,
+        temp_dir: str | os.PathLike[str] | None = None,
+    ) -> None:
         self.db = db
         self.blobs = BlobStore(db, chunk_size)
+        url = db.url.render_as_string(hide_password=False)
+        self.scratch = ScratchDir(default_temp_dir(url) if temp_dir is None else temp_dir)
 
     @classmethod
     def from_settings(cls, settings: Settings) -> Registry:
-        """A registry on ``settings.database_url``."""
+        """A registry on ``settings.database_url``, its temporary files in ``temp_dir``."""
         db = Database(settings.database_url, busy_timeout_ms=settings.sqlite_busy_timeout_ms)
-        return cls(db, chunk_size=settings.chunk_size)
+        return cls(db, chunk_size=settings.chunk_size, temp_dir=temp_dir_of(settings))
 
     def session(self, *, write: bool = False) -> Any:
         """A managed session, for store extensions (compositions, jobs)."""

@@ -19,7 +19,7 @@ from skillbank.api.schemas import (
     SkillRead,
     SkillVersionRead,
 )
-from skillbank.api.upload import FIELD, receive_bundle
+from skillbank.api.upload import FIELD, receive_bundle, streams_upload
 from skillbank.config import Settings
 from skillbank.registry import TokenInfo
 from skillbank.skills.bundle import BundleLimits
@@ -69,6 +69,7 @@ def _who(token: TokenInfo | None) -> str | None:
     responses=error_responses(401, 403, 413, 422),
     openapi_extra=_UPLOAD_BODY,
 )
+@streams_upload
 async def register_skill(
     request: Request,
     response: Response,
@@ -78,18 +79,15 @@ async def register_skill(
 ) -> SkillVersionRead:
     """Register a bundle as the next version of its skill.
 
-    The bundle is streamed to a temporary file (within the upload limit), verified in full
-    (hashes, tensors, zip safety), its spec re-parsed against its world's signature and its
-    FSPA rebuilt and compared, and only then stored. 201 with the new version, 422 with the
-    reason otherwise.
+    The bundle is streamed to a temporary file of the registry (within the upload limit),
+    verified in full (hashes, tensors, zip safety), its spec re-parsed against its world's
+    signature and its FSPA rebuilt and compared, and only then stored. 201 with the new
+    version, 422 with the reason otherwise.
     """
-    path = await receive_bundle(request, settings.max_upload_bytes)
-    try:
+    async with receive_bundle(request, settings.max_upload_bytes, registry.scratch) as path:
         version = await run_in_threadpool(
             registry.register_bundle, path, _who(token), bundle_limits(settings)
         )
-    finally:
-        path.unlink(missing_ok=True)
     response.headers["Location"] = f"{request.url.path}/{version.name}/versions/{version.version}"
     return SkillVersionRead.of(version)
 

@@ -1,0 +1,148 @@
+"""The request guard: every request body bounded, and access decided before it is read.
+
+One pure-ASGI middleware (installed by ``create_app``) stands between the server and the
+app's routing. It holds back the body until the app first asks for it; by then the route is
+known (``scope["route"]``), and before handing over a single byte the guard
+
+* takes the route's limit (:func:`skillbank.api.upload.body_limit`: ``max_upload_bytes`` for a
+  route that streams an upload, ``max_body_bytes`` for every other) and refuses a request
+  whose ``Content-Length`` exceeds it;
+* decides access for the scopes the route demands (:func:`skillbank.api.deps.decide_access`,
+  the same check as the route's dependencies, whose token it keeps for them): a request with
+  no valid token is refused without its body being read.
+
+While the body is read it counts the bytes as they arrive, so that a body without a length
+(chunked) is refused as soon as it crosses the limit. A refusal is answered by the guard itself
+in the error shape (413, 401, 403), whatever the app makes of the exception it sees meanwhile.
+Any answer given before the body was read to its end closes the connection, so that the
+server does not go on reading what nobody will use.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from starlette.requests import Request
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from skillbank.api.deps import decide_access, scopes_required
+from skillbank.api.errors import error_response
+from skillbank.api.upload import body_limit
+from skillbank.config import Settings
+from skillbank.errors import LimitExceededError, SkillbankError
+from skillbank.registry import Registry
+
+
+class RequestGuard:
+    """ASGI middleware bounding request bodies and deciding access before they are read."""
+
+    def __init__(self, app: ASGIApp, *, settings: Settings, registry: Registry) -> None:
+        self.app = app
+        self.settings = settings
+        self.registry = registry
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        await _Exchange(self, scope, receive, send).run()
+
+
+def _declared_length(scope: Scope) -> int | None:
+    for name, value in scope["headers"]:
+        if name == b"content-length":
+            text = value.decode("latin-1").strip()
+            return int(text) if text.isdigit() else None
+    return None
+
+
+def _has_body(scope: Scope) -> bool:
+    declared = _declared_length(scope)
+    if declared is not None:
+        return declared > 0
+    return any(name == b"transfer-encoding" for name, _ in scope["headers"])
+
+
+class _Exchange:
+    """One request through the guard."""
+
+    def __init__(self, guard: RequestGuard, scope: Scope, receive: Receive, send: Send) -> None:
+        self.guard, self.scope = guard, scope
+        self._receive, self._send = receive, send
+        self.limit: int | None = None  # set when the app first asks for the body
+        self.received = 0
+        self.body_done = not _has_body(scope)
+        self.refusal: SkillbankError | None = None
+        self.started = False  # whether an answer has begun (the app's or the guard's)
+        self.answered = False  # whether the guard gave it
+
+    async def run(self) -> None:
+        try:
+            await self.guard.app(self.scope, self.receive, self.send)
+        except Exception:
+            if self.refusal is None:
+                raise
+        if self.refusal is not None and not self.started:
+            await self._answer(self.refusal)
+
+    def _refuse(self, exc: SkillbankError) -> SkillbankError:
+        self.refusal = exc
+        return exc
+
+    async def _admit(self) -> None:
+        """Limit and access of the route now known, before any byte of the body is read."""
+        route: Any = self.scope.get("route")
+        self.limit = body_limit(getattr(route, "endpoint", None), self.guard.settings)
+        declared = _declared_length(self.scope)
+        if declared is not None and declared > self.limit:
+            raise self._too_large(f"a body of {declared} bytes")
+        scopes = scopes_required(getattr(route, "dependant", None))
+        try:
+            await decide_access(
+                Request(self.scope), self.guard.registry, self.guard.settings, scopes
+            )
+        except SkillbankError as exc:
+            raise self._refuse(exc) from None
+
+    def _too_large(self, what: str) -> SkillbankError:
+        return self._refuse(
+            LimitExceededError(
+                f"{what} exceeds the limit of {self.limit} bytes for this route",
+                limit=self.limit,
+            )
+        )
+
+    async def receive(self) -> Message:
+        if self.refusal is not None:
+            raise self.refusal
+        if self.limit is None:
+            await self._admit()
+        message = await self._receive()
+        if message["type"] == "http.request":
+            self.received += len(message.get("body", b""))
+            if self.limit is not None and self.received > self.limit:
+                raise self._too_large("the body")
+            if not message.get("more_body", False):
+                self.body_done = True
+        return message
+
+    async def send(self, message: Message) -> None:
+        if self.refusal is not None and not self.started:
+            await self._answer(self.refusal)
+        if self.answered:
+            return  # the app's own answer to what it saw is replaced by the refusal
+        if message["type"] == "http.response.start":
+            self.started = True
+            if not self.body_done:
+                message = {**message, "headers": [*message.get("headers", []), _CLOSE]}
+        await self._send(message)
+
+    async def _answer(self, exc: SkillbankError) -> None:
+        self.started = self.answered = True
+        response = error_response(exc)
+        if not self.body_done:
+            response.headers["Connection"] = "close"
+        await response(self.scope, self._receive, self._send)
+
+
+_CLOSE = (b"connection", b"close")
