@@ -66,7 +66,7 @@ class Settings(BaseSettings):
     max_header_bytes: int = Field(
         default=16 * 1024,
         ge=1024,
-        description="Largest request head (request line and headers) `skillbank serve` reads.",
+        description="Largest request head (request line and headers) accepted, in bytes.",
     )
     temp_dir: str | None = Field(
         default=None,

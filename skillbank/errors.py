@@ -171,6 +171,12 @@ class LimitExceededError(SkillbankError):
     code = "limit_exceeded"
 
 
+class RequestHeadTooLargeError(LimitExceededError):
+    """A request line and headers longer than the configured limit."""
+
+    code = "request_header_fields_too_large"
+
+
 class JobError(SkillbankError):
     """A job failed or cannot be run."""
 

@@ -41,6 +41,7 @@ STATUS_BY_ERROR: dict[type[e.SkillbankError], int] = {
     e.AuthError: 401,
     e.PermissionDeniedError: 403,
     e.LimitExceededError: 413,
+    e.RequestHeadTooLargeError: 431,
     e.InvalidRequestError: 422,
     e.DatabaseError: 503,
     e.SkillbankError: 400,
@@ -58,6 +59,7 @@ _HTTP_CODES = {
     415: "unsupported_media_type",
     416: "range_not_satisfiable",
     422: "validation_error",
+    431: "request_header_fields_too_large",
 }
 
 _DESCRIPTIONS = {

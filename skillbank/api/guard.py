@@ -1,21 +1,24 @@
 """The request guard: every request body bounded, and access decided before it is read.
 
 One pure-ASGI middleware (installed by ``create_app``) stands between the server and the
-app's routing. It holds back the body until the app first asks for it; by then the route is
-known (``scope["route"]``), and before handing over a single byte the guard
+app's routing. It refuses a request head (request line and headers) longer than
+``max_header_bytes`` with 431. (uvicorn parses a head that arrives in one read of the socket
+whatever its length and itself refuses only one it has to wait for beyond that length; see
+:mod:`skillbank.api.protocol`.) It holds back the body until the app first asks for it; by
+then the route is known (``scope["route"]``), and before handing over a single byte the guard
 
-* takes the route's limit (:func:`skillbank.api.upload.body_limit`: ``max_upload_bytes`` for a
-  route that streams an upload, ``max_body_bytes`` for every other) and refuses a request
-  whose ``Content-Length`` exceeds it;
 * decides access for the scopes the route demands (:func:`skillbank.api.deps.decide_access`,
   the same check as the route's dependencies, whose token it keeps for them): a request with
-  no valid token is refused without its body being read.
+  no valid token is refused without its body being read;
+* takes the route's limit (:func:`skillbank.api.upload.body_limit`: ``max_upload_bytes`` for a
+  route that streams an upload, ``max_body_bytes`` for every other) and refuses a request
+  whose ``Content-Length`` exceeds it.
 
 While the body is read it counts the bytes as they arrive, so that a body without a length
 (chunked) is refused as soon as it crosses the limit. A refusal is answered by the guard itself
-in the error shape (413, 401, 403), whatever the app makes of the exception it sees meanwhile.
-Any answer given before the body was read to its end closes the connection, so that the
-server does not go on reading what nobody will use.
+in the error shape (431, 413, 401, 403), whatever the app makes of the exception it sees
+meanwhile. Any answer given before the body was read to its end closes the connection, so that
+the server does not go on reading what nobody will use.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from skillbank.api.deps import decide_access, scopes_required
 from skillbank.api.errors import error_response
 from skillbank.api.upload import body_limit
 from skillbank.config import Settings
-from skillbank.errors import LimitExceededError, SkillbankError
+from skillbank.errors import LimitExceededError, RequestHeadTooLargeError, SkillbankError
 from skillbank.registry import Registry
 
 
@@ -56,6 +59,12 @@ def _declared_length(scope: Scope) -> int | None:
     return None
 
 
+def _head_size(scope: Scope) -> int:
+    """Bytes of the request line and headers, as sent (give or take the spaces)."""
+    line = len(scope["method"]) + len(scope.get("raw_path") or b"") + len(scope["query_string"])
+    return line + sum(len(name) + len(value) + 4 for name, value in scope["headers"])
+
+
 def _has_body(scope: Scope) -> bool:
     declared = _declared_length(scope)
     if declared is not None:
@@ -77,6 +86,13 @@ class _Exchange:
         self.answered = False  # whether the guard gave it
 
     async def run(self) -> None:
+        limit = self.guard.settings.max_header_bytes
+        if _head_size(self.scope) > limit:
+            self.refusal = RequestHeadTooLargeError(
+                f"the request head exceeds {limit} bytes", limit=limit
+            )
+            await self._answer(self.refusal)
+            return
         try:
             await self.guard.app(self.scope, self.receive, self.send)
         except Exception:
@@ -93,9 +109,6 @@ class _Exchange:
         """Limit and access of the route now known, before any byte of the body is read."""
         route: Any = self.scope.get("route")
         self.limit = body_limit(getattr(route, "endpoint", None), self.guard.settings)
-        declared = _declared_length(self.scope)
-        if declared is not None and declared > self.limit:
-            raise self._too_large(f"a body of {declared} bytes")
         scopes = scopes_required(getattr(route, "dependant", None))
         try:
             await decide_access(
@@ -103,6 +116,9 @@ class _Exchange:
             )
         except SkillbankError as exc:
             raise self._refuse(exc) from None
+        declared = _declared_length(self.scope)
+        if declared is not None and declared > self.limit:
+            raise self._too_large(f"a body of {declared} bytes")
 
     def _too_large(self, what: str) -> SkillbankError:
         return self._refuse(

@@ -17,6 +17,7 @@ from h11._connection import DEFAULT_MAX_INCOMPLETE_EVENT_SIZE
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from skillbank.api.errors import error_body
+from skillbank.errors import RequestHeadTooLargeError
 
 
 class SkillbankH11Protocol(H11Protocol):
@@ -25,7 +26,7 @@ class SkillbankH11Protocol(H11Protocol):
     def send_400_response(self, msg: str) -> None:
         limit = self.config.h11_max_incomplete_event_size or DEFAULT_MAX_INCOMPLETE_EVENT_SIZE
         if len(self.conn.trailing_data[0]) > limit:
-            status, code = 431, "request_header_fields_too_large"
+            status, code = 431, RequestHeadTooLargeError.code
             message = f"the request head exceeds {limit} bytes"
             details = {"limit": limit}
         else:

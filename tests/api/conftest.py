@@ -6,6 +6,7 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -21,9 +22,14 @@ MAX_UPLOAD = 8 * 1024 * 1024
 
 
 @pytest.fixture
-def api_settings(database_url: str) -> Settings:
+def api_settings(database_url: str, tmp_path: Path) -> Settings:
     """Settings on the test database, with a small upload limit and chunk size."""
-    return Settings(database_url=database_url, max_upload_bytes=MAX_UPLOAD, chunk_size=64 * 1024)
+    return Settings(
+        database_url=database_url,
+        max_upload_bytes=MAX_UPLOAD,
+        chunk_size=64 * 1024,
+        temp_dir=str(tmp_path / "registry-tmp"),
+    )
 
 
 @pytest.fixture

@@ -1,14 +1,18 @@
-"""Hostile input through HTTP: a 422 with the error shape, and nothing stored, never a 500.
+"""Hostile input through HTTP: a 4xx with the error shape, and nothing stored, never a 500.
 
 Each test runs on SQLite and on PostgreSQL. "Nothing stored" is checked on the tables an
-accepted request would have written: skills, versions, blobs, compositions and jobs.
+accepted request would have written: skills, versions, blobs, compositions and jobs. Bodies
+that must not be read are checked by driving the ASGI app directly and counting what it pulls;
+``tests/attack`` repeats the attacks against a real ``skillbank serve``.
 """
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import io
 import json
+import shutil
 import stat
 import time
 import zipfile
@@ -436,3 +440,299 @@ def test_head_on_the_bundle_answers_like_get_without_a_body(
     assert ranged.status_code == 200 and ranged.headers["content-length"] == str(len(got.content))
     assert strict.head(f"{V1}/skills/reach_b/versions/2/bundle").status_code == 404
     assert strict.head(f"{V1}/skills/reach_b/versions/9999999999/bundle").status_code == 422
+
+
+# -- class 1: bodies bounded, access decided before the body is read ----------------------
+
+
+class Exchange:
+    """One request driven straight through the ASGI app, counting what the app pulls."""
+
+    def __init__(self, chunks: Iterator[bytes]) -> None:
+        self.chunks, self.pulled, self.bytes_pulled = chunks, 0, 0
+        self.status = 0
+        self.headers: dict[str, str] = {}
+        self.body = b""
+
+    async def receive(self) -> dict[str, Any]:
+        self.pulled += 1
+        chunk = next(self.chunks, None)
+        if chunk is None:
+            return {"type": "http.request", "body": b"", "more_body": False}
+        self.bytes_pulled += len(chunk)
+        return {"type": "http.request", "body": chunk, "more_body": True}
+
+    async def send(self, message: dict[str, Any]) -> None:
+        if message["type"] == "http.response.start":
+            self.status = message["status"]
+            self.headers = {k.decode(): v.decode() for k, v in message["headers"]}
+        else:
+            self.body += message.get("body", b"")
+
+    def json(self) -> Any:
+        return json.loads(self.body)
+
+
+def _drive(
+    app: FastAPI, method: str, path: str, headers: dict[str, str], chunks: Iterator[bytes]
+) -> Exchange:
+    exchange = Exchange(chunks)
+    scope = {
+        "type": "http",
+        "asgi": {"version": "3.0"},
+        "http_version": "1.1",
+        "method": method,
+        "scheme": "http",
+        "path": path,
+        "raw_path": path.encode(),
+        "query_string": b"",
+        "root_path": "",
+        "headers": [(k.lower().encode(), v.encode()) for k, v in headers.items()],
+        "client": ("127.0.0.1", 1),
+        "server": ("testserver", 80),
+        "state": {},
+    }
+    asyncio.run(app(scope, exchange.receive, exchange.send))
+    return exchange
+
+
+def _stream(chunks: int = 64, piece: bytes = b"[" * 65536) -> Iterator[bytes]:
+    """A body of 4 MiB in chunks of 64 KiB: beyond the JSON limit, within the upload limit."""
+    for _ in range(chunks):
+        yield piece
+
+
+CHUNKED = {"Transfer-Encoding": "chunked", "Content-Type": "application/json"}
+
+
+@pytest.mark.parametrize(
+    ("method", "path"),
+    [
+        ("POST", "/compositions"),
+        ("POST", "/validations"),
+        ("PUT", "/skills/reach_b/aliases/prod"),
+        ("POST", "/skills"),
+    ],
+)
+@pytest.mark.parametrize("presented", [None, "Bearer not-a-token", "read"])
+def test_a_write_without_a_valid_token_is_refused_before_its_body_is_read(
+    app: FastAPI,
+    secrets: dict[str, str],
+    error_of: ErrorOf,
+    method: str,
+    path: str,
+    presented: str | None,
+) -> None:
+    headers = dict(CHUNKED)
+    if presented == "read":
+        headers["Authorization"] = f"Bearer {secrets['read']}"
+    elif presented is not None:
+        headers["Authorization"] = presented
+    before = _counts(app)
+    answer = _drive(app, method, V1 + path, headers, _stream())
+    expected = (403, "forbidden") if presented == "read" else (401, "unauthorized")
+    assert (answer.status, error_of(answer)["code"]) == expected, answer.body
+    assert answer.pulled == 0  # not one byte of the body was asked for
+    assert answer.headers["connection"] == "close"
+    assert _counts(app) == before
+
+
+@pytest.mark.parametrize(("path", "limit"), [("/compositions", "body"), ("/skills", "upload")])
+def test_a_declared_length_over_the_route_limit_is_413_before_the_body_is_read(
+    app: FastAPI,
+    api_settings: Any,
+    auth: dict[str, dict[str, str]],
+    error_of: ErrorOf,
+    path: str,
+    limit: str,
+) -> None:
+    from skillbank.api.upload import FORM_OVERHEAD
+
+    bound = (
+        api_settings.max_body_bytes
+        if limit == "body"
+        else api_settings.max_upload_bytes + FORM_OVERHEAD
+    )
+    kind = "multipart/form-data; boundary=x" if limit == "upload" else "application/json"
+    headers = {**auth["write"], "Content-Type": kind, "Content-Length": str(bound + 1)}
+    answer = _drive(app, "POST", V1 + path, headers, _stream())
+    assert answer.status == 413, answer.body
+    error = error_of(answer)
+    assert error["code"] == "limit_exceeded" and error["details"]["limit"] == bound
+    assert answer.pulled == 0
+    assert answer.headers["connection"] == "close"
+    del headers["Authorization"]  # access is decided first
+    anonymous = _drive(app, "POST", V1 + path, headers, _stream())
+    assert anonymous.status == 401 and anonymous.pulled == 0
+
+
+def test_a_chunked_json_body_is_counted_as_it_arrives(
+    app: FastAPI, api_settings: Any, auth: dict[str, dict[str, str]], error_of: ErrorOf
+) -> None:
+    before = _counts(app)
+    headers = {**CHUNKED, **auth["write"]}
+    answer = _drive(app, "POST", f"{V1}/compositions", headers, _stream())
+    assert answer.status == 413, answer.body
+    assert error_of(answer)["code"] == "limit_exceeded"
+    assert api_settings.max_body_bytes < answer.bytes_pulled <= api_settings.max_body_bytes + 65536
+    assert answer.headers["connection"] == "close"
+    assert _counts(app) == before
+
+
+@pytest.mark.parametrize("chunked", [False, True])
+def test_a_json_body_at_the_limit_is_read_and_one_byte_more_is_413(
+    app: FastAPI,
+    strict: TestClient,
+    api_settings: Any,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    chunked: bool,
+) -> None:
+    _register(app, bundle_factory(), tmp_path)
+
+    def body(size: int) -> Any:
+        text = json.dumps({"version": 1, "pad": ""})
+        data = text.replace('""', '"' + "x" * (size - len(text)) + '"').encode()
+        assert len(data) == size
+        return iter([data[: size // 2], data[size // 2 :]]) if chunked else data
+
+    headers = {**auth["write"], "Content-Type": "application/json"}
+    url = f"{V1}/skills/reach_b/aliases/prod"
+    fits = strict.put(url, content=body(api_settings.max_body_bytes), headers=headers)
+    assert fits.status_code == 200, fits.text
+    over = strict.put(url, content=body(api_settings.max_body_bytes + 1), headers=headers)
+    assert over.status_code == 413 and error_of(over)["code"] == "limit_exceeded"
+
+
+def test_an_upload_within_the_upload_limit_passes_the_body_limit(
+    strict: TestClient,
+    api_settings: Any,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+) -> None:
+    data = _zip_bytes(bundle_factory(replay_scale=4000), tmp_path)
+    assert api_settings.max_body_bytes < len(data) < api_settings.max_upload_bytes
+    assert _upload(strict, data, auth).status_code == 201
+
+
+def test_the_token_is_looked_up_once_per_request(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from skillbank.api import deps
+
+    lookups: list[str] = []
+    real = deps.token_store.authenticate
+
+    def counting(db: Any, secret: str) -> Any:
+        lookups.append(secret)
+        return real(db, secret)
+
+    monkeypatch.setattr(deps.token_store, "authenticate", counting)
+    answer = _upload(strict, _zip_bytes(bundle_factory(), tmp_path), auth)
+    assert answer.status_code == 201 and len(lookups) == 1
+    answer = strict.put(
+        f"{V1}/skills/reach_b/aliases/prod", json={"version": 1}, headers=auth["write"]
+    )
+    assert answer.status_code == 200 and len(lookups) == 2
+    assert strict.get(f"{V1}/skills/reach_b", headers=auth["read"]).status_code == 200
+    assert len(lookups) == 3
+
+
+def test_a_request_head_over_the_limit_is_431_with_the_error_shape(
+    strict: TestClient, api_settings: Any, error_of: ErrorOf
+) -> None:
+    limit = api_settings.max_header_bytes
+    answer = strict.get(f"{V1}/healthz", headers={"X-Pad": "a" * limit})
+    assert answer.status_code == 431
+    error = error_of(answer)
+    assert error["code"] == "request_header_fields_too_large"
+    assert error["details"]["limit"] == limit
+    assert strict.get(f"{V1}/healthz", headers={"X-Pad": "a" * (limit // 2)}).status_code == 200
+
+
+# -- class 8: temporary files in the registry's own directory -----------------------------
+
+
+def _leftover(directory: Path, name: str, size: int) -> Path:
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / name
+    path.write_bytes(b"\0" * size)
+    return path
+
+
+def test_start_up_removes_the_temporary_files_of_dead_servers_only(
+    api_settings: Any, app: FastAPI
+) -> None:
+    from skillbank.api import create_app
+
+    scratch = app.state.registry.scratch
+    assert scratch.path == Path(api_settings.temp_dir)
+    dead = _leftover(scratch.path, "skillbank-upload-dead.zip", 1000)
+    foreign = _leftover(scratch.path, "notes.txt", 10)
+    with scratch.file() as (alive, handle):  # held by a live upload (this process)
+        handle.write(b"in flight")
+        again = create_app(api_settings, app.state.registry)
+        assert not dead.exists()
+        assert alive.exists() and foreign.exists()
+    assert not alive.exists()
+    again.state.registry.db.dispose()
+
+
+def test_db_gc_removes_leftover_temporary_files_and_reports_them(
+    database_url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from skillbank.cli import main
+    from skillbank.registry import Database, migrate
+    from skillbank.registry.scratch import default_temp_dir
+
+    db = Database(database_url)
+    migrate.upgrade(db)
+    db.dispose()
+    directory = default_temp_dir(database_url)
+    if database_url.startswith("sqlite"):
+        assert directory == tmp_path / "registry.tmp"
+    left = [_leftover(directory, f"skillbank-upload-{i}.zip", 100 * (i + 1)) for i in range(3)]
+    try:
+        assert main(["db", "gc", "--database-url", database_url, "--json"]) == 0
+        report = json.loads(capsys.readouterr().out)
+        assert report["temp_files_removed"] == 3 and report["temp_bytes_removed"] == 600
+        assert not any(path.exists() for path in left)
+        assert main(["db", "gc", "--database-url", database_url, "--json"]) == 0
+        assert json.loads(capsys.readouterr().out)["temp_files_removed"] == 0
+    finally:
+        shutil.rmtree(directory, ignore_errors=True)
+
+
+def test_an_upload_is_written_to_a_locked_file_of_the_registry_directory(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    registry = app.state.registry
+    seen: list[tuple[Path, int, int]] = []
+    real = registry.register_bundle
+
+    def watching(path: Path, *args: Any) -> Any:
+        seen.append((path, path.stat().st_size, registry.scratch.clean().files_removed))
+        return real(path, *args)
+
+    monkeypatch.setattr(registry, "register_bundle", watching)
+    data = _zip_bytes(bundle_factory(), tmp_path)
+    assert _upload(strict, data, auth).status_code == 201
+    [(path, size, cleaned)] = seen
+    assert path.parent == registry.scratch.path and size == len(data)
+    assert cleaned == 0  # a cleaner running meanwhile leaves it alone
+    assert list(registry.scratch.path.iterdir()) == []  # and it is gone afterwards
+    refused = _upload(strict, b"not a zip", auth)
+    assert refused.status_code == 422 and list(registry.scratch.path.iterdir()) == []

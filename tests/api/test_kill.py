@@ -90,6 +90,7 @@ def server(database_url: str, tmp_path: Path) -> Iterator[tuple[Server, str]]:
         **os.environ,
         "SKILLBANK_DATABASE_URL": database_url,
         "SKILLBANK_CHUNK_SIZE": str(256 * 1024),
+        "SKILLBANK_TEMP_DIR": str(tmp_path / "registry-tmp"),
     }
     env["PYTHONPATH"] = os.pathsep.join([str(Path.cwd()), env.get("PYTHONPATH", "")])
     _cli(env, "db", "upgrade")
@@ -145,7 +146,11 @@ def test_kill_mid_upload_leaves_nothing(
     time.sleep(0.5)  # the server is now blocked reading the rest of the body
     srv.kill()
     sock.close()
+    scratch = Path(srv.env["SKILLBANK_TEMP_DIR"])
+    [left] = scratch.iterdir()  # the upload's temporary file, which nobody removed
+    assert left.stat().st_size > 0
     srv.start()
+    assert list(scratch.iterdir()) == []  # removed at start-up
     assert httpx.get(f"{srv.url}/api/v1/skills").json() == {"data": [], "count": 0}
     assert httpx.get(f"{srv.url}/api/v1/skills/reach_b").status_code == 404
     version = _register(srv.url, token, path)
