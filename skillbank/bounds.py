@@ -2,7 +2,8 @@
 
 * :data:`MAX_NESTING_DEPTH` bounds how deeply parsed input may nest: the parentheses of a
   composition query, the syntax tree of a TLTL spec, the values of any JSON document read from
-  a bundle (manifests, ``metrics.json``, safetensors headers, policy manifests). What is
+  a bundle (manifests, ``metrics.json``, safetensors headers, policy manifests) or sent as a
+  request body (checked by the request guard, :mod:`skillbank.api.guard`). What is
   admitted is then handled by recursive code (printers, checkers, pydantic's serialiser, which
   stops at about 255 levels) inside Python's default recursion limit; deeper input is refused
   as invalid (422) instead of ending in a ``RecursionError`` (500).
@@ -15,7 +16,7 @@ from __future__ import annotations
 import itertools
 import re
 
-from skillbank.errors import ArtifactError, InvalidRequestError
+from skillbank.errors import ArtifactError, InvalidRequestError, SkillbankError
 
 MAX_NESTING_DEPTH = 200
 MAX_DB_INT = 2**31 - 1
@@ -35,15 +36,15 @@ def json_depth(text: str) -> int:
     return max(itertools.accumulate(map(_STEP.__getitem__, brackets)), default=0)
 
 
-def check_json_depth(text: str, what: str) -> None:
-    """Refuse a JSON document whose values nest deeper than :data:`MAX_NESTING_DEPTH`.
+def check_json_depth(text: str, what: str, error: type[SkillbankError] = ArtifactError) -> None:
+    """Refuse (``error``) a JSON document whose values nest deeper than :data:`MAX_NESTING_DEPTH`.
 
-    The document's own object (a manifest, a header) is not counted, so that a document may
-    hold what a query or a spec nested to the bound becomes (an acceptance tree, say).
+    The document's own object (a manifest, a header, a request body) is not counted, so that a
+    document may hold what a query or a spec nested to the bound becomes (an acceptance tree).
     """
     depth = json_depth(text) - 1
     if depth > MAX_NESTING_DEPTH:
-        raise ArtifactError(
+        raise error(
             f"{what} nests {depth} levels deep; at most {MAX_NESTING_DEPTH} are accepted",
             depth=depth,
             max_depth=MAX_NESTING_DEPTH,

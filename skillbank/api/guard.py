@@ -15,7 +15,9 @@ then the route is known (``scope["route"]``), and before handing over a single b
   whose ``Content-Length`` exceeds it.
 
 While the body is read it counts the bytes as they arrive, so that a body without a length
-(chunked) is refused as soon as it crosses the limit. A refusal is answered by the guard itself
+(chunked) is refused as soon as it crosses the limit; a JSON body is held back at its end until
+its nesting is checked against :data:`skillbank.bounds.MAX_NESTING_DEPTH` (422 beyond), before
+the app's parser recurses into it. A refusal is answered by the guard itself
 in the error shape (431, 413, 401, 403), whatever the app makes of the exception it sees
 meanwhile. Any answer given before the body was read to its end closes the connection, so that
 the server does not go on reading what nobody will use.
@@ -31,8 +33,14 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from skillbank.api.deps import decide_access, scopes_required
 from skillbank.api.errors import error_response
 from skillbank.api.upload import body_limit
+from skillbank.bounds import check_json_depth
 from skillbank.config import Settings
-from skillbank.errors import LimitExceededError, RequestHeadTooLargeError, SkillbankError
+from skillbank.errors import (
+    InvalidRequestError,
+    LimitExceededError,
+    RequestHeadTooLargeError,
+    SkillbankError,
+)
 from skillbank.registry import Registry
 
 
@@ -65,6 +73,16 @@ def _head_size(scope: Scope) -> int:
     return line + sum(len(name) + len(value) + 4 for name, value in scope["headers"])
 
 
+def _is_json(scope: Scope) -> bool:
+    """Whether the body is one the app parses as JSON (FastAPI's rule: ``application/*json``)."""
+    for name, value in scope["headers"]:
+        if name == b"content-type":
+            kind: str = value.decode("latin-1").split(";", 1)[0].strip().lower()
+            main, _, sub = kind.partition("/")
+            return main == "application" and (sub == "json" or sub.endswith("+json"))
+    return False
+
+
 def _has_body(scope: Scope) -> bool:
     declared = _declared_length(scope)
     if declared is not None:
@@ -81,6 +99,7 @@ class _Exchange:
         self.limit: int | None = None  # set when the app first asks for the body
         self.received = 0
         self.body_done = not _has_body(scope)
+        self.json: list[bytes] | None = [] if _is_json(scope) else None  # kept to be checked
         self.refusal: SkillbankError | None = None
         self.started = False  # whether an answer has begun (the app's or the guard's)
         self.answered = False  # whether the guard gave it
@@ -138,9 +157,23 @@ class _Exchange:
             self.received += len(message.get("body", b""))
             if self.limit is not None and self.received > self.limit:
                 raise self._too_large("the body")
+            if self.json is not None:
+                self.json.append(message.get("body", b""))
             if not message.get("more_body", False):
                 self.body_done = True
+                self._check_nesting()
         return message
+
+    def _check_nesting(self) -> None:
+        """Refuse a JSON body nested beyond the bound before the app's parser recurses into it."""
+        if self.json is None:
+            return
+        text = b"".join(self.json).decode("utf-8", errors="replace")
+        self.json = None
+        try:
+            check_json_depth(text, "the request body", InvalidRequestError)
+        except SkillbankError as exc:
+            raise self._refuse(exc) from None
 
     async def send(self, message: Message) -> None:
         if self.refusal is not None and not self.started:

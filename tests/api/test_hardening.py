@@ -263,6 +263,48 @@ def test_manifest_nested_to_the_bound_is_stored_and_reads_back(
     assert again.status_code == 200 and again.json()["training_record"] == record
 
 
+def _nested_options(levels: int, field: str = "formula") -> str:
+    return f'{{"{field}": "reach_b", "options": {{"x": ' + "[" * levels + "]" * levels + "}}"
+
+
+@pytest.mark.parametrize("levels", [MAX_NESTING_DEPTH, 990, 100_000])
+@pytest.mark.parametrize("route", ["/compositions", "/validations"])
+def test_a_json_body_nested_beyond_the_bound_is_422(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    levels: int,
+    route: str,
+) -> None:
+    _register(app, bundle_factory(), tmp_path)
+    before = _counts(app)
+    headers = {**auth["write"], "Content-Type": "application/json"}
+    body = _nested_options(levels, "skill" if route == "/validations" else "formula")
+    answer = strict.post(V1 + route, content=body, headers=headers)
+    error = _refused(answer, error_of, "validation_error", before, app)
+    assert error["details"] == {"depth": levels + 1, "max_depth": MAX_NESTING_DEPTH}
+    assert f"the request body nests {levels + 1} levels deep" in error["message"]
+
+
+def test_a_json_body_nested_to_the_bound_reaches_the_route(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+) -> None:
+    _register(app, bundle_factory(), tmp_path)
+    headers = {**auth["write"], "Content-Type": "application/json"}
+    body = _nested_options(MAX_NESTING_DEPTH - 1)  # options, x and the arrays: the bound
+    answer = strict.post(f"{V1}/compositions", content=body, headers=headers)
+    assert answer.status_code in (200, 202, 422), answer.text
+    assert "nests" not in answer.text  # whatever the route says of it, the guard let it pass
+
+
 # -- class 4: integers that reach the database --------------------------------------------
 
 
