@@ -9,12 +9,18 @@ created per test (named after the xdist worker) and dropped afterwards.
 from __future__ import annotations
 
 import os
-import uuid
 from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 import pytest
+from backends import (
+    POSTGRES_URL,
+    create_pg_database,
+    drop_pg_database,
+    fresh_database_name,
+    postgres_available,
+)
 
 from skillbank.skills.bundle import BundleManifest, SkillBundle
 
@@ -26,9 +32,6 @@ GRID_PREDICATES = {
     "g": "(4 < x < 6) & (4 < y < 6)",
     "b": "(1 < x < 3) & (6 < y < 8)",
 }
-POSTGRES_URL = os.environ.get(
-    "SKILLBANK_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test"
-)
 
 
 def grid_signature() -> Any:
@@ -143,42 +146,10 @@ def bundle_factory() -> Callable[..., SkillBundle]:
     return make_bundle
 
 
-def _postgres_available() -> bool:
-    import sqlalchemy as sa
-
-    try:
-        engine = sa.create_engine(POSTGRES_URL)
-        with engine.connect():
-            pass
-        engine.dispose()
-    except Exception:
-        return False
-    return True
-
-
 @pytest.fixture(scope="session")
 def postgres_ok() -> bool:
     """Whether the PostgreSQL test server answers."""
-    return _postgres_available()
-
-
-def _create_pg_database(name: str) -> str:
-    import sqlalchemy as sa
-
-    admin = sa.create_engine(POSTGRES_URL, isolation_level="AUTOCOMMIT")
-    with admin.connect() as conn:
-        conn.execute(sa.text(f'CREATE DATABASE "{name}"'))
-    admin.dispose()
-    return str(sa.make_url(POSTGRES_URL).set(database=name).render_as_string(hide_password=False))
-
-
-def _drop_pg_database(name: str) -> None:
-    import sqlalchemy as sa
-
-    admin = sa.create_engine(POSTGRES_URL, isolation_level="AUTOCOMMIT")
-    with admin.connect() as conn:
-        conn.execute(sa.text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-    admin.dispose()
+    return postgres_available()
 
 
 @pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
@@ -191,13 +162,12 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Any, postgres_ok: boo
         if os.environ.get("SKILLBANK_REQUIRE_POSTGRES"):
             pytest.fail(f"PostgreSQL not reachable at {POSTGRES_URL} (required in CI)")
         pytest.skip(f"PostgreSQL not reachable at {POSTGRES_URL}")
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
-    name = f"skillbank_test_{worker}_{uuid.uuid4().hex[:10]}"
-    url = _create_pg_database(name)
+    name = fresh_database_name()
+    url = create_pg_database(name)
     try:
         yield url
     finally:
-        _drop_pg_database(name)
+        drop_pg_database(name)
 
 
 @pytest.fixture

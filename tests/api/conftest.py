@@ -13,6 +13,7 @@ import pytest
 import uvicorn
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from hostile import error_shape
 
 from skillbank.api import create_app
 from skillbank.config import Settings
@@ -96,16 +97,7 @@ def live_server(app: FastAPI) -> Iterator[str]:
         sock.close()
 
 
-def _error_of(response: Any) -> dict[str, Any]:
-    body = response.json()
-    assert set(body) == {"error"}, body
-    assert set(body["error"]) == {"code", "message", "details"}, body
-    assert isinstance(body["error"]["message"], str) and body["error"]["message"]
-    assert isinstance(body["error"]["details"], dict)
-    return dict(body["error"])
-
-
 @pytest.fixture
 def error_of() -> Callable[[Any], dict[str, Any]]:
     """Checks an answer has the error shape; returns its error object."""
-    return _error_of
+    return error_shape

@@ -9,26 +9,22 @@ that must not be read are checked by driving the ASGI app directly and counting 
 from __future__ import annotations
 
 import asyncio
-import hashlib
-import io
 import json
 import shutil
 import stat
 import time
-import zipfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-import sqlalchemy as sa
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from hostile import counts, deep_header, deep_manifest, rezip, with_modes, zip_bytes
 
 from skillbank.bounds import MAX_DB_INT, MAX_NESTING_DEPTH
 from skillbank.errors import InvalidRequestError
-from skillbank.registry.models import Blob, Composition, Job, Skill, SkillVersion
 from skillbank.runtime import load_policy
 from skillbank.skills.bundle import SkillBundle, save_bundle
 
@@ -58,11 +54,7 @@ def solved() -> dict[str, SkillBundle]:
 
 
 def _counts(app: FastAPI) -> dict[str, int]:
-    with app.state.registry.db.session() as s:
-        return {
-            model.__tablename__: int(s.scalar(sa.select(sa.func.count()).select_from(model)) or 0)
-            for model in (Skill, SkillVersion, Blob, Composition, Job)
-        }
+    return counts(app.state.registry.db)
 
 
 def _register(app: FastAPI, bundle: SkillBundle, tmp_path: Path) -> None:
@@ -73,23 +65,6 @@ def _register(app: FastAPI, bundle: SkillBundle, tmp_path: Path) -> None:
 
 def _upload(client: TestClient, data: bytes, auth: dict[str, dict[str, str]]) -> Any:
     return client.post(f"{V1}/skills", files={"bundle": ("b.zip", data)}, headers=auth["write"])
-
-
-def _zip_bytes(bundle: SkillBundle, tmp_path: Path) -> bytes:
-    path = tmp_path / f"upload-{time.monotonic_ns()}.zip"
-    save_bundle(bundle, path)
-    return path.read_bytes()
-
-
-def _rezip(data: bytes, edit: Callable[[dict[str, bytes]], None]) -> bytes:
-    with zipfile.ZipFile(io.BytesIO(data)) as zf:
-        entries = {i.filename: zf.read(i) for i in zf.infolist()}
-    edit(entries)
-    out = io.BytesIO()
-    with zipfile.ZipFile(out, "w") as zf:
-        for name, content in entries.items():
-            zf.writestr(name, content)
-    return out.getvalue()
 
 
 def _alternating(levels: int, refs: tuple[str, str, str]) -> str:
@@ -193,33 +168,16 @@ def test_deeply_nested_spec_is_422(
         bundle.manifest.model_copy(update={"spec": spec}), bundle.critic, None, bundle.replay
     )
     before = _counts(app)
-    answer = _upload(strict, _zip_bytes(deep, tmp_path), auth)
+    answer = _upload(strict, zip_bytes(deep, tmp_path), auth)
     error = _refused(answer, error_of, "spec_syntax_error", before, app)
     assert f"nested more than {MAX_NESTING_DEPTH} levels" in error["message"]
-
-
-def _deep_manifest(entries: dict[str, bytes]) -> None:
-    text = entries["manifest.json"].decode().rstrip().rstrip("}")
-    entries["manifest.json"] = (text + ', "x": ' + "[" * 5000 + "]" * 5000 + "}").encode()
-
-
-def _deep_header(entries: dict[str, bytes]) -> None:
-    """A critic whose header nests deeply, vouched for by the manifest (so that it is read)."""
-    header = ('{"__metadata__": {"x": ' + "[" * 5000 + "]" * 5000 + "}}").encode()
-    critic = len(header).to_bytes(8, "little") + header
-    manifest = json.loads(entries["manifest.json"])
-    manifest["files"]["critic.safetensors"].update(
-        sha256=hashlib.sha256(critic).hexdigest(), size=len(critic)
-    )
-    entries["manifest.json"] = json.dumps(manifest).encode()
-    entries["critic.safetensors"] = critic
 
 
 @pytest.mark.parametrize(
     ("edit", "needle"),
     [
-        (_deep_manifest, "manifest.json nests 5000 levels deep"),
-        (_deep_header, "header of critic.safetensors nests 5001 levels deep"),
+        (deep_manifest, "manifest.json nests 5000 levels deep"),
+        (deep_header, "header of critic.safetensors nests 5001 levels deep"),
     ],
 )
 def test_deeply_nested_json_in_a_bundle_is_422(
@@ -232,7 +190,7 @@ def test_deeply_nested_json_in_a_bundle_is_422(
     edit: Callable[[dict[str, bytes]], None],
     needle: str,
 ) -> None:
-    data = _rezip(_zip_bytes(bundle_factory(), tmp_path), edit)
+    data = rezip(zip_bytes(bundle_factory(), tmp_path), edit)
     before = _counts(app)
     error = _refused(_upload(strict, data, auth), error_of, "artifact_error", before, app)
     assert needle in error["message"]
@@ -257,7 +215,7 @@ def test_manifest_nested_to_the_bound_is_stored_and_reads_back(
         None,
         bundle.replay,
     )
-    created = _upload(strict, _zip_bytes(nested, tmp_path), auth)
+    created = _upload(strict, zip_bytes(nested, tmp_path), auth)
     assert created.status_code == 201, created.text
     again = strict.get(f"{V1}/skills/reach_b/versions/1")
     assert again.status_code == 200 and again.json()["training_record"] == record
@@ -397,19 +355,6 @@ def test_the_registry_refuses_a_version_number_beyond_a_database_integer(
 # -- class 7: links in zips ---------------------------------------------------------------
 
 
-def _with_modes(data: bytes, modes: dict[str, int], extra: dict[str, bytes]) -> bytes:
-    with zipfile.ZipFile(io.BytesIO(data)) as zf:
-        entries = {i.filename: zf.read(i) for i in zf.infolist()}
-    out = io.BytesIO()
-    with zipfile.ZipFile(out, "w") as zf:
-        for name, content in {**entries, **extra}.items():
-            info = zipfile.ZipInfo(name)
-            info.create_system = 3
-            info.external_attr = modes.get(name, stat.S_IFREG | 0o644) << 16
-            zf.writestr(info, content)
-    return out.getvalue()
-
-
 @pytest.mark.parametrize(
     ("modes", "extra", "needle"),
     [
@@ -430,12 +375,12 @@ def test_zip_entries_marked_as_links_are_refused_at_upload(
     extra: dict[str, bytes],
     needle: str,
 ) -> None:
-    data = _zip_bytes(bundle_factory(), tmp_path)
+    data = zip_bytes(bundle_factory(), tmp_path)
     before = _counts(app)
-    answer = _upload(strict, _with_modes(data, modes, extra), auth)
+    answer = _upload(strict, with_modes(data, modes, extra), auth)
     error = _refused(answer, error_of, "artifact_error", before, app)
     assert needle in error["message"]
-    assert _upload(strict, _with_modes(data, {}, {}), auth).status_code == 201
+    assert _upload(strict, with_modes(data, {}, {}), auth).status_code == 201
 
 
 # -- class 9: conditional downloads and HEAD ----------------------------------------------
@@ -655,7 +600,7 @@ def test_an_upload_within_the_upload_limit_passes_the_body_limit(
     bundle_factory: Any,
     tmp_path: Path,
 ) -> None:
-    data = _zip_bytes(bundle_factory(replay_scale=4000), tmp_path)
+    data = zip_bytes(bundle_factory(replay_scale=4000), tmp_path)
     assert api_settings.max_body_bytes < len(data) < api_settings.max_upload_bytes
     assert _upload(strict, data, auth).status_code == 201
 
@@ -678,7 +623,7 @@ def test_the_token_is_looked_up_once_per_request(
         return real(db, secret)
 
     monkeypatch.setattr(deps.token_store, "authenticate", counting)
-    answer = _upload(strict, _zip_bytes(bundle_factory(), tmp_path), auth)
+    answer = _upload(strict, zip_bytes(bundle_factory(), tmp_path), auth)
     assert answer.status_code == 201 and len(lookups) == 1
     answer = strict.put(
         f"{V1}/skills/reach_b/aliases/prod", json={"version": 1}, headers=auth["write"]
@@ -770,7 +715,7 @@ def test_an_upload_is_written_to_a_locked_file_of_the_registry_directory(
         return real(path, *args)
 
     monkeypatch.setattr(registry, "register_bundle", watching)
-    data = _zip_bytes(bundle_factory(), tmp_path)
+    data = zip_bytes(bundle_factory(), tmp_path)
     assert _upload(strict, data, auth).status_code == 201
     [(path, size, cleaned)] = seen
     assert path.parent == registry.scratch.path and size == len(data)

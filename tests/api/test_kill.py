@@ -1,14 +1,11 @@
-"""A registration killed with SIGKILL leaves nothing half-registered; the next one works."""
+"""A registration killed with SIGKILL leaves nothing half-registered (and its temporary file
+is removed at the next start); the next one works."""
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
-import signal
 import socket
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,85 +13,18 @@ from typing import Any
 
 import httpx
 import pytest
+from serving import Server, cli, server_env
 
 from skillbank.skills.bundle import save_bundle
 
 BOUNDARY = "killtestboundary"
 
 
-def _cli(env: dict[str, str], *args: str) -> str:
-    done = subprocess.run(
-        [sys.executable, "-m", "skillbank.cli", *args],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert done.returncode == 0, done.stderr
-    return done.stdout
-
-
-class Server:
-    """`skillbank serve` in a subprocess."""
-
-    def __init__(self, env: dict[str, str]) -> None:
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            self.port = s.getsockname()[1]
-        self.env = env
-        self.proc: subprocess.Popen[bytes] | None = None
-
-    @property
-    def url(self) -> str:
-        return f"http://127.0.0.1:{self.port}"
-
-    def start(self) -> None:
-        self.proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "skillbank.cli",
-                "serve",
-                "--port",
-                str(self.port),
-                "--log-level",
-                "warning",
-            ],
-            env=self.env,
-        )
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            try:
-                if httpx.get(f"{self.url}/api/v1/healthz", timeout=2).status_code == 200:
-                    return
-            except httpx.TransportError:
-                pass
-            assert self.proc.poll() is None, "server exited"
-            time.sleep(0.1)
-        raise RuntimeError("server did not start")
-
-    def kill(self) -> None:
-        assert self.proc is not None
-        os.kill(self.proc.pid, signal.SIGKILL)
-        self.proc.wait(timeout=30)
-
-    def stop(self) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.terminate()
-            self.proc.wait(timeout=30)
-
-
 @pytest.fixture
 def server(database_url: str, tmp_path: Path) -> Iterator[tuple[Server, str]]:
-    env = {
-        **os.environ,
-        "SKILLBANK_DATABASE_URL": database_url,
-        "SKILLBANK_CHUNK_SIZE": str(256 * 1024),
-        "SKILLBANK_TEMP_DIR": str(tmp_path / "registry-tmp"),
-    }
-    env["PYTHONPATH"] = os.pathsep.join([str(Path.cwd()), env.get("PYTHONPATH", "")])
-    _cli(env, "db", "upgrade")
-    token = json.loads(_cli(env, "token", "create", "--scope", "write", "--json"))["token"]
+    env = server_env(database_url, chunk_size=256 * 1024, temp_dir=tmp_path / "registry-tmp")
+    cli(env, "db", "upgrade")
+    token = json.loads(cli(env, "token", "create", "--scope", "write", "--json"))["token"]
     srv = Server(env)
     srv.start()
     try:
@@ -178,7 +108,7 @@ def test_kill_after_upload_is_all_or_nothing(
     version = _register(srv.url, token, path)
     assert version["version"] == listing["count"] + 1
     srv.stop()
-    report = json.loads(_cli(srv.env, "db", "gc", "--grace-seconds", "0", "--json"))
+    report = json.loads(cli(srv.env, "db", "gc", "--grace-seconds", "0", "--json"))
     assert report["blobs_removed"] >= 0
     srv.start()
     served = httpx.get(
