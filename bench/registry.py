@@ -88,7 +88,7 @@ def grid_bundle(replay_bytes: int, name: str = "reach_b") -> SkillBundle:
     return SkillBundle(manifest, critic, None, replay)
 
 
-def _rss_kib(pid: int, field: str = "VmRSS") -> int:
+def rss_kib(pid: int, field: str = "VmRSS") -> int:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith(field + ":"):
             return int(line.split()[1])
@@ -104,7 +104,7 @@ class RssSampler:
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            self.peak = max(self.peak, _rss_kib(self.pid))
+            self.peak = max(self.peak, rss_kib(self.pid))
             time.sleep(0.002)
 
     def __enter__(self) -> RssSampler:
@@ -114,7 +114,7 @@ class RssSampler:
     def __exit__(self, *exc: object) -> None:
         self._stop.set()
         self._thread.join()
-        self.peak = max(self.peak, _rss_kib(self.pid, "VmHWM"))
+        self.peak = max(self.peak, rss_kib(self.pid, "VmHWM"))
 
 
 class Server:
@@ -166,7 +166,7 @@ class Server:
         """Reset the kernel's peak-RSS counter (when allowed); the idle RSS in KiB."""
         with contextlib.suppress(OSError):
             Path(f"/proc/{self.proc.pid}/clear_refs").write_text("5")
-        return _rss_kib(self.proc.pid)
+        return rss_kib(self.proc.pid)
 
     def stop(self) -> None:
         self.proc.terminate()
@@ -242,7 +242,7 @@ def latency(server: Server, small: Path, clients: int, per_client: int) -> dict[
     }
 
 
-def _pg_database() -> tuple[str, str] | None:
+def create_pg_database() -> tuple[str, str] | None:
     import sqlalchemy as sa
 
     name = f"skillbank_bench_{os.getpid()}"
@@ -258,7 +258,7 @@ def _pg_database() -> tuple[str, str] | None:
     return name, url
 
 
-def _drop_pg(name: str) -> None:
+def drop_pg_database(name: str) -> None:
     import sqlalchemy as sa
 
     admin = sa.create_engine(PG_URL, isolation_level="AUTOCOMMIT")
@@ -302,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
         save_bundle(grid_bundle(args.replay_mib * MiB), big)
         save_bundle(grid_bundle(64 * 1024), small)
         backends = [("sqlite", f"sqlite:///{work / 'bench.db'}", None)]
-        pg = None if args.no_postgres else _pg_database()
+        pg = None if args.no_postgres else create_pg_database()
         if pg is not None:
             backends.append(("postgresql", pg[1], pg[0]))
         print(f"bundle {big.stat().st_size / MiB:.1f} MiB, chunk {args.chunk_mib} MiB")
@@ -315,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
             finally:
                 server.stop()
                 if pg_name:
-                    _drop_pg(pg_name)
+                    drop_pg_database(pg_name)
             report(label, copy, t, lat, 4 * args.chunk_mib, args.clients)
     return 0
 
