@@ -128,14 +128,16 @@ async def client_loop(
     tally: Tally,
     deadline: float,
     rng: random.Random,
+    only: frozenset[str] = frozenset(),
 ) -> None:
-    """One client: requests drawn from :data:`MIX` until ``deadline``."""
-    kinds, weights = list(MIX), list(MIX.values())
+    """One client: requests drawn from :data:`MIX` (restricted to ``only``) until ``deadline``."""
+    kinds = [k for k in MIX if not only or k in only]
+    weights = [MIX[k] for k in kinds]
     while time.monotonic() < deadline:
         kind = rng.choices(kinds, weights)[0]
         name = rng.choice(list(SKILLS))
         if kind == "composition" and not tally.compositions:
-            kind = "list"
+            kind = "skill"
         start = time.perf_counter()
         try:
             if kind == "list":
@@ -171,7 +173,8 @@ async def soak(url: str, token: str, bundles: dict[str, bytes], args: argparse.N
     async with httpx.AsyncClient(base_url=url, headers=headers, limits=limits, timeout=120) as http:
         deadline = time.monotonic() + args.duration
         rngs = [random.Random(args.seed * 1000 + i) for i in range(args.clients)]
-        await asyncio.gather(*(client_loop(http, bundles, tally, deadline, r) for r in rngs))
+        only = frozenset(args.only.split(",")) if args.only else frozenset()
+        await asyncio.gather(*(client_loop(http, bundles, tally, deadline, r, only) for r in rngs))
     return tally
 
 
@@ -237,6 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--database-url", help="an existing database (migrated first)")
     parser.add_argument("--postgres", action="store_true", help="a fresh PostgreSQL database")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--only", help=f"comma-separated kinds to send, of {','.join(MIX)}")
     parser.add_argument("--rss-every", type=float, default=5.0, help="seconds between samples")
     parser.add_argument("--rss-growth-mib", type=float, default=64.0, help="growth flagged")
     args = parser.parse_args(argv)
