@@ -6,6 +6,7 @@ Used by the tests that kill a server (``tests/api/test_kill.py``) and by the att
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import select
@@ -15,6 +16,8 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,6 +49,13 @@ def cli(env: dict[str, str], *args: str) -> str:
     )
     assert done.returncode == 0, done.stderr
     return done.stdout
+
+
+@contextlib.contextmanager
+def cli_in_background(env: dict[str, str], *args: str) -> Iterator[Future[str]]:
+    """Run ``skillbank *args`` while the block runs; its output, once the block is left."""
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        yield pool.submit(cli, env, *args)
 
 
 def free_port() -> int:

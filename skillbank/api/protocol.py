@@ -1,11 +1,15 @@
 """The HTTP protocol of ``skillbank serve``: uvicorn's h11 one, its errors in the error shape.
 
 A request the HTTP parser refuses never reaches the app: uvicorn answers it itself, in plain
-text, with 400 for every cause. The commonest cause from a client is a request head larger than
-uvicorn's ``h11_max_incomplete_event_size`` (``Settings.max_header_bytes``, 16 KiB), for which
-HTTP has 431. :class:`SkillbankH11Protocol` answers these with the JSON error shape and 431 when
-the head was too large. It replaces only ``send_400_response``, uvicorn's answer to a request
-h11 cannot parse; everything else is uvicorn's.
+text, with 400 for every cause. The commonest cause from a client is a request head that h11
+has to wait for beyond ``h11_max_incomplete_event_size`` (``Settings.max_header_bytes``, 16
+KiB), for which HTTP has 431. :class:`SkillbankH11Protocol` answers these with the JSON error
+shape, and 431 when the head was too large. It replaces only ``send_400_response``, uvicorn's
+answer to a request h11 cannot parse; everything else is uvicorn's.
+
+h11 applies its limit only to an incomplete head: one that arrives whole in one read of the
+socket (up to 256 KiB) is parsed whatever its length. Those reach the app, where the request
+guard (:mod:`skillbank.api.guard`) refuses them with the same 431.
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ from backends import (
     fresh_database_name,
     postgres_available,
 )
-from serving import Server, cli, server_env
+from serving import Server, cli, cli_in_background, server_env
 
 from skillbank.registry import Database
 
@@ -51,10 +51,15 @@ def target(
     server = Server(env)
     db: Database | None = None
     try:
+        create_token = ["token", "create", "--scope", "write", "--quiet"]
         if pg_name is not None:
             cli(env, "db", "upgrade")  # serve migrates SQLite itself, never PostgreSQL
-        server.start()
-        token = cli(env, "token", "create", "--scope", "write", "--quiet").strip()
+            with cli_in_background(env, *create_token) as pending:  # while the server starts
+                server.start()
+            token = pending.result().strip()
+        else:
+            server.start()
+            token = cli(env, *create_token).strip()
         db = Database(url)
         yield Target(server, token, db, tmp / "registry-tmp", request.param)
     finally:
