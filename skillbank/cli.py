@@ -289,6 +289,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from skillbank.api import create_app
+    from skillbank.api.protocol import SkillbankH11Protocol
     from skillbank.api.serve import PARENT_ENV
 
     settings = load_settings(args)
@@ -299,10 +300,15 @@ def cmd_serve(args: argparse.Namespace) -> int:
     host = args.host or settings.host
     port = settings.port if args.port is None else args.port
     base = f"http://{_url_host(host)}:{port}"
+    # protocol errors (an oversized head among them) answered in the error shape
+    protocol = {
+        "http": SkillbankH11Protocol,
+        "h11_max_incomplete_event_size": settings.max_header_bytes,
+    }
     if processes == 1:
         app = create_app(settings)
         print(f"skillbank API at {base}{API_PATH}, docs at {base}{DOCS_PATH}", file=sys.stderr)
-        uvicorn.run(app, host=host, port=port, log_level=args.log_level)
+        uvicorn.run(app, host=host, port=port, log_level=args.log_level, **protocol)
         return 0
     # Prepare the database once here (an SQLite file is created or upgraded, a PostgreSQL
     # schema not at head refused) before the processes start; they read these settings.
@@ -320,6 +326,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         host=host,
         port=port,
         log_level=args.log_level,
+        **protocol,
     )
     return 0
 
@@ -339,6 +346,7 @@ def _database(args: argparse.Namespace) -> Any:
 def cmd_db(args: argparse.Namespace) -> int:
     """db upgrade | downgrade | current | gc."""
     from skillbank.registry import BlobStore, migrate
+    from skillbank.registry.scratch import ScratchDir, temp_dir_of
 
     # gc needs the tables; the migration commands are what brings them
     db = open_registry(args, "db gc").db if args.db_command == "gc" else _database(args)
@@ -353,8 +361,14 @@ def cmd_db(args: argparse.Namespace) -> int:
                 settings.blob_gc_grace_seconds if args.grace_seconds is None else args.grace_seconds
             )
             report = BlobStore(db, settings.chunk_size).gc(grace)
-            removed = {"blobs_removed": report.blobs_removed, "bytes_removed": report.bytes_removed}
-            emit(args, removed, [removed], ["blobs_removed", "bytes_removed"])
+            cleaned = ScratchDir(temp_dir_of(settings)).clean()
+            removed = {
+                "blobs_removed": report.blobs_removed,
+                "bytes_removed": report.bytes_removed,
+                "temp_files_removed": cleaned.files_removed,
+                "temp_bytes_removed": cleaned.bytes_removed,
+            }
+            emit(args, removed, [removed], list(removed))
             return 0
         data = {"current": migrate.current_revision(db), "head": migrate.head_revision()}
         emit(args, data, [data], ["current", "head"])
@@ -478,8 +492,10 @@ def _register_builtin(groups: Groups) -> None:
     lazy_help(
         serve,
         workers,
-        lambda: "server processes sharing the port, each with its own $SKILLBANK_WORKERS job "
-        f"threads (default: the cores this machine gives, here {_default_processes()})",
+        lambda: (
+            "server processes sharing the port, each with its own $SKILLBANK_WORKERS job "
+            f"threads (default: the cores this machine gives, here {_default_processes()})"
+        ),
     )
     _add_db_option(serve)
     serve.set_defaults(func=cmd_serve)
@@ -497,7 +513,7 @@ def _register_builtin(groups: Groups) -> None:
         p.set_defaults(func=cmd_db)
     for name, text in (
         ("current", "show the schema revision"),
-        ("gc", "remove blobs no version uses"),
+        ("gc", "remove blobs no version uses and temporary files of killed servers"),
     ):
         p = db_sub.add_parser(name, help=text)
         _add_db_option(p)

@@ -41,6 +41,7 @@ STATUS_BY_ERROR: dict[type[e.SkillbankError], int] = {
     e.AuthError: 401,
     e.PermissionDeniedError: 403,
     e.LimitExceededError: 413,
+    e.RequestHeadTooLargeError: 431,
     e.InvalidRequestError: 422,
     e.DatabaseError: 503,
     e.SkillbankError: 400,
@@ -58,6 +59,7 @@ _HTTP_CODES = {
     415: "unsupported_media_type",
     416: "range_not_satisfiable",
     422: "validation_error",
+    431: "request_header_fields_too_large",
 }
 
 _DESCRIPTIONS = {
@@ -66,7 +68,7 @@ _DESCRIPTIONS = {
     403: "The token lacks the scope this request needs",
     404: "No such skill, version, alias or resource (with close matches)",
     409: "Conflicts with the registry's state",
-    413: "Upload larger than the configured limit",
+    413: "Request body or upload larger than the configured limit",
     416: "Requested range not satisfiable",
     422: "Invalid input (request, bundle, spec or FSPA), with the reason",
     503: "Database unreachable or schema not at head",
@@ -113,13 +115,17 @@ def _json(status: int, body: dict[str, Any], headers: dict[str, str] | None = No
     return JSONResponse(status_code=status, content=body, headers=headers)
 
 
-async def _domain_error(_request: Request, raised: Exception) -> JSONResponse:
-    exc = cast(e.SkillbankError, raised)  # registered for this class only
+def error_response(exc: e.SkillbankError) -> JSONResponse:
+    """The answer to a domain error: its status from the table, the error shape."""
     status = status_for(exc)
     headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
     if status >= 500:
         logger.error("%s: %s", type(exc).__name__, exc)
     return _json(status, error_body(exc.code, exc.message, exc.details), headers)
+
+
+async def _domain_error(_request: Request, raised: Exception) -> JSONResponse:
+    return error_response(cast(e.SkillbankError, raised))  # registered for this class only
 
 
 async def _validation_error(_request: Request, raised: Exception) -> JSONResponse:

@@ -6,12 +6,14 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
 import uvicorn
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from hostile import error_shape
 
 from skillbank.api import create_app
 from skillbank.config import Settings
@@ -21,9 +23,14 @@ MAX_UPLOAD = 8 * 1024 * 1024
 
 
 @pytest.fixture
-def api_settings(database_url: str) -> Settings:
+def api_settings(database_url: str, tmp_path: Path) -> Settings:
     """Settings on the test database, with a small upload limit and chunk size."""
-    return Settings(database_url=database_url, max_upload_bytes=MAX_UPLOAD, chunk_size=64 * 1024)
+    return Settings(
+        database_url=database_url,
+        max_upload_bytes=MAX_UPLOAD,
+        chunk_size=64 * 1024,
+        temp_dir=str(tmp_path / "registry-tmp"),
+    )
 
 
 @pytest.fixture
@@ -90,16 +97,7 @@ def live_server(app: FastAPI) -> Iterator[str]:
         sock.close()
 
 
-def _error_of(response: Any) -> dict[str, Any]:
-    body = response.json()
-    assert set(body) == {"error"}, body
-    assert set(body["error"]) == {"code", "message", "details"}, body
-    assert isinstance(body["error"]["message"], str) and body["error"]["message"]
-    assert isinstance(body["error"]["details"], dict)
-    return dict(body["error"])
-
-
 @pytest.fixture
 def error_of() -> Callable[[Any], dict[str, Any]]:
     """Checks an answer has the error shape; returns its error object."""
-    return _error_of
+    return error_shape

@@ -202,8 +202,12 @@ def test_serve_prints_where_the_api_and_its_docs_are(
         "skillbank API at http://127.0.0.1:8123/api/v1, docs at http://127.0.0.1:8123/api/v1/docs"
     )
     serve = ["serve", "--port", "8123", "--database-url", url]
+    from skillbank.api.protocol import SkillbankH11Protocol
+
+    protocol = {"http": SkillbankH11Protocol, "h11_max_incomplete_event_size": 16 * 1024}
     status, _, err = _run(capsys, *serve, "--workers", "1")
-    assert status == 0 and ran == {"host": "127.0.0.1", "port": 8123, "log_level": "info"}
+    assert status == 0
+    assert ran == {"host": "127.0.0.1", "port": 8123, "log_level": "info", **protocol}
     assert err.splitlines() == [f"database: {url}", where]
     ran.clear()
     status, _, err = _run(capsys, *serve, "--workers", "3")
@@ -213,6 +217,7 @@ def test_serve_prints_where_the_api_and_its_docs_are(
         "log_level": "info",
         "factory": True,
         "workers": 3,
+        **protocol,
     }
     assert err.splitlines() == [f"database: {url}", f"{where} (3 processes)"]
     assert _run(capsys, *serve, "--workers", "0")[0] != 0
