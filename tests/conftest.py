@@ -64,6 +64,15 @@ TABULAR_ARCH = {
     "height": 10,
     "order": "y_major",
 }
+#: A training record as skillbank.skills.record.TrainingRecord writes it (and reads it back).
+TRAINING_RECORD = {
+    "algorithm": "tabular_q",
+    "budget": 10,
+    "wall_time_s": 0.5,
+    "eval_episodes": 10,
+    "eval_success_rate": 1.0,
+    "eval_mean_return": 1.0,
+}
 ACTOR_ARCH = {
     "obs_dim": 2,
     "action_dim": 1,
@@ -121,7 +130,7 @@ def make_bundle(
         actor={"kind": "deterministic", "arch": ACTOR_ARCH | {"n_fspa_states": n_q}}
         if with_actor
         else None,
-        training_record={"episodes": 10, "success_rate": 1.0},
+        training_record=TRAINING_RECORD,
     )
     critic = {"table": rng.random((GRID_CELLS, n_q, GRID_ACTIONS), dtype=np.float32)}
     replay = {

@@ -5,6 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
+from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from skillbank.bounds import MAX_DB_INT
@@ -189,6 +190,23 @@ class SkillPage(_Model):
 
     data: list[SkillRead]
     count: int
+
+
+def render(model: BaseModel) -> bytes:
+    """The body of the answer of a route returning ``model`` (its JSON dump in a
+    :class:`JSONResponse`, which refuses NaN and writes UTF-8)."""
+    return bytes(JSONResponse(model.model_dump(mode="json")).body)
+
+
+def render_new_version(version: SkillVersion, skill: Skill) -> bytes:
+    """What the reads of a new version answer: ``GET /skills/{name}/versions/{n}`` (and the
+    registration's own 201), ``GET /skills/{name}`` and the ``GET /skills`` page holding it.
+
+    The registry calls this before committing the version (its ``present``), so that a
+    version is stored only if these answers can be written.
+    """
+    page = SkillPage(data=[SkillRead.of(skill)], count=1)
+    return render(SkillVersionRead.of(version)) + render(page)
 
 
 class AliasUpdate(_Model):

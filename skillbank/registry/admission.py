@@ -1,8 +1,10 @@
-"""What a verified bundle must also satisfy to be registered: a sound spec and its own FSPA.
+"""What a verified bundle must also satisfy to be registered: a sound spec and its own FSPA,
+and every file readable by the code that reads it later.
 
 The bundle's signature must be its world's; its spec is re-parsed against that signature and
 translated again, and the FSPA so rebuilt must equal the one the bundle carries (a bundle
-trained on another automaton than its spec's would compose into nonsense).
+trained on another automaton than its spec's would compose into nonsense). Then the bundle is
+read as compositions read it (:func:`check_usable`).
 """
 
 from __future__ import annotations
@@ -71,39 +73,22 @@ def admit(manifest: BundleManifest) -> Admission:
     return Admission(manifest.world_id, expected, str(formula), predicates)
 
 
-def check_models(source: Any, manifest: BundleManifest, limits: Any) -> None:
-    """Rebuild the bundle's critic, actor and training config from what it holds.
+def check_usable(source: Any, limits: Any) -> None:
+    """Read the bundle the way compositions and validations will, refusing what fails.
 
-    A bundle whose tensors match its manifest but whose critic description does not fit them
-    (or names an unknown kind, or a config no trainer reads) could be stored but never
-    composed: refuse it now. Only the critic and actor files are read (they are small);
-    safetensors parses them without unpickling anything.
+    The same two readers run later on the stored bundle: :func:`load_bundle` (every file,
+    ``metrics.json`` included, checked against the manifest and parsed) and
+    :func:`skill_from_bundle` (the FSPA, the training config and record, the critic, the actor
+    and the replay rebuilt and checked against each other). A bundle they refuse could be
+    stored but never used. The refusal names the file (``details["file"]``).
     """
-    from safetensors import SafetensorError
-    from safetensors.numpy import load as load_tensors
+    from skillbank.skills.bundle import load_bundle
+    from skillbank.skills.skill import skill_from_bundle
 
-    from skillbank.errors import SkillbankError
-    from skillbank.skills.actors import actor_from_arrays
-    from skillbank.skills.bundle import ACTOR_FILE, CRITIC_FILE
-    from skillbank.skills.bundle.zipformat import open_source
-    from skillbank.skills.config import config_from_dict
-    from skillbank.skills.critics import critic_from_arrays
-
-    src = open_source(source, limits)
+    bundle = load_bundle(source, limits)
     try:
-
-        def tensors(name: str) -> dict[str, Any]:
-            try:
-                return dict(load_tensors(b"".join(src.iter_chunks(name))))
-            except SafetensorError as exc:
-                raise ArtifactError(f"{name}: {exc}") from None
-
-        try:
-            critic_from_arrays(manifest.critic.kind, manifest.critic.arch, tensors(CRITIC_FILE))
-            if manifest.actor is not None:
-                actor_from_arrays(manifest.actor.kind, manifest.actor.arch, tensors(ACTOR_FILE))
-            config_from_dict({**manifest.config, "algorithm": manifest.algorithm})
-        except SkillbankError as exc:
-            raise ArtifactError(f"the bundle's models cannot be rebuilt: {exc.message}") from exc
-    finally:
-        src.close()
+        skill_from_bundle(bundle)
+    except ArtifactError as exc:
+        raise ArtifactError(
+            f"the skill cannot be rebuilt from the bundle: {exc.message}", **exc.details
+        ) from exc

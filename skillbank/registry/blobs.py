@@ -41,6 +41,11 @@ def rechunk(chunks: Iterable[bytes], size: int) -> Iterator[bytes]:
         yield bytes(buf)
 
 
+def _rowcount(result: sa.Result[Any]) -> int:
+    # UPDATE results are cursor results; Session.execute is typed with the general Result
+    return int(cast("sa.CursorResult[Any]", result).rowcount)
+
+
 def insert_ignore(session: Session, model: type[Base], values: dict[str, object]) -> bool:
     """INSERT a row unless its key exists (no error, no lost update); True if inserted."""
     table = cast(sa.Table, model.__table__)
@@ -83,18 +88,21 @@ class BlobStore:
         """
         n_chunks = -(-size // self.chunk_size)
         with self.db.session(write=True) as s:
+            now = utcnow()  # one stamp: touched_at == created_at until another put touches it
             row = {
                 "sha256": sha256,
                 "size": size,
                 "crc32": crc32,
                 "chunk_size": self.chunk_size,
                 "n_chunks": n_chunks,
-                "created_at": utcnow(),
-                "touched_at": utcnow(),
+                "created_at": now,
+                "touched_at": now,
             }
-            if not insert_ignore(s, Blob, row):
-                s.execute(sa.update(Blob).where(Blob.sha256 == sha256).values(touched_at=utcnow()))
-                return False
+            while not insert_ignore(s, Blob, row):
+                touch = sa.update(Blob).where(Blob.sha256 == sha256).values(touched_at=utcnow())
+                if _rowcount(s.execute(touch)) == 1:
+                    return False
+                # discarded since the insert saw it (PostgreSQL, read committed): insert it
             digest, crc, total, seq = hashlib.sha256(), 0, 0, 0
             for seq, piece in enumerate(rechunk(chunks, self.chunk_size)):
                 digest.update(piece)
@@ -114,6 +122,23 @@ class BlobStore:
                 )
         logger.info("stored blob %s (%d bytes, %d chunks)", sha256, size, n_chunks)
         return True
+
+    def discard_new(self, sha256s: Iterable[str]) -> int:
+        """Delete those of ``sha256s`` that no other put has touched since they were stored
+        and nothing refers to: the blobs of a registration that was then refused. How many.
+
+        A put of the same content meanwhile touches the blob, which keeps it; a put after the
+        delete stores it again (see :meth:`put`).
+        """
+        conditions = [Blob.sha256.in_(list(sha256s)), Blob.touched_at == Blob.created_at]
+        conditions += self._unreferenced()
+        with self.db.session(write=True) as s:
+            doomed = s.execute(sa.select(Blob.sha256).where(*conditions)).scalars().all()
+            for sha in doomed:
+                s.execute(sa.delete(BlobChunk).where(BlobChunk.blob_sha256 == sha))
+                s.execute(sa.delete(Blob).where(Blob.sha256 == sha))
+        logger.info("discarded %d new blob(s) of a refused registration", len(doomed))
+        return len(doomed)
 
     def info(self, sha256: str) -> BlobInfo:
         """Size, CRC and chunking of a stored blob."""
@@ -195,14 +220,17 @@ class BlobStore:
                     pairs += [(table, c) for c in fk["constrained_columns"]]
         return pairs
 
+    def _unreferenced(self) -> list[sa.ColumnElement[bool]]:
+        """Conditions that no row of any table referring to blobs names the blob."""
+        return [
+            Blob.sha256.not_in(sa.select(sa.column(column)).select_from(sa.table(table)))
+            for table, column in self._referencing()
+        ]
+
     def gc(self, grace_seconds: float = 3600.0) -> GcReport:
         """Delete blobs nothing refers to and not touched in the last ``grace_seconds``."""
         cutoff = utcnow() - timedelta(seconds=grace_seconds)
-        conditions = [Blob.touched_at < cutoff]
-        for table, column in self._referencing():
-            conditions.append(
-                Blob.sha256.not_in(sa.select(sa.column(column)).select_from(sa.table(table)))
-            )
+        conditions = [Blob.touched_at < cutoff, *self._unreferenced()]
         with self.db.session(write=True) as s:
             rows = s.execute(sa.select(Blob.sha256, Blob.size).where(*conditions)).all()
             for sha, _ in rows:

@@ -3,7 +3,12 @@
 Registration writes the bundle's files as blobs first (each blob in its own transaction),
 then the version row, its predicates and its artifact links in one short transaction. A
 crash in between leaves only unreachable blobs, which ``skillbank db gc`` removes; a version
-is therefore visible with all its artifacts or not at all.
+is therefore visible with all its artifacts or not at all. A registration refused after its
+blobs were written removes those it added (:meth:`BlobStore.discard_new`).
+
+Before that transaction commits, the new version is read back from the database and rendered
+as reads will render it (:data:`Presenter`; the API passes its own response models): a
+version that could be stored but not served is refused and nothing of it is committed.
 
 Version numbers come from a per-skill counter row incremented with ``UPDATE ... RETURNING``
 inside the registering transaction: PostgreSQL holds the row lock until commit and SQLite
@@ -13,9 +18,11 @@ no gap and no duplicate.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import logging
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -24,9 +31,15 @@ from sqlalchemy.orm import Session
 
 from skillbank.bounds import db_int
 from skillbank.config import Settings
-from skillbank.errors import ConflictError, SkillNotFoundError, close_matches
+from skillbank.errors import (
+    ArtifactError,
+    ConflictError,
+    SkillbankError,
+    SkillNotFoundError,
+    close_matches,
+)
 from skillbank.registry import queries
-from skillbank.registry.admission import Admission, admit, check_models
+from skillbank.registry.admission import Admission, admit, check_usable
 from skillbank.registry.blobs import BlobStore, insert_ignore
 from skillbank.registry.db import Database
 from skillbank.registry.domain import GcReport, Skill, SkillPage, SkillVersion, World
@@ -54,6 +67,30 @@ from skillbank.skills.bundle.zipformat import BundleFile, open_source
 logger = logging.getLogger(__name__)
 
 RESERVED_REFS = ("latest",)
+
+#: Renders a new version and its skill as reads will (raising whatever rendering raises).
+Presenter = Callable[[SkillVersion, Skill], object]
+
+
+def render_domain(version: SkillVersion, skill: Skill) -> bytes:
+    """The registry's own rendering of a version and its skill: strict UTF-8 JSON."""
+    values = [dataclasses.asdict(version), dataclasses.asdict(skill)]
+    text = json.dumps(values, allow_nan=False, ensure_ascii=False, default=str)
+    return text.encode("utf-8")
+
+
+def prove_readable(present: Presenter, version: SkillVersion, skill: Skill) -> None:
+    """Render a version about to be committed; ArtifactError (the transaction rolls back)
+    when that fails, so that nothing is stored that every read would then fail on."""
+    try:
+        present(version, skill)
+    except Exception as exc:  # whatever rendering raises, the version must not be stored
+        logger.warning("refused %s v%d: it cannot be rendered", version.name, version.version)
+        raise ArtifactError(
+            f"the bundle would be stored but could not be read back: {type(exc).__name__}: "
+            f"{str(exc)[:500]}",
+            reason=type(exc).__name__,
+        ) from exc
 
 
 def _role(filename: str) -> str:
@@ -99,13 +136,18 @@ class Registry:
         source: str | os.PathLike[str] | bytes,
         created_by: str | None = None,
         limits: BundleLimits | None = None,
+        *,
+        present: Presenter = render_domain,
     ) -> SkillVersion:
-        """Verify, admit and store a bundle (directory, zip path or zip bytes)."""
+        """Verify, admit and store a bundle (directory, zip path or zip bytes).
+
+        ``present`` renders the new version as it will be read (see :func:`prove_readable`).
+        """
         limits = limits or BundleLimits()
         verified = verify_bundle(source, limits)
         admission = admit(verified.manifest)
-        check_models(source, verified.manifest, limits)
-        return self.register(verified, source, admission, created_by, limits)
+        check_usable(source, limits)
+        return self.register(verified, source, admission, created_by, limits, present=present)
 
     def register(
         self,
@@ -114,15 +156,43 @@ class Registry:
         admission: Admission,
         created_by: str | None = None,
         limits: BundleLimits | None = None,
+        *,
+        present: Presenter = render_domain,
     ) -> SkillVersion:
-        """Store a verified, admitted bundle read from ``source``; return the new version."""
-        src = open_source(source, limits or BundleLimits())
+        """Store a verified, admitted bundle read from ``source``; return the new version.
+
+        The version is read back inside the registering transaction and rendered by
+        ``present`` before the commit (:func:`prove_readable`).
+        """
+        new: list[str] = []
         try:
-            for f in verified.files:
-                chunks = src.iter_chunks(f.name, self.blobs.chunk_size)
-                self.blobs.put(f.sha256, f.size, f.crc32, chunks)
-        finally:
-            src.close()
+            src = open_source(source, limits or BundleLimits())
+            try:
+                for f in verified.files:
+                    chunks = src.iter_chunks(f.name, self.blobs.chunk_size)
+                    if self.blobs.put(f.sha256, f.size, f.crc32, chunks):
+                        new.append(f.sha256)
+            finally:
+                src.close()
+            return self._insert_version(verified, admission, created_by, present)
+        except SkillbankError:
+            self._discard(new)
+            raise
+
+    def _discard(self, new: list[str]) -> None:
+        """Remove the blobs a refused registration stored (``db gc`` does if this fails)."""
+        try:
+            self.blobs.discard_new(new)
+        except SkillbankError as exc:
+            logger.warning("could not discard %d blob(s) of a refused bundle: %s", len(new), exc)
+
+    def _insert_version(
+        self,
+        verified: VerifiedBundle,
+        admission: Admission,
+        created_by: str | None,
+        present: Presenter,
+    ) -> SkillVersion:
         manifest = verified.manifest
         with self.db.session(write=True) as s:
             insert_ignore(
@@ -182,7 +252,10 @@ class Registry:
                 for f in verified.files
             )
             s.flush()
+            s.expire(row)  # what follows reads the row back as the database holds it
             result = queries.version_to_domain(s, row, manifest.name)
+            skill = queries.skills_to_domain(s, [s.get_one(SkillRow, skill_id)])[0]
+            prove_readable(present, result, skill)
         logger.info("registered %s v%d (%s)", manifest.name, number, verified.sha256)
         return result
 

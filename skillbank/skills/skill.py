@@ -9,6 +9,8 @@ bundle format (safetensors + manifest); nothing of the trainer (SB3) is kept.
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -100,25 +102,39 @@ def to_bundle(skill: TrainedSkill, name: str, version_label: str = "") -> Any:
 
 
 def skill_from_bundle(bundle: Any) -> TrainedSkill:
-    """Rebuild a skill from a loaded bundle; ArtifactError when its parts disagree."""
+    """Rebuild a skill from a loaded bundle; ArtifactError when its parts disagree.
+
+    This is how everything after registration reads a skill (compositions, validations,
+    policies), and what registration checks a bundle with. Each refusal names the bundle's
+    file it is about (``details["file"]``).
+    """
     from skillbank.automata import FSPA
+    from skillbank.skills.bundle import ACTOR_FILE, CRITIC_FILE, MANIFEST_FILE, REPLAY_FILE
     from skillbank.spec import StateSignature
 
     m = bundle.manifest
-    try:
+    with _reading(m.name, MANIFEST_FILE):
         signature = StateSignature.from_dict(m.signature)
         fspa = FSPA.from_json(m.fspa, signature=signature)
         config = config_from_dict(dict(m.config))
-    except SkillbankError as exc:
-        raise ArtifactError(f"bundle {m.name!r}: {exc}") from exc
-    critic = critic_from_arrays(m.critic.kind, m.critic.arch, bundle.critic)
-    _check_consistent(m.name, critic, fspa, signature)
-    critic = shaped_critic(critic, fspa, config)
+        record = TrainingRecord.from_dict(m.training_record)
+    with _reading(m.name, CRITIC_FILE):
+        critic = critic_from_arrays(m.critic.kind, m.critic.arch, bundle.critic)
+        _check_consistent(critic, fspa, signature)
+        critic = shaped_critic(critic, fspa, config)
     actor = None
     if m.actor is not None:
-        if bundle.actor is None:
-            raise ArtifactError(f"bundle {m.name!r} names an actor but holds no actor tensors")
-        actor = actor_from_arrays(m.actor.kind, m.actor.arch, bundle.actor)
+        with _reading(m.name, ACTOR_FILE):
+            if bundle.actor is None:
+                raise ArtifactError("the manifest names an actor but the bundle holds none")
+            actor = actor_from_arrays(m.actor.kind, m.actor.arch, bundle.actor)
+    with _reading(m.name, REPLAY_FILE):
+        replay = Replay.from_arrays(bundle.replay)
+        if replay.obs.ndim != 2 or replay.obs.shape[1] != signature.dim:
+            raise ArtifactError(
+                f"observations of shape {list(replay.obs.shape)[1:]}, the signature "
+                f"describes {signature.dim} values"
+            )
     return TrainedSkill(
         spec=m.spec,
         world_id=m.world_id,
@@ -126,25 +142,35 @@ def skill_from_bundle(bundle: Any) -> TrainedSkill:
         fspa=fspa,
         critic=critic,
         actor=actor,
-        replay=Replay.from_arrays(bundle.replay),
+        replay=replay,
         config=config,
-        record=TrainingRecord.from_dict(m.training_record),
+        record=record,
         observation_space=dict(m.observation_space),
         action_space=dict(m.action_space),
     )
 
 
-def _check_consistent(name: str, critic: Critic, fspa: Any, signature: Any) -> None:
+@contextmanager
+def _reading(name: str, filename: str) -> Iterator[None]:
+    """Refusals while reading ``filename`` of bundle ``name``, as ArtifactErrors naming both."""
+    try:
+        yield
+    except SkillbankError as exc:
+        details = {**exc.details, "file": filename}
+        raise ArtifactError(f"bundle {name!r}, {filename}: {exc.message}", **details) from exc
+
+
+def _check_consistent(critic: Critic, fspa: Any, signature: Any) -> None:
     arch = critic.arch()
     if int(arch["n_fspa_states"]) != int(fspa.encoding_dim):
         raise ArtifactError(
-            f"bundle {name!r}: the critic reads {arch['n_fspa_states']} automaton states, "
+            f"the critic reads {arch['n_fspa_states']} automaton states, "
             f"the FSPA has {fspa.encoding_dim}"
         )
     obs_dim = 2 if isinstance(critic, TabularCritic) else int(arch["obs_dim"])
     if obs_dim != int(signature.dim):
         raise ArtifactError(
-            f"bundle {name!r}: the critic reads {obs_dim} observation values, "
+            f"the critic reads {obs_dim} observation values, "
             f"the signature describes {signature.dim}"
         )
 

@@ -6,6 +6,7 @@ accepted request would have written: skills, versions, blobs, compositions and j
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import json
@@ -23,7 +24,7 @@ from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
 from skillbank.bounds import MAX_DB_INT, MAX_NESTING_DEPTH
-from skillbank.errors import InvalidRequestError
+from skillbank.errors import ArtifactError, InvalidRequestError
 from skillbank.registry.models import Blob, Composition, Job, Skill, SkillVersion
 from skillbank.runtime import load_policy
 from skillbank.skills.bundle import SkillBundle, save_bundle
@@ -86,6 +87,18 @@ def _rezip(data: bytes, edit: Callable[[dict[str, bytes]], None]) -> bytes:
         for name, content in entries.items():
             zf.writestr(name, content)
     return out.getvalue()
+
+
+def _finished(client: TestClient, job_id: str, within_s: float = 120.0) -> dict[str, Any]:
+    """The job once it has succeeded or failed (polled)."""
+    deadline = time.monotonic() + within_s
+    while (job := client.get(f"{V1}/jobs/{job_id}").json())["status"] not in (
+        "succeeded",
+        "failed",
+    ):
+        assert time.monotonic() < deadline, job
+        time.sleep(0.05)
+    return dict(job)
 
 
 def _alternating(levels: int, refs: tuple[str, str, str]) -> str:
@@ -246,7 +259,7 @@ def test_manifest_nested_to_the_bound_is_stored_and_reads_back(
     for _ in range(MAX_NESTING_DEPTH - 1):  # below the manifest, inside training_record
         deep = [deep]
     bundle = bundle_factory()
-    record = {"deep": deep}
+    record = {**bundle.manifest.training_record, "deep": deep}
     nested = SkillBundle(
         bundle.manifest.model_copy(update={"training_record": record}),
         bundle.critic,
@@ -257,6 +270,174 @@ def test_manifest_nested_to_the_bound_is_stored_and_reads_back(
     assert created.status_code == 201, created.text
     again = strict.get(f"{V1}/skills/reach_b/versions/1")
     assert again.status_code == 200 and again.json()["training_record"] == record
+
+
+# -- class 3: stored but unreadable ---------------------------------------------------------
+
+
+def _awkward_record(text: str) -> Callable[[dict[str, bytes]], None]:
+    """An edit putting ``text`` (raw JSON) in the manifest's training record, as "awkward"."""
+
+    def edit(entries: dict[str, bytes]) -> None:
+        manifest = entries["manifest.json"].decode()
+        anchor = '"training_record": {'
+        assert manifest.count(anchor) == 1
+        entries["manifest.json"] = manifest.replace(anchor, f'{anchor}"awkward": {text}, ').encode()
+
+    return edit
+
+
+def _number_as_float(value: Any) -> Any:
+    """A number as a float: PostgreSQL's JSONB keeps the decimal, so 1.7976931348623157e308
+    comes back as the integer it denotes."""
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else value
+
+
+_MANY_KEYS = {f"key{i}": i for i in range(50_000)}
+_ASTRAL = "\U0001f600\U00010348\U0010ffff"
+
+
+@pytest.mark.parametrize(
+    ("text", "value"),
+    [
+        (json.dumps("a" * 2_000_000), "a" * 2_000_000),
+        (json.dumps(_ASTRAL * 1000), _ASTRAL * 1000),  # written as escaped surrogate pairs
+        (json.dumps(_ASTRAL, ensure_ascii=False), _ASTRAL),  # written as UTF-8
+        (json.dumps(_MANY_KEYS), _MANY_KEYS),
+        ("1" + "0" * 30, 10**30),
+        ("1e-400", 0.0),
+        ("1.7976931348623157e308", 1.7976931348623157e308),
+        (r'{"": [], "\\u0000": "\\ud800"}', {"": [], "\\u0000": "\\ud800"}),  # escaped backslashes
+    ],
+)
+def test_awkward_free_form_values_are_stored_and_every_read_answers(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    text: str,
+    value: Any,
+) -> None:
+    data = _rezip(_zip_bytes(bundle_factory(), tmp_path), _awkward_record(text))
+    created = _upload(strict, data, auth)
+    assert created.status_code == 201, created.text[:500]
+    again = strict.get(f"{V1}/skills/reach_b/versions/1")
+    assert again.status_code == 200 and again.json() == created.json()
+    assert _number_as_float(again.json()["training_record"]["awkward"]) == _number_as_float(value)
+    skill = strict.get(f"{V1}/skills/reach_b")
+    assert skill.status_code == 200 and skill.json()["latest"] == 1
+    page = strict.get(f"{V1}/skills")
+    assert page.status_code == 200 and [s["name"] for s in page.json()["data"]] == ["reach_b"]
+    assert strict.get(f"{V1}/skills/reach_b/versions/1/bundle").status_code == 200
+
+
+def test_an_astral_version_label_is_stored_and_read_back(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+) -> None:
+    bundle = bundle_factory()
+    label = _ASTRAL * 40  # 120 characters: within the 128 a label may have
+    labelled = SkillBundle(
+        bundle.manifest.model_copy(update={"version_label": label}),
+        bundle.critic,
+        None,
+        bundle.replay,
+        bundle.metrics,
+    )
+    created = _upload(strict, _zip_bytes(labelled, tmp_path), auth)
+    assert created.status_code == 201, created.text
+    assert strict.get(f"{V1}/skills/reach_b/versions/1").json()["version_label"] == label
+    listed = strict.get(f"{V1}/skills").json()["data"][0]["versions"]
+    assert [v["version_label"] for v in listed] == [label]
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("1e999", "the number 1e999 is out of the range of a double"),
+        ("[1, -2e400]", "the number -2e400 is out of the range of a double"),
+        ("NaN", "manifest.json is not valid JSON"),
+        ("-Infinity", "manifest.json is not valid JSON"),
+        (r'"\ud800"', "manifest.json holds a lone surrogate"),
+        (r'"\udc00\ud800"', "manifest.json holds a lone surrogate"),
+        (r'"\ud83d x"', "manifest.json holds a lone surrogate"),
+        (r'"\\\ud800"', "manifest.json holds a lone surrogate"),  # an escaped backslash first
+        (r'"a\u0000b"', "manifest.json holds U+0000"),
+        (r'{"\u0000": 1}', "manifest.json holds U+0000"),
+    ],
+)
+def test_free_form_values_no_store_can_hold_are_422(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    text: str,
+    needle: str,
+) -> None:
+    data = _rezip(_zip_bytes(bundle_factory(), tmp_path), _awkward_record(text))
+    before = _counts(app)
+    error = _refused(_upload(strict, data, auth), error_of, "artifact_error", before, app)
+    assert needle in error["message"], error
+    assert strict.get(f"{V1}/skills/reach_b").status_code == 404
+
+
+def test_a_version_that_does_not_render_is_not_stored(
+    app: FastAPI, bundle_factory: Any, tmp_path: Path
+) -> None:
+    bundle = bundle_factory()
+    path = tmp_path / "b.zip"
+    save_bundle(bundle, path)
+    seen: list[tuple[Any, Any]] = []
+
+    def present(version: Any, skill: Any) -> None:
+        seen.append((dict(version.training_record), skill.latest))
+        raise ValueError("cannot render this")
+
+    before = _counts(app)
+    with pytest.raises(ArtifactError, match="could not be read back: ValueError: cannot render"):
+        app.state.registry.register_bundle(path, present=present)
+    assert seen == [(bundle.manifest.training_record, 1)]  # as read back, before the commit
+    assert _counts(app) == before  # not even the blobs stayed
+    assert app.state.registry.register_bundle(path).version == 1
+
+
+def test_registration_over_http_renders_the_answers_of_the_reads_before_storing(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from skillbank.api import schemas
+    from skillbank.api.routes import skills
+
+    def unreadable(version: Any, skill: Any) -> bytes:  # what a lone surrogate would do
+        return schemas.render_new_version(
+            dataclasses.replace(version, training_record={"x": "\ud800"}), skill
+        )
+
+    _register(app, bundle_factory(), tmp_path)
+    version, skill = (
+        app.state.registry.get_version("reach_b", 1),
+        app.state.registry.get_skill("reach_b"),
+    )
+    assert schemas.render_new_version(version, skill)
+    with pytest.raises(UnicodeEncodeError):
+        unreadable(version, skill)
+    monkeypatch.setattr(skills, "render_new_version", unreadable)
+    before = _counts(app)
+    answer = _upload(strict, _zip_bytes(bundle_factory(name="reach_r", spec="F r"), tmp_path), auth)
+    error = _refused(answer, error_of, "artifact_error", before, app)
+    assert "could not be read back: UnicodeEncodeError" in error["message"]
+    assert strict.get(f"{V1}/skills/reach_r").status_code == 404
 
 
 # -- class 4: integers that reach the database --------------------------------------------
@@ -346,6 +527,190 @@ def test_the_registry_refuses_a_version_number_beyond_a_database_integer(
     for number in (str(MAX_DB_INT + 1), "9" * 30, MAX_DB_INT + 1):
         with pytest.raises(InvalidRequestError, match="out of range"):
             app.state.registry.get_version("reach_b", number)
+
+
+# -- class 6: admitted but unusable ---------------------------------------------------------
+
+
+def _with_file(name: str, data: bytes) -> Callable[[dict[str, bytes]], None]:
+    """An edit replacing bundle file ``name`` by ``data``, vouched for by the manifest."""
+
+    def edit(entries: dict[str, bytes]) -> None:
+        manifest = json.loads(entries["manifest.json"])
+        manifest["files"][name].update(sha256=hashlib.sha256(data).hexdigest(), size=len(data))
+        entries["manifest.json"] = json.dumps(manifest).encode()
+        entries[name] = data
+
+    return edit
+
+
+def _changed(bundle: SkillBundle, part: str, value: Any) -> SkillBundle:
+    """The bundle with its manifest field, or its critic/actor/replay tensors, replaced."""
+    if part in ("critic", "actor", "replay"):
+        return dataclasses.replace(bundle, **{part: value})
+    return dataclasses.replace(bundle, manifest=bundle.manifest.model_copy(update={part: value}))
+
+
+_N_Q = 2  # states of the FSPA of "F b", what make_bundle's critic reads
+_RECORD = {
+    "algorithm": "tabular_q",
+    "budget": 10,
+    "wall_time_s": 0.5,
+    "eval_episodes": 10,
+    "eval_success_rate": 1.0,
+    "eval_mean_return": 1.0,
+}
+
+
+@pytest.mark.parametrize(
+    ("edit", "file", "needle"),
+    [
+        (_with_file("metrics.json", b"{not json"), "metrics.json", "is not valid JSON"),
+        (_with_file("metrics.json", b"\xff\xfe"), "metrics.json", "is not valid JSON"),
+        (_with_file("metrics.json", b"[1, 2]"), "metrics.json", "must be a JSON object"),
+        (_with_file("metrics.json", b'{"x": NaN}'), "metrics.json", "is not valid JSON"),
+        (_with_file("metrics.json", b'{"x": 1e999}'), "metrics.json", "out of the range"),
+        (_with_file("metrics.json", rb'{"x": "\udfff"}'), "metrics.json", "lone surrogate"),
+        (_with_file("metrics.json", b"[" * 300 + b"]" * 300), "metrics.json", "levels deep"),
+    ],
+)
+def test_a_bundle_with_an_unreadable_metrics_file_is_422(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    edit: Callable[[dict[str, bytes]], None],
+    file: str,
+    needle: str,
+) -> None:
+    good = _zip_bytes(bundle_factory(), tmp_path)
+    before = _counts(app)
+    error = _refused(
+        _upload(strict, _rezip(good, edit), auth), error_of, "artifact_error", before, app
+    )
+    assert file in error["message"] and needle in error["message"], error
+    assert _upload(strict, good, auth).status_code == 201
+
+
+@pytest.mark.parametrize(
+    ("part", "value", "file", "needle"),
+    [
+        ("training_record", {"episodes": 10}, "manifest.json", "malformed training record"),
+        ("training_record", {**_RECORD, "budget": "many"}, "manifest.json", "training record"),
+        ("training_record", {**_RECORD, "return_curve": [[1]]}, "manifest.json", "training record"),
+        ("training_record", {**_RECORD, "metrics": {"x": "y"}}, "manifest.json", "training record"),
+        ("config", {"learning_rate": 0.1}, "manifest.json", "unknown training algorithm"),
+        ("critic", {"table": np.zeros((80, _N_Q, 4), np.float32)}, "critic.safetensors", "shape"),
+        ("critic", {"table": np.zeros((80, _N_Q, 5), np.float64)}, "critic.safetensors", "dtype"),
+        ("critic", {"tbl": np.zeros((80, _N_Q, 5), np.float32)}, "critic.safetensors", "missing"),
+        (
+            "critic",
+            {"table": np.full((80, _N_Q, 5), np.inf, np.float32)},
+            "critic.safetensors",
+            "non-finite",
+        ),
+    ],
+)
+def test_a_bundle_the_composer_cannot_read_is_422(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    part: str,
+    value: Any,
+    file: str,
+    needle: str,
+) -> None:
+    bad = _changed(bundle_factory(), part, value)
+    before = _counts(app)
+    error = _refused(
+        _upload(strict, _zip_bytes(bad, tmp_path), auth), error_of, "artifact_error", before, app
+    )
+    assert f"{file}:" in error["message"] and needle in error["message"], error
+    assert error["details"]["file"] == file
+    assert _upload(strict, _zip_bytes(bundle_factory(), tmp_path), auth).status_code == 201
+
+
+def _actor_with(bundle: SkillBundle, change: Callable[[dict[str, Any]], None]) -> SkillBundle:
+    assert bundle.actor is not None
+    actor = dict(bundle.actor)
+    change(actor)
+    return dataclasses.replace(bundle, actor=actor)
+
+
+def _replay_with(bundle: SkillBundle, **arrays: Any) -> SkillBundle:
+    return dataclasses.replace(bundle, replay={**bundle.replay, **arrays})
+
+
+@pytest.mark.parametrize(
+    ("corrupt", "file", "needle"),
+    [
+        (
+            lambda b: _actor_with(b, lambda a: a.update({k: v[:1] for k, v in a.items()})),
+            "actor.safetensors",
+            "shape",
+        ),
+        (lambda b: _actor_with(b, lambda a: a.pop(sorted(a)[0])), "actor.safetensors", "missing"),
+        (
+            lambda b: _replay_with(
+                b, obs=np.zeros((16, 3), np.float32), next_obs=np.zeros((16, 3), np.float32)
+            ),
+            "replay.safetensors",
+            "observations of shape [3]",
+        ),
+        (
+            lambda b: _replay_with(
+                b, obs=np.zeros((16, 2), np.float32), next_obs=np.zeros((16, 3), np.float32)
+            ),
+            "replay.safetensors",
+            "differ in shape",
+        ),
+    ],
+)
+def test_a_bundle_with_unusable_actor_or_replay_tensors_is_422(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    corrupt: Callable[[SkillBundle], SkillBundle],
+    file: str,
+    needle: str,
+) -> None:
+    good = bundle_factory(with_actor=True)
+    before = _counts(app)
+    answer = _upload(strict, _zip_bytes(corrupt(good), tmp_path), auth)
+    error = _refused(answer, error_of, "artifact_error", before, app)
+    assert f"{file}:" in error["message"] and needle in error["message"], error
+    assert error["details"]["file"] == file
+    assert _upload(strict, _zip_bytes(good, tmp_path), auth).status_code == 201
+
+
+def test_what_is_admitted_composes(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+) -> None:
+    for name, spec in (("reach_b", "F b"), ("reach_r", "F r")):
+        created = _upload(
+            strict,
+            _zip_bytes(bundle_factory(name=name, spec=spec, with_actor=True), tmp_path),
+            auth,
+        )
+        assert created.status_code == 201, created.text
+    answer = strict.post(
+        f"{V1}/compositions", json={"formula": "reach_b & reach_r"}, headers=auth["write"]
+    )
+    assert answer.status_code == 202, answer.text
+    job = _finished(strict, answer.json()["job"]["id"])
+    assert job["status"] == "succeeded", job["error"]
 
 
 # -- class 7: links in zips ---------------------------------------------------------------

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Query, Request, Response
@@ -18,6 +19,7 @@ from skillbank.api.schemas import (
     SkillPage,
     SkillRead,
     SkillVersionRead,
+    render_new_version,
 )
 from skillbank.api.upload import FIELD, receive_bundle
 from skillbank.config import Settings
@@ -80,13 +82,17 @@ async def register_skill(
 
     The bundle is streamed to a temporary file (within the upload limit), verified in full
     (hashes, tensors, zip safety), its spec re-parsed against its world's signature and its
-    FSPA rebuilt and compared, and only then stored. 201 with the new version, 422 with the
-    reason otherwise.
+    FSPA rebuilt and compared, every file read as compositions read it, and only then stored,
+    once this answer and the reads of the version are known to render. 201 with the new
+    version, 422 with the reason otherwise.
     """
     path = await receive_bundle(request, settings.max_upload_bytes)
     try:
         version = await run_in_threadpool(
-            registry.register_bundle, path, _who(token), bundle_limits(settings)
+            functools.partial(registry.register_bundle, present=render_new_version),
+            path,
+            _who(token),
+            bundle_limits(settings),
         )
     finally:
         path.unlink(missing_ok=True)

@@ -7,7 +7,7 @@ from typing import Annotated, Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from skillbank.bounds import check_json_depth
+from skillbank.bounds import check_json_depth, check_json_text, finite_float
 from skillbank.errors import ArtifactError
 from skillbank.skills.spaces import normalize_space
 
@@ -131,14 +131,17 @@ def _reject_constant(name: str) -> Any:
 
 
 def parse_json_object(data: bytes, what: str) -> dict[str, Any]:
-    """Parse strict JSON (no NaN/Infinity, bounded nesting) that must be an object."""
+    """Parse strict JSON that must be an object: no NaN/Infinity, bounded nesting, and only
+    values every store can hold (:func:`~skillbank.bounds.finite_float`,
+    :func:`~skillbank.bounds.check_json_text`)."""
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ArtifactError(f"{what} is not valid JSON: {exc}") from None
     check_json_depth(text, what)
+    check_json_text(text, what)
     try:
-        value = json.loads(text, parse_constant=_reject_constant)
+        value = json.loads(text, parse_constant=_reject_constant, parse_float=finite_float)
     except ValueError as exc:
         raise ArtifactError(f"{what} is not valid JSON: {exc}") from None
     if not isinstance(value, dict):
