@@ -13,6 +13,8 @@ from typing import Literal
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from skillbank import budget
+
 MiB = 1024 * 1024
 
 
@@ -52,7 +54,39 @@ class Settings(BaseSettings):
         default="local", description="Where jobs run: in-process threads or a Ray cluster."
     )
     ray_address: str | None = Field(default=None, description="Address of the Ray cluster.")
-    workers: int = Field(default=1, ge=0, description="Number of local job workers.")
+    workers: int = Field(
+        default=2,
+        ge=0,
+        description="Number of local job workers (more than one, so that a long job does not "
+        "hold up the others).",
+    )
+    work_max_automaton_states: int = Field(
+        default=budget.MAX_AUTOMATON_STATES,
+        ge=1,
+        description="States one automaton may have when a spec is translated or read.",
+    )
+    work_max_product_states: int = Field(
+        default=budget.MAX_PRODUCT_STATES,
+        ge=1,
+        description="States one product automaton may have; a composition whose skills' "
+        "state counts multiply to more is refused (422) before it is queued.",
+    )
+    work_max_guard_work: int = Field(
+        default=budget.MAX_GUARD_WORK,
+        ge=1,
+        description="Truth-table bits one automaton's guards may be minimised over (its "
+        "edges and states times 2**predicates).",
+    )
+    admission_seconds: float | None = Field(
+        default=budget.ADMISSION_SECONDS,
+        gt=0,
+        description="Deadline of the automaton work of one registration (422 past it).",
+    )
+    job_seconds: float | None = Field(
+        default=budget.JOB_SECONDS,
+        gt=0,
+        description="Deadline of one job (it fails with the reason past it); unset: none.",
+    )
     blob_gc_grace_seconds: int = Field(
         default=3600,
         ge=0,
@@ -63,3 +97,13 @@ class Settings(BaseSettings):
     )
     host: str = Field(default="127.0.0.1", description="Address `skillbank serve` binds to.")
     port: int = Field(default=8000, ge=0, le=65535, description="Port `skillbank serve` uses.")
+
+    def work_limits(self) -> budget.WorkLimits:
+        """The bounds on the work of registrations and jobs."""
+        return budget.WorkLimits(
+            automaton_states=self.work_max_automaton_states,
+            product_states=self.work_max_product_states,
+            guard_work=self.work_max_guard_work,
+            admission_seconds=self.admission_seconds,
+            job_seconds=self.job_seconds,
+        )

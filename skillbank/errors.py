@@ -171,6 +171,12 @@ class LimitExceededError(SkillbankError):
     code = "limit_exceeded"
 
 
+class WorkLimitError(SkillbankError):
+    """Work beyond a configured bound: too many automaton states, or past a deadline."""
+
+    code = "work_limit_exceeded"
+
+
 class JobError(SkillbankError):
     """A job failed or cannot be run."""
 

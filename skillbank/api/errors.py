@@ -41,6 +41,7 @@ STATUS_BY_ERROR: dict[type[e.SkillbankError], int] = {
     e.AuthError: 401,
     e.PermissionDeniedError: 403,
     e.LimitExceededError: 413,
+    e.WorkLimitError: 422,
     e.InvalidRequestError: 422,
     e.DatabaseError: 503,
     e.SkillbankError: 400,

@@ -13,6 +13,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from skillbank import budget
 from skillbank.automata.guards import DNFClauses, Guard, full_table, minimal_dnf
 from skillbank.automata.translate import DFACore, translate
 from skillbank.dnf import gated_dnf_robustness
@@ -112,6 +113,7 @@ class FSPA:
         setter(self, "_next", nxt)
         d = []
         for q, out in enumerate(self.core.transitions):
+            budget.check_time()
             table = 0
             for dst, t in out:
                 if dst != q and dst != self.trap:
@@ -301,8 +303,15 @@ def edges_of(core: DFACore) -> tuple[Edge, ...]:
     out = []
     for q, transitions in enumerate(core.transitions):
         for dst, table in transitions:
+            budget.check_time()
             out.append(Edge(q, dst, Guard.from_table(table, core.n_atoms)))
     return tuple(out)
+
+
+def check_guard_work(n_edges: int, n_states: int, n_atoms: int) -> None:
+    """Refuse, before any guard is minimised, an automaton whose guards (one per edge) and
+    ``D(q)`` (one per state) span more truth-table bits than the work budget allows."""
+    budget.check_size("guard_work", (n_edges + n_states) << n_atoms)
 
 
 def to_fspa(formula: ast.Formula, signature: StateSignature) -> FSPA:
@@ -310,11 +319,25 @@ def to_fspa(formula: ast.Formula, signature: StateSignature) -> FSPA:
 
     :raises UnknownPredicateError: a predicate the signature does not define.
     :raises AutomatonError: more than ``MAX_ATOMS`` distinct predicates.
+    :raises WorkLimitError: beyond the current work budget (:mod:`skillbank.budget`).
     """
     signature.check(formula)
     atom_formulas = ast.atoms(formula)
     core = translate(formula, tuple(ast_text(a) for a in atom_formulas))
+    return fspa_of_core(signature, formula, atom_formulas, core)
+
+
+def fspa_of_core(
+    signature: StateSignature,
+    formula: ast.Formula,
+    atom_formulas: tuple[ast.AtomicFormula, ...],
+    core: DFACore,
+) -> FSPA:
+    """The FSPA of ``formula`` from its translated ``core``: the guards minimised, within the
+    work budget (:func:`check_guard_work`)."""
+    n_edges = sum(len(out) for out in core.transitions)
+    check_guard_work(n_edges, core.n_states, core.n_atoms)
     return FSPA(signature, str(formula), atom_formulas, core, edges_of(core))
 
 
-__all__ = ["FSPA", "Edge", "full_table", "to_fspa"]
+__all__ = ["FSPA", "Edge", "check_guard_work", "fspa_of_core", "full_table", "to_fspa"]

@@ -19,6 +19,7 @@ from functools import reduce
 import numpy as np
 from numpy.typing import NDArray
 
+from skillbank import budget
 from skillbank.automata.acceptance import Acceptance
 from skillbank.automata.fspa import (
     FSPA,
@@ -47,7 +48,8 @@ def product(
     """The product of ``fspas`` under ``acceptance`` (an :class:`Acceptance`, text or tree).
 
     ``lazy=False`` explores every reachable product state now; ``lazy=True`` materialises
-    states as :meth:`ProductFSPA.step` reaches them.
+    states as :meth:`ProductFSPA.step` reaches them. Either way the states materialised are
+    bounded by the current work budget (:mod:`skillbank.budget`).
 
     :raises AutomatonError: no component, different signatures, or an acceptance formula that
         names a missing component.
@@ -123,6 +125,7 @@ class ProductFSPA:
             self._key_to_id[key] = self.trap
             return self.trap
         q = len(self._tuples)
+        budget.check_size("product_states", q + 1)
         self._key_to_id[key] = q
         self._tuples.append(states)
         if q >= self._tuple_array.shape[0]:
@@ -154,6 +157,7 @@ class ProductFSPA:
                 dense[key] = q
         i = 0
         while i < len(self._tuples):
+            budget.check_time()
             if max_states is not None and len(self._tuples) >= max_states:
                 break
             if not self._terminal[i]:

@@ -20,7 +20,8 @@ import json
 from collections.abc import Mapping
 from typing import Any
 
-from skillbank.automata.fspa import FSPA, Edge, ast_text
+from skillbank import budget
+from skillbank.automata.fspa import FSPA, Edge, ast_text, check_guard_work
 from skillbank.automata.guards import Guard, dnf_table, format_dnf, full_table
 from skillbank.automata.product import ProductFSPA
 from skillbank.automata.translate import MAX_ATOMS, DFACore
@@ -63,15 +64,46 @@ def fspa_to_json(fspa: FSPA) -> dict[str, Any]:
         "kind": "fspa",
         "spec": fspa.formula_text,
         "signature": fspa.signature.to_dict(),
-        "atoms": [
-            {"index": i, "text": text, "actionable": fspa.actionable[i]}
-            for i, text in enumerate(fspa.atoms)
-        ],
+        "atoms": atoms_json(fspa.signature, fspa.atom_formulas),
         "n_states": fspa.n_states,
         "initial": fspa.initial,
         "states": states,
         "edges": edges,
     }
+
+
+def atoms_json(
+    signature: StateSignature, atom_formulas: tuple[ast.AtomicFormula, ...]
+) -> list[dict[str, Any]]:
+    """The ``atoms`` of a document: index, printed text and the signature's actionable flag."""
+    return [
+        {"index": i, "text": ast_text(a), "actionable": signature.is_actionable(a)}
+        for i, a in enumerate(atom_formulas)
+    ]
+
+
+#: What of a document the translated core decides: spec, atoms, states, accepting states and
+#: each edge's truth table (not the guards' DNFs and texts, nor the derived flags).
+Outline = tuple[object, object, object, list[tuple[object, object, object]], list[object]]
+
+
+def fspa_outline(data: Any) -> Outline | None:
+    """The outline of an FSPA document, or None when it has not even that shape."""
+    try:
+        edges = sorted((e["src"], e["dst"], e["table"]) for e in data["edges"])
+        accepting = sorted(s["id"] for s in data["states"] if s["accepting"] is True)
+        return (data["spec"], data["atoms"], data["n_states"], edges, accepting)
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def core_outline(spec: str, atoms: list[dict[str, Any]], core: DFACore) -> Outline:
+    """The outline the document of an FSPA with this spec, atoms and core has."""
+    edges: list[tuple[object, object, object]] = sorted(
+        (q, dst, hex(table)) for q, out in enumerate(core.transitions) for dst, table in out
+    )
+    accepting: list[object] = list(sorted(core.accepting))
+    return (spec, atoms, core.n_states, edges, accepting)
 
 
 def _fail(message: str) -> AutomatonError:
@@ -108,6 +140,7 @@ def fspa_from_json(data: Any, signature: StateSignature | None = None) -> FSPA:
 
     :param signature: if given, the document's signature must equal it.
     :raises AutomatonError: anything malformed or inconsistent.
+    :raises WorkLimitError: an automaton beyond the current work budget.
     """
     if not isinstance(data, Mapping):
         raise _fail(f"expected a JSON object, got {type(data).__name__}")
@@ -124,8 +157,11 @@ def fspa_from_json(data: Any, signature: StateSignature | None = None) -> FSPA:
     formula, atom_formulas = _spec_atoms(data, sig)
     n_atoms = len(atom_formulas)
     n_states = _int(data.get("n_states"), "n_states", 1, 1 << 20)
+    budget.check_size("automaton_states", n_states)
     _int(data.get("initial"), "initial", 0, 0)
-    edges = _edges(_get(data, "edges", list, "document"), n_states, n_atoms)
+    raw_edges = _get(data, "edges", list, "document")
+    check_guard_work(len(raw_edges), n_states, n_atoms)
+    edges = _edges(raw_edges, n_states, n_atoms)
     core = _core(edges, n_states, n_atoms, _get(data, "states", list, "document"))
     fspa = FSPA(sig, str(formula), atom_formulas, core, tuple(edges))
     _check_flags(fspa, data["states"])
@@ -155,10 +191,7 @@ def _spec_atoms(
     if len(atom_formulas) > MAX_ATOMS:
         raise _fail(f"{len(atom_formulas)} atoms; at most {MAX_ATOMS} are supported")
     raw_atoms = _get(data, "atoms", list, "document")
-    expected = [
-        {"index": i, "text": ast_text(a), "actionable": sig.is_actionable(a)}
-        for i, a in enumerate(atom_formulas)
-    ]
+    expected = atoms_json(sig, atom_formulas)
     if raw_atoms != expected:
         raise _fail(
             f"atoms {json.dumps(raw_atoms)} are not the spec's atoms {json.dumps(expected)} "
@@ -171,6 +204,7 @@ def _edges(raw: list[Any], n_states: int, n_atoms: int) -> list[Edge]:
     edges: list[Edge] = []
     seen: set[tuple[int, int]] = set()
     for k, item in enumerate(raw):
+        budget.check_time()
         where = f"edges[{k}]"
         if not isinstance(item, Mapping) or set(item) != {"src", "dst", "guard", "dnf", "table"}:
             raise _fail(f"{where} must have exactly src, dst, guard, dnf, table")

@@ -12,6 +12,7 @@ import logging
 from collections import deque
 from dataclasses import dataclass
 
+from skillbank import budget
 from skillbank.automata._dd import ProgressionDD
 from skillbank.automata._formula import DNF, FormulaTable
 from skillbank.automata.guards import cube_table, full_table
@@ -75,7 +76,8 @@ def translate(formula: ast.Formula, atom_texts: tuple[str, ...]) -> DFACore:
     """Minimal complete DFA of ``formula`` (LTLf, strong X) over the given sorted atoms.
 
     ``q_t`` is the state after reading ``s_0 .. s_t``; the word is accepted iff ``q_T`` is
-    accepting, i.e. iff the residual obligation holds on the empty rest of the trace.
+    accepting, i.e. iff the residual obligation holds on the empty rest of the trace. The
+    states explored are bounded by the current work budget (:mod:`skillbank.budget`).
     """
     n = len(atom_texts)
     if n > MAX_ATOMS:
@@ -98,6 +100,7 @@ def _explore(table: FormulaTable, start: DNF) -> tuple[list[dict[int, int]], lis
     dd = ProgressionDD(table)
     i = 0
     while i < len(order):
+        budget.check_time()
         state = order[i]
         i += 1
         out: dict[int, int] = {}
@@ -106,6 +109,7 @@ def _explore(table: FormulaTable, start: DNF) -> tuple[list[dict[int, int]], lis
             if dst is None:
                 dst = ids[succ] = len(order)
                 order.append(succ)
+                budget.check_size("automaton_states", len(order))
             out[dst] = out.get(dst, 0) | cube_table(lits, n)
         transitions.append(out)
     accepting = [table.accepts_empty(s) for s in order]

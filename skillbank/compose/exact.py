@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from skillbank import budget
 from skillbank.compose.critic import ComposedCritic
 from skillbank.skills.exact import (
     AugmentedModel,
@@ -72,6 +73,7 @@ def policy_values(
     values = np.zeros((aug.n_cells, aug.n_q))
     live = ~aug.terminal[None, :]
     for _ in range(100_000):
+        budget.check_time()
         new = np.einsum("sqt,qt->sq", p_pi, aug.continuation(values, discount)) * live
         if float(np.abs(new - values).max()) < tol:
             return np.asarray(new, dtype=np.float64)

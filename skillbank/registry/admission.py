@@ -10,6 +10,8 @@ read as compositions read it (:func:`check_usable`).
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,7 +53,6 @@ def admit(manifest: BundleManifest) -> Admission:
 
     Raises :class:`WorldError`, :class:`SpecError` subclasses or :class:`ArtifactError`.
     """
-    from skillbank.automata import to_fspa
     from skillbank.spec import Atom, StateSignature, atoms, parse
 
     expected = world_signature_dict(manifest.world_id)
@@ -62,32 +63,66 @@ def admit(manifest: BundleManifest) -> Admission:
             world_id=manifest.world_id,
         )
     formula = parse(manifest.spec, signature)
-    rebuilt = to_fspa(formula, signature).to_json()
-    if _canonical(rebuilt) != _canonical(manifest.fspa):
-        raise ArtifactError(
-            "the bundle's FSPA differs from the FSPA built from its spec "
-            f"{manifest.spec!r}: it was trained on another automaton",
-            spec=manifest.spec,
-        )
+    check_own_fspa(manifest, formula, signature)
     predicates = tuple(sorted({a.name for a in atoms(formula) if isinstance(a, Atom)}))
     return Admission(manifest.world_id, expected, str(formula), predicates)
 
 
-def check_usable(source: Any, limits: Any) -> None:
+def check_own_fspa(manifest: BundleManifest, formula: Any, signature: Any) -> None:
+    """Refuse a bundle whose FSPA is not the one its spec translates to, cheapest test first.
+
+    The spec text and atoms are compared before anything is translated; the translated core
+    (states, accepting states, truth tables) before any guard is minimised; the whole
+    canonical document last. So a wrong automaton costs at most a translation, and every
+    step is bounded by the current work budget (:mod:`skillbank.budget`).
+    """
+    from skillbank.automata.fspa import ast_text, fspa_of_core
+    from skillbank.automata.serialize import atoms_json, core_outline, fspa_outline
+    from skillbank.automata.translate import translate
+    from skillbank.spec import atoms
+
+    signature.check(formula)
+    atom_formulas = atoms(formula)
+    claimed = fspa_outline(manifest.fspa)
+    spec, atom_docs = str(formula), atoms_json(signature, atom_formulas)
+    if claimed is None or claimed[:2] != (spec, atom_docs):
+        raise _other_automaton(manifest, "its spec or atoms")
+    core = translate(formula, tuple(ast_text(a) for a in atom_formulas))
+    if claimed != core_outline(spec, atom_docs, core):
+        raise _other_automaton(manifest, "its states or transitions")
+    rebuilt = fspa_of_core(signature, formula, atom_formulas, core).to_json()
+    if _canonical(rebuilt) != _canonical(manifest.fspa):
+        raise _other_automaton(manifest, "its guards or state flags")
+
+
+def _other_automaton(manifest: BundleManifest, part: str) -> ArtifactError:
+    return ArtifactError(
+        "the bundle's FSPA differs from the FSPA built from its spec "
+        f"{manifest.spec!r} ({part}): it was trained on another automaton",
+        spec=manifest.spec,
+        differs=part,
+    )
+
+
+def check_usable(
+    source: Any, limits: Any, budget: Callable[[], AbstractContextManager[Any]]
+) -> None:
     """Read the bundle the way compositions and validations will, refusing what fails.
 
     The same two readers run later on the stored bundle: :func:`load_bundle` (every file,
     ``metrics.json`` included, checked against the manifest and parsed) and
     :func:`skill_from_bundle` (the FSPA, the training config and record, the critic, the actor
     and the replay rebuilt and checked against each other). A bundle they refuse could be
-    stored but never used. The refusal names the file (``details["file"]``).
+    stored but never used. The refusal names the file (``details["file"]``). ``budget``
+    bounds the automaton work (:mod:`skillbank.budget`).
     """
     from skillbank.skills.bundle import load_bundle
     from skillbank.skills.skill import skill_from_bundle
 
     bundle = load_bundle(source, limits)
     try:
-        skill_from_bundle(bundle)
+        with budget():  # reading the FSPA back is work its size decides
+            skill_from_bundle(bundle)
     except ArtifactError as exc:
         raise ArtifactError(
             f"the skill cannot be rebuilt from the bundle: {exc.message}", **exc.details

@@ -23,6 +23,7 @@ import json
 import logging
 import os
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +31,7 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from skillbank.bounds import db_int
+from skillbank.budget import WorkBudget, WorkLimits, within
 from skillbank.config import Settings
 from skillbank.errors import (
     ArtifactError,
@@ -100,15 +102,31 @@ def _role(filename: str) -> str:
 class Registry:
     """Skills, versions, aliases and bundles over one database."""
 
-    def __init__(self, db: Database, *, chunk_size: int = 4 * 1024 * 1024) -> None:
+    def __init__(
+        self,
+        db: Database,
+        *,
+        chunk_size: int = 4 * 1024 * 1024,
+        limits: WorkLimits | None = None,
+    ) -> None:
         self.db = db
         self.blobs = BlobStore(db, chunk_size)
+        self.limits = limits or WorkLimits()
 
     @classmethod
     def from_settings(cls, settings: Settings) -> Registry:
-        """A registry on ``settings.database_url``."""
+        """A registry on ``settings.database_url``, with its work limits."""
         db = Database(settings.database_url, busy_timeout_ms=settings.sqlite_busy_timeout_ms)
-        return cls(db, chunk_size=settings.chunk_size)
+        return cls(db, chunk_size=settings.chunk_size, limits=settings.work_limits())
+
+    def admission_budget(self) -> AbstractContextManager[WorkBudget]:
+        """The work bounds of one check of a bundle's automata (see :mod:`skillbank.budget`)."""
+        return within(
+            self.limits,
+            self.limits.admission_seconds,
+            "checking the bundle",
+            "SKILLBANK_ADMISSION_SECONDS",
+        )
 
     def session(self, *, write: bool = False) -> Any:
         """A managed session, for store extensions (compositions, jobs)."""
@@ -145,8 +163,9 @@ class Registry:
         """
         limits = limits or BundleLimits()
         verified = verify_bundle(source, limits)
-        admission = admit(verified.manifest)
-        check_usable(source, limits)
+        with self.admission_budget():
+            admission = admit(verified.manifest)
+        check_usable(source, limits, self.admission_budget)
         return self.register(verified, source, admission, created_by, limits, present=present)
 
     def register(

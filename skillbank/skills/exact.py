@@ -17,6 +17,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from skillbank import budget
 from skillbank.errors import ConfigError, ShapeError
 
 
@@ -91,6 +92,7 @@ def augment(
     while frontier:
         new: list[int] = []
         for q in frontier:
+            budget.check_time()
             nq = np.asarray(
                 automaton.step_batch(np.full(n_cells, q, dtype=np.int64), cells), dtype=np.int64
             )
@@ -144,6 +146,7 @@ def value_iteration(
     live = ~aug.terminal
     residual = np.inf
     for it in range(1, max_iterations + 1):
+        budget.check_time()
         w = aug.continuation(q_table.max(axis=2), discount)
         new = np.einsum("sat,qt->sqa", aug.P, w) * live[None, :, None]
         residual = float(np.abs(new - q_table).max())
@@ -191,6 +194,7 @@ def _success_values(
     acc_next = aug.accepting[aug.next_q].astype(np.float64)
     p_pi = None if policy is None else aug.P[np.arange(aug.n_cells)[:, None], policy]  # (s,q,t)
     for _ in range(horizon):
+        budget.check_time()
         w = np.where(term_next, acc_next, values[cells, aug.next_q])
         if p_pi is None:
             values = np.einsum("sat,qt->sqa", aug.P, w).max(axis=2)
@@ -246,6 +250,7 @@ def state_visitation(
     visits = mass.copy()
     p_pi = aug.P[np.arange(aug.n_cells)[:, None], pol]  # (s, q, s')
     for _ in range(horizon):
+        budget.check_time()
         live = mass * ~aug.terminal[None, :]
         moved = np.einsum("sq,sqt->qt", live, p_pi)  # mass at (q, s') before the automaton steps
         mass = np.zeros_like(mass)

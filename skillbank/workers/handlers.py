@@ -3,7 +3,8 @@
 A handler is a function ``run(ctx) -> result`` (a JSON object stored as the job's result),
 with an optional ``on_failure(registry, job, error)`` that records the failure where the
 job's subject lives (a composition is marked failed with the reason). Progress reported
-through :meth:`JobContext.progress` is written to the job and counts as a heartbeat.
+through :meth:`JobContext.progress` is written to the job and counts as a heartbeat; it is
+also where a job past its deadline stops (:mod:`skillbank.budget`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from skillbank import budget
 from skillbank.errors import JobError
 from skillbank.registry import Registry
 from skillbank.registry.jobs import JobInfo, JobStore
@@ -42,8 +44,10 @@ class JobContext:
         return JobStore(self.registry.db)
 
     def progress(self, fraction: float, message: str = "") -> None:
-        """Record progress (``fraction`` in [0, 1]); raise :class:`JobAborted` if lost."""
+        """Record progress (``fraction`` in [0, 1]); raise :class:`JobAborted` if lost, and
+        :class:`~skillbank.errors.WorkLimitError` past the job's deadline."""
         self.check()
+        budget.check_time()
         if not self.store.heartbeat(self.job.id, self.worker_id, fraction, message):
             self.lost.set()
         self.check()

@@ -18,9 +18,10 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
+from skillbank.budget import WorkLimits
 from skillbank.errors import ConfigError
 from skillbank.registry import Database, Registry
 from skillbank.registry.jobs import JobInfo, JobStore
@@ -39,6 +40,7 @@ class DatabaseSpec:
     url: str
     chunk_size: int
     busy_timeout_ms: int = 30_000
+    limits: WorkLimits = field(default_factory=WorkLimits)
 
     @classmethod
     def of(cls, registry: Registry) -> DatabaseSpec:
@@ -46,7 +48,11 @@ class DatabaseSpec:
         db = registry.db
         if db.is_sqlite and db.url.database in (None, "", ":memory:"):
             raise ConfigError("the Ray executor needs a database its workers can open, not memory")
-        return cls(db.url.render_as_string(hide_password=False), registry.blobs.chunk_size)
+        return cls(
+            db.url.render_as_string(hide_password=False),
+            registry.blobs.chunk_size,
+            limits=registry.limits,
+        )
 
 
 def run_remote(
@@ -59,7 +65,7 @@ def run_remote(
     """The body of a Ray task: run one claimed job against its own connection; its status."""
     db = Database(spec.url, busy_timeout_ms=spec.busy_timeout_ms)
     try:
-        registry = Registry(db, chunk_size=spec.chunk_size)
+        registry = Registry(db, chunk_size=spec.chunk_size, limits=spec.limits)
         job = JobStore(db).get(job_id)
         return run_job(registry, job, worker_id, handlers, heartbeat_s).status
     finally:

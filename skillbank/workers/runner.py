@@ -2,10 +2,12 @@
 
 :func:`run_job` never lets a job get lost: whatever the handler raises fails the job with the
 error's message (and calls the handler's ``on_failure``); an interrupt of the worker itself
-fails it as well before the interrupt goes on. While the handler runs, a heartbeat thread
-beats every ``heartbeat_s`` seconds, so a long computation that reports no progress is not
-taken for a dead one; when a beat finds the job taken away (recovered meanwhile), the
-handler's next progress report raises :class:`JobAborted`.
+fails it as well before the interrupt goes on. The handler runs within the job's work budget
+(:func:`job_budget`): beyond its limits or its deadline the job fails, with that reason.
+While the handler runs, a heartbeat thread beats every ``heartbeat_s`` seconds, so a long
+computation that reports no progress is not taken for a dead one; when a beat finds the job
+taken away (recovered meanwhile), the handler's next progress report raises
+:class:`JobAborted`.
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Mapping
+from contextlib import AbstractContextManager
 
+from skillbank.budget import WorkBudget, within
 from skillbank.errors import SkillbankError
 from skillbank.registry import Registry
 from skillbank.registry.jobs import JobInfo, JobStore
@@ -31,6 +35,12 @@ def describe_error(exc: BaseException) -> str:
     if isinstance(exc, SkillbankError):
         return f"{type(exc).__name__}: {exc.message}"
     return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
+
+def job_budget(registry: Registry, job: JobInfo) -> AbstractContextManager[WorkBudget]:
+    """The work bounds of one job: the registry's limits, ``job_seconds`` from now."""
+    limits = registry.limits
+    return within(limits, limits.job_seconds, f"job {job.id} ({job.kind})", "SKILLBANK_JOB_SECONDS")
 
 
 def _beat(ctx: JobContext, stop: threading.Event, every_s: float) -> None:
@@ -74,7 +84,8 @@ def run_job(
     )
     beater.start()
     try:
-        result = handler.run(ctx)
+        with job_budget(registry, job):
+            result = handler.run(ctx)
         ctx.check()
     except JobAborted as exc:
         logger.warning("%s", exc)

@@ -2,7 +2,8 @@
 
 :func:`submit_composition` parses the query (syntax errors with their column), refuses more
 than :data:`MAX_OPERANDS` distinct skills, resolves every reference to a pinned version
-(unknown skills with close matches; archived versions refused), checks the operands'
+(unknown skills with close matches; archived versions refused), refuses a product automaton
+that could exceed the registry's work limit (:func:`check_product_bound`), checks the operands'
 compatibility on their manifests with the very check the composition runs
 (:func:`skillbank.compose.service.check_compatible`), and creates the composition and its job
 in one transaction, or returns the existing composition of the same pinned query, method and
@@ -11,10 +12,12 @@ options. Only manifests are read (a few kilobytes each), never critics or replay
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from skillbank.budget import WorkLimits
 from skillbank.compose.query import parse_query
 from skillbank.compose.service import (
     MAX_COMPONENTS,
@@ -24,7 +27,7 @@ from skillbank.compose.service import (
     resolve_query,
 )
 from skillbank.compose.validate import ValidationOptions
-from skillbank.errors import ConfigError, ConflictError
+from skillbank.errors import ConfigError, ConflictError, WorkLimitError
 from skillbank.registry import Registry, SkillVersion
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
 from skillbank.registry.validations import ValidationInfo, ValidationStore
@@ -92,6 +95,23 @@ def _resolve(registry: Registry, formula: str) -> tuple[str, list[SkillVersion]]
     return str(pinned), [versions[i] for i in order]
 
 
+def check_product_bound(limits: WorkLimits, versions: Sequence[SkillVersion]) -> None:
+    """Refuse, before anything is queued, a composition whose product automaton could exceed
+    ``limits.product_states``: its states are at most the product of its skills' states."""
+    sizes = [int(v.fspa.get("n_states", 1)) for v in versions]
+    bound = math.prod(sizes)
+    if bound > limits.product_states:
+        raise WorkLimitError(
+            f"the product automaton of {' & '.join(f'{v.name}@{v.version}' for v in versions)} "
+            f"may have up to {bound} states ({' x '.join(map(str, sizes))}); at most "
+            f"{limits.product_states} are composed (setting SKILLBANK_WORK_MAX_PRODUCT_STATES)",
+            resource="product_states",
+            size=bound,
+            limit=limits.product_states,
+            setting="SKILLBANK_WORK_MAX_PRODUCT_STATES",
+        )
+
+
 def submit_composition(
     registry: Registry,
     formula: str,
@@ -110,6 +130,7 @@ def submit_composition(
     opts = _options(options, method=method, extraction=extraction)
     validation_options = None if validate is None else check_validation_options(validate)
     pinned, versions = _resolve(registry, formula)
+    check_product_bound(registry.limits, versions)
     check_compatible(
         [_manifest_operand(registry, v) for v in versions], opts.accept_mismatched_rewards
     )

@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib
 import io
 import json
 import stat
 import time
 import zipfile
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +25,11 @@ import sqlalchemy as sa
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
+from skillbank.api import create_app
 from skillbank.bounds import MAX_DB_INT, MAX_NESTING_DEPTH
+from skillbank.config import Settings
 from skillbank.errors import ArtifactError, InvalidRequestError
+from skillbank.registry import Database, migrate, tokens
 from skillbank.registry.models import Blob, Composition, Job, Skill, SkillVersion
 from skillbank.runtime import load_policy
 from skillbank.skills.bundle import SkillBundle, save_bundle
@@ -527,6 +532,216 @@ def test_the_registry_refuses_a_version_number_beyond_a_database_integer(
     for number in (str(MAX_DB_INT + 1), "9" * 30, MAX_DB_INT + 1):
         with pytest.raises(InvalidRequestError, match="out of range"):
             app.state.registry.get_version("reach_b", number)
+
+
+# -- class 5: unbounded work per request ----------------------------------------------------
+
+
+@contextmanager
+def _limited_app(database_url: str, **fields: Any) -> Iterator[FastAPI]:
+    """The test app with other settings (work limits, workers, deadlines)."""
+    if not database_url.startswith("sqlite"):
+        db = Database(database_url)
+        migrate.upgrade(db)
+        db.dispose()
+    settings = Settings(database_url=database_url, chunk_size=64 * 1024, **fields)
+    application = create_app(settings)
+    try:
+        yield application
+    finally:
+        application.state.registry.db.dispose()
+
+
+def _conjunction(n: int) -> str:
+    """``F (x < 1) & F (y < 1) & F (x < 2) & ...`` over ``n`` predicates: 2**n states."""
+    atoms = [f"{'xy'[i % 2]} < {i // 2 + 1}" for i in range(n)]
+    return " & ".join(f"F ({a})" for a in atoms)
+
+
+def _claiming(bundle: SkillBundle, spec: str) -> SkillBundle:
+    """The bundle with ``spec``, its FSPA document claiming that spec and its atoms."""
+    from skillbank.automata.serialize import atoms_json
+    from skillbank.sim import world_signature
+    from skillbank.spec import atoms, parse
+
+    signature = world_signature(bundle.manifest.world_id)
+    formula = parse(spec, signature)
+    fspa = {**bundle.manifest.fspa, "spec": str(formula)}
+    fspa["atoms"] = atoms_json(signature, atoms(formula))
+    manifest = bundle.manifest.model_copy(update={"spec": spec, "fspa": fspa})
+    return dataclasses.replace(bundle, manifest=manifest)
+
+
+def test_a_spec_over_many_predicates_with_another_automaton_is_refused_untranslated(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    translate = importlib.import_module("skillbank.automata.translate")
+    translated: list[Any] = []
+    real = translate.translate
+    monkeypatch.setattr(translate, "translate", lambda *a: translated.append(a) or real(*a))
+    bundle = bundle_factory()
+    wrong = bundle.manifest.model_copy(update={"spec": _conjunction(16)})
+    before = _counts(app)
+    answer = _upload(
+        strict, _zip_bytes(dataclasses.replace(bundle, manifest=wrong), tmp_path), auth
+    )
+    error = _refused(answer, error_of, "artifact_error", before, app)
+    assert "FSPA differs" in error["message"] and error["details"]["differs"] == "its spec or atoms"
+    assert translated == []
+
+
+def test_a_many_predicate_automaton_claiming_its_spec_is_refused_within_the_budget(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+) -> None:
+    before = _counts(app)
+    for n, code, needle in (
+        (10, "artifact_error", "its states or transitions"),  # 1024 states, then compared
+        (16, "work_limit_exceeded", "at least 4097 states of one automaton"),
+    ):
+        bundle = _claiming(bundle_factory(), _conjunction(n))
+        start = time.monotonic()
+        answer = _upload(strict, _zip_bytes(bundle, tmp_path), auth)
+        error = _refused(answer, error_of, code, before, app)
+        assert needle in error["message"], error
+        # the guards of 2**n states are never minimised (that took 37 s for n = 10)
+        assert time.monotonic() - start < 30
+
+
+@pytest.mark.parametrize(
+    ("fields", "spec", "resource", "needle"),
+    [
+        (
+            {"work_max_automaton_states": 64},
+            _conjunction(7),
+            "automaton_states",
+            "at least 65 states of one automaton, at most 64",
+        ),
+        (
+            {"work_max_guard_work": 10_000},
+            _conjunction(6),
+            "guard_work",
+            "truth-table bits of one automaton's guards",
+        ),
+        ({"admission_seconds": 1e-9}, "F b", "seconds", "ran past its deadline of 1e-09 s"),
+    ],
+)
+def test_a_bundle_beyond_the_work_limits_is_422(
+    database_url: str,
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    fields: dict[str, Any],
+    spec: str,
+    resource: str,
+    needle: str,
+) -> None:
+    data = _zip_bytes(bundle_factory(spec=spec), tmp_path)
+    with _limited_app(database_url, **fields) as app, TestClient(app) as client:
+        secret = tokens.create_token(app.state.registry.db, ["write"], "w")[0]
+        auth = {"write": {"Authorization": f"Bearer {secret}"}}
+        before = _counts(app)
+        error = _refused(_upload(client, data, auth), error_of, "work_limit_exceeded", before, app)
+        assert needle in error["message"], error
+        assert error["details"]["resource"] == resource
+        assert error["details"]["setting"] in error["message"]
+        assert error["details"]["setting"].startswith("SKILLBANK_")
+    with _limited_app(database_url) as app, TestClient(app) as client:
+        secret = tokens.create_token(app.state.registry.db, ["write"], "w")[0]
+        assert (
+            _upload(client, data, {"write": {"Authorization": f"Bearer {secret}"}}).status_code
+            == 201
+        )
+
+
+def _small_skills(app: FastAPI, factory: Any, tmp_path: Path, count: int) -> list[str]:
+    """``count`` registered skills of 4 automaton states each, over predicates of their own."""
+    names = []
+    for i in range(count):
+        spec = f"F (x < {i + 1}) & F (y < {i + 1})"
+        _register(app, factory(name=f"s{i}", spec=spec, seed=i), tmp_path)
+        names.append(f"s{i}")
+    return names
+
+
+def test_a_product_beyond_the_limit_is_refused_before_it_is_queued(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+) -> None:
+    names = _small_skills(app, bundle_factory, tmp_path, 7)
+    before = _counts(app)
+    formula = " & ".join(names)
+    answer = strict.post(f"{V1}/compositions", json={"formula": formula}, headers=auth["write"])
+    error = _refused(answer, error_of, "work_limit_exceeded", before, app)
+    assert "may have up to 16384 states (4 x 4 x 4 x 4 x 4 x 4 x 4)" in error["message"]
+    assert error["details"]["limit"] == 4096
+    small = strict.post(f"{V1}/compositions", json={"formula": "s0 & s1"}, headers=auth["write"])
+    assert small.status_code == 202, small.text
+    assert _finished(strict, small.json()["job"]["id"])["status"] == "succeeded"
+
+
+def test_a_job_past_its_deadline_fails_with_the_reason(
+    database_url: str, bundle_factory: Any, tmp_path: Path
+) -> None:
+    with _limited_app(database_url, job_seconds=2, workers=1) as app, TestClient(app) as client:
+        names = _small_skills(
+            app, bundle_factory, tmp_path, 5
+        )  # a 1024-state product, evaluated exactly
+        secret = tokens.create_token(app.state.registry.db, ["write"], "w")[0]
+        answer = client.post(
+            f"{V1}/compositions",
+            json={"formula": " & ".join(names)},
+            headers={"Authorization": f"Bearer {secret}"},
+        )
+        assert answer.status_code == 202, answer.text
+        start = time.monotonic()
+        job = _finished(client, answer.json()["job"]["id"])
+        assert job["status"] == "failed"
+        assert "WorkLimitError" in job["error"] and "ran past its deadline of 2 s" in job["error"]
+        assert "SKILLBANK_JOB_SECONDS" in job["error"]
+        assert time.monotonic() - start < 30
+        composition = client.get(f"{V1}/compositions/{answer.json()['composition']['id']}").json()
+        assert composition["status"] == "failed" and "deadline" in composition["error"]
+
+
+def test_a_small_job_completes_while_a_heavy_one_runs(
+    database_url: str, bundle_factory: Any, tmp_path: Path
+) -> None:
+    with _limited_app(database_url, job_seconds=20) as app, TestClient(app) as client:
+        names = _small_skills(
+            app, bundle_factory, tmp_path, 6
+        )  # a 4096-state product: minutes of exact work
+        secret = tokens.create_token(app.state.registry.db, ["write"], "w")[0]
+        headers = {"Authorization": f"Bearer {secret}"}
+
+        def post(formula: str) -> str:
+            answer = client.post(f"{V1}/compositions", json={"formula": formula}, headers=headers)
+            assert answer.status_code == 202, answer.text
+            return str(answer.json()["job"]["id"])
+
+        heavy = post(" & ".join(names))
+        deadline = time.monotonic() + 20
+        while client.get(f"{V1}/jobs/{heavy}").json()["status"] == "queued":
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        small = _finished(client, post("s0"), within_s=20)
+        assert small["status"] == "succeeded", small["error"]
+        assert client.get(f"{V1}/jobs/{heavy}").json()["status"] == "running"
+        assert _finished(client, heavy, within_s=60)["status"] in ("succeeded", "failed")
 
 
 # -- class 6: admitted but unusable ---------------------------------------------------------
