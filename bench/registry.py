@@ -61,6 +61,14 @@ def grid_bundle(replay_bytes: int, name: str = "reach_b") -> SkillBundle:
         action_space={"type": "discrete", "n": 5},
         algorithm="tabular_q",
         config={"algorithm": "tabular_q"},
+        training_record={
+            "algorithm": "tabular_q",
+            "budget": 0,
+            "wall_time_s": 0.0,
+            "eval_episodes": 0,
+            "eval_success_rate": 0.0,
+            "eval_mean_return": 0.0,
+        },
         discount=0.95,
         reward_mode="indicator",
         critic={

@@ -110,7 +110,8 @@ def check_usable(
     """Read the bundle the way compositions and validations will, refusing what fails.
 
     The same two readers run later on the stored bundle: :func:`load_bundle` (every file,
-    ``metrics.json`` included, checked against the manifest and parsed) and
+    ``metrics.json`` included, checked against the manifest and parsed; the replay's data,
+    whose dtypes and shapes are all the readers check, streamed rather than held) and
     :func:`skill_from_bundle` (the FSPA, the training config and record, the critic, the actor
     and the replay rebuilt and checked against each other). A bundle they refuse could be
     stored but never used. The refusal names the file (``details["file"]``). ``budget``
@@ -119,7 +120,7 @@ def check_usable(
     from skillbank.skills.bundle import load_bundle
     from skillbank.skills.skill import skill_from_bundle
 
-    bundle = load_bundle(source, limits)
+    bundle = load_bundle(source, limits, replay_data=False)  # checked, in bounded memory
     try:
         with budget():  # reading the FSPA back is work its size decides
             skill_from_bundle(bundle)

@@ -69,17 +69,17 @@ class Replay:
             raise ArtifactError("replay arrays 'obs' and 'next_obs' differ in shape")
         actions = np.asarray(arrays["actions"])
         if actions.dtype.kind == "f":
-            actions = actions.astype(np.float32)
+            actions = actions.astype(np.float32, copy=False)
         else:
-            actions = actions.astype(np.int64)
-        return cls(
+            actions = actions.astype(np.int64, copy=False)
+        return cls(  # no copy of arrays already of the dtype (a replay can be large)
             obs=np.asarray(arrays["obs"], dtype=np.float32),
             actions=actions,
             rewards=np.asarray(arrays["rewards"], dtype=np.float32),
             next_obs=np.asarray(arrays["next_obs"], dtype=np.float32),
-            terminated=np.asarray(arrays["terminated"]).astype(bool),
-            fspa_q=np.asarray(arrays["fspa_q"]).astype(np.int64),
-            fspa_next_q=np.asarray(arrays["fspa_next_q"]).astype(np.int64),
+            terminated=np.asarray(arrays["terminated"]).astype(bool, copy=False),
+            fspa_q=np.asarray(arrays["fspa_q"]).astype(np.int64, copy=False),
+            fspa_next_q=np.asarray(arrays["fspa_next_q"]).astype(np.int64, copy=False),
         )
 
 

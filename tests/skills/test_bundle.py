@@ -123,6 +123,25 @@ def test_flipped_byte_is_refused(bundle_dir: Path) -> None:
         verify_bundle(bundle_dir)
 
 
+def test_a_bundle_loaded_without_its_replay_data_is_checked_as_fully(bundle_dir: Path) -> None:
+    full = load_bundle(bundle_dir)
+    light = load_bundle(bundle_dir, replay_data=False)
+    _assert_same(light.critic, full.critic)
+    assert light.actor is not None and full.actor is not None
+    _assert_same(light.actor, full.actor)
+    assert light.metrics == full.metrics and light.manifest == full.manifest
+    assert sorted(light.replay) == sorted(full.replay)
+    for key, array in light.replay.items():
+        assert (array.dtype, array.shape) == (full.replay[key].dtype, full.replay[key].shape)
+        assert array.strides == (0,) * array.ndim and not array.flags.writeable  # holds no rows
+    path = bundle_dir / "replay.safetensors"
+    data = bytearray(path.read_bytes())
+    data[-3] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(ArtifactError, match=r"replay.safetensors is corrupt: sha256"):
+        load_bundle(bundle_dir, replay_data=False)
+
+
 def test_flipped_byte_in_zip_is_refused(tmp_path: Path, bundle_factory: BundleFactory) -> None:
     save_bundle(bundle_factory(), tmp_path / "b.zip")
     data = bytearray((tmp_path / "b.zip").read_bytes())

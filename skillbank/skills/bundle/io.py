@@ -180,12 +180,19 @@ def _load_tensors(name: str, data: bytes, info: FileInfo) -> Arrays:
     return arrays
 
 
-def load_bundle(source: Source, limits: BundleLimits = DEFAULT_LIMITS) -> SkillBundle:
+def load_bundle(
+    source: Source, limits: BundleLimits = DEFAULT_LIMITS, *, replay_data: bool = True
+) -> SkillBundle:
     """Load a bundle (directory, zip path, zip bytes or file object), verifying everything.
 
     Refuses with :class:`ArtifactError`: unknown schema versions, missing/extra/undeclared
     files, size or sha256 mismatches, tensors whose dtype or shape differs from the manifest,
     anything that is not safetensors, unsafe zip entries and zip bombs.
+
+    With ``replay_data=False`` ``replay.safetensors`` is checked as completely (size, sha256,
+    header against the manifest) but streamed rather than read into memory, and its arrays
+    are read-only views of the declared dtypes and shapes holding zeros: what checking that
+    the rest of the system can read a large bundle needs, in bounded memory.
     """
     src = open_source(source, limits)
     try:
@@ -193,6 +200,9 @@ def load_bundle(source: Source, limits: BundleLimits = DEFAULT_LIMITS) -> SkillB
         _check_file_set(manifest, src.names())
         contents: dict[str, bytes] = {}
         for name in sorted(manifest.files):
+            if name == REPLAY_FILE and not replay_data:
+                check_chunks(name, manifest.files[name], src.iter_chunks(name), limits)
+                continue
             data = b"".join(src.iter_chunks(name))
             check_chunks(name, manifest.files[name], [data], limits)
             contents[name] = data
@@ -203,6 +213,11 @@ def load_bundle(source: Source, limits: BundleLimits = DEFAULT_LIMITS) -> SkillB
         for name, data in contents.items()
         if name.endswith(".safetensors")
     }
+    if not replay_data:
+        tensors[REPLAY_FILE] = {
+            key: np.broadcast_to(np.zeros((), dtype=info.dtype), info.shape)
+            for key, info in manifest.files[REPLAY_FILE].tensors.items()
+        }
     metrics = None
     if METRICS_FILE in contents:
         metrics = parse_json_object(contents[METRICS_FILE], METRICS_FILE)
