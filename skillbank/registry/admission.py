@@ -10,7 +10,7 @@ read as compositions read it (:func:`check_usable`).
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from typing import Any
@@ -63,13 +63,14 @@ def admit(manifest: BundleManifest) -> Admission:
             world_id=manifest.world_id,
         )
     formula = parse(manifest.spec, signature)
-    check_own_fspa(manifest, formula, signature)
+    check_own_fspa(manifest.spec, manifest.fspa, formula, signature)
     predicates = tuple(sorted({a.name for a in atoms(formula) if isinstance(a, Atom)}))
     return Admission(manifest.world_id, expected, str(formula), predicates)
 
 
-def check_own_fspa(manifest: BundleManifest, formula: Any, signature: Any) -> None:
-    """Refuse a bundle whose FSPA is not the one its spec translates to, cheapest test first.
+def check_own_fspa(spec_text: str, fspa: Mapping[str, Any], formula: Any, signature: Any) -> None:
+    """Refuse a bundle whose FSPA document ``fspa`` is not the one its spec ``spec_text``
+    (parsed: ``formula``) translates to, cheapest test first.
 
     The spec text and atoms are compared before anything is translated; the translated core
     (states, accepting states, truth tables) before any guard is minimised; the whole
@@ -83,23 +84,23 @@ def check_own_fspa(manifest: BundleManifest, formula: Any, signature: Any) -> No
 
     signature.check(formula)
     atom_formulas = atoms(formula)
-    claimed = fspa_outline(manifest.fspa)
+    claimed = fspa_outline(fspa)
     spec, atom_docs = str(formula), atoms_json(signature, atom_formulas)
     if claimed is None or claimed[:2] != (spec, atom_docs):
-        raise _other_automaton(manifest, "its spec or atoms")
+        raise _other_automaton(spec_text, "its spec or atoms")
     core = translate(formula, tuple(ast_text(a) for a in atom_formulas))
     if claimed != core_outline(spec, atom_docs, core):
-        raise _other_automaton(manifest, "its states or transitions")
+        raise _other_automaton(spec_text, "its states or transitions")
     rebuilt = fspa_of_core(signature, formula, atom_formulas, core).to_json()
-    if _canonical(rebuilt) != _canonical(manifest.fspa):
-        raise _other_automaton(manifest, "its guards or state flags")
+    if _canonical(rebuilt) != _canonical(fspa):
+        raise _other_automaton(spec_text, "its guards or state flags")
 
 
-def _other_automaton(manifest: BundleManifest, part: str) -> ArtifactError:
+def _other_automaton(spec_text: str, part: str) -> ArtifactError:
     return ArtifactError(
         "the bundle's FSPA differs from the FSPA built from its spec "
-        f"{manifest.spec!r} ({part}): it was trained on another automaton",
-        spec=manifest.spec,
+        f"{spec_text!r} ({part}): it was trained on another automaton",
+        spec=spec_text,
         differs=part,
     )
 
