@@ -202,6 +202,12 @@ class RequestHeadTooLargeError(LimitExceededError):
     code = "request_header_fields_too_large"
 
 
+class WorkLimitError(SkillbankError):
+    """Work beyond a configured bound: too many automaton states, or past a deadline."""
+
+    code = "work_limit_exceeded"
+
+
 class JobError(SkillbankError):
     """A job failed or cannot be run."""
 

@@ -1,13 +1,17 @@
-"""What a verified bundle must also satisfy to be registered: a sound spec and its own FSPA.
+"""What a verified bundle must also satisfy to be registered: a sound spec and its own FSPA,
+and every file readable by the code that reads it later.
 
 The bundle's signature must be its world's; its spec is re-parsed against that signature and
 translated again, and the FSPA so rebuilt must equal the one the bundle carries (a bundle
-trained on another automaton than its spec's would compose into nonsense).
+trained on another automaton than its spec's would compose into nonsense). Then the bundle is
+read as compositions read it (:func:`check_usable`).
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Mapping
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,7 +53,6 @@ def admit(manifest: BundleManifest) -> Admission:
 
     Raises :class:`WorldError`, :class:`SpecError` subclasses or :class:`ArtifactError`.
     """
-    from skillbank.automata import to_fspa
     from skillbank.spec import Atom, StateSignature, atoms, parse
 
     expected = world_signature_dict(manifest.world_id)
@@ -60,50 +63,69 @@ def admit(manifest: BundleManifest) -> Admission:
             world_id=manifest.world_id,
         )
     formula = parse(manifest.spec, signature)
-    rebuilt = to_fspa(formula, signature).to_json()
-    if _canonical(rebuilt) != _canonical(manifest.fspa):
-        raise ArtifactError(
-            "the bundle's FSPA differs from the FSPA built from its spec "
-            f"{manifest.spec!r}: it was trained on another automaton",
-            spec=manifest.spec,
-        )
+    check_own_fspa(manifest.spec, manifest.fspa, formula, signature)
     predicates = tuple(sorted({a.name for a in atoms(formula) if isinstance(a, Atom)}))
     return Admission(manifest.world_id, expected, str(formula), predicates)
 
 
-def check_models(source: Any, manifest: BundleManifest, limits: Any) -> None:
-    """Rebuild the bundle's critic, actor and training config from what it holds.
+def check_own_fspa(spec_text: str, fspa: Mapping[str, Any], formula: Any, signature: Any) -> None:
+    """Refuse a bundle whose FSPA document ``fspa`` is not the one its spec ``spec_text``
+    (parsed: ``formula``) translates to, cheapest test first.
 
-    A bundle whose tensors match its manifest but whose critic description does not fit them
-    (or names an unknown kind, or a config no trainer reads) could be stored but never
-    composed: refuse it now. Only the critic and actor files are read (they are small);
-    safetensors parses them without unpickling anything.
+    The spec text and atoms are compared before anything is translated; the translated core
+    (states, accepting states, truth tables) before any guard is minimised; the whole
+    canonical document last. So a wrong automaton costs at most a translation, and every
+    step is bounded by the current work budget (:mod:`skillbank.budget`).
     """
-    from safetensors import SafetensorError
-    from safetensors.numpy import load as load_tensors
+    from skillbank.automata.fspa import ast_text, fspa_of_core
+    from skillbank.automata.serialize import atoms_json, core_outline, fspa_outline
+    from skillbank.automata.translate import translate
+    from skillbank.spec import atoms
 
-    from skillbank.errors import SkillbankError
-    from skillbank.skills.actors import actor_from_arrays
-    from skillbank.skills.bundle import ACTOR_FILE, CRITIC_FILE
-    from skillbank.skills.bundle.zipformat import open_source
-    from skillbank.skills.config import config_from_dict
-    from skillbank.skills.critics import critic_from_arrays
+    signature.check(formula)
+    atom_formulas = atoms(formula)
+    claimed = fspa_outline(fspa)
+    spec, atom_docs = str(formula), atoms_json(signature, atom_formulas)
+    if claimed is None or claimed[:2] != (spec, atom_docs):
+        raise _other_automaton(spec_text, "its spec or atoms")
+    core = translate(formula, tuple(ast_text(a) for a in atom_formulas))
+    if claimed != core_outline(spec, atom_docs, core):
+        raise _other_automaton(spec_text, "its states or transitions")
+    rebuilt = fspa_of_core(signature, formula, atom_formulas, core).to_json()
+    if _canonical(rebuilt) != _canonical(fspa):
+        raise _other_automaton(spec_text, "its guards or state flags")
 
-    src = open_source(source, limits)
+
+def _other_automaton(spec_text: str, part: str) -> ArtifactError:
+    return ArtifactError(
+        "the bundle's FSPA differs from the FSPA built from its spec "
+        f"{spec_text!r} ({part}): it was trained on another automaton",
+        spec=spec_text,
+        differs=part,
+    )
+
+
+def check_usable(
+    source: Any, limits: Any, budget: Callable[[], AbstractContextManager[Any]]
+) -> None:
+    """Read the bundle the way compositions and validations will, refusing what fails.
+
+    The same two readers run later on the stored bundle: :func:`load_bundle` (every file,
+    ``metrics.json`` included, checked against the manifest and parsed; the replay's data,
+    whose dtypes and shapes are all the readers check, streamed rather than held) and
+    :func:`skill_from_bundle` (the FSPA, the training config and record, the critic, the actor
+    and the replay rebuilt and checked against each other). A bundle they refuse could be
+    stored but never used. The refusal names the file (``details["file"]``). ``budget``
+    bounds the automaton work (:mod:`skillbank.budget`).
+    """
+    from skillbank.skills.bundle import load_bundle
+    from skillbank.skills.skill import skill_from_bundle
+
+    bundle = load_bundle(source, limits, replay_data=False)  # checked, in bounded memory
     try:
-
-        def tensors(name: str) -> dict[str, Any]:
-            try:
-                return dict(load_tensors(b"".join(src.iter_chunks(name))))
-            except SafetensorError as exc:
-                raise ArtifactError(f"{name}: {exc}") from None
-
-        try:
-            critic_from_arrays(manifest.critic.kind, manifest.critic.arch, tensors(CRITIC_FILE))
-            if manifest.actor is not None:
-                actor_from_arrays(manifest.actor.kind, manifest.actor.arch, tensors(ACTOR_FILE))
-            config_from_dict({**manifest.config, "algorithm": manifest.algorithm})
-        except SkillbankError as exc:
-            raise ArtifactError(f"the bundle's models cannot be rebuilt: {exc.message}") from exc
-    finally:
-        src.close()
+        with budget():  # reading the FSPA back is work its size decides
+            skill_from_bundle(bundle)
+    except ArtifactError as exc:
+        raise ArtifactError(
+            f"the skill cannot be rebuilt from the bundle: {exc.message}", **exc.details
+        ) from exc

@@ -18,6 +18,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from skillbank import budget
 from skillbank.errors import ConfigError, ShapeError
 
 
@@ -92,6 +93,7 @@ def augment(
     while frontier:
         new: list[int] = []
         for q in frontier:
+            budget.check_time()
             nq = np.asarray(
                 automaton.step_batch(np.full(n_cells, q, dtype=np.int64), cells), dtype=np.int64
             )
@@ -147,6 +149,7 @@ def value_iteration(
     n_s, n_a, n_t = aug.P.shape
     p_flat = np.ascontiguousarray(aug.P.reshape(n_s * n_a, n_t))
     for it in range(1, max_iterations + 1):
+        budget.check_time()
         w = aug.continuation(q_table.max(axis=2), discount)
         new = (p_flat @ w.T).reshape(n_s, n_a, -1).transpose(0, 2, 1) * live[None, :, None]
         residual = float(np.abs(new - q_table).max())
@@ -210,6 +213,7 @@ def _success_values_at(
     wanted = {int(h) for h in horizons}
     found = {0: values} if 0 in wanted else {}
     for step in range(1, max(wanted, default=0) + 1):
+        budget.check_time()
         w = np.where(term_next, acc_next, values[cells, aug.next_q])  # (q, t)
         if p_pi is None:
             values = (p_flat @ w.T).reshape(n_a, n_s, -1).max(axis=0)  # (s, q)
@@ -279,6 +283,7 @@ def state_visitation(
     visits = mass.copy()
     p_pi = aug.P[np.arange(aug.n_cells)[:, None], pol]  # (s, q, s')
     for _ in range(horizon):
+        budget.check_time()
         live = mass * ~aug.terminal[None, :]
         moved = np.einsum("sq,sqt->qt", live, p_pi)  # mass at (q, s') before the automaton steps
         mass = np.zeros_like(mass)

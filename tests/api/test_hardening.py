@@ -9,11 +9,15 @@ that must not be read are checked by driving the ASGI app directly and counting 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
+import hashlib
+import importlib
 import json
 import shutil
 import stat
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +27,11 @@ from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from hostile import counts, deep_header, deep_manifest, rezip, with_modes, zip_bytes
 
+from skillbank.api import create_app
 from skillbank.bounds import MAX_DB_INT, MAX_NESTING_DEPTH
-from skillbank.errors import InvalidRequestError
+from skillbank.config import Settings
+from skillbank.errors import ArtifactError, InvalidRequestError
+from skillbank.registry import Database, migrate, tokens
 from skillbank.runtime import load_policy
 from skillbank.skills.bundle import SkillBundle, save_bundle
 
@@ -208,7 +215,7 @@ def test_manifest_nested_to_the_bound_is_stored_and_reads_back(
     for _ in range(MAX_NESTING_DEPTH - 1):  # below the manifest, inside training_record
         deep = [deep]
     bundle = bundle_factory()
-    record = {"deep": deep}
+    record = {**bundle.manifest.training_record, "deep": deep}
     nested = SkillBundle(
         bundle.manifest.model_copy(update={"training_record": record}),
         bundle.critic,
@@ -723,3 +730,570 @@ def test_an_upload_is_written_to_a_locked_file_of_the_registry_directory(
     assert list(registry.scratch.path.iterdir()) == []  # and it is gone afterwards
     refused = _upload(strict, b"not a zip", auth)
     assert refused.status_code == 422 and list(registry.scratch.path.iterdir()) == []
+
+
+def _finished(client: TestClient, job_id: str, within_s: float = 120.0) -> dict[str, Any]:
+    """The job once it has succeeded or failed (polled)."""
+    deadline = time.monotonic() + within_s
+    while (job := client.get(f"{V1}/jobs/{job_id}").json())["status"] not in (
+        "succeeded",
+        "failed",
+    ):
+        assert time.monotonic() < deadline, job
+        time.sleep(0.05)
+    return dict(job)
+
+
+def _awkward_record(text: str) -> Callable[[dict[str, bytes]], None]:
+    """An edit putting ``text`` (raw JSON) in the manifest's training record, as "awkward"."""
+
+    def edit(entries: dict[str, bytes]) -> None:
+        manifest = entries["manifest.json"].decode()
+        anchor = '"training_record": {'
+        assert manifest.count(anchor) == 1
+        entries["manifest.json"] = manifest.replace(anchor, f'{anchor}"awkward": {text}, ').encode()
+
+    return edit
+
+
+def _number_as_float(value: Any) -> Any:
+    """A number as a float: PostgreSQL's JSONB keeps the decimal, so 1.7976931348623157e308
+    comes back as the integer it denotes."""
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else value
+
+
+_MANY_KEYS = {f"key{i}": i for i in range(50_000)}
+
+
+_ASTRAL = "\U0001f600\U00010348\U0010ffff"
+
+
+@pytest.mark.parametrize(
+    ("text", "value"),
+    [
+        (json.dumps("a" * 2_000_000), "a" * 2_000_000),
+        (json.dumps(_ASTRAL * 1000), _ASTRAL * 1000),  # written as escaped surrogate pairs
+        (json.dumps(_ASTRAL, ensure_ascii=False), _ASTRAL),  # written as UTF-8
+        (json.dumps(_MANY_KEYS), _MANY_KEYS),
+        ("1" + "0" * 30, 10**30),
+        ("1e-400", 0.0),
+        ("1.7976931348623157e308", 1.7976931348623157e308),
+        (r'{"": [], "\\u0000": "\\ud800"}', {"": [], "\\u0000": "\\ud800"}),  # escaped backslashes
+    ],
+)
+def test_awkward_free_form_values_are_stored_and_every_read_answers(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    text: str,
+    value: Any,
+) -> None:
+    data = rezip(zip_bytes(bundle_factory(), tmp_path), _awkward_record(text))
+    created = _upload(strict, data, auth)
+    assert created.status_code == 201, created.text[:500]
+    again = strict.get(f"{V1}/skills/reach_b/versions/1")
+    assert again.status_code == 200 and again.json() == created.json()
+    assert _number_as_float(again.json()["training_record"]["awkward"]) == _number_as_float(value)
+    skill = strict.get(f"{V1}/skills/reach_b")
+    assert skill.status_code == 200 and skill.json()["latest"] == 1
+    page = strict.get(f"{V1}/skills")
+    assert page.status_code == 200 and [s["name"] for s in page.json()["data"]] == ["reach_b"]
+    assert strict.get(f"{V1}/skills/reach_b/versions/1/bundle").status_code == 200
+
+
+def test_an_astral_version_label_is_stored_and_read_back(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+) -> None:
+    bundle = bundle_factory()
+    label = _ASTRAL * 40  # 120 characters: within the 128 a label may have
+    labelled = SkillBundle(
+        bundle.manifest.model_copy(update={"version_label": label}),
+        bundle.critic,
+        None,
+        bundle.replay,
+        bundle.metrics,
+    )
+    created = _upload(strict, zip_bytes(labelled, tmp_path), auth)
+    assert created.status_code == 201, created.text
+    assert strict.get(f"{V1}/skills/reach_b/versions/1").json()["version_label"] == label
+    listed = strict.get(f"{V1}/skills").json()["data"][0]["versions"]
+    assert [v["version_label"] for v in listed] == [label]
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("1e999", "the number 1e999 is out of the range of a double"),
+        ("[1, -2e400]", "the number -2e400 is out of the range of a double"),
+        ("NaN", "manifest.json is not valid JSON"),
+        ("-Infinity", "manifest.json is not valid JSON"),
+        (r'"\ud800"', "manifest.json holds a lone surrogate"),
+        (r'"\udc00\ud800"', "manifest.json holds a lone surrogate"),
+        (r'"\ud83d x"', "manifest.json holds a lone surrogate"),
+        (r'"\\\ud800"', "manifest.json holds a lone surrogate"),  # an escaped backslash first
+        (r'"a\u0000b"', "manifest.json holds U+0000"),
+        (r'{"\u0000": 1}', "manifest.json holds U+0000"),
+    ],
+)
+def test_free_form_values_no_store_can_hold_are_422(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    text: str,
+    needle: str,
+) -> None:
+    data = rezip(zip_bytes(bundle_factory(), tmp_path), _awkward_record(text))
+    before = _counts(app)
+    error = _refused(_upload(strict, data, auth), error_of, "artifact_error", before, app)
+    assert needle in error["message"], error
+    assert strict.get(f"{V1}/skills/reach_b").status_code == 404
+
+
+def test_a_version_that_does_not_render_is_not_stored(
+    app: FastAPI, bundle_factory: Any, tmp_path: Path
+) -> None:
+    bundle = bundle_factory()
+    path = tmp_path / "b.zip"
+    save_bundle(bundle, path)
+    seen: list[tuple[Any, Any]] = []
+
+    def present(version: Any, skill: Any) -> None:
+        seen.append((dict(version.training_record), skill.latest))
+        raise ValueError("cannot render this")
+
+    before = _counts(app)
+    with pytest.raises(ArtifactError, match="could not be read back: ValueError: cannot render"):
+        app.state.registry.register_bundle(path, present=present)
+    assert seen == [(bundle.manifest.training_record, 1)]  # as read back, before the commit
+    assert _counts(app) == before  # not even the blobs stayed
+    assert app.state.registry.register_bundle(path).version == 1
+
+
+def test_registration_over_http_renders_the_answers_of_the_reads_before_storing(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from skillbank.api import schemas
+    from skillbank.api.routes import skills
+
+    def unreadable(version: Any, skill: Any) -> bytes:  # what a lone surrogate would do
+        return schemas.render_new_version(
+            dataclasses.replace(version, training_record={"x": "\ud800"}), skill
+        )
+
+    _register(app, bundle_factory(), tmp_path)
+    version, skill = (
+        app.state.registry.get_version("reach_b", 1),
+        app.state.registry.get_skill("reach_b"),
+    )
+    assert schemas.render_new_version(version, skill)
+    with pytest.raises(UnicodeEncodeError):
+        unreadable(version, skill)
+    monkeypatch.setattr(skills, "render_new_version", unreadable)
+    before = _counts(app)
+    answer = _upload(strict, zip_bytes(bundle_factory(name="reach_r", spec="F r"), tmp_path), auth)
+    error = _refused(answer, error_of, "artifact_error", before, app)
+    assert "could not be read back: UnicodeEncodeError" in error["message"]
+    assert strict.get(f"{V1}/skills/reach_r").status_code == 404
+
+
+@contextmanager
+def _limited_app(database_url: str, **fields: Any) -> Iterator[FastAPI]:
+    """The test app with other settings (work limits, workers, deadlines)."""
+    if not database_url.startswith("sqlite"):
+        db = Database(database_url)
+        migrate.upgrade(db)
+        db.dispose()
+    settings = Settings(database_url=database_url, chunk_size=64 * 1024, **fields)
+    application = create_app(settings)
+    try:
+        yield application
+    finally:
+        application.state.registry.db.dispose()
+
+
+def _conjunction(n: int) -> str:
+    """``F (x < 1) & F (y < 1) & F (x < 2) & ...`` over ``n`` predicates: 2**n states."""
+    atoms = [f"{'xy'[i % 2]} < {i // 2 + 1}" for i in range(n)]
+    return " & ".join(f"F ({a})" for a in atoms)
+
+
+def _claiming(bundle: SkillBundle, spec: str) -> SkillBundle:
+    """The bundle with ``spec``, its FSPA document claiming that spec and its atoms."""
+    from skillbank.automata.serialize import atoms_json
+    from skillbank.sim import world_signature
+    from skillbank.spec import atoms, parse
+
+    signature = world_signature(bundle.manifest.world_id)
+    formula = parse(spec, signature)
+    fspa = {**bundle.manifest.fspa, "spec": str(formula)}
+    fspa["atoms"] = atoms_json(signature, atoms(formula))
+    manifest = bundle.manifest.model_copy(update={"spec": spec, "fspa": fspa})
+    return dataclasses.replace(bundle, manifest=manifest)
+
+
+def test_a_spec_over_many_predicates_with_another_automaton_is_refused_untranslated(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    translate = importlib.import_module("skillbank.automata.translate")
+    translated: list[Any] = []
+    real = translate.translate
+    monkeypatch.setattr(translate, "translate", lambda *a: translated.append(a) or real(*a))
+    bundle = bundle_factory()
+    wrong = bundle.manifest.model_copy(update={"spec": _conjunction(16)})
+    before = _counts(app)
+    answer = _upload(strict, zip_bytes(dataclasses.replace(bundle, manifest=wrong), tmp_path), auth)
+    error = _refused(answer, error_of, "artifact_error", before, app)
+    assert "FSPA differs" in error["message"] and error["details"]["differs"] == "its spec or atoms"
+    assert translated == []
+
+
+def test_a_many_predicate_automaton_claiming_its_spec_is_refused_within_the_budget(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+) -> None:
+    before = _counts(app)
+    for n, code, needle in (
+        (10, "artifact_error", "its states or transitions"),  # 1024 states, then compared
+        (16, "work_limit_exceeded", "at least 4097 states of one automaton"),
+    ):
+        bundle = _claiming(bundle_factory(), _conjunction(n))
+        start = time.monotonic()
+        answer = _upload(strict, zip_bytes(bundle, tmp_path), auth)
+        error = _refused(answer, error_of, code, before, app)
+        assert needle in error["message"], error
+        # the guards of 2**n states are never minimised (that took 37 s for n = 10)
+        assert time.monotonic() - start < 30
+
+
+@pytest.mark.parametrize(
+    ("fields", "spec", "resource", "needle"),
+    [
+        (
+            {"work_max_automaton_states": 64},
+            _conjunction(7),
+            "automaton_states",
+            "at least 65 states of one automaton, at most 64",
+        ),
+        (
+            {"work_max_guard_work": 10_000},
+            _conjunction(6),
+            "guard_work",
+            "truth-table bits of one automaton's guards",
+        ),
+        ({"admission_seconds": 1e-9}, "F b", "seconds", "ran past its deadline of 1e-09 s"),
+    ],
+)
+def test_a_bundle_beyond_the_work_limits_is_422(
+    database_url: str,
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    fields: dict[str, Any],
+    spec: str,
+    resource: str,
+    needle: str,
+) -> None:
+    data = zip_bytes(bundle_factory(spec=spec), tmp_path)
+    with _limited_app(database_url, **fields) as app, TestClient(app) as client:
+        secret = tokens.create_token(app.state.registry.db, ["write"], "w")[0]
+        auth = {"write": {"Authorization": f"Bearer {secret}"}}
+        before = _counts(app)
+        error = _refused(_upload(client, data, auth), error_of, "work_limit_exceeded", before, app)
+        assert needle in error["message"], error
+        assert error["details"]["resource"] == resource
+        assert error["details"]["setting"] in error["message"]
+        assert error["details"]["setting"].startswith("SKILLBANK_")
+    with _limited_app(database_url) as app, TestClient(app) as client:
+        secret = tokens.create_token(app.state.registry.db, ["write"], "w")[0]
+        assert (
+            _upload(client, data, {"write": {"Authorization": f"Bearer {secret}"}}).status_code
+            == 201
+        )
+
+
+def _small_skills(app: FastAPI, factory: Any, tmp_path: Path, count: int) -> list[str]:
+    """``count`` registered skills of 4 automaton states each, over predicates of their own."""
+    names = []
+    for i in range(count):
+        spec = f"F (x < {i + 1}) & F (y < {i + 1})"
+        _register(app, factory(name=f"s{i}", spec=spec, seed=i), tmp_path)
+        names.append(f"s{i}")
+    return names
+
+
+def test_a_product_beyond_the_limit_is_refused_before_it_is_queued(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+) -> None:
+    names = _small_skills(app, bundle_factory, tmp_path, 7)
+    before = _counts(app)
+    formula = " & ".join(names)
+    answer = strict.post(f"{V1}/compositions", json={"formula": formula}, headers=auth["write"])
+    error = _refused(answer, error_of, "work_limit_exceeded", before, app)
+    assert "may have up to 16384 states (4 x 4 x 4 x 4 x 4 x 4 x 4)" in error["message"]
+    assert error["details"]["limit"] == 4096
+    small = strict.post(f"{V1}/compositions", json={"formula": "s0 & s1"}, headers=auth["write"])
+    assert small.status_code == 202, small.text
+    assert _finished(strict, small.json()["job"]["id"])["status"] == "succeeded"
+
+
+def test_a_job_past_its_deadline_fails_with_the_reason(
+    database_url: str, bundle_factory: Any, tmp_path: Path
+) -> None:
+    with _limited_app(database_url, job_seconds=2, workers=1) as app, TestClient(app) as client:
+        names = _small_skills(
+            app, bundle_factory, tmp_path, 5
+        )  # a 1024-state product, evaluated exactly
+        secret = tokens.create_token(app.state.registry.db, ["write"], "w")[0]
+        answer = client.post(
+            f"{V1}/compositions",
+            json={"formula": " & ".join(names)},
+            headers={"Authorization": f"Bearer {secret}"},
+        )
+        assert answer.status_code == 202, answer.text
+        start = time.monotonic()
+        job = _finished(client, answer.json()["job"]["id"])
+        assert job["status"] == "failed"
+        assert "WorkLimitError" in job["error"] and "ran past its deadline of 2 s" in job["error"]
+        assert "SKILLBANK_JOB_SECONDS" in job["error"]
+        assert time.monotonic() - start < 30
+        composition = client.get(f"{V1}/compositions/{answer.json()['composition']['id']}").json()
+        assert composition["status"] == "failed" and "deadline" in composition["error"]
+
+
+def test_a_small_job_completes_while_a_heavy_one_runs(
+    database_url: str, bundle_factory: Any, tmp_path: Path
+) -> None:
+    with _limited_app(database_url, job_seconds=20) as app, TestClient(app) as client:
+        names = _small_skills(
+            app, bundle_factory, tmp_path, 6
+        )  # a 4096-state product: minutes of exact work
+        secret = tokens.create_token(app.state.registry.db, ["write"], "w")[0]
+        headers = {"Authorization": f"Bearer {secret}"}
+
+        def post(formula: str) -> str:
+            answer = client.post(f"{V1}/compositions", json={"formula": formula}, headers=headers)
+            assert answer.status_code == 202, answer.text
+            return str(answer.json()["job"]["id"])
+
+        heavy = post(" & ".join(names))
+        deadline = time.monotonic() + 20
+        while client.get(f"{V1}/jobs/{heavy}").json()["status"] == "queued":
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        small = _finished(client, post("s0"), within_s=20)
+        assert small["status"] == "succeeded", small["error"]
+        assert client.get(f"{V1}/jobs/{heavy}").json()["status"] == "running"
+        assert _finished(client, heavy, within_s=60)["status"] in ("succeeded", "failed")
+
+
+def _with_file(name: str, data: bytes) -> Callable[[dict[str, bytes]], None]:
+    """An edit replacing bundle file ``name`` by ``data``, vouched for by the manifest."""
+
+    def edit(entries: dict[str, bytes]) -> None:
+        manifest = json.loads(entries["manifest.json"])
+        manifest["files"][name].update(sha256=hashlib.sha256(data).hexdigest(), size=len(data))
+        entries["manifest.json"] = json.dumps(manifest).encode()
+        entries[name] = data
+
+    return edit
+
+
+def _changed(bundle: SkillBundle, part: str, value: Any) -> SkillBundle:
+    """The bundle with its manifest field, or its critic/actor/replay tensors, replaced."""
+    if part in ("critic", "actor", "replay"):
+        return dataclasses.replace(bundle, **{part: value})
+    return dataclasses.replace(bundle, manifest=bundle.manifest.model_copy(update={part: value}))
+
+
+_N_Q = 2  # states of the FSPA of "F b", what make_bundle's critic reads
+
+
+_RECORD = {
+    "algorithm": "tabular_q",
+    "budget": 10,
+    "wall_time_s": 0.5,
+    "eval_episodes": 10,
+    "eval_success_rate": 1.0,
+    "eval_mean_return": 1.0,
+}
+
+
+@pytest.mark.parametrize(
+    ("edit", "file", "needle"),
+    [
+        (_with_file("metrics.json", b"{not json"), "metrics.json", "is not valid JSON"),
+        (_with_file("metrics.json", b"\xff\xfe"), "metrics.json", "is not valid JSON"),
+        (_with_file("metrics.json", b"[1, 2]"), "metrics.json", "must be a JSON object"),
+        (_with_file("metrics.json", b'{"x": NaN}'), "metrics.json", "is not valid JSON"),
+        (_with_file("metrics.json", b'{"x": 1e999}'), "metrics.json", "out of the range"),
+        (_with_file("metrics.json", rb'{"x": "\udfff"}'), "metrics.json", "lone surrogate"),
+        (_with_file("metrics.json", b"[" * 300 + b"]" * 300), "metrics.json", "levels deep"),
+    ],
+)
+def test_a_bundle_with_an_unreadable_metrics_file_is_422(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    edit: Callable[[dict[str, bytes]], None],
+    file: str,
+    needle: str,
+) -> None:
+    good = zip_bytes(bundle_factory(), tmp_path)
+    before = _counts(app)
+    error = _refused(
+        _upload(strict, rezip(good, edit), auth), error_of, "artifact_error", before, app
+    )
+    assert file in error["message"] and needle in error["message"], error
+    assert _upload(strict, good, auth).status_code == 201
+
+
+@pytest.mark.parametrize(
+    ("part", "value", "file", "needle"),
+    [
+        ("training_record", {"episodes": 10}, "manifest.json", "malformed training record"),
+        ("training_record", {**_RECORD, "budget": "many"}, "manifest.json", "training record"),
+        ("training_record", {**_RECORD, "return_curve": [[1]]}, "manifest.json", "training record"),
+        ("training_record", {**_RECORD, "metrics": {"x": "y"}}, "manifest.json", "training record"),
+        ("config", {"learning_rate": 0.1}, "manifest.json", "unknown training algorithm"),
+        ("critic", {"table": np.zeros((80, _N_Q, 4), np.float32)}, "critic.safetensors", "shape"),
+        ("critic", {"table": np.zeros((80, _N_Q, 5), np.float64)}, "critic.safetensors", "dtype"),
+        ("critic", {"tbl": np.zeros((80, _N_Q, 5), np.float32)}, "critic.safetensors", "missing"),
+        (
+            "critic",
+            {"table": np.full((80, _N_Q, 5), np.inf, np.float32)},
+            "critic.safetensors",
+            "non-finite",
+        ),
+    ],
+)
+def test_a_bundle_the_composer_cannot_read_is_422(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    part: str,
+    value: Any,
+    file: str,
+    needle: str,
+) -> None:
+    bad = _changed(bundle_factory(), part, value)
+    before = _counts(app)
+    error = _refused(
+        _upload(strict, zip_bytes(bad, tmp_path), auth), error_of, "artifact_error", before, app
+    )
+    assert f"{file}:" in error["message"] and needle in error["message"], error
+    assert error["details"]["file"] == file
+    assert _upload(strict, zip_bytes(bundle_factory(), tmp_path), auth).status_code == 201
+
+
+def _actor_with(bundle: SkillBundle, change: Callable[[dict[str, Any]], None]) -> SkillBundle:
+    assert bundle.actor is not None
+    actor = dict(bundle.actor)
+    change(actor)
+    return dataclasses.replace(bundle, actor=actor)
+
+
+def _replay_with(bundle: SkillBundle, **arrays: Any) -> SkillBundle:
+    return dataclasses.replace(bundle, replay={**bundle.replay, **arrays})
+
+
+@pytest.mark.parametrize(
+    ("corrupt", "file", "needle"),
+    [
+        (
+            lambda b: _actor_with(b, lambda a: a.update({k: v[:1] for k, v in a.items()})),
+            "actor.safetensors",
+            "shape",
+        ),
+        (lambda b: _actor_with(b, lambda a: a.pop(sorted(a)[0])), "actor.safetensors", "missing"),
+        (
+            lambda b: _replay_with(
+                b, obs=np.zeros((16, 3), np.float32), next_obs=np.zeros((16, 3), np.float32)
+            ),
+            "replay.safetensors",
+            "observations of shape [3]",
+        ),
+        (
+            lambda b: _replay_with(
+                b, obs=np.zeros((16, 2), np.float32), next_obs=np.zeros((16, 3), np.float32)
+            ),
+            "replay.safetensors",
+            "differ in shape",
+        ),
+    ],
+)
+def test_a_bundle_with_unusable_actor_or_replay_tensors_is_422(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+    error_of: ErrorOf,
+    corrupt: Callable[[SkillBundle], SkillBundle],
+    file: str,
+    needle: str,
+) -> None:
+    good = bundle_factory(with_actor=True)
+    before = _counts(app)
+    answer = _upload(strict, zip_bytes(corrupt(good), tmp_path), auth)
+    error = _refused(answer, error_of, "artifact_error", before, app)
+    assert f"{file}:" in error["message"] and needle in error["message"], error
+    assert error["details"]["file"] == file
+    assert _upload(strict, zip_bytes(good, tmp_path), auth).status_code == 201
+
+
+def test_what_is_admitted_composes(
+    app: FastAPI,
+    strict: TestClient,
+    auth: dict[str, dict[str, str]],
+    bundle_factory: Any,
+    tmp_path: Path,
+) -> None:
+    for name, spec in (("reach_b", "F b"), ("reach_r", "F r")):
+        created = _upload(
+            strict,
+            zip_bytes(bundle_factory(name=name, spec=spec, with_actor=True), tmp_path),
+            auth,
+        )
+        assert created.status_code == 201, created.text
+    answer = strict.post(
+        f"{V1}/compositions", json={"formula": "reach_b & reach_r"}, headers=auth["write"]
+    )
+    assert answer.status_code == 202, answer.text
+    job = _finished(strict, answer.json()["job"]["id"])
+    assert job["status"] == "succeeded", job["error"]
