@@ -244,18 +244,21 @@ def latency(server: Server, small: Path, clients: int, per_client: int) -> dict[
         for _ in range(3):
             client.register_skill(small)
     asyncio.run(_latency(server.url, clients, 5))  # warm up connections and caches
+    start = time.perf_counter()
     samples = sorted(asyncio.run(_latency(server.url, clients, per_client)))
+    elapsed = time.perf_counter() - start
     return {
         "p50_ms": 1e3 * statistics.median(samples),
         "p99_ms": 1e3 * samples[int(0.99 * (len(samples) - 1))],
         "requests": float(len(samples)),
+        "rate": len(samples) / elapsed,
     }
 
 
-def create_pg_database() -> tuple[str, str] | None:
+def create_pg_database(suffix: str = "") -> tuple[str, str] | None:
     import sqlalchemy as sa
 
-    name = f"skillbank_bench_{os.getpid()}"
+    name = f"skillbank_bench_{os.getpid()}{suffix}"
     try:
         admin = sa.create_engine(PG_URL, isolation_level="AUTOCOMMIT")
         with admin.connect() as conn:
@@ -304,6 +307,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--clients", type=int, default=32)
     parser.add_argument("--requests", type=int, default=40, help="per client")
     parser.add_argument("--no-postgres", action="store_true")
+    parser.add_argument(
+        "--serve-workers",
+        default="1,2",
+        help="comma-separated `skillbank serve --workers` counts whose GET throughput is "
+        "compared in the same run (the first is the baseline); empty to skip",
+    )
     args = parser.parse_args(argv)
     chunk = args.chunk_mib * MiB
     with tempfile.TemporaryDirectory(prefix="skillbank-bench-") as tmp:
@@ -327,7 +336,40 @@ def main(argv: list[str] | None = None) -> int:
                 if pg_name:
                     drop_pg_database(pg_name)
             report(label, copy, t, lat, 4 * args.chunk_mib, args.clients)
+            counts = [int(w) for w in args.serve_workers.split(",") if w.strip()]
+            if counts:
+                scaling(label, url, chunk, small, counts, args.clients, args.requests)
     return 0
+
+
+def scaling(
+    label: str, url: str, chunk: int, small: Path, counts: list[int], clients: int, per: int
+) -> None:
+    """GET /skills/{name} throughput of ``skillbank serve --workers W`` for each W, on a
+    fresh database each (the first count is the baseline of the ratios)."""
+    print(f"  serve --workers on {label}, {clients} clients:")
+    base = None
+    for workers in counts:
+        if url.startswith("sqlite:///"):
+            db_url = url.replace(".db", f"-w{workers}.db")
+            pg_name = None
+        else:
+            made = create_pg_database(suffix=f"w{workers}")
+            if made is None:
+                return
+            pg_name, db_url = made
+        server = Server(db_url, chunk, workers=workers)
+        try:
+            lat = latency(server, small, clients, per)
+        finally:
+            server.stop()
+            if pg_name:
+                drop_pg_database(pg_name)
+        base = base or lat["rate"]
+        print(
+            f"    {workers} process(es): {lat['rate']:7.0f} req/s ({lat['rate'] / base:4.2f}x), "
+            f"p50 {lat['p50_ms']:.1f} ms, p99 {lat['p99_ms']:.1f} ms"
+        )
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ def prepare_database(registry: Registry) -> None:
 
 
 def _document_anonymous_reads(app: FastAPI, settings: Settings) -> None:
-    """Mark GET operations as usable without a token when anonymous reads are on.
+    """Mark GET and HEAD operations as usable without a token when anonymous reads are on.
 
     OpenAPI spells "optional" authentication as an extra, empty security requirement.
     """
@@ -56,9 +56,10 @@ def _document_anonymous_reads(app: FastAPI, settings: Settings) -> None:
             schema = FastAPI.openapi(app)
             if settings.allow_anonymous_reads:
                 for item in schema.get("paths", {}).values():
-                    get = item.get("get")
-                    if get is not None and get.get("security") and {} not in get["security"]:
-                        get["security"].append({})
+                    for method in ("get", "head"):  # the reads
+                        read = item.get(method)
+                        if read is not None and read.get("security") and {} not in read["security"]:
+                            read["security"].append({})
             app.openapi_schema = schema
         return app.openapi_schema
 

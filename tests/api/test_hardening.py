@@ -717,9 +717,9 @@ def test_an_upload_is_written_to_a_locked_file_of_the_registry_directory(
     seen: list[tuple[Path, int, int]] = []
     real = registry.register_bundle
 
-    def watching(path: Path, *args: Any) -> Any:
+    def watching(path: Path, *args: Any, **kwargs: Any) -> Any:
         seen.append((path, path.stat().st_size, registry.scratch.clean().files_removed))
-        return real(path, *args)
+        return real(path, *args, **kwargs)
 
     monkeypatch.setattr(registry, "register_bundle", watching)
     data = zip_bytes(bundle_factory(), tmp_path)
