@@ -7,6 +7,9 @@
   admitted is then handled by recursive code (printers, checkers, pydantic's serialiser, which
   stops at about 255 levels) inside Python's default recursion limit; deeper input is refused
   as invalid (422) instead of ending in a ``RecursionError`` (500).
+* :data:`MAX_SAFETENSORS_HEADER` bounds the JSON header of a safetensors file, for the
+  bundle checks at admission and for the runtime's reader alike, so that whatever is admitted
+  the runtime reads.
 * :data:`MAX_DB_INT` is the largest value the narrowest integer column holds (PostgreSQL
   ``INTEGER``); a number from a request beyond it is refused before it reaches a query.
 * :func:`finite_float` and :func:`check_json_text` admit only the JSON values every store and
@@ -25,6 +28,7 @@ from typing import NoReturn
 from skillbank.errors import ArtifactError, InvalidRequestError, SkillbankError
 
 MAX_NESTING_DEPTH = 200
+MAX_SAFETENSORS_HEADER = 16 * 1024 * 1024
 MAX_DB_INT = 2**31 - 1
 
 _JSON_STRING = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"', re.DOTALL)

@@ -68,3 +68,25 @@ def test_db_int_refuses_beyond_the_bound(digits: str) -> None:
         db_int(digits, "version number")
     assert info.value.details == {"max": MAX_DB_INT}
     assert len(info.value.message) < 100
+
+
+def test_the_admission_check_and_the_runtime_reader_bound_safetensors_headers_alike() -> None:
+    """One bound for both readers: what admission lets through, the runtime reads."""
+    import struct
+
+    from skillbank.bounds import MAX_SAFETENSORS_HEADER
+    from skillbank.errors import ArtifactError
+    from skillbank.runtime.tensors import read_safetensors
+    from skillbank.skills.bundle.checks import _safetensors_header
+
+    def file_with_header(n: int) -> bytes:
+        return struct.pack("<Q", n) + b"{}" + b" " * (n - 2)
+
+    at_bound = file_with_header(MAX_SAFETENSORS_HEADER)
+    assert read_safetensors(at_bound) == {}
+    assert _safetensors_header("x.safetensors", at_bound, len(at_bound)) == {}
+    beyond = file_with_header(MAX_SAFETENSORS_HEADER + 1)
+    with pytest.raises(ArtifactError):
+        read_safetensors(beyond)
+    with pytest.raises(ArtifactError):
+        _safetensors_header("x.safetensors", beyond, len(beyond))

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skillbank.bounds import check_json_depth
+from skillbank.bounds import MAX_SAFETENSORS_HEADER, check_json_depth
 from skillbank.errors import ArtifactError
 
 _DTYPES: dict[str, str] = {
@@ -32,7 +32,6 @@ _DTYPES: dict[str, str] = {
     "U8": "u1",
     "BOOL": "?",
 }
-_MAX_HEADER = 100 * 1024 * 1024
 
 
 def read_safetensors(data: bytes, what: str = "tensor file") -> dict[str, NDArray[Any]]:
@@ -40,7 +39,7 @@ def read_safetensors(data: bytes, what: str = "tensor file") -> dict[str, NDArra
     if len(data) < 8:
         raise ArtifactError(f"{what}: too short to be a safetensors file")
     (header_len,) = struct.unpack("<Q", data[:8])
-    if header_len > min(len(data) - 8, _MAX_HEADER):
+    if header_len > min(len(data) - 8, MAX_SAFETENSORS_HEADER):
         raise ArtifactError(f"{what}: header length {header_len} exceeds the file")
     try:
         text = data[8 : 8 + header_len].decode("utf-8")

@@ -15,7 +15,7 @@ import zlib
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-from skillbank.bounds import check_json_depth
+from skillbank.bounds import MAX_SAFETENSORS_HEADER, check_json_depth
 from skillbank.errors import ArtifactError
 from skillbank.skills.bundle.manifest import METRICS_FILE, FileInfo, TensorInfo
 from skillbank.skills.bundle.zipformat import BundleFile, BundleLimits
@@ -35,7 +35,6 @@ _ST_DTYPES: dict[str, tuple[str, int]] = {
     "I64": ("int64", 8),
     "F64": ("float64", 8),
 }
-_MAX_HEADER = 16 * 1024 * 1024
 
 
 def _safetensors_header(name: str, prefix: bytes, size: int) -> dict[str, TensorInfo] | None:
@@ -43,7 +42,7 @@ def _safetensors_header(name: str, prefix: bytes, size: int) -> dict[str, Tensor
     if len(prefix) < 8:
         return None
     (n,) = struct.unpack("<Q", prefix[:8])
-    if n > min(size - 8, _MAX_HEADER):
+    if n > min(size - 8, MAX_SAFETENSORS_HEADER):
         raise ArtifactError(
             f"{name} is not a safetensors file (header length {n} does not fit in "
             f"{size} bytes; a pickle or other format renamed .safetensors?)",
