@@ -8,16 +8,15 @@ build nested ones. Being positive (no negation) makes the value monotone in the 
 
 from __future__ import annotations
 
-import itertools
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
 from skillbank.errors import AutomatonError
+from skillbank.relevance import relevant_components
 
 _TOKEN = re.compile(r"\s*(?:(\d+)|(&&|\|\||[&|()]))")
-_BRUTE_FORCE_LIMIT = 14  # undecided components up to which relevance is decided exactly
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,19 +138,7 @@ def _relevant(acc: Acceptance, n: int, final_mask: int, trap_mask: int) -> tuple
     undecided = [i for i in range(n) if not (final_mask >> i) & 1 and not (trap_mask >> i) & 1]
     named = acc.indices()
     undecided = [i for i in undecided if i in named]
-    if len(undecided) > _BRUTE_FORCE_LIMIT:
-        return tuple(undecided)  # over-approximation: every undecided named component
-    out = []
-    for i in undecided:
-        others = [j for j in undecided if j != i]
-        for bits in itertools.product((0, 1), repeat=len(others)):
-            mask = final_mask
-            for j, bit in zip(others, bits, strict=True):
-                mask |= bit << j
-            if _evaluate_mask(acc, mask) != _evaluate_mask(acc, mask | (1 << i)):
-                out.append(i)
-                break
-    return tuple(out)
+    return relevant_components(undecided, lambda mask: _evaluate_mask(acc, final_mask | mask))
 
 
 class _Parser:

@@ -11,7 +11,6 @@ the formula's value depend on it. Terminal product states are absorbing.
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -20,9 +19,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skillbank.errors import ArtifactError
+from skillbank.relevance import relevant_components
 
 IntArray = NDArray[np.int64]
-_MAX_UNDECIDED = 16  # brute-force relevance beyond this is refused rather than slow
 
 
 @dataclass(frozen=True)
@@ -114,22 +113,13 @@ def product_status(tree: Any, done: Sequence[bool], failed: Sequence[bool]) -> P
     trap = not evaluate_acceptance(tree, [done[i] or i in undecided for i in range(n)])
     if final or trap:
         return ProductStatus(final and not trap, trap, ())
-    if len(undecided) > _MAX_UNDECIDED:
-        raise ArtifactError(f"{len(undecided)} undecided components: too many to track")
-    relevant = []
-    for i in undecided:
-        others = [j for j in undecided if j != i]
-        for outcome in itertools.product((False, True), repeat=len(others)):
-            values = list(done)
-            for j, value in zip(others, outcome, strict=True):
-                values[j] = value
-            values[i] = True
-            high = evaluate_acceptance(tree, values)
-            values[i] = False
-            if high != evaluate_acceptance(tree, values):
-                relevant.append(i)
-                break
-    return ProductStatus(False, False, tuple(relevant))
+    relevant = relevant_components(
+        undecided,
+        lambda mask: evaluate_acceptance(
+            tree, [done[i] or bool((mask >> i) & 1) for i in range(n)]
+        ),
+    )
+    return ProductStatus(False, False, relevant)
 
 
 class ProductTracker:
