@@ -38,6 +38,7 @@ from skillbank.cli import (
     setting_default,
 )
 from skillbank.errors import ConfigError, NotFoundError
+from skillbank.methods import METHODS
 
 EXIT_JOB_FAILED = 1
 _COLUMNS = ["id", "status", "formula", "method", "progress", "job", "error"]
@@ -68,7 +69,7 @@ def register(groups: Groups) -> None:
     compose.add_argument("formula", help='skills combined with & and |, e.g. "a & (b | c@2)"')
     compose.add_argument(
         "--method",
-        choices=["max", "average", "soft"],
+        choices=METHODS,
         help="how the critics are combined (default: the option method, max)",
     )
     compose.add_argument(

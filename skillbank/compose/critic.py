@@ -13,7 +13,7 @@ Each component critic is evaluated once per batch, so the cost is linear in the 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import torch
@@ -21,10 +21,9 @@ from numpy.typing import NDArray
 
 from skillbank.automata.product import ProductFSPA
 from skillbank.errors import ConfigError, IncompatibleSkillsError, ShapeError
-from skillbank.runtime.combine import METHODS, combine_values
+from skillbank.methods import check_method
+from skillbank.runtime.combine import combine_values
 from skillbank.skills.critics import Critic
-
-Method = Literal["max", "average", "soft"]
 
 
 class ComposedCritic:
@@ -37,8 +36,7 @@ class ComposedCritic:
         method: str = "max",
         alpha: float = 1.0,
     ) -> None:
-        if method not in METHODS:
-            raise ConfigError(f"unknown composition method {method!r} (use one of {METHODS})")
+        check_method(method)
         if method == "soft" and not alpha > 0:
             raise ConfigError(f"soft composition needs alpha > 0, got {alpha}")
         if len(critics) != len(product.components):

@@ -36,7 +36,7 @@ from skillbank.compose.package import PolicyComponent, policy_bundle_bytes
 from skillbank.compose.query import Query, QueryAnd, QueryNode, QueryOr, SkillRef
 from skillbank.compose.validate import world_model
 from skillbank.errors import ConfigError, IncompatibleSkillsError
-from skillbank.runtime.combine import METHODS
+from skillbank.methods import check_method
 from skillbank.runtime.gpi import GPIConfig
 from skillbank.skills.bundle import SkillBundle
 from skillbank.skills.exact import augment, greedy_policy_of
@@ -98,8 +98,7 @@ class CompositionOptions:
     accept_mismatched_rewards: bool = False
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ConfigError(f"unknown composition method {self.method!r} (use one of {METHODS})")
+        check_method(self.method)
         if not (math.isfinite(self.alpha) and self.alpha > 0):
             raise ConfigError(f"alpha must be a positive number, got {self.alpha}")
         if not 0 <= self.extraction_updates <= 10_000_000:

@@ -9,9 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from skillbank.errors import ConfigError
-
-METHODS: tuple[str, ...] = ("max", "average", "soft")
+from skillbank.methods import check_method
 
 
 def combine_values(
@@ -22,8 +20,7 @@ def combine_values(
     Irrelevant entries are excluded by adding ``-inf`` (max, soft) or a zero weight (average),
     one pass over the values each.
     """
-    if method not in METHODS:
-        raise ConfigError(f"unknown composition method {method!r} (use one of {METHODS})")
+    check_method(method)
     shape = relevant.shape + (1,) * (values.ndim - 2)
     none = ~relevant.any(axis=0)
     if method == "average":

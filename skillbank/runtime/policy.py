@@ -31,8 +31,9 @@ from numpy.typing import NDArray
 
 from skillbank.bounds import check_json_depth
 from skillbank.errors import ArtifactError, ShapeError
+from skillbank.methods import check_method
 from skillbank.runtime.automaton import ComponentTable, ProductTracker
-from skillbank.runtime.combine import METHODS, combine_values
+from skillbank.runtime.combine import combine_values
 from skillbank.runtime.gpi import GPIConfig, gpi_actions, noise_table
 from skillbank.runtime.predicates import evaluate_truth
 from skillbank.runtime.shaping import TabulatedPotential
@@ -140,8 +141,7 @@ class ComposedPolicy:
             tables = [ComponentTable.from_fspa_json(c["fspa"]) for c in components]
         except (KeyError, TypeError, ValueError) as exc:
             raise ArtifactError(f"malformed policy manifest: {exc}") from None
-        if self.method not in METHODS:
-            raise ArtifactError(f"unknown composition method {self.method!r} in policy")
+        check_method(self.method, ArtifactError)
         missing = {a for t in tables for a in t.atoms} - set(self.atom_trees)
         if missing:
             raise ArtifactError(f"policy manifest has no predicate tree for {sorted(missing)}")

@@ -24,6 +24,7 @@ from skillbank.api.errors import error_responses
 from skillbank.api.routes.jobs import ID_PATTERN, JobRead, wake_executor
 from skillbank.api.routes.validations import ValidationRead
 from skillbank.errors import ConfigError
+from skillbank.methods import Method
 from skillbank.registry import Registry, TokenInfo
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
 from skillbank.registry.validations import ValidationInfo, ValidationStore
@@ -49,7 +50,7 @@ class CompositionCreate(_Model):
         description="Skills combined with `&`, `|` and parentheses; `name@3` or `name@alias` pins",
         examples=["traverse & interrupt", "(phi1 | phi2@3) & avoid@production"],
     )
-    method: Literal["max", "average", "soft"] | None = Field(
+    method: Method | None = Field(
         default=None, description="How the critics are combined (default `max`)"
     )
     extraction: str | None = Field(
