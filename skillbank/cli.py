@@ -289,8 +289,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from skillbank.api import create_app
+    from skillbank.api.app import prepare_database
     from skillbank.api.protocol import SkillbankH11Protocol
     from skillbank.api.serve import PARENT_ENV
+    from skillbank.registry import Registry
 
     settings = load_settings(args)
     announce_database(settings)
@@ -312,7 +314,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
         return 0
     # Prepare the database once here (an SQLite file is created or upgraded, a PostgreSQL
     # schema not at head refused) before the processes start; they read these settings.
-    create_app(settings).state.registry.db.dispose()
+    registry = Registry.from_settings(settings)
+    try:
+        prepare_database(registry)
+    finally:
+        registry.db.dispose()
     os.environ["SKILLBANK_DATABASE_URL"] = settings.database_url
     os.environ[PARENT_ENV] = str(os.getpid())
     print(
