@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from skillbank.automata.acceptance import Acceptance
+from skillbank.acceptance import Acceptance
 from skillbank.automata.product import product
 from skillbank.compose.critic import ComposedCritic
 from skillbank.compose.extract import ExtractionConfig, extract_actor

@@ -18,8 +18,8 @@ from collections.abc import Callable
 import numpy as np
 import spot
 
+from skillbank.acceptance import Acceptance
 from skillbank.automata import to_fspa
-from skillbank.automata.acceptance import Acceptance
 from skillbank.automata.product import product
 from skillbank.spec import StateSignature, ast, parse
 

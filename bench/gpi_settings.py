@@ -19,7 +19,7 @@ from pathlib import Path
 
 import torch
 
-from skillbank.automata.acceptance import Acceptance
+from skillbank.acceptance import Acceptance
 from skillbank.compose.package import PolicyComponent, policy_bundle_bytes
 from skillbank.compose.validate import ValidationOptions, validate_policy
 from skillbank.runtime.gpi import GPIConfig

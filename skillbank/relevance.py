@@ -3,7 +3,7 @@
 A component of a product automaton is *relevant* in a product state when some outcome of
 the other undecided components makes the acceptance formula's value depend on it; only
 relevant components take part in the composed critic there (theory sec. 4). The automata
-(:mod:`skillbank.automata.acceptance`) and the downloaded runtime
+(:mod:`skillbank.acceptance`) and the downloaded runtime
 (:mod:`skillbank.runtime.automaton`) both decide it with :func:`relevant_components`, so the
 library and a downloaded policy always agree, on one bound.
 """

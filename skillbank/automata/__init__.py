@@ -5,7 +5,7 @@
 * :class:`Automaton`: the protocol both satisfy (stepping, flags, ``D``, rewards, encoding).
 """
 
-from skillbank.automata.acceptance import Acceptance
+from skillbank.acceptance import Acceptance
 from skillbank.automata.fspa import FSPA, Edge, to_fspa
 from skillbank.automata.guards import Guard
 from skillbank.automata.product import ProductFSPA, product

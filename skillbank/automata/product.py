@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skillbank import budget
-from skillbank.automata.acceptance import Acceptance
+from skillbank.acceptance import Acceptance
 from skillbank.automata.fspa import (
     FSPA,
     FloatArray,
@@ -119,8 +119,8 @@ class ProductFSPA:
         n = len(states)
         fmask = sum(1 << i for i in range(n) if self._comp_final[i][states[i]])
         tmask = sum(1 << i for i in range(n) if self._comp_trap[i][states[i]])
-        all_mask = (1 << n) - 1
-        is_trap = not self.acceptance.evaluate_mask(all_mask & ~tmask)
+        status = self.acceptance.status(n, fmask, tmask)
+        is_trap = status.trap
         if is_trap and self.trap is not None:
             self._key_to_id[key] = self.trap
             return self.trap
@@ -133,12 +133,10 @@ class ProductFSPA:
             grown[:q] = self._tuple_array[:q]
             self._tuple_array = grown
         self._tuple_array[q] = states
-        is_final = not is_trap and self.acceptance.evaluate_mask(fmask)
-        self._final.append(is_final)
+        self._final.append(status.final)
         self._trap_flags.append(is_trap)
-        self._terminal.append(is_final or is_trap)
-        terminal = is_final or is_trap
-        self._relevant.append(() if terminal else self.acceptance.relevant(n, fmask, tmask))
+        self._terminal.append(status.terminal)
+        self._relevant.append(status.relevant)
         if is_trap:
             self.trap = q
         return q

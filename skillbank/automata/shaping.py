@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skillbank.automata.acceptance import Acceptance
+from skillbank.acceptance import Acceptance
 from skillbank.automata.fspa import FSPA
 from skillbank.errors import AutomatonError, ConfigError
 

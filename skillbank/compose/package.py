@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from safetensors.numpy import save as save_safetensors
 
-from skillbank.automata.acceptance import Acceptance
+from skillbank.acceptance import Acceptance
 from skillbank.automata.fspa import FSPA
 from skillbank.errors import ArtifactError
 from skillbank.runtime.gpi import GPIConfig
@@ -92,14 +92,6 @@ def formula_tree(formula: ast.Formula, signature: StateSignature) -> dict[str, A
     raise ArtifactError(f"a predicate must be propositional, got {formula}")
 
 
-def acceptance_tree(acceptance: Acceptance) -> Any:
-    """``0``, ``["&", 0, ["|", 1, 2]]``: the JSON form the runtime reads."""
-    if acceptance.op == "var":
-        return acceptance.index
-    op = "&" if acceptance.op == "and" else "|"
-    return [op, *(acceptance_tree(child) for child in acceptance.children)]
-
-
 def _zip_bytes(files: dict[str, bytes]) -> bytes:
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
@@ -167,7 +159,7 @@ def policy_bundle_bytes(
         "schema_version": POLICY_SCHEMA_VERSION,
         "kind": POLICY_KIND,
         "formula": formula,
-        "acceptance": acceptance_tree(acceptance),
+        "acceptance": acceptance.to_json(),
         "method": method,
         "alpha": float(alpha),
         "world_id": world_id,

@@ -25,6 +25,7 @@ from lark import (
 )
 from lark.exceptions import VisitError
 
+from skillbank.acceptance import Acceptance
 from skillbank.bounds import MAX_NESTING_DEPTH, db_int
 from skillbank.errors import InvalidRequestError, QuerySyntaxError
 
@@ -66,10 +67,13 @@ class Query:
         _collect(self.tree, seen)
         return tuple(seen)
 
-    def acceptance_text(self) -> str:
-        """The acceptance formula over component indices, e.g. ``0 & (1 | 2)``."""
+    def acceptance(self) -> Acceptance:
+        """The acceptance formula over component indices (``refs[i]`` is component ``i``).
+
+        ``a & (b | a)`` gives ``0 & (1 | 0)``: a reference named twice is one component.
+        """
         index = {ref: i for i, ref in enumerate(self.refs)}
-        return _format(self.tree, index, top=True)
+        return _acceptance(self.tree, index)
 
     @property
     def is_conjunction(self) -> bool:
@@ -78,7 +82,7 @@ class Query:
         )
 
     def __str__(self) -> str:
-        return _format(self.tree, None, top=True)
+        return _format(self.tree, top=True)
 
 
 def _operands(node: QueryNode) -> tuple[QueryNode, ...]:
@@ -93,11 +97,18 @@ def _collect(node: QueryNode, seen: dict[SkillRef, None]) -> None:
         _collect(child, seen)
 
 
-def _format(node: QueryNode, index: dict[SkillRef, int] | None, *, top: bool) -> str:
+def _acceptance(node: QueryNode, index: dict[SkillRef, int]) -> Acceptance:
     if isinstance(node, SkillRef):
-        return str(node) if index is None else str(index[node])
+        return Acceptance.var(index[node])
+    op = "and" if isinstance(node, QueryAnd) else "or"
+    return Acceptance(op, children=tuple(_acceptance(child, index) for child in node.operands))
+
+
+def _format(node: QueryNode, *, top: bool) -> str:
+    if isinstance(node, SkillRef):
+        return str(node)
     sep = " & " if isinstance(node, QueryAnd) else " | "
-    text = sep.join(_format(child, index, top=False) for child in node.operands)
+    text = sep.join(_format(child, top=False) for child in node.operands)
     return text if top else f"({text})"
 
 

@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 
-from skillbank.automata.acceptance import Acceptance
 from skillbank.automata.product import ProductFSPA, product
 from skillbank.compose.critic import ComposedCritic
 from skillbank.compose.exact import exact_composition, exact_report
@@ -286,7 +285,7 @@ def resolve_query(
 
 
 def _build_product(skills: Sequence[TrainedSkill], query: Query) -> ProductFSPA:
-    acceptance = Acceptance.parse(query.acceptance_text())
+    acceptance = query.acceptance()
     size = math.prod(s.fspa.n_states for s in skills)
     return product([s.fspa for s in skills], acceptance, lazy=size > LAZY_LIMIT)
 

@@ -25,11 +25,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 import skillbank.sim  # noqa: F401  (registers the worlds)
+from skillbank.acceptance import Acceptance
 from skillbank.automata.product import ProductFSPA
 from skillbank.compose.stats import SPRT, clopper_pearson_interval, wilson_interval
 from skillbank.errors import ConfigError, WorldError
 from skillbank.runtime import ComposedPolicy, load_policy
-from skillbank.runtime.automaton import format_acceptance
 
 logger = logging.getLogger(__name__)
 ProgressFn = Callable[[float, str], None]
@@ -174,7 +174,7 @@ def _run_wave(
 def composed_formula(manifest: dict[str, Any]) -> str:
     """The TLTL text of a policy's task: the component specs under its acceptance."""
     specs = [str(c["fspa"]["spec"]) for c in manifest["components"]]
-    return format_acceptance(manifest["acceptance"], lambda i: f"({specs[i]})")
+    return Acceptance.from_json(manifest["acceptance"]).format(lambda i: f"({specs[i]})")
 
 
 @dataclass(frozen=True)
@@ -240,7 +240,7 @@ def policy_product(manifest: dict[str, Any]) -> ProductFSPA:
 
     signature = StateSignature.from_dict(manifest["signature"])
     fspas = [FSPA.from_json(c["fspa"], signature=signature) for c in manifest["components"]]
-    return product(fspas, format_acceptance(manifest["acceptance"]))
+    return product(fspas, Acceptance.from_json(manifest["acceptance"]))
 
 
 def exact_success(policy: ComposedPolicy) -> float | None:

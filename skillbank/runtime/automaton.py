@@ -2,24 +2,24 @@
 
 Each component is stepped by its transition table ``next[q][v]`` (``v`` the valuation of its
 atoms: bit ``k`` for its ``k``-th atom), rebuilt from the edges' truth tables. The product's
-status follows theory sec. 4 and ``skillbank.automata.product``: a component is *done* when
+status is decided by the one :class:`~skillbank.acceptance.Acceptance` the library uses
+(:meth:`~skillbank.acceptance.Acceptance.status`, theory sec. 4): a component is *done* when
 final, *failed* when trapped; the product is final when the acceptance formula holds with the
-done components true, a trap when it fails even with every undecided component true; a
-component is relevant when undecided and some outcome of the other undecided components makes
-the formula's value depend on it. Terminal product states are absorbing.
+done components true, a trap when it fails even with every undecided component true. Terminal
+product states are absorbing.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from skillbank.errors import ArtifactError
-from skillbank.relevance import relevant_components
+from skillbank.acceptance import Acceptance, Status
+from skillbank.errors import ArtifactError, AutomatonError
 
 IntArray = NDArray[np.int64]
 
@@ -65,89 +65,44 @@ class ComponentTable:
         return ComponentTable(atoms, table, initial, accepting, final, trap)
 
 
-def evaluate_acceptance(tree: Any, values: Sequence[bool]) -> bool:
-    """Value of an acceptance tree (an int, or ``["&" | "|", child, ...]``)."""
-    if isinstance(tree, int):
-        return bool(values[tree])
-    op, *children = tree
-    parts = (evaluate_acceptance(child, values) for child in children)
-    return all(parts) if op == "&" else any(parts)
-
-
-def format_acceptance(tree: Any, leaf: Callable[[int], str] = str) -> str:
-    """Text of an acceptance tree, each component written by ``leaf`` (its index by default)."""
-    if isinstance(tree, int):
-        return leaf(tree)
-    op, *children = tree
-    return "(" + f" {op} ".join(format_acceptance(c, leaf) for c in children) + ")"
-
-
-def check_acceptance(tree: Any, n: int) -> None:
-    """Refuse a malformed acceptance tree, or one naming a component that does not exist."""
-    if isinstance(tree, int) and not isinstance(tree, bool):
-        if not 0 <= tree < n:
-            raise ArtifactError(f"acceptance names component {tree}; the policy has {n}")
-        return
-    if not (isinstance(tree, list) and len(tree) >= 2 and tree[0] in ("&", "|")):
-        raise ArtifactError(f"malformed acceptance tree in policy: {tree!r:.80}")
-    for child in tree[1:]:
-        check_acceptance(child, n)
-
-
-@dataclass(frozen=True)
-class ProductStatus:
-    final: bool
-    trap: bool
-    relevant: tuple[int, ...]
-
-    @property
-    def terminal(self) -> bool:
-        return self.final or self.trap
-
-
-def product_status(tree: Any, done: Sequence[bool], failed: Sequence[bool]) -> ProductStatus:
-    """Final / trap flags and relevant components from the components' outcomes."""
-    n = len(done)
-    undecided = [i for i in range(n) if not done[i] and not failed[i]]
-    final = evaluate_acceptance(tree, done)
-    trap = not evaluate_acceptance(tree, [done[i] or i in undecided for i in range(n)])
-    if final or trap:
-        return ProductStatus(final and not trap, trap, ())
-    relevant = relevant_components(
-        undecided,
-        lambda mask: evaluate_acceptance(
-            tree, [done[i] or bool((mask >> i) & 1) for i in range(n)]
-        ),
-    )
-    return ProductStatus(False, False, relevant)
-
-
 class ProductTracker:
     """Steps the components of a product on batches of states and reports its status."""
 
     def __init__(self, components: Sequence[ComponentTable], acceptance: Any) -> None:
-        check_acceptance(acceptance, len(components))
+        """``acceptance`` is the package's JSON tree (:meth:`Acceptance.to_json`)."""
+        try:
+            self.acceptance = Acceptance.from_json(acceptance)
+            self.acceptance.check(len(components))
+        except AutomatonError as exc:
+            raise ArtifactError(f"acceptance of the policy: {exc.message}") from None
         self.components = tuple(components)
-        self.acceptance = acceptance
-        self._cache: dict[tuple[int, ...], ProductStatus] = {}
+        self._cache: dict[tuple[int, ...], Status] = {}
 
     def initial(self) -> tuple[int, ...]:
         return tuple(c.initial for c in self.components)
 
-    def status(self, states: Sequence[int]) -> ProductStatus:
+    def status(self, states: Sequence[int]) -> Status:
         key = tuple(int(q) for q in states)
         found = self._cache.get(key)
         if found is None:
-            done = [q in c.final for q, c in zip(key, self.components, strict=True)]
-            failed = [q == c.trap for q, c in zip(key, self.components, strict=True)]
-            found = product_status(self.acceptance, done, failed)
+            final = sum(
+                1 << i
+                for i, (q, c) in enumerate(zip(key, self.components, strict=True))
+                if q in c.final
+            )
+            trap = sum(
+                1 << i
+                for i, (q, c) in enumerate(zip(key, self.components, strict=True))
+                if q == c.trap
+            )
+            found = self.acceptance.status(len(key), final, trap)
             self._cache[key] = found
         return found
 
     def accepting(self, states: Sequence[int]) -> bool:
         """Whether a trajectory ending here satisfies the composed formula."""
         flags = [int(q) in c.accepting for q, c in zip(states, self.components, strict=True)]
-        return evaluate_acceptance(self.acceptance, flags)
+        return self.acceptance.evaluate(flags)
 
     def step(self, qs: IntArray, truth: dict[str, NDArray[np.bool_]]) -> IntArray:
         """Component states ``(n, k)`` after reading states whose atom truths are given.

@@ -6,9 +6,8 @@ import itertools
 
 import pytest
 
-from skillbank.automata.acceptance import Acceptance
+from skillbank.acceptance import Acceptance
 from skillbank.relevance import MAX_EXACT_RELEVANCE, relevant_components
-from skillbank.runtime.automaton import product_status
 
 FORMULAS = ["0 & 1", "0 | 1", "0 & (1 | 2)", "(0 | 1) & (2 | 3)", "0 | (1 & 2) | 3"]
 
@@ -25,6 +24,7 @@ def test_the_runtime_and_the_automata_name_the_same_relevant_components(text: st
     acc = Acceptance.parse(text)
     n = max(acc.indices()) + 1
     tree = runtime_tree(acc)
+    assert acc.to_json() == tree
     for outcomes in itertools.product(("undecided", "final", "trap"), repeat=n):
         done = [o == "final" for o in outcomes]
         failed = [o == "trap" for o in outcomes]
@@ -48,7 +48,7 @@ def test_the_runtime_and_the_automata_name_the_same_relevant_components(text: st
             )
         )
         assert expected == brute, (text, outcomes)
-        status = product_status(tree, done, failed)
+        status = Acceptance.from_json(tree).status(n, final_mask, trap_mask)
         if not status.terminal:
             assert status.relevant == expected, (text, outcomes)
 

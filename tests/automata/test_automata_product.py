@@ -10,8 +10,8 @@ from automata_reference import abcd_signature, random_formula
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from skillbank.acceptance import Acceptance
 from skillbank.automata import FSPA, to_fspa
-from skillbank.automata.acceptance import Acceptance
 from skillbank.automata.product import ProductFSPA, product
 from skillbank.automata.protocol import Automaton
 from skillbank.errors import AutomatonError

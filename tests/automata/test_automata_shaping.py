@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from skillbank.acceptance import Acceptance
 from skillbank.automata import FSPA, to_fspa
-from skillbank.automata.acceptance import Acceptance
 from skillbank.automata.product import product
 from skillbank.automata.shaping import Potential, ShapingPotential, progress_hops
 from skillbank.errors import ConfigError

@@ -5,8 +5,8 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from skillbank.acceptance import Acceptance
 from skillbank.automata import to_fspa
-from skillbank.automata.acceptance import Acceptance
 from skillbank.compose.package import PolicyComponent, policy_bundle_bytes
 from skillbank.compose.service import Operand
 from skillbank.sim.signatures import grid_signature

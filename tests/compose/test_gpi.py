@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from skillbank.acceptance import Acceptance
 from skillbank.automata import product
-from skillbank.automata.acceptance import Acceptance
 from skillbank.compose.critic import ComposedCritic
 from skillbank.compose.gpi import GPIPolicy
 from skillbank.compose.package import formula_tree
@@ -81,9 +81,7 @@ def test_library_and_runtime_choose_the_same_actions(
     policy = load_policy(outcome.policy_zip)
     assert policy.policy_type == "gpi"
     skills = [skill_from_bundle(op.bundle) for op in shaped_operands]
-    prod = product(
-        [s.fspa for s in skills], Acceptance.parse(parse_query(formula).acceptance_text())
-    )
+    prod = product([s.fspa for s in skills], parse_query(formula).acceptance())
     critic = ComposedCritic([s.critic for s in skills], prod, method)
     space = skills[0].action_space
     library = GPIPolicy(

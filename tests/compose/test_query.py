@@ -8,14 +8,14 @@ from skillbank.errors import QuerySyntaxError
 def test_conjunction_of_two_refs() -> None:
     query = parse_query("traverse & interrupt")
     assert query.tree == QueryAnd((SkillRef("traverse"), SkillRef("interrupt")))
-    assert query.acceptance_text() == "0 & 1"
+    assert str(query.acceptance()) == "0 & 1"
     assert query.is_conjunction
 
 
 def test_selectors_and_nesting() -> None:
     query = parse_query("(a | b@3) & c@production")
     assert query.refs == (SkillRef("a"), SkillRef("b", "3"), SkillRef("c", "production"))
-    assert query.acceptance_text() == "(0 | 1) & 2"
+    assert str(query.acceptance()) == "(0 | 1) & 2"
     assert not query.is_conjunction
     assert str(query) == "(a | b@3) & c@production"
 
@@ -23,7 +23,7 @@ def test_selectors_and_nesting() -> None:
 def test_same_skill_twice_is_one_component() -> None:
     query = parse_query("a | (a & b)")
     assert query.refs == (SkillRef("a"), SkillRef("b"))
-    assert query.acceptance_text() == "0 | (0 & 1)"
+    assert str(query.acceptance()) == "0 | (0 & 1)"
 
 
 def test_associative_chains_flatten() -> None:

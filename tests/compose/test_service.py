@@ -125,7 +125,7 @@ def test_refs_resolving_to_one_version_become_one_component() -> None:
     )
     assert order == [0, 1]
     assert str(rewritten) == "a@1 & (b@4 | a@1)"
-    assert rewritten.acceptance_text() == "0 & (1 | 0)"
+    assert str(rewritten.acceptance()) == "0 & (1 | 0)"
 
 
 def test_actor_extraction_ascends_the_composed_critic() -> None:

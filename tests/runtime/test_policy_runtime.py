@@ -14,14 +14,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from safetensors.numpy import save as save_safetensors
 
+from skillbank.acceptance import Acceptance
 from skillbank.automata import to_fspa
-from skillbank.automata.acceptance import Acceptance
 from skillbank.automata.product import product
 from skillbank.compose.critic import ComposedCritic
 from skillbank.compose.package import PolicyComponent, formula_tree, write_policy_bundle
 from skillbank.errors import ArtifactError
 from skillbank.runtime import load_policy
-from skillbank.runtime.automaton import product_status
 from skillbank.runtime.predicates import evaluate_truth
 from skillbank.runtime.tensors import read_safetensors
 from skillbank.sim.signatures import grid_signature, plates_signature
@@ -101,19 +100,38 @@ _ACC = st.recursive(
 
 @settings(max_examples=150, deadline=None)
 @given(tree=_ACC, done=st.integers(0, 15), failed=st.integers(0, 15))
-def test_relevance_agrees_with_the_product_library(tree: object, done: int, failed: int) -> None:
+def test_the_stored_tree_decides_status_by_the_definition(
+    tree: object, done: int, failed: int
+) -> None:
     failed &= ~done
-    acc = Acceptance.tree(tree)
     n = 4
-    status = product_status(
-        tree, [bool(done >> i & 1) for i in range(n)], [bool(failed >> i & 1) for i in range(n)]
-    )
-    final = acc.evaluate_mask(done)
-    trap = not acc.evaluate_mask(((1 << n) - 1) & ~failed)
+    status = Acceptance.from_json(tree).status(n, done, failed)
+    undecided = [i for i in range(n) if not (done | failed) >> i & 1]
+
+    def value(accepted: int) -> bool:
+        return _evaluate_list(tree, [bool(accepted >> i & 1) for i in range(n)])
+
+    final = value(done)
+    trap = not value(((1 << n) - 1) & ~failed)
     assert status.trap == trap
     assert status.final == (final and not trap)
-    if not (final or trap):
-        assert status.relevant == acc.relevant(n, done, failed)
+    if final or trap:
+        assert status.relevant == ()
+        return
+    free = [m for m in range(1 << n) if all(j in undecided for j in range(n) if m >> j & 1)]
+    relevant = tuple(
+        i for i in undecided if any(value(done | m) != value(done | m | 1 << i) for m in free)
+    )
+    assert status.relevant == relevant
+
+
+def _evaluate_list(tree: object, values: list[bool]) -> bool:
+    """The JSON tree's value, read directly (an independent reading of the stored form)."""
+    if isinstance(tree, int):
+        return values[tree]
+    assert isinstance(tree, list)
+    parts = [_evaluate_list(child, values) for child in tree[1:]]
+    return all(parts) if tree[0] == "&" else any(parts)
 
 
 @pytest.mark.parametrize(

@@ -139,7 +139,7 @@ def test_model_and_env_agree_on_cell_numbering() -> None:
 
 def test_product_optimum_bounds_the_max_of_the_components() -> None:
     """THEORY sec 4: ``Q*_and(s, a, (q1, q2)) >= max_i Q*_i(s, a, q_i)`` (AND acceptance)."""
-    from skillbank.automata.acceptance import Acceptance
+    from skillbank.acceptance import Acceptance
     from skillbank.automata.product import product
 
     fspas = [grid_fspa(PHI_1), grid_fspa(PHI_2)]

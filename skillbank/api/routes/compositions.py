@@ -18,11 +18,14 @@ from fastapi import APIRouter, Body, Header, Path, Query, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
+from skillbank.acceptance import Acceptance
 from skillbank.api.conditional import none_match
 from skillbank.api.deps import ReadAccess, RegistryDep, WriteAccess
 from skillbank.api.errors import error_responses
 from skillbank.api.routes.jobs import ID_PATTERN, JobRead, wake_executor
 from skillbank.api.routes.validations import ValidationRead
+from skillbank.compose.query import Query as ParsedQuery
+from skillbank.compose.query import parse_query
 from skillbank.errors import ConfigError
 from skillbank.methods import Method
 from skillbank.registry import Registry, TokenInfo
@@ -238,10 +241,9 @@ def get_composition(
     return composition_read(registry, CompositionStore(registry).get(composition_id))
 
 
-def _product_documents(registry: Registry, c: CompositionInfo) -> dict[str, Any]:
-    from skillbank.compose.query import parse_query
-
-    query = parse_query(c.formula)
+def _product_documents(
+    registry: Registry, c: CompositionInfo, query: ParsedQuery
+) -> dict[str, Any]:
     components = [
         {
             "skill": op.skill,
@@ -252,16 +254,16 @@ def _product_documents(registry: Registry, c: CompositionInfo) -> dict[str, Any]
     ]
     return {
         "formula": c.formula,
-        "acceptance": query.acceptance_text(),
+        "acceptance": str(query.acceptance()),
         "components": components,
         "summary": None if c.product is None else dict(c.product),
     }
 
 
-def _product_dot(documents: dict[str, Any]) -> str:
+def _product_dot(documents: dict[str, Any], acceptance: Acceptance) -> str:
     import math
 
-    from skillbank.automata import FSPA, Acceptance, product
+    from skillbank.automata import FSPA, product
 
     fspas = [FSPA.from_json(c["fspa"]) for c in documents["components"]]
     bound = math.prod(f.n_states for f in fspas)
@@ -270,7 +272,7 @@ def _product_dot(documents: dict[str, Any]) -> str:
             f"the product may have {bound} states; only products of at most "
             f"{MAX_DOT_STATES} are drawn (its JSON is served without format=dot)"
         )
-    return product(fspas, Acceptance.parse(documents["acceptance"])).to_dot()
+    return product(fspas, acceptance).to_dot()
 
 
 @router.get(
@@ -295,10 +297,13 @@ def get_product_fspa(
     format: Annotated[Literal["json", "dot"], Query()] = "json",
 ) -> Response:
     """The composition's product FSPA (components and acceptance; DOT for small products)."""
-    documents = _product_documents(registry, CompositionStore(registry).get(composition_id))
+    c = CompositionStore(registry).get(composition_id)
+    query = parse_query(c.formula)
+    documents = _product_documents(registry, c, query)
     if format == "json":
         return JSONResponse(documents)
-    return PlainTextResponse(_product_dot(documents), media_type="text/vnd.graphviz")
+    dot = _product_dot(documents, query.acceptance())
+    return PlainTextResponse(dot, media_type="text/vnd.graphviz")
 
 
 _POLICY = "/compositions/{composition_id}/policy"

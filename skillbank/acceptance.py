@@ -1,5 +1,11 @@
 """Acceptance conditions of product automata: positive Boolean formulas over component indices.
 
+This is the one representation of a composition's AND/OR structure. A parsed query builds it
+(:meth:`skillbank.compose.query.Query.acceptance`), the product automaton decides its states'
+status with it, the policy package stores it as JSON (:meth:`Acceptance.to_json`) and the
+downloaded runtime reads it back (:meth:`Acceptance.from_json`) and decides status with the same
+:meth:`Acceptance.status`. It uses the standard library only, so the runtime can import it.
+
 ``Acceptance.all(3)`` is ``0 & 1 & 2`` (every component done), ``Acceptance.any(3)`` is
 ``0 | 1 | 2``; ``Acceptance.parse("0 & (1 | 2)")`` and ``Acceptance.tree(("&", 0, ("|", 1, 2)))``
 build nested ones. Being positive (no negation) makes the value monotone in the components, so
@@ -9,10 +15,12 @@ build nested ones. Being positive (no negation) makes the value monotone in the 
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
+from skillbank.bounds import MAX_NESTING_DEPTH
 from skillbank.errors import AutomatonError
 from skillbank.relevance import relevant_components
 
@@ -70,9 +78,36 @@ class Acceptance:
         raise AutomatonError(f"not an acceptance tree: {node!r}")
 
     @staticmethod
+    def from_json(doc: Any) -> Acceptance:
+        """From the JSON form :meth:`to_json` writes: an int, or ``["&" | "|", child, ...]``.
+
+        Stricter than :meth:`tree`: only that form, with at least two operands per junction,
+        nested at most :data:`~skillbank.bounds.MAX_NESTING_DEPTH` deep (it comes from files).
+        """
+        return _from_json(doc, 0)
+
+    @staticmethod
     def parse(text: str) -> Acceptance:
         """Parse ``"0 & (1 | 2)"`` (``&`` binds tighter than ``|``; ``&&`` and ``||`` too)."""
         return _Parser(text).parse()
+
+    # -- forms ----------------------------------------------------------------------------
+    def to_json(self) -> Any:
+        """``0 & (1 | 2)`` as ``["&", 0, ["|", 1, 2]]`` (what the policy package stores)."""
+        if self.op == "var":
+            return self.index
+        return ["&" if self.op == "and" else "|", *(child.to_json() for child in self.children)]
+
+    def format(self, leaf: Callable[[int], str] = str) -> str:
+        """The formula as text with each component written by ``leaf`` (its index by default).
+
+        Every junction is parenthesised, so any ``leaf`` text that is itself a formula keeps
+        its meaning: ``acc.format(lambda i: f"({specs[i]})")`` is the task's TLTL text.
+        """
+        if self.op == "var":
+            return leaf(self.index)
+        sep = " & " if self.op == "and" else " | "
+        return "(" + sep.join(child.format(leaf) for child in self.children) + ")"
 
     # -- queries --------------------------------------------------------------------------
     def indices(self) -> frozenset[int]:
@@ -102,6 +137,18 @@ class Acceptance:
         """:meth:`evaluate` with component ``i`` true iff bit ``i`` of ``mask`` is set."""
         return _evaluate_mask(self, mask)
 
+    def status(self, n: int, final_mask: int, trap_mask: int) -> Status:
+        """The product's status when bit ``i`` of the masks says component ``i`` is final/trapped.
+
+        Final when the formula holds with the final components true, a trap when it fails even
+        with every component that is not trapped true; the relevant components of a state that
+        is neither.
+        """
+        trap = not _evaluate_mask(self, ((1 << n) - 1) & ~trap_mask)
+        final = not trap and _evaluate_mask(self, final_mask)
+        relevant = () if final or trap else _relevant(self, n, final_mask, trap_mask)
+        return Status(final, trap, relevant)
+
     def relevant(self, n: int, final_mask: int, trap_mask: int) -> tuple[int, ...]:
         """Components whose outcome can still change the formula's value.
 
@@ -116,6 +163,30 @@ class Acceptance:
         sep = " & " if self.op == "and" else " | "
         parts = [f"({c})" if c.op not in ("var", self.op) else str(c) for c in self.children]
         return sep.join(parts)
+
+
+@dataclass(frozen=True, slots=True)
+class Status:
+    """Whether a product state is final or a trap, and its relevant components otherwise."""
+
+    final: bool
+    trap: bool
+    relevant: tuple[int, ...]
+
+    @property
+    def terminal(self) -> bool:
+        return self.final or self.trap
+
+
+def _from_json(doc: Any, depth: int) -> Acceptance:
+    if depth > MAX_NESTING_DEPTH:
+        raise AutomatonError(f"an acceptance tree nests more than {MAX_NESTING_DEPTH} levels")
+    if isinstance(doc, int) and not isinstance(doc, bool):
+        return Acceptance.var(doc)
+    if isinstance(doc, list) and len(doc) >= 3 and doc[0] in ("&", "|"):
+        op = "and" if doc[0] == "&" else "or"
+        return Acceptance(op, children=tuple(_from_json(child, depth + 1) for child in doc[1:]))
+    raise AutomatonError(f"malformed acceptance tree: {doc!r:.80}")
 
 
 def _count(n: object) -> int:
