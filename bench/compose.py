@@ -24,6 +24,7 @@ import torch
 
 from skillbank.automata import to_fspa
 from skillbank.automata.product import product
+from skillbank.client import Client
 from skillbank.compose.critic import ComposedCritic
 from skillbank.compose.extract import ExtractionConfig, extract_actor
 from skillbank.demo.server import serve
@@ -33,7 +34,6 @@ from skillbank.skills.config import TabularQConfig
 from skillbank.skills.critics import MLPQCritic
 from skillbank.skills.skill import to_bundle, train_skill
 from skillbank.spec import parse
-from skillbank.workers.client import CompositionClient
 
 GRID_SPECS = {
     "reach_r": "F r",
@@ -52,7 +52,7 @@ def latency(repeats: int = 3) -> None:
     with (
         tempfile.TemporaryDirectory() as tmp,
         serve(f"sqlite:///{tmp}/bench.db") as (url, token),
-        closing(CompositionClient(url, token=token)) as client,
+        closing(Client(url, token=token)) as client,
     ):
         config = TabularQConfig(n_updates=300_000, seed=0)
         for name, spec in GRID_SPECS.items():

@@ -22,6 +22,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from skillbank.api.submit import submit_composition
 from skillbank.budget import WorkLimits
 from skillbank.config import Settings
 from skillbank.registry import Database, Registry, migrate
@@ -30,7 +31,6 @@ from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import ValueIterationConfig
 from skillbank.skills.skill import to_bundle, train_skill
 from skillbank.workers import LocalExecutor, Timing
-from skillbank.workers.submit import submit_composition
 
 WORLD = "skillbank/GridWorld-v0"
 

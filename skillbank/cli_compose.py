@@ -199,9 +199,9 @@ def validation_line(validation: Any) -> str:
 
 
 def _client(args: argparse.Namespace) -> Any:
-    from skillbank.workers.client import CompositionClient
+    from skillbank.client import Client
 
-    return CompositionClient(args.url, token=args.token)
+    return Client(args.url, token=args.token)
 
 
 def check_composition_id(value: str) -> None:

@@ -255,9 +255,9 @@ def _policy_bytes(args: argparse.Namespace) -> bytes:
     is_skill = bool(at) and re.match(NAME_PATTERN, name) and re.match(VERSION_REF_PATTERN, version)
     if not UUID_RE.match(target) and not is_skill:
         raise _not_a_target(target)
-    from skillbank.workers.client import CompositionClient
+    from skillbank.client import Client
 
-    client = CompositionClient(args.url, token=args.token)
+    client = Client(args.url, token=args.token)
     try:
         with tempfile.TemporaryDirectory() as tmp:
             if not is_skill:

@@ -10,6 +10,7 @@ from fastapi import FastAPI
 import skillbank
 from skillbank.api.docs import install_docs
 from skillbank.api.errors import install_error_handlers
+from skillbank.api.executor import executor_lifespan
 from skillbank.api.guard import RequestGuard
 from skillbank.api.routes import routers
 from skillbank.config import Settings
@@ -78,6 +79,7 @@ def create_app(settings: Settings, registry: Registry | None = None) -> FastAPI:
         openapi_url=f"{API_PREFIX}/openapi.json",
         docs_url=None,
         redoc_url=None,
+        lifespan=executor_lifespan,
     )
     app.state.settings = settings
     app.state.registry = registry

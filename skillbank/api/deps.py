@@ -61,6 +61,11 @@ async def authenticate(request: Request, registry: Registry) -> TokenInfo | None
     return token
 
 
+def principal(token: TokenInfo | None) -> str | None:
+    """Who a request acts as, recorded as ``created_by``: the token's name, or its id."""
+    return None if token is None else token.name or f"token:{token.id}"
+
+
 def check_access(settings: Settings, token: TokenInfo | None, scope: str) -> None:
     """Refuse ``token`` (``None``: anonymous) for a request needing ``scope``."""
     if token is None:

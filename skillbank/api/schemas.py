@@ -1,19 +1,54 @@
-"""Request and response models of the REST API (shared with :mod:`skillbank.client`)."""
+"""Request and response models of the REST API, in one place (shared with :mod:`skillbank.client`).
+
+Every response model is read from the registry's frozen domain values by attribute
+(``from_attributes``): ``SkillVersionRead.of(version)`` takes each field from the attribute of
+the same name, nested values included, so a field added to a domain value and to its model
+needs no copying code. The few fields a domain value does not carry itself (a composition's
+progress is its job's) are given by the ``of`` that needs them.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Self, TypeVar
 
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from skillbank.bounds import MAX_DB_INT
-from skillbank.registry.domain import Skill, SkillVersion, VersionSummary, World
+from skillbank.methods import Method
+from skillbank.registry.compositions import CompositionInfo
+from skillbank.registry.domain import Skill, SkillVersion, World
+from skillbank.registry.validations import ValidationInfo
+
+#: Patterns of path and query parameters (restricting them keeps control characters out).
+SKILL_NAME_PATTERN = r"^[A-Za-z][A-Za-z0-9_]{0,63}$"
+ALIAS_PATTERN = r"^[A-Za-z][A-Za-z0-9_\-]{0,63}$"
+#: A version number has at most as many digits as MAX_DB_INT; its value is checked where it is
+#: read (:func:`skillbank.bounds.db_int`), so that a longer number never reaches a query.
+VERSION_REF_PATTERN = (
+    rf"^(latest|[1-9][0-9]{{0,{len(str(MAX_DB_INT)) - 1}}}|[A-Za-z][A-Za-z0-9_\-]{{0,63}})$"
+)
+WORLD_ID_PATTERN = r"^[A-Za-z0-9_./\-]{1,128}$"
+PREDICATE_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]{0,127}$"
+PREFIX_PATTERN = r"^[A-Za-z0-9_]{0,64}$"
+#: Job, composition and validation ids (UUIDs).
+ID_PATTERN = r"^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$"
+
+JobStatus = Literal["queued", "running", "succeeded", "failed"]
+
+
+_M = TypeVar("_M", bound="_Model")
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(frozen=True)
+    model_config = ConfigDict(frozen=True, from_attributes=True)
+
+    @classmethod
+    def of(cls, value: object) -> Self:
+        """From a domain value: each field from its attribute of the same name."""
+        return cls.model_validate(value)
 
 
 class ErrorDetail(_Model):
@@ -54,13 +89,9 @@ class WorldPage(_Model):
     count: int
 
     @classmethod
-    def of(cls, worlds: tuple[World, ...]) -> WorldPage:
+    def of_all(cls, worlds: Sequence[World]) -> WorldPage:
         """From domain values."""
-        items = [
-            WorldRead(id=w.id, description=w.description, signature=dict(w.signature))
-            for w in worlds
-        ]
-        return cls(data=items, count=len(items))
+        return cls(data=[WorldRead.of(w) for w in worlds], count=len(worlds))
 
 
 class ModelSpecRead(_Model):
@@ -106,38 +137,6 @@ class SkillVersionRead(_Model):
     aliases: list[str]
     artifacts: list[ArtifactRead]
 
-    @classmethod
-    def of(cls, v: SkillVersion) -> SkillVersionRead:
-        """From a domain value."""
-        return cls(
-            name=v.name,
-            version=v.version,
-            version_label=v.version_label,
-            spec=v.spec,
-            canonical_spec=v.canonical_spec,
-            world_id=v.world_id,
-            observation_space=dict(v.observation_space),
-            action_space=dict(v.action_space),
-            algorithm=v.algorithm,
-            config=dict(v.config),
-            discount=v.discount,
-            reward_mode=v.reward_mode,
-            critic=ModelSpecRead(**v.critic),
-            actor=None if v.actor is None else ModelSpecRead(**v.actor),
-            training_record=dict(v.training_record),
-            predicates=list(v.predicates),
-            bundle_sha256=v.bundle_sha256,
-            bundle_size=v.bundle_size,
-            created_at=v.created_at,
-            created_by=v.created_by,
-            archived=v.archived,
-            aliases=list(v.aliases),
-            artifacts=[
-                ArtifactRead(role=a.role, filename=a.filename, sha256=a.sha256, size=a.size)
-                for a in v.artifacts
-            ],
-        )
-
 
 class VersionSummaryRead(_Model):
     """A version as listed under its skill."""
@@ -147,17 +146,6 @@ class VersionSummaryRead(_Model):
     created_at: datetime
     archived: bool
     bundle_sha256: str
-
-    @classmethod
-    def of(cls, v: VersionSummary) -> VersionSummaryRead:
-        """From a domain value."""
-        return cls(
-            version=v.version,
-            version_label=v.version_label,
-            created_at=v.created_at,
-            archived=v.archived,
-            bundle_sha256=v.bundle_sha256,
-        )
 
 
 class SkillRead(_Model):
@@ -170,19 +158,6 @@ class SkillRead(_Model):
     world_ids: list[str]
     aliases: dict[str, int]
     versions: list[VersionSummaryRead]
-
-    @classmethod
-    def of(cls, s: Skill) -> SkillRead:
-        """From a domain value."""
-        return cls(
-            name=s.name,
-            created_at=s.created_at,
-            latest=s.latest,
-            spec=s.spec,
-            world_ids=list(s.world_ids),
-            aliases=dict(s.aliases),
-            versions=[VersionSummaryRead.of(v) for v in s.versions],
-        )
 
 
 class SkillPage(_Model):
@@ -215,14 +190,193 @@ class AliasUpdate(_Model):
     version: Annotated[int, Field(ge=1, le=MAX_DB_INT)]
 
 
-#: Patterns of path and query parameters (restricting them keeps control characters out).
-SKILL_NAME_PATTERN = r"^[A-Za-z][A-Za-z0-9_]{0,63}$"
-ALIAS_PATTERN = r"^[A-Za-z][A-Za-z0-9_\-]{0,63}$"
-#: A version number has at most as many digits as MAX_DB_INT; its value is checked where it is
-#: read (:func:`skillbank.bounds.db_int`), so that a longer number never reaches a query.
-VERSION_REF_PATTERN = (
-    rf"^(latest|[1-9][0-9]{{0,{len(str(MAX_DB_INT)) - 1}}}|[A-Za-z][A-Za-z0-9_\-]{{0,63}})$"
-)
-WORLD_ID_PATTERN = r"^[A-Za-z0-9_./\-]{1,128}$"
-PREDICATE_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]{0,127}$"
-PREFIX_PATTERN = r"^[A-Za-z0-9_]{0,64}$"
+class JobRead(_Model):
+    """A background job: its status, progress and, once finished, its result or error."""
+
+    id: str
+    kind: str = Field(examples=["composition", "validation"])
+    status: JobStatus
+    progress: float = Field(ge=0.0, le=1.0)
+    message: str
+    payload: dict[str, Any]
+    result: dict[str, Any] | None
+    error: str | None = Field(description="Why the job failed (the error, or `worker lost: ...`)")
+    worker_id: str | None
+    heartbeat_at: datetime | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    updated_at: datetime
+
+
+class JobPage(_Model):
+    """Jobs, newest first."""
+
+    data: list[JobRead]
+
+
+class ValidationCreate(_Model):
+    """Body of ``POST /validations``: a composition, or a skill (and version), and the test."""
+
+    composition_id: str | None = Field(default=None, pattern=ID_PATTERN)
+    skill: str | None = Field(default=None, pattern=SKILL_NAME_PATTERN)
+    version: str | None = Field(
+        default=None, pattern=VERSION_REF_PATTERN, description="Number, alias or `latest`"
+    )
+    episodes: int = Field(default=200, ge=1, le=1_000_000)
+    seed: int = Field(default=0, ge=0, le=MAX_DB_INT)
+    threshold: float | None = Field(
+        default=None, ge=0.0, le=1.0, description="Minimum success rate (on the lower bound)"
+    )
+    sprt: bool = Field(default=False, description="Stop early once Wald's test decides")
+    interval: Literal["wilson", "clopper-pearson"] = "wilson"
+    n_envs: int = Field(default=8, ge=1, le=256, description="Environments stepped together")
+
+    @model_validator(mode="after")
+    def _one_target(self) -> ValidationCreate:
+        if (self.composition_id is None) == (self.skill is None):
+            raise ValueError("give exactly one of composition_id or skill")
+        if self.version is not None and self.skill is None:
+            raise ValueError("version needs skill")
+        return self
+
+    def options(self) -> dict[str, Any]:
+        """The :class:`skillbank.compose.validate.ValidationOptions` as JSON."""
+        return self.model_dump(
+            include={"episodes", "seed", "threshold", "sprt", "interval", "n_envs"}
+        )
+
+
+class ValidationRead(_Model):
+    """A validation: its target, status (its job's), and once run its report."""
+
+    id: str
+    status: JobStatus
+    progress: float = Field(ge=0.0, le=1.0)
+    composition_id: str | None
+    skill: str | None
+    version: int | None
+    options: dict[str, Any]
+    passed: bool | None = Field(description="Against the threshold (None without one)")
+    report: dict[str, Any] | None = Field(
+        description="Success rate with its interval, lengths, failures, exact success, ..."
+    )
+    error: str | None
+    job: JobRead
+    created_by: str | None
+    created_at: datetime
+    updated_at: datetime
+
+    @classmethod
+    def of(cls, value: object) -> Self:
+        """From a :class:`~skillbank.registry.validations.ValidationInfo`; progress is its job's."""
+        assert isinstance(value, ValidationInfo)
+        return _with(cls, value, progress=value.job.progress)
+
+
+class CompositionCreate(_Model):
+    """Body of ``POST /compositions``."""
+
+    formula: str = Field(
+        min_length=1,
+        max_length=4000,
+        description="Skills combined with `&`, `|` and parentheses; `name@3` or `name@alias` pins",
+        examples=["traverse & interrupt", "(phi1 | phi2@3) & avoid@production"],
+    )
+    method: Method | None = Field(
+        default=None, description="How the critics are combined (default `max`)"
+    )
+    extraction: str | None = Field(
+        default=None,
+        max_length=32,
+        description="Continuous worlds: `gpi` (zero-shot search over the skills' actors, the "
+        "default) or `actor` (an actor trained against the composed critic)",
+        examples=["gpi"],
+    )
+    options: dict[str, Any] | None = Field(
+        default=None,
+        description="Composition options: alpha, extraction, gpi_samples, gpi_iterations, "
+        "gpi_elite, gpi_noise, extraction_updates, distill_updates, objective, seed, exact, "
+        "accept_mismatched_rewards",
+        examples=[{"alpha": 0.5, "gpi_samples": 16}],
+    )
+    validate_: bool | dict[str, Any] | None = Field(
+        default=None,
+        alias="validate",
+        description="Validate the policy once composed: `true`, or validation options "
+        "(episodes, seed, threshold, sprt, ...)",
+    )
+
+
+class OperandRead(_Model):
+    """Component ``position`` of the product: a pinned skill version."""
+
+    position: int
+    skill: str
+    version: int
+
+
+class PolicyRead(_Model):
+    """The stored composed-policy zip (download it from ``.../policy``)."""
+
+    sha256: str
+    size: int
+    filename: str
+
+
+class CompositionRead(_Model):
+    """A composition: status, pinned operands, product size, extraction record, validations."""
+
+    id: str
+    formula: str = Field(description="The query over pinned versions, as composed")
+    method: str
+    options: dict[str, Any]
+    status: JobStatus
+    progress: float = Field(ge=0.0, le=1.0)
+    message: str
+    error: str | None = Field(description="Why the composition failed")
+    operands: list[OperandRead]
+    product: dict[str, Any] | None = Field(description="Product FSPA summary (n_states, ...)")
+    record: dict[str, Any] | None = Field(description="Extraction record, exact report (grid)")
+    policy: PolicyRead | None
+    job: JobRead | None
+    validations: list[ValidationRead]
+    created_by: str | None
+    created_at: datetime
+    updated_at: datetime
+
+    @classmethod
+    def of_with(cls, c: CompositionInfo, validations: Sequence[ValidationInfo]) -> Self:
+        """From a composition and its validations; progress and message are its job's."""
+        live = c.status != "succeeded" and c.job is not None
+        return _with(
+            cls,
+            c,
+            progress=c.job.progress if live and c.job is not None else 1.0,
+            message=c.job.message if live and c.job is not None else "done",
+            validations=[ValidationRead.of(v) for v in validations],
+        )
+
+
+class CompositionSubmitted(_Model):
+    """The answer to ``POST /compositions``: ``queued`` says whether a job was queued."""
+
+    queued: bool
+    composition: CompositionRead
+    job: JobRead | None
+    validation: ValidationRead | None = None
+
+
+class CompositionPage(_Model):
+    """Compositions, newest first, and their total count."""
+
+    data: list[CompositionRead]
+    count: int
+
+
+def _with(cls: type[_M], value: object, **given: Any) -> _M:
+    """``cls`` from ``value``'s attributes, the fields in ``given`` taken from there instead."""
+    fields = {
+        name: given[name] if name in given else getattr(value, name) for name in cls.model_fields
+    }
+    return cls.model_validate(fields)

@@ -11,13 +11,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from skillbank.client import Client
 from skillbank.demo.report import row, text_table, write_results
 from skillbank.demo.server import serve
 from skillbank.errors import JobError
 from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import TrainingConfig
 from skillbank.skills.skill import to_bundle, train_skill
-from skillbank.workers.client import CompositionClient
 
 #: Draws a policy bundle's picture: (policy zip, title, path).
 Drawer = Callable[[bytes, str, Path], None]
@@ -79,7 +79,7 @@ def _slug(formula: str, method: str) -> str:
 
 
 def _waiter(label: str) -> Callable[[Any], None]:
-    """A progress printer for ``CompositionClient.wait_job``: one line per change."""
+    """A progress printer for ``Client.wait_job``: one line per change."""
     last = [""]
 
     def show(job: Any) -> None:
@@ -91,13 +91,13 @@ def _waiter(label: str) -> Callable[[Any], None]:
     return show
 
 
-def _finished(client: CompositionClient, job_id: str, label: str) -> None:
+def _finished(client: Client, job_id: str, label: str) -> None:
     job = client.wait_job(job_id, poll=0.25, progress=_waiter(label))
     if job.status != "succeeded":
         raise JobError(f"{label} failed: {job.error}")
 
 
-def _register(client: CompositionClient, bundles: Mapping[str, Path]) -> None:
+def _register(client: Client, bundles: Mapping[str, Path]) -> None:
     for name, path in bundles.items():
         version = client.register_skill(path)
         fspa = client.get_fspa(name, version.version)
@@ -124,7 +124,7 @@ def run_case(
     specs = {name: spec for case in cases for name, spec in _specs(case).items()}
     with (
         serve(f"sqlite:///{out / 'skillbank.db'}") as (url, token),
-        closing(CompositionClient(url, token=token)) as client,
+        closing(Client(url, token=token)) as client,
     ):
         print(f"2. registering them with the registry at {url}", flush=True)
         _register(client, bundles)

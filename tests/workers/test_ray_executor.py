@@ -11,13 +11,13 @@ from typing import Any
 
 import pytest
 
+from skillbank.api.submit import submit_composition
 from skillbank.registry import Database, Registry, migrate
 from skillbank.registry.compositions import CompositionStore
 from skillbank.registry.jobs import JobInfo, JobStore
 from skillbank.runtime import load_policy
 from skillbank.skills.bundle import SkillBundle, save_bundle
 from skillbank.workers import Handler, JobContext, Timing
-from skillbank.workers.submit import submit_composition
 
 pytestmark = pytest.mark.ray
 

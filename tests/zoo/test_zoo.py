@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 
 from skillbank.cli import main as cli_main
+from skillbank.client import Client
 from skillbank.demo.server import serve
 from skillbank.errors import ArtifactError, SkillNotFoundError
 from skillbank.skills.bundle import load_bundle
-from skillbank.workers.client import CompositionClient
 from skillbank.zoo import ZOO_DIR, ZooEntry, register_zoo, zoo_entries, zoo_entry
 
 pytestmark = pytest.mark.pybullet
@@ -31,10 +31,10 @@ EXPECTED = {
 
 
 @pytest.fixture
-def registry(tmp_path: Path) -> Iterator[CompositionClient]:
+def registry(tmp_path: Path) -> Iterator[Client]:
     with (
         serve(f"sqlite:///{tmp_path / 'zoo.db'}") as (url, token),
-        closing(CompositionClient(url, token=token)) as client,
+        closing(Client(url, token=token)) as client,
     ):
         yield client
 
@@ -74,7 +74,7 @@ def test_an_altered_bundle_is_refused(tmp_path: Path) -> None:
 
 
 def test_unknown_zoo_names_are_refused_before_anything_is_registered(
-    registry: CompositionClient,
+    registry: Client,
 ) -> None:
     with pytest.raises(SkillNotFoundError) as info:
         register_zoo(registry, ["traverse", "teleport"])
@@ -82,7 +82,7 @@ def test_unknown_zoo_names_are_refused_before_anything_is_registered(
     assert registry.list_skills().count == 0
 
 
-def test_registration_is_idempotent(registry: CompositionClient) -> None:
+def test_registration_is_idempotent(registry: Client) -> None:
     first = register_zoo(registry, ["traverse", "interrupt"])
     assert [r.created for r in first] == [True, True]
     again = register_zoo(registry, ["traverse", "interrupt"])
@@ -92,7 +92,7 @@ def test_registration_is_idempotent(registry: CompositionClient) -> None:
 
 
 def test_a_zoo_composition_succeeds_zero_shot_through_the_api(
-    registry: CompositionClient,
+    registry: Client,
 ) -> None:
     register_zoo(registry, ["traverse", "interrupt"])
     answer = registry.compose(

@@ -1,7 +1,7 @@
 """Compositions: queue one (POST), follow it, read its product automaton, download its policy.
 
 ``POST /compositions`` only resolves, checks and enqueues (see
-:func:`skillbank.workers.submit.submit_composition`): ``202`` with the new composition and its
+:func:`skillbank.api.submit.submit_composition`): ``202`` with the new composition and its
 job, or ``200`` with the composition of the same pinned query, method and options computed
 (or being computed) before. Refusals: ``422`` for a malformed query (with its column), bad
 options, incompatible skills or more than ten distinct skills; ``404`` for an unknown skill or
@@ -10,25 +10,32 @@ version (with close matches); ``409`` for an archived version.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Header, Path, Query, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse, StreamingResponse
-from pydantic import BaseModel, ConfigDict, Field
 
 from skillbank.acceptance import Acceptance
 from skillbank.api.conditional import none_match
-from skillbank.api.deps import ReadAccess, RegistryDep, WriteAccess
+from skillbank.api.deps import ReadAccess, RegistryDep, WriteAccess, principal
 from skillbank.api.errors import error_responses
-from skillbank.api.routes.jobs import ID_PATTERN, JobRead, wake_executor
-from skillbank.api.routes.validations import ValidationRead
+from skillbank.api.executor import wake_executor
+from skillbank.api.schemas import (
+    ID_PATTERN,
+    CompositionCreate,
+    CompositionPage,
+    CompositionRead,
+    CompositionSubmitted,
+    JobRead,
+    ValidationRead,
+)
+from skillbank.automata import FSPA, product
 from skillbank.compose.query import Query as ParsedQuery
 from skillbank.compose.query import parse_query
 from skillbank.errors import ConfigError
-from skillbank.methods import Method
-from skillbank.registry import Registry, TokenInfo
+from skillbank.registry import Registry
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
 from skillbank.registry.validations import ValidationInfo, ValidationStore
 
@@ -40,102 +47,6 @@ MAX_DOT_STATES = 2000
 _ZIP = {"application/zip": {"schema": {"type": "string", "format": "binary"}}}
 
 
-class _Model(BaseModel):
-    model_config = ConfigDict(frozen=True)
-
-
-class CompositionCreate(_Model):
-    """Body of ``POST /compositions``."""
-
-    formula: str = Field(
-        min_length=1,
-        max_length=4000,
-        description="Skills combined with `&`, `|` and parentheses; `name@3` or `name@alias` pins",
-        examples=["traverse & interrupt", "(phi1 | phi2@3) & avoid@production"],
-    )
-    method: Method | None = Field(
-        default=None, description="How the critics are combined (default `max`)"
-    )
-    extraction: str | None = Field(
-        default=None,
-        max_length=32,
-        description="Continuous worlds: `gpi` (zero-shot search over the skills' actors, the "
-        "default) or `actor` (an actor trained against the composed critic)",
-        examples=["gpi"],
-    )
-    options: dict[str, Any] | None = Field(
-        default=None,
-        description="Composition options: alpha, extraction, gpi_samples, gpi_iterations, "
-        "gpi_elite, gpi_noise, extraction_updates, distill_updates, objective, seed, exact, "
-        "accept_mismatched_rewards",
-        examples=[{"alpha": 0.5, "gpi_samples": 16}],
-    )
-    validate_: bool | dict[str, Any] | None = Field(
-        default=None,
-        alias="validate",
-        description="Validate the policy once composed: `true`, or validation options "
-        "(episodes, seed, threshold, sprt, ...)",
-    )
-
-
-class OperandRead(_Model):
-    """Component ``position`` of the product: a pinned skill version."""
-
-    position: int
-    skill: str
-    version: int
-
-
-class PolicyRead(_Model):
-    """The stored composed-policy zip (download it from ``.../policy``)."""
-
-    sha256: str
-    size: int
-    filename: str
-
-
-class CompositionRead(_Model):
-    """A composition: status, pinned operands, product size, extraction record, validations."""
-
-    id: str
-    formula: str = Field(description="The query over pinned versions, as composed")
-    method: str
-    options: dict[str, Any]
-    status: Literal["queued", "running", "succeeded", "failed"]
-    progress: float = Field(ge=0.0, le=1.0)
-    message: str
-    error: str | None = Field(description="Why the composition failed")
-    operands: list[OperandRead]
-    product: dict[str, Any] | None = Field(description="Product FSPA summary (n_states, ...)")
-    record: dict[str, Any] | None = Field(description="Extraction record, exact report (grid)")
-    policy: PolicyRead | None
-    job: JobRead | None
-    validations: list[ValidationRead]
-    created_by: str | None
-    created_at: datetime
-    updated_at: datetime
-
-
-class CompositionSubmitted(_Model):
-    """The answer to ``POST /compositions``: ``queued`` says whether a job was queued."""
-
-    queued: bool
-    composition: CompositionRead
-    job: JobRead | None
-    validation: ValidationRead | None = None
-
-
-class CompositionPage(_Model):
-    """Compositions, newest first, and their total count."""
-
-    data: list[CompositionRead]
-    count: int
-
-
-def _who(token: TokenInfo | None) -> str | None:
-    return None if token is None else token.name or f"token:{token.id}"
-
-
 def composition_read(
     registry: Registry,
     c: CompositionInfo,
@@ -144,29 +55,7 @@ def composition_read(
     """The API view of a composition, with its validations (loaded here unless given)."""
     if validations is None:
         validations = ValidationStore(registry.db).of_composition(c.id)
-    job = c.job
-    done = c.status == "succeeded"
-    return CompositionRead(
-        id=c.id,
-        formula=c.formula,
-        method=c.method,
-        options=dict(c.options),
-        status=c.status,
-        progress=1.0 if done or job is None else job.progress,
-        message="done" if done or job is None else job.message,
-        error=c.error,
-        operands=[
-            OperandRead(position=o.position, skill=o.skill, version=o.version) for o in c.operands
-        ],
-        product=None if c.product is None else dict(c.product),
-        record=None if c.record is None else dict(c.record),
-        policy=None if c.policy is None else PolicyRead(**vars(c.policy)),
-        job=None if job is None else JobRead.of(job),
-        validations=[ValidationRead.of(v) for v in validations],
-        created_by=c.created_by,
-        created_at=c.created_at,
-        updated_at=c.updated_at,
-    )
+    return CompositionRead.of_with(c, validations)
 
 
 @router.post(
@@ -186,7 +75,8 @@ def create_composition(
     token: WriteAccess,
 ) -> CompositionSubmitted:
     """Queue the composition of stored skills named by ``formula``; nothing runs here."""
-    from skillbank.workers.submit import submit_composition
+    # imported on first use: checking options imports torch, which the server starts without
+    from skillbank.api.submit import submit_composition
 
     validate = {} if body.validate_ is True else body.validate_ or None
     submission = submit_composition(
@@ -196,7 +86,7 @@ def create_composition(
         extraction=body.extraction,
         options=body.options,
         validate=validate,
-        created_by=_who(token),
+        created_by=principal(token),
     )
     if submission.queued or submission.validation is not None:
         wake_executor(request)
@@ -261,10 +151,6 @@ def _product_documents(
 
 
 def _product_dot(documents: dict[str, Any], acceptance: Acceptance) -> str:
-    import math
-
-    from skillbank.automata import FSPA, product
-
     fspas = [FSPA.from_json(c["fspa"]) for c in documents["components"]]
     bound = math.prod(f.n_states for f in fspas)
     if bound > MAX_DOT_STATES:

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
-from skillbank.api.deps import ReadAccess, RegistryDep, SettingsDep, WriteAccess
+from skillbank.api.deps import ReadAccess, RegistryDep, SettingsDep, WriteAccess, principal
 from skillbank.api.errors import error_responses
 from skillbank.api.routes.params import AliasPath, NamePath, VersionPath
 from skillbank.api.schemas import (
@@ -23,7 +23,6 @@ from skillbank.api.schemas import (
 )
 from skillbank.api.upload import FIELD, receive_bundle, streams_upload
 from skillbank.config import Settings
-from skillbank.registry import TokenInfo
 from skillbank.skills.bundle import BundleLimits
 
 router = APIRouter(tags=["skills"])
@@ -58,12 +57,6 @@ def bundle_limits(settings: Settings) -> BundleLimits:
     )
 
 
-def _who(token: TokenInfo | None) -> str | None:
-    if token is None:
-        return None
-    return token.name or f"token:{token.id}"
-
-
 @router.post(
     "/skills",
     status_code=201,
@@ -91,7 +84,7 @@ async def register_skill(
         version = await run_in_threadpool(
             functools.partial(registry.register_bundle, present=render_new_version),
             path,
-            _who(token),
+            principal(token),
             bundle_limits(settings),
         )
     response.headers["Location"] = f"{request.url.path}/{version.name}/versions/{version.version}"

@@ -15,4 +15,4 @@ router = APIRouter(tags=["worlds"])
 @router.get("/worlds", response_model=WorldPage, responses=error_responses(401, 403))
 async def list_worlds(registry: RegistryDep, _token: ReadAccess) -> WorldPage:
     """Every world skills can be registered for, with its state signature."""
-    return WorldPage.of(await run_in_threadpool(registry.list_worlds))
+    return WorldPage.of_all(await run_in_threadpool(registry.list_worlds))

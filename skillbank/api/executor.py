@@ -1,0 +1,48 @@
+"""The app's job executor: started and stopped by the app's lifespan, woken by submissions.
+
+:func:`executor_lifespan` starts the executor ``settings.executor`` names when the app starts
+(``settings.workers`` in-process workers, or Ray; none with ``workers = 0``, when separate
+``skillbank worker`` processes run the jobs) and stops it with the app. Routes that queue
+work call :func:`wake_executor` so that a job starts without waiting for the next poll.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI, Request
+from fastapi.concurrency import run_in_threadpool
+
+from skillbank.workers import make_executor
+
+logger = logging.getLogger(__name__)
+
+
+def wake_executor(request: Request) -> None:
+    """Tell the app's executor (if it runs one) that a job was queued."""
+    executor = getattr(request.app.state, "executor", None)
+    if executor is not None:
+        executor.wake()
+
+
+@asynccontextmanager
+async def executor_lifespan(app: FastAPI) -> AsyncIterator[None]:
+    """Run the app's executor for as long as the app runs (unless one was set already)."""
+    state = app.state
+    if getattr(state, "executor", None) is not None:
+        yield
+        return
+    settings, registry = state.settings, state.registry
+    executor = make_executor(settings, registry) if settings.workers > 0 else None
+    if executor is not None:
+        await run_in_threadpool(executor.start)
+        logger.info("started the %s executor", executor.kind)
+    state.executor = executor
+    try:
+        yield
+    finally:
+        state.executor = None
+        if executor is not None:
+            await run_in_threadpool(executor.stop)
