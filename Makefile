@@ -25,6 +25,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check skillbank tests bench
 	$(BIN)/ruff format --check skillbank tests bench
 	$(BIN)/mypy skillbank
+	$(BIN)/lint-imports
 
 format: $(STAMP)
 	$(BIN)/ruff check --fix skillbank tests bench
