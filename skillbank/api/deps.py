@@ -27,13 +27,15 @@ _bearer = HTTPBearer(auto_error=False, description="An API token (`skillbank tok
 TOKEN_KEY = "skillbank.token"
 
 
-def get_registry(request: Request) -> Registry:
+# The two getters are coroutines so that FastAPI calls them in the event loop: a plain
+# function dependency would cost a hop to the thread pool on every request.
+async def get_registry(request: Request) -> Registry:
     """The app's registry (set by ``create_app``)."""
     registry: Registry = request.app.state.registry
     return registry
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     """The app's settings (set by ``create_app``)."""
     settings: Settings = request.app.state.settings
     return settings

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from datetime import datetime
 from typing import Annotated, Any, Literal, Self, TypeVar
 
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from skillbank.bounds import MAX_DB_INT
@@ -171,6 +171,16 @@ def render(model: BaseModel) -> bytes:
     """The body of the answer of a route returning ``model`` (its JSON dump in a
     :class:`JSONResponse`, which refuses NaN and writes UTF-8)."""
     return bytes(JSONResponse(model.model_dump(mode="json")).body)
+
+
+def model_response(model: BaseModel) -> Response:
+    """``model`` answered as :func:`render` writes it, without FastAPI validating it again.
+
+    A route declaring ``response_model`` and returning the model has it validated and dumped
+    a second time; the registry's hottest reads return this instead (the model is the same,
+    so is the schema the route documents).
+    """
+    return Response(render(model), media_type="application/json")
 
 
 def render_new_version(version: SkillVersion, skill: Skill) -> bytes:

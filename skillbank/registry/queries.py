@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Sequence
 from datetime import UTC, datetime
+from typing import Any, Protocol
 
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
@@ -67,20 +68,57 @@ def version_to_domain(s: Session, row: VersionRow, name: str) -> SkillVersion:
     )
 
 
-def skills_to_domain(s: Session, rows: Sequence[SkillRow]) -> list[Skill]:
+_SUMMARY_COLUMNS = (
+    VersionRow.skill_id,
+    VersionRow.version,
+    VersionRow.version_label,
+    VersionRow.created_at,
+    VersionRow.archived,
+    VersionRow.bundle_sha256,
+    VersionRow.world_id,
+    VersionRow.spec_text,
+)
+
+# Built once: constructing a statement costs more than running it on a small page; the
+# expanding parameter takes the list of skill ids.
+_SUMMARIES_OF = (
+    sa.select(*_SUMMARY_COLUMNS)
+    .where(VersionRow.skill_id.in_(sa.bindparam("ids", expanding=True)))
+    .order_by(VersionRow.version)
+)
+_ALIASES_OF = (
+    sa.select(Alias.skill_id, Alias.alias, VersionRow.version)
+    .join(VersionRow, VersionRow.id == Alias.version_id)
+    .where(Alias.skill_id.in_(sa.bindparam("ids", expanding=True)))
+)
+#: A skill row by its name (parameter ``name``).
+SKILL_BY_NAME = sa.select(SkillRow).where(SkillRow.name == sa.bindparam("name"))
+#: The columns of a skill row that :func:`skills_to_domain` reads, by name (``name``).
+SKILL_HEAD_BY_NAME = sa.select(SkillRow.id, SkillRow.name, SkillRow.created_at).where(
+    SkillRow.name == sa.bindparam("name")
+)
+
+
+class SkillHead(Protocol):
+    """What :func:`skills_to_domain` reads of a skill: an ORM row or a row of its columns."""
+
+    @property
+    def id(self) -> int: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def created_at(self) -> datetime: ...
+
+
+def skills_to_domain(s: Session, rows: Sequence[SkillHead]) -> list[Skill]:
     """Skill rows with their versions and aliases (three queries for the whole page)."""
     ids = [r.id for r in rows]
-    versions: dict[int, list[VersionRow]] = defaultdict(list)
-    for v in s.execute(
-        sa.select(VersionRow).where(VersionRow.skill_id.in_(ids)).order_by(VersionRow.version)
-    ).scalars():
+    versions: dict[int, list[Any]] = defaultdict(list)  # rows of _SUMMARY_COLUMNS
+    # the summary's columns only: a whole row would decode every JSON column of every version
+    for v in s.execute(_SUMMARIES_OF, {"ids": ids}):
         versions[v.skill_id].append(v)
     aliases: dict[int, dict[str, int]] = defaultdict(dict)
-    for skill_id, alias, number in s.execute(
-        sa.select(Alias.skill_id, Alias.alias, VersionRow.version)
-        .join(VersionRow, VersionRow.id == Alias.version_id)
-        .where(Alias.skill_id.in_(ids))
-    ).all():
+    for skill_id, alias, number in s.execute(_ALIASES_OF, {"ids": ids}).all():
         aliases[skill_id][alias] = number
     out = []
     for r in rows:

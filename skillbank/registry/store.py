@@ -25,7 +25,7 @@ import os
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
@@ -291,19 +291,25 @@ class Registry:
     # -- reads --------------------------------------------------------------------------
 
     def _skill_row(self, s: Session, name: str) -> SkillRow:
-        row = s.execute(sa.select(SkillRow).where(SkillRow.name == name)).scalar_one_or_none()
+        row = s.execute(queries.SKILL_BY_NAME, {"name": name}).scalar_one_or_none()
         if row is None:
-            names = s.execute(sa.select(SkillRow.name)).scalars().all()
-            raise SkillNotFoundError(
-                f"no skill named {name!r}", close=close_matches(name, names), name=name
-            )
+            self._no_skill(s, name)
         return row
+
+    def _no_skill(self, s: Session, name: str) -> NoReturn:
+        names = s.execute(sa.select(SkillRow.name)).scalars().all()
+        raise SkillNotFoundError(
+            f"no skill named {name!r}", close=close_matches(name, names), name=name
+        )
 
     def get_skill(self, name: str) -> Skill:
         """A skill with its versions and aliases; :class:`SkillNotFoundError` with close matches."""
         with self.db.session() as s:
-            row = self._skill_row(s, name)
-            return queries.skills_to_domain(s, [row])[0]
+            # the columns it needs, not an ORM row: this is the registry's most frequent read
+            head = s.execute(queries.SKILL_HEAD_BY_NAME, {"name": name}).one_or_none()
+            if head is None:
+                self._no_skill(s, name)
+            return queries.skills_to_domain(s, [head])[0]
 
     def list_skills(
         self,

@@ -19,6 +19,7 @@ from skillbank.api.schemas import (
     SkillPage,
     SkillRead,
     SkillVersionRead,
+    model_response,
     render_new_version,
 )
 from skillbank.api.upload import FIELD, receive_bundle, streams_upload
@@ -111,9 +112,9 @@ def list_skills(
 @router.get(
     "/skills/{name}", response_model=SkillRead, responses=error_responses(401, 403, 404, 422)
 )
-def get_skill(name: NamePath, registry: RegistryDep, _token: ReadAccess) -> SkillRead:
+def get_skill(name: NamePath, registry: RegistryDep, _token: ReadAccess) -> Response:
     """A skill with its versions and aliases (404 with close matches)."""
-    return SkillRead.of(registry.get_skill(name))
+    return model_response(SkillRead.of(registry.get_skill(name)))
 
 
 @router.put(
