@@ -5,7 +5,8 @@ Against a real ``skillbank serve`` (uvicorn subprocess) on 127.0.0.1:
 * upload and download of a bundle with a large replay buffer (default 256 MiB), in MB/s,
   next to a plain file copy of the same bytes measured in the same run;
 * the server's peak RSS above its idle footprint during each transfer (target: < 4 x chunk);
-* ``GET /api/v1/skills/{name}`` latency p50/p99 under 32 concurrent clients, on SQLite and on
+* ``GET /api/v1/skills/{name}`` latency p50/p99 under 32 concurrent clients and the server's
+  CPU time per request (its processes' user + system time over the run), on SQLite and on
   PostgreSQL.
 
 Run: ``.venv/bin/python bench/registry.py [--replay-mib 256] [--no-postgres]``
@@ -101,6 +102,20 @@ def rss_kib(pid: int, field: str = "VmRSS") -> int:
         if line.startswith(field + ":"):
             return int(line.split()[1])
     raise RuntimeError(field)
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of ``pid`` and of every process below it (``--workers``)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total, todo = 0.0, [pid]
+    while todo:
+        p = todo.pop()
+        with contextlib.suppress(OSError):
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick  # utime, stime
+            for task in Path(f"/proc/{p}/task").iterdir():
+                todo.extend(int(c) for c in (task / "children").read_text().split())
+    return total
 
 
 class RssSampler:
@@ -244,14 +259,17 @@ def latency(server: Server, small: Path, clients: int, per_client: int) -> dict[
         for _ in range(3):
             client.register_skill(small)
     asyncio.run(_latency(server.url, clients, 5))  # warm up connections and caches
+    cpu = cpu_seconds(server.proc.pid)
     start = time.perf_counter()
     samples = sorted(asyncio.run(_latency(server.url, clients, per_client)))
     elapsed = time.perf_counter() - start
+    cpu = cpu_seconds(server.proc.pid) - cpu
     return {
         "p50_ms": 1e3 * statistics.median(samples),
         "p99_ms": 1e3 * samples[int(0.99 * (len(samples) - 1))],
         "requests": float(len(samples)),
         "rate": len(samples) / elapsed,
+        "server_cpu_ms": 1e3 * cpu / len(samples),
     }
 
 
@@ -295,7 +313,8 @@ def report(
     )
     print(
         f"  GET /skills/{{name}}, {n} concurrent clients: p50 {lat['p50_ms']:.1f} ms, "
-        f"p99 {lat['p99_ms']:.1f} ms ({int(lat['requests'])} requests)"
+        f"p99 {lat['p99_ms']:.1f} ms ({int(lat['requests'])} requests), "
+        f"server CPU {lat['server_cpu_ms']:.2f} ms per request (target <= 1)"
     )
 
 
@@ -368,7 +387,8 @@ def scaling(
         base = base or lat["rate"]
         print(
             f"    {workers} process(es): {lat['rate']:7.0f} req/s ({lat['rate'] / base:4.2f}x), "
-            f"p50 {lat['p50_ms']:.1f} ms, p99 {lat['p99_ms']:.1f} ms"
+            f"p50 {lat['p50_ms']:.1f} ms, p99 {lat['p99_ms']:.1f} ms, "
+            f"server CPU {lat['server_cpu_ms']:.2f} ms/request"
         )
 
 
