@@ -180,17 +180,9 @@ class FormulaTable:
         if kind in (X, WX):
             return frozenset({frozenset({node_id})})
         if kind == AND:
-            acc = DNF_TRUE
-            for child in node[1:]:
-                acc = dnf_and(acc, self.prog(child, v))
-                if not acc:
-                    break
-            return acc
+            return self._prog_all(node[1:], v)
         if kind == OR:
-            acc = DNF_FALSE
-            for child in node[1:]:
-                acc = dnf_or(acc, self.prog(child, v))
-            return acc
+            return self._prog_any(node[1:], v)
         if kind == F:
             return dnf_or(self.prog(node[1], v), self._term(X, node_id))
         if kind == G:
@@ -201,6 +193,22 @@ class FormulaTable:
         # R
         step = dnf_or(self.prog(node[1], v), self._term(WX, node_id))
         return dnf_and(self.prog(node[2], v), step)
+
+    def _prog_all(self, children: tuple[int, ...], v: int) -> DNF:
+        """``prog(a & b & ..., v)``: the conjunction of the children's, stopping once false."""
+        acc = DNF_TRUE
+        for child in children:
+            acc = dnf_and(acc, self.prog(child, v))
+            if not acc:
+                break
+        return acc
+
+    def _prog_any(self, children: tuple[int, ...], v: int) -> DNF:
+        """``prog(a | b | ..., v)``: the disjunction of the children's."""
+        acc = DNF_FALSE
+        for child in children:
+            acc = dnf_or(acc, self.prog(child, v))
+        return acc
 
     def _term(self, kind: int, arg: int) -> DNF:
         return frozenset({frozenset({self._intern((kind, arg))})})

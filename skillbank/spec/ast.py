@@ -39,6 +39,8 @@ class Expr:
 
 @dataclass(frozen=True, slots=True)
 class Num(Expr):
+    """A numeric literal."""
+
     value: float
 
 
@@ -59,11 +61,15 @@ class Index(Expr):
 
 @dataclass(frozen=True, slots=True)
 class Neg(Expr):
+    """``-operand``: arithmetic negation."""
+
     operand: Expr
 
 
 @dataclass(frozen=True, slots=True)
 class BinOp(Expr):
+    """``left op right`` for one of ``+ - * /``."""
+
     op: ArithOp
     left: Expr
     right: Expr
@@ -71,6 +77,8 @@ class BinOp(Expr):
 
 @dataclass(frozen=True, slots=True)
 class Call(Expr):
+    """``func(args...)``: one of :data:`FUNCTIONS`, within its arity."""
+
     func: str
     args: tuple[Expr, ...]
 
@@ -92,12 +100,12 @@ class Formula:
 
 @dataclass(frozen=True, slots=True)
 class TrueF(Formula):
-    pass
+    """``true``: holds at every position."""
 
 
 @dataclass(frozen=True, slots=True)
 class FalseF(Formula):
-    pass
+    """``false``: holds nowhere."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,23 +126,31 @@ class Compare(Formula):
 
 @dataclass(frozen=True, slots=True)
 class Not(Formula):
+    """``!phi``: negation (robustness flips sign)."""
+
     operand: Formula
 
 
 @dataclass(frozen=True, slots=True)
 class And(Formula):
+    """``phi & psi``: conjunction (robustness is the min)."""
+
     left: Formula
     right: Formula
 
 
 @dataclass(frozen=True, slots=True)
 class Or(Formula):
+    """``phi | psi``: disjunction (robustness is the max)."""
+
     left: Formula
     right: Formula
 
 
 @dataclass(frozen=True, slots=True)
 class Implies(Formula):
+    """``phi -> psi == !phi | psi``."""
+
     left: Formula
     right: Formula
 
@@ -148,16 +164,22 @@ class Next(Formula):
 
 @dataclass(frozen=True, slots=True)
 class Eventually(Formula):
+    """``F phi``: phi at some position from now on (max over the suffix)."""
+
     operand: Formula
 
 
 @dataclass(frozen=True, slots=True)
 class Always(Formula):
+    """``G phi``: phi at every position from now on (min over the suffix)."""
+
     operand: Formula
 
 
 @dataclass(frozen=True, slots=True)
 class Until(Formula):
+    """``phi U psi``: psi at some position, phi at every position before it."""
+
     left: Formula
     right: Formula
 

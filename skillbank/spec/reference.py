@@ -10,11 +10,15 @@ so it costs O(T) per position. :func:`skillbank.spec.robustness` must agree with
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
 from skillbank.errors import SpecError
 from skillbank.spec.ast import (
+    BINARY,
+    UNARY,
     Always,
     And,
     Atom,
@@ -51,6 +55,29 @@ def _until_or_then(phi: Values, psi: Values, inner: np.ufunc, empty: float) -> V
     return out
 
 
+def _next(phi: Values) -> Values:
+    """``rho(X phi, t) = rho(phi, t + 1)``, and ``-inf`` at the last position."""
+    out = np.full(phi.shape, -np.inf)
+    out[:-1] = phi[1:]
+    return out
+
+
+#: Each unary operator's robustness from its operand's, and each binary one's from its sides'.
+_UNARY: dict[type[Formula], Callable[[Values], Values]] = {
+    Not: np.negative,
+    Next: _next,
+    Eventually: lambda phi: _suffix_operator(phi, np.maximum),
+    Always: lambda phi: _suffix_operator(phi, np.minimum),
+}
+_BINARY: dict[type[Formula], Callable[[Values, Values], Values]] = {
+    And: np.minimum,
+    Or: np.maximum,
+    Implies: lambda phi, psi: np.maximum(-phi, psi),
+    Until: lambda phi, psi: _until_or_then(phi, psi, np.minimum, np.inf),
+    Then: lambda phi, psi: _until_or_then(phi, psi, np.maximum, -np.inf),
+}
+
+
 def naive_values(
     node: Formula, leaves: dict[AtomicFormula, Values], shape: tuple[int, ...]
 ) -> Values:
@@ -61,31 +88,11 @@ def naive_values(
         return np.full(shape, np.inf)
     if isinstance(node, FalseF):
         return np.full(shape, -np.inf)
-    if isinstance(node, Not):
-        return -naive_values(node.operand, leaves, shape)
-    if isinstance(node, And | Or | Implies | Until | Then):
-        left, right = (
-            naive_values(node.left, leaves, shape),
-            naive_values(node.right, leaves, shape),
-        )
-        if isinstance(node, And):
-            return np.minimum(left, right)
-        if isinstance(node, Or):
-            return np.maximum(left, right)
-        if isinstance(node, Implies):
-            return np.maximum(-left, right)
-        if isinstance(node, Until):
-            return _until_or_then(left, right, np.minimum, np.inf)
-        return _until_or_then(left, right, np.maximum, -np.inf)
-    operand = naive_values(node.operand, leaves, shape)  # type: ignore[attr-defined]
-    if isinstance(node, Next):
-        out = np.full(shape, -np.inf)
-        out[:-1] = operand[1:]
-        return out
-    if isinstance(node, Eventually):
-        return _suffix_operator(operand, np.maximum)
-    if isinstance(node, Always):
-        return _suffix_operator(operand, np.minimum)
+    if isinstance(node, UNARY):
+        return _UNARY[type(node)](naive_values(node.operand, leaves, shape))
+    if isinstance(node, BINARY):
+        left = naive_values(node.left, leaves, shape)
+        return _BINARY[type(node)](left, naive_values(node.right, leaves, shape))
     raise SpecError(f"not a formula node: {node!r}")
 
 

@@ -25,6 +25,8 @@ from numpy.typing import NDArray
 
 from skillbank.errors import ShapeError, SpecError
 from skillbank.spec.ast import (
+    BINARY,
+    UNARY,
     Always,
     And,
     Atom,
@@ -130,6 +132,39 @@ def _until(phi: Values, psi: Values, alg: Algebra) -> Values:
     return out
 
 
+def _then(phi: Values, psi: Values, alg: Algebra) -> Values:
+    """``phi T psi = F(phi & X F psi)``."""
+    later = _next(alg.join_suffix(psi), alg)
+    return alg.join_suffix(alg.meet(phi, later))
+
+
+#: Each unary operator's value from its operand's, and each binary one's from its two sides'.
+_UNARY: dict[type[Formula], Callable[[Values, Algebra], Values]] = {
+    Not: lambda phi, alg: alg.neg(phi),
+    Next: _next,
+    Eventually: lambda phi, alg: alg.join_suffix(phi),
+    Always: lambda phi, alg: alg.meet_suffix(phi),
+}
+_BINARY: dict[type[Formula], Callable[[Values, Values, Algebra], Values]] = {
+    And: lambda phi, psi, alg: alg.meet(phi, psi),
+    Or: lambda phi, psi, alg: alg.join(phi, psi),
+    Implies: lambda phi, psi, alg: alg.join(alg.neg(phi), psi),
+    Until: _until,
+    Then: _then,
+}
+
+
+def _leaf(
+    node: Formula, leaves: dict[AtomicFormula, Values], alg: Algebra, shape: tuple[int, ...]
+) -> Values:
+    """The value of an atom (given) or of a constant (``top`` or ``bottom`` everywhere)."""
+    if isinstance(node, Atom | Compare):
+        return leaves[node]
+    if isinstance(node, TrueF | FalseF):
+        return np.full(shape, alg.top if isinstance(node, TrueF) else alg.bottom)
+    raise SpecError(f"not a formula node: {node!r}")
+
+
 def evaluate(
     formula: Formula, leaves: dict[AtomicFormula, Values], alg: Algebra, shape: tuple[int, ...]
 ) -> Values:
@@ -140,31 +175,12 @@ def evaluate(
         if node in memo:
             return memo[node]
         result: Values
-        if isinstance(node, Atom | Compare):
-            result = leaves[node]
-        elif isinstance(node, TrueF | FalseF):
-            result = np.full(shape, alg.top if isinstance(node, TrueF) else alg.bottom)
-        elif isinstance(node, Not):
-            result = alg.neg(go(node.operand))
-        elif isinstance(node, And):
-            result = alg.meet(go(node.left), go(node.right))
-        elif isinstance(node, Or):
-            result = alg.join(go(node.left), go(node.right))
-        elif isinstance(node, Implies):
-            result = alg.join(alg.neg(go(node.left)), go(node.right))
-        elif isinstance(node, Next):
-            result = _next(go(node.operand), alg)
-        elif isinstance(node, Eventually):
-            result = alg.join_suffix(go(node.operand))
-        elif isinstance(node, Always):
-            result = alg.meet_suffix(go(node.operand))
-        elif isinstance(node, Until):
-            result = _until(go(node.left), go(node.right), alg)
-        elif isinstance(node, Then):
-            later = _next(alg.join_suffix(go(node.right)), alg)
-            result = alg.join_suffix(alg.meet(go(node.left), later))
+        if isinstance(node, UNARY):
+            result = _UNARY[type(node)](go(node.operand), alg)
+        elif isinstance(node, BINARY):
+            result = _BINARY[type(node)](go(node.left), go(node.right), alg)
         else:
-            raise SpecError(f"not a formula node: {node!r}")
+            result = _leaf(node, leaves, alg, shape)
         memo[node] = result
         return result
 
