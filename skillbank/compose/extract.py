@@ -69,11 +69,14 @@ class ExtractionConfig:
 class Teacher(Protocol):
     """What distillation imitates: actions at observations and product states."""
 
-    def act(self, obs: NDArray[Any], qs: NDArray[Any]) -> NDArray[Any]: ...
+    def act(self, obs: NDArray[Any], qs: NDArray[Any]) -> NDArray[Any]:
+        """Actions ``(n, action_dim)`` at observations ``(n, obs_dim)`` in product states ``qs``."""
 
 
 @dataclass(frozen=True)
 class ExtractionRecord:
+    """What an extraction did: its updates, speed, and ``mean Q(s, pi(s, q), q)`` at each report."""
+
     updates: int
     objective: str
     final_q: float | None
@@ -86,6 +89,7 @@ class ExtractionRecord:
     distill_wall_time_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
+        """The record as JSON-ready fields (``q_history`` a list)."""
         out = asdict(self)
         out["q_history"] = list(self.q_history)
         return out
@@ -170,20 +174,8 @@ def _train(
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     obs_all = torch.from_numpy(np.asarray(observations, dtype=np.float32))
-    cls = DeterministicActor if config.objective == "ddpg" else GaussianActor
-    actor = cls(
-        obs_all.shape[1],
-        critic.product.encoding_dim,
-        len(action_low),
-        list(config.hidden),
-        np.asarray(action_low, dtype=np.float32),
-        np.asarray(action_high, dtype=np.float32),
-    )
-    modules = (
-        [actor.mu]
-        if isinstance(actor, DeterministicActor)
-        else [actor.latent, actor.mu, actor.log_std]
-    )
+    actor = _new_actor(critic, obs_all.shape[1], action_low, action_high, config)
+    modules = _trainable(actor)
     params = [p for m in modules for p in m.parameters()]
     for m in modules:
         m.train()
@@ -193,24 +185,13 @@ def _train(
         _distill(actor, params, critic, states, obs_all, teacher, config, rng)
     distill_wall = time.perf_counter() - distill_start
     if checkpoint is not None:
-        for m in modules:
-            m.eval()
-        checkpoint(0, actor)
-        for m in modules:
-            m.train()
+        _checkpoint_in_eval(checkpoint, 0, actor, modules)
     start, history = time.perf_counter(), []
     report_every = max(1, config.updates // 20)
     for step in range(config.updates):
         obs = obs_all[torch.from_numpy(rng.integers(0, len(obs_all), config.batch_size))]
         qs = states[rng.integers(0, len(states), config.batch_size)]
-        x = torch.cat([obs, torch.from_numpy(critic.product.encode(qs))], dim=1)
-        if isinstance(actor, DeterministicActor):
-            q_value = critic.torch_q(obs, qs, actor.torch_act(x))
-            loss = -q_value.mean()
-        else:
-            action, logp = _sac_sample(actor, x)
-            q_value = critic.torch_q(obs, qs, action)
-            loss = (config.entropy_coef * logp - q_value).mean()
+        loss, q_value = _ascent_loss(actor, critic, obs, qs, config.entropy_coef)
         optimiser.zero_grad()
         loss.backward()  # type: ignore[no-untyped-call]
         optimiser.step()
@@ -221,11 +202,7 @@ def _train(
                 progress((step + 1) / config.updates, f"extraction {step + 1}/{config.updates}")
         wanted = step + 1 in checkpoint_at or (report and not checkpoint_at)
         if checkpoint is not None and wanted:
-            for m in modules:
-                m.eval()
-            checkpoint(step + 1, actor)
-            for m in modules:
-                m.train()
+            _checkpoint_in_eval(checkpoint, step + 1, actor, modules)
     for m in modules:
         m.eval()
     wall = time.perf_counter() - start
@@ -242,6 +219,67 @@ def _train(
         distill_wall_time_s=distill_wall,
     )
     return actor, record
+
+
+def _new_actor(
+    critic: ComposedCritic,
+    obs_dim: int,
+    action_low: Sequence[float],
+    action_high: Sequence[float],
+    config: ExtractionConfig,
+) -> DeterministicActor | GaussianActor:
+    """A fresh actor of the objective's kind reading ``obs ++ encode(q)``."""
+    cls = DeterministicActor if config.objective == "ddpg" else GaussianActor
+    return cls(
+        obs_dim,
+        critic.product.encoding_dim,
+        len(action_low),
+        list(config.hidden),
+        np.asarray(action_low, dtype=np.float32),
+        np.asarray(action_high, dtype=np.float32),
+    )
+
+
+def _trainable(actor: DeterministicActor | GaussianActor) -> list[torch.nn.Module]:
+    """The actor's modules that extraction trains."""
+    if isinstance(actor, DeterministicActor):
+        return [actor.mu]
+    return [actor.latent, actor.mu, actor.log_std]
+
+
+def _checkpoint_in_eval(
+    checkpoint: CheckpointFn,
+    updates: int,
+    actor: DeterministicActor | GaussianActor,
+    modules: list[torch.nn.Module],
+) -> None:
+    """Hand the actor to ``checkpoint`` in eval mode, then put it back in training mode."""
+    for m in modules:
+        m.eval()
+    checkpoint(updates, actor)
+    for m in modules:
+        m.train()
+
+
+def _ascent_loss(
+    actor: DeterministicActor | GaussianActor,
+    critic: ComposedCritic,
+    obs: torch.Tensor,
+    qs: NDArray[np.int64],
+    entropy_coef: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The objective's loss on a batch, and ``Q(s, a, q)`` at the actor's actions.
+
+    ddpg: ``-mean Q(s, pi(s, q), q)``; sac: ``mean(c log pi(a | s, q) - Q(s, a, q))`` with
+    ``a`` a reparameterised sample.
+    """
+    x = torch.cat([obs, torch.from_numpy(critic.product.encode(qs))], dim=1)
+    if isinstance(actor, DeterministicActor):
+        q_value = critic.torch_q(obs, qs, actor.torch_act(x))
+        return -q_value.mean(), q_value
+    action, logp = _sac_sample(actor, x)
+    q_value = critic.torch_q(obs, qs, action)
+    return (entropy_coef * logp - q_value).mean(), q_value
 
 
 def _distill(
