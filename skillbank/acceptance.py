@@ -42,6 +42,7 @@ class Acceptance:
     # -- construction ---------------------------------------------------------------------
     @staticmethod
     def var(index: int) -> Acceptance:
+        """Component ``index`` accepted (a leaf); refuses a negative or non-int index."""
         if not isinstance(index, int) or isinstance(index, bool) or index < 0:
             raise AutomatonError(f"a component index must be a non-negative int, got {index!r}")
         return Acceptance("var", index)
@@ -175,6 +176,7 @@ class Status:
 
     @property
     def terminal(self) -> bool:
+        """Final or trap: the episode may stop here."""
         return self.final or self.trap
 
 

@@ -126,10 +126,12 @@ class FSPA:
     # -- structure ------------------------------------------------------------------------
     @property
     def n_states(self) -> int:
+        """Number of automaton states (the trap, if any, included)."""
         return self.core.n_states
 
     @property
     def n_atoms(self) -> int:
+        """Number of atomic propositions the guards read."""
         return self.core.n_atoms
 
     @property
@@ -149,12 +151,15 @@ class FSPA:
         return self._d[self._check_state(q)]
 
     def is_accepting(self, q: int) -> bool:
+        """Whether a trajectory that ends in ``q`` satisfies the formula."""
         return self._check_state(q) in self.accepting
 
     def is_final(self, q: int) -> bool:
+        """Accepting with only accepting states reachable: the task is done at ``q``."""
         return self._check_state(q) in self.final
 
     def is_trap(self, q: int) -> bool:
+        """Whether ``q`` is the merged trap (no accepting state reachable)."""
         return self._check_state(q) == self.trap
 
     def is_terminal(self, q: int) -> bool:
@@ -162,6 +167,7 @@ class FSPA:
         return self.is_final(q) or self.is_trap(q)
 
     def non_terminal_states(self) -> tuple[int, ...]:
+        """The states that are neither final nor the trap, ascending."""
         return tuple(q for q in range(self.n_states) if not self.is_terminal(q))
 
     def _check_state(self, q: int) -> int:

@@ -206,4 +206,5 @@ class Guard:
         return bool((self.table >> valuation) & 1)
 
     def text(self, atom_texts: Sequence[str]) -> str:
+        """The guard's minimal DNF as readable text over the printed atoms."""
         return format_dnf(self.clauses, atom_texts)

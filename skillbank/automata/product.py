@@ -198,6 +198,7 @@ class ProductFSPA:
 
     @property
     def encoding_dim(self) -> int:
+        """Length of :meth:`encode`'s vectors: the sum of the components' state counts."""
         return int(sum(c.n_states for c in self.components))
 
     def component_states(self, q: int) -> tuple[int, ...]:
@@ -217,12 +218,15 @@ class ProductFSPA:
         return self._relevant[self._check_state(q)]
 
     def is_final(self, q: int) -> bool:
+        """Whether the acceptance formula holds with the components' final flags."""
         return self._final[self._check_state(q)]
 
     def is_trap(self, q: int) -> bool:
+        """True at the trap: acceptance fails even with every untrapped component final."""
         return self._trap_flags[self._check_state(q)]
 
     def is_terminal(self, q: int) -> bool:
+        """Final or trap: absorbing, and the episode may stop here."""
         return self._terminal[self._check_state(q)]
 
     def is_accepting(self, q: int) -> bool:

@@ -43,6 +43,7 @@ class DFACore:
 
     @property
     def n_states(self) -> int:
+        """Number of states (one transition row each)."""
         return len(self.transitions)
 
     def successor(self, q: int, valuation: int) -> int:

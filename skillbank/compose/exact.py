@@ -51,13 +51,16 @@ class ExactReport:
 
     @property
     def success_gap(self) -> float:
+        """``optimal_success - success``."""
         return self.optimal_success - self.success
 
     @property
     def value_gap(self) -> float:
+        """``optimal_value - value``."""
         return self.optimal_value - self.value
 
     def to_dict(self) -> dict[str, float]:
+        """The fields and both gaps as a flat dict of numbers."""
         out: dict[str, float] = dict(asdict(self))
         out["success_gap"] = self.success_gap
         out["value_gap"] = self.value_gap

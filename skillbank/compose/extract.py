@@ -71,6 +71,7 @@ class Teacher(Protocol):
 
     def act(self, obs: NDArray[Any], qs: NDArray[Any]) -> NDArray[Any]:
         """Actions ``(n, action_dim)`` at observations ``(n, obs_dim)`` in product states ``qs``."""
+        ...
 
 
 @dataclass(frozen=True)

@@ -43,11 +43,15 @@ class SkillRef:
 
 @dataclass(frozen=True, slots=True)
 class QueryAnd:
+    """``a & b & ...``: every operand's skill must accept."""
+
     operands: tuple[QueryNode, ...]
 
 
 @dataclass(frozen=True, slots=True)
 class QueryOr:
+    """``a | b | ...``: at least one operand's skill must accept."""
+
     operands: tuple[QueryNode, ...]
 
 
@@ -63,6 +67,7 @@ class Query:
 
     @property
     def refs(self) -> tuple[SkillRef, ...]:
+        """The distinct references in order of first appearance (component ``i`` is ``refs[i]``)."""
         seen: dict[SkillRef, None] = {}
         _collect(self.tree, seen)
         return tuple(seen)
@@ -77,6 +82,7 @@ class Query:
 
     @property
     def is_conjunction(self) -> bool:
+        """Whether the query is one reference or a flat ``&`` of references."""
         return isinstance(self.tree, QueryAnd | SkillRef) and all(
             isinstance(op, SkillRef) for op in _operands(self.tree)
         )

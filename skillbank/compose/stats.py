@@ -17,6 +17,8 @@ _Z95 = 1.959963984540054
 
 @dataclass(frozen=True, slots=True)
 class Interval:
+    """A confidence interval ``[low, high]`` for a success probability."""
+
     low: float
     high: float
 
@@ -112,11 +114,18 @@ class SPRT:
 
     @property
     def bounds(self) -> tuple[float, float]:
+        """``(p0, p1) = (threshold - delta, threshold + delta)``, clamped inside ``(0, 1)``."""
         p0 = min(max(self.threshold - self.delta, 1e-6), 1 - 2e-6)
         p1 = min(max(self.threshold + self.delta, p0 + 1e-6), 1 - 1e-6)
         return p0, p1
 
     def decide(self, successes: int, n: int) -> SPRTDecision:
+        """The verdict after ``k = successes`` in ``n`` trials.
+
+        With ``llr = k log(p1/p0) + (n-k) log((1-p1)/(1-p0))``: ``"accept"`` when
+        ``llr >= log((1-beta)/alpha)``, ``"reject"`` when ``llr <= log(beta/(1-alpha))``, else
+        ``"continue"``.
+        """
         p0, p1 = self.bounds
         llr = successes * math.log(p1 / p0) + (n - successes) * math.log((1 - p1) / (1 - p0))
         if llr >= math.log((1 - self.beta) / self.alpha):

@@ -79,9 +79,11 @@ class ProductTracker:
         self._cache: dict[tuple[int, ...], Status] = {}
 
     def initial(self) -> tuple[int, ...]:
+        """The components' initial states ``(q_1, .., q_k)``."""
         return tuple(c.initial for c in self.components)
 
     def status(self, states: Sequence[int]) -> Status:
+        """Final, trap and relevant components of the product state ``(q_1, .., q_k)`` (cached)."""
         key = tuple(int(q) for q in states)
         found = self._cache.get(key)
         if found is None:

@@ -71,10 +71,12 @@ class GPIConfig:
             )
 
     def to_dict(self) -> dict[str, Any]:
+        """The settings as a plain dict (what :meth:`from_dict` reads)."""
         return asdict(self)
 
     @staticmethod
     def from_dict(data: Mapping[str, Any]) -> GPIConfig:
+        """Settings from a dict; refuses unknown keys and invalid values (ConfigError)."""
         known = {f.name for f in fields(GPIConfig)}
         unknown = sorted(set(data) - known)
         if unknown:

@@ -54,6 +54,10 @@ class TabulatedPotential:
         self.trees = [atom_trees[a] for a in atoms]
 
     def __call__(self, qs: NDArray[np.int64], states: FloatArray) -> FloatArray:
+        """``Phi(s, q) = offset(q) + distance_weight * clip(rho(s, D(q)), -clip, 0)`` per row.
+
+        ``qs (n,)`` and ``states (n, dim)`` give ``(n,)``; 0 where ``offset(q)`` is null.
+        """
         q_arr = np.asarray(qs, dtype=np.int64)
         out = np.zeros(len(q_arr))
         if len(q_arr) and (q_arr.min() < 0 or q_arr.max() >= len(self.offsets)):
