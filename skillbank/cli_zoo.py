@@ -11,6 +11,7 @@ _COLUMNS = ["name", "world", "spec", "success", "interval", "steps"]
 
 
 def register(groups: Groups) -> None:
+    """Add the ``zoo`` command group (``list``, ``register``) to the parser."""
     zoo = groups[""].add_parser("zoo", help="the trained robot skills shipped with skillbank")
     groups["zoo"] = sub = zoo.add_subparsers(dest="zoo_command", required=True, metavar="COMMAND")
     listing = sub.add_parser("list", help="name, world, spec and validated success")
@@ -24,6 +25,7 @@ def register(groups: Groups) -> None:
 
 
 def cmd_zoo_list(args: argparse.Namespace) -> int:
+    """``skillbank zoo list``: the shipped skills and their validated success rates."""
     from skillbank.zoo import zoo_entries
 
     entries = zoo_entries(args.world)
@@ -49,6 +51,7 @@ def cmd_zoo_list(args: argparse.Namespace) -> int:
 
 
 def cmd_zoo_register(args: argparse.Namespace) -> int:
+    """``skillbank zoo register``: register the named skills (default: all) at ``--url``."""
     from skillbank.client import Client
     from skillbank.zoo import register_zoo
 

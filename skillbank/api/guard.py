@@ -53,6 +53,7 @@ class RequestGuard:
         self.registry = registry
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        """Pass non-HTTP scopes through; run each HTTP request through the guard."""
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return

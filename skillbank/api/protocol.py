@@ -28,6 +28,7 @@ class SkillbankH11Protocol(H11Protocol):
     """uvicorn's h11 protocol, answering unparsable requests with the error shape."""
 
     def send_400_response(self, msg: str) -> None:
+        """Answer an unparsable request in the error shape (431: head too large) and close."""
         limit = self.config.h11_max_incomplete_event_size or DEFAULT_MAX_INCOMPLETE_EVENT_SIZE
         if len(self.conn.trailing_data[0]) > limit:
             status, code = 431, RequestHeadTooLargeError.code

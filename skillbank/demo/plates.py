@@ -44,6 +44,7 @@ def _draw(policy: bytes, title: str, path: Path) -> None:
 
 
 def retrain() -> None:
+    """Retrain the zoo (``bench/train_zoo.sh``, then ``build_zoo.py``); needs a source checkout."""
     script = Path(__file__).resolve().parents[2] / "bench" / "train_zoo.sh"
     if not script.exists():
         raise ConfigError(f"--retrain needs a source checkout ({script} is missing)")

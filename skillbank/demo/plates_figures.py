@@ -33,6 +33,11 @@ def _episode(policy: Any, env: Any, seed: int) -> tuple[np.ndarray[Any, Any], bo
 def save_paths_figure(
     policy_zip: bytes, title: str, path: Path, seeds: tuple[int, ...] = (0, 1, 2, 3)
 ) -> None:
+    """Save a figure of the policy's end-effector path on each seed, to ``path``.
+
+    One panel per seed: the plates (reach discs), the hand's sight box and the hand while in
+    sight, and the path coloured by time, titled with whether the episode satisfied the task.
+    """
     import gymnasium as gym
     import matplotlib
 

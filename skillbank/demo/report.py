@@ -46,6 +46,7 @@ def row(task: str, kind: str, report: dict[str, Any], exact: dict[str, Any] | No
 
 
 def text_table(rows: list[list[str]]) -> str:
+    """The rows as a plain-text table under :data:`COLUMNS`, columns padded to width."""
     widths = [max(len(c), *(len(r[i]) for r in rows)) for i, c in enumerate(COLUMNS)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(COLUMNS, widths, strict=True))]
     lines.append("  ".join("-" * w for w in widths))
@@ -54,12 +55,14 @@ def text_table(rows: list[list[str]]) -> str:
 
 
 def markdown_table(rows: list[list[str]]) -> str:
+    """The rows as a Markdown table under :data:`COLUMNS` (``|`` in cells escaped)."""
     lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in r) + " |" for r in rows]
     return "\n".join(lines)
 
 
 def write_results(out: Path, rows: list[list[str]], details: dict[str, Any]) -> None:
+    """Write ``results.md`` (the table) and ``results.json`` (the details) into ``out``."""
     (out / "results.md").write_text(markdown_table(rows) + "\n", encoding="utf-8")
     (out / "results.json").write_text(
         json.dumps(details, indent=2, sort_keys=True, default=str), encoding="utf-8"

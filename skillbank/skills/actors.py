@@ -38,7 +38,9 @@ class Actor(Protocol):
     """A deterministic policy of the augmented MDP."""
 
     @property
-    def kind(self) -> str: ...
+    def kind(self) -> str:
+        """One of :data:`ACTOR_KINDS`."""
+        ...
 
     def act(self, obs: NDArray[Any], q: NDArray[Any]) -> FloatArray:
         """Actions ``(n, action_dim)`` in world units for ``obs (n, obs_dim)``, ``q (n,)``."""
@@ -48,9 +50,13 @@ class Actor(Protocol):
         """Differentiable actions of augmented inputs ``x = obs ++ one_hot(q)``."""
         ...
 
-    def arch(self) -> dict[str, Any]: ...
+    def arch(self) -> dict[str, Any]:
+        """JSON-able architecture description (enough to rebuild with the tensors)."""
+        ...
 
-    def state_dict(self) -> dict[str, FloatArray]: ...
+    def state_dict(self) -> dict[str, FloatArray]:
+        """Float32 arrays by name, safetensors-compatible."""
+        ...
 
 
 class _BoundedActor:
@@ -108,9 +114,11 @@ class DeterministicActor(_BoundedActor):
         self.mu.eval()
 
     def unit_action(self, x: torch.Tensor) -> torch.Tensor:
+        """``tanh(mu(x))`` in ``[-1, 1]``, before scaling to the action bounds."""
         return torch.tanh(self.mu(x))
 
     def state_dict(self) -> dict[str, FloatArray]:
+        """The ``mu`` network's weights and biases as float32 arrays."""
         return export_mlp("mu", self.mu)
 
 
@@ -130,9 +138,11 @@ class GaussianActor(_BoundedActor):
             module.eval()
 
     def unit_action(self, x: torch.Tensor) -> torch.Tensor:
+        """The mean action ``tanh(mu(latent(x)))`` in ``[-1, 1]``, before scaling."""
         return torch.tanh(self.mu(self.latent(x)))
 
     def state_dict(self) -> dict[str, FloatArray]:
+        """The ``latent``, ``mu`` and ``log_std`` networks' weights as float32 arrays."""
         out = export_mlp("latent", self.latent)
         out.update(export_mlp("mu", self.mu))
         out.update(export_mlp("log_std", self.log_std))

@@ -95,10 +95,12 @@ class TabularCritic:
 
     @property
     def n_fspa_states(self) -> int:
+        """Automaton states the table covers (its second axis)."""
         return int(self.table.shape[1])
 
     @property
     def n_actions(self) -> int:
+        """Discrete actions the table covers (its third axis)."""
         return int(self.table.shape[2])
 
     def cell_index(self, obs: NDArray[Any]) -> IntArray:
@@ -123,6 +125,7 @@ class TabularCritic:
         return _take_actions(values, actions)
 
     def arch(self) -> dict[str, Any]:
+        """The table's sizes and the grid's shape and cell order."""
         return {
             "n_cells": self.width * self.height,
             "n_fspa_states": self.n_fspa_states,
@@ -133,6 +136,7 @@ class TabularCritic:
         }
 
     def state_dict(self) -> dict[str, FloatArray]:
+        """``{"table": Q}``, a copy of the ``(n_cells, n_fspa_states, n_actions)`` table."""
         return {"table": self.table.copy()}
 
 
@@ -173,6 +177,7 @@ class MLPQCritic:
         return values if actions is None else _take_actions(values, actions)
 
     def arch(self) -> dict[str, Any]:
+        """Input, output and hidden sizes of the network (ReLU activations)."""
         return {
             "obs_dim": self.obs_dim,
             "n_fspa_states": self.n_fspa_states,
@@ -182,6 +187,7 @@ class MLPQCritic:
         }
 
     def state_dict(self) -> dict[str, FloatArray]:
+        """The network's weights and biases as float32 arrays (prefix ``q``)."""
         return export_mlp("q", self.net)
 
 
@@ -239,6 +245,7 @@ class TwinQCritic:
             return self.torch_q(x, torch.from_numpy(a)).numpy().astype(np.float64)
 
     def arch(self) -> dict[str, Any]:
+        """Sizes, number of critics and action bounds (ReLU activations)."""
         return {
             "obs_dim": self.obs_dim,
             "n_fspa_states": self.n_fspa_states,
@@ -251,6 +258,7 @@ class TwinQCritic:
         }
 
     def state_dict(self) -> dict[str, FloatArray]:
+        """Each critic ``Q_k``'s weights and biases as float32 arrays (prefix ``q{k}``)."""
         out: dict[str, FloatArray] = {}
         for k, net in enumerate(self.nets):
             out.update(export_mlp(f"q{k}", net))  # type: ignore[arg-type]

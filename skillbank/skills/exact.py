@@ -26,10 +26,14 @@ class GridModelLike(Protocol):
     """What the solver needs of a world model (``skillbank.sim.GridModel``)."""
 
     @property
-    def P(self) -> NDArray[np.float64]: ...
+    def P(self) -> NDArray[np.float64]:
+        """Transition probabilities ``P[s, a, s']`` over cells."""
+        ...
 
     @property
-    def cell_obs(self) -> NDArray[Any]: ...
+    def cell_obs(self) -> NDArray[Any]:
+        """The world observation of each cell, ``(n_cells, obs_dim)``."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -52,14 +56,17 @@ class AugmentedModel:
 
     @property
     def n_cells(self) -> int:
+        """Number of grid cells (world states)."""
         return int(self.P.shape[0])
 
     @property
     def n_actions(self) -> int:
+        """Number of world actions."""
         return int(self.P.shape[1])
 
     @property
     def n_q(self) -> int:
+        """Number of automaton states."""
         return int(self.next_q.shape[0])
 
     def continuation(self, values: NDArray[np.float64], discount: float) -> NDArray[np.float64]:

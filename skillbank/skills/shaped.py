@@ -33,20 +33,25 @@ class ShapedCritic:
 
     @property
     def kind(self) -> str:
+        """The inner critic's kind (the bundle stores the inner critic)."""
         return self.inner.kind
 
     @property
     def discrete(self) -> bool:
+        """Whether the inner critic returns every action's value."""
         return self.inner.discrete
 
     def arch(self) -> dict[str, Any]:
+        """The inner critic's architecture, unchanged."""
         return self.inner.arch()
 
     def state_dict(self) -> dict[str, FloatArray]:
+        """The inner critic's arrays: the ``Q_shaped`` weights as learned."""
         return self.inner.state_dict()
 
     @property
     def n_fspa_states(self) -> int:
+        """Automaton states of the inner critic's one-hot input."""
         return int(self.inner.arch()["n_fspa_states"])
 
     def torch_q(self, x: torch.Tensor, *actions: torch.Tensor) -> torch.Tensor:

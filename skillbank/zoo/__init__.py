@@ -40,10 +40,12 @@ class ZooEntry:
 
     @property
     def path(self) -> Path:
+        """Where the bundle lies in the installed package."""
         return ZOO_DIR / "skills" / self.file
 
     @property
     def success(self) -> float | None:
+        """The validated success rate, or None when the entry has none."""
         rate = self.validation.get("success_rate")
         return None if rate is None else float(rate)
 
@@ -85,6 +87,8 @@ def zoo_entry(name: str) -> ZooEntry:
 
 @dataclass(frozen=True)
 class Registered:
+    """A zoo skill in the registry: its version, and whether this call uploaded it."""
+
     name: str
     version: int
     created: bool

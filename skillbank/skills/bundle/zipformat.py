@@ -176,11 +176,17 @@ def iter_zip_range(
 class BundleSource(Protocol):
     """A readable bundle: names of its files and a way to stream each."""
 
-    def names(self) -> list[str]: ...
+    def names(self) -> list[str]:
+        """The bundle's file names, sorted (no directories)."""
+        ...
 
-    def iter_chunks(self, name: str, chunk_size: int = ...) -> Iterator[bytes]: ...
+    def iter_chunks(self, name: str, chunk_size: int = ...) -> Iterator[bytes]:
+        """The bytes of file ``name`` in chunks of at most ``chunk_size``."""
+        ...
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Release what the source holds open."""
+        ...
 
 
 class DirSource:
@@ -197,14 +203,17 @@ class DirSource:
             self._names.append(entry.name)
 
     def names(self) -> list[str]:
+        """The directory's file names, sorted."""
         return list(self._names)
 
     def iter_chunks(self, name: str, chunk_size: int = 4 * MiB) -> Iterator[bytes]:
+        """The file's bytes read in chunks of ``chunk_size``."""
         with open(self.root / name, "rb") as fh:
             while chunk := fh.read(chunk_size):
                 yield chunk
 
     def close(self) -> None:
+        """Nothing to release: each file is opened only while it is read."""
         return None
 
 
@@ -252,9 +261,11 @@ class ZipSource:
             )
 
     def names(self) -> list[str]:
+        """The entries' names, sorted, with a shared top-level directory removed."""
         return sorted(self._infos)
 
     def iter_chunks(self, name: str, chunk_size: int = 4 * MiB) -> Iterator[bytes]:
+        """The entry's decompressed bytes in chunks; ArtifactError if it is corrupt."""
         try:
             with self._zip.open(self._infos[name]) as fh:
                 while chunk := fh.read(chunk_size):
@@ -265,6 +276,7 @@ class ZipSource:
             raise ArtifactError(f"zip entry {name!r} cannot be read: {exc}") from None
 
     def close(self) -> None:
+        """Close the zip, and the file it was opened from when the source owns it."""
         self._zip.close()
         if self._owned is not None:
             self._owned.close()
