@@ -11,14 +11,15 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from skillbank.arrays import Float64Array
+
 #: ``OR_i AND_j l_ij`` as clauses of ``(atom index, positive)`` literals.
 Clauses = Sequence[Sequence[tuple[int, bool]]]
 
 
 def gated_dnf_robustness(
-    clauses: Clauses, rho: FloatArray, truth: NDArray[np.bool_], actionable: Sequence[bool]
-) -> FloatArray:
+    clauses: Clauses, rho: Float64Array, truth: NDArray[np.bool_], actionable: Sequence[bool]
+) -> Float64Array:
     """``rho(s, D(q))`` over actionable literals, each clause gated by its other literals.
 
     A clause's non-actionable literals are decided by the environment, not by the agent: the

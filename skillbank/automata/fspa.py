@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skillbank import budget
+from skillbank.arrays import Float64Array as FloatArray
 from skillbank.automata.guards import DNFClauses, Guard, full_table, minimal_dnf
 from skillbank.automata.translate import DFACore, translate
 from skillbank.dnf import gated_dnf_robustness
@@ -25,7 +26,6 @@ from skillbank.spec.signature import StateSignature
 
 RewardMode = Literal["indicator", "dense"]
 IntArray = NDArray[np.int64]
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True, slots=True)

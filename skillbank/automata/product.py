@@ -20,10 +20,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skillbank import budget
+from skillbank.arrays import Float64Array as FloatArray
 from skillbank.automata.acceptance import Acceptance
 from skillbank.automata.fspa import (
     FSPA,
-    FloatArray,
     IntArray,
     dnf_robustness,
     rewards_from_robustness,

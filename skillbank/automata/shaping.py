@@ -26,13 +26,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from skillbank.arrays import Float64Array as FloatArray
 from skillbank.automata.acceptance import Acceptance
 from skillbank.automata.fspa import FSPA
 from skillbank.errors import AutomatonError, ConfigError
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

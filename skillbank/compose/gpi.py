@@ -15,12 +15,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from skillbank.arrays import Float64Array
 from skillbank.compose.critic import ComposedCritic
 from skillbank.errors import ConfigError
 from skillbank.runtime.gpi import GPIConfig, gpi_actions, noise_table
 from skillbank.skills.actors import Actor
-
-FloatArray = NDArray[np.float64]
 
 
 class GPIPolicy:
@@ -48,7 +47,7 @@ class GPIPolicy:
         self.high = np.asarray(action_high, dtype=np.float64)
         self.table = noise_table(self.config, len(self.low))
 
-    def act(self, obs: NDArray[Any], qs: NDArray[Any]) -> FloatArray:
+    def act(self, obs: NDArray[Any], qs: NDArray[Any]) -> Float64Array:
         """Actions ``(n, A)`` for observations ``(n, dim)`` at product states ``(n,)``."""
         states = np.asarray(obs, dtype=np.float64)
         q_arr = np.asarray(qs, dtype=np.int64)
@@ -58,7 +57,7 @@ class GPIPolicy:
             axis=1,
         ).astype(np.float64)
 
-        def score(rows: NDArray[np.int64], actions: FloatArray) -> FloatArray:
+        def score(rows: NDArray[np.int64], actions: Float64Array) -> Float64Array:
             return self.critic.q_values(states[rows], q_arr[rows], actions)
 
         return gpi_actions(proposals, relevant, score, self.low, self.high, self.config, self.table)

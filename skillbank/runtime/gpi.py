@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from skillbank.arrays import Float64Array as FloatArray
 from skillbank.errors import ConfigError
 
-FloatArray = NDArray[np.float64]
 #: ``score(rows (N,), actions (N, A)) -> (N,)``: the composed value of each action at the state
 #: of the row it belongs to (the search flattens its candidates into one batch).
 ScoreFn = Callable[[NDArray[np.int64], FloatArray], FloatArray]

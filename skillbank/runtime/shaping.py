@@ -20,11 +20,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from skillbank.arrays import Float64Array as FloatArray
 from skillbank.dnf import gated_dnf_robustness
 from skillbank.errors import ArtifactError
 from skillbank.runtime.predicates import evaluate_robustness, evaluate_truth
-
-FloatArray = NDArray[np.float64]
 
 
 class TabulatedPotential:

@@ -23,13 +23,12 @@ import math
 from typing import Literal, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from skillbank.arrays import Float64Array
 from skillbank.automata.fspa import FSPA
 from skillbank.automata.protocol import Automaton
 
 RewardMode = Literal["indicator", "dense"]
-FloatArray = NDArray[np.float64]
 
 
 class Transition(Protocol):
@@ -37,7 +36,7 @@ class Transition(Protocol):
     in a finite world (``None`` otherwise)."""
 
     def __call__(
-        self, q: int, state: FloatArray, index: int | None = None
+        self, q: int, state: Float64Array, index: int | None = None
     ) -> tuple[int, float, float]: ...
 
 
@@ -50,7 +49,7 @@ class ProtocolTransition:
         self.step_penalty = step_penalty
 
     def __call__(
-        self, q: int, state: FloatArray, index: int | None = None
+        self, q: int, state: Float64Array, index: int | None = None
     ) -> tuple[int, float, float]:
         a = self.automaton
         qs = np.array([q], dtype=np.int64)
@@ -87,7 +86,7 @@ class FSPATransition:
             self._clauses.append(row)
 
     def __call__(
-        self, q: int, state: FloatArray, index: int | None = None
+        self, q: int, state: Float64Array, index: int | None = None
     ) -> tuple[int, float, float]:
         # plain floats throughout: for a handful of atoms numpy's per-call cost would dominate
         values: list[float] = state.tolist()
@@ -126,7 +125,7 @@ class TableTransition:
     """A finite world: per automaton state, the step's results tabulated over world states."""
 
     def __init__(
-        self, automaton: Automaton, states: FloatArray, mode: RewardMode, step_penalty: float
+        self, automaton: Automaton, states: Float64Array, mode: RewardMode, step_penalty: float
     ) -> None:
         self.automaton = automaton
         self.states = np.asarray(states, dtype=np.float64)
@@ -148,7 +147,7 @@ class TableTransition:
         return row
 
     def __call__(
-        self, q: int, state: FloatArray, index: int | None = None
+        self, q: int, state: Float64Array, index: int | None = None
     ) -> tuple[int, float, float]:
         if index is None:
             return self._fallback(q, state)
@@ -160,7 +159,7 @@ def make_transition(
     automaton: Automaton,
     mode: RewardMode,
     step_penalty: float,
-    finite_states: FloatArray | None = None,
+    finite_states: Float64Array | None = None,
 ) -> Transition:
     """The fastest evaluator that fits: a table for finite worlds, the one-pass FSPA evaluator
     for a single FSPA, the public API otherwise."""

@@ -15,9 +15,9 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+from skillbank.arrays import Float32Array
 from skillbank.errors import ArtifactError
 from skillbank.skills.nets import (
-    FloatArray,
     arch_bounds,
     arch_int,
     arch_ints,
@@ -40,7 +40,7 @@ class Actor(Protocol):
     @property
     def kind(self) -> str: ...
 
-    def act(self, obs: NDArray[Any], q: NDArray[Any]) -> FloatArray:
+    def act(self, obs: NDArray[Any], q: NDArray[Any]) -> Float32Array:
         """Actions ``(n, action_dim)`` in world units for ``obs (n, obs_dim)``, ``q (n,)``."""
         ...
 
@@ -50,7 +50,7 @@ class Actor(Protocol):
 
     def arch(self) -> dict[str, Any]: ...
 
-    def state_dict(self) -> dict[str, FloatArray]: ...
+    def state_dict(self) -> dict[str, Float32Array]: ...
 
 
 class _BoundedActor:
@@ -71,8 +71,8 @@ class _BoundedActor:
         self.n_fspa_states = n_fspa_states
         self.action_dim = action_dim
         self.hidden = list(hidden)
-        self.action_low: FloatArray = np.asarray(action_low, dtype=np.float32).reshape(-1)
-        self.action_high: FloatArray = np.asarray(action_high, dtype=np.float32).reshape(-1)
+        self.action_low: Float32Array = np.asarray(action_low, dtype=np.float32).reshape(-1)
+        self.action_high: Float32Array = np.asarray(action_high, dtype=np.float32).reshape(-1)
 
     def unit_action(self, x: torch.Tensor) -> torch.Tensor:
         raise NotImplementedError
@@ -80,7 +80,7 @@ class _BoundedActor:
     def torch_act(self, x: torch.Tensor) -> torch.Tensor:
         return scale_to_bounds(self.unit_action(x), self.action_low, self.action_high)
 
-    def act(self, obs: NDArray[Any], q: NDArray[Any]) -> FloatArray:
+    def act(self, obs: NDArray[Any], q: NDArray[Any]) -> Float32Array:
         with torch.no_grad():
             x = augmented_input(obs, q, self.obs_dim, self.n_fspa_states)
             return self.torch_act(x).numpy().astype(np.float32)
@@ -110,7 +110,7 @@ class DeterministicActor(_BoundedActor):
     def unit_action(self, x: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.mu(x))
 
-    def state_dict(self) -> dict[str, FloatArray]:
+    def state_dict(self) -> dict[str, Float32Array]:
         return export_mlp("mu", self.mu)
 
 
@@ -132,7 +132,7 @@ class GaussianActor(_BoundedActor):
     def unit_action(self, x: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.mu(self.latent(x)))
 
-    def state_dict(self) -> dict[str, FloatArray]:
+    def state_dict(self) -> dict[str, Float32Array]:
         out = export_mlp("latent", self.latent)
         out.update(export_mlp("mu", self.mu))
         out.update(export_mlp("log_std", self.log_std))

@@ -21,9 +21,9 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+from skillbank.arrays import Float32Array
 from skillbank.errors import ArtifactError, ShapeError
 from skillbank.skills.nets import (
-    FloatArray,
     IntArray,
     arch_bounds,
     arch_int,
@@ -66,7 +66,7 @@ class Critic(Protocol):
         """JSON-able architecture description (enough to rebuild with the tensors)."""
         ...
 
-    def state_dict(self) -> dict[str, FloatArray]:
+    def state_dict(self) -> dict[str, Float32Array]:
         """Float32 arrays, safetensors-compatible."""
         ...
 
@@ -88,7 +88,7 @@ class TabularCritic:
             raise ArtifactError(
                 f"tabular critic: table shape {table.shape} does not fit a {width}x{height} grid"
             )
-        self.table: FloatArray = np.asarray(table, dtype=np.float32)
+        self.table: Float32Array = np.asarray(table, dtype=np.float32)
         self.width = width
         self.height = height
         self.order = order
@@ -132,7 +132,7 @@ class TabularCritic:
             "order": self.order,
         }
 
-    def state_dict(self) -> dict[str, FloatArray]:
+    def state_dict(self) -> dict[str, Float32Array]:
         return {"table": self.table.copy()}
 
 
@@ -181,7 +181,7 @@ class MLPQCritic:
             "activation": "relu",
         }
 
-    def state_dict(self) -> dict[str, FloatArray]:
+    def state_dict(self) -> dict[str, Float32Array]:
         return export_mlp("q", self.net)
 
 
@@ -209,8 +209,8 @@ class TwinQCritic:
         self.action_dim = action_dim
         self.hidden = list(hidden)
         self.n_critics = n_critics
-        self.action_low: FloatArray = np.asarray(action_low, dtype=np.float32).reshape(-1)
-        self.action_high: FloatArray = np.asarray(action_high, dtype=np.float32).reshape(-1)
+        self.action_low: Float32Array = np.asarray(action_low, dtype=np.float32).reshape(-1)
+        self.action_high: Float32Array = np.asarray(action_high, dtype=np.float32).reshape(-1)
         sizes = [obs_dim + n_fspa_states + action_dim, *hidden, 1]
         self.nets = nn.ModuleList([mlp(sizes) for _ in range(n_critics)])
         self.nets.eval()
@@ -250,8 +250,8 @@ class TwinQCritic:
             "action_high": [float(v) for v in self.action_high],
         }
 
-    def state_dict(self) -> dict[str, FloatArray]:
-        out: dict[str, FloatArray] = {}
+    def state_dict(self) -> dict[str, Float32Array]:
+        out: dict[str, Float32Array] = {}
         for k, net in enumerate(self.nets):
             out.update(export_mlp(f"q{k}", net))  # type: ignore[arg-type]
         return out

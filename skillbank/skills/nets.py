@@ -16,9 +16,9 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+from skillbank.arrays import Float32Array
 from skillbank.errors import ArtifactError, ShapeError
 
-FloatArray = NDArray[np.float32]
 IntArray = NDArray[np.int64]
 
 
@@ -48,16 +48,16 @@ def mlp_shapes(prefix: str, sizes: Sequence[int]) -> dict[str, tuple[int, ...]]:
     return shapes
 
 
-def export_mlp(prefix: str, seq: nn.Sequential) -> dict[str, FloatArray]:
+def export_mlp(prefix: str, seq: nn.Sequential) -> dict[str, Float32Array]:
     """The weights of ``seq`` as float32 arrays named ``{prefix}.l{i}.weight|bias``."""
-    out: dict[str, FloatArray] = {}
+    out: dict[str, Float32Array] = {}
     for i, layer in enumerate(linear_layers(seq)):
         out[f"{prefix}.l{i}.weight"] = layer.weight.detach().cpu().numpy().astype(np.float32)
         out[f"{prefix}.l{i}.bias"] = layer.bias.detach().cpu().numpy().astype(np.float32)
     return out
 
 
-def load_mlp(prefix: str, seq: nn.Sequential, tensors: Mapping[str, FloatArray]) -> None:
+def load_mlp(prefix: str, seq: nn.Sequential, tensors: Mapping[str, Float32Array]) -> None:
     """Copy validated arrays into ``seq`` (shapes were checked by :func:`check_tensors`)."""
     with torch.no_grad():
         for i, layer in enumerate(linear_layers(seq)):
@@ -69,7 +69,7 @@ def load_mlp(prefix: str, seq: nn.Sequential, tensors: Mapping[str, FloatArray])
 
 def check_tensors(
     what: str, tensors: Mapping[str, Any], expected: Mapping[str, tuple[int, ...]]
-) -> dict[str, FloatArray]:
+) -> dict[str, Float32Array]:
     """Validate names, dtypes, shapes and finiteness; return the arrays as float32 ndarrays."""
     missing = sorted(set(expected) - set(tensors))
     extra = sorted(set(tensors) - set(expected))
@@ -80,7 +80,7 @@ def check_tensors(
             missing=missing,
             unexpected=extra,
         )
-    out: dict[str, FloatArray] = {}
+    out: dict[str, Float32Array] = {}
     for name, shape in expected.items():
         arr = tensors[name]
         if not isinstance(arr, np.ndarray):
@@ -117,7 +117,7 @@ def arch_ints(arch: Mapping[str, Any], key: str, what: str) -> list[int]:
 
 def arch_bounds(
     arch: Mapping[str, Any], what: str, action_dim: int
-) -> tuple[FloatArray, FloatArray]:
+) -> tuple[Float32Array, Float32Array]:
     """Action bounds ``action_low``/``action_high`` (finite, low < high), validated."""
     try:
         low = np.asarray(arch["action_low"], dtype=np.float32)
@@ -159,14 +159,14 @@ def check_obs_q(
     return obs_arr, q_int
 
 
-def scale_to_bounds(unit: torch.Tensor, low: FloatArray, high: FloatArray) -> torch.Tensor:
+def scale_to_bounds(unit: torch.Tensor, low: Float32Array, high: Float32Array) -> torch.Tensor:
     """Map ``[-1, 1]`` to ``[low, high]``: ``low + (u + 1) (high - low) / 2`` (SB3's unscale)."""
     lo = torch.from_numpy(low)
     hi = torch.from_numpy(high)
     return lo + 0.5 * (unit + 1.0) * (hi - lo)
 
 
-def scale_to_unit(actions: torch.Tensor, low: FloatArray, high: FloatArray) -> torch.Tensor:
+def scale_to_unit(actions: torch.Tensor, low: Float32Array, high: Float32Array) -> torch.Tensor:
     """Map ``[low, high]`` to ``[-1, 1]``: ``2 (a - low) / (high - low) - 1`` (SB3's scale)."""
     lo = torch.from_numpy(low)
     hi = torch.from_numpy(high)

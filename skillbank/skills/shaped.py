@@ -17,10 +17,10 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from skillbank.arrays import Float32Array
 from skillbank.automata.shaping import Potential, ShapingPotential
 from skillbank.errors import ShapeError
 from skillbank.skills.critics import Critic
-from skillbank.skills.nets import FloatArray
 from skillbank.skills.record import Replay
 
 
@@ -42,7 +42,7 @@ class ShapedCritic:
     def arch(self) -> dict[str, Any]:
         return self.inner.arch()
 
-    def state_dict(self) -> dict[str, FloatArray]:
+    def state_dict(self) -> dict[str, Float32Array]:
         return self.inner.state_dict()
 
     @property
