@@ -30,7 +30,8 @@ import torch
 from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import SACConfig
 from skillbank.skills.record import TrainingRecord
-from skillbank.skills.sb3 import build_model, evaluate, make_env, progress_callback, sb3_parts
+from skillbank.skills.sb3 import build_model, evaluate, make_env, sb3_parts
+from skillbank.skills.sb3_progress import progress_callback
 from skillbank.skills.skill import TrainedSkill, build_fspa, to_bundle, world_spaces
 
 _EE, _JOINTS = "skillbank/PlatesEE-v0", "skillbank/Plates-v0"

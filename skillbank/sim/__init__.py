@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import Any
 
 import gymnasium as gym
 
@@ -21,12 +22,26 @@ from skillbank.spec import StateSignature
 
 @dataclass(frozen=True)
 class WorldInfo:
-    """A registered world: its Gymnasium id, entry point and signature factory."""
+    """A registered world: its Gymnasium id, entry point, signature factory and the facts a
+    trainer needs about it.
+
+    :param episode_length_kwarg: the constructor argument that sets the episode length.
+    :param curriculum_radii: the reverse curriculum's start and final radius, in the world's
+        unit (cells; metres of end-effector distance). The plates' regions are 5 cm balls: a
+        start radius of 5 cm lands most curriculum starts inside the region, so the automaton
+        advances at reset and the start teaches nothing; 10 cm does not.
+    """
 
     world_id: str
     entry_point: str
     signature: Callable[[], StateSignature]
     description: str
+    episode_length_kwarg: str
+    curriculum_radii: tuple[float, float]
+
+    def episode_kwargs(self, horizon: int) -> dict[str, Any]:
+        """Constructor arguments that set the world's episode length to ``horizon`` steps."""
+        return {self.episode_length_kwarg: horizon}
 
 
 WORLDS: Mapping[str, WorldInfo] = MappingProxyType(
@@ -36,18 +51,24 @@ WORLDS: Mapping[str, WorldInfo] = MappingProxyType(
             "skillbank.sim.gridworld:GridWorldEnv",
             grid_signature,
             "8 x 10 grid, 5 actions, slip 0.2, regions r, g, b (thesis 6.6.1)",
+            "horizon",
+            (1.0, 15.0),
         ),
         "skillbank/Plates-v0": WorldInfo(
             "skillbank/Plates-v0",
             "skillbank.sim.plates:PlatesEnv",
             plates_signature,
             "KUKA iiwa, joint velocities at 20 Hz, plates and a hand (thesis 6.6.2)",
+            "episode_steps",
+            (0.1, 0.6),
         ),
         "skillbank/PlatesEE-v0": WorldInfo(
             "skillbank/PlatesEE-v0",
             "skillbank.sim.plates:PlatesEEEnv",
             plates_signature,
             "the plates scene with Cartesian end-effector velocity control",
+            "episode_steps",
+            (0.1, 0.6),
         ),
     }
 )
@@ -78,9 +99,14 @@ def resolve_world_id(world_id: str) -> str:
     )
 
 
+def world_info(world_id: str) -> WorldInfo:
+    """The registered facts of ``world_id`` or an alias of it; :class:`WorldError` otherwise."""
+    return WORLDS[resolve_world_id(world_id)]
+
+
 def world_signature(world_id: str) -> StateSignature:
     """The state signature of a registered world (its default configuration)."""
-    return WORLDS[resolve_world_id(world_id)].signature()
+    return world_info(world_id).signature()
 
 
 def _register() -> None:
@@ -107,5 +133,6 @@ __all__ = [
     "fspa_env_factory",
     "make_fspa_env",
     "resolve_world_id",
+    "world_info",
     "world_signature",
 ]

@@ -303,6 +303,9 @@ PLATES_SAC: dict[str, Any] = {
     "curriculum": False,
 }
 
+#: The configs of the Stable-Baselines3 trainers (:mod:`skillbank.skills.sb3`).
+DeepConfig = DQNConfig | SACConfig | TD3Config | DDPGConfig
+
 TrainingConfig = (
     TabularQConfig | ValueIterationConfig | DQNConfig | SACConfig | TD3Config | DDPGConfig
 )

@@ -18,12 +18,11 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from skillbank.errors import ArtifactError, ConfigError
 from skillbank.skills.config import DDPGConfig, DQNConfig, SACConfig, TD3Config
-from skillbank.skills.record import Replay, TrainingRecord
-from skillbank.skills.sb3_weights import actor_from_sb3, critic_from_sb3, sb3_algorithm
+from skillbank.skills.record import TrainingRecord
+from skillbank.skills.sb3_parts import sb3_parts
+from skillbank.skills.sb3_weights import critic_hidden, sb3_algorithm
 from skillbank.skills.skill import TrainedSkill, build_fspa, to_bundle, world_spaces
 
 logger = logging.getLogger(__name__)
@@ -85,26 +84,6 @@ def config_of_model(model: Any, hidden: list[int]) -> Any:
     return _CONFIGS[algo](**fields)
 
 
-def _replay_of(model: Any, n_q: int, keep: int) -> Replay:
-    buf = getattr(model, "replay_buffer", None)
-    if buf is not None and (buf.full or buf.pos > 0):
-        from skillbank.skills.sb3 import replay_from_sb3
-
-        return replay_from_sb3(model, n_q, keep)
-    obs_dim = int(model.observation_space.shape[0]) - n_q
-    discrete = sb3_algorithm(model) == "dqn"
-    act_shape: tuple[int, ...] = (0,) if discrete else (0, int(model.action_space.shape[0]))
-    return Replay(
-        obs=np.zeros((0, obs_dim), np.float32),
-        actions=np.zeros(act_shape, np.int64 if discrete else np.float32),
-        rewards=np.zeros(0, np.float32),
-        next_obs=np.zeros((0, obs_dim), np.float32),
-        terminated=np.zeros(0, bool),
-        fspa_q=np.zeros(0, np.int64),
-        fspa_next_q=np.zeros(0, np.int64),
-    )
-
-
 def skill_from_sb3(
     model_or_path: Any,
     spec_text: str,
@@ -125,13 +104,11 @@ def skill_from_sb3(
             f"the model reads observations of shape {got}; FSPAEnv for {spec_text!r} on {wid} "
             f"gives ({expected},) = {signature.dim} world values + {n_q} automaton states"
         )
-    critic = critic_from_sb3(model, n_q)
-    actor = actor_from_sb3(model, n_q)
-    config = config_of_model(model, list(critic.arch()["hidden"]))
+    config = config_of_model(model, critic_hidden(model))
+    critic, actor, replay = sb3_parts(model, fspa, config, replay_keep)
     record = _export_record(model, wid, fspa, config, eval_episodes)
     obs_space, act_space, env = world_spaces(wid)
     env.close()
-    replay = _replay_of(model, n_q, replay_keep)
     return TrainedSkill(
         spec_text, wid, signature, fspa, critic, actor, replay, config, record, obs_space, act_space
     )
@@ -142,7 +119,8 @@ def _export_record(
 ) -> TrainingRecord:
     rate, mean_ret = 0.0, 0.0
     if eval_episodes > 0:
-        from skillbank.skills.sb3 import evaluate, make_env
+        from skillbank.skills.sb3_env import make_env
+        from skillbank.skills.sb3_eval import evaluate
 
         env = make_env(world_id, fspa, config, training=False)
         rate, mean_ret, _ = evaluate(model, env, eval_episodes, seed=12_345)

@@ -87,21 +87,30 @@ def _linear_positions(seq: nn.Sequential) -> list[int]:
     return [i for i, m in enumerate(seq) if isinstance(m, nn.Linear)]
 
 
+def critic_hidden(model: Any) -> list[int]:
+    """The hidden layer sizes of the model's Q-network(s); ConfigError where skillbank cannot
+    read them (features other than ``FlattenExtractor``, layers other than Linear/ReLU)."""
+    algo = sb3_algorithm(model)
+    if algo == "dqn":
+        qnet = model.policy.q_net
+        _check_flatten(qnet, "DQN q_net")
+        return _check_relu_mlp(qnet.q_net, "DQN q_net")
+    critic = model.policy.critic
+    _check_flatten(critic, f"{algo} critic")
+    return _check_relu_mlp(critic.q_networks[0], f"{algo} critic")
+
+
 def critic_from_sb3(model: Any, n_fspa_states: int) -> Critic:
     """The model's Q-function as a skillbank critic (weights copied, SB3 not referenced)."""
     algo = sb3_algorithm(model)
     obs_dim = _obs_dim(model, n_fspa_states)
+    hidden = critic_hidden(model)
     if algo == "dqn":
         qnet = model.policy.q_net
-        _check_flatten(qnet, "DQN q_net")
-        hidden = _check_relu_mlp(qnet.q_net, "DQN q_net")
         dqn_critic = MLPQCritic(obs_dim, n_fspa_states, int(model.action_space.n), hidden)
         _copy_linears(qnet.q_net, dqn_critic.net)
         return dqn_critic
-    critic = model.policy.critic
-    _check_flatten(critic, f"{algo} critic")
-    nets = list(critic.q_networks)
-    hidden = _check_relu_mlp(nets[0], f"{algo} critic")
+    nets = list(model.policy.critic.q_networks)
     space = model.action_space
     twin = TwinQCritic(
         obs_dim, n_fspa_states, int(space.shape[0]), hidden, space.low, space.high, len(nets)

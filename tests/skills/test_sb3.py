@@ -7,6 +7,7 @@ import pytest
 import torch
 from skills_cases import PHI_1, PHI_2, grid_augmented, grid_fspa
 
+from skillbank.sim import world_info
 from skillbank.skills.config import DDPGConfig, DQNConfig, SACConfig, TD3Config
 from skillbank.skills.critics import MLPQCritic, TwinQCritic
 from skillbank.skills.exact import (
@@ -15,7 +16,8 @@ from skillbank.skills.exact import (
     success_probability,
 )
 from skillbank.skills.record import TrainingProgress
-from skillbank.skills.sb3 import train_sb3
+from skillbank.skills.sb3 import build_model, make_env, sb3_parts, train_sb3
+from skillbank.skills.sb3_buffer import CounterfactualReplayBuffer
 from skillbank.skills.skill import build_fspa
 
 GRID = "skillbank/GridWorld-v0"
@@ -92,3 +94,49 @@ def test_actor_critic_on_plates_ee_runs_end_to_end(config_type: type) -> None:
     np.testing.assert_allclose(
         out.actor.act(replay.obs[:10], replay.fspa_q[:10]), sb3_actions, atol=1e-5
     )
+
+
+def test_seeded_counterfactual_run_fills_the_buffer_as_before() -> None:
+    """The training env, model and buffer give the numbers they gave before ``sb3.py`` was
+    split into modules (recorded then): all steps before ``learning_starts`` are seeded random
+    actions, so the buffer depends on the env, the curriculum and the buffer class alone."""
+    _, _, fspa = build_fspa(GRID, "F(r & F g)")
+    config = DQNConfig(
+        budget=400,
+        learning_starts=1000,
+        horizon=40,
+        counterfactual=True,
+        curriculum=True,
+        random_automaton_reset=True,
+        step_penalty=0.01,
+        terminal_bonus=2.0,
+        trap_penalty=1.0,
+        seed=3,
+        net_arch=(8,),
+    )
+    model = build_model(config, make_env(GRID, fspa, config))
+    assert type(model.replay_buffer) is CounterfactualReplayBuffer
+    model.learn(total_timesteps=400)
+    buf, n = model.replay_buffer, 800
+    assert buf.pos == n and int(buf.observed[:n].sum()) == 400
+    assert float(buf.rewards[:n].astype(np.float64).sum()) == pytest.approx(8.000000234693289)
+    assert float(buf.observations[:n].astype(np.float64).sum()) == 6820.0
+    assert float(buf.next_observations[:n].astype(np.float64).sum()) == 6868.0
+    assert int(buf.dones[:n].sum()) == 25 and int(buf.timeouts[:n].sum()) == 20
+    _, actor, replay = sb3_parts(model, fspa, config)
+    assert actor is None and len(replay) == 400 and int(replay.terminated.sum()) == 0
+    assert float(replay.rewards.astype(np.float64).sum()) == pytest.approx(-3.999999910593033)
+    assert int(replay.fspa_q.sum()) == 160 and int(replay.fspa_next_q.sum()) == 160
+    assert int(replay.actions.sum()) == 794
+
+
+def test_make_env_asks_the_world_for_its_episode_length_and_curriculum() -> None:
+    """The world's registered facts, where the trainer matched substrings of world ids."""
+    assert world_info(GRID).episode_kwargs(7) == {"horizon": 7}
+    assert world_info("grid").curriculum_radii == (1.0, 15.0)
+    for plates in ("skillbank/Plates-v0", "skillbank/PlatesEE-v0"):
+        assert world_info(plates).episode_kwargs(7) == {"episode_steps": 7}
+        assert world_info(plates).curriculum_radii == (0.1, 0.6)
+    _, _, fspa = build_fspa(GRID, "F r")
+    env = make_env(GRID, fspa, DQNConfig(horizon=9, curriculum=True), training=False)
+    assert env.unwrapped.horizon == 9  # type: ignore[attr-defined]

@@ -1,0 +1,46 @@
+"""The augmented environment a Stable-Baselines3 learner trains and is evaluated on.
+
+The world is made with its registered episode length (:class:`skillbank.sim.WorldInfo`), wrapped
+in :class:`skillbank.sim.FSPAEnv` with the config's reward, and, for training only, with the
+config's training aids (reverse curriculum, random automaton resets, shaping, penalties) and
+SB3's ``Monitor`` for the episode returns.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from skillbank.skills.config import DeepConfig
+
+
+def make_env(
+    world_id: str, automaton: Any, config: DeepConfig, training: bool = True
+) -> gym.Env[Any, Any]:
+    """The augmented env; the curriculum and random automaton resets only when ``training``."""
+    from stable_baselines3.common.monitor import Monitor
+
+    from skillbank.sim import world_info
+    from skillbank.sim.fspa_env import FSPAEnv, ReverseCurriculum
+
+    info = world_info(world_id)
+    world = gym.make(world_id, **info.episode_kwargs(config.horizon))
+    curriculum = None
+    if training and config.curriculum:
+        r0, r1 = info.curriculum_radii
+        episodes = max(1, int(config.budget * config.curriculum_fraction / config.horizon))
+        curriculum = ReverseCurriculum(r0, r1, episodes, config.curriculum_probability)
+    env = FSPAEnv(
+        world,
+        automaton,
+        reward_mode=config.reward_mode,  # type: ignore[arg-type]
+        step_penalty=config.step_penalty if training else 0.0,
+        terminal_bonus=config.terminal_bonus if training else 0.0,
+        trap_penalty=config.trap_penalty if training else 0.0,
+        random_automaton_reset=training and config.random_automaton_reset,
+        curriculum=curriculum,
+        shaping=config.potential() if training else None,
+        discount=config.discount,
+    )
+    return Monitor(env) if training else env
