@@ -12,6 +12,9 @@ the wall time, the success rate, and the baseline measured in the same run: a un
 policy's success rate on the same evaluation episodes, and the training throughput as a ratio of
 the raw world's step rate.
 
+The SAC options are the fields of :class:`skillbank.skills.config.SACConfig`, with its defaults
+and documentation (``--help``); ``bench/train_zoo.sh`` passes the zoo's settings.
+
 Tasks: ``traverse`` = F(psi_r & F(psi_g & F psi_b)) and ``interrupt`` =
 (hand_in_sight -> F psi_h) U psi_b on PlatesEE-v0; ``joint`` = traverse on Plates-v0 (joint
 velocity control).
@@ -29,6 +32,7 @@ import torch
 
 from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import SACConfig
+from skillbank.skills.config_args import add_config_arguments, config_from_args
 from skillbank.skills.record import TrainingRecord
 from skillbank.skills.sb3 import build_model, evaluate, make_env, sb3_parts
 from skillbank.skills.sb3_progress import progress_callback
@@ -121,30 +125,7 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     """Train one task in chunks until the target success; return its figures."""
     world_id, spec = TASKS[task]
     _, _, fspa = build_fspa(world_id, spec)
-    config = SACConfig(
-        budget=args.budget,
-        net_arch=tuple(int(v) for v in args.net_arch.split(",")),
-        batch_size=args.batch_size,
-        learning_starts=args.learning_starts,
-        reward_mode=args.reward_mode,
-        step_penalty=args.step_penalty,
-        terminal_bonus=args.terminal_bonus,
-        curriculum=args.curriculum,
-        curriculum_fraction=args.curriculum_fraction,
-        random_automaton_reset=args.random_automaton_reset,
-        eval_episodes=args.eval_episodes,
-        seed=args.seed,
-        ent_coef=args.ent_coef,
-        discount=args.discount,
-        shaping=args.shaping,
-        shaping_hop_weight=args.hop_weight,
-        shaping_distance_weight=args.distance_weight,
-        counterfactual=args.counterfactual,
-        hindsight=args.hindsight,
-        learning_rate=args.learning_rate,
-        tau=args.tau,
-        replay_keep=args.replay_keep,
-    )
+    config = config_from_args(SACConfig, args)
     train_env = make_env(world_id, fspa, config)
     eval_env = make_env(world_id, fspa, config, training=False)
     baseline, _, _ = evaluate(
@@ -197,55 +178,24 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """The bench's own options, then one option per :class:`SACConfig` field."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--tasks", default="traverse,interrupt,joint")
-    parser.add_argument("--budget", type=int, default=200_000, help="max env steps per task")
     parser.add_argument("--chunk", type=int, default=10_000, help="steps between evaluations")
-    parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--target", type=float, default=0.9)
-    parser.add_argument("--net-arch", default="300,200,100")
-    parser.add_argument("--batch-size", type=int, default=256)
-    parser.add_argument("--learning-starts", type=int, default=1_000)
-    parser.add_argument("--reward-mode", default="indicator", choices=["indicator", "dense"])
-    parser.add_argument("--step-penalty", type=float, default=0.0)
-    parser.add_argument("--terminal-bonus", type=float, default=0.0)
-    parser.add_argument("--curriculum", action=argparse.BooleanOptionalAction, default=True)
-    parser.add_argument("--curriculum-fraction", type=float, default=0.5)
-    parser.add_argument(
-        "--random-automaton-reset", action=argparse.BooleanOptionalAction, default=True
-    )
-    parser.add_argument("--ent-coef", default="auto_0.01", help="SB3 SAC entropy coefficient")
-    parser.add_argument("--discount", type=float, default=0.95)
-    parser.add_argument(
-        "--shaping",
-        action=argparse.BooleanOptionalAction,
-        default=False,
-        help="potential-based shaping (skillbank.automata.shaping)",
-    )
-    parser.add_argument("--hop-weight", type=float, default=1.0)
-    parser.add_argument("--distance-weight", type=float, default=1.0)
-    parser.add_argument(
-        "--counterfactual",
-        action=argparse.BooleanOptionalAction,
-        default=False,
-        help="store each transition from every non-terminal automaton state",
-    )
-    parser.add_argument(
-        "--hindsight", type=int, default=0, help="relabelled copies per step (HER, future)"
-    )
-    parser.add_argument("--learning-rate", type=float, default=3e-4)
-    parser.add_argument("--tau", type=float, default=0.005, help="target network update rate")
-    parser.add_argument(
-        "--replay-keep", type=int, default=100_000, help="observed transitions kept in a bundle"
-    )
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (be polite)")
     parser.add_argument("--json", default=None, help="also write the figures to this file")
     parser.add_argument(
         "--save-skills", default=None, help="write each trained skill as DIR/<task>.zip"
     )
-    args = parser.parse_args()
+    # every field of the SAC config, with its default (``--budget`` is the most steps per task)
+    add_config_arguments(parser, SACConfig)
+    return parser
+
+
+def main() -> None:
+    args = build_parser().parse_args()
     torch.set_num_threads(args.threads)
     print(f"train_plates: {vars(args)}", flush=True)
     results = [run_task(task, args) for task in args.tasks.split(",")]

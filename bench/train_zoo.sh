@@ -12,8 +12,9 @@ cd "$(dirname "$0")/.."
 out=${1:-bench/out/zoo}
 mkdir -p "$out"
 py=${PYTHON:-.venv/bin/python}
-common=(--chunk 5000 --eval-episodes 100 --target 0.95 --no-curriculum --terminal-bonus 10
-  --shaping --hop-weight 5 --distance-weight 5 --counterfactual --hindsight 1
+common=(--chunk 5000 --eval-episodes 100 --target 0.95 --no-curriculum --random-automaton-reset
+  --terminal-bonus 10 --shaping --shaping-hop-weight 5 --shaping-distance-weight 5
+  --counterfactual --hindsight 1
   --learning-rate 1e-3 --tau 0.05 --replay-keep 10000 --seed 0 --save-skills "$out")
 train() {  # task budget [more train_plates.py options]
   "$py" bench/train_plates.py --tasks "$1" --budget "$2" "${common[@]}" "${@:3}" \

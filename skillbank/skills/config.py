@@ -155,8 +155,18 @@ class ValueIterationConfig(_ConfigBase):
 class _DeepConfig(_ConfigBase):
     """Common fields of the Stable-Baselines3 trainers.
 
+    :param discount: the discount factor ``gamma`` of the augmented MDP.
+    :param learning_rate: the optimisers' learning rate.
     :param budget: environment steps (SB3's ``total_timesteps``).
+    :param batch_size: transitions per gradient step.
+    :param buffer_size: capacity of SB3's replay buffer, in transitions.
+    :param learning_starts: random-action steps before the first gradient step.
+    :param train_freq: environment steps between updates.
+    :param gradient_steps: gradient steps per update.
     :param net_arch: hidden layer sizes of every network (the thesis' 300-200-100).
+    :param reward_mode: FSPAEnv's reward, ``"indicator"`` (the thesis' Eq. 6.3) or
+        ``"dense"`` (robustness).
+    :param step_penalty: subtracted on every training step.
     :param terminal_bonus: added on entering a final automaton state (FSPAEnv's option).
     :param trap_penalty: subtracted on entering the trap.
     :param curriculum: reverse curriculum of FSPAEnv (start near progress-making states, widen).
@@ -166,6 +176,7 @@ class _DeepConfig(_ConfigBase):
     :param eval_episodes: greedy episodes on the plain (no curriculum) env for the record.
     :param horizon: episode length of the world.
     :param replay_keep: transitions kept in the skill's replay arrays (the most recent ones).
+    :param seed: seed of the learner, the environment and the evaluation episodes.
     :param shaping: add the potential-based shaping term of
         :mod:`skillbank.automata.shaping` to the training reward (continuous learners only).
         The optimal policies stay the same; the stored critic is read back as the task reward's
@@ -228,7 +239,13 @@ class _DeepConfig(_ConfigBase):
 
 @dataclass(frozen=True)
 class DQNConfig(_DeepConfig):
-    """SB3 DQN (Mnih et al. 2015) for discrete worlds; epsilon-greedy exploration."""
+    """SB3 DQN (Mnih et al. 2015) for discrete worlds; epsilon-greedy exploration.
+
+    :param exploration_fraction: fraction of the budget over which epsilon falls to its final
+        value.
+    :param exploration_final_eps: the final exploration rate epsilon.
+    :param target_update_interval: environment steps between target network updates.
+    """
 
     algorithm: ClassVar[str] = "dqn"
     learning_rate: float = 1e-3
@@ -255,6 +272,7 @@ class DQNConfig(_DeepConfig):
 class SACConfig(_DeepConfig):
     """SB3 SAC (Haarnoja et al. 2018) with automatic entropy tuning.
 
+    :param tau: the target networks' soft update rate (Polyak averaging).
     :param ent_coef: SB3's entropy coefficient; ``"auto_0.01"`` tunes it automatically from
         0.01. With the default start of 1.0 the entropy bonus dwarfs the sparse automaton
         rewards of the plates worlds and SAC learned nothing in 10K steps of a single reach
@@ -268,7 +286,12 @@ class SACConfig(_DeepConfig):
 
 @dataclass(frozen=True)
 class TD3Config(_DeepConfig):
-    """SB3 TD3 (Fujimoto et al. 2018): twin critics, delayed policy, target smoothing."""
+    """SB3 TD3 (Fujimoto et al. 2018): twin critics, delayed policy, target smoothing.
+
+    :param tau: the target networks' soft update rate (Polyak averaging).
+    :param action_noise_std: standard deviation of the Gaussian exploration noise, as a
+        fraction of half the action range.
+    """
 
     algorithm: ClassVar[str] = "td3"
     tau: float = 0.005
@@ -277,7 +300,12 @@ class TD3Config(_DeepConfig):
 
 @dataclass(frozen=True)
 class DDPGConfig(_DeepConfig):
-    """SB3 DDPG (Lillicrap et al. 2015): one critic, deterministic actor."""
+    """SB3 DDPG (Lillicrap et al. 2015): one critic, deterministic actor.
+
+    :param tau: the target networks' soft update rate (Polyak averaging).
+    :param action_noise_std: standard deviation of the Gaussian exploration noise, as a
+        fraction of half the action range.
+    """
 
     algorithm: ClassVar[str] = "ddpg"
     tau: float = 0.005

@@ -1,0 +1,112 @@
+"""Command lines derived from the training configs: every field, its type, its default, its
+documentation; the bench's command line is SACConfig's, and the zoo's flags give the zoo's
+stored configs."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import re
+import shlex
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from skillbank.skills.config import (
+    DDPGConfig,
+    DQNConfig,
+    SACConfig,
+    TD3Config,
+    config_from_dict,
+)
+from skillbank.skills.config_args import add_config_arguments, config_from_args, field_docs
+from skillbank.zoo import ZOO_DIR
+
+ROOT = Path(__file__).resolve().parents[2]
+DEEP = [DQNConfig, SACConfig, TD3Config, DDPGConfig]
+
+
+def _parser(cls: type) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser()
+    add_config_arguments(parser, cls)
+    return parser
+
+
+@pytest.mark.parametrize("cls", DEEP)
+def test_every_field_is_documented(cls: type) -> None:
+    docs = field_docs(cls)
+    missing = [f.name for f in dataclasses.fields(cls) if not docs.get(f.name)]
+    assert not missing
+
+
+@pytest.mark.parametrize("cls", DEEP)
+def test_no_options_give_the_config_defaults(cls: type) -> None:
+    assert config_from_args(cls, _parser(cls).parse_args([])) == cls()
+
+
+def test_options_set_every_field_with_its_type() -> None:
+    changed = SACConfig(
+        net_arch=(8, 4),
+        budget=123,
+        learning_rate=1e-3,
+        curriculum=True,
+        random_automaton_reset=True,
+        reward_mode="dense",
+        ent_coef="auto",
+        shaping=True,
+        shaping_clip=2.5,
+        hindsight=2,
+    )
+    argv: list[str] = []
+    for key, value in changed.to_dict().items():
+        if key == "algorithm":
+            continue
+        flag = "--" + key.replace("_", "-")
+        if isinstance(value, bool):
+            argv.append(flag if value else "--no-" + flag[2:])
+        elif isinstance(value, list):
+            argv += [flag, ",".join(map(str, value))]
+        else:
+            argv += [flag, str(value)]
+    assert config_from_args(SACConfig, _parser(SACConfig).parse_args(argv)) == changed
+    with pytest.raises(SystemExit):
+        _parser(SACConfig).parse_args(["--reward-mode", "sparse"])
+    with pytest.raises(SystemExit):
+        _parser(SACConfig).parse_args(["--net-arch", "3,x"])
+
+
+def _bench_parser() -> argparse.ArgumentParser:
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import train_plates
+    finally:
+        sys.path.remove(str(ROOT / "bench"))
+    parser: argparse.ArgumentParser = train_plates.build_parser()
+    return parser
+
+
+def test_bench_options_are_sac_config_fields_with_its_defaults() -> None:
+    args = _bench_parser().parse_args([])
+    assert config_from_args(SACConfig, args) == SACConfig()
+    own = {"tasks", "chunk", "target", "threads", "json", "save_skills"}
+    assert set(vars(args)) == own | {f.name for f in dataclasses.fields(SACConfig)}
+
+
+def test_zoo_flags_give_the_zoo_configs() -> None:
+    """``bench/train_zoo.sh``'s shared options, with each task's budget, parse to the config
+    stored in the zoo's bundle of that task: the zoo stays reproducible from its script."""
+    script = (ROOT / "bench" / "train_zoo.sh").read_text()
+    match = re.search(r"^common=\((.*?)\)", script, re.MULTILINE | re.DOTALL)
+    assert match is not None
+    common = shlex.split(match.group(1).replace('"$out"', "out"))
+    parser = _bench_parser()
+    bundles = sorted(Path(ZOO_DIR, "skills").glob("*.zip"))
+    assert len(bundles) == 6
+    for bundle in bundles:
+        with zipfile.ZipFile(bundle) as zf:
+            stored = config_from_dict(json.loads(zf.read("manifest.json"))["config"])
+        argv = [*common, "--budget", str(stored.budget)]
+        assert config_from_args(SACConfig, parser.parse_args(argv)) == stored, bundle.name
