@@ -119,10 +119,10 @@ _register()
 
 from skillbank.sim.fspa_env import (  # noqa: E402  (the worlds are registered first)
     FSPAEnv,
-    ReverseCurriculum,
     fspa_env_factory,
     make_fspa_env,
 )
+from skillbank.sim.starts import ReverseCurriculum  # noqa: E402
 
 __all__ = [
     "WORLDS",

@@ -19,6 +19,12 @@ exactly ``-Phi(s, q)`` (see :mod:`skillbank.automata.shaping`).
 (``q_{t-1}``; at reset the state before ``s_0`` was read), ``d_robustness``
 (``rho(s_t, D(q_{t-1}))``, the value the reward thresholds) and ``satisfied`` (``q_t`` accepting);
 with shaping also ``potential`` (``Phi(s_t, q_t)``).
+
+The env is the task's MDP; the training aids are hooks it calls, one concern each, as
+Gymnasium's wrappers override one method each: where episodes start (the random automaton
+reset and the reverse curriculum, :mod:`skillbank.sim.starts`), and the bonus, penalty and
+shaping terms of the reward, assembled by the one reward function (:mod:`skillbank.sim.reward`)
+for the step taken and for the counterfactual and relabelled steps read off it.
 """
 
 from __future__ import annotations
@@ -26,7 +32,6 @@ from __future__ import annotations
 import functools
 import logging
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from typing import Any, cast
 
 import gymnasium as gym
@@ -35,44 +40,24 @@ from numpy.typing import NDArray
 
 from skillbank.automata import to_fspa
 from skillbank.automata.protocol import Automaton
-from skillbank.automata.shaping import Potential, ShapingPotential
+from skillbank.automata.shaping import Potential
 from skillbank.errors import ConfigError, UnknownPredicateError, WorldError
+from skillbank.sim.reward import AugmentedReward, PotentialShaping
+from skillbank.sim.starts import (
+    AutomatonStart,
+    CurriculumStarts,
+    InitialAutomatonStart,
+    RandomAutomatonStart,
+    ReverseCurriculum,
+)
 from skillbank.sim.transition import RewardMode, make_transition
 from skillbank.spec import StateSignature, parse
 
 logger = logging.getLogger(__name__)
 
+__all__ = ["FSPAEnv", "ReverseCurriculum", "fspa_env_factory", "make_fspa_env", "parse_for_world"]
+
 Obs = NDArray[np.float32]
-
-
-@dataclass(frozen=True)
-class ReverseCurriculum:
-    """Start episodes near the states that make automaton progress, farther away as training
-    goes on (the thesis' reverse curriculum, after Florensa et al. 2017).
-
-    The start radius grows linearly from ``initial_radius`` to ``final_radius`` over
-    ``widen_episodes`` episodes (``radius(e) = r0 + (r1 - r0) min(1, e / widen_episodes)``), in
-    the world's own unit: Manhattan cells in the grid world, metres of end-effector distance in
-    the plates worlds. With probability ``1 - probability`` an episode starts normally.
-    Episodes are counted per env instance (per worker under a vector env); the wrapper's
-    :meth:`FSPAEnv.set_curriculum_episode` sets the count from outside.
-    """
-
-    initial_radius: float = 1.0
-    final_radius: float = 10.0
-    widen_episodes: int = 500
-    probability: float = 1.0
-
-    def __post_init__(self) -> None:
-        if self.initial_radius < 0 or self.final_radius < self.initial_radius:
-            raise ConfigError("need 0 <= initial_radius <= final_radius")
-        if self.widen_episodes < 1 or not 0.0 <= self.probability <= 1.0:
-            raise ConfigError("need widen_episodes >= 1 and probability in [0, 1]")
-
-    def radius(self, episode: int) -> float:
-        """The start radius of episode number ``episode`` (0-based)."""
-        frac = min(1.0, max(0, episode) / self.widen_episodes)
-        return self.initial_radius + (self.final_radius - self.initial_radius) * frac
 
 
 class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
@@ -131,27 +116,30 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         _check_fits(self.signature, env, automaton)
         self.reward_mode: RewardMode = reward_mode
         self.step_penalty = float(step_penalty)
-        self.terminal_bonus = float(terminal_bonus)
-        self.trap_penalty = float(trap_penalty)
-        self.random_automaton_reset = bool(random_automaton_reset)
-        self.curriculum = curriculum
         self.max_start_tries = max(1, int(max_start_tries))
-        self.potential: ShapingPotential | None = None
-        self.discount = 1.0
-        if shaping is not None:
-            if discount is None or not 0.0 <= float(discount) <= 1.0:
-                raise ConfigError(f"shaping needs the learner's discount in [0, 1], got {discount}")
-            self.potential = ShapingPotential(automaton, shaping)
-            self.discount = float(discount)
+        # per automaton state: (one-hot code, terminal?, accepting?); states are few and fixed
+        self._known: dict[int, tuple[Obs, bool, bool]] = {}
+        # the training aids, one hook each (skillbank.sim.starts, skillbank.sim.reward)
+        self.automaton_start: AutomatonStart = (
+            RandomAutomatonStart(automaton)
+            if random_automaton_reset
+            else InitialAutomatonStart(automaton)
+        )
+        self.curriculum_starts = (
+            CurriculumStarts(automaton, curriculum) if curriculum is not None else None
+        )
+        self.shaping = (
+            PotentialShaping(automaton, shaping, discount, self._facts)
+            if shaping is not None
+            else None
+        )
+        self.reward = AugmentedReward(self._facts, terminal_bonus, trap_penalty, self.shaping)
         self._phi = 0.0
         self.observation_space = _augmented_space(
             cast(gym.spaces.Box, env.observation_space), int(automaton.encoding_dim)
         )
         self._rng = np.random.default_rng()
         self._q = int(automaton.initial)
-        self._episode = 0
-        # per automaton state: (one-hot code, terminal?, accepting?); states are few and fixed
-        self._known: dict[int, tuple[Obs, bool, bool]] = {}
         enumerate_states = getattr(env.unwrapped, "enumerate_states", None)
         finite = enumerate_states() if callable(enumerate_states) else None
         self._transition = make_transition(automaton, reward_mode, self.step_penalty, finite)
@@ -180,42 +168,14 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         info["fspa_prev_state"] = q_prev
         info["d_robustness"] = rho
         info["satisfied"] = self._facts(q)[2]
-        if self.potential is not None:
+        if self.shaping is not None:
             info["potential"] = self._phi
         return info
 
-    def _potential_at(
-        self, q_prev: int, q: int, rho_prev: float, state: NDArray[np.float64]
-    ) -> float:
-        """``Phi(s, q)``; ``rho_prev = rho(s, D(q_prev))`` is reused when ``q == q_prev``."""
-        potential = self.potential
-        assert potential is not None
-        if self._facts(q)[1]:
-            return 0.0
-        if q == q_prev:
-            rho = rho_prev
-        else:
-            rho = float(self.automaton.d_robustness(np.array([q]), state[None, :])[0])
-        return potential.from_robustness(q, rho)
-
     def set_curriculum_episode(self, episode: int) -> None:
         """Set the episode count that drives the curriculum's radius (e.g. from a trainer)."""
-        self._episode = int(episode)
-
-    def _start_options(self, q_pre: int, options: dict[str, Any] | None) -> dict[str, Any]:
-        opts = dict(options or {})
-        cur = self.curriculum
-        if cur is None or self._rng.random() >= cur.probability:
-            return opts
-        automaton = self.automaton
-
-        def makes_progress(states: NDArray[np.float64]) -> NDArray[np.bool_]:
-            qs = np.full(len(states), q_pre, dtype=np.int64)
-            return np.asarray(automaton.d_robustness(qs, states) > 0.0)
-
-        opts.setdefault("start_near", makes_progress)
-        opts.setdefault("start_radius", cur.radius(self._episode))
-        return opts
+        if self.curriculum_starts is not None:
+            self.curriculum_starts.episode = int(episode)
 
     def counterfactuals(
         self, obs: NDArray[Any], next_obs: NDArray[Any], world_terminated: bool = False
@@ -251,15 +211,8 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         """``(q', reward, terminated)`` of the world step ``state -> next_state`` (world
         observations) taken in automaton state ``q``, exactly as :meth:`step` computes them."""
         q2, rho, reward = self._transition(q, next_state, None)
-        _, done, accepted = self._facts(q2)
-        if done and q2 != q:
-            reward += self.terminal_bonus if accepted else -self.trap_penalty
-        terminated = bool(world_terminated) or bool(done)
-        if self.potential is not None:
-            rho_here = float(self.automaton.d_robustness(np.array([q]), state[None, :])[0])
-            phi = self.potential.from_robustness(q, rho_here)
-            phi_next = 0.0 if terminated else self._potential_at(q, q2, rho, next_state)
-            reward += self.discount * phi_next - phi
+        phi = self.shaping.of_state(q, state) if self.shaping is not None else 0.0
+        reward, terminated, _ = self.reward(q, q2, reward, rho, next_state, phi, world_terminated)
         return int(q2), float(reward), terminated
 
     def goal_slices(self) -> tuple[list[tuple[int, int]], tuple[int, int]] | None:
@@ -295,28 +248,28 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         and curriculum starts that already made their progress."""
         if seed is not None:
             self._rng = np.random.default_rng(np.random.SeedSequence([seed, 0xF5FA]))
-        automaton = self.automaton
-        non_terminal = automaton.non_terminal_states()
+        curriculum = self.curriculum_starts
         for attempt in range(self.max_start_tries):
-            q_pre = int(automaton.initial)
-            if self.random_automaton_reset:
-                q_pre = int(non_terminal[int(self._rng.integers(len(non_terminal)))])
+            q_pre = self.automaton_start.draw(self._rng)
             world_seed = seed if attempt == 0 else None
-            start = self._start_options(q_pre, options)
-            near = "start_near" in start and "start_near" not in (options or {})
+            start, placed = (
+                (dict(options or {}), False)
+                if curriculum is None
+                else curriculum.options(q_pre, options, self._rng)
+            )
             obs, info = self.env.reset(seed=world_seed, options=start)
             state = np.asarray(obs, dtype=np.float64)
             q0, rho, _ = self._transition(q_pre, state, info.get("state_index"))
-            # A curriculum start that already made the progress it was placed near teaches
-            # nothing: redraw it, like a start decided by s_0.
-            if not self._facts(q0)[1] and not (near and q0 != q_pre):
+            redraw = placed and curriculum is not None and curriculum.redraw(q_pre, q0)
+            if not self._facts(q0)[1] and not redraw:
                 break
         else:
             logger.warning("every start in %d tries was already decided by s_0", attempt + 1)
-        self._episode += 1
+        if curriculum is not None:
+            curriculum.episode += 1
         self._q = q0
-        if self.potential is not None:
-            self._phi = self._potential_at(q_pre, q0, rho, state)
+        if self.shaping is not None:
+            self._phi = self.shaping.at(q_pre, q0, rho, state)
         return self._augment(obs, q0), self._info(info, q_pre, q0, rho)
 
     def step(self, action: Any) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
@@ -326,13 +279,10 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         q_prev = self._q
         q, rho, reward = self._transition(q_prev, state, info.get("state_index"))
         self._q = q
-        _, done, accepted = self._facts(q)
-        if done and q != q_prev:
-            reward += self.terminal_bonus if accepted else -self.trap_penalty
-        terminated = bool(world_terminated) or bool(done)
-        if self.potential is not None:
-            phi = 0.0 if terminated else self._potential_at(q_prev, q, rho, state)
-            reward += self.discount * phi - self._phi
+        reward, terminated, phi = self.reward(
+            q_prev, q, reward, rho, state, self._phi, world_terminated
+        )
+        if self.shaping is not None:
             self._phi = phi
         return (
             self._augment(obs, q),

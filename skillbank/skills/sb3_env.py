@@ -22,7 +22,8 @@ def make_env(
     from stable_baselines3.common.monitor import Monitor
 
     from skillbank.sim import world_info
-    from skillbank.sim.fspa_env import FSPAEnv, ReverseCurriculum
+    from skillbank.sim.fspa_env import FSPAEnv
+    from skillbank.sim.starts import ReverseCurriculum
 
     info = world_info(world_id)
     world = gym.make(world_id, **info.episode_kwargs(config.horizon))
