@@ -7,6 +7,10 @@ The report gives the success rate with a 95% interval, episode lengths, the robu
 trajectory against the composed TLTL formula, where failures ended (automaton states, traps),
 a few kept trajectories, and, on a world with a known model, the exact success probability.
 An optional sequential test (SPRT) stops as soon as the result against a threshold is decided.
+
+This module holds the options, the run (sequential or fanned out) and the report; the rollouts
+are :mod:`skillbank.compose.validate_rollouts`, the exact success probability
+:mod:`skillbank.compose.validate_exact`, the worlds' models :mod:`skillbank.sim.models`.
 """
 
 from __future__ import annotations
@@ -20,18 +24,38 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from numpy.typing import NDArray
 
-import skillbank.sim  # noqa: F401  (registers the worlds)
-from skillbank.automata.product import ProductFSPA
 from skillbank.compose.stats import SPRT, clopper_pearson_interval, wilson_interval
+from skillbank.compose.validate_exact import exact_success, greedy_table, policy_product
+from skillbank.compose.validate_rollouts import (
+    EpisodeSummary,
+    composed_formula,
+    fan_out,
+    rollout_chunk,
+)
 from skillbank.errors import ConfigError, WorldError
 from skillbank.runtime import ComposedPolicy, load_policy
-from skillbank.runtime.automaton import format_acceptance
+from skillbank.sim.models import world_model
 
 logger = logging.getLogger(__name__)
+
+#: Re-exported: the rollouts (validate_rollouts), the exact part (validate_exact) and the
+#: world models (skillbank.sim.models) have modules of their own.
+__all__ = [
+    "INTERVALS",
+    "EpisodeSummary",
+    "ValidationOptions",
+    "ValidationReport",
+    "composed_formula",
+    "exact_success",
+    "greedy_table",
+    "policy_product",
+    "rollout_chunk",
+    "validate_policy",
+    "world_model",
+]
+
 ProgressFn = Callable[[float, str], None]
 INTERVALS = ("wilson", "clopper-pearson")
 
@@ -84,6 +108,8 @@ class ValidationOptions:
 
 @dataclass(frozen=True)
 class ValidationReport:
+    """What a validation found (see the module docstring); ``to_dict`` is its stored form."""
+
     world_id: str
     formula: str
     episodes: int
@@ -108,119 +134,6 @@ class ValidationReport:
         return asdict(self)
 
 
-def _world_horizon(env: gym.Env[Any, Any]) -> int:
-    spec = env.spec
-    steps = spec.max_episode_steps if spec is not None else None
-    for name in ("horizon", "episode_steps"):
-        value = getattr(env.unwrapped, name, None)
-        if isinstance(value, int):
-            return value
-    return int(steps or 1000)
-
-
-@dataclass
-class _Episode:
-    states: list[NDArray[np.float64]]
-    length: int = 0
-    satisfied: bool = False
-    terminal: bool = False
-    automaton: tuple[int, ...] = ()
-
-
-def world_model(world_id: str) -> tuple[Any, int]:
-    """A world's exact model (None when it has none) and its episode horizon."""
-    env = gym.make(world_id)
-    try:
-        model_fn = getattr(env.unwrapped, "exact_model", None)
-        return (None if model_fn is None else model_fn()), _world_horizon(env)
-    finally:
-        env.close()
-
-
-def _run_wave(
-    policy: ComposedPolicy, envs: list[gym.Env[Any, Any]], seeds: list[int], horizon: int
-) -> list[_Episode]:
-    """One seeded episode in each env, in lockstep, with batched policy inference.
-
-    An episode ends when its product automaton is terminal or its world ends it; its outcome
-    is taken at that moment (later reads of a finished row change nothing recorded).
-    """
-    n = len(seeds)
-    obs = np.stack([envs[i].reset(seed=seeds[i])[0] for i in range(n)]).astype(np.float64)
-    policy.reset(obs)
-    episodes = [_Episode(states=[obs[i].copy()]) for i in range(n)]
-    done = np.zeros(n, dtype=bool)
-    world_done = np.zeros(n, dtype=bool)
-    for t in range(horizon + 1):
-        terminal, satisfied, qs = policy.terminal, policy.satisfied, policy.automaton_states
-        for i in np.flatnonzero(~done & (terminal | world_done | (t == horizon))):
-            done[i] = True
-            ep = episodes[i]
-            ep.satisfied, ep.terminal = bool(satisfied[i]), bool(terminal[i])
-            ep.automaton = tuple(int(q) for q in qs[i])
-        if done.all():
-            break
-        actions = policy.act(obs)
-        for i in np.flatnonzero(~done):
-            nxt, _, terminated, truncated, _ = envs[i].step(actions[i])
-            obs[i] = nxt
-            episodes[i].states.append(obs[i].copy())
-            episodes[i].length += 1
-            world_done[i] = bool(terminated or truncated)
-        policy.observe(obs)
-    return episodes
-
-
-def composed_formula(manifest: dict[str, Any]) -> str:
-    """The TLTL text of a policy's task: the component specs under its acceptance."""
-    specs = [str(c["fspa"]["spec"]) for c in manifest["components"]]
-    return format_acceptance(manifest["acceptance"], lambda i: f"({specs[i]})")
-
-
-@dataclass(frozen=True)
-class EpisodeSummary:
-    seed: int
-    length: int
-    satisfied: bool
-    terminal: bool
-    automaton: tuple[int, ...]
-    robustness: float
-    states: list[list[float]] | None = None
-
-
-def rollout_chunk(
-    policy_zip: bytes, seeds: list[int], n_envs: int, keep: int
-) -> list[EpisodeSummary]:
-    """Roll out the episodes of ``seeds`` (a process or Ray task runs this on its own)."""
-    from skillbank.spec import StateSignature, parse, robustness
-
-    policy = load_policy(policy_zip)
-    manifest = policy.manifest
-    signature = StateSignature.from_dict(manifest["signature"])
-    formula = parse(composed_formula(manifest), signature)
-    envs = [gym.make(manifest["world_id"]) for _ in range(min(n_envs, len(seeds)))]
-    try:
-        horizon = _world_horizon(envs[0])
-        out: list[EpisodeSummary] = []
-        for start in range(0, len(seeds), len(envs)):
-            wave = seeds[start : start + len(envs)]
-            for seed, ep in zip(
-                wave, _run_wave(policy, envs[: len(wave)], wave, horizon), strict=True
-            ):
-                traj = np.stack(ep.states)
-                rho = float(robustness(formula, signature, traj))
-                kept = traj.tolist() if len(out) < keep else None
-                out.append(
-                    EpisodeSummary(
-                        seed, ep.length, ep.satisfied, ep.terminal, ep.automaton, rho, kept
-                    )
-                )
-        return out
-    finally:
-        for env in envs:
-            env.close()
-
-
 def _check_world(manifest: dict[str, Any], world_id: str | None) -> str:
     from skillbank.sim import resolve_world_id, world_signature
 
@@ -230,72 +143,6 @@ def _check_world(manifest: dict[str, Any], world_id: str | None) -> str:
     if world_signature(wid).to_dict() != manifest["signature"]:
         raise WorldError(f"the policy's state signature does not match the world {wid}")
     return wid
-
-
-def policy_product(manifest: dict[str, Any]) -> ProductFSPA:
-    """The (eager) product automaton of a policy bundle's components, with the library."""
-    from skillbank.automata import FSPA
-    from skillbank.automata.product import product
-    from skillbank.spec import StateSignature
-
-    signature = StateSignature.from_dict(manifest["signature"])
-    fspas = [FSPA.from_json(c["fspa"], signature=signature) for c in manifest["components"]]
-    return product(fspas, format_acceptance(manifest["acceptance"]))
-
-
-def exact_success(policy: ComposedPolicy) -> float | None:
-    """Exact success probability of a greedy policy on a world with a model (else None)."""
-    from skillbank.skills.exact import augment, success_probability
-
-    if policy.policy_type != "greedy":
-        return None
-    manifest = policy.manifest
-    model, horizon = world_model(manifest["world_id"])
-    if model is None:
-        return None
-    prod = policy_product(manifest)
-    aug = augment(model, prod)
-    table = greedy_table(policy, prod, aug.cell_obs, aug.n_q)
-    return min(1.0, max(0.0, success_probability(table, aug, horizon)))
-
-
-def greedy_table(
-    policy: ComposedPolicy, prod: ProductFSPA, cell_obs: NDArray[Any], n_q: int | None = None
-) -> NDArray[np.int64]:
-    """A greedy policy's action in every (cell, product state); terminal states get 0."""
-    cells = np.asarray(cell_obs, dtype=np.float64)
-    table = np.zeros((len(cells), prod.n_states if n_q is None else n_q), dtype=np.int64)
-    for q in prod.non_terminal_states():
-        tuples = np.tile(np.array(prod.component_states(q)), (len(cells), 1))
-        table[:, q] = np.argmax(policy.q_values(cells, tuples), axis=1)
-    return table
-
-
-def _chunks(seeds: list[int], k: int) -> list[list[int]]:
-    size = math.ceil(len(seeds) / k)
-    return [seeds[i : i + size] for i in range(0, len(seeds), size)]
-
-
-def _fan_out(
-    policy_zip: bytes, seeds: list[int], options: ValidationOptions
-) -> list[EpisodeSummary]:
-    chunks = _chunks(seeds, options.workers)
-    keep = options.keep_trajectories
-    if options.executor == "ray":
-        import ray
-
-        if not ray.is_initialized():
-            ray.init(num_cpus=options.workers, include_dashboard=False, log_to_driver=False)
-        task = ray.remote(rollout_chunk)
-        refs = [task.remote(policy_zip, c, options.n_envs, keep) for c in chunks]
-        return [ep for part in ray.get(refs) for ep in part]
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=len(chunks), mp_context=context) as pool:
-        futures = [pool.submit(rollout_chunk, policy_zip, c, options.n_envs, keep) for c in chunks]
-        return [ep for f in futures for ep in f.result()]
 
 
 def validate_policy(
@@ -314,7 +161,14 @@ def validate_policy(
     decision: str | None = None
     test = SPRT(options.threshold) if options.sprt and options.threshold is not None else None
     if test is None and (options.workers > 1 or options.executor == "ray"):
-        episodes = _fan_out(policy_zip, seeds, options)
+        episodes = fan_out(
+            policy_zip,
+            seeds,
+            options.workers,
+            options.executor,
+            options.n_envs,
+            options.keep_trajectories,
+        )
     else:
         step = max(options.n_envs, 10)
         for begin in range(0, len(seeds), step):
