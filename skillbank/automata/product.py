@@ -21,9 +21,9 @@ from numpy.typing import NDArray
 
 from skillbank import budget
 from skillbank.acceptance import Acceptance
+from skillbank.arrays import Float64Array as FloatArray
 from skillbank.automata.fspa import (
     FSPA,
-    FloatArray,
     IntArray,
     dnf_robustness,
     rewards_from_robustness,

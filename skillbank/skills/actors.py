@@ -15,9 +15,9 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+from skillbank.arrays import Float32Array
 from skillbank.errors import ArtifactError
 from skillbank.skills.nets import (
-    FloatArray,
     arch_bounds,
     arch_int,
     arch_ints,
@@ -42,7 +42,7 @@ class Actor(Protocol):
         """One of :data:`ACTOR_KINDS`."""
         ...
 
-    def act(self, obs: NDArray[Any], q: NDArray[Any]) -> FloatArray:
+    def act(self, obs: NDArray[Any], q: NDArray[Any]) -> Float32Array:
         """Actions ``(n, action_dim)`` in world units for ``obs (n, obs_dim)``, ``q (n,)``."""
         ...
 
@@ -54,7 +54,7 @@ class Actor(Protocol):
         """JSON-able architecture description (enough to rebuild with the tensors)."""
         ...
 
-    def state_dict(self) -> dict[str, FloatArray]:
+    def state_dict(self) -> dict[str, Float32Array]:
         """Float32 arrays by name, safetensors-compatible."""
         ...
 
@@ -77,8 +77,8 @@ class _BoundedActor:
         self.n_fspa_states = n_fspa_states
         self.action_dim = action_dim
         self.hidden = list(hidden)
-        self.action_low: FloatArray = np.asarray(action_low, dtype=np.float32).reshape(-1)
-        self.action_high: FloatArray = np.asarray(action_high, dtype=np.float32).reshape(-1)
+        self.action_low: Float32Array = np.asarray(action_low, dtype=np.float32).reshape(-1)
+        self.action_high: Float32Array = np.asarray(action_high, dtype=np.float32).reshape(-1)
 
     def unit_action(self, x: torch.Tensor) -> torch.Tensor:
         raise NotImplementedError
@@ -86,7 +86,7 @@ class _BoundedActor:
     def torch_act(self, x: torch.Tensor) -> torch.Tensor:
         return scale_to_bounds(self.unit_action(x), self.action_low, self.action_high)
 
-    def act(self, obs: NDArray[Any], q: NDArray[Any]) -> FloatArray:
+    def act(self, obs: NDArray[Any], q: NDArray[Any]) -> Float32Array:
         with torch.no_grad():
             x = augmented_input(obs, q, self.obs_dim, self.n_fspa_states)
             return self.torch_act(x).numpy().astype(np.float32)
@@ -117,7 +117,7 @@ class DeterministicActor(_BoundedActor):
         """``tanh(mu(x))`` in ``[-1, 1]``, before scaling to the action bounds."""
         return torch.tanh(self.mu(x))
 
-    def state_dict(self) -> dict[str, FloatArray]:
+    def state_dict(self) -> dict[str, Float32Array]:
         """The ``mu`` network's weights and biases as float32 arrays."""
         return export_mlp("mu", self.mu)
 
@@ -141,7 +141,7 @@ class GaussianActor(_BoundedActor):
         """The mean action ``tanh(mu(latent(x)))`` in ``[-1, 1]``, before scaling."""
         return torch.tanh(self.mu(self.latent(x)))
 
-    def state_dict(self) -> dict[str, FloatArray]:
+    def state_dict(self) -> dict[str, Float32Array]:
         """The ``latent``, ``mu`` and ``log_std`` networks' weights as float32 arrays."""
         out = export_mlp("latent", self.latent)
         out.update(export_mlp("mu", self.mu))

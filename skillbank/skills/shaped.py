@@ -17,10 +17,10 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from skillbank.arrays import Float32Array
 from skillbank.automata.shaping import Potential, ShapingPotential
 from skillbank.errors import ShapeError
 from skillbank.skills.critics import Critic
-from skillbank.skills.nets import FloatArray
 from skillbank.skills.record import Replay
 
 
@@ -45,7 +45,7 @@ class ShapedCritic:
         """The inner critic's architecture, unchanged."""
         return self.inner.arch()
 
-    def state_dict(self) -> dict[str, FloatArray]:
+    def state_dict(self) -> dict[str, Float32Array]:
         """The inner critic's arrays: the ``Q_shaped`` weights as learned."""
         return self.inner.state_dict()
 
