@@ -21,6 +21,9 @@ import sys
 
 from fastapi import FastAPI
 
+from skillbank.api.app import create_app
+from skillbank.config import Settings
+
 #: The supervisor's pid, exported by the CLI for its worker processes.
 PARENT_ENV = "SKILLBANK_SERVE_PARENT"
 _PR_SET_PDEATHSIG = 1
@@ -38,9 +41,6 @@ def _die_with_parent() -> None:
 
 def worker_app() -> FastAPI:
     """The API app of one worker process, from the environment's settings."""
-    from skillbank.api.app import create_app
-    from skillbank.config import Settings
-
     _die_with_parent()
     return create_app(Settings())
 

@@ -291,20 +291,20 @@ class FSPA:
     # -- serialised forms -----------------------------------------------------------------
     def to_json(self) -> dict[str, Any]:
         """Canonical JSON-safe document (see :mod:`skillbank.automata.serialize`)."""
-        from skillbank.automata.serialize import fspa_to_json
+        from skillbank.automata.serialize import fspa_to_json  # noqa: PLC0415 (a cycle: that module imports this one)
 
         return fspa_to_json(self)
 
     @staticmethod
     def from_json(data: Any, signature: StateSignature | None = None) -> FSPA:
         """Read :meth:`to_json`'s document back, validating it (AutomatonError otherwise)."""
-        from skillbank.automata.serialize import fspa_from_json
+        from skillbank.automata.serialize import fspa_from_json  # noqa: PLC0415 (a cycle: that module imports this one)
 
         return fspa_from_json(data, signature)
 
     def to_dot(self) -> str:
         """Graphviz text with readable guards."""
-        from skillbank.automata.serialize import fspa_to_dot
+        from skillbank.automata.serialize import fspa_to_dot  # noqa: PLC0415 (a cycle: that module imports this one)
 
         return fspa_to_dot(self)
 

@@ -315,7 +315,7 @@ class ProductFSPA:
 
     def to_dot(self) -> str:
         """Graphviz text of the product's states reached so far, guards over its atoms."""
-        from skillbank.automata.serialize import product_to_dot
+        from skillbank.automata.serialize import product_to_dot  # noqa: PLC0415 (a cycle: that module imports this one)
 
         return product_to_dot(self)
 

@@ -25,6 +25,7 @@ from skillbank.runtime.gpi import GPIConfig
 from skillbank.runtime.policy import MANIFEST, POLICY_KIND, POLICY_SCHEMA_VERSION
 from skillbank.skills.actors import Actor
 from skillbank.skills.critics import Critic
+from skillbank.skills.skill import skill_from_bundle
 from skillbank.spec import ast
 from skillbank.spec.signature import StateSignature
 
@@ -192,8 +193,6 @@ def skill_policy_bytes(bundle: Any, version: int = 0) -> bytes:
     A one-component product encodes its state as the skill's one-hot, so the skill's actor
     reads exactly what it was trained on.
     """
-    from skillbank.skills.skill import skill_from_bundle
-
     skill = skill_from_bundle(bundle)
     name = bundle.manifest.name
     return policy_bundle_bytes(

@@ -36,6 +36,7 @@ from skillbank.compose.validate_rollouts import (
 )
 from skillbank.errors import ConfigError, WorldError
 from skillbank.runtime import ComposedPolicy, load_policy
+from skillbank.sim import resolve_world_id, world_signature
 from skillbank.sim.models import world_model
 
 logger = logging.getLogger(__name__)
@@ -135,8 +136,6 @@ class ValidationReport:
 
 
 def _check_world(manifest: dict[str, Any], world_id: str | None) -> str:
-    from skillbank.sim import resolve_world_id, world_signature
-
     wid = str(manifest["world_id"])
     if world_id is not None and resolve_world_id(world_id) != resolve_world_id(wid):
         raise WorldError(f"the policy is for {wid}, not for {world_id}")

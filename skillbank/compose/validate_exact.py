@@ -13,17 +13,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skillbank.acceptance import Acceptance
-from skillbank.automata.product import ProductFSPA
+from skillbank.automata import FSPA
+from skillbank.automata.product import ProductFSPA, product
 from skillbank.runtime import ComposedPolicy
 from skillbank.sim.models import world_model
+from skillbank.skills.exact import augment, success_probability
+from skillbank.spec import StateSignature
 
 
 def policy_product(manifest: dict[str, Any]) -> ProductFSPA:
     """The (eager) product automaton of a policy bundle's components, with the library."""
-    from skillbank.automata import FSPA
-    from skillbank.automata.product import product
-    from skillbank.spec import StateSignature
-
     signature = StateSignature.from_dict(manifest["signature"])
     fspas = [FSPA.from_json(c["fspa"], signature=signature) for c in manifest["components"]]
     return product(fspas, Acceptance.from_json(manifest["acceptance"]))
@@ -31,8 +30,6 @@ def policy_product(manifest: dict[str, Any]) -> ProductFSPA:
 
 def exact_success(policy: ComposedPolicy) -> float | None:
     """Exact success probability of a greedy policy on a world with a model (else None)."""
-    from skillbank.skills.exact import augment, success_probability
-
     if policy.policy_type != "greedy":
         return None
     manifest = policy.manifest

@@ -10,6 +10,8 @@ a worker process or Ray task runs; :func:`fan_out` spreads the seeds over them.
 from __future__ import annotations
 
 import math
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,6 +23,7 @@ import skillbank.sim  # noqa: F401  (registers the worlds)
 from skillbank.acceptance import Acceptance
 from skillbank.runtime import ComposedPolicy, load_policy
 from skillbank.sim.models import world_horizon
+from skillbank.spec import StateSignature, parse, robustness
 
 
 @dataclass
@@ -90,8 +93,6 @@ def rollout_chunk(
     policy_zip: bytes, seeds: list[int], n_envs: int, keep: int
 ) -> list[EpisodeSummary]:
     """Roll out the episodes of ``seeds`` (a process or Ray task runs this on its own)."""
-    from skillbank.spec import StateSignature, parse, robustness
-
     policy = load_policy(policy_zip)
     manifest = policy.manifest
     signature = StateSignature.from_dict(manifest["signature"])
@@ -131,16 +132,13 @@ def fan_out(
     one chunk of the seeds each, the summaries in the order of the seeds."""
     chunks = _chunks(seeds, workers)
     if executor == "ray":
-        import ray
+        import ray  # noqa: PLC0415 (an optional extra, imported when asked for)
 
         if not ray.is_initialized():
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         task = ray.remote(rollout_chunk)
         refs = [task.remote(policy_zip, c, n_envs, keep) for c in chunks]
         return [ep for part in ray.get(refs) for ep in part]
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=len(chunks), mp_context=context) as pool:
         futures = [pool.submit(rollout_chunk, policy_zip, c, n_envs, keep) for c in chunks]

@@ -25,7 +25,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from skillbank.errors import WorldError
+from skillbank.sim.drawing import draw_grid
 from skillbank.sim.signatures import GRID_REGIONS, grid_signature
+from skillbank.spec import compile_atoms
+from skillbank.spec.ast import Atom
 
 logger = logging.getLogger(__name__)
 
@@ -164,9 +167,6 @@ class GridWorldEnv(gym.Env[NDArray[np.float32], np.int64]):
     def region_cells(self) -> dict[str, NDArray[np.bool_]]:
         """For each region predicate, a boolean mask over cells (index ``y * width + x``)."""
         if self._region_masks is None:
-            from skillbank.spec import compile_atoms
-            from skillbank.spec.ast import Atom
-
             names = sorted(self.regions)
             compiled = compile_atoms([Atom(n) for n in names], self.signature)
             truth = compiled.truth(self.model.cell_obs.astype(np.float64))
@@ -223,8 +223,6 @@ class GridWorldEnv(gym.Env[NDArray[np.float32], np.int64]):
         """An RGB picture of the grid: regions in their colours, the agent as a dark disc."""
         if self.render_mode != "rgb_array":
             return None
-        from skillbank.sim.drawing import draw_grid
-
         masks = self.region_cells()
         colors = {n: REGION_COLORS.get(n, (200, 170, 60)) for n in masks}
         x, y = (int(v) for v in self.model.cell_obs[self._cell])

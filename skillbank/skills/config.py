@@ -13,6 +13,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
+from skillbank.automata.shaping import Potential
 from skillbank.errors import ConfigError, close_matches
 
 REWARD_MODES = ("indicator", "dense")
@@ -232,8 +233,6 @@ class _DeepConfig(_ConfigBase):
         """The shaping potential's weights, or ``None`` without shaping."""
         if not self.shaping:
             return None
-        from skillbank.automata.shaping import Potential
-
         return Potential(self.shaping_hop_weight, self.shaping_distance_weight, self.shaping_clip)
 
 

@@ -18,9 +18,14 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+import stable_baselines3 as sb3
+
 from skillbank.errors import ArtifactError, ConfigError
+from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import DDPGConfig, DQNConfig, SACConfig, TD3Config
 from skillbank.skills.record import TrainingRecord
+from skillbank.skills.sb3_env import make_env
+from skillbank.skills.sb3_eval import evaluate
 from skillbank.skills.sb3_parts import sb3_parts
 from skillbank.skills.sb3_weights import critic_hidden, sb3_algorithm
 from skillbank.skills.skill import TrainedSkill, build_fspa, to_bundle, world_spaces
@@ -55,8 +60,6 @@ def _algorithm_of_zip(path: Path) -> str:
 
 def load_sb3_model(path: str | os.PathLike[str], algorithm: str | None = None) -> Any:
     """Load the user's own SB3 model file with SB3's loader (never for uploaded files)."""
-    import stable_baselines3 as sb3
-
     p = Path(path)
     algo = algorithm or _algorithm_of_zip(p)
     classes: dict[str, Any] = {"dqn": sb3.DQN, "sac": sb3.SAC, "td3": sb3.TD3, "ddpg": sb3.DDPG}
@@ -119,9 +122,6 @@ def _export_record(
 ) -> TrainingRecord:
     rate, mean_ret = 0.0, 0.0
     if eval_episodes > 0:
-        from skillbank.skills.sb3_env import make_env
-        from skillbank.skills.sb3_eval import evaluate
-
         env = make_env(world_id, fspa, config, training=False)
         rate, mean_ret, _ = evaluate(model, env, eval_episodes, seed=12_345)
         env.close()
@@ -149,8 +149,6 @@ def export_sb3(
 
     Returns the sha256 of the bundle's canonical zip. See the module docstring on security.
     """
-    from skillbank.skills.bundle import save_bundle
-
     skill = skill_from_sb3(model_or_path, spec_text, world_id, eval_episodes)
     digest = save_bundle(to_bundle(skill, name, version_label), out_path)
     logger.info("exported %s (%s) to %s", name, skill.algorithm, out_path)

@@ -82,7 +82,7 @@ def _finite_or_none(values: np.ndarray) -> tuple[float | None, ...]:
 
 def space_to_dict(space: Any) -> dict[str, Any]:
     """Describe a Gymnasium ``Box`` or ``Discrete`` space as a JSON dict."""
-    from gymnasium import spaces
+    from gymnasium import spaces  # noqa: PLC0415 (bundles are read without gymnasium)
 
     if isinstance(space, spaces.Discrete):
         if int(space.start) != 0:
@@ -104,7 +104,7 @@ def space_to_dict(space: Any) -> dict[str, Any]:
 
 def space_from_dict(description: Any) -> Any:
     """Rebuild the Gymnasium space a description stands for."""
-    from gymnasium import spaces
+    from gymnasium import spaces  # noqa: PLC0415 (bundles are read without gymnasium)
 
     parsed = parse_space(description)
     if isinstance(parsed, DiscreteSpace):

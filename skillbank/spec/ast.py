@@ -32,7 +32,7 @@ class Expr:
     """Base class of arithmetic expressions over the fields of a state."""
 
     def __str__(self) -> str:
-        from skillbank.spec.printer import format_expr
+        from skillbank.spec.printer import format_expr  # noqa: PLC0415 (a cycle: that module imports this one)
 
         return format_expr(self)
 
@@ -93,7 +93,7 @@ class Formula:
     """Base class of TLTL formulas."""
 
     def __str__(self) -> str:
-        from skillbank.spec.printer import format_formula
+        from skillbank.spec.printer import format_formula  # noqa: PLC0415 (a cycle: that module imports this one)
 
         return format_formula(self)
 

@@ -187,7 +187,8 @@ def make_executor(
     """The executor ``settings.executor`` names: ``local`` (``settings.workers`` threads) or
     ``ray`` (at most ``settings.workers`` jobs in flight, at least one)."""
     if settings.executor == "ray":
-        from skillbank.workers.ray_executor import RayExecutor
+        # Ray is an optional extra, imported when settings ask for it
+        from skillbank.workers.ray_executor import RayExecutor  # noqa: PLC0415
 
         return RayExecutor(
             registry,

@@ -71,8 +71,9 @@ Handlers = Mapping[str, Handler]
 
 def default_handlers() -> dict[str, Handler]:
     """The handlers of skillbank's own job kinds (``composition``, ``validation``)."""
-    from skillbank.workers.composition_job import COMPOSITION_HANDLER
-    from skillbank.workers.validation_job import VALIDATION_HANDLER
+    # the jobs import torch and the worlds; a server that runs no job starts without them
+    from skillbank.workers.composition_job import COMPOSITION_HANDLER  # noqa: PLC0415
+    from skillbank.workers.validation_job import VALIDATION_HANDLER  # noqa: PLC0415
 
     return {"composition": COMPOSITION_HANDLER, "validation": VALIDATION_HANDLER}
 

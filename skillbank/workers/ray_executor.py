@@ -21,6 +21,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import ray
+
 from skillbank.budget import WorkLimits
 from skillbank.errors import ConfigError
 from skillbank.registry import Database, Registry
@@ -98,8 +100,6 @@ class RayExecutor(Executor):
         self._serial = 0
 
     def _init_ray(self) -> None:
-        import ray
-
         if ray.is_initialized():
             return
         if self.address:
@@ -125,8 +125,6 @@ class RayExecutor(Executor):
         return True
 
     def _reap(self, refs: list[Any]) -> None:
-        import ray
-
         for ref in refs:
             job, worker_id = self._in_flight.pop(ref)
             try:
@@ -143,8 +141,6 @@ class RayExecutor(Executor):
             self.store.heartbeat(job.id, worker_id)
 
     def _dispatch(self) -> None:
-        import ray
-
         task = ray.remote(num_cpus=1, max_retries=0)(run_remote)
         last_beat = time.monotonic()
         while not self._stop.is_set():
@@ -169,8 +165,6 @@ class RayExecutor(Executor):
         super().stop(timeout)
         if not self._owns_ray:
             return
-        import ray
-
         for job, worker_id in self._in_flight.values():
             self.store.fail(job.id, "worker lost: the Ray executor was stopped", worker_id)
         self._in_flight.clear()

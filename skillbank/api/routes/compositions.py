@@ -76,7 +76,7 @@ def create_composition(
 ) -> CompositionSubmitted:
     """Queue the composition of stored skills named by ``formula``; nothing runs here."""
     # imported on first use: checking options imports torch, which the server starts without
-    from skillbank.api.submit import submit_composition
+    from skillbank.api.submit import submit_composition  # noqa: PLC0415
 
     validate = {} if body.validate_ is True else body.validate_ or None
     submission = submit_composition(

@@ -40,7 +40,7 @@ def create_validation(
     409 while the composition's policy is not ready.
     """
     # imported on first use: checking options imports torch, which the server starts without
-    from skillbank.api.submit import submit_validation
+    from skillbank.api.submit import submit_validation  # noqa: PLC0415
 
     validation = submit_validation(
         registry,

@@ -13,6 +13,7 @@ from skillbank.api.deps import ReadAccess, RegistryDep
 from skillbank.api.errors import error_body, error_responses
 from skillbank.api.routes.params import NamePath, VersionPath
 from skillbank.api.schemas import SkillVersionRead
+from skillbank.automata import FSPA
 from skillbank.registry import Registry
 from skillbank.registry.domain import SkillVersion
 
@@ -59,8 +60,6 @@ def get_fspa(
     fspa = registry.get_version(name, version).fspa
     if format == "json":
         return JSONResponse(dict(fspa))
-    from skillbank.automata import FSPA
-
     return PlainTextResponse(FSPA.from_json(dict(fspa)).to_dot(), media_type="text/vnd.graphviz")
 
 
