@@ -167,6 +167,13 @@ class IncompatibleSkillsError(SkillbankError):
     code = "incompatible_skills"
 
 
+class SpecNotCoveredError(IncompatibleSkillsError):
+    """No combination of stored skills has a specification's language; ``details["uncovered"]``
+    names each sub-formula without a skill, with the closest stored specs."""
+
+    code = "spec_not_covered"
+
+
 class QuerySyntaxError(SkillbankError):
     """A composition query (``a & (b | c@2)``) that does not parse."""
 

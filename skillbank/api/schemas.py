@@ -79,6 +79,17 @@ class ArtifactRead(_Model):
     size: int
 
 
+class RegistrationWarning(_Model):
+    """Something a registration did not refuse but should tell: ``equivalent_spec`` (another
+    skill of the world has a spec of the same language)."""
+
+    code: Literal["equivalent_spec"]
+    message: str
+    skill: str
+    version: int
+    spec: str
+
+
 class SkillVersionRead(_Model):
     """A registered (immutable) skill version. Its FSPA is at ``.../fspa``."""
 
@@ -105,6 +116,14 @@ class SkillVersionRead(_Model):
     archived: bool
     aliases: list[str]
     artifacts: list[ArtifactRead]
+    fingerprint: str = Field(
+        default="",
+        description="sha256 of the spec's canonical minimal automaton: equal for specs of "
+        "the same language over the same predicates",
+    )
+    warnings: list[RegistrationWarning] = Field(
+        default_factory=list, description="Registration only: what it did not refuse"
+    )
 
     @classmethod
     def of(cls, v: SkillVersion) -> SkillVersionRead:
@@ -136,6 +155,7 @@ class SkillVersionRead(_Model):
                 ArtifactRead(role=a.role, filename=a.filename, sha256=a.sha256, size=a.size)
                 for a in v.artifacts
             ],
+            fingerprint=v.fingerprint,
         )
 
 
@@ -190,6 +210,29 @@ class SkillPage(_Model):
 
     data: list[SkillRead]
     count: int
+
+
+class SkillMatchRead(_Model):
+    """A version found by meaning, and how its language relates to the asked spec's."""
+
+    name: str
+    version: int
+    spec: str
+    fingerprint: str
+    relation: Literal["equivalent", "implies", "implied_by"]
+    states_searched: int = Field(description="Pairs of states the exact check visited")
+
+
+class SkillSearchPage(SkillPage):
+    """Skills found by meaning (``equivalent_to``, ``implies``): the page of skills having a
+    matching version, and the matching versions themselves (newest first)."""
+
+    spec: str = Field(description="The asked spec, as parsed")
+    world_id: str
+    fingerprint: str = Field(description="The asked spec's language fingerprint")
+    matches: list[SkillMatchRead]
+    scanned: int = Field(description="Versions whose language was decided (``implies``)")
+    truncated: bool = Field(description="More versions exist than ``implies`` scanned")
 
 
 def render(model: BaseModel) -> bytes:

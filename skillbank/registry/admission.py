@@ -27,6 +27,8 @@ class Admission:
     signature: dict[str, Any]
     canonical_spec: str
     predicates: tuple[str, ...]
+    #: the language fingerprint (:func:`skillbank.automata.language.fingerprint_of_document`)
+    fingerprint: str = ""
 
 
 def _canonical(doc: Any) -> str:
@@ -53,6 +55,7 @@ def admit(manifest: BundleManifest) -> Admission:
 
     Raises :class:`WorldError`, :class:`SpecError` subclasses or :class:`ArtifactError`.
     """
+    from skillbank.automata.language import fingerprint_of_document
     from skillbank.spec import Atom, StateSignature, atoms, parse
 
     expected = world_signature_dict(manifest.world_id)
@@ -65,7 +68,8 @@ def admit(manifest: BundleManifest) -> Admission:
     formula = parse(manifest.spec, signature)
     check_own_fspa(manifest.spec, manifest.fspa, formula, signature)
     predicates = tuple(sorted({a.name for a in atoms(formula) if isinstance(a, Atom)}))
-    return Admission(manifest.world_id, expected, str(formula), predicates)
+    fingerprint = fingerprint_of_document(manifest.fspa)  # the document is the spec's own now
+    return Admission(manifest.world_id, expected, str(formula), predicates, fingerprint)
 
 
 def check_own_fspa(spec_text: str, fspa: Mapping[str, Any], formula: Any, signature: Any) -> None:

@@ -70,6 +70,8 @@ class SkillVersion:
     aliases: tuple[str, ...] = ()
     artifacts: tuple[Artifact, ...] = ()
     id: int = field(default=0, compare=False)
+    #: sha256 of the spec's canonical minimal automaton: equal for specs of equal language
+    fingerprint: str = ""
 
 
 @dataclass(frozen=True)

@@ -64,6 +64,7 @@ class SkillVersion(Base):
     __table_args__ = (
         sa.UniqueConstraint("skill_id", "version"),
         sa.CheckConstraint("version >= 1", name="version_positive"),
+        sa.Index("ix_skill_versions_world_id_fingerprint", "world_id", "fingerprint"),
     )
     id: Mapped[int] = mapped_column(sa.Integer, primary_key=True)
     skill_id: Mapped[int] = mapped_column(sa.ForeignKey("skills.id", ondelete="RESTRICT"))
@@ -89,6 +90,8 @@ class SkillVersion(Base):
     created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
     created_by: Mapped[str | None] = mapped_column(sa.String(128))
     archived: Mapped[bool] = mapped_column(sa.Boolean, default=False)
+    # sha256 of the spec's canonical minimal automaton (skillbank.automata.language)
+    fingerprint: Mapped[str] = mapped_column(sa.String(64))
 
 
 class VersionPredicate(Base):
@@ -188,6 +191,8 @@ class Composition(Base):
     options: Mapped[dict[str, Any]] = mapped_column(JSONType)
     status: Mapped[str] = mapped_column(sa.String(16), default="pending")
     product_fspa: Mapped[dict[str, Any] | None] = mapped_column(JSONType)
+    # asked for by specification: the spec, world, chosen query and equivalence proof
+    by_spec: Mapped[dict[str, Any] | None] = mapped_column(JSONType)
     results: Mapped[dict[str, Any] | None] = mapped_column(JSONType)
     error: Mapped[str | None] = mapped_column(sa.Text)
     created_by: Mapped[str | None] = mapped_column(sa.String(128))

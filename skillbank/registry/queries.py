@@ -64,6 +64,7 @@ def version_to_domain(s: Session, row: VersionRow, name: str) -> SkillVersion:
         aliases=tuple(aliases),
         artifacts=tuple(Artifact(*a) for a in artifacts),
         id=row.id,
+        fingerprint=row.fingerprint,
     )
 
 

@@ -24,6 +24,7 @@ import logging
 import os
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +46,7 @@ from skillbank.registry.admission import Admission, admit, check_usable
 from skillbank.registry.blobs import BlobStore, insert_ignore
 from skillbank.registry.db import Database
 from skillbank.registry.domain import GcReport, Skill, SkillPage, SkillVersion, World
+from skillbank.registry.meaning import Match, equivalent_versions
 from skillbank.registry.models import (
     Alias,
     CompositionOperand,
@@ -73,6 +75,29 @@ RESERVED_REFS = ("latest",)
 
 #: Renders a new version and its skill as reads will (raising whatever rendering raises).
 Presenter = Callable[[SkillVersion, Skill], object]
+
+
+@dataclass(frozen=True)
+class Registration:
+    """What registering a bundle did.
+
+    :param created: False when the byte-identical bundle was already a live version of the
+        skill (``version`` is that one; nothing was stored).
+    :param equivalent: live versions of other skills of the same world whose spec has the
+        same language as this one's (the registration succeeded all the same).
+    """
+
+    version: SkillVersion
+    created: bool
+    equivalent: tuple[Match, ...] = ()
+
+
+class _AlreadyStored(Exception):
+    """Rolls back a registration whose bundle is already stored as ``version``."""
+
+    def __init__(self, version: SkillVersion) -> None:
+        super().__init__(version.name)
+        self.version = version
 
 
 def render_domain(version: SkillVersion, skill: Skill) -> bytes:
@@ -170,13 +195,28 @@ class Registry:
         """Verify, admit and store a bundle (directory, zip path or zip bytes).
 
         ``present`` renders the new version as it will be read (see :func:`prove_readable`).
+        A byte-identical bundle of a live version of the same skill returns that version.
         """
+        return self.register_bundle_outcome(source, created_by, limits, present=present).version
+
+    def register_bundle_outcome(
+        self,
+        source: str | os.PathLike[str] | bytes,
+        created_by: str | None = None,
+        limits: BundleLimits | None = None,
+        *,
+        present: Presenter = render_domain,
+    ) -> Registration:
+        """:meth:`register_bundle`, saying whether a version was created and which skills of
+        the same world have an equivalent spec (see :class:`Registration`)."""
         limits = limits or BundleLimits()
         verified = verify_bundle(source, limits)
         with self.admission_budget():
             admission = admit(verified.manifest)
         check_usable(source, limits, self.admission_budget)
-        return self.register(verified, source, admission, created_by, limits, present=present)
+        return self.register_outcome(
+            verified, source, admission, created_by, limits, present=present
+        )
 
     def register(
         self,
@@ -193,6 +233,21 @@ class Registry:
         The version is read back inside the registering transaction and rendered by
         ``present`` before the commit (:func:`prove_readable`).
         """
+        return self.register_outcome(
+            verified, source, admission, created_by, limits, present=present
+        ).version
+
+    def register_outcome(
+        self,
+        verified: VerifiedBundle,
+        source: str | os.PathLike[str] | bytes,
+        admission: Admission,
+        created_by: str | None = None,
+        limits: BundleLimits | None = None,
+        *,
+        present: Presenter = render_domain,
+    ) -> Registration:
+        """:meth:`register`, with what it did (:class:`Registration`)."""
         new: list[str] = []
         try:
             src = open_source(source, limits or BundleLimits())
@@ -204,6 +259,12 @@ class Registry:
             finally:
                 src.close()
             return self._insert_version(verified, admission, created_by, present)
+        except _AlreadyStored as stored:
+            self._discard(new)
+            logger.info(
+                "%s v%d: the same bundle again", stored.version.name, stored.version.version
+            )
+            return Registration(stored.version, created=False)
         except SkillbankError:
             self._discard(new)
             raise
@@ -221,7 +282,7 @@ class Registry:
         admission: Admission,
         created_by: str | None,
         present: Presenter,
-    ) -> SkillVersion:
+    ) -> Registration:
         manifest = verified.manifest
         with self.db.session(write=True) as s:
             insert_ignore(
@@ -244,6 +305,17 @@ class Registry:
                 .values(next_version=SkillRow.next_version + 1)
                 .returning(SkillRow.id, SkillRow.next_version - 1)
             ).one()
+            # the skill row is locked now, so a concurrent upload of the same bundle sees
+            # this one's version once it commits, or this one sees its
+            same = s.execute(
+                sa.select(VersionRow).where(
+                    VersionRow.skill_id == skill_id,
+                    VersionRow.bundle_sha256 == verified.sha256,
+                    ~VersionRow.archived,
+                )
+            ).scalar_one_or_none()
+            if same is not None:
+                raise _AlreadyStored(queries.version_to_domain(s, same, manifest.name))
             row = VersionRow(
                 skill_id=skill_id,
                 version=number,
@@ -268,6 +340,7 @@ class Registry:
                 created_at=utcnow(),
                 created_by=created_by,
                 archived=False,
+                fingerprint=admission.fingerprint,
             )
             s.add(row)
             s.flush()
@@ -285,8 +358,25 @@ class Registry:
             result = queries.version_to_domain(s, row, manifest.name)
             skill = queries.skills_to_domain(s, [s.get_one(SkillRow, skill_id)])[0]
             prove_readable(present, result, skill)
+            equivalent = self._equivalent_elsewhere(s, admission, manifest.name, manifest.fspa)
         logger.info("registered %s v%d (%s)", manifest.name, number, verified.sha256)
-        return result
+        return Registration(result, created=True, equivalent=tuple(equivalent))
+
+    def _equivalent_elsewhere(
+        self, s: Session, admission: Admission, name: str, fspa: Any
+    ) -> list[Match]:
+        """Live versions of other skills of the world whose spec has this one's language."""
+        from skillbank.automata.language import language_of_document
+
+        with self.admission_budget():
+            return equivalent_versions(
+                s,
+                admission.world_id,
+                language_of_document(fspa),
+                admission.fingerprint,
+                exclude_skill=name,
+                limit=20,
+            )
 
     # -- reads --------------------------------------------------------------------------
 

@@ -16,14 +16,19 @@ from skillbank.api.schemas import (
     PREFIX_PATTERN,
     WORLD_ID_PATTERN,
     AliasUpdate,
+    RegistrationWarning,
+    SkillMatchRead,
     SkillPage,
     SkillRead,
+    SkillSearchPage,
     SkillVersionRead,
     render_new_version,
 )
 from skillbank.api.upload import FIELD, receive_bundle, streams_upload
 from skillbank.config import Settings
-from skillbank.registry import TokenInfo
+from skillbank.errors import ConfigError
+from skillbank.registry import TokenInfo, meaning
+from skillbank.registry.meaning import MAX_SPEC_CHARS
 from skillbank.skills.bundle import BundleLimits
 
 router = APIRouter(tags=["skills"])
@@ -85,20 +90,38 @@ async def register_skill(
     verified in full (hashes, tensors, zip safety), its spec re-parsed against its world's
     signature and its FSPA rebuilt and compared, every file read as compositions read it, and
     only then stored, once this answer and the reads of the version are known to render. 201
-    with the new version, 422 with the reason otherwise.
+    with the new version, 422 with the reason otherwise. The byte-identical bundle of a live
+    version of the skill answers 200 with that version (nothing stored); a spec of the same
+    language as another skill's of the world answers 201 with a warning naming it.
     """
     async with receive_bundle(request, settings.max_upload_bytes, registry.scratch) as path:
-        version = await run_in_threadpool(
-            functools.partial(registry.register_bundle, present=render_new_version),
+        outcome = await run_in_threadpool(
+            functools.partial(registry.register_bundle_outcome, present=render_new_version),
             path,
             _who(token),
             bundle_limits(settings),
         )
+    version = outcome.version
+    response.status_code = 201 if outcome.created else 200
     response.headers["Location"] = f"{request.url.path}/{version.name}/versions/{version.version}"
-    return SkillVersionRead.of(version)
+    warnings = [
+        RegistrationWarning(
+            code="equivalent_spec",
+            message=f"{m.name}@{m.version} ({m.spec!r}) has a spec of the same language",
+            skill=m.name,
+            version=m.version,
+            spec=m.spec,
+        )
+        for m in outcome.equivalent
+    ]
+    return SkillVersionRead.of(version).model_copy(update={"warnings": warnings})
 
 
-@router.get("/skills", response_model=SkillPage, responses=error_responses(401, 403, 422))
+@router.get(
+    "/skills",
+    response_model=SkillPage | SkillSearchPage,
+    responses=error_responses(401, 403, 422),
+)
 def list_skills(
     registry: RegistryDep,
     _token: ReadAccess,
@@ -107,12 +130,77 @@ def list_skills(
     prefix: Annotated[str | None, Query(pattern=PREFIX_PATTERN)] = None,
     offset: Annotated[int, Query(ge=0, le=1_000_000)] = 0,
     limit: Annotated[int, Query(ge=1, le=200)] = 50,
-) -> SkillPage:
-    """Skills by name, filtered by world, predicate used and name prefix; paginated."""
-    page = registry.list_skills(
-        world=world, predicate=predicate, prefix=prefix, offset=offset, limit=limit
+    equivalent_to: Annotated[
+        str | None,
+        Query(
+            min_length=1,
+            max_length=MAX_SPEC_CHARS,
+            description="A TLTL spec: versions of `world` whose language equals its language",
+        ),
+    ] = None,
+    implies: Annotated[
+        str | None,
+        Query(
+            min_length=1,
+            max_length=MAX_SPEC_CHARS,
+            description="A TLTL spec: versions of `world` every accepted trajectory of which "
+            "satisfies it",
+        ),
+    ] = None,
+    uses: Annotated[
+        str | None, Query(pattern=PREDICATE_PATTERN, description="Same as `predicate`")
+    ] = None,
+) -> SkillPage | SkillSearchPage:
+    """Skills by name, filtered by world, predicate used (``predicate`` or ``uses``) and name
+    prefix; paginated. With ``equivalent_to`` or ``implies`` (and ``world``), the skills found
+    by the meaning of their specs, decided exactly on their automata (see
+    :mod:`skillbank.registry.meaning`)."""
+    if predicate is not None and uses is not None and predicate != uses:
+        raise ConfigError(f"predicate {predicate!r} and uses {uses!r} disagree")
+    predicate = predicate or uses
+    if equivalent_to is None and implies is None:
+        page = registry.list_skills(
+            world=world, predicate=predicate, prefix=prefix, offset=offset, limit=limit
+        )
+        return SkillPage(data=[SkillRead.of(s) for s in page.data], count=page.count)
+    if world is None:
+        raise ConfigError("a search by meaning needs the world its spec is over: give world=")
+    return search_page(
+        meaning.search(
+            registry,
+            world,
+            equivalent_to=equivalent_to,
+            implies=implies,
+            uses=predicate,
+            prefix=prefix,
+            offset=offset,
+            limit=limit,
+        )
     )
-    return SkillPage(data=[SkillRead.of(s) for s in page.data], count=page.count)
+
+
+def search_page(found: meaning.SearchResult) -> SkillSearchPage:
+    """The API view of a search by meaning."""
+    return SkillSearchPage(
+        data=[SkillRead.of(s) for s in found.page.data],
+        count=found.page.count,
+        spec=found.spec.text,
+        world_id=found.spec.world_id,
+        fingerprint=found.spec.fingerprint,
+        matches=[
+            SkillMatchRead(
+                name=m.name,
+                version=m.version,
+                spec=m.spec,
+                fingerprint=m.fingerprint,
+                relation=m.relation,
+                states_searched=m.states_searched,
+            )
+            for m in found.matches
+        ],
+        scanned=found.scanned,
+        truncated=found.truncated,
+    )
 
 
 @router.get(
