@@ -84,6 +84,8 @@ class CompositionInfo:
     created_by: str | None
     created_at: datetime
     updated_at: datetime
+    #: asked for by specification: spec, world, chosen query, skills and equivalence proof
+    by_spec: Mapping[str, Any] | None = None
 
 
 def canonical_key(pinned_formula: str, method: str, options: Mapping[str, Any]) -> str:
@@ -177,6 +179,7 @@ def compositions_to_domain(s: Session, rows: Sequence[Composition]) -> list[Comp
                 created_by=row.created_by,
                 created_at=aware(row.created_at),
                 updated_at=aware(row.updated_at),
+                by_spec=None if row.by_spec is None else dict(row.by_spec),
             )
         )
     return out
@@ -226,13 +229,15 @@ class CompositionStore:
         version_ids: Sequence[int],
         payload: Mapping[str, Any] | None = None,
         created_by: str | None = None,
+        by_spec: Mapping[str, Any] | None = None,
     ) -> tuple[CompositionInfo, bool]:
         """The composition of ``version_ids`` (component order) under the pinned ``formula``.
 
         Returns ``(composition, queued)``: ``queued`` is True when a job was queued for it
         (a new composition, or the retry of a failed one), False when an existing
         composition (queued, running or succeeded) is returned as is. Archived versions are
-        refused with :class:`ConflictError`.
+        refused with :class:`ConflictError`. ``by_spec`` records the specification the
+        composition was asked for (kept on an existing composition that has none).
         """
         key = canonical_key(formula, method, options)
         now = utcnow()
@@ -249,6 +254,7 @@ class CompositionStore:
                 "created_by": created_by,
                 "created_at": now,
                 "updated_at": now,
+                "by_spec": None if by_spec is None else dict(by_spec),
             }
             inserted = insert_ignore(s, Composition, values)
             existing = sa.select(Composition).where(Composition.canonical_key == key)
@@ -262,6 +268,9 @@ class CompositionStore:
                     for i, v in enumerate(version_ids)
                 )
             else:
+                if by_spec is not None and row.by_spec is None:
+                    row.by_spec = dict(by_spec)
+                    s.flush()
                 current = composition_to_domain(s, row)
                 if current.status != "failed":
                     return current, False

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from skillbank.budget import WorkLimits
+from skillbank.compose.by_spec import SpecPlan
 from skillbank.compose.query import parse_query
 from skillbank.compose.service import (
     MAX_COMPONENTS,
@@ -30,6 +31,7 @@ from skillbank.compose.validate import ValidationOptions
 from skillbank.errors import ConfigError, ConflictError, WorkLimitError
 from skillbank.registry import Registry, SkillVersion
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
+from skillbank.registry.meaning import plan_by_spec
 from skillbank.registry.validations import ValidationInfo, ValidationStore
 from skillbank.skills.bundle import MANIFEST_FILE, SkillBundle, parse_manifest
 
@@ -121,11 +123,13 @@ def submit_composition(
     options: Mapping[str, Any] | None = None,
     validate: Mapping[str, Any] | None = None,
     created_by: str | None = None,
+    by_spec: Mapping[str, Any] | None = None,
 ) -> Submission:
     """Queue the composition of ``formula`` (or return the same one composed before).
 
     ``validate`` (validation options) queues a validation once the policy is stored; for a
-    composition that already succeeded, the validation is queued now.
+    composition that already succeeded, the validation is queued now. ``by_spec`` records
+    the specification it was asked for (:func:`submit_composition_by_spec`).
     """
     opts = _options(options, method=method, extraction=extraction)
     validation_options = None if validate is None else check_validation_options(validate)
@@ -141,6 +145,7 @@ def submit_composition(
         version_ids=[v.id for v in versions],
         payload={"validate": validation_options},
         created_by=created_by,
+        by_spec=by_spec,
     )
     validation = None
     if validation_options is not None and composition.status == "succeeded":
@@ -148,6 +153,36 @@ def submit_composition(
             options=validation_options, composition_id=composition.id, created_by=created_by
         )
     return Submission(composition, queued, validation)
+
+
+def submit_composition_by_spec(
+    registry: Registry,
+    spec: str,
+    world: str,
+    *,
+    method: str | None = None,
+    extraction: str | None = None,
+    options: Mapping[str, Any] | None = None,
+    validate: Mapping[str, Any] | None = None,
+    created_by: str | None = None,
+) -> tuple[Submission, SpecPlan]:
+    """Queue the composition of the stored skills of ``world`` whose product has exactly the
+    language of ``spec`` (:func:`skillbank.registry.meaning.plan_by_spec`); from the chosen
+    query on, exactly :func:`submit_composition`. The composition records the spec, the
+    query and the proof (``by_spec``)."""
+    _options(options, method=method, extraction=extraction)  # bad options before any search
+    plan = plan_by_spec(registry, spec, world)
+    submission = submit_composition(
+        registry,
+        str(plan.query),
+        method=method,
+        extraction=extraction,
+        options=options,
+        validate=validate,
+        created_by=created_by,
+        by_spec=plan.to_dict(),
+    )
+    return submission, plan
 
 
 def submit_validation(

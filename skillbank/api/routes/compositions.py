@@ -16,17 +16,19 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Header, Path, Query, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse, StreamingResponse
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from skillbank.api.conditional import none_match
 from skillbank.api.deps import ReadAccess, RegistryDep, WriteAccess
 from skillbank.api.errors import error_responses
 from skillbank.api.routes.jobs import ID_PATTERN, JobRead, wake_executor
 from skillbank.api.routes.validations import ValidationRead
+from skillbank.api.schemas import WORLD_ID_PATTERN
 from skillbank.errors import ConfigError
 from skillbank.methods import Method
 from skillbank.registry import Registry, TokenInfo
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
+from skillbank.registry.meaning import MAX_SPEC_CHARS
 from skillbank.registry.validations import ValidationInfo, ValidationStore
 
 router = APIRouter(tags=["compositions"])
@@ -44,11 +46,27 @@ class _Model(BaseModel):
 class CompositionCreate(_Model):
     """Body of ``POST /compositions``."""
 
-    formula: str = Field(
+    formula: str | None = Field(
+        default=None,
         min_length=1,
         max_length=4000,
-        description="Skills combined with `&`, `|` and parentheses; `name@3` or `name@alias` pins",
+        description="Skills combined with `&`, `|` and parentheses; `name@3` or `name@alias` "
+        "pins (or give `spec` and `world` instead)",
         examples=["traverse & interrupt", "(phi1 | phi2@3) & avoid@production"],
+    )
+    spec: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=MAX_SPEC_CHARS,
+        description="A TLTL task in place of `formula`: the stored skills of `world` whose "
+        "product has exactly its language are found and composed",
+        examples=["F r & F g & F b"],
+    )
+    world: str | None = Field(
+        default=None,
+        pattern=WORLD_ID_PATTERN,
+        description="The world `spec` is over (an id or a short name such as `grid`)",
+        examples=["grid"],
     )
     method: Method | None = Field(
         default=None, description="How the critics are combined (default `max`)"
@@ -73,6 +91,14 @@ class CompositionCreate(_Model):
         description="Validate the policy once composed: `true`, or validation options "
         "(episodes, seed, threshold, sprt, ...)",
     )
+
+    @model_validator(mode="after")
+    def _formula_or_spec(self) -> CompositionCreate:
+        if (self.formula is None) == (self.spec is None):
+            raise ValueError("give exactly one of formula and spec")
+        if (self.spec is None) != (self.world is None):
+            raise ValueError("spec and world go together")
+        return self
 
 
 class OperandRead(_Model):
@@ -111,6 +137,11 @@ class CompositionRead(_Model):
     created_by: str | None
     created_at: datetime
     updated_at: datetime
+    by_spec: dict[str, Any] | None = Field(
+        default=None,
+        description="Asked for by specification: the spec, world, chosen query and skills, "
+        "and the proof that the product has the spec's language (states searched)",
+    )
 
 
 class CompositionSubmitted(_Model):
@@ -163,6 +194,7 @@ def composition_read(
         created_by=c.created_by,
         created_at=c.created_at,
         updated_at=c.updated_at,
+        by_spec=None if c.by_spec is None else dict(c.by_spec),
     )
 
 
@@ -182,19 +214,33 @@ def create_composition(
     registry: RegistryDep,
     token: WriteAccess,
 ) -> CompositionSubmitted:
-    """Queue the composition of stored skills named by ``formula``; nothing runs here."""
-    from skillbank.workers.submit import submit_composition
+    """Queue the composition of stored skills named by ``formula``, or of those found for
+    ``spec`` over ``world`` (422 naming each part of the spec no stored skill serves, with the
+    closest stored specs); nothing runs here."""
+    from skillbank.workers.submit import submit_composition, submit_composition_by_spec
 
     validate = {} if body.validate_ is True else body.validate_ or None
-    submission = submit_composition(
-        registry,
-        body.formula,
-        method=body.method,
-        extraction=body.extraction,
-        options=body.options,
-        validate=validate,
-        created_by=_who(token),
-    )
+    if body.spec is not None and body.world is not None:
+        submission, _ = submit_composition_by_spec(
+            registry,
+            body.spec,
+            body.world,
+            method=body.method,
+            extraction=body.extraction,
+            options=body.options,
+            validate=validate,
+            created_by=_who(token),
+        )
+    else:
+        submission = submit_composition(
+            registry,
+            body.formula or "",
+            method=body.method,
+            extraction=body.extraction,
+            options=body.options,
+            validate=validate,
+            created_by=_who(token),
+        )
     if submission.queued or submission.validation is not None:
         wake_executor(request)
     composition = submission.composition
