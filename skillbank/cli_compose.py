@@ -66,7 +66,17 @@ def register(groups: Groups) -> None:
     """Add ``compose``, ``compositions``, ``policy download`` and ``worker``."""
     top = groups[""]
     compose = top.add_parser("compose", help="compose stored skills into a policy (a job)")
-    compose.add_argument("formula", help='skills combined with & and |, e.g. "a & (b | c@2)"')
+    compose.add_argument(
+        "formula",
+        nargs="?",
+        help='skills combined with & and |, e.g. "a & (b | c@2)" (or --spec and --world)',
+    )
+    compose.add_argument(
+        "--spec",
+        help='a TLTL task instead of FORMULA, e.g. "F r & F g & F b": the server finds the '
+        "stored skills whose composition has exactly its language",
+    )
+    compose.add_argument("--world", help="the world --spec is over (an id, or grid, plates, ...)")
     compose.add_argument(
         "--method",
         choices=METHODS,
@@ -288,6 +298,10 @@ def _show(args: argparse.Namespace, composition: Any) -> None:
 def cmd_compose(args: argparse.Namespace) -> int:
     """Queue a composition; with ``--wait``, follow it (and its validation) to the end."""
     options = parse_options(args.option)
+    if (args.formula is None) == (args.spec is None):
+        raise ConfigError("give a FORMULA over skill names, or --spec (with --world)")
+    if (args.spec is None) != (args.world is None):
+        raise ConfigError("--spec and --world go together")
     with _client(args) as client:
         submitted = client.compose(
             args.formula,
@@ -295,7 +309,17 @@ def cmd_compose(args: argparse.Namespace) -> int:
             extraction=args.extraction,
             options=options,
             validate=True if args.validate else None,
+            spec=args.spec,
+            world=args.world,
         )
+        if submitted.composition.by_spec is not None and not args.quiet and not args.json:
+            chosen = submitted.composition.by_spec
+            proof = chosen["proof"]
+            print(
+                f"{chosen['spec']!r} over {chosen['world']}: {chosen['query']} (same language, "
+                f"{proof['states_searched']} pairs of states searched)",
+                file=sys.stderr,
+            )
         composition = submitted.composition
         validation = submitted.validation
         if not args.wait:

@@ -44,6 +44,22 @@ def register(groups: Groups) -> None:
     add_output_options(train)
     train.set_defaults(func=cmd_train)
 
+    find = groups["skill"].add_parser(
+        "find",
+        help="find skills by what their specs mean",
+        description="Skills of a world whose spec has the language of SPEC (or, with --implies,\n"
+        "whose every accepted trajectory satisfies SPEC), decided exactly on their automata.",
+    )
+    find.add_argument("spec", help='a TLTL spec, e.g. "F g & F r"')
+    find.add_argument("--world", required=True, help="the world id or alias (grid, plates, ...)")
+    find.add_argument(
+        "--implies", action="store_true", help="skills that imply SPEC instead of equal ones"
+    )
+    find.add_argument("--uses", help="only skills whose spec uses this predicate")
+    find.add_argument("--limit", type=int, default=50, help="list at most this many skills")
+    add_client_options(find)
+    find.set_defaults(func=cmd_find)
+
     export = groups["skill"].add_parser("export", help="turn a trained SB3 model into a bundle")
     export.add_argument(
         "model", help="your own SB3 model .zip (SB3 unpickles it: never a file from elsewhere)"
@@ -125,6 +141,38 @@ def check_skill_name(name: str, option: str = "--name") -> None:
             f"{option} {name!r} is not a skill name: a letter, then letters, digits or _ "
             "(64 characters at most), e.g. reach_b"
         )
+
+
+def cmd_find(args: argparse.Namespace) -> int:
+    """``skill find SPEC --world W [--implies] [--uses P]``: the matching versions."""
+    from skillbank.cli import emit
+    from skillbank.client import Client
+
+    with Client(args.url, token=args.token) as client:
+        found = client.find_skills(
+            args.world,
+            equivalent_to=None if args.implies else args.spec,
+            implies=args.spec if args.implies else None,
+            uses=args.uses,
+            limit=args.limit,
+        )
+    rows = [
+        {
+            "name": m.name,
+            "version": m.version,
+            "relation": m.relation,
+            "spec": m.spec,
+            "fingerprint": m.fingerprint[:16],
+        }
+        for m in found.matches
+    ]
+    emit(
+        args,
+        found.model_dump(mode="json"),
+        rows,
+        ["name", "version", "relation", "spec", "fingerprint"],
+    )
+    return 0
 
 
 def cmd_train(args: argparse.Namespace) -> int:

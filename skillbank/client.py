@@ -24,6 +24,7 @@ from skillbank.api.schemas import (
     HealthRead,
     SkillPage,
     SkillRead,
+    SkillSearchPage,
     SkillVersionRead,
     WorldPage,
 )
@@ -178,6 +179,31 @@ class Client:
             {k: v for k, v in (("world", world), ("predicate", predicate), ("prefix", prefix)) if v}
         )
         return SkillPage.model_validate(self._request("GET", "/skills", params=params).json())
+
+    def find_skills(
+        self,
+        world: str,
+        *,
+        equivalent_to: str | None = None,
+        implies: str | None = None,
+        uses: str | None = None,
+        prefix: str | None = None,
+        offset: int = 0,
+        limit: int = 50,
+    ) -> SkillSearchPage:
+        """GET /skills by meaning: versions of ``world`` whose spec's language equals
+        ``equivalent_to``'s or implies ``implies``."""
+        params: dict[str, Any] = {"world": world, "offset": offset, "limit": limit}
+        for key, value in (
+            ("equivalent_to", equivalent_to),
+            ("implies", implies),
+            ("uses", uses),
+            ("prefix", prefix),
+        ):
+            if value:
+                params[key] = value
+        response = self._request("GET", "/skills", params=params)
+        return SkillSearchPage.model_validate(response.json())
 
     def get_skill(self, name: str) -> SkillRead:
         """GET /skills/{name}."""

@@ -30,15 +30,22 @@ class CompositionClient(Client):
 
     def compose(
         self,
-        formula: str,
+        formula: str | None = None,
         *,
         method: str | None = None,
         extraction: str | None = None,
         options: Mapping[str, Any] | None = None,
         validate: bool | Mapping[str, Any] | None = None,
+        spec: str | None = None,
+        world: str | None = None,
     ) -> CompositionSubmitted:
-        """POST /compositions: the composition, and its job when one was queued."""
-        body: dict[str, Any] = {"formula": formula}
+        """POST /compositions: the composition, and its job when one was queued.
+
+        Give ``formula`` (skills by name), or ``spec`` and ``world`` (the stored skills whose
+        product has the spec's language are found by the server)."""
+        body: dict[str, Any] = (
+            {"formula": formula} if spec is None else {"spec": spec, "world": world}
+        )
         if method is not None:
             body["method"] = method
         if extraction is not None:

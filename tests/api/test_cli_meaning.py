@@ -1,0 +1,63 @@
+"""`skillbank skill find` and `skillbank compose --spec` against a server."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from skillbank.cli import main
+from skillbank.skills.bundle import save_bundle
+
+
+def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    status = main(list(argv))
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+@pytest.fixture
+def conn(
+    live_server: str, secrets: dict[str, str], bundle_factory: Any, tmp_path: Path
+) -> list[str]:
+    conn = ["--url", live_server, "--token", secrets["write"]]
+    for name, spec in [("phi1", "F r & F g"), ("phi2", "F b"), ("gr", "F(g & F r) | F(r & F g)")]:
+        save_bundle(bundle_factory(name=name, spec=spec), tmp_path / f"{name}.zip")
+        assert main(["skill", "register", str(tmp_path / f"{name}.zip"), *conn]) == 0
+    return conn
+
+
+def test_skill_find(conn: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    capsys.readouterr()
+    status, out, err = _run(capsys, "skill", "find", "F g & F r", "--world", "grid", *conn)
+    assert status == 0, err
+    lines = out.splitlines()
+    assert lines[0].split() == ["NAME", "VERSION", "RELATION", "SPEC", "FINGERPRINT"]
+    assert [line.split()[:3] for line in lines[1:]] == [
+        ["gr", "1", "equivalent"],
+        ["phi1", "1", "equivalent"],
+    ]
+    status, out, _ = _run(
+        capsys, "skill", "find", "F b | F g", "--world", "grid", "--implies", "--json", *conn
+    )
+    assert status == 0
+    assert sorted(m["name"] for m in json.loads(out)["matches"]) == ["gr", "phi1", "phi2"]
+    status, _, err = _run(capsys, "skill", "find", "F (r", "--world", "grid", *conn)
+    assert status == 1 and err.startswith("error: ") and "column" in err
+
+
+def test_compose_by_spec(conn: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    capsys.readouterr()
+    status, out, err = _run(
+        capsys, "compose", "--spec", "F b & F r & F g", "--world", "grid", "--json", *conn
+    )
+    assert status == 0, err
+    composition = json.loads(out)
+    assert composition["formula"] == "phi2@1 & gr@1"  # gr is the newest of the equal two
+    assert composition["by_spec"]["proof"]["equivalent"] is True
+    status, _, err = _run(capsys, "compose", "--spec", "F b & G !r", "--world", "grid", *conn)
+    assert status == 1 and "no skill for G !r " in err
+    status, _, err = _run(capsys, "compose", "phi1", "--spec", "F r", "--world", "grid", *conn)
+    assert status == 1 and "FORMULA" in err
