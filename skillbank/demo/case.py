@@ -27,6 +27,8 @@ Drawer = Callable[[bytes, str, Path], None]
 class CaseStudy:
     """:param skills: name -> (spec, training config), or None for the zoo's skill of that name.
     :param compositions: composed with every one of ``methods``; ``extra``: (formula, method).
+    :param by_spec: tasks composed by specification (``POST /compositions`` with ``spec``):
+        the registry finds the stored skills whose composition has the task's language.
     """
 
     world: str
@@ -37,6 +39,7 @@ class CaseStudy:
     threshold: float = 0.9
     extra: Sequence[tuple[str, str]] = ()
     validation_options: Mapping[str, Any] = field(default_factory=dict)
+    by_spec: Sequence[str] = ()
 
     def submissions(self) -> list[tuple[str, str]]:
         return [(f, m) for f in self.compositions for m in self.methods] + list(self.extra)
@@ -66,6 +69,30 @@ def _train(case: CaseStudy, out: Path) -> dict[str, Path]:
             flush=True,
         )
     return paths
+
+
+def _compose_by_spec(client: CompositionClient, case: CaseStudy) -> dict[str, Any]:
+    """Find the skills of each of ``case.by_spec`` and compose them; what was chosen."""
+    out: dict[str, Any] = {}
+    for spec in case.by_spec:
+        found = client.find_skills(case.world, equivalent_to=spec)
+        print(f"  skills equivalent to {spec!r}: {[m.name for m in found.matches] or 'none'}")
+        answer = client.compose(spec=spec, world=case.world)
+        chosen = answer.composition.by_spec or {}
+        proof = chosen.get("proof", {})
+        print(
+            f"  composed by spec {spec!r}: {chosen.get('query')} (same language, "
+            f"{proof.get('states_searched')} pairs of states searched)",
+            flush=True,
+        )
+        if answer.job is not None:
+            _finished(client, answer.job.id, f"composition of {spec!r}")
+        comp = client.get_composition(answer.composition.id)
+        exact = ((comp.record or {}).get("exact") or {}).get("composed") or {}
+        if exact:
+            print(f"  {spec!r}: exact success {exact.get('success'):.4f}")
+        out[spec] = {"composition": comp.model_dump(mode="json"), "exact": exact}
+    return out
 
 
 def _specs(case: CaseStudy) -> dict[str, str]:
@@ -147,6 +174,13 @@ def run_case(
             for name in case.skills
         }
         exact_of_skill: dict[str, Any] = {}
+        if any(case.by_spec for case in cases):
+            print("4. composing by specification (the registry finds the skills)", flush=True)
+            details["by_spec"] = {
+                spec: found
+                for case in cases
+                for spec, found in _compose_by_spec(client, case).items()
+            }
         for (formula, method), answer in submitted.items():
             label = f"{formula} ({method})"
             cid = answer.composition.id

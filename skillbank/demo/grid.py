@@ -16,6 +16,7 @@ GRID = CaseStudy(
     },
     compositions=("phi1 & phi2", "phi1 | phi2"),
     methods=("max", "average"),
+    by_spec=("F b & F g & F r",),
 )
 
 
