@@ -85,6 +85,11 @@ def _compose_by_spec(client: CompositionClient, case: CaseStudy) -> dict[str, An
             f"{proof.get('states_searched')} pairs of states searched)",
             flush=True,
         )
+        for served in chosen.get("skills", []):
+            print(
+                f"    {served['skill']}@{served['version']} ({served['spec']!r}) serves "
+                f"{served['formula']!r}"
+            )
         if answer.job is not None:
             _finished(client, answer.job.id, f"composition of {spec!r}")
         comp = client.get_composition(answer.composition.id)

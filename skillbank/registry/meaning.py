@@ -101,6 +101,10 @@ class LanguageCache:
                 self._items.move_to_end(key)
             return found
 
+    def clear(self) -> None:
+        with self._lock:
+            self._items.clear()
+
     def put(self, key: str, lang: Language) -> None:
         with self._lock:
             self._items[key] = lang
