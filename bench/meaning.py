@@ -63,6 +63,19 @@ def specs(n: int, seed: int = 0) -> list[str]:
     return list(out)
 
 
+def rewrite(text: str) -> str:
+    """The same language written otherwise: the operands of a top-level ``&`` or ``|``
+    swapped, else the formula negated twice."""
+    from skillbank.spec import ast
+
+    f = parse(text, world_signature(WORLD))
+    if isinstance(f, ast.And):
+        return str(ast.And(f.right, f.left))
+    if isinstance(f, ast.Or):
+        return str(ast.Or(f.right, f.left))
+    return f"!!({text})"
+
+
 def bulk_register(registry: Registry, texts: list[str], copies: int) -> float:
     """Insert ``copies`` versions (of distinct skills) per spec; seconds taken."""
     start = time.perf_counter()
@@ -142,7 +155,7 @@ def bench_equivalent_to(url: str | None, tmp: Path, versions: int, queries: int)
     rng = random.Random(1)
     hits = rng.sample(texts, queries)
     # the same languages written otherwise (conjuncts swapped, or negated twice)
-    swapped = [" & ".join(reversed(t.split(" & "))) if " & " in t else f"!!({t})" for t in hits]
+    swapped = [rewrite(t) for t in hits]
     misses = [f"F({t}) & X X b" for t in hits]
     meaning.CACHE.clear()
     results = [meaning.search(registry, "grid", equivalent_to=t) for t in swapped]
