@@ -23,13 +23,13 @@ from skillbank.workers import ProcessIdentity
 GRID = "skillbank/GridWorld-v0"
 
 
-def grid_bundle(name: str, spec: str, discount: float = 0.95) -> SkillBundle:
+def grid_bundle(name: str, spec: str, discount: float = 0.95, label: str = "") -> SkillBundle:
     """An exactly solved grid-world skill (value iteration, tabular critic)."""
     from skillbank.skills.config import ValueIterationConfig
     from skillbank.skills.skill import to_bundle, train_skill
 
     config = ValueIterationConfig(discount=discount, tol=1e-6, eval_episodes=4)
-    bundle: SkillBundle = to_bundle(train_skill(GRID, spec, config), name)
+    bundle: SkillBundle = to_bundle(train_skill(GRID, spec, config), name, label)
     return bundle
 
 
@@ -38,6 +38,8 @@ def bundles() -> dict[str, SkillBundle]:
     return {
         "phi1": grid_bundle("phi1", "F r & F g"),
         "phi2": grid_bundle("phi2", "F b"),
+        # another bundle of phi2 (the same bundle again is not a new version)
+        "phi2_v2": grid_bundle("phi2", "F b", label="v2"),
         "far": grid_bundle("far", "F b", discount=0.9),
     }
 
@@ -166,7 +168,7 @@ def test_refusals_come_before_anything_is_queued(
     error_of: Callable[[Any], dict[str, Any]],
 ) -> None:
     app, client = served
-    register("phi1"), register("phi2"), register("far"), register("phi2")
+    register("phi1"), register("phi2"), register("far"), register("phi2_v2")
     app.state.registry.archive_version("phi2", 1)
 
     malformed = compose(client, headers, "phi1 & (phi2")

@@ -715,13 +715,13 @@ def test_an_upload_is_written_to_a_locked_file_of_the_registry_directory(
 ) -> None:
     registry = app.state.registry
     seen: list[tuple[Path, int, int]] = []
-    real = registry.register_bundle
+    real = registry.register_bundle_outcome  # what the route calls
 
     def watching(path: Path, *args: Any, **kwargs: Any) -> Any:
         seen.append((path, path.stat().st_size, registry.scratch.clean().files_removed))
         return real(path, *args, **kwargs)
 
-    monkeypatch.setattr(registry, "register_bundle", watching)
+    monkeypatch.setattr(registry, "register_bundle_outcome", watching)
     data = zip_bytes(bundle_factory(), tmp_path)
     assert _upload(strict, data, auth).status_code == 201
     [(path, size, cleaned)] = seen
