@@ -36,3 +36,15 @@ def test_concurrent_registrations_get_distinct_consecutive_versions(
         assert (
             b"".join(registry.iter_bundle(version)) == paths[versions.index(version)].read_bytes()
         )
+
+
+def test_concurrent_uploads_of_the_same_bundle_store_one_version(
+    registry: Any, bundle_factory: Any, tmp_path: Path
+) -> None:
+    path = tmp_path / "same.zip"
+    save_bundle(bundle_factory(), path)
+    with ThreadPoolExecutor(max_workers=8) as pool:
+        outcomes = list(pool.map(registry.register_bundle_outcome, [path] * 8))
+    assert {o.version.version for o in outcomes} == {1}
+    assert sum(o.created for o in outcomes) == 1
+    assert [v.version for v in registry.get_skill("reach_b").versions] == [1]
