@@ -308,11 +308,14 @@ class Registry:
             # the skill row is locked now, so a concurrent upload of the same bundle sees
             # this one's version once it commits, or this one sees its
             same = s.execute(
-                sa.select(VersionRow).where(
+                sa.select(VersionRow)
+                .where(
                     VersionRow.skill_id == skill_id,
                     VersionRow.bundle_sha256 == verified.sha256,
                     ~VersionRow.archived,
                 )
+                .order_by(VersionRow.version)  # copies stored before this check: the first
+                .limit(1)
             ).scalar_one_or_none()
             if same is not None:
                 raise _AlreadyStored(queries.version_to_domain(s, same, manifest.name))
