@@ -6,7 +6,7 @@
   and :func:`skillbank.registry.meaning.search` directly, for specs that match and specs
   that do not (rewritten so that no text matches): p50 and p95.
 * compose by spec: 1,000 skill versions, then the skills for a spec of 5 top-level conjuncts
-  found (:func:`skillbank.registry.meaning.plan_by_spec`: the split, the lookup of every group
+  found (:func:`skillbank.registry.spec_catalog.plan_by_spec`: the split, the lookup of every group
   of conjuncts, the exact confirmations, the choice and the product check).
 
     python bench/meaning.py                       # SQLite in a temporary directory
@@ -29,7 +29,7 @@ import sqlalchemy as sa
 
 from skillbank.automata import to_fspa
 from skillbank.automata.language import fingerprint_of
-from skillbank.registry import Database, Registry, meaning, migrate
+from skillbank.registry import Database, Registry, meaning, migrate, spec_catalog
 from skillbank.registry.blobs import insert_ignore
 from skillbank.registry.models import Skill, SkillVersion, VersionPredicate, World, utcnow
 from skillbank.sim import world_signature
@@ -200,17 +200,17 @@ def bench_compose_by_spec(url: str | None, tmp: Path, versions: int, runs: int) 
     spec = " & ".join(f"F {a}" for a in goal)
     print(f"compose by spec over {len(texts)} versions (bulk {took:.1f} s): {spec!r}")
     meaning.CACHE.clear()
-    plan = meaning.plan_by_spec(registry, spec, "grid")
+    plan = spec_catalog.plan_by_spec(registry, spec, "grid")
     print(f"  chosen: {plan.query}  (proof: {plan.proof.to_dict()})")
 
     def cold() -> None:
         meaning.CACHE.clear()
-        meaning.plan_by_spec(registry, spec, "grid")
+        spec_catalog.plan_by_spec(registry, spec, "grid")
 
     figures("plan_by_spec, cold cache", timed(cold, runs))
     figures(
         "plan_by_spec, warm cache",
-        timed(lambda: meaning.plan_by_spec(registry, spec, "grid"), runs),
+        timed(lambda: spec_catalog.plan_by_spec(registry, spec, "grid"), runs),
     )
     registry.db.dispose()
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
-from collections.abc import Collection, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
-from skillbank.automata.fspa import FSPA, to_fspa
+from skillbank.automata.fspa import to_fspa
 from skillbank.automata.language import (
     Language,
     canonical,
@@ -39,7 +39,6 @@ from skillbank.automata.language import (
     language_of_document,
 )
 from skillbank.budget import WorkBudget, within
-from skillbank.compose.by_spec import Candidate, SpecPlan, plan_composition
 from skillbank.errors import ConfigError
 from skillbank.registry.domain import SkillPage
 from skillbank.registry.models import Skill as SkillRow
@@ -167,7 +166,7 @@ def stored_languages(s: Session, by_fingerprint: dict[str, int]) -> dict[str, La
     return out
 
 
-_COLUMNS = (
+COLUMNS = (
     SkillRow.name,
     VersionRow.version,
     VersionRow.id,
@@ -188,7 +187,7 @@ def equivalent_versions(
     """Live versions of ``world_id`` whose language equals ``lang`` (fingerprint ``fp``): the
     index finds them, a search over pairs of states confirms each; newest first."""
     query = (
-        sa.select(*_COLUMNS)
+        sa.select(*COLUMNS)
         .join(SkillRow, SkillRow.id == VersionRow.skill_id)
         .where(VersionRow.world_id == world_id, VersionRow.fingerprint == fp, ~VersionRow.archived)
         .order_by(VersionRow.id.desc())
@@ -229,7 +228,7 @@ def related_versions(
 
     wanted = tuple(relations)
     query = (
-        sa.select(*_COLUMNS)
+        sa.select(*COLUMNS)
         .join(SkillRow, SkillRow.id == VersionRow.skill_id)
         .where(VersionRow.world_id == world_id, ~VersionRow.archived)
         .order_by(VersionRow.id.desc())
@@ -339,84 +338,3 @@ def _filter_names(
     if prefix:
         query = query.where(SkillRow.name.startswith(prefix, autoescape=True))
     return list(s.execute(query).scalars())
-
-
-class RegistryCatalog:
-    """The live stored skills of one world, for :func:`skillbank.compose.by_spec.
-    plan_composition`."""
-
-    def __init__(self, registry: Registry, world_id: str) -> None:
-        self.registry = registry
-        self.world_id = world_id
-
-    def _candidates(self, s: Session, rows: Sequence[Any]) -> list[Candidate]:
-        first: dict[str, int] = {}
-        for row in rows:
-            first.setdefault(row[4], row[2])
-        langs = stored_languages(s, first)
-        return [
-            Candidate(name, version, vid, spec, fp, langs[fp])
-            for name, version, vid, spec, fp in rows
-        ]
-
-    def equivalent(self, fingerprints: Collection[str]) -> dict[str, list[Candidate]]:
-        out: dict[str, list[Candidate]] = {}
-        if not fingerprints:
-            return out
-        with self.registry.session() as s:
-            rows = s.execute(
-                sa.select(*_COLUMNS)
-                .join(SkillRow, SkillRow.id == VersionRow.skill_id)
-                .where(
-                    VersionRow.world_id == self.world_id,
-                    VersionRow.fingerprint.in_(sorted(fingerprints)),
-                    ~VersionRow.archived,
-                )
-                .order_by(VersionRow.id.desc())
-            ).all()
-            for c in self._candidates(s, rows):
-                out.setdefault(c.fingerprint, []).append(c)
-        return out
-
-    def closest(
-        self, language: Language, predicates: Sequence[str]
-    ) -> list[tuple[Candidate, Literal["implies", "implied_by"]]]:
-        with self.registry.session() as s:
-            matches, _, _ = related_versions(
-                s,
-                self.world_id,
-                language,
-                ("implies", "implied_by"),
-                predicates=predicates,
-                max_scan=500,
-            )
-            rows = [(m.name, m.version, m.version_id, m.spec, m.fingerprint) for m in matches]
-            candidates = self._candidates(s, rows)
-        out: list[tuple[Candidate, Literal["implies", "implied_by"]]] = []
-        for c, m in zip(candidates, matches, strict=True):
-            if m.relation != "equivalent":
-                out.append((c, m.relation))
-        return out
-
-    def fspa(self, candidate: Candidate) -> FSPA:
-        doc = self.registry.get_version(candidate.name, candidate.version).fspa
-        return FSPA.from_json(doc)
-
-
-def plan_by_spec(registry: Registry, spec: str, world: str) -> SpecPlan:
-    """Which live skills of ``world``, composed how, have the language of ``spec``
-    (:func:`skillbank.compose.by_spec.plan_composition`), within the registry's work limits."""
-    from skillbank import sim
-    from skillbank.spec import parse
-
-    if len(spec) > MAX_SPEC_CHARS:
-        raise ConfigError(
-            f"the spec has {len(spec)} characters; at most {MAX_SPEC_CHARS} are accepted",
-            limit=MAX_SPEC_CHARS,
-        )
-    world_id = sim.resolve_world_id(world)
-    signature = sim.world_signature(world_id)
-    with search_budget(registry.limits, "composing by specification"):
-        formula = parse(spec, signature)
-        catalog = RegistryCatalog(registry, world_id)
-        return plan_composition(formula, signature, world_id, catalog, text=spec)

@@ -31,7 +31,7 @@ from skillbank.compose.validate import ValidationOptions
 from skillbank.errors import ConfigError, ConflictError, WorkLimitError
 from skillbank.registry import Registry, SkillVersion
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
-from skillbank.registry.meaning import plan_by_spec
+from skillbank.registry.spec_catalog import plan_by_spec
 from skillbank.registry.validations import ValidationInfo, ValidationStore
 from skillbank.skills.bundle import MANIFEST_FILE, SkillBundle, parse_manifest
 
@@ -167,7 +167,7 @@ def submit_composition_by_spec(
     created_by: str | None = None,
 ) -> tuple[Submission, SpecPlan]:
     """Queue the composition of the stored skills of ``world`` whose product has exactly the
-    language of ``spec`` (:func:`skillbank.registry.meaning.plan_by_spec`); from the chosen
+    language of ``spec`` (:func:`skillbank.registry.spec_catalog.plan_by_spec`); from the chosen
     query on, exactly :func:`submit_composition`. The composition records the spec, the
     query and the proof (``by_spec``)."""
     _options(options, method=method, extraction=extraction)  # bad options before any search

@@ -1,0 +1,108 @@
+"""The registry's side of composition by specification: its live skills as a
+:class:`~skillbank.compose.by_spec.Catalog`, and :func:`plan_by_spec`."""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Sequence
+from typing import TYPE_CHECKING, Any, Literal
+
+import sqlalchemy as sa
+from sqlalchemy.orm import Session
+
+from skillbank.automata.fspa import FSPA
+from skillbank.automata.language import Language
+from skillbank.compose.by_spec import Candidate, SpecPlan, plan_composition
+from skillbank.errors import ConfigError
+from skillbank.registry.meaning import (
+    COLUMNS,
+    MAX_SPEC_CHARS,
+    related_versions,
+    search_budget,
+    stored_languages,
+)
+from skillbank.registry.models import Skill as SkillRow
+from skillbank.registry.models import SkillVersion as VersionRow
+
+if TYPE_CHECKING:
+    from skillbank.registry.store import Registry
+
+
+class RegistryCatalog:
+    """The live stored skills of one world, for :func:`skillbank.compose.by_spec.
+    plan_composition`."""
+
+    def __init__(self, registry: Registry, world_id: str) -> None:
+        self.registry = registry
+        self.world_id = world_id
+
+    def _candidates(self, s: Session, rows: Sequence[Any]) -> list[Candidate]:
+        first: dict[str, int] = {}
+        for row in rows:
+            first.setdefault(row[4], row[2])
+        langs = stored_languages(s, first)
+        return [
+            Candidate(name, version, vid, spec, fp, langs[fp])
+            for name, version, vid, spec, fp in rows
+        ]
+
+    def equivalent(self, fingerprints: Collection[str]) -> dict[str, list[Candidate]]:
+        out: dict[str, list[Candidate]] = {}
+        if not fingerprints:
+            return out
+        with self.registry.session() as s:
+            rows = s.execute(
+                sa.select(*COLUMNS)
+                .join(SkillRow, SkillRow.id == VersionRow.skill_id)
+                .where(
+                    VersionRow.world_id == self.world_id,
+                    VersionRow.fingerprint.in_(sorted(fingerprints)),
+                    ~VersionRow.archived,
+                )
+                .order_by(VersionRow.id.desc())
+            ).all()
+            for c in self._candidates(s, rows):
+                out.setdefault(c.fingerprint, []).append(c)
+        return out
+
+    def closest(
+        self, language: Language, predicates: Sequence[str]
+    ) -> list[tuple[Candidate, Literal["implies", "implied_by"]]]:
+        with self.registry.session() as s:
+            matches, _, _ = related_versions(
+                s,
+                self.world_id,
+                language,
+                ("implies", "implied_by"),
+                predicates=predicates,
+                max_scan=500,
+            )
+            rows = [(m.name, m.version, m.version_id, m.spec, m.fingerprint) for m in matches]
+            candidates = self._candidates(s, rows)
+        out: list[tuple[Candidate, Literal["implies", "implied_by"]]] = []
+        for c, m in zip(candidates, matches, strict=True):
+            if m.relation != "equivalent":
+                out.append((c, m.relation))
+        return out
+
+    def fspa(self, candidate: Candidate) -> FSPA:
+        doc = self.registry.get_version(candidate.name, candidate.version).fspa
+        return FSPA.from_json(doc)
+
+
+def plan_by_spec(registry: Registry, spec: str, world: str) -> SpecPlan:
+    """Which live skills of ``world``, composed how, have the language of ``spec``
+    (:func:`skillbank.compose.by_spec.plan_composition`), within the registry's work limits."""
+    from skillbank import sim
+    from skillbank.spec import parse
+
+    if len(spec) > MAX_SPEC_CHARS:
+        raise ConfigError(
+            f"the spec has {len(spec)} characters; at most {MAX_SPEC_CHARS} are accepted",
+            limit=MAX_SPEC_CHARS,
+        )
+    world_id = sim.resolve_world_id(world)
+    signature = sim.world_signature(world_id)
+    with search_budget(registry.limits, "composing by specification"):
+        formula = parse(spec, signature)
+        catalog = RegistryCatalog(registry, world_id)
+        return plan_composition(formula, signature, world_id, catalog, text=spec)
