@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import math
 import random
 import statistics
 import tempfile
@@ -127,7 +128,7 @@ def timed(fn: Callable[[], Any], runs: int) -> list[float]:
 
 def figures(label: str, ms: list[float]) -> None:
     ordered = sorted(ms)
-    p95 = ordered[max(0, int(0.95 * len(ordered)) - 1)]
+    p95 = ordered[min(len(ordered) - 1, math.ceil(0.95 * len(ordered)) - 1)]
     print(
         f"  {label:<46} p50 {statistics.median(ms):8.2f} ms   p95 {p95:8.2f} ms   "
         f"(n={len(ms)}, first {ms[0]:.2f} ms)"
