@@ -29,6 +29,7 @@ from skillbank.api.schemas import (
     JobRead,
     SkillPage,
     SkillRead,
+    SkillSearchPage,
     SkillVersionRead,
     ValidationRead,
     WorldPage,
@@ -187,6 +188,31 @@ class Client:
         )
         return SkillPage.model_validate(self._request("GET", "/skills", params=params).json())
 
+    def find_skills(
+        self,
+        world: str,
+        *,
+        equivalent_to: str | None = None,
+        implies: str | None = None,
+        uses: str | None = None,
+        prefix: str | None = None,
+        offset: int = 0,
+        limit: int = 50,
+    ) -> SkillSearchPage:
+        """GET /skills by meaning: versions of ``world`` whose spec's language equals
+        ``equivalent_to``'s or implies ``implies``."""
+        params: dict[str, Any] = {"world": world, "offset": offset, "limit": limit}
+        for key, value in (
+            ("equivalent_to", equivalent_to),
+            ("implies", implies),
+            ("uses", uses),
+            ("prefix", prefix),
+        ):
+            if value:
+                params[key] = value
+        response = self._request("GET", "/skills", params=params)
+        return SkillSearchPage.model_validate(response.json())
+
     def get_skill(self, name: str) -> SkillRead:
         """GET /skills/{name}."""
         return SkillRead.model_validate(self._request("GET", f"/skills/{name}").json())
@@ -236,15 +262,22 @@ class Client:
 
     def compose(
         self,
-        formula: str,
+        formula: str | None = None,
         *,
         method: str | None = None,
         extraction: str | None = None,
         options: Mapping[str, Any] | None = None,
         validate: bool | Mapping[str, Any] | None = None,
+        spec: str | None = None,
+        world: str | None = None,
     ) -> CompositionSubmitted:
-        """POST /compositions: the composition, and its job when one was queued."""
-        body: dict[str, Any] = {"formula": formula}
+        """POST /compositions: the composition, and its job when one was queued.
+
+        Give ``formula`` (skills by name), or ``spec`` and ``world`` (the stored skills whose
+        product has the spec's language are found by the server)."""
+        body: dict[str, Any] = (
+            {"formula": formula} if spec is None else {"spec": spec, "world": world}
+        )
         if method is not None:
             body["method"] = method
         if extraction is not None:

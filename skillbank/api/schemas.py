@@ -20,6 +20,7 @@ from skillbank.bounds import MAX_DB_INT
 from skillbank.methods import Method
 from skillbank.registry.compositions import CompositionInfo
 from skillbank.registry.domain import Skill, SkillVersion, World
+from skillbank.registry.meaning import MAX_SPEC_CHARS
 from skillbank.registry.validations import ValidationInfo
 
 #: Patterns of path and query parameters (restricting them keeps control characters out).
@@ -110,6 +111,17 @@ class ArtifactRead(_Model):
     size: int
 
 
+class RegistrationWarning(_Model):
+    """Something a registration did not refuse but should tell: ``equivalent_spec`` (another
+    skill of the world has a spec of the same language)."""
+
+    code: Literal["equivalent_spec"]
+    message: str
+    skill: str
+    version: int
+    spec: str
+
+
 class SkillVersionRead(_Model):
     """A registered (immutable) skill version. Its FSPA is at ``.../fspa``."""
 
@@ -136,6 +148,14 @@ class SkillVersionRead(_Model):
     archived: bool
     aliases: list[str]
     artifacts: list[ArtifactRead]
+    fingerprint: str = Field(
+        default="",
+        description="sha256 of the spec's canonical minimal automaton: equal for specs of "
+        "the same language over the same predicates",
+    )
+    warnings: list[RegistrationWarning] = Field(
+        default_factory=list, description="Registration only: what it did not refuse"
+    )
 
 
 class VersionSummaryRead(_Model):
@@ -165,6 +185,29 @@ class SkillPage(_Model):
 
     data: list[SkillRead]
     count: int
+
+
+class SkillMatchRead(_Model):
+    """A version found by meaning, and how its language relates to the asked spec's."""
+
+    name: str
+    version: int
+    spec: str
+    fingerprint: str
+    relation: Literal["equivalent", "implies", "implied_by"]
+    states_searched: int = Field(description="Pairs of states the exact check visited")
+
+
+class SkillSearchPage(SkillPage):
+    """Skills found by meaning (``equivalent_to``, ``implies``): the page of skills having a
+    matching version, and the matching versions themselves (newest first)."""
+
+    spec: str = Field(description="The asked spec, as parsed")
+    world_id: str
+    fingerprint: str = Field(description="The asked spec's language fingerprint")
+    matches: list[SkillMatchRead]
+    scanned: int = Field(description="Versions whose language was decided (``implies``)")
+    truncated: bool = Field(description="More versions exist than ``implies`` scanned")
 
 
 def render(model: BaseModel) -> bytes:
@@ -287,11 +330,27 @@ class ValidationRead(_Model):
 class CompositionCreate(_Model):
     """Body of ``POST /compositions``."""
 
-    formula: str = Field(
+    formula: str | None = Field(
+        default=None,
         min_length=1,
         max_length=4000,
-        description="Skills combined with `&`, `|` and parentheses; `name@3` or `name@alias` pins",
+        description="Skills combined with `&`, `|` and parentheses; `name@3` or `name@alias` "
+        "pins (or give `spec` and `world` instead)",
         examples=["traverse & interrupt", "(phi1 | phi2@3) & avoid@production"],
+    )
+    spec: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=MAX_SPEC_CHARS,
+        description="A TLTL task in place of `formula`: the stored skills of `world` whose "
+        "product has exactly its language are found and composed",
+        examples=["F r & F g & F b"],
+    )
+    world: str | None = Field(
+        default=None,
+        pattern=WORLD_ID_PATTERN,
+        description="The world `spec` is over (an id or a short name such as `grid`)",
+        examples=["grid"],
     )
     method: Method | None = Field(
         default=None, description="How the critics are combined (default `max`)"
@@ -316,6 +375,14 @@ class CompositionCreate(_Model):
         description="Validate the policy once composed: `true`, or validation options "
         "(episodes, seed, threshold, sprt, ...)",
     )
+
+    @model_validator(mode="after")
+    def _formula_or_spec(self) -> CompositionCreate:
+        if (self.formula is None) == (self.spec is None):
+            raise ValueError("give exactly one of formula and spec")
+        if (self.spec is None) != (self.world is None):
+            raise ValueError("spec and world go together")
+        return self
 
 
 class OperandRead(_Model):
@@ -354,6 +421,11 @@ class CompositionRead(_Model):
     created_by: str | None
     created_at: datetime
     updated_at: datetime
+    by_spec: dict[str, Any] | None = Field(
+        default=None,
+        description="Asked for by specification: the spec, world, chosen query and skills, "
+        "and the proof that the product has the spec's language (states searched)",
+    )
 
     @classmethod
     def of_with(cls, c: CompositionInfo, validations: Sequence[ValidationInfo]) -> Self:

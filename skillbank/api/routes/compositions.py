@@ -74,20 +74,37 @@ def create_composition(
     registry: RegistryDep,
     token: WriteAccess,
 ) -> CompositionSubmitted:
-    """Queue the composition of stored skills named by ``formula``; nothing runs here."""
+    """Queue the composition of stored skills named by ``formula``, or of those found for
+    ``spec`` over ``world`` (422 naming each part of the spec no stored skill serves, with the
+    closest stored specs); nothing runs here."""
     # imported on first use: checking options imports torch, which the server starts without
-    from skillbank.api.submit import submit_composition  # noqa: PLC0415
+    from skillbank.api.submit import (  # noqa: PLC0415
+        submit_composition,
+        submit_composition_by_spec,
+    )
 
     validate = {} if body.validate_ is True else body.validate_ or None
-    submission = submit_composition(
-        registry,
-        body.formula,
-        method=body.method,
-        extraction=body.extraction,
-        options=body.options,
-        validate=validate,
-        created_by=principal(token),
-    )
+    if body.spec is not None and body.world is not None:
+        submission, _ = submit_composition_by_spec(
+            registry,
+            body.spec,
+            body.world,
+            method=body.method,
+            extraction=body.extraction,
+            options=body.options,
+            validate=validate,
+            created_by=principal(token),
+        )
+    else:
+        submission = submit_composition(
+            registry,
+            body.formula or "",
+            method=body.method,
+            extraction=body.extraction,
+            options=body.options,
+            validate=validate,
+            created_by=principal(token),
+        )
     if submission.queued or submission.validation is not None:
         wake_executor(request)
     composition = submission.composition
