@@ -15,8 +15,13 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from typing import Any
 
+from skillbank.automata.fspa import ast_text, fspa_of_core
+from skillbank.automata.language import fingerprint_of_document
+from skillbank.automata.serialize import atoms_json, core_outline, fspa_outline
+from skillbank.automata.translate import translate
 from skillbank.errors import ArtifactError, WorldError, close_matches
-from skillbank.skills.bundle import BundleManifest
+from skillbank.skills.bundle import BundleManifest, load_bundle
+from skillbank.spec import Atom, StateSignature, atoms, parse
 
 
 @dataclass(frozen=True)
@@ -37,7 +42,8 @@ def _canonical(doc: Any) -> str:
 
 def world_signature_dict(world_id: str) -> dict[str, Any]:
     """The signature of a world skillbank.sim knows; :class:`WorldError` otherwise."""
-    from skillbank import sim
+    # the worlds import gymnasium; the registry loads without it
+    from skillbank import sim  # noqa: PLC0415
 
     if world_id not in sim.WORLDS:
         matches = close_matches(world_id, sim.WORLDS)
@@ -55,9 +61,6 @@ def admit(manifest: BundleManifest) -> Admission:
 
     Raises :class:`WorldError`, :class:`SpecError` subclasses or :class:`ArtifactError`.
     """
-    from skillbank.automata.language import fingerprint_of_document
-    from skillbank.spec import Atom, StateSignature, atoms, parse
-
     expected = world_signature_dict(manifest.world_id)
     signature = StateSignature.from_dict(manifest.signature)
     if _canonical(signature.to_dict()) != _canonical(expected):
@@ -81,11 +84,6 @@ def check_own_fspa(spec_text: str, fspa: Mapping[str, Any], formula: Any, signat
     canonical document last. So a wrong automaton costs at most a translation, and every
     step is bounded by the current work budget (:mod:`skillbank.budget`).
     """
-    from skillbank.automata.fspa import ast_text, fspa_of_core
-    from skillbank.automata.serialize import atoms_json, core_outline, fspa_outline
-    from skillbank.automata.translate import translate
-    from skillbank.spec import atoms
-
     signature.check(formula)
     atom_formulas = atoms(formula)
     claimed = fspa_outline(fspa)
@@ -122,8 +120,8 @@ def check_usable(
     stored but never used. The refusal names the file (``details["file"]``). ``budget``
     bounds the automaton work (:mod:`skillbank.budget`).
     """
-    from skillbank.skills.bundle import load_bundle
-    from skillbank.skills.skill import skill_from_bundle
+    # it imports torch, needed only to check a bundle
+    from skillbank.skills.skill import skill_from_bundle  # noqa: PLC0415
 
     bundle = load_bundle(source, limits, replay_data=False)  # checked, in bounded memory
     try:

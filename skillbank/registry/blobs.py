@@ -16,6 +16,8 @@ from datetime import timedelta
 from typing import Any, cast
 
 import sqlalchemy as sa
+from sqlalchemy.dialects.postgresql import insert as pg_insert
+from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
 from skillbank.errors import ArtifactError, NotFoundError
@@ -51,14 +53,10 @@ def insert_ignore(session: Session, model: type[Base], values: dict[str, object]
     table = cast(sa.Table, model.__table__)
     dialect = session.get_bind().dialect.name
     if dialect == "postgresql":
-        from sqlalchemy.dialects.postgresql import insert as pg_insert
-
         stmt: sa.Executable = (
             pg_insert(table).values(**values).on_conflict_do_nothing().returning(sa.literal(1))
         )
     elif dialect == "sqlite":
-        from sqlalchemy.dialects.sqlite import insert as sqlite_insert
-
         stmt = (
             sqlite_insert(table).values(**values).on_conflict_do_nothing().returning(sa.literal(1))
         )

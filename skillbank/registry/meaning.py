@@ -40,9 +40,12 @@ from skillbank.automata.language import (
 )
 from skillbank.budget import WorkBudget, within
 from skillbank.errors import ConfigError
+from skillbank.registry import queries
 from skillbank.registry.domain import SkillPage
 from skillbank.registry.models import Skill as SkillRow
 from skillbank.registry.models import SkillVersion as VersionRow
+from skillbank.registry.models import VersionPredicate
+from skillbank.spec import Atom, atoms, parse
 
 if TYPE_CHECKING:
     from skillbank.registry.store import Registry
@@ -126,8 +129,8 @@ def spec_language(world: str, text: str) -> SpecLanguage:
     """Parse ``text`` against ``world``'s signature and translate it (bounded by the current
     work budget): :class:`SpecSyntaxError` with the position, :class:`UnknownPredicateError`,
     :class:`WorldError` for an unknown world."""
-    from skillbank import sim
-    from skillbank.spec import Atom, atoms, parse
+    # the worlds import gymnasium; the registry loads without it
+    from skillbank import sim  # noqa: PLC0415
 
     if len(text) > MAX_SPEC_CHARS:
         raise ConfigError(
@@ -224,8 +227,6 @@ def related_versions(
     ``predicates`` restricts the scan to versions using one of them. Returns the matches, the
     versions scanned and whether more versions exist than were scanned.
     """
-    from skillbank.registry.models import VersionPredicate
-
     wanted = tuple(relations)
     query = (
         sa.select(*COLUMNS)
@@ -289,8 +290,6 @@ def search(
     """Versions of ``world`` whose language equals ``equivalent_to``'s or implies
     ``implies``' (both given: both hold), optionally using predicate ``uses`` and of skills
     named ``prefix*``; the skills holding them, paginated by name."""
-    from skillbank.registry import queries
-
     if (equivalent_to is None) == (implies is None):
         raise ConfigError("give exactly one of equivalent_to and implies")
     text = equivalent_to if equivalent_to is not None else implies or ""
@@ -322,8 +321,6 @@ def search(
 def _filter_names(
     s: Session, version_ids: Sequence[int], uses: str | None, prefix: str | None
 ) -> list[str]:
-    from skillbank.registry.models import VersionPredicate
-
     query = (
         sa.select(SkillRow.name)
         .join(VersionRow, VersionRow.skill_id == SkillRow.id)

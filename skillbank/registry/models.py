@@ -8,6 +8,8 @@ checked against.
 
 from __future__ import annotations
 
+import importlib
+import pkgutil
 from datetime import UTC, datetime
 from typing import Any
 
@@ -246,10 +248,7 @@ def load_models() -> sa.MetaData:
     Later work keeps its tables in sibling modules (``work_models.py``) on the same ``Base``;
     migrations and schema checks need all of them registered.
     """
-    import importlib
-    import pkgutil
-
-    import skillbank.registry as package
+    import skillbank.registry as package  # noqa: PLC0415 (a cycle: the package imports this module)
 
     for module in pkgutil.iter_modules(package.__path__):
         if module.name.endswith("models"):

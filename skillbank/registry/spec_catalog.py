@@ -22,6 +22,7 @@ from skillbank.registry.meaning import (
 )
 from skillbank.registry.models import Skill as SkillRow
 from skillbank.registry.models import SkillVersion as VersionRow
+from skillbank.spec import parse
 
 if TYPE_CHECKING:
     from skillbank.registry.store import Registry
@@ -92,8 +93,8 @@ class RegistryCatalog:
 def plan_by_spec(registry: Registry, spec: str, world: str) -> SpecPlan:
     """Which live skills of ``world``, composed how, have the language of ``spec``
     (:func:`skillbank.compose.by_spec.plan_composition`), within the registry's work limits."""
-    from skillbank import sim
-    from skillbank.spec import parse
+    # the worlds import gymnasium; the registry loads without it
+    from skillbank import sim  # noqa: PLC0415
 
     if len(spec) > MAX_SPEC_CHARS:
         raise ConfigError(

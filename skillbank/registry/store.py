@@ -31,6 +31,7 @@ from typing import Any, NoReturn
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
+from skillbank.automata.language import language_of_document
 from skillbank.bounds import db_int
 from skillbank.budget import WorkBudget, WorkLimits, within
 from skillbank.config import Settings
@@ -171,7 +172,8 @@ class Registry:
 
     def list_worlds(self) -> tuple[World, ...]:
         """Worlds skillbank.sim knows, with those only the database knows after them."""
-        from skillbank import sim
+        # the worlds import gymnasium; the registry loads without it
+        from skillbank import sim  # noqa: PLC0415
 
         known = {
             w: World(w, sim.world_signature(w).to_dict(), i.description)
@@ -369,8 +371,6 @@ class Registry:
         self, s: Session, admission: Admission, name: str, fspa: Any
     ) -> list[Match]:
         """Live versions of other skills of the world whose spec has this one's language."""
-        from skillbank.automata.language import language_of_document
-
         with self.admission_budget():
             return equivalent_versions(
                 s,

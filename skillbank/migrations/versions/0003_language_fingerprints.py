@@ -18,6 +18,8 @@ import sqlalchemy as sa
 from alembic import op
 from sqlalchemy.dialects import postgresql
 
+from skillbank.automata.language import fingerprint_of_document
+
 revision: str = "0003"
 down_revision: str | None = "0002"
 branch_labels: str | Sequence[str] | None = None
@@ -28,8 +30,6 @@ _BATCH = 500
 
 
 def _fill_fingerprints() -> None:
-    from skillbank.automata.language import fingerprint_of_document
-
     bind = op.get_bind()
     versions = sa.table(
         "skill_versions",
