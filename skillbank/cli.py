@@ -94,6 +94,7 @@ class Parser(argparse.ArgumentParser):
         self.on_help(hook)
 
     def format_help(self) -> str:
+        """The help text, after running the hooks that fill it in (once)."""
         hooks, self._on_help = self._on_help, []
         for hook in hooks:
             hook()
@@ -474,6 +475,13 @@ def cmd_token(args: argparse.Namespace) -> int:
 
 
 def _register_builtin(groups: Groups) -> None:
+    _register_serve(groups)
+    _register_db(groups)
+    _register_skill(groups)
+    _register_token(groups)
+
+
+def _register_serve(groups: Groups) -> None:
     top = groups[""]
     serve = top.add_parser("serve", help="run the REST API")
     host = serve.add_argument("--host", help="address to bind")
@@ -506,6 +514,9 @@ def _register_builtin(groups: Groups) -> None:
     _add_db_option(serve)
     serve.set_defaults(func=cmd_serve)
 
+
+def _register_db(groups: Groups) -> None:
+    top = groups[""]
     db = top.add_parser("db", help="database schema and maintenance")
     groups["db"] = db_sub = db.add_subparsers(dest="db_command", required=True, metavar="COMMAND")
     for name, default, text in (
@@ -539,6 +550,9 @@ def _register_builtin(groups: Groups) -> None:
                 ),
             )
 
+
+def _register_skill(groups: Groups) -> None:
+    top = groups[""]
     skill = top.add_parser("skill", help="register, list, show and download skills")
     groups["skill"] = skill_sub = skill.add_subparsers(
         dest="skill_command", required=True, metavar="COMMAND"
@@ -562,6 +576,9 @@ def _register_builtin(groups: Groups) -> None:
         add_client_options(leaf)
         leaf.set_defaults(func=cmd_skill)
 
+
+def _register_token(groups: Groups) -> None:
+    top = groups[""]
     token = top.add_parser("token", help="API tokens (directly on the database)")
     groups["token"] = token_sub = token.add_subparsers(
         dest="token_command", required=True, metavar="COMMAND"

@@ -313,40 +313,12 @@ def cmd_compose(args: argparse.Namespace) -> int:
             world=args.world,
         )
         if submitted.composition.by_spec is not None and not args.quiet and not args.json:
-            chosen = submitted.composition.by_spec
-            proof = chosen["proof"]
-            print(
-                f"{chosen['spec']!r} over {chosen['world']}: {chosen['query']} (same language, "
-                f"{proof['states_searched']} pairs of states searched)",
-                file=sys.stderr,
-            )
+            _tell_choice(submitted.composition.by_spec)
         composition = submitted.composition
-        validation = submitted.validation
         if not args.wait:
             _show(args, composition)
             return EXIT_JOB_FAILED if composition.status == "failed" else 0
-        job = composition.job
-        validation_id = None if validation is None else validation.id
-        if job is not None and job.status not in _DONE:
-            job = _follow(client, job.id, args, "composition")
-        if validation_id is None and job is not None and job.result:
-            validation_id = job.result.get("validation_id")
-        composition = client.get_composition(composition.id)
-        if args.validate and composition.status == "succeeded":
-            if validation_id is None:
-                print(
-                    "note: no validation was queued (the same composition was being composed "
-                    f"without --validate); run `skillbank validate {composition.id}`",
-                    file=sys.stderr,
-                )
-            else:
-                validation = client.get_validation(validation_id)
-                if validation.status not in _DONE:
-                    _follow(client, validation.job.id, args, "validation")
-                validation = client.get_validation(validation_id)
-                composition = client.get_composition(composition.id)
-        else:
-            validation = None
+        composition, validation = _wait_composed(client, args, submitted)
     _show(args, composition)
     if validation is not None and not args.json:
         print(validation_line(validation), file=sys.stderr if args.quiet else sys.stdout)
@@ -355,6 +327,42 @@ def cmd_compose(args: argparse.Namespace) -> int:
     if validation is not None and (validation.status == "failed" or validation.passed is False):
         return EXIT_JOB_FAILED
     return 0
+
+
+def _tell_choice(chosen: Any) -> None:
+    """Say which stored skills a composition by specification chose, and the proof's size."""
+    proof = chosen["proof"]
+    print(
+        f"{chosen['spec']!r} over {chosen['world']}: {chosen['query']} (same language, "
+        f"{proof['states_searched']} pairs of states searched)",
+        file=sys.stderr,
+    )
+
+
+def _wait_composed(client: Any, args: argparse.Namespace, submitted: Any) -> tuple[Any, Any]:
+    """Follow a submitted composition's job, then its validation when one was asked for: the
+    composition and the validation (None without ``--validate``) as they ended."""
+    composition, validation = submitted.composition, submitted.validation
+    job = composition.job
+    validation_id = None if validation is None else validation.id
+    if job is not None and job.status not in _DONE:
+        job = _follow(client, job.id, args, "composition")
+    if validation_id is None and job is not None and job.result:
+        validation_id = job.result.get("validation_id")
+    composition = client.get_composition(composition.id)
+    if not (args.validate and composition.status == "succeeded"):
+        return composition, None
+    if validation_id is None:
+        print(
+            "note: no validation was queued (the same composition was being composed "
+            f"without --validate); run `skillbank validate {composition.id}`",
+            file=sys.stderr,
+        )
+        return composition, None
+    validation = client.get_validation(validation_id)
+    if validation.status not in _DONE:
+        _follow(client, validation.job.id, args, "validation")
+    return client.get_composition(composition.id), client.get_validation(validation_id)
 
 
 def cmd_compositions_list(args: argparse.Namespace) -> int:

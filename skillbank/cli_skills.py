@@ -25,6 +25,7 @@ EXIT_ERROR = 2
 
 
 def register(groups: Groups) -> None:
+    """Add the skill commands (train, export, register, skill ...) to the parser groups."""
     top = groups[""]
     train = top.add_parser("train", help="train a skill and write its bundle")
     train.add_argument("world", help="world id or alias (grid, plates, plates_ee)")
@@ -176,6 +177,7 @@ def cmd_find(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    """``skillbank train``: train a skill for a spec on a world and write its bundle."""
     from skillbank.skills.bundle import save_bundle
     from skillbank.skills.config import config_from_dict
     from skillbank.skills.skill import build_fspa, to_bundle, train_skill
@@ -203,6 +205,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
+    """``skillbank export``: write a bundle for the user's own SB3 model and its spec."""
     from skillbank.skills.export import export_sb3
     from skillbank.skills.skill import build_fspa
 

@@ -60,6 +60,7 @@ class Language:
 
     @property
     def n_states(self) -> int:
+        """Number of states of the complete DFA."""
         return int(self.next.shape[0])
 
     def accepts(self, word: Sequence[int]) -> bool:

@@ -63,6 +63,7 @@ class Candidate:
 
     @property
     def label(self) -> str:
+        """``name@version``."""
         return f"{self.name}@{self.version}"
 
 
@@ -145,6 +146,7 @@ class Proof:
     spec_states: int
 
     def to_dict(self) -> dict[str, Any]:
+        """The proof as JSON (what the composition records)."""
         return {
             "equivalent": self.equivalent,
             "states_searched": self.states_searched,

@@ -63,6 +63,7 @@ class Operand:
 
     @property
     def label(self) -> str:
+        """``skill@version``."""
         return f"{self.skill}@{self.version}"
 
 
@@ -111,6 +112,7 @@ class CompositionOptions:
         self.gpi_config()  # the search's own checks
 
     def gpi_config(self) -> GPIConfig:
+        """The GPI extraction's settings taken from these options."""
         return GPIConfig(
             samples=self.gpi_samples,
             iterations=self.gpi_iterations,
@@ -145,11 +147,15 @@ class CompositionOptions:
         return CompositionOptions(**data)
 
     def to_dict(self) -> dict[str, Any]:
+        """The options as JSON (what a composition stores)."""
         return asdict(self)
 
 
 @dataclass(frozen=True)
 class CompositionOutcome:
+    """What composing produced: the product's summary, the policy zip and its sha256, and the
+    extraction record (with the exact report on a world with a model)."""
+
     product: dict[str, Any]
     policy_zip: bytes
     policy_sha256: str
@@ -291,6 +297,7 @@ def _build_product(skills: Sequence[TrainedSkill], query: Query) -> ProductFSPA:
 
 
 def product_summary(prod: ProductFSPA, query: Query, operands: Sequence[Operand]) -> dict[str, Any]:
+    """The product automaton's figures a composition records (states, finals, trap, parts)."""
     states = range(prod.n_states)
     return {
         "n_components": len(prod.components),

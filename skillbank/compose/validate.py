@@ -99,6 +99,7 @@ class ValidationOptions:
 
     @staticmethod
     def from_dict(data: dict[str, Any] | None) -> ValidationOptions:
+        """Options from JSON; unknown names are refused with close matches."""
         data = dict(data or {})
         known = {f for f in ValidationOptions.__dataclass_fields__}
         unknown = sorted(set(data) - known)
@@ -132,6 +133,7 @@ class ValidationReport:
     trajectories: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
+        """As JSON."""
         return asdict(self)
 
 

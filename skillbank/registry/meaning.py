@@ -97,6 +97,7 @@ class LanguageCache:
         self._lock = threading.Lock()
 
     def get(self, key: str) -> Language | None:
+        """The cached language of fingerprint ``key`` (now the most recently used), if any."""
         with self._lock:
             found = self._items.get(key)
             if found is not None:
@@ -104,10 +105,12 @@ class LanguageCache:
             return found
 
     def clear(self) -> None:
+        """Forget every cached language."""
         with self._lock:
             self._items.clear()
 
     def put(self, key: str, lang: Language) -> None:
+        """Cache ``lang`` under ``key``, dropping the least recently used past the size."""
         with self._lock:
             self._items[key] = lang
             self._items.move_to_end(key)

@@ -104,11 +104,19 @@ class SkillHead(Protocol):
     """What :func:`skills_to_domain` reads of a skill: an ORM row or a row of its columns."""
 
     @property
-    def id(self) -> int: ...
+    def id(self) -> int:
+        """The skill row's key."""
+        ...
+
     @property
-    def name(self) -> str: ...
+    def name(self) -> str:
+        """The skill's name."""
+        ...
+
     @property
-    def created_at(self) -> datetime: ...
+    def created_at(self) -> datetime:
+        """When the skill was first registered."""
+        ...
 
 
 def skills_to_domain(s: Session, rows: Sequence[SkillHead]) -> list[Skill]:

@@ -47,6 +47,7 @@ class RegistryCatalog:
         ]
 
     def equivalent(self, fingerprints: Collection[str]) -> dict[str, list[Candidate]]:
+        """Live versions of the world by fingerprint, for each of ``fingerprints`` (one query)."""
         out: dict[str, list[Candidate]] = {}
         if not fingerprints:
             return out
@@ -68,6 +69,8 @@ class RegistryCatalog:
     def closest(
         self, language: Language, predicates: Sequence[str]
     ) -> list[tuple[Candidate, Literal["implies", "implied_by"]]]:
+        """Live versions over ``predicates`` whose language implies ``language`` or is implied
+        by it: what to point to when no stored skill serves a part of a spec."""
         with self.registry.session() as s:
             matches, _, _ = related_versions(
                 s,
@@ -86,6 +89,7 @@ class RegistryCatalog:
         return out
 
     def fspa(self, candidate: Candidate) -> FSPA:
+        """The stored FSPA of ``candidate``."""
         doc = self.registry.get_version(candidate.name, candidate.version).fspa
         return FSPA.from_json(doc)
 
