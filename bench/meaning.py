@@ -32,7 +32,7 @@ from skillbank.automata import to_fspa
 from skillbank.automata.language import fingerprint_of
 from skillbank.registry import Database, Registry, meaning, migrate, spec_catalog
 from skillbank.registry.blobs import insert_ignore
-from skillbank.registry.models import Skill, SkillVersion, VersionPredicate, World, utcnow
+from skillbank.registry.models import SkillRow, VersionPredicateRow, VersionRow, WorldRow, utcnow
 from skillbank.sim import world_signature
 from skillbank.spec import Atom, atoms, parse
 
@@ -83,7 +83,7 @@ def bulk_register(registry: Registry, texts: list[str], copies: int) -> float:
     sig = world_signature(WORLD)
     now = utcnow()
     with registry.session(write=True) as s:
-        insert_ignore(s, World, {"id": WORLD, "signature": sig.to_dict(), "created_at": now})
+        insert_ignore(s, WorldRow, {"id": WORLD, "signature": sig.to_dict(), "created_at": now})
         skill_rows, version_rows, predicate_rows = [], [], []
         i = 0
         for text in texts:
@@ -108,9 +108,9 @@ def bulk_register(registry: Registry, texts: list[str], copies: int) -> float:
                 )  # fmt: skip
                 predicate_rows.extend({"version_id": i, "predicate": p} for p in names)
         for table, rows in (
-            (Skill, skill_rows),
-            (SkillVersion, version_rows),
-            (VersionPredicate, predicate_rows),
+            (SkillRow, skill_rows),
+            (VersionRow, version_rows),
+            (VersionPredicateRow, predicate_rows),
         ):
             for k in range(0, len(rows), 1000):
                 s.execute(sa.insert(table), rows[k : k + 1000])

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import sqlalchemy as sa
 
-from skillbank.registry.models import Blob, Composition, Job, Skill, SkillVersion
+from skillbank.registry.models import BlobRow, CompositionRow, JobRow, SkillRow, VersionRow
 from skillbank.skills.bundle import SkillBundle, save_bundle
 
 Edit = Callable[[dict[str, bytes]], None]
@@ -30,7 +30,7 @@ def counts(db: Any) -> dict[str, int]:
     with db.session() as s:
         return {
             model.__tablename__: int(s.scalar(sa.select(sa.func.count()).select_from(model)) or 0)
-            for model in (Skill, SkillVersion, Blob, Composition, Job)
+            for model in (SkillRow, VersionRow, BlobRow, CompositionRow, JobRow)
         }
 
 

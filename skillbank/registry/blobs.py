@@ -23,7 +23,7 @@ from sqlalchemy.orm import Session
 from skillbank.errors import ArtifactError, NotFoundError
 from skillbank.registry.db import Database
 from skillbank.registry.domain import BlobInfo, GcReport
-from skillbank.registry.models import Base, Blob, BlobChunk, utcnow
+from skillbank.registry.models import Base, BlobChunkRow, BlobRow, utcnow
 
 logger = logging.getLogger(__name__)
 
@@ -76,7 +76,7 @@ class BlobStore:
     def exists(self, sha256: str) -> bool:
         """Whether the blob is stored."""
         with self.db.session() as s:
-            return s.get(Blob, sha256) is not None
+            return s.get(BlobRow, sha256) is not None
 
     def put(self, sha256: str, size: int, crc32: int, chunks: Iterable[bytes]) -> bool:
         """Store the bytes of ``chunks`` as blob ``sha256``; False if it was already stored.
@@ -96,8 +96,10 @@ class BlobStore:
                 "created_at": now,
                 "touched_at": now,
             }
-            while not insert_ignore(s, Blob, row):
-                touch = sa.update(Blob).where(Blob.sha256 == sha256).values(touched_at=utcnow())
+            while not insert_ignore(s, BlobRow, row):
+                touch = (
+                    sa.update(BlobRow).where(BlobRow.sha256 == sha256).values(touched_at=utcnow())
+                )
                 if _rowcount(s.execute(touch)) == 1:
                     return False
                 # discarded since the insert saw it (PostgreSQL, read committed): insert it
@@ -107,7 +109,7 @@ class BlobStore:
                 crc = zlib.crc32(piece, crc)
                 total += len(piece)
                 s.execute(
-                    sa.insert(BlobChunk).values(
+                    sa.insert(BlobChunkRow).values(
                         blob_sha256=sha256,
                         seq=seq,
                         digest=hashlib.sha256(piece).hexdigest(),
@@ -128,20 +130,20 @@ class BlobStore:
         A put of the same content meanwhile touches the blob, which keeps it; a put after the
         delete stores it again (see :meth:`put`).
         """
-        conditions = [Blob.sha256.in_(list(sha256s)), Blob.touched_at == Blob.created_at]
+        conditions = [BlobRow.sha256.in_(list(sha256s)), BlobRow.touched_at == BlobRow.created_at]
         conditions += self._unreferenced()
         with self.db.session(write=True) as s:
-            doomed = s.execute(sa.select(Blob.sha256).where(*conditions)).scalars().all()
+            doomed = s.execute(sa.select(BlobRow.sha256).where(*conditions)).scalars().all()
             for sha in doomed:
-                s.execute(sa.delete(BlobChunk).where(BlobChunk.blob_sha256 == sha))
-                s.execute(sa.delete(Blob).where(Blob.sha256 == sha))
+                s.execute(sa.delete(BlobChunkRow).where(BlobChunkRow.blob_sha256 == sha))
+                s.execute(sa.delete(BlobRow).where(BlobRow.sha256 == sha))
         logger.info("discarded %d new blob(s) of a refused registration", len(doomed))
         return len(doomed)
 
     def info(self, sha256: str) -> BlobInfo:
         """Size, CRC and chunking of a stored blob."""
         with self.db.session() as s:
-            blob = s.get(Blob, sha256)
+            blob = s.get(BlobRow, sha256)
             if blob is None:
                 raise NotFoundError(f"no blob {sha256}")
             return BlobInfo(blob.sha256, blob.size, blob.crc32, blob.chunk_size, blob.n_chunks)
@@ -158,8 +160,8 @@ class BlobStore:
                 found = cur.fetchone()
         else:
             found = s.execute(
-                sa.select(BlobChunk.data, BlobChunk.digest).where(
-                    BlobChunk.blob_sha256 == sha256, BlobChunk.seq == seq
+                sa.select(BlobChunkRow.data, BlobChunkRow.digest).where(
+                    BlobChunkRow.blob_sha256 == sha256, BlobChunkRow.seq == seq
                 )
             ).one_or_none()
         return None if found is None else (bytes(found[0]), str(found[1]))
@@ -211,29 +213,29 @@ class BlobStore:
         inspector = sa.inspect(self.db.engine)
         pairs: list[tuple[str, str]] = []
         for table in inspector.get_table_names():
-            if table == BlobChunk.__tablename__:
+            if table == BlobChunkRow.__tablename__:
                 continue
             for fk in inspector.get_foreign_keys(table):
-                if fk["referred_table"] == Blob.__tablename__:
+                if fk["referred_table"] == BlobRow.__tablename__:
                     pairs += [(table, c) for c in fk["constrained_columns"]]
         return pairs
 
     def _unreferenced(self) -> list[sa.ColumnElement[bool]]:
         """Conditions that no row of any table referring to blobs names the blob."""
         return [
-            Blob.sha256.not_in(sa.select(sa.column(column)).select_from(sa.table(table)))
+            BlobRow.sha256.not_in(sa.select(sa.column(column)).select_from(sa.table(table)))
             for table, column in self._referencing()
         ]
 
     def gc(self, grace_seconds: float = 3600.0) -> GcReport:
         """Delete blobs nothing refers to and not touched in the last ``grace_seconds``."""
         cutoff = utcnow() - timedelta(seconds=grace_seconds)
-        conditions = [Blob.touched_at < cutoff, *self._unreferenced()]
+        conditions = [BlobRow.touched_at < cutoff, *self._unreferenced()]
         with self.db.session(write=True) as s:
-            rows = s.execute(sa.select(Blob.sha256, Blob.size).where(*conditions)).all()
+            rows = s.execute(sa.select(BlobRow.sha256, BlobRow.size).where(*conditions)).all()
             for sha, _ in rows:
-                s.execute(sa.delete(BlobChunk).where(BlobChunk.blob_sha256 == sha))
-                s.execute(sa.delete(Blob).where(Blob.sha256 == sha))
+                s.execute(sa.delete(BlobChunkRow).where(BlobChunkRow.blob_sha256 == sha))
+                s.execute(sa.delete(BlobRow).where(BlobRow.sha256 == sha))
         removed = sum(size for _, size in rows)
         logger.info("gc removed %d blobs (%d bytes)", len(rows), removed)
         return GcReport(blobs_removed=len(rows), bytes_removed=removed)

@@ -32,12 +32,17 @@ from sqlalchemy.orm import Session
 from skillbank.errors import ConflictError, JobError, NotFoundError
 from skillbank.registry.blobs import insert_ignore
 from skillbank.registry.jobs import JobInfo, JobStore, job_to_domain
-from skillbank.registry.models import Composition, CompositionOperand, Job, utcnow
-from skillbank.registry.models import Skill as SkillRow
-from skillbank.registry.models import SkillVersion as VersionRow
+from skillbank.registry.models import (
+    CompositionOperandRow,
+    CompositionRow,
+    JobRow,
+    SkillRow,
+    VersionRow,
+    utcnow,
+)
 from skillbank.registry.queries import aware
 from skillbank.registry.store import Registry
-from skillbank.registry.work_models import CompositionArtifact, CompositionJob
+from skillbank.registry.work_models import CompositionArtifactRow, CompositionJobRow
 
 logger = logging.getLogger(__name__)
 
@@ -101,53 +106,53 @@ def canonical_key(pinned_formula: str, method: str, options: Mapping[str, Any]) 
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def _effective(row: Composition, job: JobInfo | None) -> tuple[str, str | None]:
+def _effective(row: CompositionRow, job: JobInfo | None) -> tuple[str, str | None]:
     if row.status == "succeeded" or job is None:
         return row.status, row.error
     return job.status, job.error if job.status == "failed" else None
 
 
-def composition_to_domain(s: Session, row: Composition) -> CompositionInfo:
+def composition_to_domain(s: Session, row: CompositionRow) -> CompositionInfo:
     """A composition row with its operands, newest job and policy, as a frozen value."""
     return compositions_to_domain(s, [row])[0]
 
 
-def compositions_to_domain(s: Session, rows: Sequence[Composition]) -> list[CompositionInfo]:
+def compositions_to_domain(s: Session, rows: Sequence[CompositionRow]) -> list[CompositionInfo]:
     """:func:`composition_to_domain` of many rows with three queries in all, not per row."""
     ids = [r.id for r in rows]
     if not ids:
         return []
-    jobs: dict[str, Job] = {}
+    jobs: dict[str, JobRow] = {}
     job_rows = s.execute(
-        sa.select(CompositionJob.composition_id, Job)
-        .join(Job, CompositionJob.job_id == Job.id)
-        .where(CompositionJob.composition_id.in_(ids))
-        .order_by(Job.created_at.desc(), Job.id.desc())
+        sa.select(CompositionJobRow.composition_id, JobRow)
+        .join(JobRow, CompositionJobRow.job_id == JobRow.id)
+        .where(CompositionJobRow.composition_id.in_(ids))
+        .order_by(JobRow.created_at.desc(), JobRow.id.desc())
     ).all()
     for composition_id, newest in job_rows:
         jobs.setdefault(str(composition_id), newest)  # the first is the newest
     operands: dict[str, list[OperandInfo]] = {i: [] for i in ids}
     operand_rows = s.execute(
         sa.select(
-            CompositionOperand.composition_id,
-            CompositionOperand.position,
+            CompositionOperandRow.composition_id,
+            CompositionOperandRow.position,
             SkillRow.name,
             VersionRow.version,
             VersionRow.id,
         )
-        .join(VersionRow, VersionRow.id == CompositionOperand.version_id)
+        .join(VersionRow, VersionRow.id == CompositionOperandRow.version_id)
         .join(SkillRow, SkillRow.id == VersionRow.skill_id)
-        .where(CompositionOperand.composition_id.in_(ids))
-        .order_by(CompositionOperand.composition_id, CompositionOperand.position)
+        .where(CompositionOperandRow.composition_id.in_(ids))
+        .order_by(CompositionOperandRow.composition_id, CompositionOperandRow.position)
     ).all()
     for c, p, n, v, i in operand_rows:
         operands[str(c)].append(OperandInfo(int(p), str(n), int(v), int(i)))
     artifacts = {
         a.composition_id: a
         for a in s.execute(
-            sa.select(CompositionArtifact).where(
-                CompositionArtifact.composition_id.in_(ids),
-                CompositionArtifact.role == POLICY_ROLE,
+            sa.select(CompositionArtifactRow).where(
+                CompositionArtifactRow.composition_id.in_(ids),
+                CompositionArtifactRow.role == POLICY_ROLE,
             )
         ).scalars()
     }
@@ -193,8 +198,8 @@ class CompositionStore:
         self.db = registry.db
         self.jobs = JobStore(registry.db)
 
-    def _row(self, s: Session, composition_id: str) -> Composition:
-        row = s.get(Composition, composition_id)
+    def _row(self, s: Session, composition_id: str) -> CompositionRow:
+        row = s.get(CompositionRow, composition_id)
         if row is None:
             raise NotFoundError(f"no composition {composition_id!r}", composition_id=composition_id)
         return row
@@ -256,15 +261,15 @@ class CompositionStore:
                 "updated_at": now,
                 "by_spec": None if by_spec is None else dict(by_spec),
             }
-            inserted = insert_ignore(s, Composition, values)
-            existing = sa.select(Composition).where(Composition.canonical_key == key)
+            inserted = insert_ignore(s, CompositionRow, values)
+            existing = sa.select(CompositionRow).where(CompositionRow.canonical_key == key)
             if not self.db.is_sqlite:
                 # two requests retrying the same failed composition queue one job, not two
                 existing = existing.with_for_update()
             row = s.execute(existing).scalar_one()
             if inserted:
                 s.add_all(
-                    CompositionOperand(composition_id=row.id, position=i, version_id=v)
+                    CompositionOperandRow(composition_id=row.id, position=i, version_id=v)
                     for i, v in enumerate(version_ids)
                 )
             else:
@@ -279,9 +284,9 @@ class CompositionStore:
             s.flush()
             return composition_to_domain(s, row), True
 
-    def _queue(self, s: Session, composition_id: str, payload: Mapping[str, Any]) -> Job:
+    def _queue(self, s: Session, composition_id: str, payload: Mapping[str, Any]) -> JobRow:
         job = JobStore.add(s, COMPOSITION_JOB, {**payload, "composition_id": composition_id})
-        s.add(CompositionJob(job_id=job.id, composition_id=composition_id, created_at=utcnow()))
+        s.add(CompositionJobRow(job_id=job.id, composition_id=composition_id, created_at=utcnow()))
         return job
 
     def get(self, composition_id: str) -> CompositionInfo:
@@ -292,10 +297,10 @@ class CompositionStore:
     def list(self, *, offset: int = 0, limit: int = 50) -> tuple[tuple[CompositionInfo, ...], int]:
         """Compositions, newest first, and their total count."""
         with self.db.session() as s:
-            count = s.execute(sa.select(sa.func.count()).select_from(Composition)).scalar_one()
+            count = s.execute(sa.select(sa.func.count()).select_from(CompositionRow)).scalar_one()
             rows = s.execute(
-                sa.select(Composition)
-                .order_by(Composition.created_at.desc(), Composition.id)
+                sa.select(CompositionRow)
+                .order_by(CompositionRow.created_at.desc(), CompositionRow.id)
                 .offset(offset)
                 .limit(limit)
             ).scalars()
@@ -327,10 +332,10 @@ class CompositionStore:
         now = utcnow()
         with self.db.session(write=True) as s:
             row = self._row(s, composition_id)
-            existing = s.get(CompositionArtifact, (composition_id, POLICY_ROLE))
+            existing = s.get(CompositionArtifactRow, (composition_id, POLICY_ROLE))
             if existing is None:
                 s.add(
-                    CompositionArtifact(
+                    CompositionArtifactRow(
                         composition_id=composition_id,
                         role=POLICY_ROLE,
                         filename=POLICY_FILE,

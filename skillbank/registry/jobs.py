@@ -27,7 +27,7 @@ from sqlalchemy.orm import Session
 
 from skillbank.errors import ConfigError, NotFoundError, close_matches
 from skillbank.registry.db import Database
-from skillbank.registry.models import JOB_STATUSES, Job, utcnow
+from skillbank.registry.models import JOB_STATUSES, JobRow, utcnow
 from skillbank.registry.queries import aware
 
 logger = logging.getLogger(__name__)
@@ -67,7 +67,7 @@ def _opt(ts: datetime | None) -> datetime | None:
     return None if ts is None else aware(ts)
 
 
-def job_to_domain(row: Job) -> JobInfo:
+def job_to_domain(row: JobRow) -> JobInfo:
     """A job row as a frozen value."""
     return JobInfo(
         id=row.id,
@@ -98,7 +98,7 @@ def _rowcount(result: sa.Result[Any]) -> int:
 
 
 def _running_by(job_id: str, worker_id: str) -> sa.ColumnElement[bool]:
-    return sa.and_(Job.id == job_id, Job.status == "running", Job.worker_id == worker_id)
+    return sa.and_(JobRow.id == job_id, JobRow.status == "running", JobRow.worker_id == worker_id)
 
 
 class JobStore:
@@ -110,12 +110,12 @@ class JobStore:
     # -- creation and reads ---------------------------------------------------------------
 
     @staticmethod
-    def add(session: Session, kind: str, payload: Mapping[str, Any]) -> Job:
+    def add(session: Session, kind: str, payload: Mapping[str, Any]) -> JobRow:
         """Insert a queued job in the caller's transaction (so it commits with related rows)."""
         if not kind or len(kind) > 32:
             raise ConfigError(f"job kind must be 1 to 32 characters, got {kind!r}")
         now = utcnow()
-        row = Job(
+        row = JobRow(
             id=str(uuid.uuid4()),
             kind=kind,
             status="queued",
@@ -137,7 +137,7 @@ class JobStore:
     def get(self, job_id: str) -> JobInfo:
         """A job by id; :class:`NotFoundError` otherwise."""
         with self.db.session() as s:
-            row = s.get(Job, job_id)
+            row = s.get(JobRow, job_id)
             if row is None:
                 raise NotFoundError(f"no job {job_id!r}", job_id=job_id)
             return job_to_domain(row)
@@ -154,18 +154,23 @@ class JobStore:
         if status is not None and status not in JOB_STATUSES:
             hint = close_matches(status, JOB_STATUSES)
             raise ConfigError(f"unknown job status {status!r}", close_matches=hint)
-        query = sa.select(Job).order_by(Job.created_at.desc(), Job.id).offset(offset).limit(limit)
+        query = (
+            sa.select(JobRow)
+            .order_by(JobRow.created_at.desc(), JobRow.id)
+            .offset(offset)
+            .limit(limit)
+        )
         if status is not None:
-            query = query.where(Job.status == status)
+            query = query.where(JobRow.status == status)
         if kind is not None:
-            query = query.where(Job.kind == kind)
+            query = query.where(JobRow.kind == kind)
         with self.db.session() as s:
             return tuple(job_to_domain(r) for r in s.execute(query).scalars())
 
     def count(self, status: str) -> int:
         """How many jobs have ``status``."""
         with self.db.session() as s:
-            query = sa.select(sa.func.count()).select_from(Job).where(Job.status == status)
+            query = sa.select(sa.func.count()).select_from(JobRow).where(JobRow.status == status)
             return int(s.execute(query).scalar_one())
 
     # -- the worker's side ----------------------------------------------------------------
@@ -175,10 +180,10 @@ class JobStore:
 
         Two claimers never get the same job: see the module docstring.
         """
-        candidate = sa.select(Job.id).where(Job.status == "queued")
+        candidate = sa.select(JobRow.id).where(JobRow.status == "queued")
         if kinds is not None:
-            candidate = candidate.where(Job.kind.in_(list(kinds)))
-        candidate = candidate.order_by(Job.created_at, Job.id).limit(1)
+            candidate = candidate.where(JobRow.kind.in_(list(kinds)))
+        candidate = candidate.order_by(JobRow.created_at, JobRow.id).limit(1)
         # an idle poll only reads: on SQLite a write transaction would take the database lock
         with self.db.session() as s:
             if s.execute(candidate).first() is None:
@@ -191,8 +196,8 @@ class JobStore:
                 return None
             now = utcnow()
             updated = s.execute(
-                sa.update(Job)
-                .where(Job.id == job_id, Job.status == "queued")
+                sa.update(JobRow)
+                .where(JobRow.id == job_id, JobRow.status == "queued")
                 .values(
                     status="running",
                     worker_id=worker_id,
@@ -205,7 +210,7 @@ class JobStore:
             )
             if _rowcount(updated) != 1:  # taken meanwhile (cannot happen under the locks above)
                 return None
-            row = s.get(Job, job_id, populate_existing=True)
+            row = s.get(JobRow, job_id, populate_existing=True)
             return None if row is None else job_to_domain(row)
 
     def heartbeat(
@@ -225,7 +230,7 @@ class JobStore:
             values["message"] = message[:_MAX_MESSAGE]
         with self.db.session(write=True) as s:
             result = s.execute(
-                sa.update(Job).where(_running_by(job_id, worker_id)).values(**values)
+                sa.update(JobRow).where(_running_by(job_id, worker_id)).values(**values)
             )
             return _rowcount(result) == 1
 
@@ -238,13 +243,13 @@ class JobStore:
     ) -> bool:
         now = utcnow()
         condition = (
-            sa.and_(Job.id == job_id, Job.status.in_(("queued", "running")))
+            sa.and_(JobRow.id == job_id, JobRow.status.in_(("queued", "running")))
             if worker_id is None
             else _running_by(job_id, worker_id)
         )
         with self.db.session(write=True) as s:
             result = s.execute(
-                sa.update(Job)
+                sa.update(JobRow)
                 .where(condition, *extra)
                 .values(finished_at=now, updated_at=now, heartbeat_at=now, **values)
             )
@@ -269,9 +274,9 @@ class JobStore:
 
     def running(self, worker_prefix: str | None = None) -> tuple[JobInfo, ...]:
         """Running jobs (of workers whose id starts with ``worker_prefix``)."""
-        query = sa.select(Job).where(Job.status == "running").order_by(Job.started_at)
+        query = sa.select(JobRow).where(JobRow.status == "running").order_by(JobRow.started_at)
         if worker_prefix is not None:
-            query = query.where(Job.worker_id.startswith(worker_prefix, autoescape=True))
+            query = query.where(JobRow.worker_id.startswith(worker_prefix, autoescape=True))
         with self.db.session() as s:
             return tuple(job_to_domain(r) for r in s.execute(query).scalars())
 
@@ -293,13 +298,13 @@ class JobStore:
         first beat is recovered too.
         """
         cutoff = utcnow() - timedelta(seconds=stale_after_s)
-        query = sa.select(Job).where(Job.status == "running", Job.heartbeat_at < cutoff)
+        query = sa.select(JobRow).where(JobRow.status == "running", JobRow.heartbeat_at < cutoff)
         with self.db.session() as s:
             stale = [job_to_domain(r) for r in s.execute(query).scalars()]
         lost = []
         for job in stale:
             reason = f"no heartbeat for more than {stale_after_s:g} s from {job.worker_id}"
             # the beat must still be stale when the job is failed (a late beat saves it)
-            if self.mark_lost(job, reason, Job.heartbeat_at < cutoff):
+            if self.mark_lost(job, reason, JobRow.heartbeat_at < cutoff):
                 lost.append(self.get(job.id))
         return tuple(lost)

@@ -42,9 +42,7 @@ from skillbank.budget import WorkBudget, within
 from skillbank.errors import ConfigError
 from skillbank.registry import queries
 from skillbank.registry.domain import SkillPage
-from skillbank.registry.models import Skill as SkillRow
-from skillbank.registry.models import SkillVersion as VersionRow
-from skillbank.registry.models import VersionPredicate
+from skillbank.registry.models import SkillRow, VersionPredicateRow, VersionRow
 from skillbank.spec import Atom, atoms, parse
 
 if TYPE_CHECKING:
@@ -241,8 +239,8 @@ def related_versions(
     if predicates is not None:
         query = query.where(
             sa.exists().where(
-                VersionPredicate.version_id == VersionRow.id,
-                VersionPredicate.predicate.in_(list(predicates)),
+                VersionPredicateRow.version_id == VersionRow.id,
+                VersionPredicateRow.predicate.in_(list(predicates)),
             )
         )
     rows = s.execute(query).all()
@@ -332,7 +330,8 @@ def _filter_names(
     if uses is not None:
         query = query.where(
             sa.exists().where(
-                VersionPredicate.version_id == VersionRow.id, VersionPredicate.predicate == uses
+                VersionPredicateRow.version_id == VersionRow.id,
+                VersionPredicateRow.predicate == uses,
             )
         )
     if prefix:

@@ -40,7 +40,7 @@ class Base(DeclarativeBase):
     metadata = sa.MetaData(naming_convention=NAMING_CONVENTION)
 
 
-class World(Base):
+class WorldRow(Base):
     """A world skills are trained in, with the state signature specs are checked against."""
 
     __tablename__ = "worlds"
@@ -49,7 +49,7 @@ class World(Base):
     created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
 
 
-class Skill(Base):
+class SkillRow(Base):
     """A skill name; ``next_version`` is the per-name counter versions are drawn from."""
 
     __tablename__ = "skills"
@@ -59,7 +59,7 @@ class Skill(Base):
     created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
 
 
-class SkillVersion(Base):
+class VersionRow(Base):
     """One immutable registered version of a skill."""
 
     __tablename__ = "skill_versions"
@@ -96,7 +96,7 @@ class SkillVersion(Base):
     fingerprint: Mapped[str] = mapped_column(sa.String(64))
 
 
-class VersionPredicate(Base):
+class VersionPredicateRow(Base):
     """A predicate a version's spec uses (for ``GET /skills?predicate=``)."""
 
     __tablename__ = "version_predicates"
@@ -106,7 +106,7 @@ class VersionPredicate(Base):
     predicate: Mapped[str] = mapped_column(sa.String(128), primary_key=True, index=True)
 
 
-class Alias(Base):
+class AliasRow(Base):
     """A user-set name for a version of a skill (``latest`` is implicit, never stored)."""
 
     __tablename__ = "aliases"
@@ -118,7 +118,7 @@ class Alias(Base):
     updated_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
 
 
-class Tag(Base):
+class TagRow(Base):
     """A key/value tag on a version."""
 
     __tablename__ = "tags"
@@ -129,7 +129,7 @@ class Tag(Base):
     value: Mapped[str] = mapped_column(sa.String(256))
 
 
-class Blob(Base):
+class BlobRow(Base):
     """Content-addressed bytes; the content lives in :class:`BlobChunk` rows."""
 
     __tablename__ = "blobs"
@@ -143,7 +143,7 @@ class Blob(Base):
     touched_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
 
 
-class BlobChunk(Base):
+class BlobChunkRow(Base):
     """Chunk ``seq`` of a blob, with its own sha256 so that partial reads are checked too."""
 
     __tablename__ = "blob_chunks"
@@ -155,7 +155,7 @@ class BlobChunk(Base):
     data: Mapped[bytes] = mapped_column(sa.LargeBinary)
 
 
-class VersionArtifact(Base):
+class VersionArtifactRow(Base):
     """The file ``filename`` of a version's bundle is the blob ``blob_sha256``."""
 
     __tablename__ = "version_artifacts"
@@ -169,7 +169,7 @@ class VersionArtifact(Base):
     )
 
 
-class Token(Base):
+class TokenRow(Base):
     """An API token, stored as the sha256 of its secret."""
 
     __tablename__ = "tokens"
@@ -181,7 +181,7 @@ class Token(Base):
     revoked: Mapped[bool] = mapped_column(sa.Boolean, default=False)
 
 
-class Composition(Base):
+class CompositionRow(Base):
     """A composition query over skill versions and what was computed for it."""
 
     __tablename__ = "compositions"
@@ -202,7 +202,7 @@ class Composition(Base):
     updated_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
 
 
-class CompositionOperand(Base):
+class CompositionOperandRow(Base):
     """Operand ``position`` of a composition is a skill version."""
 
     __tablename__ = "composition_operands"
@@ -215,7 +215,7 @@ class CompositionOperand(Base):
     )
 
 
-class Job(Base):
+class JobRow(Base):
     """Background work (training, extraction, validation) and its progress."""
 
     __tablename__ = "jobs"

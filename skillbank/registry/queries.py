@@ -11,9 +11,14 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from skillbank.registry.domain import Artifact, Skill, SkillVersion, VersionSummary
-from skillbank.registry.models import Alias, Blob, VersionArtifact, VersionPredicate
-from skillbank.registry.models import Skill as SkillRow
-from skillbank.registry.models import SkillVersion as VersionRow
+from skillbank.registry.models import (
+    AliasRow,
+    BlobRow,
+    SkillRow,
+    VersionArtifactRow,
+    VersionPredicateRow,
+    VersionRow,
+)
 
 
 def aware(ts: datetime) -> datetime:
@@ -24,20 +29,24 @@ def aware(ts: datetime) -> datetime:
 def version_to_domain(s: Session, row: VersionRow, name: str) -> SkillVersion:
     """A version row, with its aliases, predicates and artifacts, as a frozen value."""
     aliases = s.execute(
-        sa.select(Alias.alias).where(Alias.version_id == row.id).order_by(Alias.alias)
+        sa.select(AliasRow.alias).where(AliasRow.version_id == row.id).order_by(AliasRow.alias)
     ).scalars()
     predicates = s.execute(
-        sa.select(VersionPredicate.predicate)
-        .where(VersionPredicate.version_id == row.id)
-        .order_by(VersionPredicate.predicate)
+        sa.select(VersionPredicateRow.predicate)
+        .where(VersionPredicateRow.version_id == row.id)
+        .order_by(VersionPredicateRow.predicate)
     ).scalars()
     artifacts = s.execute(
         sa.select(
-            VersionArtifact.role, VersionArtifact.filename, Blob.sha256, Blob.size, Blob.crc32
+            VersionArtifactRow.role,
+            VersionArtifactRow.filename,
+            BlobRow.sha256,
+            BlobRow.size,
+            BlobRow.crc32,
         )
-        .join(Blob, Blob.sha256 == VersionArtifact.blob_sha256)
-        .where(VersionArtifact.version_id == row.id)
-        .order_by(VersionArtifact.filename)
+        .join(BlobRow, BlobRow.sha256 == VersionArtifactRow.blob_sha256)
+        .where(VersionArtifactRow.version_id == row.id)
+        .order_by(VersionArtifactRow.filename)
     ).all()
     return SkillVersion(
         name=name,
@@ -88,9 +97,9 @@ _SUMMARIES_OF = (
     .order_by(VersionRow.version)
 )
 _ALIASES_OF = (
-    sa.select(Alias.skill_id, Alias.alias, VersionRow.version)
-    .join(VersionRow, VersionRow.id == Alias.version_id)
-    .where(Alias.skill_id.in_(sa.bindparam("ids", expanding=True)))
+    sa.select(AliasRow.skill_id, AliasRow.alias, VersionRow.version)
+    .join(VersionRow, VersionRow.id == AliasRow.version_id)
+    .where(AliasRow.skill_id.in_(sa.bindparam("ids", expanding=True)))
 )
 #: A skill row by its name (parameter ``name``).
 SKILL_BY_NAME = sa.select(SkillRow).where(SkillRow.name == sa.bindparam("name"))
@@ -177,8 +186,8 @@ def filter_skills(
         conditions.append(
             sa.exists().where(
                 VersionRow.skill_id == SkillRow.id,
-                VersionPredicate.version_id == VersionRow.id,
-                VersionPredicate.predicate == predicate,
+                VersionPredicateRow.version_id == VersionRow.id,
+                VersionPredicateRow.predicate == predicate,
             )
         )
     count = s.execute(

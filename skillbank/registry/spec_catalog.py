@@ -20,8 +20,7 @@ from skillbank.registry.meaning import (
     search_budget,
     stored_languages,
 )
-from skillbank.registry.models import Skill as SkillRow
-from skillbank.registry.models import SkillVersion as VersionRow
+from skillbank.registry.models import SkillRow, VersionRow
 from skillbank.spec import parse
 
 if TYPE_CHECKING:

@@ -49,15 +49,15 @@ from skillbank.registry.db import Database
 from skillbank.registry.domain import GcReport, Skill, SkillPage, SkillVersion, World
 from skillbank.registry.meaning import Match, equivalent_versions
 from skillbank.registry.models import (
-    Alias,
-    CompositionOperand,
-    VersionArtifact,
-    VersionPredicate,
+    AliasRow,
+    CompositionOperandRow,
+    SkillRow,
+    VersionArtifactRow,
+    VersionPredicateRow,
+    VersionRow,
+    WorldRow,
     utcnow,
 )
-from skillbank.registry.models import Skill as SkillRow
-from skillbank.registry.models import SkillVersion as VersionRow
-from skillbank.registry.models import World as WorldRow
 from skillbank.registry.scratch import ScratchDir, default_temp_dir, temp_dir_of
 from skillbank.skills.bundle import (
     MANIFEST_FILE,
@@ -350,10 +350,10 @@ class Registry:
             s.add(row)
             s.flush()
             s.add_all(
-                VersionPredicate(version_id=row.id, predicate=p) for p in admission.predicates
+                VersionPredicateRow(version_id=row.id, predicate=p) for p in admission.predicates
             )
             s.add_all(
-                VersionArtifact(
+                VersionArtifactRow(
                     version_id=row.id, role=_role(f.name), filename=f.name, blob_sha256=f.sha256
                 )
                 for f in verified.files
@@ -427,14 +427,16 @@ class Registry:
         elif ref_text.isascii() and ref_text.isdigit():
             query = query.where(VersionRow.version == db_int(ref_text, "version number"))
         else:
-            alias = sa.select(Alias.version_id).where(
-                Alias.skill_id == skill.id, Alias.alias == ref_text
+            alias = sa.select(AliasRow.version_id).where(
+                AliasRow.skill_id == skill.id, AliasRow.alias == ref_text
             )
             query = query.where(VersionRow.id.in_(alias.scalar_subquery()))
         row = s.execute(query).scalar_one_or_none()
         if row is None:
             aliases = (
-                s.execute(sa.select(Alias.alias).where(Alias.skill_id == skill.id)).scalars().all()
+                s.execute(sa.select(AliasRow.alias).where(AliasRow.skill_id == skill.id))
+                .scalars()
+                .all()
             )
             numbers = (
                 s.execute(sa.select(VersionRow.version).where(VersionRow.skill_id == skill.id))
@@ -464,9 +466,11 @@ class Registry:
             raise ConflictError(f"alias {alias!r} is reserved", alias=alias)
         with self.db.session(write=True) as s:
             skill, row = self._version_row(s, name, ref)
-            existing = s.get(Alias, (skill.id, alias))
+            existing = s.get(AliasRow, (skill.id, alias))
             if existing is None:
-                s.add(Alias(skill_id=skill.id, alias=alias, version_id=row.id, updated_at=utcnow()))
+                s.add(
+                    AliasRow(skill_id=skill.id, alias=alias, version_id=row.id, updated_at=utcnow())
+                )
             else:
                 existing.version_id, existing.updated_at = row.id, utcnow()
             s.flush()
@@ -481,8 +485,8 @@ class Registry:
             s.execute(sa.select(VersionRow.id).where(VersionRow.id == row.id).with_for_update())
             users = (
                 s.execute(
-                    sa.select(CompositionOperand.composition_id).where(
-                        CompositionOperand.version_id == row.id
+                    sa.select(CompositionOperandRow.composition_id).where(
+                        CompositionOperandRow.version_id == row.id
                     )
                 )
                 .scalars()

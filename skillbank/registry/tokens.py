@@ -11,7 +11,7 @@ import sqlalchemy as sa
 from skillbank.errors import AuthError, ConfigError, NotFoundError
 from skillbank.registry.db import Database
 from skillbank.registry.domain import SCOPES, TokenInfo
-from skillbank.registry.models import Token, utcnow
+from skillbank.registry.models import TokenRow, utcnow
 
 TOKEN_PREFIX = "sbk_"
 
@@ -21,7 +21,7 @@ def hash_token(secret: str) -> str:
     return hashlib.sha256(secret.encode("utf-8")).hexdigest()
 
 
-def _info(row: Token) -> TokenInfo:
+def _info(row: TokenRow) -> TokenInfo:
     return TokenInfo(row.id, row.name, frozenset(row.scopes.split()), row.created_at)
 
 
@@ -33,7 +33,7 @@ def create_token(db: Database, scopes: Iterable[str], name: str = "") -> tuple[s
         raise ConfigError(f"scopes must be among {list(SCOPES)}, got {wanted}", scopes=wanted)
     secret = TOKEN_PREFIX + secrets.token_urlsafe(32)
     with db.session(write=True) as s:
-        row = Token(
+        row = TokenRow(
             name=name, token_hash=hash_token(secret), scopes=" ".join(wanted), created_at=utcnow()
         )
         s.add(row)
@@ -45,7 +45,7 @@ def authenticate(db: Database, secret: str) -> TokenInfo:
     """The token a secret belongs to; :class:`AuthError` if unknown or revoked."""
     with db.session() as s:
         row = s.execute(
-            sa.select(Token).where(Token.token_hash == hash_token(secret), ~Token.revoked)
+            sa.select(TokenRow).where(TokenRow.token_hash == hash_token(secret), ~TokenRow.revoked)
         ).scalar_one_or_none()
         if row is None:
             raise AuthError("invalid or revoked token")
@@ -55,7 +55,7 @@ def authenticate(db: Database, secret: str) -> TokenInfo:
 def revoke_token(db: Database, token_id: int) -> None:
     """Revoke a token by id."""
     with db.session(write=True) as s:
-        row = s.get(Token, token_id)
+        row = s.get(TokenRow, token_id)
         if row is None:
             raise NotFoundError(f"no token with id {token_id}")
         row.revoked = True
@@ -64,5 +64,7 @@ def revoke_token(db: Database, token_id: int) -> None:
 def list_tokens(db: Database) -> tuple[TokenInfo, ...]:
     """Every token that is not revoked."""
     with db.session() as s:
-        rows = s.execute(sa.select(Token).where(~Token.revoked).order_by(Token.id)).scalars()
+        rows = s.execute(
+            sa.select(TokenRow).where(~TokenRow.revoked).order_by(TokenRow.id)
+        ).scalars()
         return tuple(_info(r) for r in rows)

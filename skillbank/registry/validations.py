@@ -19,11 +19,9 @@ from sqlalchemy.orm import Session
 from skillbank.errors import ConfigError, NotFoundError
 from skillbank.registry.db import Database
 from skillbank.registry.jobs import JobInfo, JobStore, job_to_domain
-from skillbank.registry.models import Composition, Job, utcnow
-from skillbank.registry.models import Skill as SkillRow
-from skillbank.registry.models import SkillVersion as VersionRow
+from skillbank.registry.models import CompositionRow, JobRow, SkillRow, VersionRow, utcnow
 from skillbank.registry.queries import aware
-from skillbank.registry.work_models import Validation
+from skillbank.registry.work_models import ValidationRow
 
 VALIDATION_JOB = "validation"
 
@@ -49,8 +47,8 @@ class ValidationInfo:
     updated_at: datetime
 
 
-def _to_domain(s: Session, row: Validation) -> ValidationInfo:
-    job_row = s.get(Job, row.job_id)
+def _to_domain(s: Session, row: ValidationRow) -> ValidationInfo:
+    job_row = s.get(JobRow, row.job_id)
     if job_row is None:  # the foreign key forbids it; a clear error rather than a crash
         raise NotFoundError(f"validation {row.id} has no job {row.job_id}")
     job = job_to_domain(job_row)
@@ -113,18 +111,18 @@ class ValidationStore:
         composition_id: str | None = None,
         version_id: int | None = None,
         created_by: str | None = None,
-    ) -> Validation:
+    ) -> ValidationRow:
         """Insert a validation and its job in the caller's transaction."""
         if (composition_id is None) == (version_id is None):
             raise ConfigError("a validation needs exactly one of a composition or a skill version")
-        if composition_id is not None and s.get(Composition, composition_id) is None:
+        if composition_id is not None and s.get(CompositionRow, composition_id) is None:
             raise NotFoundError(f"no composition {composition_id!r}")
         if version_id is not None and s.get(VersionRow, version_id) is None:
             raise NotFoundError(f"no skill version with id {version_id}")
         validation_id = str(uuid.uuid4())
         job = JobStore.add(s, VALIDATION_JOB, {"validation_id": validation_id})
         now = utcnow()
-        row = Validation(
+        row = ValidationRow(
             id=validation_id,
             job_id=job.id,
             composition_id=composition_id,
@@ -141,7 +139,7 @@ class ValidationStore:
     def get(self, validation_id: str) -> ValidationInfo:
         """A validation by id; :class:`NotFoundError` otherwise."""
         with self.db.session() as s:
-            row = s.get(Validation, validation_id)
+            row = s.get(ValidationRow, validation_id)
             if row is None:
                 raise NotFoundError(f"no validation {validation_id!r}", validation_id=validation_id)
             return _to_domain(s, row)
@@ -160,15 +158,15 @@ class ValidationStore:
         with self.db.session() as s:
             rows = list(
                 s.execute(
-                    sa.select(Validation)
-                    .where(Validation.composition_id.in_(list(composition_ids)))
-                    .order_by(Validation.created_at, Validation.id)
+                    sa.select(ValidationRow)
+                    .where(ValidationRow.composition_id.in_(list(composition_ids)))
+                    .order_by(ValidationRow.created_at, ValidationRow.id)
                 ).scalars()
             )
             # their jobs in one query; _to_domain then finds them in the session
             job_ids = [r.job_id for r in rows]
             if job_ids:
-                list(s.execute(sa.select(Job).where(Job.id.in_(job_ids))).scalars())
+                list(s.execute(sa.select(JobRow).where(JobRow.id.in_(job_ids))).scalars())
             for r in rows:
                 found[str(r.composition_id)].append(_to_domain(s, r))
         return {c: tuple(v) for c, v in found.items()}
@@ -176,7 +174,7 @@ class ValidationStore:
     def record(self, validation_id: str, report: Mapping[str, Any], passed: bool | None) -> None:
         """Store the report of a finished validation."""
         with self.db.session(write=True) as s:
-            row = s.get(Validation, validation_id)
+            row = s.get(ValidationRow, validation_id)
             if row is None:
                 raise NotFoundError(f"no validation {validation_id!r}")
             row.report, row.passed, row.updated_at = dict(report), passed, utcnow()

@@ -20,10 +20,10 @@ from sqlalchemy.orm import Mapped, mapped_column
 
 from skillbank.registry.models import Base, JSONType, utcnow
 
-__all__ = ["Base", "CompositionArtifact", "CompositionJob", "Validation"]
+__all__ = ["Base", "CompositionArtifactRow", "CompositionJobRow", "ValidationRow"]
 
 
-class CompositionArtifact(Base):
+class CompositionArtifactRow(Base):
     """File ``filename`` (role ``policy``) of a composition is the blob ``blob_sha256``."""
 
     __tablename__ = "composition_artifacts"
@@ -39,7 +39,7 @@ class CompositionArtifact(Base):
     created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
 
 
-class CompositionJob(Base):
+class CompositionJobRow(Base):
     """Job ``job_id`` was run for composition ``composition_id``."""
 
     __tablename__ = "composition_jobs"
@@ -52,7 +52,7 @@ class CompositionJob(Base):
     created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
 
 
-class Validation(Base):
+class ValidationRow(Base):
     """A validation of exactly one of a composition or a skill version, run by job ``job_id``."""
 
     __tablename__ = "validations"

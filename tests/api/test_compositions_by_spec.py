@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 from skillbank.api import create_app
 from skillbank.config import Settings
 from skillbank.registry import Database, migrate, tokens
-from skillbank.registry.models import Composition
+from skillbank.registry.models import CompositionRow
 from skillbank.skills.bundle import SkillBundle, save_bundle
 
 GRID = "skillbank/GridWorld-v0"
@@ -131,7 +131,7 @@ def test_a_missing_part_is_named_with_the_closest_stored_specs(served: Any, erro
     assert {c["skill"] for c in missing["implied_by_it"]} == {"phi1@1", "reach_r@1", "reach_g@1"}
     assert missing["implies_it"] == []
     with served[0].state.registry.session() as s:
-        assert s.query(Composition).count() == 0
+        assert s.query(CompositionRow).count() == 0
 
 
 @pytest.mark.parametrize(
@@ -153,4 +153,4 @@ def test_bad_specs_are_clear_4xx_and_nothing_is_stored(
     error = error_of(answer)
     assert error["code"] == code and needle in error["message"], error
     with served[0].state.registry.session() as s:
-        assert s.query(Composition).count() == 0
+        assert s.query(CompositionRow).count() == 0

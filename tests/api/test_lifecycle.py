@@ -11,7 +11,7 @@ from fastapi.testclient import TestClient
 
 from skillbank.client import Client
 from skillbank.errors import AuthError, ConflictError, PermissionDeniedError, SkillNotFoundError
-from skillbank.registry.models import Composition, CompositionOperand
+from skillbank.registry.models import CompositionOperandRow, CompositionRow
 from skillbank.skills.bundle import load_bundle, save_bundle
 
 V1 = "/api/v1"
@@ -99,10 +99,12 @@ def test_archiving_a_composed_version_is_refused(
     version_id = app.state.registry.register_bundle(tmp_path / "b.zip").id
     with app.state.registry.session(write=True) as s:
         s.add(
-            Composition(id="c1", formula="reach_b", canonical_key="reach_b", method="m", options={})
+            CompositionRow(
+                id="c1", formula="reach_b", canonical_key="reach_b", method="m", options={}
+            )
         )
         s.flush()
-        s.add(CompositionOperand(composition_id="c1", position=0, version_id=version_id))
+        s.add(CompositionOperandRow(composition_id="c1", position=0, version_id=version_id))
     answer = client.delete(f"{V1}/skills/reach_b/versions/1", headers=auth["write"])
     assert answer.status_code == 409
     assert error_of(answer)["details"]["compositions"] == ["c1"]

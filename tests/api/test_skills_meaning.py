@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from skillbank.registry.models import SkillVersion as VersionRow
+from skillbank.registry.models import VersionRow
 from skillbank.skills.bundle import save_bundle
 
 V1 = "/api/v1"

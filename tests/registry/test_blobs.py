@@ -11,7 +11,7 @@ import pytest
 import sqlalchemy as sa
 
 from skillbank.errors import ArtifactError
-from skillbank.registry.models import Blob, BlobChunk
+from skillbank.registry.models import BlobChunkRow, BlobRow
 
 
 def _put(registry: Any, data: bytes, pieces: int = 7) -> str:
@@ -43,8 +43,8 @@ def test_identical_content_is_stored_once(registry: Any) -> None:
     sha = _put(registry, data)
     assert registry.blobs.put(sha, len(data), zlib.crc32(data), [data]) is False
     with registry.session() as s:
-        assert s.execute(sa.select(sa.func.count()).select_from(Blob)).scalar_one() == 1
-        assert s.execute(sa.select(sa.func.count()).select_from(BlobChunk)).scalar_one() == 1
+        assert s.execute(sa.select(sa.func.count()).select_from(BlobRow)).scalar_one() == 1
+        assert s.execute(sa.select(sa.func.count()).select_from(BlobChunkRow)).scalar_one() == 1
 
 
 def test_content_not_matching_its_digest_is_not_stored(registry: Any) -> None:
@@ -54,7 +54,7 @@ def test_content_not_matching_its_digest_is_not_stored(registry: Any) -> None:
         registry.blobs.put(sha, len(data), zlib.crc32(data), [data])
     assert not registry.blobs.exists(sha)
     with registry.session() as s:
-        assert s.execute(sa.select(sa.func.count()).select_from(BlobChunk)).scalar_one() == 0
+        assert s.execute(sa.select(sa.func.count()).select_from(BlobChunkRow)).scalar_one() == 0
 
 
 def test_corrupt_chunk_is_detected_on_read(registry: Any) -> None:
@@ -62,8 +62,8 @@ def test_corrupt_chunk_is_detected_on_read(registry: Any) -> None:
     sha = _put(registry, data)
     with registry.session(write=True) as s:
         s.execute(
-            sa.update(BlobChunk)
-            .where(BlobChunk.blob_sha256 == sha, BlobChunk.seq == 1)
+            sa.update(BlobChunkRow)
+            .where(BlobChunkRow.blob_sha256 == sha, BlobChunkRow.seq == 1)
             .values(data=b"\0" * (64 * 1024))
         )
     with pytest.raises(ArtifactError, match="chunk 1 is corrupt"):

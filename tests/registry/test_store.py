@@ -16,7 +16,7 @@ from skillbank.errors import (
     UnknownPredicateError,
     WorldError,
 )
-from skillbank.registry.models import Composition, CompositionOperand
+from skillbank.registry.models import CompositionOperandRow, CompositionRow
 from skillbank.skills.bundle import SkillBundle, load_bundle, save_bundle
 
 
@@ -117,9 +117,9 @@ def test_archiving_hides_from_latest_and_is_refused_while_composed(
     assert registry.get_version("reach_b", "latest").version == 1
     assert registry.get_version("reach_b", 2).archived  # still readable by number
     with registry.session(write=True) as s:
-        s.add(Composition(id="c1", formula="reach_b", canonical_key="k", method="m", options={}))
+        s.add(CompositionRow(id="c1", formula="reach_b", canonical_key="k", method="m", options={}))
         s.flush()
-        s.add(CompositionOperand(composition_id="c1", position=0, version_id=v1.id))
+        s.add(CompositionOperandRow(composition_id="c1", position=0, version_id=v1.id))
     with pytest.raises(ConflictError, match=r"used by composition\(s\) \['c1'\]"):
         registry.archive_version("reach_b", 1)
     assert not registry.get_version("reach_b", 1).archived

@@ -13,7 +13,7 @@ import sqlalchemy as sa
 from skillbank.errors import ConfigError, NotFoundError
 from skillbank.registry import Database
 from skillbank.registry.jobs import JobStore
-from skillbank.registry.models import Job, utcnow
+from skillbank.registry.models import JobRow, utcnow
 
 
 def test_a_job_goes_from_queued_to_succeeded(registry: Any) -> None:
@@ -69,8 +69,8 @@ def test_writes_of_a_worker_that_lost_its_job_are_refused(registry: Any) -> None
 def _age_heartbeat(registry: Any, job_id: str, seconds: float) -> None:
     with registry.db.session(write=True) as s:
         s.execute(
-            sa.update(Job)
-            .where(Job.id == job_id)
+            sa.update(JobRow)
+            .where(JobRow.id == job_id)
             .values(heartbeat_at=utcnow() - timedelta(seconds=seconds))
         )
 
