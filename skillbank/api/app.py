@@ -15,6 +15,7 @@ from skillbank.api.routes import routers
 from skillbank.config import Settings
 from skillbank.errors import DatabaseError
 from skillbank.registry import Registry, migrate
+from skillbank.ui import install_ui
 
 logger = logging.getLogger(__name__)
 
@@ -86,5 +87,6 @@ def create_app(settings: Settings, registry: Registry | None = None) -> FastAPI:
     for router in routers():
         app.include_router(router, prefix=API_PREFIX)
     install_docs(app, API_PREFIX)
+    install_ui(app)  # the web pages, beside the API (skillbank.ui)
     _document_anonymous_reads(app, settings)
     return app

@@ -1,0 +1,199 @@
+"""Pictures of policies as SVG.
+
+* Grid world: the greedy action in every cell, one panel per non-terminal (product) automaton
+  state with its ``D(q)``, as the demo's figures (:mod:`skillbank.demo.figures`) draw them;
+  computed from the stored policy zip by the library's own greedy table.
+* Plates worlds: the end-effector paths of the episodes a validation kept
+  (``report["trajectories"]``), seen from above, with the plates, the sight box and the hand
+  while it is in sight. Nothing is simulated here: only stored episodes are drawn.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from skillbank.ui.svg import Svg, shorten
+
+GRID_WORLD = "skillbank/GridWorld-v0"
+_CELL = 26.0
+_ARROWS = {0: (0, -1), 1: (0, 1), 2: (-1, 0), 3: (1, 0)}  # action -> SVG (dx, dy), y down
+
+
+@functools.cache
+def _grid_layout() -> tuple[int, int, dict[str, tuple[int, ...]], Any]:
+    """The grid's width, height, cells of each region, and the cells' observations."""
+    from skillbank.sim.gridworld import GridWorldEnv
+
+    env = GridWorldEnv()
+    masks = {name: tuple(np.flatnonzero(m).tolist()) for name, m in env.region_cells().items()}
+    return env.model.width, env.model.height, masks, env.exact_model().cell_obs
+
+
+def _decided(state: Mapping[str, Any]) -> str:
+    if state.get("final"):
+        return "done"
+    if state.get("trap"):
+        return "failed"
+    return str(state.get("progress") or "-")
+
+
+def grid_panels(policy_zip: bytes) -> list[tuple[str, str, list[int]]]:
+    """``(state label, D(q) text, greedy action per cell)`` per non-terminal product state."""
+    from skillbank.compose.validate import greedy_table, policy_product
+    from skillbank.runtime import load_policy
+
+    policy = load_policy(policy_zip)
+    manifest = policy.manifest
+    prod = policy_product(manifest)
+    table = greedy_table(policy, prod, _grid_layout()[3])
+    panels = []
+    for q in prod.non_terminal_states():
+        states = prod.component_states(q)
+        todo = " ; ".join(
+            _decided(c["fspa"]["states"][qi])
+            for c, qi in zip(manifest["components"], states, strict=True)
+        )
+        name = ",".join(map(str, states))
+        panels.append((f"q = {q} ({name})" if len(states) > 1 else f"q = {q}", todo, table[:, q]))
+    return [(label, todo, actions.tolist()) for label, todo, actions in panels]
+
+
+_REGION_CLASS = {"r": "region-r", "g": "region-g", "b": "region-b"}
+
+
+@functools.lru_cache(maxsize=64)
+def grid_policy_svg(policy_zip: bytes) -> str:
+    """All panels of :func:`grid_panels` side by side in one SVG (cached per policy)."""
+    width, height, masks, _ = _grid_layout()
+    panels = grid_panels(policy_zip)
+    pw, ph = width * _CELL, height * _CELL
+    gap, head = 18.0, 40.0
+    per_row = min(4, max(1, len(panels)))
+    rows = -(-len(panels) // per_row)
+    svg = Svg(
+        per_row * (pw + gap) + gap,
+        rows * (ph + head + gap) + gap,
+        "policy grid-policy",
+        f"greedy action per cell, {len(panels)} automaton states",
+    )
+    for i, (label, todo, actions) in enumerate(panels):
+        ox = gap + (i % per_row) * (pw + gap)
+        oy = gap + (i // per_row) * (ph + head + gap) + head
+        svg.open(f'<g class="panel" data-panel="{i}">')
+        svg.text(ox + pw / 2, oy - 24, label, "panel-title")
+        svg.text(ox + pw / 2, oy - 9, shorten(f"D(q): {todo}", 44), "panel-note")
+        svg.raw(f'<rect class="frame" x="{ox}" y="{oy}" width="{pw}" height="{ph}"/>')
+        for name, cells in masks.items():
+            css = _REGION_CLASS.get(name, "region")
+            for c in cells:
+                x, y = ox + (c % width) * _CELL, oy + (height - 1 - c // width) * _CELL
+                svg.raw(f'<rect class="{css}" x="{x}" y="{y}" width="{_CELL}" height="{_CELL}"/>')
+                svg.text(x + _CELL - 5, y + 9, name, "region-name")
+        for c, a in enumerate(actions):
+            cx = ox + (c % width + 0.5) * _CELL
+            cy = oy + (height - 1 - c // width + 0.5) * _CELL
+            _action(svg, cx, cy, int(a))
+        svg.close_group()
+    return svg.close()
+
+
+def _action(svg: Svg, cx: float, cy: float, action: int) -> None:
+    if action not in _ARROWS:  # stay
+        svg.raw(f'<circle class="stay" cx="{cx:.1f}" cy="{cy:.1f}" r="2.5"/>')
+        return
+    dx, dy = _ARROWS[action]
+    h = 0.32 * _CELL
+    x1, y1, x2, y2 = cx - dx * h, cy - dy * h, cx + dx * h, cy + dy * h
+    # the head: two short strokes back from the tip
+    bx, by = x2 - dx * 6, y2 - dy * 6
+    px, py = -dy * 4, dx * 4
+    svg.raw(
+        f'<path class="move" d="M{x1:.1f},{y1:.1f} L{x2:.1f},{y2:.1f} M{bx + px:.1f},'
+        f'{by + py:.1f} L{x2:.1f},{y2:.1f} L{bx - px:.1f},{by - py:.1f}"/>'
+    )
+
+
+#: The top view's extent (x, y in metres), as the demo's robot figures.
+_X_RANGE, _Y_RANGE = (0.1, 0.9), (-0.45, 0.45)
+_SCALE = 300.0
+_PLATES = (("p_r", "plate-r"), ("p_g", "plate-g"), ("p_b", "plate-b"))
+
+
+def is_plates_world(world_id: str) -> bool:
+    """Whether ``world_id`` is one of the robot worlds whose states these pictures read."""
+    from skillbank.sim.signatures import PLATES_DIM
+
+    try:
+        from skillbank.sim import world_signature
+
+        return int(world_signature(world_id).dim) == PLATES_DIM and "Plates" in world_id
+    except Exception:  # an unknown world: no picture rather than a failed page
+        return False
+
+
+def robot_paths_svg(trajectories: Sequence[Mapping[str, Any]]) -> str | None:
+    """End-effector paths of stored episodes (None when none has the plates' state layout)."""
+    from skillbank.sim.signatures import PLATES_DIM, PLATES_FIELDS, REACH, SIGHT_HIGH, SIGHT_LOW
+
+    episodes = []
+    for t in trajectories:
+        states = np.asarray(t.get("states") or [], dtype=np.float64)
+        if states.ndim == 2 and states.shape[1] == PLATES_DIM and len(states):
+            episodes.append((t, states))
+    if not episodes:
+        return None
+    w = (_X_RANGE[1] - _X_RANGE[0]) * _SCALE
+    h = (_Y_RANGE[1] - _Y_RANGE[0]) * _SCALE
+    gap, head = 16.0, 22.0
+
+    def at(x: float, y: float, ox: float) -> tuple[float, float]:
+        # seen from above: x to the right, y upwards
+        return ox + (x - _X_RANGE[0]) * _SCALE, head + gap + (_Y_RANGE[1] - y) * _SCALE
+
+    svg = Svg(
+        len(episodes) * (w + gap) + gap,
+        h + head + 2 * gap,
+        "policy robot-paths",
+        f"end-effector paths of {len(episodes)} validation episodes",
+    )
+    for i, (t, states) in enumerate(episodes):
+        ox = gap + i * (w + gap)
+        ok = "satisfied" if t.get("satisfied") else "failed"
+        svg.open(f'<g class="panel episode {ok}" data-seed="{int(t.get("seed", 0))}">')
+        svg.text(
+            ox + w / 2,
+            head + 4,
+            f"seed {t.get('seed')}: {ok} ({len(states) - 1} steps)",
+            "panel-title",
+        )
+        svg.raw(f'<rect class="frame" x="{ox}" y="{head + gap}" width="{w}" height="{h}"/>')
+        lx, ly = at(SIGHT_LOW[0], SIGHT_HIGH[1], ox)
+        svg.raw(
+            f'<rect class="sight" x="{lx:.1f}" y="{ly:.1f}" '
+            f'width="{(SIGHT_HIGH[0] - SIGHT_LOW[0]) * _SCALE:.1f}" '
+            f'height="{(SIGHT_HIGH[1] - SIGHT_LOW[1]) * _SCALE:.1f}"/>'
+        )
+        for field, css in _PLATES:
+            start, _ = PLATES_FIELDS[field]
+            px, py = at(states[0, start], states[0, start + 1], ox)
+            svg.raw(f'<circle class="{css}" cx="{px:.1f}" cy="{py:.1f}" r="{REACH * _SCALE:.1f}"/>')
+        h0, _ = PLATES_FIELDS["p_h"]
+        hand = states[:, h0 : h0 + 3]
+        seen = np.all((hand > np.array(SIGHT_LOW)) & (hand < np.array(SIGHT_HIGH)), axis=1)
+        for x, y in hand[seen, :2].tolist():
+            hx, hy = at(x, y, ox)
+            svg.raw(f'<circle class="hand" cx="{hx:.1f}" cy="{hy:.1f}" r="2"/>')
+        e0, _ = PLATES_FIELDS["p_ee"]
+        path = [at(x, y, ox) for x, y in states[:, e0 : e0 + 2].tolist()]
+        svg.raw(
+            '<polyline class="ee" points="' + " ".join(f"{x:.1f},{y:.1f}" for x, y in path) + '"/>'
+        )
+        (sx, sy), (ex, ey) = path[0], path[-1]
+        svg.raw(f'<circle class="ee-start" cx="{sx:.1f}" cy="{sy:.1f}" r="4"/>')
+        svg.raw(f'<circle class="ee-end" cx="{ex:.1f}" cy="{ey:.1f}" r="4"/>')
+        svg.close_group()
+    return svg.close()

@@ -1,0 +1,74 @@
+"""The template environment (Jinja2, autoescaped) and the filters the templates use."""
+
+from __future__ import annotations
+
+import functools
+import math
+from datetime import datetime
+from typing import Any
+
+from fastapi import Request
+from fastapi.responses import HTMLResponse
+from jinja2 import Environment, PackageLoader, StrictUndefined, select_autoescape
+from markupsafe import Markup
+
+import skillbank
+
+#: Where the UI's own static files are served (its style sheet and script).
+STATIC_PATH = "/ui/static"
+API_PREFIX = "/api/v1"
+
+
+def _when(value: datetime | None) -> str:
+    return "-" if value is None else value.strftime("%Y-%m-%d %H:%M:%S UTC")
+
+
+def _number(value: Any, digits: int = 3) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return str(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return "-"
+    return f"{value:.{digits}f}" if isinstance(value, float) else f"{value:,}"
+
+
+def _percent(value: float | None) -> str:
+    return "-" if value is None else f"{100 * value:.0f}%"
+
+
+def _svg(markup: str | None) -> Markup:
+    """SVG written by :mod:`skillbank.ui.svg` (which escapes every text it puts in)."""
+    return Markup(markup or "")
+
+
+@functools.cache
+def environment() -> Environment:
+    """The environment of ``skillbank/ui/templates`` (built once)."""
+    env = Environment(
+        loader=PackageLoader("skillbank.ui", "templates"),
+        autoescape=select_autoescape(["html"]),
+        undefined=StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+    env.filters.update(when=_when, number=_number, percent=_percent, svg=_svg)
+    env.globals.update(
+        static=STATIC_PATH,
+        api=API_PREFIX,
+        version=getattr(skillbank, "__version__", "0"),
+    )
+    return env
+
+
+def render_page(
+    request: Request,
+    template: str,
+    *,
+    status: int = 200,
+    headers: dict[str, str] | None = None,
+    **context: Any,
+) -> HTMLResponse:
+    """``template`` rendered with ``context`` as an HTML answer."""
+    html = environment().get_template(template).render(path=request.url.path, **context)
+    return HTMLResponse(html, status_code=status, headers=headers)

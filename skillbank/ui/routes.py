@@ -1,0 +1,235 @@
+"""The pages: server-rendered HTML beside ``/api/v1``, with the same access rule as its reads.
+
+A page needs what a ``GET`` of the API needs (a token with scope ``read`` unless anonymous
+reads are allowed, the default; a token presented must be valid). Any error a page meets,
+the registry's (unknown skill, composition), access (bad token) or a malformed address, is
+answered by an HTML page with the status and message the API gives for it
+(:class:`PageRoute`). Writes are not made by these routes: the compose page's script calls
+``POST /api/v1/compositions`` itself, with the token the user typed.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Coroutine
+from typing import Annotated, Any
+from urllib.parse import urlencode
+
+from fastapi import APIRouter, Depends, Query, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import HTMLResponse, Response
+from fastapi.routing import APIRoute
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from skillbank.api.deps import RegistryDep, SettingsDep, authenticate, check_access
+from skillbank.api.errors import status_for
+from skillbank.api.routes.jobs import ID_PATTERN
+from skillbank.api.routes.params import NamePath, VersionPath
+from skillbank.api.schemas import PREDICATE_PATTERN, PREFIX_PATTERN, WORLD_ID_PATTERN
+from skillbank.errors import InvalidRequestError, NotFoundError, SkillbankError
+from skillbank.methods import METHODS
+from skillbank.registry import TokenInfo
+from skillbank.ui import views
+from skillbank.ui.render import render_page
+from skillbank.ui.sections import composition_sections, version_sections
+
+
+class PageRoute(APIRoute):
+    """A route whose errors are answered as HTML pages carrying the API's status and message."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+
+        async def page(request: Request) -> Response:
+            try:
+                return await handler(request)
+            except SkillbankError as exc:
+                headers = {"WWW-Authenticate": "Bearer"} if status_for(exc) == 401 else None
+                return error_page(request, status_for(exc), exc.code, exc.message, headers)
+            except RequestValidationError as exc:
+                first = exc.errors()[0] if exc.errors() else {"loc": (), "msg": "invalid"}
+                where = ".".join(str(p) for p in first.get("loc", ()))
+                message = f"invalid request: {where}: {first.get('msg', '')}"
+                return error_page(request, 422, "validation_error", message)
+            except StarletteHTTPException as exc:
+                return error_page(request, exc.status_code, "http_error", str(exc.detail))
+
+        return page
+
+
+def error_page(
+    request: Request, status: int, code: str, message: str, headers: dict[str, str] | None = None
+) -> HTMLResponse:
+    """The page of an error: its status, code and message as the API words them."""
+    return render_page(
+        request,
+        "error.html",
+        status=status,
+        headers=headers,
+        title=f"{status} {code}",
+        status_code=status,
+        code=code,
+        message=message,
+    )
+
+
+async def page_access(
+    request: Request, registry: RegistryDep, settings: SettingsDep
+) -> TokenInfo | None:
+    """The read access a ``GET`` of the API needs (an invalid token is refused)."""
+    token = await authenticate(request, registry)
+    check_access(settings, token, "read")
+    return token
+
+
+PageAccess = Annotated[TokenInfo | None, Depends(page_access)]
+Offset = Annotated[int, Query(ge=0, le=1_000_000)]
+Limit = Annotated[int, Query(ge=1, le=views.MAX_LIMIT)]
+
+router = APIRouter(route_class=PageRoute, include_in_schema=False)
+
+
+def _filter(value: str | None, pattern: str, what: str) -> str | None:
+    """A filter of the form (empty: none), checked against the API's pattern for it."""
+    if value is None or not value.strip():
+        return None
+    value = value.strip()
+    if re.fullmatch(pattern.strip("^$"), value) is None:
+        raise InvalidRequestError(f"invalid {what} {value!r}", value=value)
+    return value
+
+
+@router.get("/", response_class=HTMLResponse)
+def skills_page(
+    request: Request,
+    registry: RegistryDep,
+    _token: PageAccess,
+    world: str | None = None,
+    predicate: str | None = None,
+    prefix: str | None = None,
+    offset: Offset = 0,
+    limit: Limit = views.DEFAULT_LIMIT,
+) -> HTMLResponse:
+    """The skills, filtered and paged as ``GET /api/v1/skills``."""
+    filters = {
+        "world": _filter(world, WORLD_ID_PATTERN, "world"),
+        "predicate": _filter(predicate, PREDICATE_PATTERN, "predicate"),
+        "prefix": _filter(prefix, PREFIX_PATTERN, "name prefix"),
+    }
+    listing = views.list_skills(registry, **filters, offset=offset, limit=limit)
+    return render_page(
+        request,
+        "skills.html",
+        title="Skills",
+        listing=listing,
+        filters=filters,
+        worlds=[w.id for w in registry.list_worlds()],
+        pages=views.page_links(listing.count, offset, limit),
+        page_base=_page_base(filters),
+    )
+
+
+def _page_base(filters: dict[str, str | None]) -> str:
+    """The list's address with its filters, ready for ``offset=...&limit=...``."""
+    query = urlencode({k: v for k, v in filters.items() if v})
+    return f"/?{query}&" if query else "/?"
+
+
+@router.get("/skills/{name}", response_class=HTMLResponse)
+def skill_page(
+    request: Request, name: NamePath, registry: RegistryDep, _token: PageAccess
+) -> HTMLResponse:
+    """A skill, showing its latest version."""
+    return _version_page(request, registry, name, "latest")
+
+
+@router.get("/skills/{name}/versions/{version}", response_class=HTMLResponse)
+def version_page(
+    request: Request,
+    name: NamePath,
+    version: VersionPath,
+    registry: RegistryDep,
+    _token: PageAccess,
+) -> HTMLResponse:
+    """A version by number, ``latest`` or alias."""
+    return _version_page(request, registry, name, version)
+
+
+def _version_page(request: Request, registry: Any, name: str, ref: str) -> HTMLResponse:
+    view = views.version_view(registry, name, ref)
+    return render_page(
+        request,
+        "skill.html",
+        title=f"{view.version.name} v{view.version.version}",
+        view=view,
+        **version_sections(view),
+    )
+
+
+@router.get("/compose", response_class=HTMLResponse)
+def compose_page(
+    request: Request, registry: RegistryDep, _token: PageAccess, formula: str = ""
+) -> HTMLResponse:
+    """The composition form (its script checks the formula and submits it to the API)."""
+    names = [s.name for s in registry.list_skills(offset=0, limit=views.MAX_LIMIT).data]
+    return render_page(
+        request,
+        "compose.html",
+        title="Compose",
+        formula=formula[:4000],
+        methods=METHODS,
+        skill_names=names,
+    )
+
+
+@router.get("/compositions", response_class=HTMLResponse)
+def compositions_page(
+    request: Request,
+    registry: RegistryDep,
+    _token: PageAccess,
+    offset: Offset = 0,
+    limit: Limit = views.DEFAULT_LIMIT,
+) -> HTMLResponse:
+    """Compositions, newest first, paged as ``GET /api/v1/compositions``."""
+    items, count = views.list_compositions(registry, offset, limit)
+    return render_page(
+        request,
+        "compositions.html",
+        title="Compositions",
+        items=items,
+        count=count,
+        offset=offset,
+        limit=limit,
+        pages=views.page_links(count, offset, limit),
+    )
+
+
+@router.get("/compositions/{composition_id}", response_class=HTMLResponse)
+def composition_page(
+    request: Request,
+    composition_id: str,
+    registry: RegistryDep,
+    _token: PageAccess,
+) -> HTMLResponse:
+    """A composition: status, operands, product automaton, exact report, validations, policy."""
+    c = views.get_composition(registry, _check_id(composition_id))
+    return render_page(
+        request,
+        "composition.html",
+        title=f"Composition {c.formula}",
+        c=c,
+        **composition_sections(registry, c),
+    )
+
+
+def _check_id(composition_id: str) -> str:
+    """An id of the API's form; any other names no composition (404, as the store says)."""
+    if re.fullmatch(ID_PATTERN.strip("^$"), composition_id) is None:
+        raise NotFoundError(f"no composition {composition_id!r}", composition_id=composition_id)
+    return composition_id
+
+
+@router.get("/jobs", response_class=HTMLResponse)
+def jobs_page(request: Request, registry: RegistryDep, _token: PageAccess) -> HTMLResponse:
+    """Jobs: running (with progress), queued, failed (with the reason), the newest succeeded."""
+    return render_page(request, "jobs.html", title="Jobs", jobs=views.jobs_by_status(registry))

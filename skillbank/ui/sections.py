@@ -1,0 +1,147 @@
+"""The drawn parts of the pages: automata, curves, policy pictures, each cached by content.
+
+A drawing depends only on immutable content (a bundle's sha256, a policy's sha256), so it is
+computed once per content and kept in a small cache: pages answer fast after their first view.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from skillbank.api.routes.compositions import CompositionRead
+from skillbank.errors import SkillbankError
+from skillbank.registry import Registry
+from skillbank.registry.compositions import CompositionStore
+from skillbank.ui import views
+from skillbank.ui.diagram import fspa_diagram, product_diagram, render_diagram
+from skillbank.ui.pictures import (
+    GRID_WORLD,
+    grid_policy_svg,
+    is_plates_world,
+    robot_paths_svg,
+)
+from skillbank.ui.plots import render_plot, training_series
+
+logger = logging.getLogger(__name__)
+
+#: Automata with more states than this are listed, not drawn.
+MAX_DRAWN_STATES = 64
+_CACHE_SIZE = 256
+
+
+class DrawingCache:
+    """A bounded, thread-safe map from content keys to drawings."""
+
+    def __init__(self, size: int = _CACHE_SIZE) -> None:
+        self._items: OrderedDict[tuple[str, ...], str | None] = OrderedDict()
+        self._lock = threading.Lock()
+        self._size = size
+
+    def get(self, key: tuple[str, ...], draw: Callable[[], str | None]) -> str | None:
+        """The drawing of ``key``, drawn by ``draw`` the first time."""
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                return self._items[key]
+        drawing = draw()
+        with self._lock:
+            self._items[key] = drawing
+            while len(self._items) > self._size:
+                self._items.popitem(last=False)
+        return drawing
+
+
+_drawings = DrawingCache()
+
+
+def version_sections(view: views.VersionView) -> dict[str, Any]:
+    """A version page's automaton diagram and training curve."""
+    v = view.version
+    n_states = int(view.fspa.get("n_states", len(view.fspa.get("states", ()))))
+    fspa_svg = None
+    if n_states <= MAX_DRAWN_STATES:
+        fspa_svg = _drawings.get(
+            ("fspa", v.bundle_sha256), lambda: render_diagram(fspa_diagram(view.fspa))
+        )
+    series = training_series(v.training_record)
+    curve_svg = None
+    if series:
+        curve_svg = _drawings.get(
+            ("curve", v.bundle_sha256), lambda: render_plot(series, _x_label(v.algorithm))
+        )
+    return {
+        "n_states": n_states,
+        "fspa_svg": fspa_svg,
+        "curve_svg": curve_svg,
+        "max_drawn": MAX_DRAWN_STATES,
+        "fspa_states": list(view.fspa.get("states", ())),
+    }
+
+
+def _x_label(algorithm: str) -> str:
+    return "updates" if algorithm.startswith("tabular") else "environment steps"
+
+
+def composition_sections(registry: Registry, c: CompositionRead) -> dict[str, Any]:
+    """A composition page's product diagram, exact report and policy picture."""
+    versions = [registry.get_version(op.skill, op.version) for op in c.operands]
+    world = versions[0].world_id if versions else ""
+    product_svg, product_note = None, ""
+    bound = 1
+    for v in versions:
+        bound *= int(v.fspa.get("n_states", 1))
+    n_states = int((c.product or {}).get("n_states", bound))
+    if n_states > MAX_DRAWN_STATES:
+        product_note = f"{n_states} states: only products of at most {MAX_DRAWN_STATES} are drawn"
+    else:
+        acceptance = _acceptance(c)
+        key = ("product", acceptance, *(v.bundle_sha256 for v in versions))
+        try:
+            product_svg = _drawings.get(
+                key, lambda: render_diagram(product_diagram([v.fspa for v in versions], acceptance))
+            )
+        except SkillbankError as exc:
+            product_note = f"not drawn: {exc.message}"
+    picture, picture_note = _policy_picture(registry, c, world)
+    record: Mapping[str, Any] = c.record or {}
+    return {
+        "world_id": world,
+        "product_svg": product_svg,
+        "product_note": product_note,
+        "exact": record.get("exact") or None,
+        "extraction": (record.get("extraction") or {}).get("kind"),
+        "policy_svg": picture,
+        "policy_note": picture_note,
+        "pending": c.status in ("queued", "running")
+        or any(val.status in ("queued", "running") for val in c.validations),
+    }
+
+
+def _acceptance(c: CompositionRead) -> str:
+    from skillbank.compose.query import parse_query
+
+    return parse_query(c.formula).acceptance_text()
+
+
+def _policy_picture(registry: Registry, c: CompositionRead, world: str) -> tuple[str | None, str]:
+    """The grid's greedy-action panels, or a robot world's stored validation episodes."""
+    if c.policy is None:
+        return None, "no policy yet"
+    if world == GRID_WORLD:
+        sha = c.policy.sha256
+
+        def draw() -> str:
+            return grid_policy_svg(CompositionStore(registry).policy_bytes(c.id))
+
+        return _drawings.get(("grid-policy", sha), draw), ""
+    if is_plates_world(world):
+        kept = views.first_trajectories(c.validations)
+        if not kept:
+            return None, "no validation has kept episodes yet (validations keep two)"
+        key = ("paths", *(v.id for v in c.validations if v.report))
+        return _drawings.get(key, lambda: robot_paths_svg(kept)), ""
+    return None, f"no picture for the world {world}"
