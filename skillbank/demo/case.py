@@ -19,6 +19,9 @@ from skillbank.skills.config import TrainingConfig
 from skillbank.skills.skill import to_bundle, train_skill
 from skillbank.workers.client import CompositionClient
 
+#: Where ``skillbank serve`` (default host and port) serves the registry's pages.
+UI_URL = "http://127.0.0.1:8000/"
+
 #: Draws a policy bundle's picture: (policy zip, title, path).
 Drawer = Callable[[bytes, str, Path], None]
 
@@ -126,7 +129,7 @@ def run_case(
         serve(f"sqlite:///{out / 'skillbank.db'}") as (url, token),
         closing(CompositionClient(url, token=token)) as client,
     ):
-        print(f"2. registering them with the registry at {url}", flush=True)
+        print(f"2. registering them with the registry at {url} (its pages at {url}/)", flush=True)
         _register(client, bundles)
         print("3. composing through POST /compositions, validating through POST /validations")
         submitted = {
@@ -198,4 +201,8 @@ def run_case(
     print("same within 20 steps; value gap: optimal minus achieved discounted value.")
     print(f"figures in {out / 'figures'}; results in {out / 'results.md'} and results.json")
     print(f"wall time {details['wall_time_s']:.1f} s")
+    print(
+        f"browse the registry: SKILLBANK_DATABASE_URL=sqlite:///{out / 'skillbank.db'} "
+        f"skillbank serve, then open {UI_URL}"
+    )
     return details

@@ -63,7 +63,7 @@ function setupCompose(form) {
     status.className = "check error";
     status.dataset.code = error.code;
     status.dataset.column = column ? String(column) : "";
-    status.textContent = error.message.split("\n")[0];
+    status.textContent = error.message.split("\n")[0].replace(/:$/, "");
     if (column) {
       caret.textContent = text + "\n" + " ".repeat(column - 1) + "^";
       caret.hidden = false;

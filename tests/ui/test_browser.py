@@ -1,0 +1,236 @@
+"""The pages in a real browser: Debian's Chromium, headless, driven by Playwright, against a
+real ``skillbank serve`` holding the grid demo's skills.
+
+Playwright downloads nothing here: it launches the system's Chromium (``SKILLBANK_CHROMIUM``,
+default ``/usr/bin/chromium``). Without it the tests are skipped, except where
+``SKILLBANK_REQUIRE_BROWSER`` is set (CI), where they fail. Each page is saved as a screenshot
+under ``$SKILLBANK_ARTIFACTS`` (default ``tests/ui/artifacts``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+from conftest import EPISODES, Populated, served_populated
+from serving import Server, cli, server_env
+
+pytestmark = pytest.mark.xdist_group("ui-browser")
+
+CHROMIUM = os.environ.get("SKILLBANK_CHROMIUM", "/usr/bin/chromium")
+ARTIFACTS = Path(os.environ.get("SKILLBANK_ARTIFACTS") or Path(__file__).parent / "artifacts")
+
+
+def _unavailable() -> str | None:
+    """Why no browser test can run here (None when they can)."""
+    if not Path(CHROMIUM).is_file():
+        return f"no Chromium at {CHROMIUM} (apt-get install chromium, or set SKILLBANK_CHROMIUM)"
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return (
+            "the playwright package is not installed (pip install playwright; no browser download)"
+        )
+    return None
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    """Headless Chromium (the system's), or a skip (a failure in CI) saying why there is none."""
+    reason = _unavailable()
+    if reason is not None:
+        if os.environ.get("SKILLBANK_REQUIRE_BROWSER"):
+            pytest.fail(f"browser tests are required here (SKILLBANK_REQUIRE_BROWSER): {reason}")
+        pytest.skip(reason)
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=CHROMIUM, headless=True)
+        yield chromium
+        chromium.close()
+
+
+@pytest.fixture(scope="module")
+def served(
+    browser: Any, tmp_path_factory: pytest.TempPathFactory, demo_bundles: dict[str, Path]
+) -> Iterator[tuple[Server, Populated]]:
+    """``skillbank serve`` (one process, one job thread) with the demo's registry."""
+    tmp = tmp_path_factory.mktemp("ui-served")
+    env = server_env(f"sqlite:///{tmp / 'registry.db'}", workers=1, temp_dir=tmp / "tmp")
+    server = Server(env)
+    server.start()
+    try:
+        token = cli(env, "token", "create", "--scope", "write", "--quiet").strip()
+        yield server, served_populated(server.url, token, demo_bundles)
+    finally:
+        server.stop()
+
+
+@pytest.fixture
+def page(browser: Any, served: tuple[Server, Populated]) -> Iterator[Any]:
+    """A fresh tab (its own session storage); every request it makes is recorded."""
+    context = browser.new_context(viewport={"width": 1360, "height": 900})
+    tab = context.new_page()
+    tab.set_default_timeout(30_000)
+    requested: list[str] = []
+    tab.on("request", lambda r: requested.append(r.url))
+    yield tab
+    origin = served[0].url
+    outside = [u for u in requested if not (u.startswith(origin) or u.startswith("data:"))]
+    context.close()
+    assert outside == [], "a page loaded something from outside the server"
+
+
+def shot(tab: Any, name: str) -> None:
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    tab.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
+
+
+def test_the_list_shows_the_demo_skills(page: Any, served: tuple[Server, Populated]) -> None:
+    server, _ = served
+    page.goto(server.url + "/")
+    rows = page.locator("tr.skill")
+    assert rows.count() == 2
+    assert [rows.nth(i).get_attribute("data-name") for i in range(2)] == ["phi1", "phi2"]
+    assert "F r & F g" in rows.nth(0).inner_text()
+    assert re.search(rf"\d+/{EPISODES} = ", rows.nth(0).inner_text())
+    shot(page, "skills")
+
+
+def test_a_skill_page_shows_its_spec_and_an_automaton_with_its_states(
+    page: Any, served: tuple[Server, Populated]
+) -> None:
+    server, data = served
+    fspa = httpx.get(f"{server.url}/api/v1/skills/phi1/versions/latest/fspa").json()
+    page.goto(server.url + "/skills/phi1")
+    assert page.locator("#spec").inner_text() == "F r & F g"
+    states = page.locator("svg.automaton g.state")
+    assert states.count() == fspa["n_states"] == data.n_states["phi1"]
+    assert page.locator("svg.automaton g.state.final").count() == sum(
+        s["final"] for s in fspa["states"]
+    )
+    box = page.locator("svg.automaton").bounding_box()
+    assert box is not None and box["width"] > 200 and box["height"] > 100  # drawn, visible
+    assert page.locator("svg.plot polyline").count() == 1
+    shot(page, "skill")
+    page.goto(server.url + "/skills/phi2/versions/1")
+    assert page.locator("svg.automaton g.state").count() == data.n_states["phi2"]
+
+
+def _type_formula(page: Any, text: str) -> None:
+    page.locator("#formula").fill("")
+    page.locator("#formula").press_sequentially(text, delay=10)
+
+
+def test_a_malformed_formula_shows_its_error_at_its_column(
+    page: Any, served: tuple[Server, Populated]
+) -> None:
+    server, _ = served
+    page.goto(server.url + "/compose")
+    formula = "phi1 & & phi2"
+    _type_formula(page, formula)
+    status = page.locator("#formula-status.error")
+    status.wait_for()
+    api = httpx.post(
+        f"{server.url}/api/v1/compositions",
+        json={"formula": formula},
+        headers={"Authorization": f"Bearer {served[1].token}"},
+    ).json()["error"]
+    column = api["details"]["column"]
+    assert column == 8
+    assert status.get_attribute("data-column") == str(column)
+    assert status.inner_text() == api["message"].split("\n")[0].rstrip(":")
+    caret = page.locator("#formula-caret")
+    assert caret.is_visible()
+    assert caret.inner_text() == formula + "\n" + " " * (column - 1) + "^"
+    shot(page, "compose-error")
+    _type_formula(page, "phi1 & phi2")  # corrected: the error goes away
+    page.locator("#formula-status.ok").wait_for()
+    assert not caret.is_visible()
+
+
+def test_a_write_without_a_token_shows_the_api_message(
+    page: Any, served: tuple[Server, Populated]
+) -> None:
+    server, _ = served
+    page.goto(server.url + "/compose")
+    _type_formula(page, "phi1 | phi2")
+    page.locator("#formula-status.ok").wait_for()
+    page.locator("#submit").click()
+    error = page.locator("#submit-error")
+    error.wait_for()
+    api = httpx.post(f"{server.url}/api/v1/compositions", json={"formula": "phi1 | phi2"})
+    assert api.status_code == 401
+    assert error.get_attribute("data-status") == "401"
+    assert api.json()["error"]["message"] in error.inner_text()
+    page.locator("#token").fill("sb_not_a_token")
+    page.locator("#submit").click()
+    page.wait_for_function(
+        "document.getElementById('submit-error').textContent.includes('invalid')"
+    )
+    bad = httpx.post(
+        f"{server.url}/api/v1/compositions",
+        json={"formula": "phi1 | phi2"},
+        headers={"Authorization": "Bearer sb_not_a_token"},
+    )
+    assert bad.json()["error"]["message"] in error.inner_text()
+    shot(page, "compose-unauthorized")
+
+
+def test_composing_from_the_form_ends_on_the_composition_with_policy_and_validation(
+    page: Any, served: tuple[Server, Populated]
+) -> None:
+    server, data = served
+    page.goto(server.url + "/compose")
+    page.locator("#token").fill(data.token)
+    _type_formula(page, "phi1 & phi2")
+    page.locator("#formula-status.ok").wait_for()
+    assert "phi1@1 & phi2@1" in page.locator("#formula-status").inner_text()
+    page.select_option("#method", "average")  # not composed yet: a new job to follow
+    page.locator("#episodes").fill(str(EPISODES))
+    shot(page, "compose")
+    page.locator("#submit").click()
+    page.wait_for_url(re.compile(r".*/compositions/[0-9a-f-]{36}$"), timeout=90_000)
+    # the page follows the validation and reloads once it is done
+    page.locator("tr.validation[data-status=succeeded]").wait_for(timeout=90_000)
+    assert page.locator("svg.grid-policy g.panel").count() == 7
+    assert page.locator("svg.automaton g.state").count() == 8
+    assert "average" in page.locator("table.operands").inner_text()
+    assert page.locator("#policy-download").get_attribute("href", timeout=1000)
+    assert re.search(rf"\d+/{EPISODES} = ", page.locator("tr.validation").inner_text())
+    stored = page.evaluate("() => JSON.stringify(sessionStorage)")
+    assert data.token in stored  # the token stays in the tab's session storage
+    assert data.token not in page.evaluate("() => JSON.stringify(localStorage) + document.cookie")
+    shot(page, "composition")
+    operand = page.locator("table.operands a").first
+    operand.click()
+    page.wait_for_url(re.compile(r".*/skills/phi1/versions/1$"))
+
+
+def test_the_other_pages_and_an_error_page_render(
+    page: Any, served: tuple[Server, Populated]
+) -> None:
+    server, data = served
+    page.goto(server.url + "/compositions")
+    assert page.locator("tr.composition").count() >= 1
+    shot(page, "compositions")
+    page.goto(server.url + "/jobs")
+    assert page.locator("section.jobs-succeeded tr.job").count() >= 3
+    shot(page, "jobs")
+    page.goto(f"{server.url}/compositions/{data.composition_id}")
+    page.locator("svg.grid-policy").wait_for()
+    shot(page, "composition-max")
+    answer = page.goto(server.url + "/skills/phi3")
+    assert answer is not None and answer.status == 404
+    api = httpx.get(f"{server.url}/api/v1/skills/phi3").json()["error"]
+    assert page.locator(".error-message").inner_text() == api["message"]
+    shot(page, "not-found")
+    (ARTIFACTS / "pages.json").write_text(
+        json.dumps(sorted(p.name for p in ARTIFACTS.glob("*.png")))
+    )
