@@ -9,10 +9,11 @@ from __future__ import annotations
 import logging
 import threading
 from collections import OrderedDict
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from skillbank.api.routes.compositions import CompositionRead
+from skillbank.api.routes.validations import ValidationRead
 from skillbank.errors import SkillbankError
 from skillbank.registry import Registry
 from skillbank.registry.compositions import CompositionStore
@@ -77,6 +78,7 @@ def version_sections(view: views.VersionView) -> dict[str, Any]:
         "n_states": n_states,
         "fspa_svg": fspa_svg,
         "curve_svg": curve_svg,
+        "paths_svg": _episode_paths(v.world_id, view.validations),
         "max_drawn": MAX_DRAWN_STATES,
         "fspa_states": list(view.fspa.get("states", ())),
     }
@@ -139,9 +141,17 @@ def _policy_picture(registry: Registry, c: CompositionRead, world: str) -> tuple
 
         return _drawings.get(("grid-policy", sha), draw), ""
     if is_plates_world(world):
-        kept = views.first_trajectories(c.validations)
-        if not kept:
-            return None, "no validation has kept episodes yet (validations keep two)"
-        key = ("paths", *(v.id for v in c.validations if v.report))
-        return _drawings.get(key, lambda: robot_paths_svg(kept)), ""
+        paths = _episode_paths(world, c.validations)
+        return paths, "" if paths else "no validation has kept episodes yet (each keeps two)"
     return None, f"no picture for the world {world}"
+
+
+def _episode_paths(world: str, validations: Sequence[ValidationRead]) -> str | None:
+    """A robot world's end-effector paths of the episodes the newest validation kept."""
+    if not is_plates_world(world):
+        return None
+    kept = views.first_trajectories(validations)
+    if not kept:
+        return None
+    key = ("paths", *(v.id for v in validations if v.report))
+    return _drawings.get(key, lambda: robot_paths_svg(kept))

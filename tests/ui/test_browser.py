@@ -234,3 +234,27 @@ def test_the_other_pages_and_an_error_page_render(
     (ARTIFACTS / "pages.json").write_text(
         json.dumps(sorted(p.name for p in ARTIFACTS.glob("*.png")))
     )
+
+
+@pytest.mark.pybullet
+def test_a_robot_composition_shows_end_effector_paths(
+    page: Any, served: tuple[Server, Populated]
+) -> None:
+    from skillbank.zoo import zoo_entry
+
+    server, data = served
+    auth = {"Authorization": f"Bearer {data.token}"}
+    with httpx.Client(base_url=server.url, timeout=60) as http:
+        with zoo_entry("reach_green").path.open("rb") as f:
+            assert http.post("/api/v1/skills", files={"bundle": f}, headers=auth).is_success
+        submitted = http.post(
+            "/api/v1/compositions",
+            json={"formula": "reach_green", "validate": {"episodes": 2}},
+            headers=auth,
+        ).json()
+    cid = submitted["composition"]["id"]
+    page.goto(f"{server.url}/compositions/{cid}")  # follows the jobs live, then reloads
+    page.locator("tr.validation[data-status=succeeded]").wait_for(timeout=90_000)
+    assert page.locator("svg.robot-paths g.episode").count() == 2
+    assert page.locator("svg.robot-paths polyline.ee").count() == 2
+    shot(page, "composition-robot")

@@ -36,6 +36,9 @@ class Elements(HTMLParser):
     def having(self, tag: str, css_class: str) -> list[dict[str, str]]:
         return [a for t, a in self.tags if t == tag and css_class in a.get("class", "").split()]
 
+    def tags_with_href(self, prefix: str) -> list[dict[str, str]]:
+        return [a for t, a in self.tags if t == "a" and a.get("href", "").startswith(prefix)]
+
 
 def svg_block(html: str, css_class: str) -> str:
     """The first ``<svg>`` of ``css_class`` (the test fails without one)."""
