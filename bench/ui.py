@@ -26,8 +26,8 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "ui"))
 
-from bulk import clone_skills
 from fastapi.testclient import TestClient
+from ui_bulk import clone_skills
 
 from skillbank.api import create_app
 from skillbank.config import Settings

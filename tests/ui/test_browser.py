@@ -18,8 +18,8 @@ from typing import Any
 
 import httpx
 import pytest
-from conftest import EPISODES, Populated, served_populated
 from serving import Server, cli, server_env
+from ui_registry import EPISODES, Populated, served_populated
 
 pytestmark = pytest.mark.xdist_group("ui-browser")
 

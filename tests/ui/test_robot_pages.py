@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
-from test_pages import Elements, svg_block
+from ui_html import Elements, svg_block
 
 from skillbank.api import create_app
 from skillbank.config import Settings
