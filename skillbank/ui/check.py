@@ -15,36 +15,22 @@ from fastapi.responses import JSONResponse
 
 from skillbank.api.deps import RegistryDep
 from skillbank.api.errors import error_response
-from skillbank.compose.query import parse_query
-from skillbank.compose.service import resolve_query
-from skillbank.errors import ConfigError, ConflictError, SkillbankError
+from skillbank.errors import SkillbankError
 from skillbank.registry import Registry
 from skillbank.ui.routes import PageAccess
-from skillbank.workers.submit import MAX_OPERANDS, check_product_bound
+from skillbank.workers.submit import _resolve, check_product_bound
 
 router = APIRouter(include_in_schema=False)
 
 
 def check_formula(registry: Registry, formula: str) -> dict[str, Any]:
     """The pinned formula and operands of ``formula``, or the error submitting it would raise."""
-    query = parse_query(formula)
-    if len(query.refs) > MAX_OPERANDS:
-        raise ConfigError(
-            f"a composition combines at most {MAX_OPERANDS} distinct skills; this query names "
-            f"{len(query.refs)}",
-            limit=MAX_OPERANDS,
-            count=len(query.refs),
-        )
-    versions = [registry.get_version(ref.name, ref.selector) for ref in query.refs]
-    archived = [f"{v.name}@{v.version}" for v in versions if v.archived]
-    if archived:
-        raise ConflictError(f"archived version(s) cannot be composed: {', '.join(archived)}")
-    resolved = [(r, v.version) for r, v in zip(query.refs, versions, strict=True)]
-    pinned, order = resolve_query(query, resolved)
-    operands = [versions[i] for i in order]
+    # the submission's own resolution (syntax, operand count, references, archived versions),
+    # so that the check can never disagree with the POST it stands in for
+    pinned, operands = _resolve(registry, formula)
     check_product_bound(registry.limits, operands)
     return {
-        "formula": str(pinned),
+        "formula": pinned,
         "operands": [
             {"skill": v.name, "version": v.version, "world_id": v.world_id, "spec": v.spec}
             for v in operands

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from skillbank.errors import SkillbankError
 from skillbank.ui.svg import Svg, shorten
 
 GRID_WORLD = "skillbank/GridWorld-v0"
@@ -65,9 +66,8 @@ def grid_panels(policy_zip: bytes) -> list[tuple[str, str, list[int]]]:
 _REGION_CLASS = {"r": "region-r", "g": "region-g", "b": "region-b"}
 
 
-@functools.lru_cache(maxsize=64)
 def grid_policy_svg(policy_zip: bytes) -> str:
-    """All panels of :func:`grid_panels` side by side in one SVG (cached per policy)."""
+    """All panels of :func:`grid_panels` side by side in one SVG."""
     width, height, masks, _ = _grid_layout()
     panels = grid_panels(policy_zip)
     pw, ph = width * _CELL, height * _CELL
@@ -125,13 +125,12 @@ _PLATES = (("p_r", "plate-r"), ("p_g", "plate-g"), ("p_b", "plate-b"))
 
 def is_plates_world(world_id: str) -> bool:
     """Whether ``world_id`` is one of the robot worlds whose states these pictures read."""
+    from skillbank.sim import world_signature
     from skillbank.sim.signatures import PLATES_DIM
 
     try:
-        from skillbank.sim import world_signature
-
         return int(world_signature(world_id).dim) == PLATES_DIM and "Plates" in world_id
-    except Exception:  # an unknown world: no picture rather than a failed page
+    except SkillbankError:  # a world skillbank.sim does not know: no picture, not a failed page
         return False
 
 

@@ -28,7 +28,7 @@ from skillbank.api.routes.params import NamePath, VersionPath
 from skillbank.api.schemas import PREDICATE_PATTERN, PREFIX_PATTERN, WORLD_ID_PATTERN
 from skillbank.errors import InvalidRequestError, NotFoundError, SkillbankError
 from skillbank.methods import METHODS
-from skillbank.registry import TokenInfo
+from skillbank.registry import Registry, TokenInfo
 from skillbank.ui import views
 from skillbank.ui.render import render_page
 from skillbank.ui.sections import composition_sections, version_sections
@@ -155,7 +155,7 @@ def version_page(
     return _version_page(request, registry, name, version)
 
 
-def _version_page(request: Request, registry: Any, name: str, ref: str) -> HTMLResponse:
+def _version_page(request: Request, registry: Registry, name: str, ref: str) -> HTMLResponse:
     view = views.version_view(registry, name, ref)
     return render_page(
         request,
