@@ -16,6 +16,12 @@ import skillbank
 
 #: Where the UI's own static files are served (its style sheet and script).
 STATIC_PATH = "/ui/static"
+#: Pages may load their style sheet, script and data only from this server (the browser
+#: enforces it): the UI works offline, and nothing injected could call elsewhere.
+CONTENT_SECURITY_POLICY = (
+    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
+    "connect-src 'self'; frame-ancestors 'none'; base-uri 'none'; form-action 'self'"
+)
 API_PREFIX = "/api/v1"
 
 
@@ -71,4 +77,6 @@ def render_page(
 ) -> HTMLResponse:
     """``template`` rendered with ``context`` as an HTML answer."""
     html = environment().get_template(template).render(path=request.url.path, **context)
-    return HTMLResponse(html, status_code=status, headers=headers)
+    answer = HTMLResponse(html, status_code=status, headers=headers)
+    answer.headers["Content-Security-Policy"] = CONTENT_SECURITY_POLICY
+    return answer

@@ -74,17 +74,31 @@ def served(
 
 @pytest.fixture
 def page(browser: Any, served: tuple[Server, Populated]) -> Iterator[Any]:
-    """A fresh tab (its own session storage); every request it makes is recorded."""
+    """A fresh tab (its own session storage); every request it makes and every error it logs
+    are recorded: none may go outside the server, none may be logged."""
     context = browser.new_context(viewport={"width": 1360, "height": 900})
     tab = context.new_page()
     tab.set_default_timeout(30_000)
     requested: list[str] = []
+    errors: list[str] = []
     tab.on("request", lambda r: requested.append(r.url))
+    tab.on("pageerror", lambda e: errors.append(f"script error: {e}"))
+    # script errors and refused loads (a CSP violation among them); answers of 4xx that a test
+    # asks for are logged as "Failed to load resource" and are not errors of the page
+    tab.on(
+        "console",
+        lambda m: (
+            errors.append(m.text)
+            if m.type == "error" and not m.text.startswith("Failed to load resource")
+            else None
+        ),
+    )
     yield tab
     origin = served[0].url
     outside = [u for u in requested if not (u.startswith(origin) or u.startswith("data:"))]
     context.close()
     assert outside == [], "a page loaded something from outside the server"
+    assert errors == [], "the page logged errors"
 
 
 def shot(tab: Any, name: str) -> None:

@@ -26,6 +26,8 @@ def page(ui: UI, path: str, status: int = 200, **kwargs: Any) -> str:
     answer = ui.client.get(path, **kwargs)
     assert answer.status_code == status, answer.text[:2000]
     assert answer.headers["content-type"].startswith("text/html")
+    # the browser loads nothing from elsewhere (the browser tests watch every request too)
+    assert "default-src 'self'" in answer.headers["content-security-policy"]
     return answer.text
 
 
