@@ -285,3 +285,14 @@ def test_the_list_pages_many_skills_like_the_api(ui: UI) -> None:
     assert page(ui, "/", 422, params={"limit": 201})
     clone = page(ui, "/skills/many_00007")
     assert len(Elements(svg_block(clone, "automaton")).having("g", "state")) == 2
+
+
+def test_a_skill_whose_versions_are_all_archived_shows_its_newest(ui: UI) -> None:
+    auth = {"Authorization": f"Bearer {ui.data.token}"}
+    archived = ui.client.delete("/api/v1/skills/many_00003/versions/1", headers=auth)
+    assert archived.status_code == 200, archived.text
+    assert ui.client.get("/api/v1/skills/many_00003").json()["latest"] is None
+    html = page(ui, "/skills/many_00003")
+    assert "many_00003" in html and 'status-failed">archived' in html
+    listed = page(ui, "/", params={"prefix": "many_00003"})
+    assert '<span class="muted">archived</span>' in listed
