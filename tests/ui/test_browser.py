@@ -137,6 +137,30 @@ def test_a_skill_page_shows_its_spec_and_an_automaton_with_its_states(
     assert page.locator("svg.automaton g.state").count() == data.n_states["phi2"]
 
 
+#: Screen positions of the faulty character (in the echo of the formula above the caret), of
+#: the caret, of the echo's first character and of the text in the box.
+_CARET_GEOMETRY = """(column) => {
+  const pre = document.getElementById("formula-caret"), text = pre.firstChild;
+  const box = document.getElementById("formula"), style = getComputedStyle(box);
+  const left = (from) => {
+    const range = document.createRange();
+    range.setStart(text, from);
+    range.setEnd(text, from + 1);
+    return range.getBoundingClientRect().left;
+  };
+  const font = (s) => s.fontFamily + " " + s.fontSize;
+  return {
+    char: left(column - 1),
+    caret: left(text.textContent.lastIndexOf("^")),
+    first: left(0),
+    box_text: box.getBoundingClientRect().left + parseFloat(style.paddingLeft)
+      + parseFloat(style.borderLeftWidth),
+    box_font: font(style),
+    caret_font: font(getComputedStyle(pre)),
+  };
+}"""
+
+
 def _type_formula(page: Any, text: str) -> None:
     page.locator("#formula").fill("")
     page.locator("#formula").press_sequentially(text, delay=10)
@@ -163,6 +187,11 @@ def test_a_malformed_formula_shows_its_error_at_its_column(
     caret = page.locator("#formula-caret")
     assert caret.is_visible()
     assert caret.inner_text() == formula + "\n" + " " * (column - 1) + "^"
+    # and on the screen: the caret under the faulty character, which is where it is in the box
+    at = page.evaluate(_CARET_GEOMETRY, column)
+    assert abs(at["caret"] - at["char"]) < 1.0, at
+    assert abs(at["first"] - at["box_text"]) < 1.5, at
+    assert at["box_font"] == at["caret_font"], at
     shot(page, "compose-error")
     _type_formula(page, "phi1 & phi2")  # corrected: the error goes away
     page.locator("#formula-status.ok").wait_for()
