@@ -10,6 +10,7 @@ answered by an HTML page with the status and message the API gives for it
 
 from __future__ import annotations
 
+import logging
 import re
 from collections.abc import Callable, Coroutine
 from typing import Annotated, Any
@@ -33,6 +34,8 @@ from skillbank.ui import views
 from skillbank.ui.render import render_page
 from skillbank.ui.sections import composition_sections, version_sections
 
+logger = logging.getLogger(__name__)
+
 
 class PageRoute(APIRoute):
     """A route whose errors are answered as HTML pages carrying the API's status and message."""
@@ -53,6 +56,9 @@ class PageRoute(APIRoute):
                 return error_page(request, 422, "validation_error", message)
             except StarletteHTTPException as exc:
                 return error_page(request, exc.status_code, "http_error", str(exc.detail))
+            except Exception:  # the API's answer to the unexpected, as a page
+                logger.exception("unexpected error on %s", request.url.path)
+                return error_page(request, 500, "internal_error", "internal server error")
 
         return page
 

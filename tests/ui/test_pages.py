@@ -138,6 +138,19 @@ def test_a_bad_token_is_a_401_page_with_the_api_message(ui: UI) -> None:
     assert ui.client.get("/", headers=bad).headers["www-authenticate"] == "Bearer"
 
 
+def test_an_unexpected_error_is_a_500_page_as_the_api_answers_it(
+    ui: UI, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from skillbank.ui import views
+
+    def broken(*_args: Any, **_kwargs: Any) -> None:
+        raise RuntimeError("a bug, with a secret in its message")
+
+    monkeypatch.setattr(views, "list_skills", broken)
+    html = page(ui, "/", 500)
+    assert "internal server error" in html and "secret" not in html
+
+
 def test_the_composition_page_shows_operands_product_exact_report_validation_policy(
     ui: UI,
 ) -> None:
