@@ -75,7 +75,9 @@ def _manifest_operand(registry: Registry, version: SkillVersion) -> Operand:
     return Operand(version.name, version.version, SkillBundle(manifest, {}, None, {}, None))
 
 
-def _resolve(registry: Registry, formula: str) -> tuple[str, list[SkillVersion]]:
+def resolve_formula(registry: Registry, formula: str) -> tuple[str, list[SkillVersion]]:
+    """The query pinned to versions, and the versions: syntax errors at their column, at most
+    :data:`MAX_OPERANDS` skills, unknown skills with close matches, archived versions refused."""
     query = parse_query(formula)
     if len(query.refs) > MAX_OPERANDS:
         raise ConfigError(
@@ -133,7 +135,7 @@ def submit_composition(
     """
     opts = _options(options, method=method, extraction=extraction)
     validation_options = None if validate is None else check_validation_options(validate)
-    pinned, versions = _resolve(registry, formula)
+    pinned, versions = resolve_formula(registry, formula)
     check_product_bound(registry.limits, versions)
     check_compatible(
         [_manifest_operand(registry, v) for v in versions], opts.accept_mismatched_rewards

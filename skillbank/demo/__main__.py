@@ -23,11 +23,13 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         if args.world == "grid":
-            from skillbank.demo.grid import run_grid
+            # each demo imports its own world only
+            from skillbank.demo.grid import run_grid  # noqa: PLC0415
 
             run_grid(args.out, args.episodes)
         else:
-            from skillbank.demo.plates import run_plates
+            # each demo imports its own world only
+            from skillbank.demo.plates import run_plates  # noqa: PLC0415
 
             run_plates(args.out, args.episodes, args.retrain)
     except SkillbankError as exc:

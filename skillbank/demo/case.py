@@ -12,12 +12,17 @@ from pathlib import Path
 from typing import Any
 
 from skillbank.client import Client
+from skillbank.compose.package import skill_policy_bytes
 from skillbank.demo.report import row, text_table, write_results
 from skillbank.demo.server import serve
 from skillbank.errors import JobError
-from skillbank.skills.bundle import save_bundle
+from skillbank.skills.bundle import load_bundle, save_bundle
 from skillbank.skills.config import TrainingConfig
 from skillbank.skills.skill import to_bundle, train_skill
+from skillbank.zoo import zoo_entry
+
+#: Where ``skillbank serve`` (default host and port) serves the registry's pages.
+UI_URL = "http://127.0.0.1:8000/"
 
 #: Draws a policy bundle's picture: (policy zip, title, path).
 Drawer = Callable[[bytes, str, Path], None]
@@ -49,8 +54,6 @@ def _train(case: CaseStudy, out: Path) -> dict[str, Path]:
     paths = {}
     for name, trained in case.skills.items():
         if trained is None:
-            from skillbank.zoo import zoo_entry
-
             entry = zoo_entry(name)
             entry.read_verified()
             paths[name] = entry.path
@@ -101,8 +104,6 @@ def _compose_by_spec(client: Client, case: CaseStudy) -> dict[str, Any]:
 
 
 def _specs(case: CaseStudy) -> dict[str, str]:
-    from skillbank.zoo import zoo_entry
-
     return {n: zoo_entry(n).spec if t is None else t[0] for n, t in case.skills.items()}
 
 
@@ -158,7 +159,7 @@ def run_case(
         serve(f"sqlite:///{out / 'skillbank.db'}") as (url, token),
         closing(Client(url, token=token)) as client,
     ):
-        print(f"2. registering them with the registry at {url}", flush=True)
+        print(f"2. registering them with the registry at {url} (its pages at {url}/)", flush=True)
         _register(client, bundles)
         print("3. composing through POST /compositions, validating through POST /validations")
         submitted = {
@@ -220,9 +221,6 @@ def run_case(
             details["skills"][name] = {"validation": report, "exact": exact_of_skill.get(name)}
             skill_rows.append(row(name, "learned", report, exact_of_skill.get(name)))
             if draw is not None:
-                from skillbank.compose.package import skill_policy_bytes
-                from skillbank.skills.bundle import load_bundle
-
                 policy = skill_policy_bytes(load_bundle(bundles[name]), 1)
                 draw(policy, f"{name} = {specs[name]} (learned)", out / "figures" / f"{name}.png")
     details["wall_time_s"] = time.perf_counter() - start
@@ -237,4 +235,8 @@ def run_case(
     print("same within 20 steps; value gap: optimal minus achieved discounted value.")
     print(f"figures in {out / 'figures'}; results in {out / 'results.md'} and results.json")
     print(f"wall time {details['wall_time_s']:.1f} s")
+    print(
+        f"browse the registry: SKILLBANK_DATABASE_URL=sqlite:///{out / 'skillbank.db'} "
+        f"skillbank serve, then open {UI_URL}"
+    )
     return details

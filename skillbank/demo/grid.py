@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from skillbank.demo.case import CaseStudy, run_case
+from skillbank.runtime import load_policy
 from skillbank.skills.config import TabularQConfig
 
 GRID = CaseStudy(
@@ -21,8 +22,8 @@ GRID = CaseStudy(
 
 
 def _draw(policy: bytes, title: str, path: Path) -> None:
-    from skillbank.demo.figures import save_policy_figure
-    from skillbank.runtime import load_policy
+    # matplotlib is a dev extra, imported to draw
+    from skillbank.demo.figures import save_policy_figure  # noqa: PLC0415
 
     save_policy_figure(load_policy(policy), title, path)
 

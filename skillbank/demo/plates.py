@@ -38,7 +38,8 @@ RETRAIN_MINUTES = 95
 
 
 def _draw(policy: bytes, title: str, path: Path) -> None:
-    from skillbank.demo.plates_figures import save_paths_figure
+    # matplotlib is a dev extra, imported to draw
+    from skillbank.demo.plates_figures import save_paths_figure  # noqa: PLC0415
 
     save_paths_figure(policy, title, path)
 

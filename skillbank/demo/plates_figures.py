@@ -10,8 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
+import skillbank.sim  # noqa: F401  (registers the worlds)
 from skillbank.runtime import load_policy
 from skillbank.sim.signatures import PLATES_FIELDS, REACH, SIGHT_HIGH, SIGHT_LOW
 
@@ -38,14 +40,13 @@ def save_paths_figure(
     One panel per seed: the plates (reach discs), the hand's sight box and the hand while in
     sight, and the path coloured by time, titled with whether the episode satisfied the task.
     """
-    import gymnasium as gym
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 (matplotlib is a dev extra, imported to draw)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle, Rectangle
+    import matplotlib.pyplot as plt  # noqa: PLC0415 (matplotlib is a dev extra, imported to draw)
 
-    import skillbank.sim  # noqa: F401  (registers the worlds)
+    # matplotlib is a dev extra, imported to draw
+    from matplotlib.patches import Circle, Rectangle  # noqa: PLC0415
 
     policy = load_policy(policy_zip)
     env = gym.make(policy.manifest["world_id"])
