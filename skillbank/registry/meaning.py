@@ -43,7 +43,7 @@ from skillbank.errors import ConfigError
 from skillbank.registry import queries
 from skillbank.registry.domain import SkillPage
 from skillbank.registry.models import SkillRow, VersionPredicateRow, VersionRow
-from skillbank.spec import Atom, atoms, parse
+from skillbank.spec import Atom, StateSignature, atoms, parse
 
 if TYPE_CHECKING:
     from skillbank.registry.store import Registry
@@ -126,10 +126,10 @@ def search_budget(
     return within(limits, limits.admission_seconds, what, "SKILLBANK_ADMISSION_SECONDS")
 
 
-def spec_language(world: str, text: str) -> SpecLanguage:
-    """Parse ``text`` against ``world``'s signature and translate it (bounded by the current
-    work budget): :class:`SpecSyntaxError` with the position, :class:`UnknownPredicateError`,
-    :class:`WorldError` for an unknown world."""
+def world_of_spec(world: str, text: str) -> tuple[str, StateSignature]:
+    """The world id and signature a spec is read against, once its length is checked
+    (:class:`ConfigError` past :data:`MAX_SPEC_CHARS`, :class:`WorldError` for an unknown
+    world)."""
     # the worlds import gymnasium; the registry loads without it
     from skillbank import sim  # noqa: PLC0415
 
@@ -139,7 +139,14 @@ def spec_language(world: str, text: str) -> SpecLanguage:
             limit=MAX_SPEC_CHARS,
         )
     world_id = sim.resolve_world_id(world)
-    signature = sim.world_signature(world_id)
+    return world_id, sim.world_signature(world_id)
+
+
+def spec_language(world: str, text: str) -> SpecLanguage:
+    """Parse ``text`` against ``world``'s signature and translate it (bounded by the current
+    work budget): :class:`SpecSyntaxError` with the position, :class:`UnknownPredicateError`,
+    :class:`WorldError` for an unknown world."""
+    world_id, signature = world_of_spec(world, text)
     formula = parse(text, signature)
     fspa = to_fspa(formula, signature)
     lang = language_of(fspa)

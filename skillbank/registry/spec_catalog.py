@@ -12,13 +12,12 @@ from sqlalchemy.orm import Session
 from skillbank.automata.fspa import FSPA
 from skillbank.automata.language import Language
 from skillbank.compose.by_spec import Candidate, SpecPlan, plan_composition
-from skillbank.errors import ConfigError
 from skillbank.registry.meaning import (
     COLUMNS,
-    MAX_SPEC_CHARS,
     related_versions,
     search_budget,
     stored_languages,
+    world_of_spec,
 )
 from skillbank.registry.models import SkillRow, VersionRow
 from skillbank.spec import parse
@@ -96,16 +95,7 @@ class RegistryCatalog:
 def plan_by_spec(registry: Registry, spec: str, world: str) -> SpecPlan:
     """Which live skills of ``world``, composed how, have the language of ``spec``
     (:func:`skillbank.compose.by_spec.plan_composition`), within the registry's work limits."""
-    # the worlds import gymnasium; the registry loads without it
-    from skillbank import sim  # noqa: PLC0415
-
-    if len(spec) > MAX_SPEC_CHARS:
-        raise ConfigError(
-            f"the spec has {len(spec)} characters; at most {MAX_SPEC_CHARS} are accepted",
-            limit=MAX_SPEC_CHARS,
-        )
-    world_id = sim.resolve_world_id(world)
-    signature = sim.world_signature(world_id)
+    world_id, signature = world_of_spec(world, spec)
     with search_budget(registry.limits, "composing by specification"):
         formula = parse(spec, signature)
         catalog = RegistryCatalog(registry, world_id)
