@@ -93,13 +93,13 @@ def _progress_note(state: Mapping[str, Any]) -> str:
     return f"D(q): {progress}" if progress else ""
 
 
-def product_diagram(components: Sequence[Mapping[str, Any]], acceptance: str) -> Diagram:
-    """The diagram of the product of FSPA documents under ``acceptance`` (e.g. ``0 & 1``).
+def product_diagram(components: Sequence[Mapping[str, Any]], acceptance: Acceptance) -> Diagram:
+    """The diagram of the product of FSPA documents under ``acceptance``.
 
     Built with the library's eager product; every reachable state is materialised.
     """
     fspas = [FSPA.from_json(dict(c)) for c in components]
-    prod = product(fspas, Acceptance.parse(acceptance))
+    prod = product(fspas, acceptance)
     edges: list[EdgeLine] = []
     q = 0
     while q < prod.n_states:  # successor_tables may add states: iterate to a fixpoint
@@ -118,7 +118,7 @@ def product_diagram(components: Sequence[Mapping[str, Any]], acceptance: str) ->
         )
         for s in range(prod.n_states)
     )
-    return Diagram(states, tuple(edges), acceptance)
+    return Diagram(states, tuple(edges), str(acceptance))
 
 
 def layers(diagram: Diagram) -> list[list[int]]:

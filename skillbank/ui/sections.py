@@ -100,8 +100,8 @@ def composition_sections(registry: Registry, c: CompositionRead) -> dict[str, An
     if n_states > MAX_DRAWN_STATES:
         product_note = f"{n_states} states: only products of at most {MAX_DRAWN_STATES} are drawn"
     else:
-        acceptance = _acceptance(c)
-        key = ("product", acceptance, *(v.bundle_sha256 for v in versions))
+        acceptance = parse_query(c.formula).acceptance()
+        key = ("product", str(acceptance), *(v.bundle_sha256 for v in versions))
         try:
             product_svg = _drawings.get(
                 key, lambda: render_diagram(product_diagram([v.fspa for v in versions], acceptance))
@@ -121,10 +121,6 @@ def composition_sections(registry: Registry, c: CompositionRead) -> dict[str, An
         "pending": c.status in ("queued", "running")
         or any(val.status in ("queued", "running") for val in c.validations),
     }
-
-
-def _acceptance(c: CompositionRead) -> str:
-    return str(parse_query(c.formula).acceptance())
 
 
 def _policy_picture(registry: Registry, c: CompositionRead, world: str) -> tuple[str | None, str]:
