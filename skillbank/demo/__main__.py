@@ -10,6 +10,7 @@ from skillbank.errors import SkillbankError
 
 
 def main(argv: list[str] | None = None) -> int:
+    """`python -m skillbank.demo`: run the grid or the robot case study; 0 on success."""
     parser = argparse.ArgumentParser(prog="python -m skillbank.demo")
     parser.add_argument("--world", choices=["grid", "plates"], default="grid")
     parser.add_argument("--out", default="demo-out", help="folder for the database and figures")

@@ -47,6 +47,7 @@ class CaseStudy:
     by_spec: Sequence[str] = ()
 
     def submissions(self) -> list[tuple[str, str]]:
+        """(formula, method) of every composition the case submits."""
         return [(f, m) for f in self.compositions for m in self.methods] + list(self.extra)
 
 
@@ -152,7 +153,6 @@ def run_case(
         print(f"1. the skills on {case.world}", flush=True)
         bundles.update(_train(case, out))
     details: dict[str, Any] = {"skills": {}, "compositions": {}}
-    skill_rows, composed_rows = [], []
     validate: dict[str, Any] = {"episodes": episodes, "seed": 0}
     specs = {name: spec for case in cases for name, spec in _specs(case).items()}
     with (
@@ -187,45 +187,83 @@ def run_case(
                 for case in cases
                 for spec, found in _compose_by_spec(client, case).items()
             }
-        for (formula, method), answer in submitted.items():
-            label = f"{formula} ({method})"
-            cid = answer.composition.id
-            if answer.job is not None:
-                _finished(client, answer.job.id, f"composition {label}")
-            comp = client.get_composition(cid)
-            exact = (comp.record or {}).get("exact") or {}
-            operands = [op.skill for op in comp.operands]
-            for name, figures in zip(operands, exact.get("skills", []), strict=False):
-                exact_of_skill.setdefault(name, figures)
-            validation = comp.validations[0]
-            _finished(client, validation.job.id, f"validation of {label}")
-            report = client.get_validation(validation.id).report or {}
-            slug = _slug(formula, method)
-            policy = client.download_policy(cid, out / f"policy_{slug}.zip").read_bytes()
-            details["compositions"][label] = {
-                "composition": comp.model_dump(mode="json"),
-                "validation": report,
-            }
-            extraction = (comp.record or {}).get("extraction", {}).get("kind", "greedy")
-            kind = (
-                f"composed ({method})"
-                if extraction == "greedy"
-                else (f"composed ({method}, {'zero-shot' if extraction == 'gpi' else extraction})")
-            )
-            composed_rows.append(row(formula, kind, report, exact.get("composed")))
-            if draw is not None:
-                draw(policy, f"{formula} (composed by {method})", out / "figures" / f"{slug}.png")
-        for name, validation in skill_validations.items():
-            _finished(client, validation.job.id, f"validation of {name}")
-            report = client.get_validation(validation.id).report or {}
-            details["skills"][name] = {"validation": report, "exact": exact_of_skill.get(name)}
-            skill_rows.append(row(name, "learned", report, exact_of_skill.get(name)))
-            if draw is not None:
-                policy = skill_policy_bytes(load_bundle(bundles[name]), 1)
-                draw(policy, f"{name} = {specs[name]} (learned)", out / "figures" / f"{name}.png")
+        composed_rows = _collect_compositions(client, submitted, out, draw, details, exact_of_skill)
+        skill_rows = _collect_skills(
+            client, skill_validations, bundles, specs, out, draw, details, exact_of_skill
+        )
     details["wall_time_s"] = time.perf_counter() - start
     rows = skill_rows + composed_rows
     write_results(out, rows, details)
+    _print_summary(out, rows, details)
+    return details
+
+
+def _collect_compositions(
+    client: Client,
+    submitted: Mapping[tuple[str, str], Any],
+    out: Path,
+    draw: Drawer | None,
+    details: dict[str, Any],
+    exact_of_skill: dict[str, Any],
+) -> list[list[str]]:
+    """Wait for each composition and its validation; their rows, details, policies, figures."""
+    composed_rows: list[list[str]] = []
+    for (formula, method), answer in submitted.items():
+        label = f"{formula} ({method})"
+        cid = answer.composition.id
+        if answer.job is not None:
+            _finished(client, answer.job.id, f"composition {label}")
+        comp = client.get_composition(cid)
+        exact = (comp.record or {}).get("exact") or {}
+        operands = [op.skill for op in comp.operands]
+        for name, figures in zip(operands, exact.get("skills", []), strict=False):
+            exact_of_skill.setdefault(name, figures)
+        validation = comp.validations[0]
+        _finished(client, validation.job.id, f"validation of {label}")
+        report = client.get_validation(validation.id).report or {}
+        slug = _slug(formula, method)
+        policy = client.download_policy(cid, out / f"policy_{slug}.zip").read_bytes()
+        details["compositions"][label] = {
+            "composition": comp.model_dump(mode="json"),
+            "validation": report,
+        }
+        extraction = (comp.record or {}).get("extraction", {}).get("kind", "greedy")
+        kind = (
+            f"composed ({method})"
+            if extraction == "greedy"
+            else (f"composed ({method}, {'zero-shot' if extraction == 'gpi' else extraction})")
+        )
+        composed_rows.append(row(formula, kind, report, exact.get("composed")))
+        if draw is not None:
+            draw(policy, f"{formula} (composed by {method})", out / "figures" / f"{slug}.png")
+    return composed_rows
+
+
+def _collect_skills(
+    client: Client,
+    skill_validations: Mapping[str, Any],
+    bundles: Mapping[str, Path],
+    specs: Mapping[str, str],
+    out: Path,
+    draw: Drawer | None,
+    details: dict[str, Any],
+    exact_of_skill: Mapping[str, Any],
+) -> list[list[str]]:
+    """Wait for each skill's own validation; their rows, details and figures."""
+    skill_rows: list[list[str]] = []
+    for name, validation in skill_validations.items():
+        _finished(client, validation.job.id, f"validation of {name}")
+        report = client.get_validation(validation.id).report or {}
+        details["skills"][name] = {"validation": report, "exact": exact_of_skill.get(name)}
+        skill_rows.append(row(name, "learned", report, exact_of_skill.get(name)))
+        if draw is not None:
+            policy = skill_policy_bytes(load_bundle(bundles[name]), 1)
+            draw(policy, f"{name} = {specs[name]} (learned)", out / "figures" / f"{name}.png")
+    return skill_rows
+
+
+def _print_summary(out: Path, rows: list[list[str]], details: Mapping[str, Any]) -> None:
+    """The results table, what its columns mean, and where everything was written."""
     print()
     print(text_table(rows))
     print()
@@ -239,4 +277,3 @@ def run_case(
         f"browse the registry: SKILLBANK_DATABASE_URL=sqlite:///{out / 'skillbank.db'} "
         f"skillbank serve, then open {UI_URL}"
     )
-    return details

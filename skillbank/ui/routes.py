@@ -40,6 +40,7 @@ class PageRoute(APIRoute):
     """A route whose errors are answered as HTML pages carrying the API's status and message."""
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        """The route's handler, wrapped so that a domain error becomes an error page."""
         handler = super().get_route_handler()
 
         async def page(request: Request) -> Response:

@@ -29,6 +29,7 @@ class Svg:
         self._parts.append(tag)
 
     def close_group(self) -> None:
+        """Close the group opened last."""
         self._parts.append("</g>")
 
     def title(self, text: str) -> None:
