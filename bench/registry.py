@@ -5,9 +5,23 @@ Against a real ``skillbank serve`` (uvicorn subprocess) on 127.0.0.1:
 * upload and download of a bundle with a large replay buffer (default 256 MiB), in MB/s,
   next to a plain file copy of the same bytes measured in the same run;
 * the server's peak RSS above its idle footprint during each transfer (target: < 4 x chunk);
-* ``GET /api/v1/skills/{name}`` latency p50/p99 under 32 concurrent clients and the server's
-  CPU time per request (its processes' user + system time over the run), on SQLite and on
-  PostgreSQL.
+* ``GET /api/v1/skills/{name}`` throughput and latency p50/p99 under 32 concurrent
+  connections and the server's CPU time per request (its processes' user + system time over
+  the run), on SQLite and on PostgreSQL, for each ``--serve-workers`` count;
+* MLflow's registry server (``mlflow server``, the ``bench`` extra) on the same database
+  kind, loaded the same way with ``GET /api/2.0/mlflow/registered-models/get`` of one
+  registered model with one version, beside skillbank with ratios (skipped with a message
+  when mlflow is not installed).
+
+The load generator is ``wrk`` (C, one thread) when it is on the PATH, else an httpx asyncio
+client in this process; the report says which ran. With ``taskset`` and at least two cores,
+the generator is pinned to the last core and the server's processes to the first ones (all
+of them when it has as many processes as there are cores, the generator then sharing one):
+the server then never competes with the generator on a one-process run.
+
+``--baseline-src DIR`` runs every skillbank GET measurement a second time with the server
+imported from another checkout (``git worktree add DIR <commit>``), for before/after figures
+from the same run.
 
 Run: ``.venv/bin/python bench/registry.py [--replay-mib 256] [--no-postgres]``
 """
@@ -140,48 +154,96 @@ class RssSampler:
         self.peak = max(self.peak, rss_kib(self.pid, "VmHWM"))
 
 
-class Server:
-    """``skillbank serve`` in a subprocess."""
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
 
-    def __init__(self, database_url: str, chunk_size: int, workers: int = 1) -> None:
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            self.port = s.getsockname()[1]
+
+def wait_for(url: str, proc: subprocess.Popen[bytes], what: str, timeout: float = 120) -> None:
+    """Poll ``url`` until it answers 200 (``proc`` must not exit meanwhile)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            if httpx.get(url, timeout=2).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        if time.monotonic() > deadline or proc.poll() is not None:
+            raise RuntimeError(f"{what} did not start")
+        time.sleep(0.1)
+
+
+def pinned(argv: list[str], cpus: list[int] | None) -> list[str]:
+    """``argv`` run under ``taskset`` on ``cpus`` (as it is when ``cpus`` is ``None``)."""
+    if cpus is None:
+        return argv
+    return ["taskset", "-c", ",".join(map(str, cpus)), *argv]
+
+
+class CpuPlan:
+    """Which cores the server and the load generator run on (``None``: not pinned).
+
+    With ``taskset`` and at least two cores usable, the generator takes the last core and a
+    server of ``n`` processes the first ``n`` (all of them, the generator's included, when
+    ``n`` is at least the number of cores).
+    """
+
+    def __init__(self, enabled: bool) -> None:
+        self.cores = sorted(os.sched_getaffinity(0))
+        self.enabled = enabled and len(self.cores) >= 2 and shutil.which("taskset") is not None
+
+    def generator(self) -> list[int] | None:
+        return self.cores[-1:] if self.enabled else None
+
+    def server(self, processes: int) -> list[int] | None:
+        if not self.enabled:
+            return None
+        if processes >= len(self.cores):
+            return self.cores
+        return self.cores[:processes]
+
+    def describe(self, processes: int) -> str:
+        server, gen = self.server(processes), self.generator()
+        if server is None or gen is None:
+            return "unpinned"
+        return f"server on cpu {_cpus(server)}, generator on cpu {_cpus(gen)}"
+
+
+def _cpus(cpus: list[int]) -> str:
+    return ",".join(map(str, cpus))
+
+
+class Server:
+    """``skillbank serve`` in a subprocess (imported from ``src`` when given)."""
+
+    def __init__(
+        self,
+        database_url: str,
+        chunk_size: int,
+        workers: int = 1,
+        cpus: list[int] | None = None,
+        src: Path | None = None,
+    ) -> None:
+        self.port = free_port()
         self.env = {
             **os.environ,
             "SKILLBANK_DATABASE_URL": database_url,
             "SKILLBANK_CHUNK_SIZE": str(chunk_size),
         }
+        if src is not None:
+            self.env["PYTHONPATH"] = str(src)
         self.url = f"http://127.0.0.1:{self.port}"
         self.cli([sys.executable, "-m", "skillbank.cli", "db", "upgrade"])
         out = self.cli(
             [sys.executable, "-m", "skillbank.cli", "token", "create", "--scope", "write", "--json"]
         )
         self.token = json.loads(out)["token"]
-        self.proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "skillbank.cli",
-                "serve",
-                "--workers",
-                str(workers),
-                "--port",
-                str(self.port),
-                "--log-level",
-                "warning",
-            ],
-            env=self.env,
-        )
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if httpx.get(f"{self.url}/api/v1/healthz", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                if time.monotonic() > deadline or self.proc.poll() is not None:
-                    raise RuntimeError("server did not start") from None
-                time.sleep(0.1)
+        argv = [sys.executable, "-m", "skillbank.cli", "serve", "--workers", str(workers)]
+        argv += ["--port", str(self.port), "--log-level", "warning"]
+        self.proc = subprocess.Popen(pinned(argv, cpus), env=self.env)
+        wait_for(f"{self.url}/api/v1/healthz", self.proc, "skillbank serve")
 
     def cli(self, argv: list[str]) -> str:
         done = subprocess.run(argv, env=self.env, capture_output=True, text=True, check=True)
@@ -236,15 +298,15 @@ def transfers(server: Server, bundle_path: Path, workdir: Path) -> dict[str, flo
     return out
 
 
-async def _latency(url: str, clients: int, per_client: int) -> list[float]:
+async def _httpx_load(url: str, clients: int, per_client: int) -> list[float]:
     samples: list[float] = []
     limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
-    async with httpx.AsyncClient(base_url=url, limits=limits, timeout=60) as http:
+    async with httpx.AsyncClient(limits=limits, timeout=60) as http:
 
         async def worker() -> None:
             for _ in range(per_client):
                 start = time.perf_counter()
-                answer = await http.get("/api/v1/skills/reach_b")
+                answer = await http.get(url)
                 samples.append(time.perf_counter() - start)
                 if answer.status_code != 200:
                     raise RuntimeError(answer.text)
@@ -253,24 +315,89 @@ async def _latency(url: str, clients: int, per_client: int) -> list[float]:
     return samples
 
 
-def latency(server: Server, small: Path, clients: int, per_client: int) -> dict[str, float]:
-    """p50/p99 (ms) of GET /skills/{name} with ``clients`` concurrent clients."""
+_UNITS = {"us": 1e-3, "ms": 1.0, "s": 1e3}
+
+
+def _wrk_ms(text: str) -> float:
+    number = text.rstrip("usm")
+    return float(number) * _UNITS[text[len(number) :]]
+
+
+class LoadGenerator:
+    """``wrk`` when it is installed (``prefer_wrk``), else httpx's asyncio client here."""
+
+    def __init__(self, plan: CpuPlan, prefer_wrk: bool, seconds: float, per_client: int) -> None:
+        self.plan, self.seconds, self.per_client = plan, seconds, per_client
+        self.wrk = shutil.which("wrk") if prefer_wrk else None
+
+    @property
+    def name(self) -> str:
+        if self.wrk is not None:
+            return f"wrk (1 thread, {self.seconds:g} s per run)"
+        return f"httpx asyncio client in the bench process ({self.per_client} requests a client)"
+
+    def run(self, url: str, clients: int, warm: bool = False) -> dict[str, float]:
+        """Requests, req/s, p50 and p99 (ms) of GETs of ``url`` on ``clients`` connections."""
+        if self.wrk is not None:
+            return self._wrk(url, clients, 1.0 if warm else self.seconds)
+        cpus = self.plan.generator()
+        before = os.sched_getaffinity(0)
+        if cpus is not None:
+            os.sched_setaffinity(0, cpus)
+        try:
+            start = time.perf_counter()
+            samples = sorted(asyncio.run(_httpx_load(url, clients, 5 if warm else self.per_client)))
+            elapsed = time.perf_counter() - start
+        finally:
+            os.sched_setaffinity(0, before)
+        return {
+            "requests": float(len(samples)),
+            "rate": len(samples) / elapsed,
+            "p50_ms": 1e3 * statistics.median(samples),
+            "p99_ms": 1e3 * samples[int(0.99 * (len(samples) - 1))],
+        }
+
+    def _wrk(self, url: str, clients: int, seconds: float) -> dict[str, float]:
+        assert self.wrk is not None
+        argv = [self.wrk, "-t1", f"-c{clients}", f"-d{seconds:g}s", "--latency", "--timeout=30s"]
+        done = subprocess.run(
+            pinned([*argv, url], self.plan.generator()),
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        out, lines = done.stdout, done.stdout.splitlines()
+        if "Non-2xx" in out or "Socket errors" in out:
+            raise RuntimeError(f"wrk saw errors:\n{out}")
+        words = {line.split()[0]: line.split() for line in lines if line.strip()}
+        requests = next(float(line.split()[0]) for line in lines if "requests in" in line)
+        return {
+            "requests": requests,
+            "rate": float(words["Requests/sec:"][1]),
+            "p50_ms": _wrk_ms(words["50%"][1]),
+            "p99_ms": _wrk_ms(words["99%"][1]),
+        }
+
+
+def measure_get(gen: LoadGenerator, pid: int, url: str, clients: int) -> dict[str, float]:
+    """Load ``url`` (warmed first) and add the server's CPU ms per request (``pid`` and below)."""
+    gen.run(url, clients, warm=True)  # connections, caches and pools warm
+    cpu = cpu_seconds(pid)
+    lat = gen.run(url, clients)
+    lat["server_cpu_ms"] = 1e3 * (cpu_seconds(pid) - cpu) / lat["requests"]
+    return lat
+
+
+def skill_url(server: Server) -> str:
+    return f"{server.url}/api/v1/skills/reach_b"
+
+
+def latency(server: Server, small: Path, gen: LoadGenerator, clients: int) -> dict[str, float]:
+    """req/s, p50/p99 (ms) of GET /skills/{name} on ``clients`` connections, server CPU."""
     with Client(server.url, token=server.token) as client:
         for _ in range(3):
             client.register_skill(small)
-    asyncio.run(_latency(server.url, clients, 5))  # warm up connections and caches
-    cpu = cpu_seconds(server.proc.pid)
-    start = time.perf_counter()
-    samples = sorted(asyncio.run(_latency(server.url, clients, per_client)))
-    elapsed = time.perf_counter() - start
-    cpu = cpu_seconds(server.proc.pid) - cpu
-    return {
-        "p50_ms": 1e3 * statistics.median(samples),
-        "p99_ms": 1e3 * samples[int(0.99 * (len(samples) - 1))],
-        "requests": float(len(samples)),
-        "rate": len(samples) / elapsed,
-        "server_cpu_ms": 1e3 * cpu / len(samples),
-    }
+    return measure_get(gen, server.proc.pid, skill_url(server), clients)
 
 
 def create_pg_database(suffix: str = "") -> tuple[str, str] | None:
@@ -298,10 +425,105 @@ def drop_pg_database(name: str) -> None:
     admin.dispose()
 
 
-def report(
-    label: str, copy: float, t: dict[str, float], lat: dict[str, float], target: int, n: int
-) -> None:
-    """Print one backend's figures."""
+def mlflow_available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("mlflow") is not None
+
+
+class MlflowServer:
+    """``mlflow server`` (tracking and model registry) in a subprocess, one worker."""
+
+    def __init__(self, database_url: str, workdir: Path, cpus: list[int] | None) -> None:
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        artifacts = workdir / f"mlartifacts-{self.port}"
+        argv = [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", database_url]
+        argv += ["--default-artifact-root", artifacts.as_uri(), "--host", "127.0.0.1"]
+        argv += ["--port", str(self.port), "--workers", "1"]
+        env = {**os.environ, "MLFLOW_LOGGING_LEVEL": "WARNING"}
+        self.proc = subprocess.Popen(
+            pinned(argv, cpus), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
+        wait_for(f"{self.url}/health", self.proc, "mlflow server", timeout=300)
+
+    def register(self, name: str) -> str:
+        """One registered model with one version; the URL of its GET."""
+        api = f"{self.url}/api/2.0/mlflow"
+        with httpx.Client(timeout=60) as http:
+            http.post(f"{api}/registered-models/create", json={"name": name}).raise_for_status()
+            run = http.post(f"{api}/runs/create", json={"experiment_id": "0"})
+            run_id = run.raise_for_status().json()["run"]["info"]["run_id"]
+            body = {"name": name, "source": f"runs:/{run_id}/model", "run_id": run_id}
+            http.post(f"{api}/model-versions/create", json=body).raise_for_status()
+            url = f"{api}/registered-models/get?name={name}"
+            answer = http.get(url)
+            answer.raise_for_status()
+            if len(answer.json()["registered_model"]["latest_versions"]) != 1:
+                raise RuntimeError(f"unexpected MLflow answer: {answer.text}")
+        return url
+
+    def stop(self) -> None:
+        """Stop the server and every process below it (its uvicorn or gunicorn workers)."""
+        import signal
+
+        children = _descendants(self.proc.pid)
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        for pid in children:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+
+
+def _descendants(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        with contextlib.suppress(OSError):
+            for task in Path(f"/proc/{p}/task").iterdir():
+                kids = [int(c) for c in (task / "children").read_text().split()]
+                out.extend(kids)
+                todo.extend(kids)
+    return out
+
+
+def mlflow_url(url: str) -> str:
+    """The SQLAlchemy URL mlflow opens (psycopg2's ``postgresql://`` for PostgreSQL)."""
+    return url.replace("postgresql+psycopg://", "postgresql://", 1)
+
+
+def mlflow_beside(
+    label: str, url: str, workdir: Path, gen: LoadGenerator, plan: CpuPlan, clients: int
+) -> dict[str, float] | None:
+    """GET of one registered model on MLflow's server on a fresh database of ``label``'s kind."""
+    if not mlflow_available():
+        print("  MLflow: not installed (pip install -c constraints.txt -e '.[bench]'); skipped")
+        return None
+    pg_name = None
+    if url.startswith("sqlite:///"):
+        db_url = f"sqlite:///{workdir / 'mlflow.db'}"
+    else:
+        made = create_pg_database(suffix="mlflow")
+        if made is None:
+            return None
+        pg_name, db_url = made
+    try:
+        server = MlflowServer(mlflow_url(db_url), workdir, plan.server(1))
+        try:
+            return measure_get(gen, server.proc.pid, server.register("reach_b"), clients)
+        finally:
+            server.stop()
+    finally:
+        if pg_name:
+            drop_pg_database(pg_name)
+
+
+def report(label: str, copy: float, t: dict[str, float], target: int) -> None:
+    """Print one backend's transfer figures."""
     print(f"\n[{label}]")
     print(f"  plain file copy        {copy:9.1f} MB/s  (baseline)")
     for key, what in (("upload", "POST /skills"), ("download", "GET .../bundle")):
@@ -311,11 +533,20 @@ def report(
         f"  server peak RSS above idle: upload {t['upload_peak_mib']:.1f} MiB, "
         f"download {t['download_peak_mib']:.1f} MiB (target < {target} MiB)"
     )
-    print(
-        f"  GET /skills/{{name}}, {n} concurrent clients: p50 {lat['p50_ms']:.1f} ms, "
-        f"p99 {lat['p99_ms']:.1f} ms ({int(lat['requests'])} requests), "
-        f"server CPU {lat['server_cpu_ms']:.2f} ms per request (target <= 1)"
+
+
+def get_line(what: str, lat: dict[str, float], base: dict[str, float] | None = None) -> str:
+    """One row of GET figures (ratios against ``base`` when given)."""
+    line = (
+        f"    {what:34s} {lat['rate']:7.0f} req/s  p50 {lat['p50_ms']:6.1f} ms  "
+        f"p99 {lat['p99_ms']:6.1f} ms  server CPU {lat['server_cpu_ms']:5.2f} ms/req"
     )
+    if base is not None:
+        line += (
+            f"  ({lat['rate'] / base['rate']:4.2f}x req/s, "
+            f"{lat['server_cpu_ms'] / base['server_cpu_ms']:4.2f}x CPU)"
+        )
+    return line
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -323,73 +554,134 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--replay-mib", type=int, default=256)
     parser.add_argument("--chunk-mib", type=int, default=4)
-    parser.add_argument("--clients", type=int, default=32)
-    parser.add_argument("--requests", type=int, default=40, help="per client")
+    parser.add_argument("--clients", type=int, default=32, help="concurrent connections")
+    parser.add_argument("--seconds", type=float, default=10.0, help="per wrk run")
+    parser.add_argument("--requests", type=int, default=40, help="per client (httpx generator)")
     parser.add_argument("--no-postgres", action="store_true")
+    parser.add_argument("--no-transfers", action="store_true", help="GET figures only")
+    parser.add_argument("--no-mlflow", action="store_true")
+    parser.add_argument("--no-pin", action="store_true", help="run without taskset")
+    parser.add_argument(
+        "--generator", choices=("wrk", "httpx"), default="wrk", help="wrk falls back to httpx"
+    )
     parser.add_argument(
         "--serve-workers",
         default="1,2",
         help="comma-separated `skillbank serve --workers` counts whose GET throughput is "
-        "compared in the same run (the first is the baseline); empty to skip",
+        "compared in the same run (the first is the baseline)",
+    )
+    parser.add_argument(
+        "--baseline-src",
+        type=Path,
+        help="a checkout whose server is measured beside this one's (before/after)",
     )
     args = parser.parse_args(argv)
     chunk = args.chunk_mib * MiB
+    plan = CpuPlan(not args.no_pin)
+    gen = LoadGenerator(plan, args.generator == "wrk", args.seconds, args.requests)
+    counts = [int(w) for w in args.serve_workers.split(",") if w.strip()] or [1]
+    print(f"load generator: {gen.name}, {args.clients} connections")
+    print(f"pinning: {'taskset, cores ' + _cpus(plan.cores) if plan.enabled else 'none'}")
     with tempfile.TemporaryDirectory(prefix="skillbank-bench-") as tmp:
         work = Path(tmp)
         big, small = work / "big.zip", work / "small.zip"
-        save_bundle(grid_bundle(args.replay_mib * MiB), big)
+        if not args.no_transfers:
+            save_bundle(grid_bundle(args.replay_mib * MiB), big)
+            print(f"bundle {big.stat().st_size / MiB:.1f} MiB, chunk {args.chunk_mib} MiB")
         save_bundle(grid_bundle(64 * 1024), small)
         backends = [("sqlite", f"sqlite:///{work / 'bench.db'}", None)]
         pg = None if args.no_postgres else create_pg_database()
         if pg is not None:
             backends.append(("postgresql", pg[1], pg[0]))
-        print(f"bundle {big.stat().st_size / MiB:.1f} MiB, chunk {args.chunk_mib} MiB")
         for label, url, pg_name in backends:
-            server = Server(url, chunk)
             try:
-                copy = copy_rate(big, work)
-                t = transfers(server, big, work)
-                lat = latency(server, small, args.clients, args.requests)
+                if not args.no_transfers:
+                    server = Server(url, chunk)
+                    try:
+                        copy = copy_rate(big, work)
+                        t = transfers(server, big, work)
+                    finally:
+                        server.stop()
+                    report(label, copy, t, 4 * args.chunk_mib)
             finally:
-                server.stop()
                 if pg_name:
                     drop_pg_database(pg_name)
-            report(label, copy, t, lat, 4 * args.chunk_mib, args.clients)
-            counts = [int(w) for w in args.serve_workers.split(",") if w.strip()]
-            if counts:
-                scaling(label, url, chunk, small, counts, args.clients, args.requests)
+            print(f"\n[{label}] GET, {args.clients} connections")
+            ours = scaling(label, url, chunk, small, counts, gen, plan, args)
+            if not args.no_mlflow:
+                theirs = mlflow_beside(label, url, work, gen, plan, args.clients)
+                if theirs is not None:
+                    print(get_line("MLflow registered-models/get, 1 proc", theirs, ours))
+                    print(
+                        f"    skillbank / MLflow: {ours['rate'] / theirs['rate']:.2f}x req/s, "
+                        f"p99 {ours['p99_ms']:.1f} vs {theirs['p99_ms']:.1f} ms, server CPU "
+                        f"{ours['server_cpu_ms']:.2f} vs {theirs['server_cpu_ms']:.2f} ms/req"
+                    )
     return 0
 
 
 def scaling(
-    label: str, url: str, chunk: int, small: Path, counts: list[int], clients: int, per: int
-) -> None:
-    """GET /skills/{name} throughput of ``skillbank serve --workers W`` for each W, on a
-    fresh database each (the first count is the baseline of the ratios)."""
-    print(f"  serve --workers on {label}, {clients} clients:")
-    base = None
+    label: str,
+    url: str,
+    chunk: int,
+    small: Path,
+    counts: list[int],
+    gen: LoadGenerator,
+    plan: CpuPlan,
+    args: argparse.Namespace,
+) -> dict[str, float]:
+    """GET /skills/{name} of ``skillbank serve --workers W`` for each W (and of the baseline
+    checkout), on a fresh database each; the one-process figures of this checkout."""
+    sources: list[tuple[str, Path | None]] = [("", None)]
+    if args.baseline_src is not None:
+        sources.insert(0, ("baseline ", args.baseline_src))
+    first: dict[str, float] | None = None
+    base_of: dict[int, dict[str, float]] = {}
     for workers in counts:
-        if url.startswith("sqlite:///"):
-            db_url = url.replace(".db", f"-w{workers}.db")
-            pg_name = None
-        else:
-            made = create_pg_database(suffix=f"w{workers}")
-            if made is None:
-                return
-            pg_name, db_url = made
-        server = Server(db_url, chunk, workers=workers)
+        for tag, src in sources:
+            lat = serve_once(label, url, chunk, small, workers, gen, plan, args.clients, src)
+            if src is None and first is None:
+                first = lat
+            what = f"{tag}skillbank, {workers} proc ({plan.describe(workers)})"
+            print(get_line(what, lat, base_of.get(workers) if src is None else None))
+            if src is not None:
+                base_of[workers] = lat
+        if first is not None and workers != counts[0]:
+            ratio = lat["rate"] / first["rate"]
+            print(f"      {workers} processes / {counts[0]}: {ratio:.2f}x req/s")
+    assert first is not None
+    return first
+
+
+def serve_once(
+    label: str,
+    url: str,
+    chunk: int,
+    small: Path,
+    workers: int,
+    gen: LoadGenerator,
+    plan: CpuPlan,
+    clients: int,
+    src: Path | None,
+) -> dict[str, float]:
+    """One server of ``workers`` processes on a fresh database, loaded once."""
+    if url.startswith("sqlite:///"):
+        db_url = url.replace(".db", f"-{free_port()}.db")
+        pg_name = None
+    else:
+        made = create_pg_database(suffix=f"w{workers}_{free_port()}")
+        if made is None:
+            raise RuntimeError("PostgreSQL went away")
+        pg_name, db_url = made
+    try:
+        server = Server(db_url, chunk, workers=workers, cpus=plan.server(workers), src=src)
         try:
-            lat = latency(server, small, clients, per)
+            return latency(server, small, gen, clients)
         finally:
             server.stop()
-            if pg_name:
-                drop_pg_database(pg_name)
-        base = base or lat["rate"]
-        print(
-            f"    {workers} process(es): {lat['rate']:7.0f} req/s ({lat['rate'] / base:4.2f}x), "
-            f"p50 {lat['p50_ms']:.1f} ms, p99 {lat['p99_ms']:.1f} ms, "
-            f"server CPU {lat['server_cpu_ms']:.2f} ms/request"
-        )
+    finally:
+        if pg_name:
+            drop_pg_database(pg_name)
 
 
 if __name__ == "__main__":
