@@ -232,8 +232,10 @@ class Server:
             "SKILLBANK_DATABASE_URL": database_url,
             "SKILLBANK_CHUNK_SIZE": str(chunk_size),
         }
-        if src is not None:
-            self.env["PYTHONPATH"] = str(src)
+        # ``python -m`` puts the working directory first on sys.path: the server runs in the
+        # checkout it is to import (this one unless ``src`` is given)
+        self.cwd = src or Path(__file__).resolve().parent.parent
+        self.env["PYTHONPATH"] = str(self.cwd)
         self.url = f"http://127.0.0.1:{self.port}"
         self.cli([sys.executable, "-m", "skillbank.cli", "db", "upgrade"])
         out = self.cli(
@@ -242,11 +244,13 @@ class Server:
         self.token = json.loads(out)["token"]
         argv = [sys.executable, "-m", "skillbank.cli", "serve", "--workers", str(workers)]
         argv += ["--port", str(self.port), "--log-level", "warning"]
-        self.proc = subprocess.Popen(pinned(argv, cpus), env=self.env)
+        self.proc = subprocess.Popen(pinned(argv, cpus), env=self.env, cwd=self.cwd)
         wait_for(f"{self.url}/api/v1/healthz", self.proc, "skillbank serve")
 
     def cli(self, argv: list[str]) -> str:
-        done = subprocess.run(argv, env=self.env, capture_output=True, text=True, check=True)
+        done = subprocess.run(
+            argv, env=self.env, cwd=self.cwd, capture_output=True, text=True, check=True
+        )
         return done.stdout
 
     def reset_peak(self) -> int:
@@ -381,9 +385,15 @@ class LoadGenerator:
 
 def measure_get(gen: LoadGenerator, pid: int, url: str, clients: int) -> dict[str, float]:
     """Load ``url`` (warmed first) and add the server's CPU ms per request (``pid`` and below)."""
-    gen.run(url, clients, warm=True)  # connections, caches and pools warm
+    with httpx.Client(timeout=60) as http:  # imports done, caches filled, one at a time
+        for _ in range(20):
+            http.get(url).raise_for_status()
+    gen.run(url, clients, warm=True)  # connections and pools warm
+    time.sleep(1.0)  # what the warm-up left queued is served
     cpu = cpu_seconds(pid)
     lat = gen.run(url, clients)
+    if not lat["requests"]:
+        raise RuntimeError(f"no request to {url} was answered")
     lat["server_cpu_ms"] = 1e3 * (cpu_seconds(pid) - cpu) / lat["requests"]
     return lat
 

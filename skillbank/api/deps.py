@@ -27,6 +27,13 @@ _bearer = HTTPBearer(auto_error=False, description="An API token (`skillbank tok
 TOKEN_KEY = "skillbank.token"
 
 
+class _Unread:
+    """The credentials not read yet (``None`` means no ``Authorization`` header)."""
+
+
+UNREAD = _Unread()
+
+
 # The two getters are coroutines so that FastAPI calls them in the event loop: a plain
 # function dependency would cost a hop to the thread pool on every request.
 async def get_registry(request: Request) -> Registry:
@@ -45,12 +52,21 @@ RegistryDep = Annotated[Registry, Depends(get_registry)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
-async def authenticate(request: Request, registry: Registry) -> TokenInfo | None:
-    """The token the request presents, if any (kept in its scope); an invalid one is refused."""
+async def authenticate(
+    request: Request,
+    registry: Registry,
+    credentials: HTTPAuthorizationCredentials | _Unread | None = UNREAD,
+) -> TokenInfo | None:
+    """The token the request presents, if any (kept in its scope); an invalid one is refused.
+
+    ``credentials`` are the ``Authorization`` header as the bearer scheme read it, when the
+    caller has them already.
+    """
     if TOKEN_KEY in request.scope:
         token: TokenInfo | None = request.scope[TOKEN_KEY]
         return token
-    credentials = await _bearer(request)
+    if isinstance(credentials, _Unread):
+        credentials = await _bearer(request)
     if credentials is None:
         token = None
     elif credentials.scheme.lower() != "bearer" or not credentials.credentials:
@@ -92,15 +108,6 @@ async def decide_access(
     return token
 
 
-async def current_token(
-    request: Request,
-    registry: RegistryDep,
-    _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
-) -> TokenInfo | None:
-    """The token presented, if any; an invalid one is refused even where none is needed."""
-    return await authenticate(request, registry)
-
-
 #: The access dependencies :func:`require` made, with the scope each demands.
 _SCOPE_OF: dict[Callable[..., object], str] = {}
 
@@ -108,11 +115,15 @@ _SCOPE_OF: dict[Callable[..., object], str] = {}
 def require(scope: str) -> Callable[..., object]:
     """A dependency demanding ``scope`` (anonymous reads pass when the settings allow them)."""
 
+    # One dependency, the bearer scheme its only sub-dependency (which documents the
+    # security requirement): FastAPI's cost grows with each dependency it solves.
     async def dependency(
-        settings: SettingsDep,
-        token: Annotated[TokenInfo | None, Depends(current_token)],
+        request: Request,
+        credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
     ) -> TokenInfo | None:
-        check_access(settings, token, scope)
+        state = request.app.state
+        token = await authenticate(request, state.registry, credentials)
+        check_access(state.settings, token, scope)
         return token
 
     _SCOPE_OF[dependency] = scope

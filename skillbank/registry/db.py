@@ -99,6 +99,19 @@ class Database:
         finally:
             session.close()
 
+    @contextmanager
+    def reading(self) -> Iterator[sa.Connection]:
+        """A connection for reads of plain statements, without an ORM session's overhead.
+
+        Its statements run in one transaction (a deferred ``BEGIN`` on SQLite), rolled back
+        at the end; an unreachable database becomes :class:`DatabaseError`.
+        """
+        try:
+            with self.engine.connect() as conn:
+                yield conn
+        except OperationalError as exc:
+            raise DatabaseError(f"database error: {exc.orig}") from exc
+
     def ping(self) -> None:
         """Raise :class:`DatabaseError` unless the database answers."""
         try:

@@ -93,9 +93,24 @@ _ALIASES_OF = (
 )
 #: A skill row by its name (parameter ``name``).
 SKILL_BY_NAME = sa.select(SkillRow).where(SkillRow.name == sa.bindparam("name"))
-#: The columns of a skill row that :func:`skills_to_domain` reads, by name (``name``).
-SKILL_HEAD_BY_NAME = sa.select(SkillRow.id, SkillRow.name, SkillRow.created_at).where(
-    SkillRow.name == sa.bindparam("name")
+#: A skill's columns and the summary columns of its versions, one row a version (one row of
+#: NULL versions for a skill without any), by the skill's name (``name``).
+SKILL_WITH_VERSIONS = (
+    sa.select(
+        SkillRow.id.label("skill_id"),
+        SkillRow.name,
+        SkillRow.created_at.label("skill_created_at"),
+        *_SUMMARY_COLUMNS[1:],
+    )
+    .outerjoin(VersionRow, VersionRow.skill_id == SkillRow.id)
+    .where(SkillRow.name == sa.bindparam("name"))
+    .order_by(VersionRow.version)
+)
+#: The aliases of one skill (``id``) with the numbers of their versions.
+_ALIASES_OF_SKILL = (
+    sa.select(Alias.alias, VersionRow.version)
+    .join(VersionRow, VersionRow.id == Alias.version_id)
+    .where(Alias.skill_id == sa.bindparam("id"))
 )
 
 
@@ -110,7 +125,27 @@ class SkillHead(Protocol):
     def created_at(self) -> datetime: ...
 
 
-def skills_to_domain(s: Session, rows: Sequence[SkillHead]) -> list[Skill]:
+def _skill(name: str, created_at: datetime, vs: Sequence[Any], aliases: dict[str, int]) -> Skill:
+    """A skill from its versions' summary columns (by number) and its aliases."""
+    live = [v for v in vs if not v.archived]
+    latest = live[-1] if live else None
+    return Skill(
+        name=name,
+        created_at=aware(created_at),
+        latest=latest.version if latest else None,
+        versions=tuple(
+            VersionSummary(
+                v.version, v.version_label, aware(v.created_at), v.archived, v.bundle_sha256
+            )
+            for v in vs
+        ),
+        aliases=dict(sorted(aliases.items())),
+        world_ids=tuple(sorted({v.world_id for v in vs})),
+        spec=(latest or vs[-1]).spec_text if vs else "",
+    )
+
+
+def skills_to_domain(s: Session | sa.Connection, rows: Sequence[SkillHead]) -> list[Skill]:
     """Skill rows with their versions and aliases (three queries for the whole page)."""
     ids = [r.id for r in rows]
     versions: dict[int, list[Any]] = defaultdict(list)  # rows of _SUMMARY_COLUMNS
@@ -120,28 +155,21 @@ def skills_to_domain(s: Session, rows: Sequence[SkillHead]) -> list[Skill]:
     aliases: dict[int, dict[str, int]] = defaultdict(dict)
     for skill_id, alias, number in s.execute(_ALIASES_OF, {"ids": ids}).all():
         aliases[skill_id][alias] = number
-    out = []
-    for r in rows:
-        vs = versions[r.id]
-        live = [v for v in vs if not v.archived]
-        latest = live[-1] if live else None
-        out.append(
-            Skill(
-                name=r.name,
-                created_at=aware(r.created_at),
-                latest=latest.version if latest else None,
-                versions=tuple(
-                    VersionSummary(
-                        v.version, v.version_label, aware(v.created_at), v.archived, v.bundle_sha256
-                    )
-                    for v in vs
-                ),
-                aliases=dict(sorted(aliases[r.id].items())),
-                world_ids=tuple(sorted({v.world_id for v in vs})),
-                spec=(latest or vs[-1]).spec_text if vs else "",
-            )
-        )
-    return out
+    return [_skill(r.name, r.created_at, versions[r.id], aliases[r.id]) for r in rows]
+
+
+def skill_by_name(conn: sa.Connection, name: str) -> Skill | None:
+    """One skill with its versions and aliases, in two statements (``None``: no such skill).
+
+    The registry's most frequent read: plain statements on a connection, no ORM session.
+    """
+    rows = conn.execute(SKILL_WITH_VERSIONS, {"name": name}).all()
+    if not rows:
+        return None
+    head = rows[0]
+    vs = [r for r in rows if r.version is not None]
+    aliases = {a: n for a, n in conn.execute(_ALIASES_OF_SKILL, {"id": head.skill_id})}
+    return _skill(head.name, head.skill_created_at, vs, aliases)
 
 
 def _escape_like(text: str) -> str:

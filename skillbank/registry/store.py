@@ -304,12 +304,13 @@ class Registry:
 
     def get_skill(self, name: str) -> Skill:
         """A skill with its versions and aliases; :class:`SkillNotFoundError` with close matches."""
-        with self.db.session() as s:
-            # the columns it needs, not an ORM row: this is the registry's most frequent read
-            head = s.execute(queries.SKILL_HEAD_BY_NAME, {"name": name}).one_or_none()
-            if head is None:
+        # the registry's most frequent read: two statements on a plain connection
+        with self.db.reading() as conn:
+            skill = queries.skill_by_name(conn, name)
+        if skill is None:
+            with self.db.session() as s:
                 self._no_skill(s, name)
-            return queries.skills_to_domain(s, [head])[0]
+        return skill
 
     def list_skills(
         self,

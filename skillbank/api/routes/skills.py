@@ -112,8 +112,11 @@ def list_skills(
 @router.get(
     "/skills/{name}", response_model=SkillRead, responses=error_responses(401, 403, 404, 422)
 )
-def get_skill(name: NamePath, registry: RegistryDep, _token: ReadAccess) -> Response:
+async def get_skill(name: NamePath, registry: RegistryDep, _token: ReadAccess) -> Response:
     """A skill with its versions and aliases (404 with close matches)."""
+    # Read in the event loop, not in the thread pool: two indexed statements on a pooled
+    # connection cost less than the hop, and a process's threads handing the GIL to each
+    # other across cores cost more than the read itself (bench/registry.py).
     return model_response(SkillRead.of(registry.get_skill(name)))
 
 
