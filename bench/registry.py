@@ -451,7 +451,12 @@ class MlflowServer:
         argv = [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", database_url]
         argv += ["--default-artifact-root", artifacts.as_uri(), "--host", "127.0.0.1"]
         argv += ["--port", str(self.port), "--workers", "1"]
-        env = {**os.environ, "MLFLOW_LOGGING_LEVEL": "WARNING"}
+        # its job runner and huey consumers (a dozen processes) serve no registry request
+        env = {
+            **os.environ,
+            "MLFLOW_LOGGING_LEVEL": "WARNING",
+            "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false",
+        }
         self.proc = subprocess.Popen(
             pinned(argv, cpus), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
         )

@@ -44,7 +44,10 @@ def _configure_sqlite(engine: Engine, busy_timeout_ms: int, memory: bool) -> Non
 
     @event.listens_for(engine, "begin")
     def _on_begin(conn: sa.Connection) -> None:
-        write = conn.get_execution_options().get(_WRITE_OPTION, False)
+        options = conn.get_execution_options()
+        if options.get("isolation_level") == "AUTOCOMMIT":
+            return  # each statement its own transaction (Database.reading)
+        write = options.get(_WRITE_OPTION, False)
         conn.exec_driver_sql("BEGIN IMMEDIATE" if write else "BEGIN")
 
 
@@ -70,6 +73,7 @@ class Database:
         self._writer = sessionmaker(
             self.engine.execution_options(**{_WRITE_OPTION: True}), expire_on_commit=False
         )
+        self._autocommit = self.engine.execution_options(isolation_level="AUTOCOMMIT")
 
     @property
     def is_sqlite(self) -> bool:
@@ -101,13 +105,14 @@ class Database:
 
     @contextmanager
     def reading(self) -> Iterator[sa.Connection]:
-        """A connection for reads of plain statements, without an ORM session's overhead.
+        """A connection for one-statement reads, without an ORM session's overhead.
 
-        Its statements run in one transaction (a deferred ``BEGIN`` on SQLite), rolled back
-        at the end; an unreachable database becomes :class:`DatabaseError`.
+        It runs in autocommit mode: each statement is its own transaction (it sees one
+        snapshot), and none is begun or ended around it (no ``BEGIN``, no ``ROLLBACK``: round
+        trips saved). An unreachable database becomes :class:`DatabaseError`.
         """
         try:
-            with self.engine.connect() as conn:
+            with self._autocommit.connect() as conn:
                 yield conn
         except OperationalError as exc:
             raise DatabaseError(f"database error: {exc.orig}") from exc

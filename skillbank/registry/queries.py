@@ -93,25 +93,39 @@ _ALIASES_OF = (
 )
 #: A skill row by its name (parameter ``name``).
 SKILL_BY_NAME = sa.select(SkillRow).where(SkillRow.name == sa.bindparam("name"))
-#: A skill's columns and the summary columns of its versions, one row a version (one row of
-#: NULL versions for a skill without any), by the skill's name (``name``).
-SKILL_WITH_VERSIONS = (
+_VERSION_ROWS = (
     sa.select(
+        sa.literal(0).label("kind"),
         SkillRow.id.label("skill_id"),
         SkillRow.name,
         SkillRow.created_at.label("skill_created_at"),
         *_SUMMARY_COLUMNS[1:],
+        sa.null().label("alias"),
     )
     .outerjoin(VersionRow, VersionRow.skill_id == SkillRow.id)
     .where(SkillRow.name == sa.bindparam("name"))
-    .order_by(VersionRow.version)
 )
-#: The aliases of one skill (``id``) with the numbers of their versions.
-_ALIASES_OF_SKILL = (
-    sa.select(Alias.alias, VersionRow.version)
+_ALIAS_ROWS = (
+    sa.select(
+        sa.literal(1),
+        SkillRow.id,
+        SkillRow.name,
+        SkillRow.created_at,
+        VersionRow.version,
+        *(sa.null() for _ in _SUMMARY_COLUMNS[2:]),
+        Alias.alias,
+    )
+    .select_from(Alias)
+    .join(SkillRow, SkillRow.id == Alias.skill_id)
     .join(VersionRow, VersionRow.id == Alias.version_id)
-    .where(Alias.skill_id == sa.bindparam("id"))
+    .where(SkillRow.name == sa.bindparam("name"))
 )
+#: One skill by name (``name``) in one statement, so one snapshot without a transaction:
+#: a row (``kind`` 0) for each version with its summary columns (one of NULL versions for a
+#: skill without any), by number, then a row (``kind`` 1) for each alias with its version.
+SKILL_BY_NAME_WHOLE: sa.CompoundSelect[*tuple[Any, ...]] = sa.union_all(
+    _VERSION_ROWS, _ALIAS_ROWS
+).order_by(sa.literal_column("kind"), sa.literal_column("version"))
 
 
 class SkillHead(Protocol):
@@ -159,16 +173,16 @@ def skills_to_domain(s: Session | sa.Connection, rows: Sequence[SkillHead]) -> l
 
 
 def skill_by_name(conn: sa.Connection, name: str) -> Skill | None:
-    """One skill with its versions and aliases, in two statements (``None``: no such skill).
+    """One skill with its versions and aliases, in one statement (``None``: no such skill).
 
-    The registry's most frequent read: plain statements on a connection, no ORM session.
+    The registry's most frequent read: a plain statement on a connection, no ORM session.
     """
-    rows = conn.execute(SKILL_WITH_VERSIONS, {"name": name}).all()
+    rows = conn.execute(SKILL_BY_NAME_WHOLE, {"name": name}).all()
     if not rows:
         return None
     head = rows[0]
-    vs = [r for r in rows if r.version is not None]
-    aliases = {a: n for a, n in conn.execute(_ALIASES_OF_SKILL, {"id": head.skill_id})}
+    vs = [r for r in rows if r.kind == 0 and r.version is not None]
+    aliases = {r.alias: r.version for r in rows if r.kind == 1}
     return _skill(head.name, head.skill_created_at, vs, aliases)
 
 

@@ -304,7 +304,7 @@ class Registry:
 
     def get_skill(self, name: str) -> Skill:
         """A skill with its versions and aliases; :class:`SkillNotFoundError` with close matches."""
-        # the registry's most frequent read: two statements on a plain connection
+        # the registry's most frequent read: one statement on a plain connection
         with self.db.reading() as conn:
             skill = queries.skill_by_name(conn, name)
         if skill is None:
