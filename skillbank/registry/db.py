@@ -25,6 +25,7 @@ from skillbank.errors import ConflictError, DatabaseError
 logger = logging.getLogger(__name__)
 
 _WRITE_OPTION = "skillbank_write"
+_AUTOCOMMIT_OPTION = "skillbank_autocommit"
 
 __all__ = ["Database", "DatabaseError"]
 
@@ -45,7 +46,7 @@ def _configure_sqlite(engine: Engine, busy_timeout_ms: int, memory: bool) -> Non
     @event.listens_for(engine, "begin")
     def _on_begin(conn: sa.Connection) -> None:
         options = conn.get_execution_options()
-        if options.get("isolation_level") == "AUTOCOMMIT":
+        if options.get(_AUTOCOMMIT_OPTION, False):
             return  # each statement its own transaction (Database.reading)
         write = options.get(_WRITE_OPTION, False)
         conn.exec_driver_sql("BEGIN IMMEDIATE" if write else "BEGIN")
@@ -73,7 +74,12 @@ class Database:
         self._writer = sessionmaker(
             self.engine.execution_options(**{_WRITE_OPTION: True}), expire_on_commit=False
         )
-        self._autocommit = self.engine.execution_options(isolation_level="AUTOCOMMIT")
+        if self.dialect == "sqlite":
+            # the driver is in autocommit mode already (see _configure_sqlite); SQLAlchemy's
+            # AUTOCOMMIT level would hand transactions back to the sqlite3 module on return
+            self._autocommit = self.engine.execution_options(**{_AUTOCOMMIT_OPTION: True})
+        else:
+            self._autocommit = self.engine.execution_options(isolation_level="AUTOCOMMIT")
 
     @property
     def is_sqlite(self) -> bool:
