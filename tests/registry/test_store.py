@@ -96,6 +96,27 @@ def test_unknown_names_suggest_close_matches(
         registry.get_version("reach_b", 7)
 
 
+def test_a_skill_read_alone_equals_the_skill_listed(
+    registry: Any, bundle_factory: Any, tmp_path: Path
+) -> None:
+    """get_skill (one statement) and list_skills (per page) build the same skill."""
+    for i in range(3):
+        _register(registry, bundle_factory(seed=i), tmp_path)
+    _register(registry, bundle_factory(name="reach_r", spec="F r"), tmp_path)
+    registry.set_alias("reach_b", "production", 1)
+    registry.set_alias("reach_b", "canary", 3)
+    registry.set_alias("reach_r", "production", 1)
+    registry.archive_version("reach_b", 3)
+    listed = {s.name: s for s in registry.list_skills().data}
+    for name in ("reach_b", "reach_r"):
+        assert registry.get_skill(name) == listed[name]
+    skill = registry.get_skill("reach_b")
+    assert skill.aliases == {"canary": 3, "production": 1}
+    assert [(v.version, v.archived) for v in skill.versions] == [(1, False), (2, False), (3, True)]
+    assert skill.latest == 2
+    assert registry.get_skill("reach_r").aliases == {"production": 1}
+
+
 def test_aliases_move_and_resolve(registry: Any, bundle_factory: Any, tmp_path: Path) -> None:
     for i in range(2):
         _register(registry, bundle_factory(seed=i), tmp_path)
