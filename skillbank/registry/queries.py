@@ -103,10 +103,39 @@ _ALIASES_OF = (
 )
 #: A skill row by its name (parameter ``name``).
 SKILL_BY_NAME = sa.select(SkillRow).where(SkillRow.name == sa.bindparam("name"))
-#: The columns of a skill row that :func:`skills_to_domain` reads, by name (``name``).
-SKILL_HEAD_BY_NAME = sa.select(SkillRow.id, SkillRow.name, SkillRow.created_at).where(
-    SkillRow.name == sa.bindparam("name")
+_VERSION_ROWS = (
+    sa.select(
+        sa.literal(0).label("kind"),
+        SkillRow.id.label("skill_id"),
+        SkillRow.name,
+        SkillRow.created_at.label("skill_created_at"),
+        *_SUMMARY_COLUMNS[1:],
+        sa.null().label("alias"),
+    )
+    .outerjoin(VersionRow, VersionRow.skill_id == SkillRow.id)
+    .where(SkillRow.name == sa.bindparam("name"))
 )
+_ALIAS_ROWS = (
+    sa.select(
+        sa.literal(1),
+        SkillRow.id,
+        SkillRow.name,
+        SkillRow.created_at,
+        VersionRow.version,
+        *(sa.null() for _ in _SUMMARY_COLUMNS[2:]),
+        Alias.alias,
+    )
+    .select_from(Alias)
+    .join(SkillRow, SkillRow.id == Alias.skill_id)
+    .join(VersionRow, VersionRow.id == Alias.version_id)
+    .where(SkillRow.name == sa.bindparam("name"))
+)
+#: One skill by name (``name``) in one statement, so one snapshot without a transaction:
+#: a row (``kind`` 0) for each version with its summary columns (one of NULL versions for a
+#: skill without any), by number, then a row (``kind`` 1) for each alias with its version.
+SKILL_BY_NAME_WHOLE: sa.CompoundSelect[*tuple[Any, ...]] = sa.union_all(
+    _VERSION_ROWS, _ALIAS_ROWS
+).order_by(sa.literal_column("kind"), sa.literal_column("version"))
 
 
 class SkillHead(Protocol):
@@ -128,7 +157,27 @@ class SkillHead(Protocol):
         ...
 
 
-def skills_to_domain(s: Session, rows: Sequence[SkillHead]) -> list[Skill]:
+def _skill(name: str, created_at: datetime, vs: Sequence[Any], aliases: dict[str, int]) -> Skill:
+    """A skill from its versions' summary columns (by number) and its aliases."""
+    live = [v for v in vs if not v.archived]
+    latest = live[-1] if live else None
+    return Skill(
+        name=name,
+        created_at=aware(created_at),
+        latest=latest.version if latest else None,
+        versions=tuple(
+            VersionSummary(
+                v.version, v.version_label, aware(v.created_at), v.archived, v.bundle_sha256
+            )
+            for v in vs
+        ),
+        aliases=dict(sorted(aliases.items())),
+        world_ids=tuple(sorted({v.world_id for v in vs})),
+        spec=(latest or vs[-1]).spec_text if vs else "",
+    )
+
+
+def skills_to_domain(s: Session | sa.Connection, rows: Sequence[SkillHead]) -> list[Skill]:
     """Skill rows with their versions and aliases (three queries for the whole page)."""
     ids = [r.id for r in rows]
     versions: dict[int, list[Any]] = defaultdict(list)  # rows of _SUMMARY_COLUMNS
@@ -138,28 +187,21 @@ def skills_to_domain(s: Session, rows: Sequence[SkillHead]) -> list[Skill]:
     aliases: dict[int, dict[str, int]] = defaultdict(dict)
     for skill_id, alias, number in s.execute(_ALIASES_OF, {"ids": ids}).all():
         aliases[skill_id][alias] = number
-    out = []
-    for r in rows:
-        vs = versions[r.id]
-        live = [v for v in vs if not v.archived]
-        latest = live[-1] if live else None
-        out.append(
-            Skill(
-                name=r.name,
-                created_at=aware(r.created_at),
-                latest=latest.version if latest else None,
-                versions=tuple(
-                    VersionSummary(
-                        v.version, v.version_label, aware(v.created_at), v.archived, v.bundle_sha256
-                    )
-                    for v in vs
-                ),
-                aliases=dict(sorted(aliases[r.id].items())),
-                world_ids=tuple(sorted({v.world_id for v in vs})),
-                spec=(latest or vs[-1]).spec_text if vs else "",
-            )
-        )
-    return out
+    return [_skill(r.name, r.created_at, versions[r.id], aliases[r.id]) for r in rows]
+
+
+def skill_by_name(conn: sa.Connection, name: str) -> Skill | None:
+    """One skill with its versions and aliases, in one statement (``None``: no such skill).
+
+    The registry's most frequent read: a plain statement on a connection, no ORM session.
+    """
+    rows = conn.execute(SKILL_BY_NAME_WHOLE, {"name": name}).all()
+    if not rows:
+        return None
+    head = rows[0]
+    vs = [r for r in rows if r.kind == 0 and r.version is not None]
+    aliases = {r.alias: r.version for r in rows if r.kind == 1}
+    return _skill(head.name, head.skill_created_at, vs, aliases)
 
 
 def _escape_like(text: str) -> str:
