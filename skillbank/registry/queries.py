@@ -123,11 +123,11 @@ _ALIAS_ROWS = (
         SkillRow.created_at,
         VersionRow.version,
         *(sa.null() for _ in _SUMMARY_COLUMNS[2:]),
-        Alias.alias,
+        AliasRow.alias,
     )
-    .select_from(Alias)
-    .join(SkillRow, SkillRow.id == Alias.skill_id)
-    .join(VersionRow, VersionRow.id == Alias.version_id)
+    .select_from(AliasRow)
+    .join(SkillRow, SkillRow.id == AliasRow.skill_id)
+    .join(VersionRow, VersionRow.id == AliasRow.version_id)
     .where(SkillRow.name == sa.bindparam("name"))
 )
 #: One skill by name (``name``) in one statement, so one snapshot without a transaction:
