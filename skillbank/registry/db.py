@@ -74,12 +74,23 @@ class Database:
         self._writer = sessionmaker(
             self.engine.execution_options(**{_WRITE_OPTION: True}), expire_on_commit=False
         )
+        # Reads made in the event loop (Database.reading) take their connection from a pool of
+        # their own: no thread-pool route holding the shared pool's connections can make the
+        # loop wait for one (a loop makes one read at a time; the overflow serves the threads
+        # that call the same read).
+        if memory:
+            self._loop_engine = self.engine  # one in-memory database: one connection
+        else:
+            loop_kwargs = {**kwargs, "pool_size": 2, "max_overflow": 8}
+            self._loop_engine = sa.create_engine(self.url, **loop_kwargs)
+            if self.dialect == "sqlite":
+                _configure_sqlite(self._loop_engine, busy_timeout_ms, memory)
         if self.dialect == "sqlite":
             # the driver is in autocommit mode already (see _configure_sqlite); SQLAlchemy's
             # AUTOCOMMIT level would hand transactions back to the sqlite3 module on return
-            self._autocommit = self.engine.execution_options(**{_AUTOCOMMIT_OPTION: True})
+            self._autocommit = self._loop_engine.execution_options(**{_AUTOCOMMIT_OPTION: True})
         else:
-            self._autocommit = self.engine.execution_options(isolation_level="AUTOCOMMIT")
+            self._autocommit = self._loop_engine.execution_options(isolation_level="AUTOCOMMIT")
 
     @property
     def is_sqlite(self) -> bool:
@@ -134,3 +145,5 @@ class Database:
     def dispose(self) -> None:
         """Close every pooled connection."""
         self.engine.dispose()
+        if self._loop_engine is not self.engine:
+            self._loop_engine.dispose()

@@ -166,3 +166,24 @@ def test_unknown_world_and_predicate_are_refused(
     with pytest.raises(UnknownPredicateError, match="did you mean 'b'"):
         _register(registry, SkillBundle(bad_spec, bundle.critic, None, bundle.replay), tmp_path)
     assert registry.list_skills().count == 0
+
+
+def test_a_skill_is_read_while_every_shared_connection_is_held(
+    registry: Any, bundle_factory: Any, tmp_path: Path
+) -> None:
+    """GET /skills/{name} reads in the event loop: it must never wait for a connection that
+    thread-pool routes hold (it has a pool of its own)."""
+    version = _register(registry, bundle_factory(), tmp_path)
+    engine = registry.db.engine
+    if registry.db.is_sqlite and engine.pool.__class__.__name__ == "StaticPool":
+        pytest.skip("an in-memory database has one connection for everything")
+    engine.pool._timeout = 0.5  # waiting for the shared pool fails fast instead of hanging
+    held = []
+    try:
+        with pytest.raises(Exception, match="QueuePool limit"):
+            while True:
+                held.append(engine.connect())
+        assert registry.get_skill(version.name).latest == version.version
+    finally:
+        for conn in held:
+            conn.close()
