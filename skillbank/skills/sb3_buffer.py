@@ -6,10 +6,12 @@ build_model`), as SB3 wires its own buffers. Importing this module imports SB3.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from numpy.typing import NDArray
 from stable_baselines3.common.buffers import ReplayBuffer
 
 from skillbank.errors import ConfigError
@@ -45,6 +47,11 @@ class CounterfactualReplayBuffer(ReplayBuffer):
     :param counterfactual: add the counterfactual automaton states of every step.
     :param hindsight: relabelled copies of each step (0 for none).
     :param seed: seed of the relabelling's random choices.
+    :param batched: read a step's counterfactuals, and an episode's relabelled steps, off the
+        world steps in one batch (:func:`skillbank.sim.relabel.transitions_from`) and write them
+        into the arrays as one block; ``False`` does it one transition at a time (the older
+        path, kept to check and measure the batched one against). Both store the same
+        transitions in the same order and draw the same random numbers.
     """
 
     def __init__(
@@ -54,6 +61,7 @@ class CounterfactualReplayBuffer(ReplayBuffer):
         counterfactual: bool = True,
         hindsight: int = 0,
         seed: int = 0,
+        batched: bool = True,
         **kwargs: Any,
     ) -> None:
         super().__init__(*args, **kwargs)
@@ -63,9 +71,11 @@ class CounterfactualReplayBuffer(ReplayBuffer):
         self.counterfactual = bool(counterfactual)
         self.hindsight = int(hindsight)
         self.slices = fspa_env.goal_slices() if self.hindsight else None
+        self.sources = [int(q) for q in fspa_env.automaton.non_terminal_states()]
         if self.hindsight and self.slices is None:
             raise ConfigError("hindsight relabelling needs a world with goal fields")
         self.rng = np.random.default_rng(seed)
+        self.batched = bool(batched) and not self.optimize_memory_usage
         self.observed = np.zeros(self.buffer_size, dtype=bool)
         self.episode: list[tuple[Any, ...]] = []
 
@@ -102,14 +112,81 @@ class CounterfactualReplayBuffer(ReplayBuffer):
         world_done = world_done and not env.automaton.is_terminal(q_next)
         n = int(env.signature.dim)
         state, nxt = obs[0, :n].astype(np.float64), next_obs[0, :n].astype(np.float64)
-        if self.counterfactual:
+        if self.counterfactual and self.batched:
+            self._add_counterfactuals(obs[0], state, nxt, action, world_done, truncated)
+        elif self.counterfactual:
             for q, q2, r, terminated in env.counterfactuals(obs[0], next_obs[0], world_done):
                 self._put(state, q, nxt, q2, action, r, terminated, truncated)
         if self.hindsight:
             self.episode.append((state, nxt, action.copy(), world_done, truncated))
             if bool(done[0]):
-                self._relabel_episode()
+                if self.batched:
+                    self._relabel_episode_batched()
+                else:
+                    self._relabel_episode()
                 self.episode = []
+
+    def _put_block(
+        self,
+        states: NDArray[np.float64],
+        qs: Sequence[int],
+        nexts: NDArray[np.float64],
+        q2s: Sequence[int],
+        actions: NDArray[Any],
+        rewards: Sequence[float],
+        ends: Sequence[bool],
+        cuts: Sequence[bool],
+    ) -> None:
+        """Rows ``i`` as :meth:`_put` would write them one by one, in one block of the arrays
+        (wrapping around the ring as SB3's ``add`` does)."""
+        m = len(qs)
+        if m == 0:
+            return
+        env = self.fspa_env
+        n = states.shape[1]
+        idx = (self.pos + np.arange(m)) % self.buffer_size
+        obs = np.empty((m, self.observations.shape[-1]), dtype=np.float32)
+        obs[:, :n] = states
+        obs[:, n:] = [env._facts(int(q))[0] for q in qs]
+        nxt = np.empty_like(obs)
+        nxt[:, :n] = nexts
+        nxt[:, n:] = [env._facts(int(q))[0] for q in q2s]
+        end = np.asarray(ends, dtype=bool)
+        cut = np.asarray(cuts, dtype=bool)
+        self.observed[idx] = False
+        self.observations[idx, 0] = obs
+        self.next_observations[idx, 0] = nxt
+        self.actions[idx, 0] = actions.reshape(m, self.action_dim)
+        self.rewards[idx, 0] = np.asarray(rewards, dtype=np.float32)
+        self.dones[idx, 0] = end | cut
+        if self.handle_timeout_termination:
+            self.timeouts[idx, 0] = cut & ~end
+        if self.pos + m >= self.buffer_size:
+            self.full = True
+        self.pos = int((self.pos + m) % self.buffer_size)
+
+    def _add_counterfactuals(
+        self,
+        obs: NDArray[Any],
+        state: NDArray[np.float64],
+        nxt: NDArray[np.float64],
+        action: NDArray[Any],
+        world_done: bool,
+        truncated: bool,
+    ) -> None:
+        """The step read from every other non-terminal automaton state, as one block."""
+        from skillbank.sim.relabel import transitions_from
+
+        env = self.fspa_env
+        n = state.shape[0]
+        code = np.asarray(obs[n:], dtype=np.float64)
+        qs = [q for q in self.sources if not np.array_equal(env._facts(q)[0], code)]
+        m = len(qs)
+        states = np.broadcast_to(state, (m, n))
+        nexts = np.broadcast_to(nxt, (m, n))
+        q2s, rewards, ends = transitions_from(env, qs, states, nexts, [world_done] * m)
+        actions = np.broadcast_to(action.reshape(1, -1), (m, action.size))
+        self._put_block(states, qs, nexts, q2s, actions, rewards, ends, [truncated] * m)
 
     def _relabel_episode(self) -> None:
         env = self.fspa_env
@@ -127,3 +204,37 @@ class CounterfactualReplayBuffer(ReplayBuffer):
                 for q in states:
                     q2, r, terminated = env.transition_from(int(q), s, s2, world_done)
                     self._put(s, int(q), s2, q2, action, r, terminated, truncated)
+
+    def _relabel_episode_batched(self) -> None:
+        """:meth:`_relabel_episode` with every relabelled step of the episode in one block: the
+        same random draws in the same order, the same rows in the same order."""
+        from skillbank.sim.relabel import transitions_from
+
+        env = self.fspa_env
+        assert self.slices is not None
+        goals, (a0, a1) = self.slices
+        steps = len(self.episode)
+        sources = self.sources
+        relabelled: list[NDArray[np.float64]] = []
+        relabelled_next: list[NDArray[np.float64]] = []
+        at: list[int] = []
+        for t, (state, nxt, _, _, _) in enumerate(self.episode):
+            for _ in range(self.hindsight):
+                reached = self.episode[int(self.rng.integers(t, steps))][1][a0:a1]
+                g0, g1 = goals[int(self.rng.integers(len(goals)))]
+                s, s2 = state.copy(), nxt.copy()
+                s[g0:g1] = reached
+                s2[g0:g1] = reached
+                relabelled.append(s)
+                relabelled_next.append(s2)
+                at.append(t)
+        k = len(sources)
+        states = np.repeat(np.asarray(relabelled), k, axis=0)
+        nexts = np.repeat(np.asarray(relabelled_next), k, axis=0)
+        rows = np.repeat(np.asarray(at, dtype=np.int64), k)
+        qs = sources * len(at)
+        world_done = [bool(self.episode[t][3]) for t in rows.tolist()]
+        cuts = [bool(self.episode[t][4]) for t in rows.tolist()]
+        actions = np.asarray([self.episode[t][2].reshape(-1) for t in rows.tolist()])
+        q2s, rewards, ends = transitions_from(env, qs, states, nexts, world_done)
+        self._put_block(states, qs, nexts, q2s, actions, rewards, ends, cuts)

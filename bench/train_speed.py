@@ -1,0 +1,141 @@
+"""Benchmark: training steps/s on the plates, today's path against the faster ones, interleaved.
+
+Run (a few minutes; SBX is optional, ``pip install sbx-rl``)::
+
+    .venv/bin/python bench/train_speed.py --task traverse --rounds 5 --block 200
+
+Every variant trains SAC with the zoo's settings (``PLATES_SAC``: 300-200-100, batch 256, one
+gradient step per environment step, counterfactual automaton states, one hindsight copy,
+shaping) on the same task and seed, one model per variant, all in this process. After the
+random-action warm-up (``learning_starts``) and ``--warmup`` learning steps (SBX compiles its
+update then), the variants take turns: each round every variant trains ``--block`` more steps,
+timed, so a load change on a shared machine falls on all of them alike. It prints each
+variant's median steps/s with its range over the rounds, and its ratio to ``sb3 per-transition``
+(today's path) per round, as median and range.
+
+Variants:
+
+* ``sb3 per-transition``: today's path, relabelling one transition at a time, one torch thread;
+* ``sb3 batched``: counterfactual and hindsight steps read and written in batches;
+* ``sb3 batched 2 threads``: the same with two torch threads;
+* ``sbx batched``: SBX's SAC (JAX) with the same networks and the same buffer; JAX's CPU
+  threads are set by ``--jax-threads`` (XLA flags, before JAX loads).
+
+The batched buffer stores what the per-transition one stores, bit for bit
+(``tests/skills/test_sb3_buffer.py``), so on one thread the two SB3 variants learn the same
+model; the figures differ only in time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import statistics
+import time
+from typing import Any
+
+
+def _configure_jax(threads: int) -> None:
+    flags = os.environ.get("XLA_FLAGS", "")
+    if threads == 1:
+        flags += " --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+    os.environ["XLA_FLAGS"] = flags.strip()
+    os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+
+def _sbx_model(config: Any, env: Any) -> Any:
+    import sbx
+
+    from skillbank.skills.sb3_buffer import CounterfactualReplayBuffer, fspa_env_of
+
+    return sbx.SAC(
+        "MlpPolicy",
+        env,
+        learning_rate=config.learning_rate,
+        buffer_size=config.buffer_size,
+        learning_starts=config.learning_starts,
+        batch_size=config.batch_size,
+        gamma=config.discount,
+        tau=config.tau,
+        ent_coef=config.ent_coef,
+        train_freq=config.train_freq,
+        gradient_steps=config.gradient_steps,
+        policy_kwargs={"net_arch": list(config.net_arch)},
+        replay_buffer_class=CounterfactualReplayBuffer,
+        replay_buffer_kwargs={
+            "fspa_env": fspa_env_of(env),
+            "counterfactual": config.counterfactual,
+            "hindsight": config.hindsight,
+            "seed": config.seed,
+        },
+        seed=config.seed,
+        verbose=0,
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--task", default="traverse")
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--block", type=int, default=200, help="timed steps per turn")
+    parser.add_argument("--warmup", type=int, default=200, help="untimed learning steps")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--jax-threads", type=int, default=1, choices=(1, 2))
+    parser.add_argument("--no-sbx", action="store_true")
+    args = parser.parse_args()
+    with_sbx = not args.no_sbx and importlib.util.find_spec("sbx") is not None
+    if with_sbx:
+        _configure_jax(args.jax_threads)
+
+    import torch
+
+    from bench.train_plates import TASKS
+    from skillbank.skills.config import PLATES_SAC, SACConfig
+    from skillbank.skills.sb3 import build_model, make_env
+    from skillbank.skills.skill import build_fspa
+
+    world_id, spec = TASKS[args.task]
+    _, _, fspa = build_fspa(world_id, spec)
+    config = SACConfig(budget=10**6, seed=args.seed, **PLATES_SAC)
+    variants: dict[str, tuple[Any, int]] = {}
+    for name, batched, threads in (
+        ("sb3 per-transition", False, 1),
+        ("sb3 batched", True, 1),
+        ("sb3 batched 2 threads", True, 2),
+    ):
+        model = build_model(config, make_env(world_id, fspa, config))
+        model.replay_buffer.batched = batched
+        variants[name] = (model, threads)
+    if with_sbx:
+        variants[f"sbx batched (jax {args.jax_threads} thread)"] = (
+            _sbx_model(config, make_env(world_id, fspa, config)),
+            1,
+        )
+    start_steps = config.learning_starts + args.warmup
+    for name, (model, threads) in variants.items():
+        torch.set_num_threads(threads)
+        model.learn(total_timesteps=start_steps)
+        print(f"warmed up: {name}", flush=True)
+    rates: dict[str, list[float]] = {name: [] for name in variants}
+    for r in range(args.rounds):
+        for name, (model, threads) in variants.items():
+            torch.set_num_threads(threads)
+            t0 = time.perf_counter()
+            model.learn(total_timesteps=args.block, reset_num_timesteps=False)
+            rates[name].append(args.block / (time.perf_counter() - t0))
+        line = "  ".join(f"{n}: {v[-1]:.1f}" for n, v in rates.items())
+        print(f"round {r + 1}: {line}", flush=True)
+    base = rates["sb3 per-transition"]
+    print(f"\n{args.task} on {world_id}, seed {args.seed}, {args.rounds} rounds of {args.block}")
+    print(f"{'variant':34s} {'steps/s median (range)':>24s} {'x today median (range)':>24s}")
+    for name, values in rates.items():
+        ratios = [v / b for v, b in zip(values, base, strict=True)]
+        print(
+            f"{name:34s} {statistics.median(values):8.1f} ({min(values):5.1f}-{max(values):5.1f})"
+            f"      {statistics.median(ratios):6.2f} ({min(ratios):.2f}-{max(ratios):.2f})"
+        )
+
+
+if __name__ == "__main__":
+    main()
