@@ -78,6 +78,11 @@ def _raw_steps_per_second(world_id: str, steps: int = 500) -> float:
     return steps / (time.perf_counter() - start)
 
 
+def sbx_model(model: Any) -> bool:
+    """Whether ``model`` is an SBX (JAX) model."""
+    return type(model).__module__.startswith("sbx")
+
+
 def save_skill(
     model: Any,
     task: str,
@@ -89,7 +94,12 @@ def save_skill(
 ) -> Path:
     """The trained model as a skill bundle (what ``train_skill`` would have returned)."""
     world_id, spec = TASKS[task]
-    critic, actor, replay = sb3_parts(model, fspa, config)
+    if sbx_model(model):
+        from skillbank.skills.sbx_trainer import sbx_parts
+
+        critic, actor, replay = sbx_parts(model, fspa, config)
+    else:
+        critic, actor, replay = sb3_parts(model, fspa, config)
     last = history[-1]  # the checkpoint being saved is the one evaluated last
     record = TrainingRecord(
         algorithm=config.algorithm,
@@ -131,7 +141,14 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     baseline, _, _ = evaluate(
         _RandomPolicy(eval_env.action_space, args.seed), eval_env, args.eval_episodes, 10_000
     )
-    model = build_model(config, train_env)
+    if args.trainer == "sbx":
+        from skillbank.skills.sbx_trainer import build_sbx_model
+
+        model = build_sbx_model(config, train_env)
+    else:
+        model = build_model(config, train_env)
+    if args.per_transition and hasattr(model.replay_buffer, "batched"):
+        model.replay_buffer.batched = False  # today's path before the batching, to compare
     start = time.perf_counter()
     steps, history, reached = 0, [], None
     best, saved = -1.0, None
@@ -175,6 +192,7 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
         "raw_world_steps_per_s": _raw_steps_per_second(world_id),
         "history": history,
         "config": config.to_dict(),
+        "trainer": args.trainer,
     }
 
 
@@ -185,7 +203,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--chunk", type=int, default=10_000, help="steps between evaluations")
     parser.add_argument("--target", type=float, default=0.9)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (be polite)")
+    parser.add_argument(
+        "--trainer", choices=("sb3", "sbx"), default="sb3", help="SAC by SB3 or by SBX (JAX)"
+    )
     parser.add_argument("--json", default=None, help="also write the figures to this file")
+    parser.add_argument(
+        "--per-transition",
+        action="store_true",
+        help="relabel one transition at a time (the path before batching; same learning)",
+    )
     parser.add_argument(
         "--save-skills", default=None, help="write each trained skill as DIR/<task>.zip"
     )

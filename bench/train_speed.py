@@ -17,7 +17,8 @@ Variants:
 
 * ``sb3 per-transition``: today's path, relabelling one transition at a time, one torch thread;
 * ``sb3 batched``: counterfactual and hindsight steps read and written in batches;
-* ``sb3 batched 2 threads``: the same with two torch threads;
+* ``sb3 batched 2 threads`` (``--two-threads``): the same with two torch threads (on a
+  2-core machine shared with other work its threads wait on each other: measure it there);
 * ``sbx batched``: SBX's SAC (JAX) with the same networks and the same buffer; JAX's CPU
   threads are set by ``--jax-threads`` (XLA flags, before JAX loads).
 
@@ -83,6 +84,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--jax-threads", type=int, default=1, choices=(1, 2))
     parser.add_argument("--no-sbx", action="store_true")
+    parser.add_argument(
+        "--two-threads", action="store_true", help="also time SB3 with two torch threads"
+    )
     args = parser.parse_args()
     with_sbx = not args.no_sbx and importlib.util.find_spec("sbx") is not None
     if with_sbx:
@@ -99,11 +103,10 @@ def main() -> None:
     _, _, fspa = build_fspa(world_id, spec)
     config = SACConfig(budget=10**6, seed=args.seed, **PLATES_SAC)
     variants: dict[str, tuple[Any, int]] = {}
-    for name, batched, threads in (
-        ("sb3 per-transition", False, 1),
-        ("sb3 batched", True, 1),
-        ("sb3 batched 2 threads", True, 2),
-    ):
+    sb3_variants = [("sb3 per-transition", False, 1), ("sb3 batched", True, 1)]
+    if args.two_threads:
+        sb3_variants.append(("sb3 batched 2 threads", True, 2))
+    for name, batched, threads in sb3_variants:
         model = build_model(config, make_env(world_id, fspa, config))
         model.replay_buffer.batched = batched
         variants[name] = (model, threads)
