@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from skillbank.skills.bundle import save_bundle
@@ -83,8 +84,23 @@ def sbx_model(model: Any) -> bool:
     return type(model).__module__.startswith("sbx")
 
 
+def model_parts(model: Any, fspa: Any, config: SACConfig) -> tuple[Any, Any, Any]:
+    """The critic, actor and replay a skill keeps of ``model`` (SB3 or SBX).
+
+    Building the torch networks draws their initial weights from torch's global generator,
+    which SAC's action sampling also draws from: the generator's state is restored, so taking
+    a checkpoint's parts leaves the training run as it would have been without.
+    """
+    with torch.random.fork_rng(devices=[]):
+        if sbx_model(model):
+            from skillbank.skills.sbx_trainer import sbx_parts
+
+            return sbx_parts(model, fspa, config)
+        return sb3_parts(model, fspa, config)
+
+
 def save_skill(
-    model: Any,
+    parts: tuple[Any, Any, Any],
     task: str,
     fspa: Any,
     config: SACConfig,
@@ -94,12 +110,7 @@ def save_skill(
 ) -> Path:
     """The trained model as a skill bundle (what ``train_skill`` would have returned)."""
     world_id, spec = TASKS[task]
-    if sbx_model(model):
-        from skillbank.skills.sbx_trainer import sbx_parts
-
-        critic, actor, replay = sbx_parts(model, fspa, config)
-    else:
-        critic, actor, replay = sb3_parts(model, fspa, config)
+    critic, actor, replay = parts
     last = history[-1]  # the checkpoint being saved is the one evaluated last
     record = TrainingRecord(
         algorithm=config.algorithm,
@@ -131,6 +142,62 @@ def save_skill(
     return path
 
 
+class _ActorPolicy:
+    """A stored actor with SB3's ``predict`` signature, on the augmented observation."""
+
+    def __init__(self, actor: Any, n_q: int) -> None:
+        self.actor, self.n_q = actor, n_q
+
+    def predict(self, obs: Any, deterministic: bool = True) -> tuple[Any, None]:
+        q = np.array([int(np.argmax(obs[-self.n_q :]))])
+        return self.actor.act(obs[None, : -self.n_q], q)[0], None
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _eval_worker_start(world_id: str, spec: str, config: dict[str, Any], episodes: int) -> None:
+    torch.set_num_threads(1)
+    _, _, fspa = build_fspa(world_id, spec)
+    cfg = SACConfig.from_dict(config)
+    _WORKER.update(fspa=fspa, env=make_env(world_id, fspa, cfg, training=False), n=episodes)
+
+
+def _eval_worker_run(
+    kind: str, arch: dict[str, Any], tensors: dict[str, Any]
+) -> tuple[float, float]:
+    from skillbank.skills.actors import actor_from_arrays
+
+    policy = _ActorPolicy(actor_from_arrays(kind, arch, tensors), int(_WORKER["fspa"].encoding_dim))
+    rate, mean_ret, _ = evaluate(policy, _WORKER["env"], _WORKER["n"], 10_000)
+    return rate, mean_ret
+
+
+class BackgroundEvaluation:
+    """The chunks' evaluations in a second process, on the other core, while training goes on.
+
+    It evaluates the checkpoint's stored actor (the mean action SB3's deterministic ``predict``
+    takes) on the same seeded episodes as the inline evaluation.
+    """
+
+    def __init__(self, world_id: str, spec: str, config: SACConfig, episodes: int) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.pool = ProcessPoolExecutor(
+            1,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_eval_worker_start,
+            initargs=(world_id, spec, config.to_dict(), episodes),
+        )
+
+    def submit(self, actor: Any) -> Any:
+        return self.pool.submit(_eval_worker_run, actor.kind, actor.arch(), actor.state_dict())
+
+    def close(self) -> None:
+        self.pool.shutdown(cancel_futures=True)
+
+
 def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     """Train one task in chunks until the target success; return its figures."""
     world_id, spec = TASKS[task]
@@ -152,16 +219,18 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
     start = time.perf_counter()
     steps, history, reached = 0, [], None
     best, saved = -1.0, None
-    while steps < args.budget:
-        chunk = min(args.chunk, args.budget - steps)
-        callback = progress_callback(chunk, None, False)
-        model.learn(total_timesteps=chunk, callback=callback, reset_num_timesteps=False)
-        steps += chunk
-        train_wall = time.perf_counter() - start
-        rate, mean_ret, _ = evaluate(model, eval_env, args.eval_episodes, 10_000)
-        history.append({"steps": steps, "wall_s": train_wall, "success": rate, "return": mean_ret})
+    background = (
+        BackgroundEvaluation(world_id, spec, config, args.eval_episodes)
+        if (args.background_eval)
+        else None
+    )
+    pending: tuple[int, float, Any, Any] | None = None
+
+    def settle(at: int, train_wall: float, parts: Any, rate: float, mean_ret: float) -> bool:
+        nonlocal best, saved
+        history.append({"steps": at, "wall_s": train_wall, "success": rate, "return": mean_ret})
         print(
-            f"  {task:9s} steps {steps:7d}  train wall {train_wall:7.0f}s  "
+            f"  {task:9s} steps {at:7d}  train wall {train_wall:7.0f}s  "
             f"success {rate:5.2f}  eval return {mean_ret:6.2f}",
             flush=True,
         )
@@ -169,12 +238,38 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
             # The best evaluated checkpoint is kept, not the last: a later chunk may unlearn.
             best = rate
             saved = save_skill(
-                model, task, fspa, config, history, train_wall, Path(args.save_skills)
+                parts(), task, fspa, config, history, train_wall, Path(args.save_skills)
             )
             print(f"  {task}: best so far, skill bundle written to {saved}", flush=True)
-        if rate >= args.target:
-            reached = steps
-            break
+        return rate >= args.target
+
+    while steps < args.budget:
+        chunk = min(args.chunk, args.budget - steps)
+        callback = progress_callback(chunk, None, False)
+        model.learn(total_timesteps=chunk, callback=callback, reset_num_timesteps=False)
+        steps += chunk
+        train_wall = time.perf_counter() - start
+        if background is None:
+            rate, mean_ret, _ = evaluate(model, eval_env, args.eval_episodes, 10_000)
+            if settle(steps, train_wall, lambda: model_parts(model, fspa, config), rate, mean_ret):
+                reached = steps
+                break
+            continue
+        # the previous checkpoint was evaluated while this chunk trained
+        snapshot = model_parts(model, fspa, config)
+        if pending is not None:
+            at, wall_at, parts, future = pending
+            pending = None
+            if settle(at, wall_at, lambda p=parts: p, *future.result()):
+                reached, steps = at, at  # the chunk trained since is not part of the run
+                break
+        pending = (steps, train_wall, snapshot, background.submit(snapshot[1]))
+    if pending is not None:
+        at, wall_at, parts, future = pending
+        if settle(at, wall_at, lambda p=parts: p, *future.result()):
+            reached = at
+    if background is not None:
+        background.close()
     wall = time.perf_counter() - start
     train_env.close()
     eval_env.close()
@@ -207,6 +302,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--trainer", choices=("sb3", "sbx"), default="sb3", help="SAC by SB3 or by SBX (JAX)"
     )
     parser.add_argument("--json", default=None, help="also write the figures to this file")
+    parser.add_argument(
+        "--background-eval",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="evaluate each chunk in a second process while the next chunk trains",
+    )
     parser.add_argument(
         "--per-transition",
         action="store_true",
