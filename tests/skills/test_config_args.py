@@ -92,6 +92,7 @@ def test_bench_options_are_sac_config_fields_with_its_defaults() -> None:
     args = _bench_parser().parse_args([])
     assert config_from_args(SACConfig, args) == SACConfig()
     own = {"tasks", "chunk", "target", "threads", "json", "save_skills"}
+    own |= {"trainer", "background_eval", "per_transition"}  # the trainer and evaluation options
     assert set(vars(args)) == own | {f.name for f in dataclasses.fields(SACConfig)}
 
 
