@@ -12,6 +12,11 @@ the wall time, the success rate, and the baseline measured in the same run: a un
 policy's success rate on the same evaluation episodes, and the training throughput as a ratio of
 the raw world's step rate.
 
+The evaluation of each chunk runs in a second process on the checkpoint's stored actor while the
+next chunk trains (``--no-background-eval`` evaluates inline, between chunks); ``--trainer sbx``
+trains with SBX (the ``sbx`` extra) instead of SB3, and ``--per-transition`` relabels one
+transition at a time, as before the batching (the same learning; to measure against).
+
 The SAC options are the fields of :class:`skillbank.skills.config.SACConfig`, with its defaults
 and documentation (``--help``); ``bench/train_zoo.sh`` passes the zoo's settings.
 
