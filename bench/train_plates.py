@@ -14,8 +14,9 @@ the raw world's step rate.
 
 The evaluation of each chunk runs in a second process on the checkpoint's stored actor while the
 next chunk trains (``--no-background-eval`` evaluates inline, between chunks); ``--trainer sbx``
-trains with SBX (the ``sbx`` extra) instead of SB3, and ``--per-transition`` relabels one
-transition at a time, as before the batching (the same learning; to measure against).
+trains with SBX (``pip install sbx-rl``; ``bench/sbx_sac.py``) instead of SB3, and
+``--per-transition`` relabels one transition at a time, as before the batching (the same
+learning; to measure against).
 
 The SAC options are the fields of :class:`skillbank.skills.config.SACConfig`, with its defaults
 and documentation (``--help``); ``bench/train_zoo.sh`` passes the zoo's settings.
@@ -98,7 +99,7 @@ def model_parts(model: Any, fspa: Any, config: SACConfig) -> tuple[Any, Any, Any
     """
     with torch.random.fork_rng(devices=[]):
         if sbx_model(model):
-            from skillbank.skills.sbx_trainer import sbx_parts
+            from sbx_sac import sbx_parts
 
             return sbx_parts(model, fspa, config)
         return sb3_parts(model, fspa, config)
@@ -214,7 +215,7 @@ def run_task(task: str, args: argparse.Namespace) -> dict[str, Any]:
         _RandomPolicy(eval_env.action_space, args.seed), eval_env, args.eval_episodes, 10_000
     )
     if args.trainer == "sbx":
-        from skillbank.skills.sbx_trainer import build_sbx_model
+        from sbx_sac import build_sbx_model
 
         model = build_sbx_model(config, train_env)
     else:

@@ -11,7 +11,8 @@ random-action warm-up (``learning_starts``) and ``--warmup`` learning steps (SBX
 update then), the variants take turns: each round every variant trains ``--block`` more steps,
 timed, so a load change on a shared machine falls on all of them alike. It prints each
 variant's median steps/s with its range over the rounds, and its ratio to ``sb3 per-transition``
-(today's path) per round, as median and range.
+(today's path) and to ``sb3 batched`` (SBX beside SB3 on the same buffer) per round, as median
+and range.
 
 Variants:
 
@@ -45,36 +46,6 @@ def _configure_jax(threads: int) -> None:
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 
-def _sbx_model(config: Any, env: Any) -> Any:
-    import sbx
-
-    from skillbank.skills.sb3_buffer import CounterfactualReplayBuffer, fspa_env_of
-
-    return sbx.SAC(
-        "MlpPolicy",
-        env,
-        learning_rate=config.learning_rate,
-        buffer_size=config.buffer_size,
-        learning_starts=config.learning_starts,
-        batch_size=config.batch_size,
-        gamma=config.discount,
-        tau=config.tau,
-        ent_coef=config.ent_coef,
-        train_freq=config.train_freq,
-        gradient_steps=config.gradient_steps,
-        policy_kwargs={"net_arch": list(config.net_arch)},
-        replay_buffer_class=CounterfactualReplayBuffer,
-        replay_buffer_kwargs={
-            "fspa_env": fspa_env_of(env),
-            "counterfactual": config.counterfactual,
-            "hindsight": config.hindsight,
-            "seed": config.seed,
-        },
-        seed=config.seed,
-        verbose=0,
-    )
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--task", default="traverse")
@@ -93,8 +64,8 @@ def main() -> None:
         _configure_jax(args.jax_threads)
 
     import torch
+    from train_plates import TASKS
 
-    from bench.train_plates import TASKS
     from skillbank.skills.config import PLATES_SAC, SACConfig
     from skillbank.skills.sb3 import build_model, make_env
     from skillbank.skills.skill import build_fspa
@@ -111,8 +82,10 @@ def main() -> None:
         model.replay_buffer.batched = batched
         variants[name] = (model, threads)
     if with_sbx:
+        from sbx_sac import build_sbx_model
+
         variants[f"sbx batched (jax {args.jax_threads} thread)"] = (
-            _sbx_model(config, make_env(world_id, fspa, config)),
+            build_sbx_model(config, make_env(world_id, fspa, config)),
             1,
         )
     start_steps = config.learning_starts + args.warmup
@@ -130,13 +103,19 @@ def main() -> None:
         line = "  ".join(f"{n}: {v[-1]:.1f}" for n, v in rates.items())
         print(f"round {r + 1}: {line}", flush=True)
     base = rates["sb3 per-transition"]
+    same_path = rates["sb3 batched"]
     print(f"\n{args.task} on {world_id}, seed {args.seed}, {args.rounds} rounds of {args.block}")
-    print(f"{'variant':34s} {'steps/s median (range)':>24s} {'x today median (range)':>24s}")
+    print(
+        f"{'variant':34s} {'steps/s median (range)':>24s} {'x today median (range)':>24s} "
+        f"{'x sb3 batched':>18s}"
+    )
     for name, values in rates.items():
         ratios = [v / b for v, b in zip(values, base, strict=True)]
+        versus = [v / b for v, b in zip(values, same_path, strict=True)]
         print(
             f"{name:34s} {statistics.median(values):8.1f} ({min(values):5.1f}-{max(values):5.1f})"
             f"      {statistics.median(ratios):6.2f} ({min(ratios):.2f}-{max(ratios):.2f})"
+            f"   {statistics.median(versus):5.2f} ({min(versus):.2f}-{max(versus):.2f})"
         )
 
 

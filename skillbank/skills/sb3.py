@@ -27,7 +27,7 @@ from typing import Any
 
 from skillbank.errors import ConfigError
 from skillbank.skills.actors import Actor
-from skillbank.skills.config import DeepConfig, SACConfig
+from skillbank.skills.config import DeepConfig
 from skillbank.skills.critics import Critic
 from skillbank.skills.record import ProgressHook, Replay, TrainingRecord, summarise_curve
 from skillbank.skills.sb3_env import make_env
@@ -66,7 +66,6 @@ def train_sb3(
     config: DeepConfig,
     progress: ProgressHook | None = None,
     show_progress_bar: bool = False,
-    trainer: str = "sb3",
 ) -> SB3Outcome:
     """Train ``config``'s algorithm on ``world_id`` x ``automaton`` for ``config.budget`` steps.
 
@@ -74,39 +73,19 @@ def train_sb3(
     episodes on the plain env (no curriculum, no random automaton reset, no step penalty), the
     return curve, budget and wall time; on a world with an exact model also the exact success
     probability of the critic's greedy policy.
-
-    ``trainer="sbx"`` trains SAC with SBX (JAX; the ``sbx`` extra,
-    :mod:`skillbank.skills.sbx_trainer`) instead of SB3; the outcome's critic, actor and replay
-    are the same kinds either way.
     """
     if not isinstance(config, DeepConfig):
         raise ConfigError(f"train_sb3 takes a DQN/SAC/TD3/DDPG config, not {type(config).__name__}")
-    if trainer not in ("sb3", "sbx"):
-        raise ConfigError(f"trainer must be 'sb3' or 'sbx', got {trainer!r}")
-    sbx_config = config if trainer == "sbx" and isinstance(config, SACConfig) else None
-    if trainer == "sbx" and sbx_config is None:
-        raise ConfigError(f"the SBX trainer trains SAC, not {config.algorithm}")
     # SB3 and tqdm load with the callback's module, when training starts
     from skillbank.skills.sb3_progress import progress_callback
 
     start = time.perf_counter()
     env = make_env(world_id, automaton, config)
-    if sbx_config is not None:
-        from skillbank.skills.sbx_trainer import build_sbx_model
-
-        model = build_sbx_model(sbx_config, env)
-    else:
-        model = build_model(config, env)
+    model = build_model(config, env)
     callback = progress_callback(config.budget, progress, show_progress_bar)
     model.learn(total_timesteps=config.budget, callback=callback)
     train_time = time.perf_counter() - start
-    actor: Actor | None
-    if sbx_config is not None:
-        from skillbank.skills.sbx_trainer import sbx_parts
-
-        critic, actor, replay = sbx_parts(model, automaton, sbx_config)
-    else:
-        critic, actor, replay = sb3_parts(model, automaton, config)
+    critic, actor, replay = sb3_parts(model, automaton, config)
     eval_env = make_env(world_id, automaton, config, training=False)
     rate, mean_ret, _ = evaluate(model, eval_env, config.eval_episodes, config.seed + 10_000)
     metrics: dict[str, float] = {"train_time_s": train_time}

@@ -1,17 +1,23 @@
-"""The optional SBX trainer: its skill is skillbank's plain-torch critic and actor."""
+"""The benchmarks' SBX trainer (bench/sbx_sac.py): its skill is skillbank's plain-torch critic
+and actor, with SBX's values and actions."""
 
 from __future__ import annotations
+
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("sbx")
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+
+from sbx_sac import build_sbx_model, critic_from_sbx, sbx_parts
 
 from skillbank.skills.actors import GaussianActor
 from skillbank.skills.config import SACConfig
 from skillbank.skills.critics import TwinQCritic
-from skillbank.skills.sb3 import make_env, train_sb3
-from skillbank.skills.sbx_trainer import build_sbx_model, critic_from_sbx, sbx_parts
+from skillbank.skills.sb3 import make_env
 from skillbank.skills.skill import build_fspa
 
 _WORLD = "skillbank/PlatesEE-v0"
@@ -40,13 +46,3 @@ def test_sbx_weights_copied_into_torch_give_sbx_values_and_actions() -> None:
     raw = critic_from_sbx(model, n_q, list(config.net_arch))
     got = raw.q_values(replay.obs[:20], replay.fspa_q[:20], sbx_actions)
     np.testing.assert_allclose(got, want, atol=1e-4)
-
-
-@pytest.mark.pybullet
-def test_train_sb3_with_the_sbx_trainer_records_like_sb3() -> None:
-    _, _, fspa = build_fspa(_WORLD, "F psi_g")
-    config = SACConfig(budget=200, learning_starts=100, net_arch=(16,), horizon=20, eval_episodes=2)
-    out = train_sb3(_WORLD, fspa, config, trainer="sbx")
-    assert isinstance(out.critic, TwinQCritic) and isinstance(out.actor, GaussianActor)
-    assert out.record.algorithm == "sac" and out.record.budget == 200
-    assert 0.0 <= out.record.eval_success_rate <= 1.0

@@ -1,12 +1,14 @@
-"""SAC trained by SBX (Stable-Baselines3 in JAX), kept as skillbank's plain-torch networks.
+"""Benchmark aid: SAC trained by SBX (Stable-Baselines3 in JAX), kept as skillbank's networks.
 
-An optional trainer (``pip install skillbank[sbx]``): the same SAC, on the same augmented env
-(:func:`skillbank.skills.sb3_env.make_env`) with the same counterfactual and hindsight buffer
-(SBX runs SB3's off-policy loop and buffers), the config's networks, batch and gradient steps;
-its update is one compiled JAX function, which is what makes it faster on a CPU. After training
-the weights are copied out of SBX's parameter trees into :class:`TwinQCritic` and
-:class:`GaussianActor`, so the stored skill is the one an SB3 run stores (the same safetensors
-critic and actor, the same replay arrays) and nothing downstream knows which trainer ran.
+Not a trainer of the package (``pip install sbx-rl`` for the benchmarks): measured beside SB3 on
+the plates (``bench/train_speed.py``), SBX brought less than the 1.5x that would make it worth
+an optional dependency (see the README's training section). It trains the same SAC, on the
+same augmented env (:func:`skillbank.skills.sb3_env.make_env`) with the same counterfactual and
+hindsight buffer (SBX runs SB3's off-policy loop and buffers), the config's networks, batch and
+gradient steps; its update is one compiled JAX function, which is what makes it faster on a
+CPU. After training the weights are copied out of SBX's parameter trees into
+:class:`TwinQCritic` and :class:`GaussianActor`, so the skill is the one an SB3 run stores (the
+same safetensors critic and actor, the same replay arrays).
 
 SBX's networks: the critics are one ``VmapContinuousCritic_0`` tree whose ``Dense_i`` kernels
 stack the critics on axis 0, ``(n_critics, in, out)``; the actor is ``Dense_0 .. Dense_{L-1}``
@@ -42,7 +44,7 @@ def build_sbx_model(config: SACConfig, env: gym.Env[Any, Any]) -> Any:
     if not isinstance(config, SACConfig):
         raise ConfigError(f"the SBX trainer trains SAC, not {config.algorithm}")
     if not sbx_available():
-        raise ConfigError("the SBX trainer needs the sbx extra: pip install 'skillbank[sbx]'")
+        raise ConfigError("the SBX trainer needs SBX: pip install sbx-rl")
     import sbx
 
     kwargs: dict[str, Any] = {}
