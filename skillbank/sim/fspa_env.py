@@ -332,7 +332,8 @@ def _check_fits(sig: StateSignature, env: gym.Env[Any, Any], automaton: Automato
 def parse_for_world(world_id: str, spec_text: str, signature: StateSignature | None = None) -> Any:
     """Parse ``spec_text`` against a world's signature; unknown names are refused with the
     world's predicate names in the message (:class:`UnknownPredicateError`)."""
-    from skillbank.sim import resolve_world_id, world_signature
+    # a cycle: the package imports this module
+    from skillbank.sim import resolve_world_id, world_signature  # noqa: PLC0415
 
     wid = resolve_world_id(world_id)
     sig = signature if signature is not None else world_signature(wid)
@@ -353,7 +354,8 @@ def make_fspa_env(
 ) -> FSPAEnv:
     """Parse ``spec_text`` against the world's signature, translate it (``to_fspa``), make the
     world and wrap it. The spec is checked before any simulator starts."""
-    from skillbank.sim import resolve_world_id
+    # a cycle: the package imports this module
+    from skillbank.sim import resolve_world_id  # noqa: PLC0415
 
     wid = resolve_world_id(world_id)
     formula = parse_for_world(wid, spec_text)
@@ -368,7 +370,8 @@ def _wrap_world(
     world_kwargs: Mapping[str, Any] | None,
     wrapper_kwargs: Mapping[str, Any],
 ) -> FSPAEnv:
-    from skillbank.sim import resolve_world_id
+    # a cycle: the package imports this module
+    from skillbank.sim import resolve_world_id  # noqa: PLC0415
 
     env = gym.make(resolve_world_id(world_id), **dict(world_kwargs or {}))
     return FSPAEnv(env, automaton, **dict(wrapper_kwargs))

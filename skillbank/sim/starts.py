@@ -56,7 +56,9 @@ class ReverseCurriculum:
 class AutomatonStart(Protocol):
     """The automaton state an episode starts from, before the automaton reads ``s_0``."""
 
-    def draw(self, rng: np.random.Generator) -> int: ...
+    def draw(self, rng: np.random.Generator) -> int:
+        """The start state of the next episode, drawn with ``rng`` if at all."""
+        ...
 
 
 class InitialAutomatonStart:
@@ -66,6 +68,7 @@ class InitialAutomatonStart:
         self.initial = int(automaton.initial)
 
     def draw(self, rng: np.random.Generator) -> int:
+        """The initial state, always."""
         return self.initial
 
 
@@ -86,6 +89,7 @@ class RandomAutomatonStart:
         self.states = [int(q) for q in automaton.non_terminal_states()]
 
     def draw(self, rng: np.random.Generator) -> int:
+        """One of the non-terminal states, uniformly (one draw from ``rng``)."""
         return self.states[int(rng.integers(len(self.states)))]
 
 

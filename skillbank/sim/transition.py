@@ -20,6 +20,7 @@ Three evaluators compute the same thing at different costs:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Literal, Protocol
 
 import numpy as np
@@ -37,7 +38,9 @@ class Transition(Protocol):
 
     def __call__(
         self, q: int, state: Float64Array, index: int | None = None
-    ) -> tuple[int, float, float]: ...
+    ) -> tuple[int, float, float]:
+        """The automaton's next state, ``rho(s', D(q))`` and the reward of reading ``state``."""
+        ...
 
 
 class ProtocolTransition:
@@ -51,6 +54,7 @@ class ProtocolTransition:
     def __call__(
         self, q: int, state: Float64Array, index: int | None = None
     ) -> tuple[int, float, float]:
+        """:class:`Transition`, by batch calls of one row."""
         a = self.automaton
         qs = np.array([q], dtype=np.int64)
         s = state[None, :]
@@ -88,25 +92,39 @@ class FSPATransition:
     def __call__(
         self, q: int, state: Float64Array, index: int | None = None
     ) -> tuple[int, float, float]:
-        # plain floats throughout: for a handful of atoms numpy's per-call cost would dominate
+        """:class:`Transition` on plain floats: for a handful of atoms numpy's per-call cost
+        would dominate."""
         values: list[float] = state.tolist()
         rho = self._rho(values)
-        valuation, decided = 0, True
+        valuation = self._valuation(values, rho)
+        d_rho = self._d_rho(q, valuation, rho)
+        if self.mode == "indicator":
+            reward = (1.0 if d_rho > 0.0 else 0.0) - self.step_penalty
+        else:  # dense; no clause left gives 0
+            reward = (0.0 if d_rho == -math.inf else d_rho) - self.step_penalty
+        return self._next[q][valuation], d_rho, reward
+
+    def _valuation(self, values: list[float], rho: Sequence[float]) -> int:
+        """The atoms' truth as bits, from the robustness signs (exactly where a sign is 0)."""
+        valuation = 0
         for bit, r in zip(self._bits, rho, strict=True):
             if r > 0.0:
                 valuation |= bit
-            elif not r < 0.0:
-                decided = False
-        if not decided:  # on a predicate's boundary (or NaN) the sign does not decide
-            valuation = self.fspa.valuation_one(values)  # the exact truth
-        d_rho = -math.inf  # rho(D(q)) = max over clauses of min over literals (theory sec. 3)
+            elif not r < 0.0:  # on a predicate's boundary (or NaN) the sign does not decide
+                return self.fspa.valuation_one(values)  # the exact truth
+        return valuation
+
+    def _d_rho(self, q: int, valuation: int, rho: Sequence[float]) -> float:
+        """``rho(D(q))``: the max over the clauses in force of the min over their actionable
+        literals (theory sec. 3); NaN propagates as in numpy's minimum and maximum."""
+        d_rho = -math.inf
         for mask, want, acts in self._clauses[q]:
             if valuation & mask != want:
                 continue  # a non-actionable literal is false here: the clause is not in force
             value = math.inf
             for atom, positive in acts:
                 r = rho[atom] if positive else -rho[atom]
-                if r < value or r != r:  # NaN propagates, as in numpy's minimum
+                if r < value or r != r:
                     value = r
                     if r != r:
                         break
@@ -114,11 +132,7 @@ class FSPATransition:
                 d_rho = value
                 if value != value:
                     break
-        if self.mode == "indicator":
-            reward = (1.0 if d_rho > 0.0 else 0.0) - self.step_penalty
-        else:  # dense; no clause left gives 0
-            reward = (0.0 if d_rho == -math.inf else d_rho) - self.step_penalty
-        return self._next[q][valuation], d_rho, reward
+        return d_rho
 
 
 class TableTransition:
@@ -149,6 +163,7 @@ class TableTransition:
     def __call__(
         self, q: int, state: Float64Array, index: int | None = None
     ) -> tuple[int, float, float]:
+        """:class:`Transition` from the table of world state ``index`` (computed otherwise)."""
         if index is None:
             return self._fallback(q, state)
         nxt, rho, rew = self._row(q)

@@ -15,12 +15,12 @@ from numpy.typing import NDArray
 from stable_baselines3.common.buffers import ReplayBuffer
 
 from skillbank.errors import ConfigError
+from skillbank.sim.fspa_env import FSPAEnv
+from skillbank.sim.relabel import transitions_from
 
 
 def fspa_env_of(env: gym.Env[Any, Any]) -> Any:
     """The :class:`skillbank.sim.FSPAEnv` inside ``env``'s wrappers; ConfigError if none."""
-    from skillbank.sim.fspa_env import FSPAEnv
-
     inner: Any = env
     while not isinstance(inner, FSPAEnv):
         if not hasattr(inner, "env"):
@@ -102,6 +102,8 @@ class CounterfactualReplayBuffer(ReplayBuffer):
         done: np.ndarray[Any, Any],
         infos: list[dict[str, Any]],
     ) -> None:
+        """Store the observed step, then its counterfactual steps (every other automaton
+        state reading the same world step) and, at an episode's end, its relabelled steps."""
         self.observed[self.pos] = True
         super().add(obs, next_obs, action, reward, done, infos)
         env = self.fspa_env
@@ -175,8 +177,6 @@ class CounterfactualReplayBuffer(ReplayBuffer):
         truncated: bool,
     ) -> None:
         """The step read from every other non-terminal automaton state, as one block."""
-        from skillbank.sim.relabel import transitions_from
-
         env = self.fspa_env
         n = state.shape[0]
         code = np.asarray(obs[n:], dtype=np.float64)
@@ -208,8 +208,6 @@ class CounterfactualReplayBuffer(ReplayBuffer):
     def _relabel_episode_batched(self) -> None:
         """:meth:`_relabel_episode` with every relabelled step of the episode in one block: the
         same random draws in the same order, the same rows in the same order."""
-        from skillbank.sim.relabel import transitions_from
-
         env = self.fspa_env
         assert self.slices is not None
         goals, (a0, a1) = self.slices

@@ -12,6 +12,9 @@ from typing import Any
 
 import gymnasium as gym
 
+from skillbank.sim import world_info
+from skillbank.sim.fspa_env import FSPAEnv
+from skillbank.sim.starts import ReverseCurriculum
 from skillbank.skills.config import DeepConfig
 
 
@@ -19,11 +22,8 @@ def make_env(
     world_id: str, automaton: Any, config: DeepConfig, training: bool = True
 ) -> gym.Env[Any, Any]:
     """The augmented env; the curriculum and random automaton resets only when ``training``."""
-    from stable_baselines3.common.monitor import Monitor
-
-    from skillbank.sim import world_info
-    from skillbank.sim.fspa_env import FSPAEnv
-    from skillbank.sim.starts import ReverseCurriculum
+    # SB3 loads when training starts
+    from stable_baselines3.common.monitor import Monitor  # noqa: PLC0415
 
     info = world_info(world_id)
     world = gym.make(world_id, **info.episode_kwargs(config.horizon))

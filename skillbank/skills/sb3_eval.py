@@ -13,7 +13,12 @@ import gymnasium as gym
 import numpy as np
 
 from skillbank.skills.critics import Critic
-from skillbank.skills.exact import greedy_policy_of
+from skillbank.skills.exact import (
+    augment,
+    greedy_policy_of,
+    optimal_success_probability,
+    success_probability,
+)
 
 
 def evaluate(
@@ -42,7 +47,6 @@ def exact_success(
     exact_model = getattr(env.unwrapped, "exact_model", None)
     if exact_model is None or not critic.discrete:
         return None
-    from skillbank.skills.exact import augment, optimal_success_probability, success_probability
 
     aug = augment(exact_model(), automaton)
     policy = greedy_policy_of(critic, aug.cell_obs, aug.n_q)

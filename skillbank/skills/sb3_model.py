@@ -18,8 +18,10 @@ from skillbank.skills.config import DeepConfig, DQNConfig, SACConfig, TD3Config
 
 def build_model(config: DeepConfig, env: gym.Env[Any, Any]) -> Any:
     """The SB3 algorithm object for ``config`` (CPU, MLP policy, seeded)."""
-    import stable_baselines3 as sb3
-    from stable_baselines3.common.noise import NormalActionNoise
+    import stable_baselines3 as sb3  # noqa: PLC0415 (SB3 loads when training starts)
+
+    # SB3 loads when training starts
+    from stable_baselines3.common.noise import NormalActionNoise  # noqa: PLC0415
 
     common: dict[str, Any] = {
         "learning_rate": config.learning_rate,
@@ -36,7 +38,8 @@ def build_model(config: DeepConfig, env: gym.Env[Any, Any]) -> Any:
     }
     if config.counterfactual or config.hindsight:
         # SB3 is imported by the buffer's module, so it loads only here
-        from skillbank.skills.sb3_buffer import CounterfactualReplayBuffer, fspa_env_of
+        # SB3 loads when training starts
+        from skillbank.skills.sb3_buffer import CounterfactualReplayBuffer, fspa_env_of  # noqa: PLC0415
 
         common["replay_buffer_class"] = CounterfactualReplayBuffer
         common["replay_buffer_kwargs"] = {

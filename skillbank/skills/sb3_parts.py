@@ -23,6 +23,7 @@ from skillbank.skills.sb3_weights import (
     sb3_algorithm,
     unscale_sb3_actions,
 )
+from skillbank.skills.shaped import shaped_critic, task_rewards
 
 
 def replay_from_sb3(model: Any, n_fspa_states: int, keep: int) -> Replay:
@@ -81,8 +82,6 @@ def sb3_parts(
     """What a skill keeps of a trained SB3 model: the task reward's critic (corrected back when
     shaped), the actor and the last ``replay_keep`` (default ``config.replay_keep``) observed
     transitions with their task rewards."""
-    from skillbank.skills.shaped import shaped_critic, task_rewards
-
     n_q = int(automaton.encoding_dim)
     keep = config.replay_keep if replay_keep is None else replay_keep
     critic = shaped_critic(critic_from_sb3(model, n_q), automaton, config)

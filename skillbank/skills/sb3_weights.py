@@ -28,7 +28,8 @@ from skillbank.skills.nets import linear_layers
 
 def sb3_algorithm(model: Any) -> str:
     """``"dqn" | "sac" | "td3" | "ddpg"`` for an SB3 model; ConfigError for anything else."""
-    from stable_baselines3 import DDPG, DQN, SAC, TD3
+    # SB3 loads only to read a user's own SB3 model
+    from stable_baselines3 import DDPG, DQN, SAC, TD3  # noqa: PLC0415
 
     # DDPG subclasses TD3 in SB3: test it first.
     for cls, name in ((DDPG, "ddpg"), (TD3, "td3"), (SAC, "sac"), (DQN, "dqn")):
@@ -50,7 +51,8 @@ def _obs_dim(model: Any, n_fspa_states: int) -> int:
 
 
 def _check_flatten(module: Any, what: str) -> None:
-    from stable_baselines3.common.torch_layers import FlattenExtractor
+    # SB3 loads only to read a user's own SB3 model
+    from stable_baselines3.common.torch_layers import FlattenExtractor  # noqa: PLC0415
 
     extractor = getattr(module, "features_extractor", None)
     if extractor is not None and not isinstance(extractor, FlattenExtractor):

@@ -9,6 +9,7 @@ bundle format (safetensors + manifest); nothing of the trainer (SB3) is kept.
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -16,7 +17,9 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from pydantic import ValidationError
 
+from skillbank.automata import FSPA, to_fspa
 from skillbank.errors import (
     ArtifactError,
     ConfigError,
@@ -24,7 +27,17 @@ from skillbank.errors import (
     WorldError,
     validation_problems,
 )
+from skillbank.sim import resolve_world_id, world_signature
+from skillbank.sim.fspa_env import parse_for_world
 from skillbank.skills.actors import Actor, actor_from_arrays
+from skillbank.skills.bundle import (
+    ACTOR_FILE,
+    CRITIC_FILE,
+    MANIFEST_FILE,
+    REPLAY_FILE,
+    BundleManifest,
+    SkillBundle,
+)
 from skillbank.skills.config import (
     DDPGConfig,
     DQNConfig,
@@ -36,8 +49,12 @@ from skillbank.skills.config import (
     config_from_dict,
 )
 from skillbank.skills.critics import Critic, TabularCritic, critic_from_arrays
+from skillbank.skills.exact import augment, greedy_policy, success_probability, value_iteration
 from skillbank.skills.record import ProgressHook, Replay, TrainingRecord
 from skillbank.skills.shaped import shaped_critic
+from skillbank.skills.spaces import space_to_dict
+from skillbank.skills.tabular import evaluate_policy, q_learning, sample_next_cells
+from skillbank.spec import StateSignature
 
 logger = logging.getLogger(__name__)
 
@@ -64,22 +81,22 @@ class TrainedSkill:
 
     @property
     def algorithm(self) -> str:
+        """The training algorithm's name (``q_learning``, ``sac``, ...)."""
         return self.config.algorithm
 
     @property
     def discount(self) -> float:
+        """The discount ``gamma`` the critic was trained with."""
         return float(self.config.discount)
 
     @property
     def reward_mode(self) -> str:
+        """The reward the critic was trained on (``indicator`` or ``dense``)."""
         return str(self.config.reward_mode)
 
 
 def to_bundle(skill: TrainedSkill, name: str, version_label: str = "") -> Any:
     """The skill as a :class:`~skillbank.skills.bundle.SkillBundle` (manifest + tensors)."""
-    from pydantic import ValidationError
-
-    from skillbank.skills.bundle import BundleManifest, SkillBundle
 
     try:
         manifest = BundleManifest(
@@ -115,10 +132,6 @@ def skill_from_bundle(bundle: Any) -> TrainedSkill:
     policies), and what registration checks a bundle with. Each refusal names the bundle's
     file it is about (``details["file"]``).
     """
-    from skillbank.automata import FSPA
-    from skillbank.skills.bundle import ACTOR_FILE, CRITIC_FILE, MANIFEST_FILE, REPLAY_FILE
-    from skillbank.spec import StateSignature
-
     m = bundle.manifest
     with _reading(m.name, MANIFEST_FILE):
         signature = StateSignature.from_dict(m.signature)
@@ -184,18 +197,13 @@ def _check_consistent(critic: Critic, fspa: Any, signature: Any) -> None:
 
 def build_fspa(world_id: str, spec_text: str) -> tuple[str, Any, Any]:
     """(registered world id, signature, FSPA) of a spec on a world, with the world's errors."""
-    from skillbank.automata import to_fspa
-    from skillbank.sim import resolve_world_id, world_signature
-    from skillbank.sim.fspa_env import parse_for_world
-
     wid = resolve_world_id(world_id)
     signature = world_signature(wid)
     return wid, signature, to_fspa(parse_for_world(wid, spec_text, signature), signature)
 
 
 def world_spaces(world_id: str) -> tuple[dict[str, Any], dict[str, Any], gym.Env[Any, Any]]:
-    from skillbank.skills.spaces import space_to_dict
-
+    """A world's observation and action spaces as JSON, and the environment made to read them."""
     env = gym.make(world_id)
     return space_to_dict(env.observation_space), space_to_dict(env.action_space), env
 
@@ -219,7 +227,8 @@ def train_skill(
             critic, replay, record = _train_exact_model(env, fspa, config, progress)
             actor: Actor | None = None
         elif isinstance(config, DQNConfig | SACConfig | TD3Config | DDPGConfig):
-            from skillbank.skills.sb3 import train_sb3
+            # SB3 loads when training starts
+            from skillbank.skills.sb3 import train_sb3  # noqa: PLC0415
 
             out = train_sb3(wid, fspa, config, progress, show_progress_bar)
             critic, actor, replay, record = out.critic, out.actor, out.replay, out.record
@@ -238,9 +247,6 @@ def _train_exact_model(
     config: TabularQConfig | ValueIterationConfig,
     progress: ProgressHook | None,
 ) -> tuple[Critic, Replay, TrainingRecord]:
-    from skillbank.skills.exact import augment
-    from skillbank.skills.tabular import q_learning
-
     exact_model = getattr(env.unwrapped, "exact_model", None)
     if exact_model is None:
         raise WorldError(f"{config.algorithm} needs a world with an exact model (the grid world)")
@@ -256,10 +262,6 @@ def _solve(
     aug: Any, config: ValueIterationConfig, width: int, height: int
 ) -> tuple[Critic, Replay, TrainingRecord]:
     """Value iteration as a "trainer": the exact table, one transition per (s, q, a)."""
-    import time
-
-    from skillbank.skills.exact import greedy_policy, success_probability, value_iteration
-    from skillbank.skills.tabular import evaluate_policy, sample_next_cells
 
     start = time.perf_counter()
     vi = value_iteration(aug, config.discount, config.tol, config.max_iterations)
