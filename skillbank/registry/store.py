@@ -220,25 +220,6 @@ class Registry:
             verified, source, admission, created_by, limits, present=present
         )
 
-    def register(
-        self,
-        verified: VerifiedBundle,
-        source: str | os.PathLike[str] | bytes,
-        admission: Admission,
-        created_by: str | None = None,
-        limits: BundleLimits | None = None,
-        *,
-        present: Presenter = render_domain,
-    ) -> SkillVersion:
-        """Store a verified, admitted bundle read from ``source``; return the new version.
-
-        The version is read back inside the registering transaction and rendered by
-        ``present`` before the commit (:func:`prove_readable`).
-        """
-        return self.register_outcome(
-            verified, source, admission, created_by, limits, present=present
-        ).version
-
     def register_outcome(
         self,
         verified: VerifiedBundle,
@@ -249,7 +230,12 @@ class Registry:
         *,
         present: Presenter = render_domain,
     ) -> Registration:
-        """:meth:`register`, with what it did (:class:`Registration`)."""
+        """Store a verified, admitted bundle read from ``source``: the new version (or the live
+        version holding the same bundle) and what the registration did (:class:`Registration`).
+
+        The version is read back inside the registering transaction and rendered by
+        ``present`` before the commit (:func:`prove_readable`).
+        """
         new: list[str] = []
         try:
             src = open_source(source, limits or BundleLimits())
