@@ -152,14 +152,24 @@ class ValidationStore:
         self, composition_ids: Sequence[str]
     ) -> dict[str, tuple[ValidationInfo, ...]]:
         """The validations of each composition, oldest first, with two queries in all."""
-        found: dict[str, list[ValidationInfo]] = {c: [] for c in composition_ids}
         if not composition_ids:
             return {}
+        found: dict[str, list[ValidationInfo]] = {c: [] for c in composition_ids}
+        for v in self._where(ValidationRow.composition_id.in_(list(composition_ids))):
+            found[str(v.composition_id)].append(v)
+        return {c: tuple(v) for c, v in found.items()}
+
+    def of_version(self, version_id: int) -> tuple[ValidationInfo, ...]:
+        """The validations of a skill version, oldest first."""
+        return tuple(self._where(ValidationRow.version_id == version_id))
+
+    def _where(self, condition: sa.ColumnElement[bool]) -> list[ValidationInfo]:
+        """The validations meeting ``condition``, oldest first; their jobs in one query."""
         with self.db.session() as s:
             rows = list(
                 s.execute(
                     sa.select(ValidationRow)
-                    .where(ValidationRow.composition_id.in_(list(composition_ids)))
+                    .where(condition)
                     .order_by(ValidationRow.created_at, ValidationRow.id)
                 ).scalars()
             )
@@ -167,9 +177,7 @@ class ValidationStore:
             job_ids = [r.job_id for r in rows]
             if job_ids:
                 list(s.execute(sa.select(JobRow).where(JobRow.id.in_(job_ids))).scalars())
-            for r in rows:
-                found[str(r.composition_id)].append(_to_domain(s, r))
-        return {c: tuple(v) for c, v in found.items()}
+            return [_to_domain(s, r) for r in rows]
 
     def record(self, validation_id: str, report: Mapping[str, Any], passed: bool | None) -> None:
         """Store the report of a finished validation."""

@@ -138,16 +138,7 @@ def latest_success(
 def version_validations(registry: Registry, version_id: int) -> list[ValidationRead]:
     """The validations of a skill version, oldest first, as ``GET /validations/{id}`` shows
     each."""
-    with registry.db.session() as s:
-        ids = list(
-            s.execute(
-                sa.select(ValidationRow.id)
-                .where(ValidationRow.version_id == version_id)
-                .order_by(ValidationRow.created_at, ValidationRow.id)
-            ).scalars()
-        )
-    store = ValidationStore(registry.db)
-    return [ValidationRead.of(store.get(i)) for i in ids]
+    return [ValidationRead.of(v) for v in ValidationStore(registry.db).of_version(version_id)]
 
 
 @dataclass(frozen=True)
