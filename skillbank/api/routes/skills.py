@@ -182,17 +182,7 @@ def search_page(found: meaning.SearchResult) -> SkillSearchPage:
         spec=found.spec.text,
         world_id=found.spec.world_id,
         fingerprint=found.spec.fingerprint,
-        matches=[
-            SkillMatchRead(
-                name=m.name,
-                version=m.version,
-                spec=m.spec,
-                fingerprint=m.fingerprint,
-                relation=m.relation,
-                states_searched=m.states_searched,
-            )
-            for m in found.matches
-        ],
+        matches=[SkillMatchRead.of(m) for m in found.matches],
         scanned=found.scanned,
         truncated=found.truncated,
     )
