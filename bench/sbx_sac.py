@@ -30,6 +30,7 @@ from skillbank.skills.config import SACConfig
 from skillbank.skills.critics import Critic, TwinQCritic
 from skillbank.skills.nets import linear_layers
 from skillbank.skills.record import Replay
+from skillbank.skills.sb3_model import replay_buffer_options
 
 
 def sbx_available() -> bool:
@@ -47,17 +48,7 @@ def build_sbx_model(config: SACConfig, env: gym.Env[Any, Any]) -> Any:
         raise ConfigError("the SBX trainer needs SBX: pip install sbx-rl")
     import sbx
 
-    kwargs: dict[str, Any] = {}
-    if config.counterfactual or config.hindsight:
-        from skillbank.skills.sb3_buffer import CounterfactualReplayBuffer, fspa_env_of
-
-        kwargs["replay_buffer_class"] = CounterfactualReplayBuffer
-        kwargs["replay_buffer_kwargs"] = {
-            "fspa_env": fspa_env_of(env),
-            "counterfactual": config.counterfactual,
-            "hindsight": config.hindsight,
-            "seed": config.seed,
-        }
+    kwargs = replay_buffer_options(config, env)  # the same buffer as an SB3 run
     return sbx.SAC(
         "MlpPolicy",
         env,

@@ -16,11 +16,29 @@ from skillbank.errors import ConfigError
 from skillbank.skills.config import DeepConfig, DQNConfig, SACConfig, TD3Config
 
 
+def replay_buffer_options(config: DeepConfig, env: gym.Env[Any, Any]) -> dict[str, Any]:
+    """The replay buffer arguments of an SB3-style algorithm for ``config``: the
+    counterfactual/hindsight buffer over ``env``'s automaton when either is on, else none."""
+    if not (config.counterfactual or config.hindsight):
+        return {}
+    # SB3 is imported by the buffer's module: it loads when training starts
+    from skillbank.skills.sb3_buffer import CounterfactualReplayBuffer, fspa_env_of  # noqa: PLC0415
+
+    return {
+        "replay_buffer_class": CounterfactualReplayBuffer,
+        "replay_buffer_kwargs": {
+            "fspa_env": fspa_env_of(env),
+            "counterfactual": config.counterfactual,
+            "hindsight": config.hindsight,
+            "seed": config.seed,
+        },
+    }
+
+
 def build_model(config: DeepConfig, env: gym.Env[Any, Any]) -> Any:
     """The SB3 algorithm object for ``config`` (CPU, MLP policy, seeded)."""
-    import stable_baselines3 as sb3  # noqa: PLC0415 (SB3 loads when training starts)
-
     # SB3 loads when training starts
+    import stable_baselines3 as sb3  # noqa: PLC0415
     from stable_baselines3.common.noise import NormalActionNoise  # noqa: PLC0415
 
     common: dict[str, Any] = {
@@ -36,18 +54,7 @@ def build_model(config: DeepConfig, env: gym.Env[Any, Any]) -> Any:
         "device": "cpu",
         "verbose": 0,
     }
-    if config.counterfactual or config.hindsight:
-        # SB3 is imported by the buffer's module, so it loads only here
-        # SB3 loads when training starts
-        from skillbank.skills.sb3_buffer import CounterfactualReplayBuffer, fspa_env_of  # noqa: PLC0415
-
-        common["replay_buffer_class"] = CounterfactualReplayBuffer
-        common["replay_buffer_kwargs"] = {
-            "fspa_env": fspa_env_of(env),
-            "counterfactual": config.counterfactual,
-            "hindsight": config.hindsight,
-            "seed": config.seed,
-        }
+    common.update(replay_buffer_options(config, env))
     space = env.action_space
     discrete = isinstance(space, gym.spaces.Discrete)
     if isinstance(config, DQNConfig) != discrete:
