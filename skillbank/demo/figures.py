@@ -47,12 +47,11 @@ def _progress(state: dict[str, Any]) -> str:
 
 def save_policy_figure(policy: ComposedPolicy, title: str, path: str | Path) -> Path:
     """Draw :func:`greedy_panels` into one PNG and return its path."""
-    import matplotlib  # noqa: PLC0415 (matplotlib is a dev extra, imported to draw)
+    # matplotlib is a dev extra, imported to draw
+    import matplotlib  # noqa: PLC0415
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415 (matplotlib is a dev extra, imported to draw)
-
-    # matplotlib is a dev extra, imported to draw
+    import matplotlib.pyplot as plt  # noqa: PLC0415
     from matplotlib.patches import Rectangle  # noqa: PLC0415
 
     env = GridWorldEnv()

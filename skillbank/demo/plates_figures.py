@@ -40,12 +40,11 @@ def save_paths_figure(
     One panel per seed: the plates (reach discs), the hand's sight box and the hand while in
     sight, and the path coloured by time, titled with whether the episode satisfied the task.
     """
-    import matplotlib  # noqa: PLC0415 (matplotlib is a dev extra, imported to draw)
+    # matplotlib is a dev extra, imported to draw
+    import matplotlib  # noqa: PLC0415
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415 (matplotlib is a dev extra, imported to draw)
-
-    # matplotlib is a dev extra, imported to draw
+    import matplotlib.pyplot as plt  # noqa: PLC0415
     from matplotlib.patches import Circle, Rectangle  # noqa: PLC0415
 
     policy = load_policy(policy_zip)

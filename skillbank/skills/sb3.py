@@ -77,7 +77,6 @@ def train_sb3(
     if not isinstance(config, DeepConfig):
         raise ConfigError(f"train_sb3 takes a DQN/SAC/TD3/DDPG config, not {type(config).__name__}")
     # SB3 and tqdm load with the callback's module, when training starts
-    # SB3 and tqdm load when training starts
     from skillbank.skills.sb3_progress import progress_callback  # noqa: PLC0415
 
     start = time.perf_counter()
