@@ -241,16 +241,19 @@ def relevant_atoms(lang: Language) -> tuple[str, ...]:
     """The atoms the language depends on (in a minimal DFA: those whose flip changes some
     successor)."""
     nxt, _ = _minimise_free_start(lang.next, lang.accepting)
+    return _flipping_atoms(lang.atoms, nxt)
+
+
+def _flipping_atoms(atoms: tuple[str, ...], nxt: IntArray) -> tuple[str, ...]:
+    """The atoms of a minimal DFA's table whose flip changes some successor."""
     v = np.arange(nxt.shape[1], dtype=np.int64)
-    return tuple(
-        atom for i, atom in enumerate(lang.atoms) if (nxt[:, v] != nxt[:, v ^ (1 << i)]).any()
-    )
+    return tuple(atom for i, atom in enumerate(atoms) if (nxt[:, v] != nxt[:, v ^ (1 << i)]).any())
 
 
 def canonical(lang: Language) -> Language:
     """The canonical minimal DFA of the language over the atoms it depends on."""
     nxt, acc = _minimise_free_start(lang.next, lang.accepting)
-    keep = relevant_atoms(Language(lang.atoms, nxt, acc))
+    keep = _flipping_atoms(lang.atoms, nxt)  # minimal already: no second minimisation
     if keep != lang.atoms:
         # valuations over the kept atoms, the dropped ones false: columns with those bits clear
         position = {t: i for i, t in enumerate(lang.atoms)}
