@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Sequence
 from datetime import UTC, datetime
-from typing import Any, Protocol
+from typing import Any
 
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
@@ -138,25 +138,6 @@ SKILL_BY_NAME_WHOLE: sa.CompoundSelect[*tuple[Any, ...]] = sa.union_all(
 ).order_by(sa.literal_column("kind"), sa.literal_column("version"))
 
 
-class SkillHead(Protocol):
-    """What :func:`skills_to_domain` reads of a skill: an ORM row or a row of its columns."""
-
-    @property
-    def id(self) -> int:
-        """The skill row's key."""
-        ...
-
-    @property
-    def name(self) -> str:
-        """The skill's name."""
-        ...
-
-    @property
-    def created_at(self) -> datetime:
-        """When the skill was first registered."""
-        ...
-
-
 def _skill(name: str, created_at: datetime, vs: Sequence[Any], aliases: dict[str, int]) -> Skill:
     """A skill from its versions' summary columns (by number) and its aliases."""
     live = [v for v in vs if not v.archived]
@@ -177,7 +158,7 @@ def _skill(name: str, created_at: datetime, vs: Sequence[Any], aliases: dict[str
     )
 
 
-def skills_to_domain(s: Session | sa.Connection, rows: Sequence[SkillHead]) -> list[Skill]:
+def skills_to_domain(s: Session, rows: Sequence[SkillRow]) -> list[Skill]:
     """Skill rows with their versions and aliases (three queries for the whole page)."""
     ids = [r.id for r in rows]
     versions: dict[int, list[Any]] = defaultdict(list)  # rows of _SUMMARY_COLUMNS
