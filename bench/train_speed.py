@@ -16,16 +16,21 @@ and range.
 
 Variants:
 
-* ``sb3 per-transition``: today's path, relabelling one transition at a time, one torch thread;
+* ``sb3 per-transition``: today's path, relabelling one transition at a time, SB3's update,
+  one torch thread;
 * ``sb3 batched``: counterfactual and hindsight steps read and written in batches;
-* ``sb3 batched 2 threads`` (``--two-threads``): the same with two torch threads (on a
-  2-core machine shared with other work its threads wait on each other: measure it there);
+* ``lean``: the defaults: batched, and the lean update (``SACConfig.update``,
+  :mod:`skillbank.skills.sb3_sac`), one thread;
+* ``lean 2 threads``: the same with two torch threads (on a 2-core machine shared with other
+  work its threads wait on each other: measure it there);
+* ``sb3 batched 2 threads`` (``--two-threads``): SB3's update on two threads;
 * ``sbx batched``: SBX's SAC (JAX) with the same networks and the same buffer; JAX's CPU
   threads are set by ``--jax-threads`` (XLA flags, before JAX loads).
 
 The batched buffer stores what the per-transition one stores, bit for bit
-(``tests/skills/test_sb3_buffer.py``), so on one thread the two SB3 variants learn the same
-model; the figures differ only in time.
+(``tests/skills/test_sb3_buffer.py``), and the lean update with SB3's Adam is SB3's update bit
+for bit (``tests/skills/test_sb3_sac.py``): what differs in what is learned is the fused Adam's
+rounding, which ``bench/train_plates.py`` compares on learning curves.
 """
 
 from __future__ import annotations
@@ -72,34 +77,45 @@ def main() -> None:
 
     world_id, spec = TASKS[args.task]
     _, _, fspa = build_fspa(world_id, spec)
-    config = SACConfig(budget=10**6, seed=args.seed, **PLATES_SAC)
-    variants: dict[str, tuple[Any, int]] = {}
-    sb3_variants = [("sb3 per-transition", False, 1), ("sb3 batched", True, 1)]
+    # (name, batched buffer, torch threads, SACConfig overrides); "today" is the first
+    sb3_variants: list[tuple[str, bool, int, dict[str, Any]]] = [
+        ("sb3 per-transition", False, 1, {"update": "sb3"}),
+        ("sb3 batched", True, 1, {"update": "sb3"}),
+        ("lean", True, 1, {}),
+        ("lean 2 threads", True, 2, {}),
+    ]
     if args.two_threads:
-        sb3_variants.append(("sb3 batched 2 threads", True, 2))
-    for name, batched, threads in sb3_variants:
+        sb3_variants.append(("sb3 batched 2 threads", True, 2, {"update": "sb3"}))
+    variants: dict[str, tuple[Any, int, SACConfig]] = {}
+    for name, batched, threads, overrides in sb3_variants:
+        config = SACConfig(budget=10**6, seed=args.seed, **{**PLATES_SAC, **overrides})
         model = build_model(config, make_env(world_id, fspa, config))
         model.replay_buffer.batched = batched
-        variants[name] = (model, threads)
+        variants[name] = (model, threads, config)
     if with_sbx:
         from sbx_sac import build_sbx_model
 
+        config = SACConfig(budget=10**6, seed=args.seed, **PLATES_SAC)
         variants[f"sbx batched (jax {args.jax_threads} thread)"] = (
             build_sbx_model(config, make_env(world_id, fspa, config)),
             1,
+            config,
         )
-    start_steps = config.learning_starts + args.warmup
-    for name, (model, threads) in variants.items():
-        torch.set_num_threads(threads)
-        model.learn(total_timesteps=start_steps)
-        print(f"warmed up: {name}", flush=True)
     rates: dict[str, list[float]] = {name: [] for name in variants}
+
+    def turn(name: str, steps: int, first: bool) -> float:
+        model, threads, _ = variants[name]
+        torch.set_num_threads(threads)
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=steps, reset_num_timesteps=first)
+        return steps / (time.perf_counter() - t0)
+
+    for name, (_, _, config) in variants.items():
+        turn(name, config.learning_starts + args.warmup, True)
+        print(f"warmed up: {name}", flush=True)
     for r in range(args.rounds):
-        for name, (model, threads) in variants.items():
-            torch.set_num_threads(threads)
-            t0 = time.perf_counter()
-            model.learn(total_timesteps=args.block, reset_num_timesteps=False)
-            rates[name].append(args.block / (time.perf_counter() - t0))
+        for name in variants:
+            rates[name].append(turn(name, args.block, False))
         line = "  ".join(f"{n}: {v[-1]:.1f}" for n, v in rates.items())
         print(f"round {r + 1}: {line}", flush=True)
     base = rates["sb3 per-transition"]

@@ -267,6 +267,10 @@ class DQNConfig(_DeepConfig):
             raise ConfigError("dqn: shaping is for the continuous learners (sac, td3, ddpg)")
 
 
+#: The gradient steps :class:`SACConfig` offers.
+SAC_UPDATES = ("lean", "sb3")
+
+
 @dataclass(frozen=True)
 class SACConfig(_DeepConfig):
     """SB3 SAC (Haarnoja et al. 2018) with automatic entropy tuning.
@@ -276,11 +280,20 @@ class SACConfig(_DeepConfig):
         0.01. With the default start of 1.0 the entropy bonus dwarfs the sparse automaton
         rewards of the plates worlds and SAC learned nothing in 10K steps of a single reach
         (``F psi_r``); started at 0.01 it reached 15% in 8K steps on the same budget.
+    :param update: ``"lean"``: SB3's gradient step with less work and fused Adam
+        (:mod:`skillbank.skills.sb3_sac`); ``"sb3"``: SB3's own. Configs stored before this
+        field existed were trained with ``"sb3"``.
     """
 
     algorithm: ClassVar[str] = "sac"
     tau: float = 0.005
     ent_coef: str = "auto_0.01"
+    update: str = "lean"
+
+    def _validate(self) -> None:
+        super()._validate()
+        if self.update not in SAC_UPDATES:
+            raise ConfigError(f"sac: update must be one of {SAC_UPDATES}, got {self.update!r}")
 
 
 @dataclass(frozen=True)
