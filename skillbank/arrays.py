@@ -14,3 +14,5 @@ from numpy.typing import NDArray
 Float32Array = NDArray[np.float32]
 #: float64 arrays: robustness, rewards, states, GPI candidates.
 Float64Array = NDArray[np.float64]
+#: a world's observation as it comes, float32 or float64 (read as float64, exactly).
+ObservationArray = NDArray[np.float32] | NDArray[np.float64]

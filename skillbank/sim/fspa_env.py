@@ -117,8 +117,14 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         self.reward_mode: RewardMode = reward_mode
         self.step_penalty = float(step_penalty)
         self.max_start_tries = max(1, int(max_start_tries))
-        # per automaton state: (one-hot code, terminal?, accepting?); states are few and fixed
-        self._known: dict[int, tuple[Obs, bool, bool]] = {}
+        # per automaton state: (code, terminal?, accepting?), and the augmented observation's
+        # template (zeros, then the code); ``_facts(q)`` is a list lookup
+        self._table = _state_facts(automaton)
+        self._facts: Callable[[int], tuple[Obs, bool, bool]] = self._table.__getitem__
+        self._templates = [
+            np.concatenate((np.zeros(self._n_world, dtype=np.float32), code))
+            for code, _, _ in self._table
+        ]
         # the training aids, one hook each (skillbank.sim.starts, skillbank.sim.reward)
         self.automaton_start: AutomatonStart = (
             RandomAutomatonStart(automaton)
@@ -146,28 +152,17 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
 
     # ---- helpers ------------------------------------------------------------------------------
 
-    def _facts(self, q: int) -> tuple[Obs, bool, bool]:
-        facts = self._known.get(q)
-        if facts is None:
-            a = self.automaton
-            code = a.encode(np.array([q], dtype=np.int64))[0].astype(np.float32)
-            facts = (code, bool(a.is_terminal(q)), bool(a.is_accepting(q)))
-            self._known[q] = facts
-        return facts
-
     def _augment(self, obs: NDArray[Any], q: int) -> Obs:
-        code = self._facts(q)[0]
-        out = np.empty(self._n_world + len(code), dtype=np.float32)
+        out = self._templates[q].copy()
         out[: self._n_world] = obs
-        out[self._n_world :] = code
         return out
 
     def _info(self, info: dict[str, Any], q_prev: int, q: int, rho: float) -> dict[str, Any]:
-        info = dict(info)
+        # the world's own dict, filled in (as Gymnasium's wrappers add their keys)
         info["fspa_state"] = q
         info["fspa_prev_state"] = q_prev
         info["d_robustness"] = rho
-        info["satisfied"] = self._facts(q)[2]
+        info["satisfied"] = self._table[q][2]
         if self.shaping is not None:
             info["potential"] = self._phi
         return info
@@ -275,12 +270,13 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
     def step(self, action: Any) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
         """Step the world and the automaton; reward per theory section 3."""
         obs, _, world_terminated, truncated, info = self.env.step(action)
-        state = np.asarray(obs, dtype=np.float64)
         q_prev = self._q
-        q, rho, reward = self._transition(q_prev, state, info.get("state_index"))
+        # the observation as it came: its floats read as float64 are exactly those of the
+        # float64 array, and the shaping potential, the one user of the array, converts it
+        q, rho, reward = self._transition(q_prev, obs, info.get("state_index"))
         self._q = q
         reward, terminated, phi = self.reward(
-            q_prev, q, reward, rho, state, self._phi, world_terminated
+            q_prev, q, reward, rho, obs, self._phi, world_terminated
         )
         if self.shaping is not None:
             self._phi = phi
@@ -294,6 +290,15 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
 
 
 # ---- construction -----------------------------------------------------------------------------
+
+
+def _state_facts(automaton: Automaton) -> list[tuple[Obs, bool, bool]]:
+    """``(code, terminal?, accepting?)`` of every automaton state, in state order."""
+    codes = automaton.encode(np.arange(automaton.n_states, dtype=np.int64)).astype(np.float32)
+    return [
+        (codes[q], bool(automaton.is_terminal(q)), bool(automaton.is_accepting(q)))
+        for q in range(automaton.n_states)
+    ]
 
 
 def _augmented_space(world: gym.spaces.Box, n_code: int) -> gym.spaces.Box[np.float32]:

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from skillbank.arrays import ObservationArray
 from skillbank.automata.protocol import Automaton
 from skillbank.automata.shaping import Potential, ShapingPotential
 from skillbank.errors import ConfigError
@@ -47,14 +48,15 @@ class PotentialShaping:
         self.discount = float(discount)
         self._facts = facts
 
-    def at(self, q_prev: int, q: int, rho_prev: float, state: NDArray[np.float64]) -> float:
+    def at(self, q_prev: int, q: int, rho_prev: float, state: ObservationArray) -> float:
         """``Phi(s, q)``; ``rho_prev = rho(s, D(q_prev))`` is reused when ``q == q_prev``."""
         if self._facts(q)[1]:
             return 0.0
         if q == q_prev:
             rho = rho_prev
         else:
-            rho = float(self.automaton.d_robustness(np.array([q]), state[None, :])[0])
+            s = np.asarray(state, dtype=np.float64)[None, :]
+            rho = float(self.automaton.d_robustness(np.array([q]), s)[0])
         return self.potential.from_robustness(q, rho)
 
     def of_state(self, q: int, state: NDArray[np.float64]) -> float:
@@ -90,7 +92,7 @@ class AugmentedReward:
         q_next: int,
         reward: float,
         rho: float,
-        next_state: NDArray[np.float64],
+        next_state: ObservationArray,
         phi: float,
         world_terminated: bool,
     ) -> tuple[float, bool, float]:

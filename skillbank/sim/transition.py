@@ -19,13 +19,14 @@ Three evaluators compute the same thing at different costs:
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Literal, Protocol
 
 import numpy as np
 
-from skillbank.arrays import Float64Array
+from skillbank.arrays import Float64Array, ObservationArray
 from skillbank.automata.fspa import FSPA
 from skillbank.automata.protocol import Automaton
 
@@ -34,10 +35,11 @@ RewardMode = Literal["indicator", "dense"]
 
 class Transition(Protocol):
     """``(q, s', index) -> (q', rho(s', D(q)), reward)``; ``index`` is the world state's number
-    in a finite world (``None`` otherwise)."""
+    in a finite world (``None`` otherwise). ``s'`` is a 1-D float array (float32 or float64:
+    its values are read as float64, which holds every float32 exactly)."""
 
     def __call__(
-        self, q: int, state: Float64Array, index: int | None = None
+        self, q: int, state: ObservationArray, index: int | None = None
     ) -> tuple[int, float, float]:
         """The automaton's next state, ``rho(s', D(q))`` and the reward of reading ``state``."""
         ...
@@ -52,12 +54,12 @@ class ProtocolTransition:
         self.step_penalty = step_penalty
 
     def __call__(
-        self, q: int, state: Float64Array, index: int | None = None
+        self, q: int, state: ObservationArray, index: int | None = None
     ) -> tuple[int, float, float]:
         """:class:`Transition`, by batch calls of one row."""
         a = self.automaton
         qs = np.array([q], dtype=np.int64)
-        s = state[None, :]
+        s = np.asarray(state, dtype=np.float64)[None, :]
         reward = a.reward(qs, s, mode=self.mode, step_penalty=self.step_penalty)
         rho = a.d_robustness(qs, s)
         return int(a.step_batch(qs, s)[0]), float(rho[0]), float(reward[0])
@@ -71,7 +73,7 @@ class FSPATransition:
         self.mode: RewardMode = mode
         self.step_penalty = step_penalty
         self._next: list[list[int]] = fspa.next_table.tolist()
-        self._bits = [1 << i for i in range(fspa.n_atoms)]
+        self._signs = _sign_valuation(fspa.n_atoms)
         self._rho = fspa.atom_robustness_one
         # Per state: each clause of D(q) in the form the reward takes (see
         # skillbank.dnf.gated_dnf_robustness): its gating (non-actionable) literals as a bit
@@ -90,7 +92,7 @@ class FSPATransition:
             self._clauses.append(row)
 
     def __call__(
-        self, q: int, state: Float64Array, index: int | None = None
+        self, q: int, state: ObservationArray, index: int | None = None
     ) -> tuple[int, float, float]:
         """:class:`Transition` on plain floats: for a handful of atoms numpy's per-call cost
         would dominate."""
@@ -106,12 +108,9 @@ class FSPATransition:
 
     def _valuation(self, values: list[float], rho: Sequence[float]) -> int:
         """The atoms' truth as bits, from the robustness signs (exactly where a sign is 0)."""
-        valuation = 0
-        for bit, r in zip(self._bits, rho, strict=True):
-            if r > 0.0:
-                valuation |= bit
-            elif not r < 0.0:  # on a predicate's boundary (or NaN) the sign does not decide
-                return self.fspa.valuation_one(values)  # the exact truth
+        valuation = self._signs(rho)
+        if valuation < 0:  # on a predicate's boundary (or NaN) the sign does not decide
+            return self.fspa.valuation_one(values)  # the exact truth
         return valuation
 
     def _d_rho(self, q: int, valuation: int, rho: Sequence[float]) -> float:
@@ -133,6 +132,30 @@ class FSPATransition:
                 if value != value:
                     break
         return d_rho
+
+
+@functools.cache
+def _sign_valuation(n_atoms: int) -> Callable[[Sequence[float]], int]:
+    """``rho -> valuation``: bit ``i`` set where ``rho[i] > 0``, or ``-1`` when some ``rho[i]``
+    is 0 or NaN (its sign does not decide the atom). One expression per atom count, unrolled:
+    the loop it replaces cost more than the atoms' robustness on a single state."""
+    names = [f"r{i}" for i in range(n_atoms)]
+    if not names:
+        return lambda rho: 0
+    bits = " | ".join(f"((r{i} > 0.0) << {i})" for i in range(n_atoms))
+    undecided = " or ".join([f"not r{i} or r{i} != r{i}" for i in range(n_atoms)])
+    source = "\n".join(
+        [
+            "def valuation(rho):",
+            f"    {', '.join(names)}, = rho",
+            f"    if {undecided}:",
+            "        return -1",
+            f"    return {bits}",
+        ]
+    )
+    namespace: dict[str, Callable[[Sequence[float]], int]] = {}
+    exec(compile(source, f"<skillbank valuation of {n_atoms} atoms>", "exec"), namespace)
+    return namespace["valuation"]
 
 
 class TableTransition:
@@ -161,7 +184,7 @@ class TableTransition:
         return row
 
     def __call__(
-        self, q: int, state: Float64Array, index: int | None = None
+        self, q: int, state: ObservationArray, index: int | None = None
     ) -> tuple[int, float, float]:
         """:class:`Transition` from the table of world state ``index`` (computed otherwise)."""
         if index is None:

@@ -40,6 +40,10 @@ def _states(dim: int, rng: np.random.Generator) -> np.ndarray:
     return states
 
 
+def _same(a: float, b: float) -> bool:
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
 @pytest.mark.parametrize(("world_id", "spec"), CASES)
 @pytest.mark.parametrize("mode", ["indicator", "dense"])
 def test_fast_transition_equals_the_general_one(world_id: str, spec: str, mode: str) -> None:
@@ -50,9 +54,15 @@ def test_fast_transition_equals_the_general_one(world_id: str, spec: str, mode: 
     checked = 0
     for state in _states(int(sig.dim), np.random.default_rng(hash(spec) % 2**32)):
         for q in range(fspa.n_states):
-            got, want = fast(q, state), general(q, state)
-            assert got[0] == want[0], (q, state.tolist())
-            assert got[1] == want[1] or (math.isnan(got[1]) and math.isnan(want[1])), (q, got, want)
-            assert got[2] == want[2] or (math.isnan(got[2]) and math.isnan(want[2])), (q, got, want)
+            # the wrapper passes the world's float32 observation as it comes
+            with np.errstate(over="ignore"):  # 1e300 is inf in float32
+                single = state.astype(np.float32)
+            for got, want in (
+                (fast(q, state), general(q, state)),
+                (fast(q, single), general(q, single.astype(np.float64))),
+            ):
+                assert got[0] == want[0], (q, state.tolist())
+                assert _same(got[1], want[1]), (q, got, want)
+                assert _same(got[2], want[2]), (q, got, want)
             checked += 1
     assert checked >= 300 * 2
