@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 from stable_baselines3 import SAC
+from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional
 
 
@@ -94,10 +95,7 @@ class LeanSAC(SAC):
                 with torch.no_grad():
                     torch._foreach_mul_(target, 1.0 - self.tau)
                     torch._foreach_add_(target, online, alpha=self.tau)
-                    for stat, copy in zip(
-                        self.batch_norm_stats, self.batch_norm_stats_target, strict=True
-                    ):
-                        copy.copy_(stat)
+                polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
         self._n_updates += gradient_steps
         self._record(logged)
 
