@@ -1,10 +1,11 @@
 """Benchmark: composition latency through the API, composed-Q throughput, extraction speed.
 
-Run: ``.venv/bin/python bench/compose.py``. Prints
+Run: ``.venv/bin/python bench/compose.py [--breakdown] [--repeats N] [--latency-only]``. Prints
 
 1. ``POST /api/v1/compositions`` to composed-policy-ready latency for 2, 4 and 8 grid-world
    skills (a registry served on loopback with SQLite and its in-process worker; the exact
-   optimality report is included in the work, as the API does it by default);
+   optimality report is included in the work, as the API does it by default); with
+   ``--breakdown``, where that time goes, stage by stage (median ms over the repeats);
 2. composed-Q evaluation of a batch of 4096 states for k = 1, 2, 4, 8 critics against a single
    critic's cost measured in the same run (target: at most k times the single cost);
 3. policy-extraction updates per second against the frozen composed critic of
@@ -13,11 +14,15 @@ Run: ``.venv/bin/python bench/compose.py``. Prints
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import tempfile
 import time
-from contextlib import closing
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from contextlib import closing, contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -47,8 +52,112 @@ GRID_SPECS = {
 }
 
 
-def latency(repeats: int = 3) -> None:
+#: The stages of a composition job, each timed by wrapping the function that does it
+#: (``owner`` module or class, attribute): the stages do not overlap one another.
+JOB_STAGES: tuple[tuple[str, str, str], ...] = (
+    ("load bundles", "skillbank.workers.composition_job", "load_operand_bundle"),
+    ("progress writes", "skillbank.workers.handlers:JobContext", "progress"),
+    ("skills from bundles", "skillbank.compose.service", "skill_from_bundle"),
+    ("product automaton", "skillbank.compose.service", "_build_product"),
+    ("composed critic", "skillbank.compose.service", "ComposedCritic"),
+    ("exact report", "skillbank.compose.service", "_exact_figures"),
+    ("package policy", "skillbank.compose.service", "policy_bundle_bytes"),
+    ("store policy", "skillbank.registry.compositions:CompositionStore", "record_success"),
+)
+
+
+class Stages:
+    """Wall time of the stages of one request: the job's stages (:data:`JOB_STAGES`) and the
+    moments the composition was queued, its job claimed and marked succeeded."""
+
+    def __init__(self) -> None:
+        self.spent: dict[str, float] = defaultdict(float)
+        self.marks: dict[str, float] = {}
+        self._undo: list[Callable[[], None]] = []
+
+    def _patch(self, target: str, attr: str, after: Callable[[float, float, Any], None]) -> None:
+        import importlib
+
+        module, _, cls = target.partition(":")
+        owner = importlib.import_module(module)
+        if cls:
+            owner = getattr(owner, cls)
+        original = getattr(owner, attr, None)
+        if original is None:  # a stage this version of the code does not have
+            return
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            start = time.perf_counter()
+            result = original(*args, **kwargs)
+            after(start, time.perf_counter(), result)
+            return result
+
+        setattr(owner, attr, timed)
+        self._undo.append(lambda: setattr(owner, attr, original))
+
+    @contextmanager
+    def installed(self) -> Iterator[Stages]:
+        """Wrap the stages' functions while the block runs."""
+        for stage, target, attr in JOB_STAGES:
+            self._patch(target, attr, self._adder(stage))
+        self._patch(
+            "skillbank.registry.compositions:CompositionStore",
+            "create_or_get",
+            self._marker("queued"),
+        )
+        self._patch("skillbank.registry.jobs:JobStore", "claim", self._marker("claimed"))
+        self._patch("skillbank.registry.jobs:JobStore", "succeed", self._marker("succeeded"))
+        try:
+            yield self
+        finally:
+            for undo in reversed(self._undo):
+                undo()
+            self._undo.clear()
+
+    def _adder(self, stage: str) -> Callable[[float, float, Any], None]:
+        def add(start: float, end: float, _result: Any) -> None:
+            self.spent[stage] += end - start
+
+        return add
+
+    def _marker(self, mark: str) -> Callable[[float, float, Any], None]:
+        def note(_start: float, end: float, result: Any) -> None:
+            if result is not None:  # a claim that found no job is no mark
+                self.marks[mark] = end
+
+        return note
+
+    def reset(self) -> None:
+        """Forget the previous request's figures."""
+        self.spent.clear()
+        self.marks.clear()
+
+    def row(self, start: float, posted: float, seen: float) -> dict[str, float]:
+        """The request's stages in seconds: POST round trip, queue wait, the job's stages,
+        the rest of the job, the client's delay in seeing the success, and the total."""
+        m = self.marks
+        out = {"POST round trip": posted - start, "queued -> claimed": m["claimed"] - m["queued"]}
+        job = {stage: self.spent.get(stage, 0.0) for stage, _, _ in JOB_STAGES}
+        out.update(job)
+        out["job: rest"] = m["succeeded"] - m["claimed"] - sum(job.values())
+        out["succeeded -> client sees it"] = seen - m["succeeded"]
+        out["total"] = seen - start
+        return out
+
+
+def print_breakdown(rows: dict[int, list[dict[str, float]]]) -> None:
+    """The median of each stage per number of skills, in ms."""
+    ks = sorted(rows)
+    print(f"   {'stage (median ms)':<28}" + "".join(f"{f'k={k}':>9}" for k in ks))
+    for stage in rows[ks[0]][0]:
+        cells = "".join(f"{1e3 * statistics.median(r[stage] for r in rows[k]):>9.1f}" for k in ks)
+        print(f"   {stage:<28}{cells}")
+
+
+def latency(repeats: int = 3, breakdown: bool = False) -> None:
     print("1. POST /compositions -> policy ready (grid world, SQLite, in-process worker)")
+    stages = Stages()
+    rows: dict[int, list[dict[str, float]]] = {}
     with (
         tempfile.TemporaryDirectory() as tmp,
         serve(f"sqlite:///{tmp}/bench.db") as (url, token),
@@ -63,19 +172,33 @@ def latency(repeats: int = 3) -> None:
         print(f"   {'skills':>6}  {'product states':>14}  {'median s':>9}  {'min s':>7}")
         for k in (2, 4, 8):
             times, states = [], 0
+            rows[k] = []
             for r in range(repeats):
                 # a different alpha each time, so that no earlier composition is reused
                 formula, options = " & ".join(names[:k]), {"alpha": 0.1 + 0.01 * r}
-                start = time.perf_counter()
-                answer = client.compose(formula, method="soft", options=options)
-                if answer.job is not None:
-                    client.wait_job(answer.job.id, poll=0.02)
-                times.append(time.perf_counter() - start)
+                stages.reset()
+                with stages.installed() if breakdown else _nothing():
+                    start = time.perf_counter()
+                    answer = client.compose(formula, method="soft", options=options)
+                    posted = time.perf_counter()
+                    if answer.job is not None:
+                        client.wait_job(answer.job.id, poll=0.02)
+                    seen = time.perf_counter()
+                times.append(seen - start)
+                if breakdown:
+                    rows[k].append(stages.row(start, posted, seen))
                 comp = client.get_composition(answer.composition.id)
                 if comp.status != "succeeded":
                     raise SystemExit(f"composition failed: {comp.error}")
                 states = (comp.product or {})["n_states"]
             print(f"   {k:>6}  {states:>14}  {statistics.median(times):>9.2f}  {min(times):>7.2f}")
+    if breakdown:
+        print_breakdown(rows)
+
+
+@contextmanager
+def _nothing() -> Iterator[None]:
+    yield
 
 
 def throughput(batch: int = 4096, rounds: int = 30) -> None:
@@ -148,6 +271,12 @@ def extraction(updates: int = 300) -> None:
 
 
 if __name__ == "__main__":
-    latency()
-    throughput()
-    extraction()
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--breakdown", action="store_true", help="time each stage of section 1")
+    parser.add_argument("--repeats", type=int, default=3, help="requests per size in section 1")
+    parser.add_argument("--latency-only", action="store_true", help="run section 1 only")
+    args = parser.parse_args()
+    latency(args.repeats, args.breakdown)
+    if not args.latency_only:
+        throughput()
+        extraction()

@@ -71,13 +71,12 @@ def policy_values(
     aug: AugmentedModel, policy: NDArray[Any], discount: float, tol: float = 1e-10
 ) -> NDArray[np.float64]:
     """``V^pi(s, q)`` of a deterministic policy by iterating the Bellman expectation operator."""
-    cells = np.arange(aug.n_cells)[:, None]
-    p_pi = aug.P[cells, np.asarray(policy, dtype=np.int64)]  # (s, q, s')
+    under = aug.successors.under(np.asarray(policy, dtype=np.int64))
     values = np.zeros((aug.n_cells, aug.n_q))
     live = ~aug.terminal[None, :]
     for _ in range(100_000):
         budget.check_time()
-        new = (p_pi * aug.continuation(values, discount)[None, :, :]).sum(axis=2) * live
+        new = under.expect(aug.continuation(values, discount)) * live
         if float(np.abs(new - values).max()) < tol:
             return np.asarray(new, dtype=np.float64)
         values = new

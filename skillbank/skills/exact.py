@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Protocol
 
 import numpy as np
@@ -69,11 +70,77 @@ class AugmentedModel:
         """Number of automaton states."""
         return int(self.next_q.shape[0])
 
+    @cached_property
+    def successors(self) -> Successors:
+        """The nonzero entries of ``P`` (computed on first use)."""
+        return Successors.of(self.P)
+
     def continuation(self, values: NDArray[np.float64], discount: float) -> NDArray[np.float64]:
         """``W[q, s'] = r(q, s') + discount * (1 - terminal(q')) * V(s', q')``."""
         cells = np.arange(self.n_cells)[None, :]
         v_next = values[cells, self.next_q] * ~self.terminal[self.next_q]
         return self.reward + discount * v_next
+
+
+@dataclass(frozen=True)
+class Successors:
+    """The nonzero entries of a transition tensor ``P[s, a, s']``, row by row.
+
+    ``cell[k, s, a]`` is the ``k``-th cell reachable from ``s`` under ``a`` and ``prob[k, s, a]``
+    its probability; rows with fewer successors than the widest are padded with probability 0.
+    A world's cells have a few successors each, so an expectation over them is a gather of a
+    few values per row rather than a dense matrix product, which is as fast on small products
+    and never handed to a multithreaded BLAS (whose threads cost milliseconds per product on
+    a busy machine).
+    """
+
+    cell: NDArray[np.int64]
+    prob: NDArray[np.float64]
+
+    @staticmethod
+    def of(P: NDArray[Any]) -> Successors:
+        """The successors of ``P``: the nonzero cells of each row, in increasing order."""
+        P = np.asarray(P, dtype=np.float64)
+        nonzero = P > 0
+        width = max(int(nonzero.sum(axis=2).max(initial=0)), 1)
+        cell = np.argsort(~nonzero, axis=2, kind="stable")[:, :, :width]
+        prob = np.take_along_axis(P, cell, axis=2)
+        return Successors(
+            np.ascontiguousarray(cell.transpose(2, 0, 1), dtype=np.int64),
+            np.ascontiguousarray(prob.transpose(2, 0, 1)),
+        )
+
+    def expect(self, w: NDArray[Any]) -> NDArray[np.float64]:
+        """``E[q, s, a] = sum_s' P(s, a, s') w[q, s']`` for ``w`` of shape ``(q, s')``."""
+        width, n_s, n_a = self.cell.shape
+        gathered = np.take(w, self.cell.reshape(width, n_s * n_a), axis=1)  # (q, k, s a)
+        gathered *= self.prob.reshape(width, n_s * n_a)
+        return np.add.reduce(gathered, axis=1).reshape(-1, n_s, n_a)
+
+    def under(self, policy: NDArray[np.int64]) -> PolicySuccessors:
+        """The successors of each ``(s, q)`` under the deterministic ``policy[s, q]``."""
+        n_s, n_q = policy.shape
+        rows = np.arange(n_s)[:, None]
+        cell = self.cell[:, rows, policy]  # (k, s, q)
+        # flat positions in a (q, s') array, so that each step is one gather
+        flat = np.arange(n_q)[None, None, :] * self.cell.shape[1] + cell
+        return PolicySuccessors(flat, self.prob[:, rows, policy])
+
+
+@dataclass(frozen=True)
+class PolicySuccessors:
+    """:class:`Successors` of the augmented states ``(s, q)`` under one policy: ``flat[k, s, q]``
+    the position of the ``k``-th successor cell in row ``q`` of a ``(q, s')`` array, and
+    ``prob[k, s, q]`` its probability."""
+
+    flat: NDArray[np.int64]
+    prob: NDArray[np.float64]
+
+    def expect(self, w: NDArray[Any]) -> NDArray[np.float64]:
+        """``E[s, q] = sum_s' P(s, pi(s, q), s') w[q, s']`` for ``w`` of shape ``(q, s')``."""
+        gathered = np.take(w, self.flat)  # (k, s, q)
+        gathered *= self.prob
+        return np.asarray(np.add.reduce(gathered, axis=0), dtype=np.float64)
 
 
 def _is_accepting(automaton: Any, q: int) -> bool:
@@ -153,12 +220,11 @@ def value_iteration(
     q_table = np.zeros((aug.n_cells, aug.n_q, aug.n_actions))
     live = ~aug.terminal
     residual = np.inf
-    n_s, n_a, n_t = aug.P.shape
-    p_flat = np.ascontiguousarray(aug.P.reshape(n_s * n_a, n_t))
+    successors = aug.successors
     for it in range(1, max_iterations + 1):
         budget.check_time()
         w = aug.continuation(q_table.max(axis=2), discount)
-        new = (p_flat @ w.T).reshape(n_s, n_a, -1).transpose(0, 2, 1) * live[None, :, None]
+        new = successors.expect(w).transpose(1, 0, 2) * live[None, :, None]
         residual = float(np.abs(new - q_table).max())
         q_table = new
         if residual < tol:
@@ -205,27 +271,27 @@ def _success_values_at(
     aug: AugmentedModel, horizons: Sequence[int], policy: NDArray[np.int64] | None
 ) -> list[NDArray[np.float64]]:
     """:func:`_success_values` for several horizons in one backward pass: the recursion is
-    the same at every step, so the values within ``k`` steps are its ``k``-th iterate."""
+    the same at every step, so the values within ``k`` steps are its ``k``-th iterate (and
+    once an iterate repeats the previous one exactly, so do all later ones)."""
     cells = np.arange(aug.n_cells)[None, :]
     values = np.tile(aug.accepting.astype(np.float64)[None, :], (aug.n_cells, 1))
     term_next = aug.terminal[aug.next_q]
     acc_next = aug.accepting[aug.next_q].astype(np.float64)
-    n_s, n_a, n_t = aug.P.shape
-    # matrix products per step ((s a) x t times t x q; per q for a policy) instead of an
-    # einsum, whose set-up alone costs more than the product on these small shapes
-    p_flat = np.ascontiguousarray(aug.P.transpose(1, 0, 2).reshape(n_a * n_s, n_t))
-    p_pi = None
-    if policy is not None:  # (q, s, t): the policy's transition matrix in each automaton state
-        p_pi = np.ascontiguousarray(aug.P[np.arange(n_s)[:, None], policy].transpose(1, 0, 2))
+    # expectations over each cell's few successors (:class:`Successors`)
+    successors = aug.successors
+    under = None if policy is None else successors.under(policy)
     wanted = {int(h) for h in horizons}
     found = {0: values} if 0 in wanted else {}
     for step in range(1, max(wanted, default=0) + 1):
         budget.check_time()
         w = np.where(term_next, acc_next, values[cells, aug.next_q])  # (q, t)
-        if p_pi is None:
-            values = (p_flat @ w.T).reshape(n_a, n_s, -1).max(axis=0)  # (s, q)
-        else:
-            values = np.matmul(p_pi, w[:, :, None])[:, :, 0].T  # (s, q)
+        # (s, q): the best action's expectation, or the policy's
+        new = successors.expect(w).max(axis=2).T if under is None else under.expect(w)
+        if np.array_equal(new, values):
+            # a fixed point of the recursion: every later step gives these very values
+            found.update((h, values) for h in wanted if h >= step)
+            break
+        values = new
         if step in wanted:
             found[step] = values
     return [found[int(h)] for h in horizons]
