@@ -34,6 +34,7 @@ from skillbank.api.schemas import (
     ValidationRead,
     WorldPage,
 )
+from skillbank.api.waiting import MAX_JOB_WAIT_S
 
 logger = logging.getLogger(__name__)
 
@@ -305,9 +306,11 @@ class Client:
         data: dict[str, Any] = self._request("GET", f"/compositions/{composition_id}/fspa").json()
         return data
 
-    def get_job(self, job_id: str) -> JobRead:
-        """GET /jobs/{id}."""
-        return JobRead.model_validate(self._request("GET", f"/jobs/{job_id}").json())
+    def get_job(self, job_id: str, *, wait: float = 0.0) -> JobRead:
+        """GET /jobs/{id}; with ``wait``, the server answers once the job has finished or after
+        ``wait`` seconds (at most :data:`~skillbank.api.waiting.MAX_JOB_WAIT_S`)."""
+        params = {"wait": min(wait, MAX_JOB_WAIT_S)} if wait > 0 else None
+        return JobRead.model_validate(self._request("GET", f"/jobs/{job_id}", params=params).json())
 
     def wait_job(
         self,
@@ -317,10 +320,16 @@ class Client:
         poll: float = 0.5,
         progress: ProgressFn | None = None,
     ) -> JobRead:
-        """Poll a job until it succeeded or failed; :class:`JobError` after ``timeout`` s."""
+        """Follow a job until it succeeded or failed; :class:`JobError` after ``timeout`` s.
+
+        Each request waits on the server up to ``poll`` seconds (``GET /jobs/{id}?wait=``), so
+        the job's end is seen as soon as it comes and ``progress`` is called every ``poll``
+        seconds meanwhile; a server that answers at once is asked again ``poll`` s later.
+        """
         deadline = time.monotonic() + timeout
         while True:
-            job = self.get_job(job_id)
+            asked = time.monotonic()
+            job = self.get_job(job_id, wait=min(poll, max(deadline - asked, 0.0)))
             if progress is not None:
                 progress(job)
             if job.status in ("succeeded", "failed"):
@@ -329,7 +338,9 @@ class Client:
                 raise errors.JobError(
                     f"job {job_id} still {job.status} after {timeout:g} s", job_id=job_id
                 )
-            time.sleep(poll)
+            rest = poll - (time.monotonic() - asked)
+            if rest > 0:
+                time.sleep(rest)
 
     def create_validation(
         self,

@@ -13,6 +13,7 @@ from skillbank.api.errors import install_error_handlers
 from skillbank.api.executor import executor_lifespan
 from skillbank.api.guard import RequestGuard
 from skillbank.api.routes import routers
+from skillbank.api.waiting import JobEvents
 from skillbank.config import Settings
 from skillbank.errors import DatabaseError
 from skillbank.registry import Registry, migrate
@@ -84,6 +85,7 @@ def create_app(settings: Settings, registry: Registry | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.registry = registry
+    app.state.job_events = JobEvents()
     install_error_handlers(app)
     app.add_middleware(RequestGuard, settings=settings, registry=registry)
     for router in routers():

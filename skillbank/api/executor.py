@@ -3,7 +3,9 @@
 :func:`executor_lifespan` starts the executor ``settings.executor`` names when the app starts
 (``settings.workers`` in-process workers, or Ray; none with ``workers = 0``, when separate
 ``skillbank worker`` processes run the jobs) and stops it with the app. Routes that queue
-work call :func:`wake_executor` so that a job starts without waiting for the next poll.
+work call :func:`wake_executor` so that a job starts without waiting for the next poll; the
+executor tells the app's :class:`~skillbank.api.waiting.JobEvents` when a job has finished, so
+that requests waiting for it (``GET /jobs/{id}?wait=S``) answer at once.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
 
+from skillbank.api.waiting import JobEvents
 from skillbank.workers import make_executor
 
 logger = logging.getLogger(__name__)
@@ -31,18 +34,30 @@ def wake_executor(request: Request) -> None:
 async def executor_lifespan(app: FastAPI) -> AsyncIterator[None]:
     """Run the app's executor for as long as the app runs (unless one was set already)."""
     state = app.state
-    if getattr(state, "executor", None) is not None:
-        yield
+    events = state.job_events = JobEvents()  # fresh for each run of the app
+
+    def finished(job_id: str) -> None:
+        state.job_events.finished(job_id)
+
+    given = getattr(state, "executor", None)
+    if given is not None:
+        given.on_finished(finished)
+        try:
+            yield
+        finally:
+            events.close()
         return
     settings, registry = state.settings, state.registry
     executor = make_executor(settings, registry) if settings.workers > 0 else None
     if executor is not None:
+        executor.on_finished(finished)
         await run_in_threadpool(executor.start)
         logger.info("started the %s executor", executor.kind)
     state.executor = executor
     try:
         yield
     finally:
+        events.close()
         state.executor = None
         if executor is not None:
             await run_in_threadpool(executor.stop)

@@ -170,6 +170,8 @@ def fspa_from_json(data: Any, signature: StateSignature | None = None) -> FSPA:
 
 def _signature(data: Mapping[str, Any], given: StateSignature | None) -> StateSignature:
     raw = _get(data, "signature", Mapping, "document")
+    if given is not None and _same_document(raw, given.to_dict()):
+        return given  # the given signature's very document: nothing to parse again
     try:
         sig = StateSignature.from_dict(raw)
     except SkillbankError as exc:
@@ -177,6 +179,16 @@ def _signature(data: Mapping[str, Any], given: StateSignature | None) -> StateSi
     if given is not None and given != sig:
         raise AutomatonError("the FSPA document was built for a different state signature")
     return sig
+
+
+def _same_document(raw: Mapping[str, Any], canonical: dict[str, Any]) -> bool:
+    """Whether ``raw`` is ``canonical`` as JSON, up to the order of keys (which a signature's
+    reading ignores) and with JSON's types (``1`` is not ``true`` nor ``1.0``); anything that
+    is not JSON is not."""
+    try:
+        return json.dumps(raw, sort_keys=True) == json.dumps(canonical, sort_keys=True)
+    except (TypeError, ValueError):
+        return False
 
 
 def _spec_atoms(

@@ -166,7 +166,8 @@ class BlobStore:
             ).one_or_none()
         return None if found is None else (bytes(found[0]), str(found[1]))
 
-    def _chunk(self, sha256: str, seq: int) -> bytes:
+    def _chunk(self, sha256: str, seq: int) -> tuple[bytes, str]:
+        """A chunk's bytes, checked against its stored digest, and that digest."""
         with self.db.session() as s:
             row = self._fetch(s, sha256, seq)
         if row is None:
@@ -174,7 +175,7 @@ class BlobStore:
         data, digest = row
         if hashlib.sha256(data).hexdigest() != digest:
             raise ArtifactError(f"blob {sha256} chunk {seq} is corrupt (sha256 mismatch)")
-        return data
+        return data, digest
 
     def iter_bytes(
         self, sha256: str, offset: int = 0, length: int | None = None
@@ -188,16 +189,19 @@ class BlobStore:
         if offset >= end:
             return
         whole = offset == 0 and end == info.size
-        digest = hashlib.sha256()
+        # a blob of one chunk is that chunk: its digest, checked as it is read, is the blob's
+        whole_digest = None if info.n_chunks == 1 else hashlib.sha256()
         first, last = offset // info.chunk_size, (end - 1) // info.chunk_size
         for seq in range(first, last + 1):
-            data = self._chunk(sha256, seq)
+            data, chunk_digest = self._chunk(sha256, seq)
             base = seq * info.chunk_size
             piece = data[max(offset - base, 0) : end - base]
-            if whole:
-                digest.update(data)
+            if whole and whole_digest is not None:
+                whole_digest.update(data)
+            elif whole and chunk_digest != sha256:
+                raise ArtifactError(f"blob {sha256} is corrupt (sha256 mismatch)")
             yield piece
-        if whole and digest.hexdigest() != sha256:
+        if whole and whole_digest is not None and whole_digest.hexdigest() != sha256:
             raise ArtifactError(f"blob {sha256} is corrupt (sha256 mismatch)")
 
     def read(self, sha256: str) -> bytes:

@@ -126,6 +126,30 @@ def _role(filename: str) -> str:
     return filename.split(".", 1)[0]
 
 
+class StoredFiles:
+    """The files of a stored version's bundle, each read from its blob (a
+    :class:`~skillbank.skills.bundle.zipformat.BundleSource`): every chunk is checked against
+    its digest as it is read, and the whole blob against its sha256."""
+
+    def __init__(self, blobs: BlobStore, version: SkillVersion) -> None:
+        self._blobs = blobs
+        self._by_name = {a.filename: a.sha256 for a in version.artifacts}
+
+    def names(self) -> list[str]:
+        """The bundle's file names, sorted."""
+        return sorted(self._by_name)
+
+    def iter_chunks(self, name: str, chunk_size: int = 4 * 1024 * 1024) -> Iterator[bytes]:
+        """The file's bytes in pieces of at most ``chunk_size``."""
+        for piece in self._blobs.iter_bytes(self._by_name[name]):
+            for start in range(0, len(piece), chunk_size):
+                yield piece if len(piece) <= chunk_size else piece[start : start + chunk_size]
+
+    def close(self) -> None:
+        """Nothing to release: each blob is read only while it is iterated."""
+        return None
+
+
 class Registry:
     """Skills, versions, aliases and bundles over one database."""
 
@@ -506,6 +530,11 @@ class Registry:
             return self.blobs.iter_bytes(by_name[name], offset, length)
 
         return iter_zip_range(self.bundle_layout(version), read, start, stop)
+
+    def bundle_files(self, version: SkillVersion) -> StoredFiles:
+        """A version's bundle files read straight from their blobs, for
+        :func:`~skillbank.skills.bundle.load_bundle` (no zip is assembled around them)."""
+        return StoredFiles(self.blobs, version)
 
     def read_artifact(self, version: SkillVersion, filename: str) -> bytes:
         """One file of a version's bundle, in memory (checked against its hash)."""

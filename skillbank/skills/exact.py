@@ -115,7 +115,7 @@ class Successors:
         width, n_s, n_a = self.cell.shape
         gathered = np.take(w, self.cell.reshape(width, n_s * n_a), axis=1)  # (q, k, s a)
         gathered *= self.prob.reshape(width, n_s * n_a)
-        return np.add.reduce(gathered, axis=1).reshape(-1, n_s, n_a)
+        return np.asarray(np.add.reduce(gathered, axis=1), dtype=np.float64).reshape(-1, n_s, n_a)
 
     def under(self, policy: NDArray[np.int64]) -> PolicySuccessors:
         """The successors of each ``(s, q)`` under the deterministic ``policy[s, q]``."""

@@ -1,7 +1,8 @@
 """The ``composition`` job: compose the stored operands, store the policy and the results.
 
 Payload: ``{"composition_id": ..., "validate": {...} | None}``. The operand bundles are read
-from the registry's blobs (``Registry.iter_bundle``, verified again by ``load_bundle``), the
+from the registry's blobs (``Registry.bundle_files``, verified again by ``load_bundle``; the
+replay buffers are kept only when the extraction trains an actor on them), the
 composition runs with its progress written to the job, and the policy zip is stored as a
 blob referenced by the composition. With ``validate``, a validation job of the new policy is
 queued once it is stored.
@@ -28,17 +29,25 @@ logger = logging.getLogger(__name__)
 _LOADED, _COMPOSED = 0.1, 0.95
 
 
-def load_operand_bundle(registry: Registry, skill: str, version: int) -> SkillBundle:
-    """The bundle of a pinned version, read from the registry's blobs and verified."""
+def load_operand_bundle(
+    registry: Registry, skill: str, version: int, *, replay_data: bool = True
+) -> SkillBundle:
+    """The bundle of a pinned version, read from the registry's blobs and verified.
+
+    With ``replay_data=False`` the replay buffer is verified as completely but not kept (see
+    :func:`~skillbank.skills.bundle.load_bundle`): for a composition that does not use it.
+    """
     stored = registry.get_version(skill, version)
-    return load_bundle(b"".join(registry.iter_bundle(stored)))
+    return load_bundle(registry.bundle_files(stored), replay_data=replay_data)
 
 
-def _operands(ctx: JobContext, operands: tuple[OperandInfo, ...]) -> list[Operand]:
+def _operands(
+    ctx: JobContext, operands: tuple[OperandInfo, ...], replay_data: bool
+) -> list[Operand]:
     loaded = []
     for i, op in enumerate(operands):
         ctx.progress(_LOADED * i / len(operands), f"loading {op.skill}@{op.version}")
-        bundle = load_operand_bundle(ctx.registry, op.skill, op.version)
+        bundle = load_operand_bundle(ctx.registry, op.skill, op.version, replay_data=replay_data)
         loaded.append(Operand(op.skill, op.version, bundle))
     return loaded
 
@@ -55,9 +64,10 @@ def run_composition(ctx: JobContext) -> Result:
     store = CompositionStore(ctx.registry)
     composition = store.get(_composition_id(ctx.job))
     store.set_status(composition.id, "running")
-    operands = _operands(ctx, composition.operands)
     query = parse_query(composition.formula)
     options = CompositionOptions.from_dict(dict(composition.options))
+    # only an actor trained on the skills' replay observations reads their replay buffers
+    operands = _operands(ctx, composition.operands, replay_data=options.extraction == "actor")
 
     def progress(fraction: float, message: str) -> None:
         ctx.progress(_LOADED + (_COMPOSED - _LOADED) * fraction, message)

@@ -1,7 +1,8 @@
 """Executors: where claimed jobs run. One interface, in-process threads or a Ray cluster.
 
 Both poll the jobs table (a wake-up after an enqueue makes them look at once), recover the
-jobs of dead workers when they start and then periodically, and can be stopped. Jobs are only
+jobs of dead workers when they start and then periodically, tell their listeners
+(:meth:`Executor.on_finished`) when a job of theirs has finished, and can be stopped. Jobs are only
 ever taken with :meth:`JobStore.claim`, so any number of executors, in any number of
 processes and machines, can share one database: ``skillbank worker`` is one more of them.
 """
@@ -74,6 +75,7 @@ class Executor(ABC):
         self._stop = threading.Event()
         self._wake = threading.Event()
         self._threads: list[threading.Thread] = []
+        self._listeners: list[Callable[[str], None]] = []
 
     @property
     def kinds(self) -> tuple[str, ...]:
@@ -87,6 +89,18 @@ class Executor(ABC):
     def wake(self) -> None:
         """A job was queued: look now rather than at the next poll."""
         self._wake.set()
+
+    def on_finished(self, listener: Callable[[str], None]) -> None:
+        """Call ``listener(job_id)`` (in the executor's thread) each time a job this executor
+        ran has finished, succeeded or failed, its outcome stored."""
+        self._listeners.append(listener)
+
+    def _finished(self, job_id: str) -> None:
+        for listener in self._listeners:
+            try:
+                listener(job_id)
+            except Exception:  # a listener's failure is not the job's
+                logger.exception("listener of finished job %s raised", job_id)
 
     def _idle(self) -> None:
         self._wake.wait(self.timing.poll_interval)
@@ -157,7 +171,10 @@ class LocalExecutor(Executor):
         job = self.store.claim(worker_id, self.kinds)
         if job is None:
             return None
-        return run_job(self.registry, job, worker_id, self.handlers, self.timing.heartbeat_s)
+        try:
+            return run_job(self.registry, job, worker_id, self.handlers, self.timing.heartbeat_s)
+        finally:
+            self._finished(job.id)
 
     def drain(self) -> int:
         """Run jobs in the calling thread until none is queued; how many ran."""

@@ -3,14 +3,17 @@
 A handler is a function ``run(ctx) -> result`` (a JSON object stored as the job's result),
 with an optional ``on_failure(registry, job, error)`` that records the failure where the
 job's subject lives (a composition is marked failed with the reason). Progress reported
-through :meth:`JobContext.progress` is written to the job and counts as a heartbeat; it is
-also where a job past its deadline stops (:mod:`skillbank.budget`).
+through :meth:`JobContext.progress` is written to the job and counts as a heartbeat (at most
+every :data:`PROGRESS_EVERY_S` seconds: a report within that time of the last write waits for
+the next one, or for the job's next heartbeat); it is also where a job past its deadline stops
+(:mod:`skillbank.budget`).
 """
 
 from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,6 +24,8 @@ from skillbank.registry import Registry
 from skillbank.registry.jobs import JobInfo, JobStore
 
 Result = Mapping[str, Any]
+#: Progress is written to the job at most this often (seconds); the latest report is kept.
+PROGRESS_EVERY_S = 0.1
 
 
 class JobAborted(JobError):
@@ -37,6 +42,8 @@ class JobContext:
     job: JobInfo
     worker_id: str
     lost: threading.Event = field(default_factory=threading.Event)
+    _written_at: float | None = field(default=None, init=False, repr=False)
+    _pending: tuple[float, str] | None = field(default=None, init=False, repr=False)
 
     @property
     def store(self) -> JobStore:
@@ -45,12 +52,30 @@ class JobContext:
 
     def progress(self, fraction: float, message: str = "") -> None:
         """Record progress (``fraction`` in [0, 1]); raise :class:`JobAborted` if lost, and
-        :class:`~skillbank.errors.WorkLimitError` past the job's deadline."""
+        :class:`~skillbank.errors.WorkLimitError` past the job's deadline.
+
+        The first report is written at once, later ones when :data:`PROGRESS_EVERY_S` has
+        passed since the last write; one in between is kept and written by the next report
+        past that time or by the next heartbeat (:meth:`beat`), whichever comes first.
+        """
         self.check()
         budget.check_time()
+        now = time.monotonic()
+        if self._written_at is not None and now - self._written_at < PROGRESS_EVERY_S:
+            self._pending = (fraction, message)
+            return
+        self._pending = None
+        self._written_at = now
         if not self.store.heartbeat(self.job.id, self.worker_id, fraction, message):
             self.lost.set()
         self.check()
+
+    def beat(self) -> bool:
+        """Heartbeat, with the progress report not written yet if there is one; False once the
+        job no longer belongs to this worker."""
+        pending, self._pending = self._pending, None
+        fraction, message = pending if pending is not None else (None, None)
+        return self.store.heartbeat(self.job.id, self.worker_id, fraction, message)
 
     def check(self) -> None:
         """Raise :class:`JobAborted` when the job no longer belongs to this worker."""

@@ -135,6 +135,8 @@ class RayExecutor(Executor):
                     record_failure(
                         self.registry, self.handlers.get(job.kind), job, f"worker lost: {reason}"
                     )
+            finally:
+                self._finished(job.id)
 
     def _beat(self) -> None:
         for job, worker_id in list(self._in_flight.values()):

@@ -46,7 +46,7 @@ def job_budget(registry: Registry, job: JobInfo) -> AbstractContextManager[WorkB
 def _beat(ctx: JobContext, stop: threading.Event, every_s: float) -> None:
     while not stop.wait(every_s):
         try:
-            if not ctx.store.heartbeat(ctx.job.id, ctx.worker_id):
+            if not ctx.beat():
                 ctx.lost.set()
                 return
         except SkillbankError as exc:  # a database hiccup: try again at the next beat

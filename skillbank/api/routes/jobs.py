@@ -1,15 +1,18 @@
-"""Jobs: ``GET /jobs/{id}`` for any job, ``GET /jobs`` (the executor is the app's:
+"""Jobs: ``GET /jobs/{id}`` for any job (``?wait=S`` to wait up to ``S`` seconds for it to
+finish: :mod:`skillbank.api.waiting`), ``GET /jobs`` (the executor is the app's:
 :mod:`skillbank.api.executor`)."""
 
 from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Query
+from fastapi import APIRouter, Path, Query, Request
+from fastapi.concurrency import run_in_threadpool
 
 from skillbank.api.deps import ReadAccess, RegistryDep
 from skillbank.api.errors import error_responses
 from skillbank.api.schemas import ID_PATTERN, JobPage, JobRead, JobStatus
+from skillbank.api.waiting import MAX_JOB_WAIT_S, JobEvents, wait_for_job
 from skillbank.registry.jobs import JobStore
 
 IdPath = Annotated[str, Path(pattern=ID_PATTERN, description="A job id (UUID)")]
@@ -19,9 +22,28 @@ router = APIRouter(tags=["jobs"])
 
 
 @router.get("/jobs/{job_id}", response_model=JobRead, responses=error_responses(401, 403, 404, 422))
-def get_job(job_id: IdPath, registry: RegistryDep, _token: ReadAccess) -> JobRead:
+async def get_job(
+    job_id: IdPath,
+    request: Request,
+    registry: RegistryDep,
+    _token: ReadAccess,
+    wait: Annotated[
+        float,
+        Query(
+            ge=0,
+            le=MAX_JOB_WAIT_S,
+            description="Seconds to wait for the job to finish before answering (at most "
+            f"{MAX_JOB_WAIT_S:g}): the answer comes as soon as it has succeeded or failed, "
+            "else with its state once the wait is over. 0 (the default): at once.",
+        ),
+    ] = 0.0,
+) -> JobRead:
     """A job: queued, running (with progress and message), succeeded (result) or failed."""
-    return JobRead.of(JobStore(registry.db).get(job_id))
+    store = JobStore(registry.db)
+    if wait <= 0:
+        return JobRead.of(await run_in_threadpool(store.get, job_id))
+    events: JobEvents = request.app.state.job_events
+    return JobRead.of(await wait_for_job(events, store, job_id, wait))
 
 
 @router.get("/jobs", response_model=JobPage, responses=error_responses(401, 403, 422))

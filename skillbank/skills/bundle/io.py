@@ -46,7 +46,7 @@ from skillbank.skills.bundle.zipformat import (
     zip_size,
 )
 
-Source = str | os.PathLike[str] | bytes | BinaryIO
+Source = str | os.PathLike[str] | bytes | BinaryIO | BundleSource
 Arrays = dict[str, np.ndarray]
 
 
@@ -183,7 +183,8 @@ def _load_tensors(name: str, data: bytes, info: FileInfo) -> Arrays:
 def load_bundle(
     source: Source, limits: BundleLimits = DEFAULT_LIMITS, *, replay_data: bool = True
 ) -> SkillBundle:
-    """Load a bundle (directory, zip path, zip bytes or file object), verifying everything.
+    """Load a bundle (directory, zip path, zip bytes, file object or an open
+    :class:`~skillbank.skills.bundle.zipformat.BundleSource`), verifying everything.
 
     Refuses with :class:`ArtifactError`: unknown schema versions, missing/extra/undeclared
     files, size or sha256 mismatches, tensors whose dtype or shape differs from the manifest,

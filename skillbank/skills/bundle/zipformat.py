@@ -22,7 +22,7 @@ import zipfile
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
-from typing import BinaryIO, Protocol
+from typing import BinaryIO, Protocol, cast
 
 from skillbank.errors import ArtifactError
 from skillbank.zipentry import check_regular_entry
@@ -314,9 +314,10 @@ def _check_entry_limits(info: zipfile.ZipInfo, limits: BundleLimits) -> None:
 
 
 def open_source(
-    source: str | os.PathLike[str] | bytes | BinaryIO, limits: BundleLimits
+    source: str | os.PathLike[str] | bytes | BinaryIO | BundleSource, limits: BundleLimits
 ) -> BundleSource:
-    """Open a bundle given as a directory, a zip path, zip bytes or a binary file object."""
+    """Open a bundle given as a directory, a zip path, zip bytes or a binary file object (a
+    :class:`BundleSource` already open, such as a stored version's files, is used as given)."""
     if isinstance(source, bytes | bytearray | memoryview):
         return ZipSource(io.BytesIO(bytes(source)), limits)
     if isinstance(source, str | os.PathLike):
@@ -333,6 +334,8 @@ def open_source(
         except ArtifactError:
             fh.close()
             raise
+    if hasattr(source, "names") and hasattr(source, "iter_chunks"):
+        return cast(BundleSource, source)
     if hasattr(source, "read"):
         return ZipSource(source, limits)
     raise ArtifactError(f"cannot read a bundle from a {type(source).__name__}")
