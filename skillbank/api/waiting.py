@@ -39,6 +39,11 @@ class JobEvents:
         """True once the app shuts down: waits end at once."""
         return self._closed
 
+    def waiting(self, job_id: str) -> int:
+        """How many requests wait for ``job_id`` now."""
+        with self._lock:
+            return len(self._waiting.get(job_id, ()))
+
     def finished(self, job_id: str) -> None:
         """Job ``job_id`` has finished (called from any thread): wake its waiting requests."""
         with self._lock:

@@ -129,7 +129,9 @@ def _role(filename: str) -> str:
 class StoredFiles:
     """The files of a stored version's bundle, each read from its blob (a
     :class:`~skillbank.skills.bundle.zipformat.BundleSource`): every chunk is checked against
-    its digest as it is read, and the whole blob against its sha256."""
+    its digest as it is read, and the whole blob against its sha256, which
+    :meth:`known_sha256` tells :func:`~skillbank.skills.bundle.load_bundle` (so that it
+    compares the manifest's digest with it rather than hashing the bytes a second time)."""
 
     def __init__(self, blobs: BlobStore, version: SkillVersion) -> None:
         self._blobs = blobs
@@ -144,6 +146,11 @@ class StoredFiles:
         for piece in self._blobs.iter_bytes(self._by_name[name]):
             for start in range(0, len(piece), chunk_size):
                 yield piece if len(piece) <= chunk_size else piece[start : start + chunk_size]
+
+    def known_sha256(self, name: str) -> str:
+        """The sha256 of the file's bytes, checked by the blob store as they are read (a read
+        of all of them that ends without error has this digest)."""
+        return self._by_name[name]
 
     def close(self) -> None:
         """Nothing to release: each blob is read only while it is iterated."""

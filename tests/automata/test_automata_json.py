@@ -124,3 +124,18 @@ def test_dot_has_readable_guards() -> None:
     assert 'label="g & !r"' in dot
     assert "doublecircle" in dot
     assert dot.count("->") == 1 + 9  # start arrow + edges
+
+
+def test_the_given_signature_is_used_for_its_own_document_in_any_key_order() -> None:
+    d = doc()
+    d["signature"] = json.loads(json.dumps(SIG.to_dict(), sort_keys=True))
+    assert FSPA.from_json(d, SIG).signature is SIG
+    assert FSPA.from_json(d, SIG).to_json() == FSPA.from_json(doc()).to_json()
+
+
+def test_a_signature_document_equal_only_in_python_is_read_and_refused() -> None:
+    d = doc()
+    name = next(iter(d["signature"]["predicates"]))
+    d["signature"]["predicates"][name]["actionable"] = 1  # == True in Python, not in JSON
+    with pytest.raises(AutomatonError, match="bad signature"):
+        FSPA.from_json(d, SIG)

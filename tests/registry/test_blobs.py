@@ -72,6 +72,21 @@ def test_corrupt_chunk_is_detected_on_read(registry: Any) -> None:
     assert b"".join(registry.blobs.iter_bytes(sha, 0, 100)) == data[:100]
 
 
+def test_a_one_chunk_blob_replaced_with_its_digest_is_detected_on_read(registry: Any) -> None:
+    data = os.urandom(1000)
+    sha = _put(registry, data, pieces=1)
+    forged = os.urandom(1000)
+    with registry.session(write=True) as s:  # the chunk and its digest agree, not the blob
+        s.execute(
+            sa.update(BlobChunkRow)
+            .where(BlobChunkRow.blob_sha256 == sha)
+            .values(data=forged, digest=hashlib.sha256(forged).hexdigest())
+        )
+    assert registry.blobs.info(sha).n_chunks == 1
+    with pytest.raises(ArtifactError, match="sha256 mismatch"):
+        registry.blobs.read(sha)
+
+
 def test_gc_removes_only_unreachable_old_blobs(
     registry: Any, bundle_factory: Any, tmp_path: Any
 ) -> None:

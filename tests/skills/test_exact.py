@@ -157,3 +157,46 @@ def test_product_optimum_bounds_the_max_of_the_components() -> None:
         gaps.append(float((q_prod[:, p] - best).max()))
     # The bound is strict here (the product collects both skills' rewards): max is no optimum.
     assert max(gaps) > 0.1
+
+
+def _dense_success_values(aug, horizon, policy=None):  # type: ignore[no-untyped-def]
+    """The success recursion step by step with dense sums over every cell (no shortcut)."""
+    cells = np.arange(aug.n_cells)[None, :]
+    values = np.tile(aug.accepting.astype(np.float64)[None, :], (aug.n_cells, 1))
+    term_next = aug.terminal[aug.next_q]
+    acc_next = aug.accepting[aug.next_q].astype(np.float64)
+    for _ in range(horizon):
+        w = np.where(term_next, acc_next, values[cells, aug.next_q])  # (q, t)
+        q_sa = np.einsum("sat,qt->sqa", aug.P, w)
+        if policy is None:
+            values = q_sa.max(axis=2)
+        else:
+            values = np.take_along_axis(q_sa, policy[:, :, None], axis=2)[:, :, 0]
+    return values
+
+
+@pytest.mark.parametrize("slip", [0.0, 0.2])
+def test_expectations_over_successors_and_fixed_points_give_the_dense_figures(
+    slip: float,
+) -> None:
+    aug = grid_augmented(PHI_1, slip=slip)
+    rng = np.random.default_rng(0)
+    w = rng.random((aug.n_q, aug.n_cells))
+    dense = np.einsum("sat,qt->qsa", aug.P, w)
+    np.testing.assert_allclose(aug.successors.expect(w), dense, rtol=0, atol=1e-14)
+    policy = rng.integers(0, aug.n_actions, size=(aug.n_cells, aug.n_q))
+    np.testing.assert_allclose(
+        aug.successors.under(policy).expect(w),
+        np.take_along_axis(dense.transpose(1, 0, 2), policy[..., None], axis=2)[..., 0],
+        rtol=0,
+        atol=1e-14,
+    )
+    # horizons far past the point where the recursion stops changing, and short ones
+    for horizon in (1, 7, 20, 400):
+        for pol in (None, policy):
+            np.testing.assert_allclose(
+                success_values(aug, horizon, pol),
+                _dense_success_values(aug, horizon, pol),
+                rtol=0,
+                atol=1e-12,
+            )

@@ -205,3 +205,46 @@ def test_many_local_workers_run_each_job_once(registry: Any) -> None:
         for job_id in ids:
             _wait_done(store, job_id)
     assert sorted(runs) == sorted(ids)
+
+
+def test_the_executor_tells_its_listeners_of_each_finished_job(registry: Any) -> None:
+    store = JobStore(registry.db)
+    handlers = {"test.echo": Handler(_echo), "test.explode": Handler(_explode)}
+    executor = LocalExecutor(registry, handlers=handlers, timing=FAST)
+    told: list[tuple[str, str]] = []
+    executor.on_finished(lambda job_id: told.append((job_id, store.get(job_id).status)))
+    executor.on_finished(lambda job_id: 1 / 0)  # a broken listener is logged, nothing more
+    ok = store.create("test.echo", {"n": 1})
+    bad = store.create("test.explode", {})
+    assert executor.drain() == 2
+    # each is told once its outcome is stored
+    assert told == [(ok.id, "succeeded"), (bad.id, "failed")]
+
+
+def test_progress_is_written_at_most_so_often_and_the_latest_by_the_next_beat(
+    registry: Any, monkeypatch: Any
+) -> None:
+    from skillbank.workers import handlers
+
+    monkeypatch.setattr(handlers, "PROGRESS_EVERY_S", 3600.0)
+    store = JobStore(registry.db)
+
+    def reports(ctx: JobContext) -> dict[str, Any]:
+        seen = []
+        ctx.progress(0.2, "first")
+        seen.append(store.get(ctx.job.id).message)
+        ctx.progress(0.4, "second")  # within the interval: kept, not written
+        seen.append(store.get(ctx.job.id).message)
+        beat = ctx.beat()
+        job = store.get(ctx.job.id)
+        seen.append(job.message)
+        return {"seen": seen, "beat": beat, "progress": job.progress}
+
+    job = store.create("test.reports", {})
+    slow_beat = Timing(poll_interval=0.05, heartbeat_s=3600.0)  # no beat but the handler's
+    executor = LocalExecutor(
+        registry, handlers={"test.reports": Handler(reports)}, timing=slow_beat
+    )
+    done = executor.run_once()
+    assert done is not None and done.id == job.id and done.status == "succeeded"
+    assert done.result == {"seen": ["first", "first", "second"], "beat": True, "progress": 0.4}

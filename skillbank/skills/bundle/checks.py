@@ -115,10 +115,15 @@ def compare_tensors(
 class FileCheck:
     """Accumulates a file's bytes' digest and checks them against the manifest."""
 
-    def __init__(self, name: str, info: FileInfo, limits: BundleLimits) -> None:
+    def __init__(
+        self, name: str, info: FileInfo, limits: BundleLimits, known_sha256: str | None = None
+    ) -> None:
         self.name = name
         self.info = info
-        self._sha = hashlib.sha256()
+        # bytes whose source has checked them against the manifest's very digest (a stored
+        # blob of that sha256) need not be hashed again
+        self._known = known_sha256 if known_sha256 == info.sha256 else None
+        self._sha = hashlib.sha256() if self._known is None else None
         self._crc = 0
         self._size = 0
         self._prefix = bytearray()
@@ -133,7 +138,8 @@ class FileCheck:
             raise ArtifactError(
                 f"{self.name} is larger than the {self.info.size} bytes the manifest declares"
             )
-        self._sha.update(chunk)
+        if self._sha is not None:
+            self._sha.update(chunk)
         self._crc = zlib.crc32(chunk, self._crc)
         if self._keep_all:
             if self._size > self._limits.max_json_bytes:
@@ -153,7 +159,7 @@ class FileCheck:
                 "(truncated?)",
                 file=self.name,
             )
-        digest = self._sha.hexdigest()
+        digest = self._sha.hexdigest() if self._sha is not None else str(self._known)
         if digest != self.info.sha256:
             raise ArtifactError(
                 f"{self.name} is corrupt: sha256 {digest} differs from the manifest's "
@@ -175,10 +181,19 @@ class FileCheck:
 
 
 def check_chunks(
-    name: str, info: FileInfo, chunks: Iterable[bytes], limits: BundleLimits
+    name: str,
+    info: FileInfo,
+    chunks: Iterable[bytes],
+    limits: BundleLimits,
+    known_sha256: str | None = None,
 ) -> tuple[BundleFile, bytes]:
-    """Run :class:`FileCheck` over ``chunks``; also return the content of JSON files."""
-    check = FileCheck(name, info, limits)
+    """Run :class:`FileCheck` over ``chunks``; also return the content of JSON files.
+
+    ``known_sha256``: the digest the source guarantees of the bytes once all of them have been
+    read without error (a content-addressed store checks what it serves); when it is the
+    manifest's, the bytes are not hashed again.
+    """
+    check = FileCheck(name, info, limits, known_sha256)
     for chunk in chunks:
         check.update(chunk)
     return check.finish(), check.content

@@ -196,16 +196,18 @@ def load_bundle(
     the rest of the system can read a large bundle needs, in bounded memory.
     """
     src = open_source(source, limits)
+    known = getattr(src, "known_sha256", None)  # a source that checks what it serves
     try:
         manifest, _ = _read_manifest(src, limits)
         _check_file_set(manifest, src.names())
         contents: dict[str, bytes] = {}
         for name in sorted(manifest.files):
+            digest = known(name) if callable(known) else None
             if name == REPLAY_FILE and not replay_data:
-                check_chunks(name, manifest.files[name], src.iter_chunks(name), limits)
+                check_chunks(name, manifest.files[name], src.iter_chunks(name), limits, digest)
                 continue
             data = b"".join(src.iter_chunks(name))
-            check_chunks(name, manifest.files[name], [data], limits)
+            check_chunks(name, manifest.files[name], [data], limits, digest)
             contents[name] = data
     finally:
         src.close()
