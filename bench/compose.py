@@ -185,11 +185,11 @@ def latency(repeats: int = 3, breakdown: bool = False) -> None:
                         client.wait_job(answer.job.id, poll=0.02)
                     seen = time.perf_counter()
                 times.append(seen - start)
-                if breakdown:
-                    rows[k].append(stages.row(start, posted, seen))
                 comp = client.get_composition(answer.composition.id)
                 if comp.status != "succeeded":
                     raise SystemExit(f"composition failed: {comp.error}")
+                if breakdown:
+                    rows[k].append(stages.row(start, posted, seen))
                 states = (comp.product or {})["n_states"]
             print(f"   {k:>6}  {states:>14}  {statistics.median(times):>9.2f}  {min(times):>7.2f}")
     if breakdown:
