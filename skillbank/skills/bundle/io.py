@@ -46,7 +46,7 @@ from skillbank.skills.bundle.zipformat import (
     zip_size,
 )
 
-Source = str | os.PathLike[str] | bytes | BinaryIO
+Source = str | os.PathLike[str] | bytes | BinaryIO | BundleSource
 Arrays = dict[str, np.ndarray]
 
 
@@ -183,7 +183,8 @@ def _load_tensors(name: str, data: bytes, info: FileInfo) -> Arrays:
 def load_bundle(
     source: Source, limits: BundleLimits = DEFAULT_LIMITS, *, replay_data: bool = True
 ) -> SkillBundle:
-    """Load a bundle (directory, zip path, zip bytes or file object), verifying everything.
+    """Load a bundle (directory, zip path, zip bytes, file object or an open
+    :class:`~skillbank.skills.bundle.zipformat.BundleSource`), verifying everything.
 
     Refuses with :class:`ArtifactError`: unknown schema versions, missing/extra/undeclared
     files, size or sha256 mismatches, tensors whose dtype or shape differs from the manifest,
@@ -195,16 +196,18 @@ def load_bundle(
     the rest of the system can read a large bundle needs, in bounded memory.
     """
     src = open_source(source, limits)
+    known = getattr(src, "known_sha256", None)  # a source that checks what it serves
     try:
         manifest, _ = _read_manifest(src, limits)
         _check_file_set(manifest, src.names())
         contents: dict[str, bytes] = {}
         for name in sorted(manifest.files):
+            digest = known(name) if callable(known) else None
             if name == REPLAY_FILE and not replay_data:
-                check_chunks(name, manifest.files[name], src.iter_chunks(name), limits)
+                check_chunks(name, manifest.files[name], src.iter_chunks(name), limits, digest)
                 continue
             data = b"".join(src.iter_chunks(name))
-            check_chunks(name, manifest.files[name], [data], limits)
+            check_chunks(name, manifest.files[name], [data], limits, digest)
             contents[name] = data
     finally:
         src.close()
