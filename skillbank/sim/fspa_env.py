@@ -118,13 +118,10 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         self.step_penalty = float(step_penalty)
         self.max_start_tries = max(1, int(max_start_tries))
         # per automaton state: (code, terminal?, accepting?), and the augmented observation's
-        # template (zeros, then the code); ``_facts(q)`` is a list lookup
-        self._table = _state_facts(automaton)
-        self._facts: Callable[[int], tuple[Obs, bool, bool]] = self._table.__getitem__
-        self._templates = [
-            np.concatenate((np.zeros(self._n_world, dtype=np.float32), code))
-            for code, _, _ in self._table
-        ]
+        # template (zeros, then the code); a lazy product's tables grow with it
+        self._table: list[tuple[Obs, bool, bool]] = []
+        self._templates: list[Obs] = []
+        self._grow()
         # the training aids, one hook each (skillbank.sim.starts, skillbank.sim.reward)
         self.automaton_start: AutomatonStart = (
             RandomAutomatonStart(automaton)
@@ -152,8 +149,35 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
 
     # ---- helpers ------------------------------------------------------------------------------
 
+    def _grow(self) -> None:
+        """Extend the per-state tables to the automaton's states (all of them, or as many as a
+        lazy product has materialised)."""
+        a = self.automaton
+        new = range(len(self._table), int(a.n_states))
+        if not new:
+            return
+        codes = a.encode(np.asarray(new, dtype=np.int64)).astype(np.float32)
+        for q, code in zip(new, codes, strict=True):
+            self._table.append((code, bool(a.is_terminal(q)), bool(a.is_accepting(q))))
+            template = np.zeros(self._n_world + len(code), dtype=np.float32)
+            template[self._n_world :] = code
+            self._templates.append(template)
+
+    def _facts(self, q: int) -> tuple[Obs, bool, bool]:
+        """``(code, terminal?, accepting?)`` of automaton state ``q``."""
+        try:
+            return self._table[q]
+        except IndexError:
+            self._grow()
+            return self._table[q]
+
     def _augment(self, obs: NDArray[Any], q: int) -> Obs:
-        out = self._templates[q].copy()
+        try:
+            template = self._templates[q]
+        except IndexError:
+            self._grow()
+            template = self._templates[q]
+        out = template.copy()
         out[: self._n_world] = obs
         return out
 
@@ -162,7 +186,7 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
         info["fspa_state"] = q
         info["fspa_prev_state"] = q_prev
         info["d_robustness"] = rho
-        info["satisfied"] = self._table[q][2]
+        info["satisfied"] = self._facts(q)[2]
         if self.shaping is not None:
             info["potential"] = self._phi
         return info
@@ -290,15 +314,6 @@ class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
 
 
 # ---- construction -----------------------------------------------------------------------------
-
-
-def _state_facts(automaton: Automaton) -> list[tuple[Obs, bool, bool]]:
-    """``(code, terminal?, accepting?)`` of every automaton state, in state order."""
-    codes = automaton.encode(np.arange(automaton.n_states, dtype=np.int64)).astype(np.float32)
-    return [
-        (codes[q], bool(automaton.is_terminal(q)), bool(automaton.is_accepting(q)))
-        for q in range(automaton.n_states)
-    ]
 
 
 def _augmented_space(world: gym.spaces.Box, n_code: int) -> gym.spaces.Box[np.float32]:

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from skillbank.acceptance import Acceptance
 from skillbank.automata import to_fspa
+from skillbank.automata.product import product
 from skillbank.errors import ConfigError, UnknownPredicateError, WorldError
 from skillbank.sim import (
     FSPAEnv,
@@ -207,3 +209,32 @@ def test_curriculum_starts_that_already_made_progress_are_redrawn() -> None:
     # every start is within one cell of r, none on it (that would have advanced the automaton)
     assert all(q == 0 for _, q in starts)
     assert all(abs(x - 2) + abs(y - 2) == 1 for (x, y), _ in starts)
+
+
+def test_a_lazy_product_steps_as_the_explored_one() -> None:
+    """A lazy product grows as it is stepped: the wrapper's per-state tables grow with it, and
+    the episode is the one the fully explored product gives (its states may be numbered
+    differently)."""
+    sig = world_signature(GRID)
+    fspas = [to_fspa(parse(text, sig), sig) for text in ("F(r & F g)", "F b", "G !(x < 0)")]
+    envs = [
+        FSPAEnv(gym.make(GRID, slip=0.0), product(fspas, Acceptance.all(3), lazy=lazy))
+        for lazy in (False, True)
+    ]
+    lazy_product = envs[1].automaton
+    start = lazy_product.n_states
+    rng = np.random.default_rng(7)
+    actions = rng.integers(0, 5, size=400)
+    runs = []
+    for env in envs:
+        env.reset(seed=3)
+        steps = []
+        for action in actions:
+            obs, reward, terminated, truncated, info = env.step(int(action))
+            code = obs[2:]
+            steps.append((obs[:2].tolist(), reward, terminated, info["satisfied"], code.sum()))
+            if terminated or truncated:
+                env.reset()
+        runs.append(steps)
+    assert runs[0] == runs[1]
+    assert lazy_product.n_states > start  # it did grow while stepped
