@@ -291,7 +291,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     from skillbank.api import create_app
     from skillbank.api.app import prepare_database
-    from skillbank.api.protocol import SkillbankH11Protocol
+    from skillbank.api.protocol import protocol_options
     from skillbank.api.serve import PARENT_ENV
     from skillbank.registry import Registry
 
@@ -304,10 +304,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     port = settings.port if args.port is None else args.port
     base = f"http://{_url_host(host)}:{port}"
     # protocol errors (an oversized head among them) answered in the error shape
-    protocol = {
-        "http": SkillbankH11Protocol,
-        "h11_max_incomplete_event_size": settings.max_header_bytes,
-    }
+    protocol = protocol_options(settings.http_parser, settings.max_header_bytes)
     if processes == 1:
         app = create_app(settings)
         print(f"skillbank API at {base}{API_PATH}, docs at {base}{DOCS_PATH}", file=sys.stderr)

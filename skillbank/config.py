@@ -102,6 +102,13 @@ class Settings(BaseSettings):
         ge=1024,
         description="Largest request head (request line and headers) accepted, in bytes.",
     )
+    http_parser: Literal["auto", "httptools", "h11"] = Field(
+        default="auto",
+        description=(
+            "HTTP parser of `skillbank serve`: httptools (C) or h11 (pure Python); auto: "
+            "httptools when it is installed, else h11. Both answer alike."
+        ),
+    )
     temp_dir: str | None = Field(
         default=None,
         description=(

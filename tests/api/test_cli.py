@@ -202,9 +202,14 @@ def test_serve_prints_where_the_api_and_its_docs_are(
         "skillbank API at http://127.0.0.1:8123/api/v1, docs at http://127.0.0.1:8123/api/v1/docs"
     )
     serve = ["serve", "--port", "8123", "--database-url", url]
-    from skillbank.api.protocol import SkillbankH11Protocol
+    from skillbank.api.protocol import SkillbankH11Protocol, httptools_available
 
-    protocol = {"http": SkillbankH11Protocol, "h11_max_incomplete_event_size": 16 * 1024}
+    http: type = SkillbankH11Protocol
+    if httptools_available():
+        from skillbank.api.protocol_httptools import SkillbankHttpToolsProtocol
+
+        http = SkillbankHttpToolsProtocol
+    protocol = {"http": http, "h11_max_incomplete_event_size": 16 * 1024}
     status, _, err = _run(capsys, *serve, "--workers", "1")
     assert status == 0
     assert ran == {"host": "127.0.0.1", "port": 8123, "log_level": "info", **protocol}
@@ -221,6 +226,31 @@ def test_serve_prints_where_the_api_and_its_docs_are(
     }
     assert err.splitlines() == [f"database: {url}", f"{where} (3 processes)"]
     assert _run(capsys, *serve, "--workers", "0")[0] != 0
+
+
+def test_serve_runs_the_http_parser_of_the_settings(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import uvicorn
+
+    from skillbank.api import protocol
+    from skillbank.api.protocol import SkillbankH11Protocol
+
+    ran: dict[str, Any] = {}
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kwargs: ran.update(kwargs))
+    serve = ["serve", "--workers", "1", "--database-url", f"sqlite:///{tmp_path / 's.db'}"]
+    monkeypatch.setenv("SKILLBANK_MAX_HEADER_BYTES", "4096")
+    monkeypatch.setenv("SKILLBANK_HTTP_PARSER", "h11")
+    assert _run(capsys, *serve)[0] == 0
+    assert ran["http"] is SkillbankH11Protocol and ran["h11_max_incomplete_event_size"] == 4096
+    # without httptools, auto falls back to h11 and asking for httptools is an error
+    monkeypatch.setattr(protocol, "httptools_available", lambda: False)
+    monkeypatch.setenv("SKILLBANK_HTTP_PARSER", "auto")
+    ran.clear()
+    assert _run(capsys, *serve)[0] == 0 and ran["http"] is SkillbankH11Protocol
+    monkeypatch.setenv("SKILLBANK_HTTP_PARSER", "httptools")
+    status, _, err = _run(capsys, *serve)
+    assert status != 0 and "httptools is not installed" in err
 
 
 def _leaf_parsers(parser: Any, path: tuple[str, ...] = ()) -> Any:

@@ -1,5 +1,9 @@
 """A real ``skillbank serve`` per backend (SQLite, PostgreSQL) for the attack suite.
 
+On SQLite the server runs once with each HTTP parser (httptools, h11: ``SKILLBANK_HTTP_PARSER``)
+when httptools is installed, so that both protocols meet every attack; on PostgreSQL with the
+default one.
+
 The server runs in a subprocess on a free loopback port, on a database of its own: a SQLite
 file in a temporary directory (which ``serve`` migrates), or a PostgreSQL database created for
 the run (migrated with ``skillbank db upgrade``) and dropped afterwards. A write token is made with
@@ -26,19 +30,27 @@ from backends import (
 )
 from serving import Server, cli, cli_in_background, server_env
 
+from skillbank.api.protocol import httptools_available
 from skillbank.registry import Database
+
+_PARSERS = ["httptools", "h11"] if httptools_available() else ["h11"]
 
 
 @pytest.fixture(
-    scope="module", params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
+    scope="module",
+    params=[
+        *(f"sqlite-{parser}" for parser in _PARSERS),
+        pytest.param("postgres", marks=pytest.mark.postgres),
+    ],
 )
 def target(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[Target]:
-    """The server, started once per backend for the module."""
+    """The server, started once per backend (and parser) for the module."""
+    backend, _, parser = request.param.partition("-")
     tmp = tmp_path_factory.mktemp(f"attack-{request.param}")
     pg_name = None
-    if request.param == "sqlite":
+    if backend == "sqlite":
         url = f"sqlite:///{tmp / 'registry.db'}"
     else:
         if not postgres_available():
@@ -47,7 +59,12 @@ def target(
             pytest.skip(f"PostgreSQL not reachable at {POSTGRES_URL}")
         pg_name = fresh_database_name("attack")
         url = create_pg_database(pg_name)
-    env = server_env(url, max_upload_bytes=MAX_UPLOAD, temp_dir=tmp / "registry-tmp")
+    env = server_env(
+        url,
+        max_upload_bytes=MAX_UPLOAD,
+        temp_dir=tmp / "registry-tmp",
+        http_parser=parser or "auto",
+    )
     server = Server(env)
     db: Database | None = None
     try:
@@ -61,7 +78,7 @@ def target(
             server.start()
             token = cli(env, *create_token).strip()
         db = Database(url)
-        yield Target(server, token, db, tmp / "registry-tmp", request.param)
+        yield Target(server, token, db, tmp / "registry-tmp", backend)
     finally:
         server.stop()
         if db is not None:

@@ -8,6 +8,7 @@ before the body is through, and the server's resident memory must not grow with 
 
 from __future__ import annotations
 
+import http.client
 import json
 import socket
 import time
@@ -270,3 +271,38 @@ def test_an_oversized_request_head_is_431_in_the_error_shape(
     assert head.startswith(b"HTTP/1.1 431"), raw[:200]
     assert b"application/json" in head
     assert error_shape(Answer(431, {}, body))["code"] == "request_header_fields_too_large"
+
+
+def _answer(sock: socket.socket) -> tuple[int, dict[str, str], bytes]:
+    """Status, headers and body of the next response on ``sock`` (left open)."""
+    response = http.client.HTTPResponse(sock)
+    response.begin()
+    return response.status, {k.lower(): v for k, v in response.getheaders()}, response.read()
+
+
+def test_an_unparsable_request_is_400_in_the_error_shape(target: Target, unchanged: None) -> None:
+    with socket.create_connection(("127.0.0.1", target.server.port), timeout=30) as sock:
+        sock.sendall(b"GET /api/v1/healthz HTTP/1.1\r\nHost: x\r\nBad Header\x01: y\r\n\r\n")
+        status, headers, body = _answer(sock)
+        assert status == 400 and headers["content-type"] == "application/json"
+        assert headers["connection"] == "close"
+        assert error_shape(Answer(400, headers, body))["code"] == "bad_request"
+        assert sock.recv(1) == b""  # and the connection is closed
+
+
+def test_heads_within_the_limit_pass_in_pieces_and_one_after_another(
+    target: Target, unchanged: None
+) -> None:
+    pads = [b"X-Pad-%d: " % i + b"a" * 1000 + b"\r\n" for i in range(12)]  # 12 KiB of 16
+    with socket.create_connection(("127.0.0.1", target.server.port), timeout=30) as sock:
+        sock.sendall(b"GET /api/v1/healthz HTTP/1.1\r\nHost: x\r\n")
+        for pad in pads:
+            sock.sendall(pad)
+            time.sleep(0.002)
+        sock.sendall(b"\r\n")
+        assert _answer(sock)[0] == 200
+        # on one connection, each head counts for itself: 40 of 4 KiB pass, in pieces
+        for _ in range(40):
+            for part in (b"GET /api/v1/healthz HTTP/1.1\r\nHost: x\r\n", *pads[:4], b"\r\n"):
+                sock.sendall(part)
+            assert _answer(sock)[0] == 200
