@@ -19,6 +19,9 @@ the generator is pinned to the last core and the server's processes to the first
 of them when it has as many processes as there are cores, the generator then sharing one):
 the server then never competes with the generator on a one-process run.
 
+``--token`` makes each skillbank GET present the server's token (the lookup of a token costs
+every authenticated request).
+
 ``--baseline-src DIR`` runs every skillbank GET measurement a second time with the server
 imported from another checkout (``git worktree add DIR <commit>``), for before/after figures
 from the same run.
@@ -302,10 +305,12 @@ def transfers(server: Server, bundle_path: Path, workdir: Path) -> dict[str, flo
     return out
 
 
-async def _httpx_load(url: str, clients: int, per_client: int) -> list[float]:
+async def _httpx_load(
+    url: str, clients: int, per_client: int, headers: dict[str, str]
+) -> list[float]:
     samples: list[float] = []
     limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
-    async with httpx.AsyncClient(limits=limits, timeout=60) as http:
+    async with httpx.AsyncClient(limits=limits, timeout=60, headers=headers) as http:
 
         async def worker() -> None:
             for _ in range(per_client):
@@ -340,17 +345,21 @@ class LoadGenerator:
             return f"wrk (1 thread, {self.seconds:g} s per run)"
         return f"httpx asyncio client in the bench process ({self.per_client} requests a client)"
 
-    def run(self, url: str, clients: int, warm: bool = False) -> dict[str, float]:
+    def run(
+        self, url: str, clients: int, warm: bool = False, headers: dict[str, str] | None = None
+    ) -> dict[str, float]:
         """Requests, req/s, p50 and p99 (ms) of GETs of ``url`` on ``clients`` connections."""
+        headers = headers or {}
         if self.wrk is not None:
-            return self._wrk(url, clients, 1.0 if warm else self.seconds)
+            return self._wrk(url, clients, 1.0 if warm else self.seconds, headers)
         cpus = self.plan.generator()
         before = os.sched_getaffinity(0)
         if cpus is not None:
             os.sched_setaffinity(0, cpus)
         try:
             start = time.perf_counter()
-            samples = sorted(asyncio.run(_httpx_load(url, clients, 5 if warm else self.per_client)))
+            per_client = 5 if warm else self.per_client
+            samples = sorted(asyncio.run(_httpx_load(url, clients, per_client, headers)))
             elapsed = time.perf_counter() - start
         finally:
             os.sched_setaffinity(0, before)
@@ -361,9 +370,13 @@ class LoadGenerator:
             "p99_ms": 1e3 * samples[int(0.99 * (len(samples) - 1))],
         }
 
-    def _wrk(self, url: str, clients: int, seconds: float) -> dict[str, float]:
+    def _wrk(
+        self, url: str, clients: int, seconds: float, headers: dict[str, str]
+    ) -> dict[str, float]:
         assert self.wrk is not None
         argv = [self.wrk, "-t1", f"-c{clients}", f"-d{seconds:g}s", "--latency", "--timeout=30s"]
+        for name, value in headers.items():
+            argv += ["-H", f"{name}: {value}"]
         done = subprocess.run(
             pinned([*argv, url], self.plan.generator()),
             capture_output=True,
@@ -383,15 +396,17 @@ class LoadGenerator:
         }
 
 
-def measure_get(gen: LoadGenerator, pid: int, url: str, clients: int) -> dict[str, float]:
+def measure_get(
+    gen: LoadGenerator, pid: int, url: str, clients: int, headers: dict[str, str] | None = None
+) -> dict[str, float]:
     """Load ``url`` (warmed first) and add the server's CPU ms per request (``pid`` and below)."""
-    with httpx.Client(timeout=60) as http:  # imports done, caches filled, one at a time
+    with httpx.Client(timeout=60, headers=headers) as http:  # imports done, caches filled
         for _ in range(20):
             http.get(url).raise_for_status()
-    gen.run(url, clients, warm=True)  # connections and pools warm
+    gen.run(url, clients, warm=True, headers=headers)  # connections and pools warm
     time.sleep(1.0)  # what the warm-up left queued is served
     cpu = cpu_seconds(pid)
-    lat = gen.run(url, clients)
+    lat = gen.run(url, clients, headers=headers)
     if not lat["requests"]:
         raise RuntimeError(f"no request to {url} was answered")
     lat["server_cpu_ms"] = 1e3 * (cpu_seconds(pid) - cpu) / lat["requests"]
@@ -402,12 +417,16 @@ def skill_url(server: Server) -> str:
     return f"{server.url}/api/v1/skills/reach_b"
 
 
-def latency(server: Server, small: Path, gen: LoadGenerator, clients: int) -> dict[str, float]:
-    """req/s, p50/p99 (ms) of GET /skills/{name} on ``clients`` connections, server CPU."""
+def latency(
+    server: Server, small: Path, gen: LoadGenerator, clients: int, token: bool = False
+) -> dict[str, float]:
+    """req/s, p50/p99 (ms) of GET /skills/{name} on ``clients`` connections, server CPU
+    (``token``: each GET presents the server's token)."""
     with Client(server.url, token=server.token) as client:
         for _ in range(3):
             client.register_skill(small)
-    return measure_get(gen, server.proc.pid, skill_url(server), clients)
+    headers = {"Authorization": f"Bearer {server.token}"} if token else None
+    return measure_get(gen, server.proc.pid, skill_url(server), clients, headers)
 
 
 def create_pg_database(suffix: str = "") -> tuple[str, str] | None:
@@ -577,6 +596,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-mlflow", action="store_true")
     parser.add_argument("--no-pin", action="store_true", help="run without taskset")
     parser.add_argument(
+        "--token", action="store_true", help="skillbank's GETs present a bearer token"
+    )
+    parser.add_argument(
         "--generator", choices=("wrk", "httpx"), default="wrk", help="wrk falls back to httpx"
     )
     parser.add_argument(
@@ -595,7 +617,8 @@ def main(argv: list[str] | None = None) -> int:
     plan = CpuPlan(not args.no_pin)
     gen = LoadGenerator(plan, args.generator == "wrk", args.seconds, args.requests)
     counts = [int(w) for w in args.serve_workers.split(",") if w.strip()] or [1]
-    print(f"load generator: {gen.name}, {args.clients} connections")
+    with_token = ", skillbank's GETs with a token" if args.token else ""
+    print(f"load generator: {gen.name}, {args.clients} connections{with_token}")
     print(f"pinning: {'taskset, cores ' + _cpus(plan.cores) if plan.enabled else 'none'}")
     with tempfile.TemporaryDirectory(prefix="skillbank-bench-") as tmp:
         work = Path(tmp)
@@ -654,7 +677,7 @@ def scaling(
     base_of: dict[int, dict[str, float]] = {}
     for workers in counts:
         for tag, src in sources:
-            lat = serve_once(label, url, chunk, small, workers, gen, plan, args.clients, src)
+            lat = serve_once(label, url, chunk, small, workers, gen, plan, args, src)
             if src is None and first is None:
                 first = lat
             what = f"{tag}skillbank, {workers} proc ({plan.describe(workers)})"
@@ -676,7 +699,7 @@ def serve_once(
     workers: int,
     gen: LoadGenerator,
     plan: CpuPlan,
-    clients: int,
+    args: argparse.Namespace,
     src: Path | None,
 ) -> dict[str, float]:
     """One server of ``workers`` processes on a fresh database, loaded once."""
@@ -691,7 +714,7 @@ def serve_once(
     try:
         server = Server(db_url, chunk, workers=workers, cpus=plan.server(workers), src=src)
         try:
-            return latency(server, small, gen, clients)
+            return latency(server, small, gen, args.clients, args.token)
         finally:
             server.stop()
     finally:

@@ -13,7 +13,6 @@ from collections.abc import Callable, Iterator
 from typing import Annotated, Any
 
 from fastapi import Depends, Request
-from fastapi.concurrency import run_in_threadpool
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from skillbank.config import Settings
@@ -72,9 +71,9 @@ async def authenticate(
     elif credentials.scheme.lower() != "bearer" or not credentials.credentials:
         raise AuthError("expected `Authorization: Bearer <token>`")
     else:
-        token = await run_in_threadpool(
-            token_store.authenticate, registry.db, credentials.credentials
-        )
+        # in the event loop, as the skill read is: one indexed statement costs less than the
+        # hop to the thread pool (``tokens.authenticate``)
+        token = token_store.authenticate(registry.db, credentials.credentials)
     request.scope[TOKEN_KEY] = token
     return token
 

@@ -381,12 +381,18 @@ class Registry:
             f"no skill named {name!r}", close=close_matches(name, names), name=name
         )
 
+    def find_skill(self, name: str) -> Skill | None:
+        """A skill with its versions and aliases; ``None`` when there is none of that name.
+
+        The registry's most frequent read: one indexed statement on a plain connection.
+        """
+        with self.db.reading() as conn:
+            return queries.skill_by_name(conn, name)
+
     def get_skill(self, name: str) -> Skill:
         """A skill with its versions and aliases; :class:`SkillNotFoundError` with close matches."""
-        # the registry's most frequent read: one statement on a plain connection
-        with self.db.reading() as conn:
-            skill = queries.skill_by_name(conn, name)
-        if skill is None:
+        skill = self.find_skill(name)
+        if skill is None:  # the close matches read every skill's name
             with self.db.session() as s:
                 self._no_skill(s, name)
         return skill

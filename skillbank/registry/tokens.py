@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import secrets
 from collections.abc import Iterable
+from datetime import datetime
 
 import sqlalchemy as sa
 
@@ -21,8 +22,14 @@ def hash_token(secret: str) -> str:
     return hashlib.sha256(secret.encode("utf-8")).hexdigest()
 
 
-def _info(row: TokenRow) -> TokenInfo:
+def _info(row: TokenRow | sa.Row[int, str, str, datetime]) -> TokenInfo:
     return TokenInfo(row.id, row.name, frozenset(row.scopes.split()), row.created_at)
+
+
+# Built once: a request with a token runs it before anything else.
+_BY_HASH = sa.select(TokenRow.id, TokenRow.name, TokenRow.scopes, TokenRow.created_at).where(
+    TokenRow.token_hash == sa.bindparam("token_hash"), ~TokenRow.revoked
+)
 
 
 def create_token(db: Database, scopes: Iterable[str], name: str = "") -> tuple[str, TokenInfo]:
@@ -42,14 +49,16 @@ def create_token(db: Database, scopes: Iterable[str], name: str = "") -> tuple[s
 
 
 def authenticate(db: Database, secret: str) -> TokenInfo:
-    """The token a secret belongs to; :class:`AuthError` if unknown or revoked."""
-    with db.session() as s:
-        row = s.execute(
-            sa.select(TokenRow).where(TokenRow.token_hash == hash_token(secret), ~TokenRow.revoked)
-        ).scalar_one_or_none()
-        if row is None:
-            raise AuthError("invalid or revoked token")
-        return _info(row)
+    """The token a secret belongs to; :class:`AuthError` if unknown or revoked.
+
+    One indexed statement on a plain connection, no ORM session: cheap enough for the API to
+    run in its event loop on every request that presents a token.
+    """
+    with db.reading() as conn:
+        row = conn.execute(_BY_HASH, {"token_hash": hash_token(secret)}).one_or_none()
+    if row is None:
+        raise AuthError("invalid or revoked token")
+    return _info(row)
 
 
 def revoke_token(db: Database, token_id: int) -> None:

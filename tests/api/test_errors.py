@@ -246,6 +246,23 @@ def test_reads_need_a_token_when_anonymous_reads_are_off(
         assert c.get(f"{V1}/skills", headers=auth["read"]).status_code == 200
 
 
+def test_a_revoked_token_is_refused_and_its_scopes_are_its_own(
+    client: TestClient, app: Any, secrets: dict[str, str], error_of: Any
+) -> None:
+    from skillbank.registry import tokens
+
+    db = app.state.registry.db
+    read = {"Authorization": f"Bearer {secrets['read']}"}
+    assert client.get(f"{V1}/skills", headers=read).status_code == 200
+    answer = client.put(f"{V1}/skills/x/aliases/prod", json={"version": 1}, headers=read)
+    assert answer.status_code == 403 and error_of(answer)["details"]["needed"] == "write"
+    (info,) = [t for t in tokens.list_tokens(db) if t.name == "read-token"]
+    assert info.scopes == frozenset({"read"})
+    tokens.revoke_token(db, info.id)
+    answer = client.get(f"{V1}/skills", headers=read)
+    assert answer.status_code == 401 and error_of(answer)["code"] == "unauthorized"
+
+
 def test_status_table_covers_every_domain_error() -> None:
     def subclasses(cls: type) -> list[type]:
         return [cls, *(s for sub in cls.__subclasses__() for s in subclasses(sub))]

@@ -96,6 +96,14 @@ def test_unknown_names_suggest_close_matches(
         registry.get_version("reach_b", 7)
 
 
+def test_find_skill_is_get_skill_or_none(
+    registry: Any, bundle_factory: Any, tmp_path: Path
+) -> None:
+    _register(registry, bundle_factory(), tmp_path)
+    assert registry.find_skill("reach_b") == registry.get_skill("reach_b")
+    assert registry.find_skill("reach_bb") is None
+
+
 def test_a_skill_read_alone_equals_the_skill_listed(
     registry: Any, bundle_factory: Any, tmp_path: Path
 ) -> None:

@@ -193,10 +193,14 @@ def search_page(found: meaning.SearchResult) -> SkillSearchPage:
 )
 async def get_skill(name: NamePath, registry: RegistryDep, _token: ReadAccess) -> Response:
     """A skill with its versions and aliases (404 with close matches)."""
-    # Read in the event loop, not in the thread pool: two indexed statements on a pooled
-    # connection cost less than the hop, and a process's threads handing the GIL to each
+    # Read in the event loop, not in the thread pool: one indexed statement on a pooled
+    # connection costs less than the hop, and a process's threads handing the GIL to each
     # other across cores cost more than the read itself (bench/registry.py).
-    return model_response(SkillRead.of(registry.get_skill(name)))
+    skill = registry.find_skill(name)
+    if skill is None:
+        # the 404's close matches read every skill's name: not in the event loop
+        skill = await run_in_threadpool(registry.get_skill, name)
+    return model_response(SkillRead.of(skill))
 
 
 @router.put(
