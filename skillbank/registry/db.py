@@ -9,6 +9,7 @@ locked`` at once, whatever the busy timeout). Read sessions use a plain deferred
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -52,6 +53,35 @@ def _configure_sqlite(engine: Engine, busy_timeout_ms: int, memory: bool) -> Non
         conn.exec_driver_sql("BEGIN IMMEDIATE" if write else "BEGIN")
 
 
+#: A connection of the event loop's pool idle this long (seconds) is pinged before its reuse.
+LOOP_PING_AFTER_IDLE_S = 1.0
+
+
+def _ping_after_idle(engine: Engine) -> None:
+    """Ping a connection at checkout only when it sat idle in the pool (a server's own pool).
+
+    ``pool_pre_ping`` pings at every checkout: a second round trip on every one-statement read
+    of the event loop. A connection that a busy loop handed back milliseconds ago is alive; one
+    that sat idle (through a database restart, a proxy's idle timeout) is pinged, and when the
+    ping fails the pool replaces it before the read runs, as ``pool_pre_ping`` would.
+    """
+
+    @event.listens_for(engine, "checkin")
+    def _on_checkin(_dbapi_connection: Any, record: Any) -> None:
+        if record is not None:
+            record.info["checked_in"] = time.monotonic()
+
+    @event.listens_for(engine, "checkout")
+    def _on_checkout(dbapi_connection: Any, record: Any, _proxy: Any) -> None:
+        since = record.info.pop("checked_in", None)
+        if since is None or time.monotonic() - since < LOOP_PING_AFTER_IDLE_S:
+            return  # just connected, or just used
+        try:
+            engine.dialect.do_ping(dbapi_connection)
+        except Exception as exc:  # whatever the driver raises for a dead connection
+            raise sa.exc.DisconnectionError(f"pooled connection is dead: {exc}") from exc
+
+
 class Database:
     """One database: an engine, managed read and write sessions."""
 
@@ -82,9 +112,13 @@ class Database:
             self._loop_engine = self.engine  # one in-memory database: one connection
         else:
             loop_kwargs = {**kwargs, "pool_size": 2, "max_overflow": 8}
+            # pinged only after idling (_ping_after_idle), not at every checkout
+            loop_kwargs.pop("pool_pre_ping", None)
             self._loop_engine = sa.create_engine(self.url, **loop_kwargs)
             if self.dialect == "sqlite":
                 _configure_sqlite(self._loop_engine, busy_timeout_ms, memory)
+            else:
+                _ping_after_idle(self._loop_engine)
         if self.dialect == "sqlite":
             # the driver is in autocommit mode already (see _configure_sqlite); SQLAlchemy's
             # AUTOCOMMIT level would hand transactions back to the sqlite3 module on return
