@@ -292,7 +292,12 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from skillbank.api import create_app
     from skillbank.api.app import prepare_database
     from skillbank.api.protocol import protocol_options
-    from skillbank.api.serve import PARENT_ENV
+    from skillbank.api.serve import (
+        PARENT_ENV,
+        WORKER_APP,
+        reuse_port_available,
+        run_processes,
+    )
     from skillbank.registry import Registry
 
     settings = load_settings(args)
@@ -323,8 +328,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
         f"skillbank API at {base}{API_PATH}, docs at {base}{DOCS_PATH} ({processes} processes)",
         file=sys.stderr,
     )
+    if reuse_port_available():
+        run_processes(processes, host, port, args.log_level, protocol)
+        return 0
     uvicorn.run(
-        "skillbank.api.serve:worker_app",
+        WORKER_APP,
         factory=True,
         workers=processes,
         host=host,

@@ -215,6 +215,18 @@ def test_serve_prints_where_the_api_and_its_docs_are(
     assert ran == {"host": "127.0.0.1", "port": 8123, "log_level": "info", **protocol}
     assert err.splitlines() == [f"database: {url}", where]
     ran.clear()
+    # on Linux a supervisor of its own: one SO_REUSEPORT socket per process
+    import skillbank.api.serve as serving
+
+    supervised: list[tuple[Any, ...]] = []
+    monkeypatch.setattr(serving, "run_processes", lambda *args: supervised.append(args))
+    monkeypatch.setattr(serving, "reuse_port_available", lambda: True)
+    status, _, err = _run(capsys, *serve, "--workers", "3")
+    assert status == 0 and not ran
+    assert supervised == [(3, "127.0.0.1", 8123, "info", protocol)]
+    assert err.splitlines() == [f"database: {url}", f"{where} (3 processes)"]
+    # elsewhere uvicorn's supervisor, the processes sharing one socket
+    monkeypatch.setattr(serving, "reuse_port_available", lambda: False)
     status, _, err = _run(capsys, *serve, "--workers", "3")
     assert status == 0 and ran == {
         "host": "127.0.0.1",

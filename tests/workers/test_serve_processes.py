@@ -183,3 +183,154 @@ def test_serve_on_two_processes_composes_and_dies_whole(
     while any(_alive(c) for c in children):
         assert time.monotonic() < deadline, "worker processes outlived the killed server"
         time.sleep(0.1)
+
+
+def _sockets_of(pid: int) -> set[str]:
+    inodes = set()
+    try:
+        fds = os.listdir(f"/proc/{pid}/fd")
+    except OSError:
+        return inodes
+    for fd in fds:
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[len("socket:[") : -1])
+    return inodes
+
+
+def _established_on(pid: int, port: int) -> int:
+    """The established TCP connections process ``pid`` holds on local port ``port``."""
+    mine = _sockets_of(pid)
+    count = 0
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(table) as rows:
+            next(rows)
+            for row in rows:
+                fields = row.split()
+                local, state, inode = fields[1], fields[3], fields[9]
+                if state == "01" and int(local.rsplit(":", 1)[1], 16) == port and inode in mine:
+                    count += 1
+    return count
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_two_processes_share_the_connections(tmp_path: Path) -> None:
+    """32 keep-alive clients of ``serve --workers 2`` land on both processes, not on one."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {**os.environ, "SKILLBANK_DATABASE_URL": f"sqlite:///{tmp_path}/spread.db"}
+    server = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "skillbank",
+            "serve",
+            "--workers",
+            "2",
+            "--port",
+            str(port),
+            "--log-level",
+            "warning",
+        ],
+        env=env,
+        cwd=tmp_path,
+    )
+    clients: list[socket.socket] = []
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                if httpx.get(f"http://127.0.0.1:{port}/api/v1/healthz", timeout=2).is_success:
+                    break
+            except httpx.TransportError:
+                pass
+            assert server.poll() is None and time.monotonic() < deadline, "server did not start"
+            time.sleep(0.2)
+        request = f"GET /api/v1/healthz HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode()
+        for _ in range(32):
+            client = socket.create_connection(("127.0.0.1", port), timeout=30)
+            clients.append(client)
+            client.sendall(request)
+            assert client.recv(65536).startswith(b"HTTP/1.1 200")  # answered, kept alive
+        held = {pid: _established_on(pid, port) for pid in _children(server.pid)}
+        serving = sorted(n for n in held.values() if n)
+        assert sum(serving) == 32, held
+        assert len(serving) == 2 and serving[0] >= 4, held  # binomial(32, 1/2): P(< 4) ~ 1e-6
+    finally:
+        for client in clients:
+            client.close()
+        server.terminate()
+        server.wait(timeout=60)
+    assert server.returncode == 0
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SO_REUSEPORT")
+def test_a_second_server_on_a_taken_port_is_refused(tmp_path: Path) -> None:
+    """Workers listen with SO_REUSEPORT; a port another process listens on (with it too) is
+    still refused, not shared."""
+    with socket.socket() as taken:
+        taken.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        env = {**os.environ, "SKILLBANK_DATABASE_URL": f"sqlite:///{tmp_path}/taken.db"}
+        done = subprocess.run(
+            [sys.executable, "-m", "skillbank", "serve", "--workers", "2", "--port", str(port)],
+            env=env,
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    assert done.returncode != 0
+    assert f"cannot listen on 127.0.0.1:{port}" in done.stderr
+
+
+def _listening_on(pid: int, port: int) -> bool:
+    mine = _sockets_of(pid)
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(table) as rows:
+            next(rows)
+            for row in rows:
+                fields = row.split()
+                local, state, inode = fields[1], fields[3], fields[9]
+                if state == "0A" and int(local.rsplit(":", 1)[1], 16) == port and inode in mine:
+                    return True
+    return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_worker_that_dies_is_started_again(tmp_path: Path) -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {**os.environ, "SKILLBANK_DATABASE_URL": f"sqlite:///{tmp_path}/restart.db"}
+    server = subprocess.Popen(
+        [sys.executable, "-m", "skillbank", "serve", "--workers", "2", "--port", str(port)],
+        env=env,
+        cwd=tmp_path,
+    )
+
+    def listeners() -> set[int]:
+        return {pid for pid in _children(server.pid) if _listening_on(pid, port)}
+
+    try:
+        deadline = time.monotonic() + 120
+        while len(listeners()) < 2:
+            assert server.poll() is None and time.monotonic() < deadline, "server did not start"
+            time.sleep(0.2)
+        first = listeners()
+        os.kill(min(first), signal.SIGKILL)
+        deadline = time.monotonic() + 120
+        while not (len(listeners()) == 2 and listeners() != first):
+            assert server.poll() is None and time.monotonic() < deadline, "no worker restarted"
+            time.sleep(0.2)
+        assert httpx.get(f"http://127.0.0.1:{port}/api/v1/healthz", timeout=10).is_success
+    finally:
+        server.terminate()
+        server.wait(timeout=60)
+    assert server.returncode == 0
