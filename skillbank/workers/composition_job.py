@@ -34,11 +34,15 @@ def load_operand_bundle(
 ) -> SkillBundle:
     """The bundle of a pinned version, read from the registry's blobs and verified.
 
-    With ``replay_data=False`` the replay buffer is verified as completely but not kept (see
+    With ``replay_data=False`` the replay buffer is not read (see
     :func:`~skillbank.skills.bundle.load_bundle`): for a composition that does not use it.
+    Admission checked it whole; whoever reads it later (actor extraction, a download) reads it
+    against its hash.
     """
     stored = registry.get_version(skill, version)
-    return load_bundle(registry.bundle_files(stored), replay_data=replay_data)
+    return load_bundle(
+        registry.bundle_files(stored), replay_data=replay_data, check_replay=replay_data
+    )
 
 
 def _operands(

@@ -1,5 +1,5 @@
-"""Operand bundles read straight from their blobs: the registered bundle, every file verified,
-the replay buffer kept only when asked for."""
+"""Operand bundles read straight from their blobs: the registered bundle, every file it reads
+verified, the replay buffer read (and kept) only when asked for."""
 
 from __future__ import annotations
 
@@ -13,7 +13,13 @@ import sqlalchemy as sa
 
 from skillbank.errors import ArtifactError
 from skillbank.registry.models import BlobChunkRow
-from skillbank.skills.bundle import REPLAY_FILE, SkillBundle, load_bundle, save_bundle
+from skillbank.skills.bundle import (
+    CRITIC_FILE,
+    REPLAY_FILE,
+    SkillBundle,
+    load_bundle,
+    save_bundle,
+)
 from skillbank.workers.composition_job import load_operand_bundle
 
 
@@ -42,25 +48,36 @@ def test_an_operand_read_from_its_blobs_is_the_registered_bundle(
         assert not light.replay[key].any()
 
 
-@pytest.mark.parametrize("replay_data", [True, False])
-def test_a_corrupt_replay_buffer_fails_the_load_even_when_it_is_not_kept(
+def _corrupt(registry: Any, version: Any, filename: str) -> None:
+    """Zero the first stored chunk of one of the version's files."""
+    (stored,) = [a for a in version.artifacts if a.filename == filename]
+    chunk = (BlobChunkRow.blob_sha256 == stored.sha256) & (BlobChunkRow.seq == 0)
+    with registry.session(write=True) as s:
+        data = s.execute(sa.select(BlobChunkRow.data).where(chunk)).scalar_one()
+        s.execute(sa.update(BlobChunkRow).where(chunk).values(data=bytes(len(data))))
+
+
+def test_a_corrupt_replay_buffer_fails_the_load_that_reads_it_only(
     registry: Any,
     register: Callable[[SkillBundle], Any],
     grid_bundles: dict[str, SkillBundle],
-    replay_data: bool,
 ) -> None:
     version = register(grid_bundles["phi2"])
-    (replay,) = [a for a in version.artifacts if a.filename == REPLAY_FILE]
-    with registry.session(write=True) as s:
-        data = s.execute(
-            sa.select(BlobChunkRow.data).where(
-                BlobChunkRow.blob_sha256 == replay.sha256, BlobChunkRow.seq == 0
-            )
-        ).scalar_one()
-        s.execute(
-            sa.update(BlobChunkRow)
-            .where(BlobChunkRow.blob_sha256 == replay.sha256, BlobChunkRow.seq == 0)
-            .values(data=bytes(len(data)))
-        )
+    _corrupt(registry, version, REPLAY_FILE)
     with pytest.raises(ArtifactError, match="corrupt"):
-        load_operand_bundle(registry, version.name, version.version, replay_data=replay_data)
+        load_operand_bundle(registry, version.name, version.version)
+    # a composition without actor extraction does not read the replay buffer
+    light = load_operand_bundle(registry, version.name, version.version, replay_data=False)
+    assert _same_arrays(light.critic, grid_bundles["phi2"].critic)
+
+
+def test_a_corrupt_critic_fails_every_load(
+    registry: Any,
+    register: Callable[[SkillBundle], Any],
+    grid_bundles: dict[str, SkillBundle],
+) -> None:
+    version = register(grid_bundles["phi1"])
+    _corrupt(registry, version, CRITIC_FILE)
+    for replay_data in (True, False):
+        with pytest.raises(ArtifactError, match="corrupt"):
+            load_operand_bundle(registry, version.name, version.version, replay_data=replay_data)

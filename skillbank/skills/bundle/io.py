@@ -181,7 +181,11 @@ def _load_tensors(name: str, data: bytes, info: FileInfo) -> Arrays:
 
 
 def load_bundle(
-    source: Source, limits: BundleLimits = DEFAULT_LIMITS, *, replay_data: bool = True
+    source: Source,
+    limits: BundleLimits = DEFAULT_LIMITS,
+    *,
+    replay_data: bool = True,
+    check_replay: bool = True,
 ) -> SkillBundle:
     """Load a bundle (directory, zip path, zip bytes, file object or an open
     :class:`~skillbank.skills.bundle.zipformat.BundleSource`), verifying everything.
@@ -193,8 +197,12 @@ def load_bundle(
     With ``replay_data=False`` ``replay.safetensors`` is checked as completely (size, sha256,
     header against the manifest) but streamed rather than read into memory, and its arrays
     are read-only views of the declared dtypes and shapes holding zeros: what checking that
-    the rest of the system can read a large bundle needs, in bounded memory.
+    the rest of the system can read a large bundle needs, in bounded memory. With
+    ``check_replay=False`` as well, ``replay.safetensors`` is not read at all (its arrays are
+    the same zero views): for a reader that never uses it, of a bundle admitted before. Kept
+    replay data (``replay_data=True``) is always read and checked.
     """
+
     src = open_source(source, limits)
     known = getattr(src, "known_sha256", None)  # a source that checks what it serves
     try:
@@ -203,6 +211,8 @@ def load_bundle(
         contents: dict[str, bytes] = {}
         for name in sorted(manifest.files):
             digest = known(name) if callable(known) else None
+            if name == REPLAY_FILE and not (replay_data or check_replay):
+                continue
             if name == REPLAY_FILE and not replay_data:
                 check_chunks(name, manifest.files[name], src.iter_chunks(name), limits, digest)
                 continue
