@@ -242,12 +242,8 @@ def test_two_processes_share_the_connections(tmp_path: Path) -> None:
     clients: list[socket.socket] = []
     try:
         deadline = time.monotonic() + 120
-        while True:
-            try:
-                if httpx.get(f"http://127.0.0.1:{port}/api/v1/healthz", timeout=2).is_success:
-                    break
-            except httpx.TransportError:
-                pass
+        # both processes listening (a process still starting has no socket to be given)
+        while sum(_listening_on(pid, port) for pid in _children(server.pid)) < 2:
             assert server.poll() is None and time.monotonic() < deadline, "server did not start"
             time.sleep(0.2)
         request = f"GET /api/v1/healthz HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode()
