@@ -70,6 +70,22 @@ def test_claimers_in_separate_processes_take_each_job_once(database_url: str) ->
         db.dispose()
 
 
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _serve_two(port: int, env: dict[str, str], cwd: Path) -> subprocess.Popen[bytes]:
+    """``skillbank serve --workers 2`` on ``port``, started (not yet answering)."""
+    command = [sys.executable, "-m", "skillbank", "serve", "--workers", "2", "--port", str(port)]
+    return subprocess.Popen(
+        [*command, "--log-level", "warning"],
+        env=env,
+        cwd=cwd,
+    )
+
+
 def _children(pid: int) -> list[int]:
     found = []
     for entry in Path("/proc").iterdir():
@@ -105,9 +121,7 @@ def test_serve_on_two_processes_composes_and_dies_whole(
         db = Database(database_url)
         migrate.upgrade(db)
         db.dispose()
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = _free_port()
     env = {**os.environ, "SKILLBANK_DATABASE_URL": database_url, "SKILLBANK_WORKERS": "2"}
     token = subprocess.run(
         [sys.executable, "-m", "skillbank", "token", "create", "--scope", "write", "--quiet"],
@@ -117,22 +131,7 @@ def test_serve_on_two_processes_composes_and_dies_whole(
         check=True,
         cwd=tmp_path,
     ).stdout.strip()
-    server = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "skillbank",
-            "serve",
-            "--workers",
-            "2",
-            "--port",
-            str(port),
-            "--log-level",
-            "warning",
-        ],
-        env=env,
-        cwd=tmp_path,
-    )
+    server = _serve_two(port, env, tmp_path)
     base = f"http://127.0.0.1:{port}/api/v1"
     headers = {"Authorization": f"Bearer {token}"}
     try:
@@ -219,26 +218,9 @@ def _established_on(pid: int, port: int) -> int:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_two_processes_share_the_connections(tmp_path: Path) -> None:
     """32 keep-alive clients of ``serve --workers 2`` land on both processes, not on one."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = _free_port()
     env = {**os.environ, "SKILLBANK_DATABASE_URL": f"sqlite:///{tmp_path}/spread.db"}
-    server = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "skillbank",
-            "serve",
-            "--workers",
-            "2",
-            "--port",
-            str(port),
-            "--log-level",
-            "warning",
-        ],
-        env=env,
-        cwd=tmp_path,
-    )
+    server = _serve_two(port, env, tmp_path)
     clients: list[socket.socket] = []
     try:
         deadline = time.monotonic() + 120
@@ -301,15 +283,9 @@ def _listening_on(pid: int, port: int) -> bool:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_a_worker_that_dies_is_started_again(tmp_path: Path) -> None:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = _free_port()
     env = {**os.environ, "SKILLBANK_DATABASE_URL": f"sqlite:///{tmp_path}/restart.db"}
-    server = subprocess.Popen(
-        [sys.executable, "-m", "skillbank", "serve", "--workers", "2", "--port", str(port)],
-        env=env,
-        cwd=tmp_path,
-    )
+    server = _serve_two(port, env, tmp_path)
 
     def listeners() -> set[int]:
         return {pid for pid in _children(server.pid) if _listening_on(pid, port)}
