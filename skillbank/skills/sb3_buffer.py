@@ -6,7 +6,7 @@ build_model`), as SB3 wires its own buffers. Importing this module imports SB3.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -188,34 +188,14 @@ class CounterfactualReplayBuffer(ReplayBuffer):
         actions = np.broadcast_to(action.reshape(1, -1), (m, action.size))
         self._put_block(states, qs, nexts, q2s, actions, rewards, ends, [truncated] * m)
 
-    def _relabel_episode(self) -> None:
-        env = self.fspa_env
+    def _hindsight_steps(
+        self,
+    ) -> Iterator[tuple[int, NDArray[np.float64], NDArray[np.float64]]]:
+        """``(t, s, s')`` of every relabelled copy of the episode's steps, in order: a goal
+        field set to what a later step of the episode reached (HER's "future")."""
         assert self.slices is not None
         goals, (a0, a1) = self.slices
         steps = len(self.episode)
-        states = env.automaton.non_terminal_states()
-        for t, (state, nxt, action, world_done, truncated) in enumerate(self.episode):
-            for _ in range(self.hindsight):
-                reached = self.episode[int(self.rng.integers(t, steps))][1][a0:a1]
-                g0, g1 = goals[int(self.rng.integers(len(goals)))]
-                s, s2 = state.copy(), nxt.copy()
-                s[g0:g1] = reached
-                s2[g0:g1] = reached
-                for q in states:
-                    q2, r, terminated = env.transition_from(int(q), s, s2, world_done)
-                    self._put(s, int(q), s2, q2, action, r, terminated, truncated)
-
-    def _relabel_episode_batched(self) -> None:
-        """:meth:`_relabel_episode` with every relabelled step of the episode in one block: the
-        same random draws in the same order, the same rows in the same order."""
-        env = self.fspa_env
-        assert self.slices is not None
-        goals, (a0, a1) = self.slices
-        steps = len(self.episode)
-        sources = self.sources
-        relabelled: list[NDArray[np.float64]] = []
-        relabelled_next: list[NDArray[np.float64]] = []
-        at: list[int] = []
         for t, (state, nxt, _, _, _) in enumerate(self.episode):
             for _ in range(self.hindsight):
                 reached = self.episode[int(self.rng.integers(t, steps))][1][a0:a1]
@@ -223,9 +203,29 @@ class CounterfactualReplayBuffer(ReplayBuffer):
                 s, s2 = state.copy(), nxt.copy()
                 s[g0:g1] = reached
                 s2[g0:g1] = reached
-                relabelled.append(s)
-                relabelled_next.append(s2)
-                at.append(t)
+                yield t, s, s2
+
+    def _relabel_episode(self) -> None:
+        env = self.fspa_env
+        states = env.automaton.non_terminal_states()
+        for t, s, s2 in self._hindsight_steps():
+            _, _, action, world_done, truncated = self.episode[t]
+            for q in states:
+                q2, r, terminated = env.transition_from(int(q), s, s2, world_done)
+                self._put(s, int(q), s2, q2, action, r, terminated, truncated)
+
+    def _relabel_episode_batched(self) -> None:
+        """:meth:`_relabel_episode` with every relabelled step of the episode in one block: the
+        same random draws in the same order, the same rows in the same order."""
+        env = self.fspa_env
+        sources = self.sources
+        relabelled: list[NDArray[np.float64]] = []
+        relabelled_next: list[NDArray[np.float64]] = []
+        at: list[int] = []
+        for t, s, s2 in self._hindsight_steps():
+            relabelled.append(s)
+            relabelled_next.append(s2)
+            at.append(t)
         k = len(sources)
         states = np.repeat(np.asarray(relabelled), k, axis=0)
         nexts = np.repeat(np.asarray(relabelled_next), k, axis=0)

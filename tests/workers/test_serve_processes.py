@@ -13,6 +13,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -200,8 +201,9 @@ def _sockets_of(pid: int) -> set[str]:
     return inodes
 
 
-def _established_on(pid: int, port: int) -> int:
-    """The established TCP connections process ``pid`` holds on local port ``port``."""
+def _tcp_sockets(pid: int, port: int, state: str) -> int:
+    """Process ``pid``'s TCP sockets on local port ``port`` in ``state`` (``/proc/net/tcp``'s
+    hex code: ``01`` established, ``0A`` listening)."""
     mine = _sockets_of(pid)
     count = 0
     for table in ("/proc/net/tcp", "/proc/net/tcp6"):
@@ -209,10 +211,26 @@ def _established_on(pid: int, port: int) -> int:
             next(rows)
             for row in rows:
                 fields = row.split()
-                local, state, inode = fields[1], fields[3], fields[9]
-                if state == "01" and int(local.rsplit(":", 1)[1], 16) == port and inode in mine:
+                local, found, inode = fields[1], fields[3], fields[9]
+                if found == state and int(local.rsplit(":", 1)[1], 16) == port and inode in mine:
                     count += 1
     return count
+
+
+def _listeners(server: subprocess.Popen[bytes], port: int) -> set[int]:
+    """The server's processes listening on ``port``."""
+    return {pid for pid in _children(server.pid) if _tcp_sockets(pid, port, "0A")}
+
+
+def _wait_listening(
+    server: subprocess.Popen[bytes], port: int, until: Callable[[set[int]], bool]
+) -> set[int]:
+    """Wait (at most 120 s) until ``until(listeners)`` holds; the listeners then."""
+    deadline = time.monotonic() + 120
+    while not until(found := _listeners(server, port)):
+        assert server.poll() is None and time.monotonic() < deadline, "no such listeners"
+        time.sleep(0.2)
+    return found
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
@@ -223,18 +241,15 @@ def test_two_processes_share_the_connections(tmp_path: Path) -> None:
     server = _serve_two(port, env, tmp_path)
     clients: list[socket.socket] = []
     try:
-        deadline = time.monotonic() + 120
         # both processes listening (a process still starting has no socket to be given)
-        while sum(_listening_on(pid, port) for pid in _children(server.pid)) < 2:
-            assert server.poll() is None and time.monotonic() < deadline, "server did not start"
-            time.sleep(0.2)
+        _wait_listening(server, port, lambda found: len(found) == 2)
         request = f"GET /api/v1/healthz HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode()
         for _ in range(32):
             client = socket.create_connection(("127.0.0.1", port), timeout=30)
             clients.append(client)
             client.sendall(request)
             assert client.recv(65536).startswith(b"HTTP/1.1 200")  # answered, kept alive
-        held = {pid: _established_on(pid, port) for pid in _children(server.pid)}
+        held = {pid: _tcp_sockets(pid, port, "01") for pid in _children(server.pid)}
         serving = sorted(n for n in held.values() if n)
         assert sum(serving) == 32, held
         assert len(serving) == 2 and serving[0] >= 4, held  # binomial(32, 1/2): P(< 4) ~ 1e-6
@@ -268,39 +283,15 @@ def test_a_second_server_on_a_taken_port_is_refused(tmp_path: Path) -> None:
     assert f"cannot listen on 127.0.0.1:{port}" in done.stderr
 
 
-def _listening_on(pid: int, port: int) -> bool:
-    mine = _sockets_of(pid)
-    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
-        with open(table) as rows:
-            next(rows)
-            for row in rows:
-                fields = row.split()
-                local, state, inode = fields[1], fields[3], fields[9]
-                if state == "0A" and int(local.rsplit(":", 1)[1], 16) == port and inode in mine:
-                    return True
-    return False
-
-
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_a_worker_that_dies_is_started_again(tmp_path: Path) -> None:
     port = _free_port()
     env = {**os.environ, "SKILLBANK_DATABASE_URL": f"sqlite:///{tmp_path}/restart.db"}
     server = _serve_two(port, env, tmp_path)
-
-    def listeners() -> set[int]:
-        return {pid for pid in _children(server.pid) if _listening_on(pid, port)}
-
     try:
-        deadline = time.monotonic() + 120
-        while len(listeners()) < 2:
-            assert server.poll() is None and time.monotonic() < deadline, "server did not start"
-            time.sleep(0.2)
-        first = listeners()
+        first = _wait_listening(server, port, lambda found: len(found) == 2)
         os.kill(min(first), signal.SIGKILL)
-        deadline = time.monotonic() + 120
-        while not (len(listeners()) == 2 and listeners() != first):
-            assert server.poll() is None and time.monotonic() < deadline, "no worker restarted"
-            time.sleep(0.2)
+        _wait_listening(server, port, lambda found: len(found) == 2 and found != first)
         assert httpx.get(f"http://127.0.0.1:{port}/api/v1/healthz", timeout=10).is_success
     finally:
         server.terminate()
