@@ -144,8 +144,11 @@ class StoredFiles:
     def iter_chunks(self, name: str, chunk_size: int = 4 * 1024 * 1024) -> Iterator[bytes]:
         """The file's bytes in pieces of at most ``chunk_size``."""
         for piece in self._blobs.iter_bytes(self._by_name[name]):
+            if len(piece) <= chunk_size:
+                yield piece  # the stored chunk as it is, not copied
+                continue
             for start in range(0, len(piece), chunk_size):
-                yield piece if len(piece) <= chunk_size else piece[start : start + chunk_size]
+                yield piece[start : start + chunk_size]
 
     def known_sha256(self, name: str) -> str:
         """The sha256 of the file's bytes, checked by the blob store as they are read (a read

@@ -2,7 +2,7 @@
 
 Payload: ``{"composition_id": ..., "validate": {...} | None}``. The operand bundles are read
 from the registry's blobs (``Registry.bundle_files``, verified again by ``load_bundle``; the
-replay buffers are kept only when the extraction trains an actor on them), the
+replay buffers are read only when the extraction trains an actor on them), the
 composition runs with its progress written to the job, and the policy zip is stored as a
 blob referenced by the composition. With ``validate``, a validation job of the new policy is
 queued once it is stored.

@@ -211,10 +211,10 @@ def load_bundle(
         contents: dict[str, bytes] = {}
         for name in sorted(manifest.files):
             digest = known(name) if callable(known) else None
-            if name == REPLAY_FILE and not (replay_data or check_replay):
-                continue
             if name == REPLAY_FILE and not replay_data:
-                check_chunks(name, manifest.files[name], src.iter_chunks(name), limits, digest)
+                if check_replay:
+                    chunks = src.iter_chunks(name)
+                    check_chunks(name, manifest.files[name], chunks, limits, digest)
                 continue
             data = b"".join(src.iter_chunks(name))
             check_chunks(name, manifest.files[name], [data], limits, digest)
