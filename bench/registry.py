@@ -14,7 +14,12 @@ Against a real ``skillbank serve`` (uvicorn subprocess) on 127.0.0.1:
   when mlflow is not installed).
 
 The load generator is ``wrk`` (C, one thread) when it is on the PATH, else an httpx asyncio
-client in this process; the report says which ran. With ``taskset`` and at least two cores,
+client in this process; the report says which ran, and each row gives the generator's own CPU
+time per request (wrk's user + system time). ``--pipeline D`` makes wrk write ``D`` requests
+at a time on each connection (HTTP/1.1 pipelining, a Lua script): the generator then spends
+a fraction of its per-request CPU, which is what lets a 2-core machine that also runs the
+generator show what a second server process adds. wrk records no latency for such a run
+(``nan``): latencies come from runs without it. With ``taskset`` and at least two cores,
 the generator is pinned to the last core and the server's processes to the first ones (all
 of them when it has as many processes as there are cores, the generator then sharing one):
 the server then never competes with the generator on a one-process run.
@@ -36,6 +41,7 @@ import asyncio
 import contextlib
 import json
 import os
+import resource
 import shutil
 import socket
 import statistics
@@ -326,6 +332,18 @@ async def _httpx_load(
 
 _UNITS = {"us": 1e-3, "ms": 1.0, "s": 1e3}
 
+# wrk's script for --pipeline: the request wrk would send (its method, path and -H headers),
+# ``depth`` times in one write; wrk counts and times each answer
+_PIPELINE_LUA = """
+init = function(args)
+  local depth = tonumber(args[1]) or 1
+  local batch = {}
+  for i = 1, depth do batch[i] = wrk.format() end
+  pipelined = table.concat(batch)
+end
+request = function() return pipelined end
+"""
+
 
 def _wrk_ms(text: str) -> float:
     number = text.rstrip("usm")
@@ -335,14 +353,30 @@ def _wrk_ms(text: str) -> float:
 class LoadGenerator:
     """``wrk`` when it is installed (``prefer_wrk``), else httpx's asyncio client here."""
 
-    def __init__(self, plan: CpuPlan, prefer_wrk: bool, seconds: float, per_client: int) -> None:
+    def __init__(
+        self,
+        plan: CpuPlan,
+        prefer_wrk: bool,
+        seconds: float,
+        per_client: int,
+        pipeline: int = 1,
+        workdir: Path | None = None,
+    ) -> None:
         self.plan, self.seconds, self.per_client = plan, seconds, per_client
         self.wrk = shutil.which("wrk") if prefer_wrk else None
+        self.pipeline = pipeline
+        self.script: Path | None = None
+        if pipeline > 1:
+            if self.wrk is None:
+                raise RuntimeError("--pipeline needs wrk on the PATH")
+            self.script = Path(workdir or tempfile.gettempdir()) / "pipeline.lua"
+            self.script.write_text(_PIPELINE_LUA)
 
     @property
     def name(self) -> str:
         if self.wrk is not None:
-            return f"wrk (1 thread, {self.seconds:g} s per run)"
+            deep = f", {self.pipeline} requests pipelined" if self.pipeline > 1 else ""
+            return f"wrk (1 thread{deep}, {self.seconds:g} s per run)"
         return f"httpx asyncio client in the bench process ({self.per_client} requests a client)"
 
     def run(
@@ -357,10 +391,10 @@ class LoadGenerator:
         if cpus is not None:
             os.sched_setaffinity(0, cpus)
         try:
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             per_client = 5 if warm else self.per_client
             samples = sorted(asyncio.run(_httpx_load(url, clients, per_client, headers)))
-            elapsed = time.perf_counter() - start
+            elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu
         finally:
             os.sched_setaffinity(0, before)
         return {
@@ -368,6 +402,7 @@ class LoadGenerator:
             "rate": len(samples) / elapsed,
             "p50_ms": 1e3 * statistics.median(samples),
             "p99_ms": 1e3 * samples[int(0.99 * (len(samples) - 1))],
+            "generator_cpu_ms": 1e3 * cpu / len(samples),
         }
 
     def _wrk(
@@ -377,12 +412,16 @@ class LoadGenerator:
         argv = [self.wrk, "-t1", f"-c{clients}", f"-d{seconds:g}s", "--latency", "--timeout=30s"]
         for name, value in headers.items():
             argv += ["-H", f"{name}: {value}"]
+        argv.append(url)
+        if self.script is not None:
+            argv[-1:-1] = ["-s", str(self.script)]
+            argv += ["--", str(self.pipeline)]
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         done = subprocess.run(
-            pinned([*argv, url], self.plan.generator()),
-            capture_output=True,
-            text=True,
-            check=True,
+            pinned(argv, self.plan.generator()), capture_output=True, text=True, check=True
         )
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
         out, lines = done.stdout, done.stdout.splitlines()
         if "Non-2xx" in out or "Socket errors" in out:
             raise RuntimeError(f"wrk saw errors:\n{out}")
@@ -391,8 +430,10 @@ class LoadGenerator:
         return {
             "requests": requests,
             "rate": float(words["Requests/sec:"][1]),
-            "p50_ms": _wrk_ms(words["50%"][1]),
-            "p99_ms": _wrk_ms(words["99%"][1]),
+            # wrk records no latency for a scripted (pipelined) request
+            "p50_ms": _wrk_ms(words["50%"][1]) if self.script is None else float("nan"),
+            "p99_ms": _wrk_ms(words["99%"][1]) if self.script is None else float("nan"),
+            "generator_cpu_ms": 1e3 * cpu / max(requests, 1.0),
         }
 
 
@@ -575,6 +616,8 @@ def get_line(what: str, lat: dict[str, float], base: dict[str, float] | None = N
         f"    {what:34s} {lat['rate']:7.0f} req/s  p50 {lat['p50_ms']:6.1f} ms  "
         f"p99 {lat['p99_ms']:6.1f} ms  server CPU {lat['server_cpu_ms']:5.2f} ms/req"
     )
+    if "generator_cpu_ms" in lat:
+        line += f"  generator CPU {lat['generator_cpu_ms']:5.3f} ms/req"
     if base is not None:
         line += (
             f"  ({lat['rate'] / base['rate']:4.2f}x req/s, "
@@ -602,6 +645,12 @@ def main(argv: list[str] | None = None) -> int:
         "--generator", choices=("wrk", "httpx"), default="wrk", help="wrk falls back to httpx"
     )
     parser.add_argument(
+        "--pipeline",
+        type=int,
+        default=1,
+        help="requests wrk writes at a time on each connection (HTTP/1.1 pipelining)",
+    )
+    parser.add_argument(
         "--serve-workers",
         default="1,2",
         help="comma-separated `skillbank serve --workers` counts whose GET throughput is "
@@ -615,13 +664,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     chunk = args.chunk_mib * MiB
     plan = CpuPlan(not args.no_pin)
-    gen = LoadGenerator(plan, args.generator == "wrk", args.seconds, args.requests)
     counts = [int(w) for w in args.serve_workers.split(",") if w.strip()] or [1]
     with_token = ", skillbank's GETs with a token" if args.token else ""
-    print(f"load generator: {gen.name}, {args.clients} connections{with_token}")
-    print(f"pinning: {'taskset, cores ' + _cpus(plan.cores) if plan.enabled else 'none'}")
     with tempfile.TemporaryDirectory(prefix="skillbank-bench-") as tmp:
         work = Path(tmp)
+        gen = LoadGenerator(
+            plan, args.generator == "wrk", args.seconds, args.requests, args.pipeline, work
+        )
+        print(f"load generator: {gen.name}, {args.clients} connections{with_token}")
+        print(f"pinning: {'taskset, cores ' + _cpus(plan.cores) if plan.enabled else 'none'}")
         big, small = work / "big.zip", work / "small.zip"
         if not args.no_transfers:
             save_bundle(grid_bundle(args.replay_mib * MiB), big)

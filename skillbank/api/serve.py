@@ -91,7 +91,10 @@ def check_port_free(host: str, port: int) -> None:
 
 
 def _worker_socket(host: str, port: int) -> socket.socket:
-    sock = socket.socket(_family(host), socket.SOCK_STREAM)
+    # proto=IPPROTO_TCP, as getaddrinfo gives it: asyncio turns Nagle's algorithm off
+    # (TCP_NODELAY) only on connections whose socket says TCP; without it every answer's body,
+    # written after its head, waited for the client's delayed ACK (about 40 ms a request)
+    sock = socket.socket(_family(host), socket.SOCK_STREAM, socket.IPPROTO_TCP)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
     sock.bind((host, port))

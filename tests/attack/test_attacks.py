@@ -306,3 +306,36 @@ def test_heads_within_the_limit_pass_in_pieces_and_one_after_another(
             for part in (b"GET /api/v1/healthz HTTP/1.1\r\nHost: x\r\n", *pads[:4], b"\r\n"):
                 sock.sendall(part)
             assert _answer(sock)[0] == 200
+
+
+def _answers(sock: socket.socket, n: int) -> list[tuple[int, dict[str, str], bytes]]:
+    """The next ``n`` responses on ``sock``, read through one buffer (pipelined answers arrive
+    together: a reader per response would lose what the one before it read ahead)."""
+    stream = sock.makefile("rb")
+    out = []
+    for _ in range(n):
+        status = int(stream.readline().split()[1])
+        headers = {}
+        while (line := stream.readline()) not in (b"\r\n", b""):
+            name, _, value = line.decode("latin-1").partition(":")
+            headers[name.strip().lower()] = value.strip()
+        out.append((status, headers, stream.read(int(headers["content-length"]))))
+    return out
+
+
+def test_pipelined_requests_are_answered_in_order(registered: Target, unchanged: None) -> None:
+    # HTTP/1.1 pipelining: 24 requests in one write, 1 KiB of head each (24 KiB together, over
+    # the 16 KiB head limit: each head still counts for itself), answered one by one in order
+    paths = [f"{V1}/skills/reach_b", f"{V1}/skills/no_such_skill", f"{V1}/healthz"] * 8
+    pad = b"X-Pad: " + b"a" * 1000 + b"\r\n"
+    batch = b"".join(b"GET %s HTTP/1.1\r\nHost: x\r\n%s\r\n" % (p.encode(), pad) for p in paths)
+    with socket.create_connection(("127.0.0.1", registered.server.port), timeout=30) as sock:
+        sock.sendall(batch)
+        answers = _answers(sock, len(paths))
+    assert [status for status, _, _ in answers] == [200, 404, 200] * 8
+    for _, _, body in answers[::3]:
+        assert json.loads(body)["name"] == "reach_b", body[:200]
+    for status, headers, body in answers[1::3]:
+        assert error_shape(Answer(status, headers, body))["code"] == "skill_not_found"
+    for _, _, body in answers[2::3]:
+        assert json.loads(body)["status"] == "ok"

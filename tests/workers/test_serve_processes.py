@@ -7,6 +7,7 @@ through both of its processes and, killed with ``kill -9``, takes its processes 
 
 from __future__ import annotations
 
+import asyncio
 import os
 import signal
 import socket
@@ -297,3 +298,31 @@ def test_a_worker_that_dies_is_started_again(tmp_path: Path) -> None:
         server.terminate()
         server.wait(timeout=60)
     assert server.returncode == 0
+
+
+def test_a_worker_socket_turns_nagle_off_on_its_connections() -> None:
+    # uvicorn serves a worker's socket through asyncio, which sets TCP_NODELAY only on
+    # connections whose socket says TCP; with Nagle's algorithm on, an answer's body (written
+    # after its head) waited for the client's delayed ACK, about 40 ms on every request
+    from skillbank.api.serve import _worker_socket
+
+    port = _free_port()
+
+    async def accept_one() -> int:
+        loop = asyncio.get_running_loop()
+        accepted: asyncio.Future[int] = loop.create_future()
+
+        class Probe(asyncio.Protocol):
+            def connection_made(self, transport: asyncio.BaseTransport) -> None:
+                raw = transport.get_extra_info("socket")
+                accepted.set_result(raw.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY))
+
+        server = await loop.create_server(Probe, sock=_worker_socket("127.0.0.1", port))
+        async with server:
+            _, writer = await asyncio.open_connection("127.0.0.1", port)
+            try:
+                return await asyncio.wait_for(accepted, 10)
+            finally:
+                writer.close()
+
+    assert asyncio.run(accept_one()) != 0
