@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 from alembic import command
 from alembic.config import Config
 from alembic.runtime.migration import MigrationContext
@@ -22,8 +24,10 @@ def alembic_config(db: Database | None = None) -> Config:
     return cfg
 
 
+@functools.cache
 def head_revision() -> str:
-    """The newest revision the packaged migrations know."""
+    """The newest revision the packaged migrations know (read once a process: the packaged
+    scripts do not change under it, and reading them costs milliseconds per health check)."""
     head = ScriptDirectory.from_config(alembic_config()).get_current_head()
     if head is None:
         raise DatabaseError("no migrations are packaged")
