@@ -17,9 +17,12 @@ This is the work a composition job does (``skillbank.workers`` runs it outside a
 from __future__ import annotations
 
 import hashlib
+import json
 import logging
 import math
+import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
@@ -320,10 +323,62 @@ def product_dot(operands: Sequence[Operand], query: Query) -> str:
     return _build_product(skills, query).to_dot()
 
 
+def skill_digest(bundle: SkillBundle) -> str:
+    """A digest of what a skill's own exact figures depend on: its world, automaton, reward
+    mode and critic (kind, architecture and every tensor's bytes)."""
+    m = bundle.manifest
+    digest = hashlib.sha256()
+    head = [m.world_id, m.fspa, m.reward_mode, m.critic.kind, m.critic.arch]
+    digest.update(json.dumps(head, sort_keys=True, default=str).encode())
+    for name in sorted(bundle.critic):
+        array = np.ascontiguousarray(bundle.critic[name])
+        digest.update(f"\0{name}\0{array.dtype.str}\0{array.shape}\0".encode())
+        digest.update(array.data)
+    return digest.hexdigest()
+
+
+class _SkillReports:
+    """Each operand's own exact report by :func:`skill_digest`, discount and horizon (the
+    same in every composition that uses the skill), the most recent ``size`` kept."""
+
+    def __init__(self, size: int = 256) -> None:
+        self.size = size
+        self._reports: OrderedDict[tuple[str, float, int], dict[str, float]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(
+        self, key: tuple[str, float, int], compute: Callable[[], dict[str, float]]
+    ) -> dict[str, float]:
+        with self._lock:
+            found = self._reports.get(key)
+            if found is not None:
+                self._reports.move_to_end(key)
+                return dict(found)
+        report = compute()  # outside the lock: two threads may both compute a new key
+        with self._lock:
+            self._reports[key] = report
+            self._reports.move_to_end(key)
+            while len(self._reports) > self.size:
+                self._reports.popitem(last=False)
+        return dict(report)
+
+    def clear(self) -> None:
+        """Forget every report."""
+        with self._lock:
+            self._reports.clear()
+
+
+SKILL_REPORTS = _SkillReports()
+
+
 def _exact_figures(
-    skills: Sequence[TrainedSkill], critic: ComposedCritic, world_id: str
+    skills: Sequence[TrainedSkill],
+    critic: ComposedCritic,
+    world_id: str,
+    digests: Sequence[str] | None = None,
 ) -> dict[str, Any] | None:
-    """Exact composed-vs-optimal figures, and each skill's own, on a world with a model."""
+    """Exact composed-vs-optimal figures, and each skill's own, on a world with a model
+    (``digests``: the skills' :func:`skill_digest`, under which their own reports are kept)."""
     if critic.product.lazy:
         return None
     model, horizon = world_model(world_id)
@@ -331,14 +386,22 @@ def _exact_figures(
         return None
     discount = skills[0].discount
     report, composed, optimal = exact_composition(model, critic, discount, horizon)
-    per_skill = []
-    for s in skills:
-        aug = augment(model, s.fspa, reward_mode=s.reward_mode)
-        per_skill.append(
-            exact_report(
-                greedy_policy_of(s.critic, aug.cell_obs, aug.n_q), aug, discount, horizon
-            ).to_dict()
-        )
+
+    def own(s: TrainedSkill) -> Callable[[], dict[str, float]]:
+        def compute() -> dict[str, float]:
+            aug = augment(model, s.fspa, reward_mode=s.reward_mode)
+            policy = greedy_policy_of(s.critic, aug.cell_obs, aug.n_q)
+            return exact_report(policy, aug, discount, horizon).to_dict()
+
+        return compute
+
+    if digests is None:
+        per_skill = [own(s)() for s in skills]
+    else:
+        per_skill = [
+            SKILL_REPORTS.get((d, discount, horizon), own(s))
+            for s, d in zip(skills, digests, strict=True)
+        ]
     agreement = float(np.mean(composed == optimal))
     return {"composed": report.to_dict(), "skills": per_skill, "policy_agreement": agreement}
 
@@ -369,7 +432,8 @@ def compose(
         record["extraction"] = {"kind": "greedy"}
         if options.exact:
             say(0.3, "exact evaluation on the world's model")
-            record["exact"] = _exact_figures(skills, critic, world_id)
+            digests = [skill_digest(op.bundle) for op in operands]
+            record["exact"] = _exact_figures(skills, critic, world_id, digests)
     else:
         space = skills[0].action_space
         gpi = options.gpi_config()

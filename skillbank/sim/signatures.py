@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 
 from skillbank.spec import StateSignature
@@ -31,11 +32,19 @@ PLATES_FIELDS: Mapping[str, tuple[int, int]] = {
 
 def grid_signature(regions: Mapping[str, str] = GRID_REGIONS) -> StateSignature:
     """Fields ``x`` (index 0) and ``y`` (index 1); one actionable predicate per region."""
+    return _grid_signature(tuple(regions.items()))
+
+
+# A signature is immutable and parsing its predicates costs about a millisecond each: every
+# world made (a composition's exact model, a validation's env) would parse them again.
+@functools.lru_cache(maxsize=64)
+def _grid_signature(regions: tuple[tuple[str, str], ...]) -> StateSignature:
     return StateSignature.build(
-        dim=2, fields={"x": 0, "y": 1}, predicates={k: (v, True) for k, v in regions.items()}
+        dim=2, fields={"x": 0, "y": 1}, predicates={k: (v, True) for k, v in regions}
     )
 
 
+@functools.lru_cache(maxsize=64)
 def plates_signature(reach: float = REACH) -> StateSignature:
     """The 22-value plates signature.
 

@@ -197,3 +197,39 @@ def test_matching_reward_parameters_record_no_mismatch(grid_operands: dict[str, 
     assert check_compatible(operands) == []
     outcome = compose(operands, parse_query("phi1 & phi2"), CompositionOptions(exact=False))
     assert "mismatched_rewards" not in outcome.record
+
+
+def test_each_skill_s_own_figures_are_kept_by_its_content(
+    grid_operands: dict[str, Operand],
+) -> None:
+    # a skill's own exact figures are the same in every composition that uses it: kept under a
+    # digest of its content, a later composition reads what a fresh computation gives, and a
+    # skill that differs only in its critic (same name, version, spec) gets figures of its own
+    import dataclasses
+
+    from skillbank.compose.service import SKILL_REPORTS, skill_digest
+
+    a, b = grid_operands["phi1"], grid_operands["phi2"]
+    query = parse_query("phi1 & phi2")
+
+    def own_figures(operands: list[Operand], alpha: float) -> list[dict[str, float]]:
+        options = CompositionOptions(alpha=alpha)
+        figures: list[dict[str, float]] = compose(operands, query, options).record["exact"][
+            "skills"
+        ]
+        return figures
+
+    first = own_figures([a, b], 0.5)
+    kept = own_figures([a, b], 0.6)
+    assert kept == first
+    SKILL_REPORTS.clear()
+    assert own_figures([a, b], 0.7) == first  # computed afresh
+    stay = {name: np.zeros_like(t) for name, t in a.bundle.critic.items()}
+    for table in stay.values():
+        table[..., -1] = 1.0  # always the last action ("stay")
+    other = Operand(a.skill, a.version, dataclasses.replace(a.bundle, critic=stay))
+    assert skill_digest(other.bundle) != skill_digest(a.bundle)
+    mine = own_figures([other, b], 0.5)[0]
+    assert mine != first[0] and mine["success"] < first[0]["success"]
+    SKILL_REPORTS.clear()
+    assert own_figures([other, b], 0.8)[0] == mine
