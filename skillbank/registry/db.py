@@ -10,18 +10,20 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, TypeVar
 
 import sqlalchemy as sa
 from sqlalchemy import event
 from sqlalchemy.engine import Engine
-from sqlalchemy.exc import IntegrityError, OperationalError
+from sqlalchemy.exc import DBAPIError, IntegrityError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.pool import StaticPool
 
 from skillbank.errors import ConflictError, DatabaseError
+
+T = TypeVar("T")
 
 logger = logging.getLogger(__name__)
 
@@ -48,7 +50,7 @@ def _configure_sqlite(engine: Engine, busy_timeout_ms: int, memory: bool) -> Non
     def _on_begin(conn: sa.Connection) -> None:
         options = conn.get_execution_options()
         if options.get(_AUTOCOMMIT_OPTION, False):
-            return  # each statement its own transaction (Database.reading)
+            return  # each statement its own transaction (Database.read)
         write = options.get(_WRITE_OPTION, False)
         conn.exec_driver_sql("BEGIN IMMEDIATE" if write else "BEGIN")
 
@@ -104,7 +106,7 @@ class Database:
         self._writer = sessionmaker(
             self.engine.execution_options(**{_WRITE_OPTION: True}), expire_on_commit=False
         )
-        # Reads made in the event loop (Database.reading) take their connection from a pool of
+        # Reads made in the event loop (Database.read) take their connection from a pool of
         # their own: no thread-pool route holding the shared pool's connections can make the
         # loop wait for one (a loop makes one read at a time; the overflow serves the threads
         # that call the same read).
@@ -154,19 +156,30 @@ class Database:
         finally:
             session.close()
 
-    @contextmanager
-    def reading(self) -> Iterator[sa.Connection]:
-        """A connection for one-statement reads, without an ORM session's overhead.
+    def read(self, statement: Callable[[sa.Connection], T]) -> T:
+        """``statement(conn)`` on a connection for one-statement reads, without an ORM
+        session's overhead.
 
-        It runs in autocommit mode: each statement is its own transaction (it sees one
-        snapshot), and none is begun or ended around it (no ``BEGIN``, no ``ROLLBACK``: round
-        trips saved). An unreachable database becomes :class:`DatabaseError`.
+        The connection runs in autocommit mode: each statement is its own transaction (it sees
+        one snapshot), and none is begun or ended around it (no ``BEGIN``, no ``ROLLBACK``:
+        round trips saved). A read that finds its pooled connection dead (a database restart
+        within :data:`LOOP_PING_AFTER_IDLE_S` of the connection's last use, which no ping
+        catches) runs once more on a new one: a read changes nothing, so running it again is
+        safe. An unreachable database becomes :class:`DatabaseError`.
         """
         try:
-            with self._autocommit.connect() as conn:
-                yield conn
+            try:
+                return self._read_once(statement)
+            except DBAPIError as exc:
+                if not exc.connection_invalidated:
+                    raise
+            return self._read_once(statement)  # the pool has dropped the dead connection
         except OperationalError as exc:
             raise DatabaseError(f"database error: {exc.orig}") from exc
+
+    def _read_once(self, statement: Callable[[sa.Connection], T]) -> T:
+        with self._autocommit.connect() as conn:
+            return statement(conn)
 
     def ping(self) -> None:
         """Raise :class:`DatabaseError` unless the database answers."""

@@ -420,8 +420,7 @@ class Registry:
 
         The registry's most frequent read: one indexed statement on a plain connection.
         """
-        with self.db.reading() as conn:
-            return queries.skill_by_name(conn, name)
+        return self.db.read(lambda conn: queries.skill_by_name(conn, name))
 
     def get_skill(self, name: str) -> Skill:
         """A skill with its versions and aliases; :class:`SkillNotFoundError` with close matches."""

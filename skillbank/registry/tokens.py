@@ -54,8 +54,8 @@ def authenticate(db: Database, secret: str) -> TokenInfo:
     One indexed statement on a plain connection, no ORM session: cheap enough for the API to
     run in its event loop on every request that presents a token.
     """
-    with db.reading() as conn:
-        row = conn.execute(_BY_HASH, {"token_hash": hash_token(secret)}).one_or_none()
+    token_hash = hash_token(secret)
+    row = db.read(lambda conn: conn.execute(_BY_HASH, {"token_hash": token_hash}).one_or_none())
     if row is None:
         raise AuthError("invalid or revoked token")
     return _info(row)

@@ -216,3 +216,32 @@ def test_a_read_after_idling_survives_the_death_of_its_pooled_connection(
         assert conn.execute(kill).scalar_one() >= 1
     monkeypatch.setattr(db_module, "LOOP_PING_AFTER_IDLE_S", 0.0)  # every reuse is after idling
     assert registry.find_skill("reach_b") == registry.get_skill("reach_b")
+
+
+def test_a_read_right_after_use_survives_the_death_of_its_pooled_connection(
+    registry: Any, bundle_factory: Any, tmp_path: Path
+) -> None:
+    # a connection used within the idle threshold is not pinged: when the database ended it
+    # meanwhile (a restart), the read finds it dead and runs once more on a new connection
+    import sqlalchemy as sa
+
+    if registry.db.is_sqlite:
+        pytest.skip("a PostgreSQL server's connections can be ended from outside")
+    _register(registry, bundle_factory(), tmp_path)
+    assert registry.find_skill("reach_b") is not None  # the loop's pool holds a connection
+    kill = sa.text(
+        "SELECT count(pg_terminate_backend(pid)) FROM pg_stat_activity "
+        "WHERE datname = current_database() AND pid <> pg_backend_pid()"
+    )
+    with registry.db.engine.connect() as conn:
+        assert conn.execute(kill).scalar_one() >= 1
+    assert registry.find_skill("reach_b") == registry.get_skill("reach_b")
+    statements = []
+
+    def failing(conn: sa.Connection) -> None:
+        statements.append(conn)
+        conn.execute(sa.text("SELECT no_such_column FROM skills"))
+
+    with pytest.raises(sa.exc.ProgrammingError):  # an error of the statement is not retried
+        registry.db.read(failing)
+    assert len(statements) == 1
