@@ -5,7 +5,10 @@ Run: ``.venv/bin/python bench/compose.py [--breakdown] [--repeats N] [--latency-
 1. ``POST /api/v1/compositions`` to composed-policy-ready latency for 2, 4 and 8 grid-world
    skills (a registry served on loopback with SQLite and its in-process worker; the exact
    optimality report is included in the work, as the API does it by default); with
-   ``--breakdown``, where that time goes, stage by stage (median ms over the repeats);
+   ``--breakdown``, where that time goes, stage by stage (median ms over the repeats). The
+   median is that of repeated compositions of the same skills, which read each skill's own
+   exact figures kept from the first; the ``first`` column is the composition that computed
+   them;
 2. composed-Q evaluation of a batch of 4096 states for k = 1, 2, 4, 8 critics against a single
    critic's cost measured in the same run (target: at most k times the single cost);
 3. policy-extraction updates per second against the frozen composed critic of
@@ -169,7 +172,12 @@ def latency(repeats: int = 3, breakdown: bool = False) -> None:
             save_bundle(to_bundle(train_skill("grid", spec, config), name), path)
             client.register_skill(path)
         names = list(GRID_SPECS)
-        print(f"   {'skills':>6}  {'product states':>14}  {'median s':>9}  {'min s':>7}")
+        # "first": the first composition of k skills, which computes the skills' own exact
+        # figures not yet kept from a composition before (kept by content afterwards)
+        print(
+            f"   {'skills':>6}  {'product states':>14}  {'median s':>9}  {'min s':>7}  "
+            f"{'first s':>7}"
+        )
         for k in (2, 4, 8):
             times, states = [], 0
             rows[k] = []
@@ -191,7 +199,10 @@ def latency(repeats: int = 3, breakdown: bool = False) -> None:
                 if breakdown:
                     rows[k].append(stages.row(start, posted, seen))
                 states = (comp.product or {})["n_states"]
-            print(f"   {k:>6}  {states:>14}  {statistics.median(times):>9.2f}  {min(times):>7.2f}")
+            print(
+                f"   {k:>6}  {states:>14}  {statistics.median(times):>9.3f}  {min(times):>7.3f}  "
+                f"{times[0]:>7.3f}"
+            )
     if breakdown:
         print_breakdown(rows)
 
