@@ -197,23 +197,29 @@ def test_a_skill_is_read_while_every_shared_connection_is_held(
             conn.close()
 
 
-def test_a_read_after_idling_survives_the_death_of_its_pooled_connection(
-    registry: Any, bundle_factory: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def _end_the_loop_pool_connections(registry: Any, bundle_factory: Any, tmp_path: Path) -> None:
+    """Register a skill, read it (the loop's pool then holds a connection), and have
+    PostgreSQL end every other connection to the database, as a restart would."""
     import sqlalchemy as sa
-
-    from skillbank.registry import db as db_module
 
     if registry.db.is_sqlite:
         pytest.skip("a PostgreSQL server's connections can be ended from outside")
     _register(registry, bundle_factory(), tmp_path)
-    assert registry.find_skill("reach_b") is not None  # the loop's pool holds a connection
+    assert registry.find_skill("reach_b") is not None
     kill = sa.text(
         "SELECT count(pg_terminate_backend(pid)) FROM pg_stat_activity "
         "WHERE datname = current_database() AND pid <> pg_backend_pid()"
     )
     with registry.db.engine.connect() as conn:
         assert conn.execute(kill).scalar_one() >= 1
+
+
+def test_a_read_after_idling_survives_the_death_of_its_pooled_connection(
+    registry: Any, bundle_factory: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from skillbank.registry import db as db_module
+
+    _end_the_loop_pool_connections(registry, bundle_factory, tmp_path)
     monkeypatch.setattr(db_module, "LOOP_PING_AFTER_IDLE_S", 0.0)  # every reuse is after idling
     assert registry.find_skill("reach_b") == registry.get_skill("reach_b")
 
@@ -225,16 +231,7 @@ def test_a_read_right_after_use_survives_the_death_of_its_pooled_connection(
     # meanwhile (a restart), the read finds it dead and runs once more on a new connection
     import sqlalchemy as sa
 
-    if registry.db.is_sqlite:
-        pytest.skip("a PostgreSQL server's connections can be ended from outside")
-    _register(registry, bundle_factory(), tmp_path)
-    assert registry.find_skill("reach_b") is not None  # the loop's pool holds a connection
-    kill = sa.text(
-        "SELECT count(pg_terminate_backend(pid)) FROM pg_stat_activity "
-        "WHERE datname = current_database() AND pid <> pg_backend_pid()"
-    )
-    with registry.db.engine.connect() as conn:
-        assert conn.execute(kill).scalar_one() >= 1
+    _end_the_loop_pool_connections(registry, bundle_factory, tmp_path)
     assert registry.find_skill("reach_b") == registry.get_skill("reach_b")
     statements = []
 
