@@ -23,6 +23,8 @@ Variants:
   :mod:`skillbank.skills.sb3_sac`), one thread;
 * ``lean 2 threads``: the same with two torch threads (on a 2-core machine shared with other
   work its threads wait on each other: measure it there);
+* ``lean bf16``: the lean update with the hidden layers' products in bfloat16
+  (``update="lean_bf16"``), one thread;
 * ``sb3 batched 2 threads`` (``--two-threads``): SB3's update on two threads;
 * ``sbx batched``: SBX's SAC (JAX) with the same networks and the same buffer; JAX's CPU
   threads are set by ``--jax-threads`` (XLA flags, before JAX loads).
@@ -83,6 +85,7 @@ def main() -> None:
         ("sb3 batched", True, 1, {"update": "sb3"}),
         ("lean", True, 1, {}),
         ("lean 2 threads", True, 2, {}),
+        ("lean bf16", True, 1, {"update": "lean_bf16"}),
     ]
     if args.two_threads:
         sb3_variants.append(("sb3 batched 2 threads", True, 2, {"update": "sb3"}))

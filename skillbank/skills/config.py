@@ -268,7 +268,7 @@ class DQNConfig(_DeepConfig):
 
 
 #: The gradient steps :class:`SACConfig` offers.
-SAC_UPDATES = ("lean", "sb3")
+SAC_UPDATES = ("lean", "sb3", "lean_bf16")
 
 
 @dataclass(frozen=True)
@@ -281,7 +281,8 @@ class SACConfig(_DeepConfig):
         rewards of the plates worlds and SAC learned nothing in 10K steps of a single reach
         (``F psi_r``); started at 0.01 it reached 15% in 8K steps on the same budget.
     :param update: ``"lean"``: SB3's gradient step with less work and fused Adam
-        (:mod:`skillbank.skills.sb3_sac`); ``"sb3"``: SB3's own. Configs stored before this
+        (:mod:`skillbank.skills.sb3_sac`); ``"sb3"``: SB3's own; ``"lean_bf16"``: the lean
+        step with the hidden layers' matrix products in bfloat16. Configs stored before this
         field existed were trained with ``"sb3"``.
     """
 

@@ -70,11 +70,14 @@ def build_model(config: DeepConfig, env: gym.Env[Any, Any]) -> Any:
             **common,
         )
     if isinstance(config, SACConfig):
-        if config.update == "lean":
+        if config.update in ("lean", "lean_bf16"):
             # the lean update subclasses SB3's SAC: it loads with SB3
             from skillbank.skills.sb3_sac import LeanSAC  # noqa: PLC0415
 
-            return LeanSAC("MlpPolicy", env, tau=config.tau, ent_coef=config.ent_coef, **common)
+            bf16 = config.update == "lean_bf16"
+            return LeanSAC(
+                "MlpPolicy", env, tau=config.tau, ent_coef=config.ent_coef, bf16=bf16, **common
+            )
         return sb3.SAC("MlpPolicy", env, tau=config.tau, ent_coef=config.ent_coef, **common)
     if not isinstance(space, gym.spaces.Box):
         raise ConfigError(f"{config.algorithm} needs a Box action space, got {space}")

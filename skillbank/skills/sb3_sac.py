@@ -15,6 +15,12 @@ less three kinds of work that do not change what it computes:
 
 With ``fused=False`` the update is bit for bit SB3's (``tests/skills/test_sb3_sac.py``); the
 learning curves of both are compared in ``bench/train_plates.py`` runs (``--update sb3``).
+
+``bf16=True`` (``SACConfig.update="lean_bf16"``) also runs the hidden layers' matrix products
+of every network in bfloat16 (``torch.autocast``; weights, gradients, Adam and the output
+layers stay float32), which CPUs with bfloat16 matrix units (AMX) compute several times faster;
+subnormal floats are flushed to zero during the update (the bfloat16 gradients produce them,
+and fused Adam slows down tenfold on them).
 """
 
 from __future__ import annotations
@@ -25,7 +31,37 @@ import numpy as np
 import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN
+from torch import nn
 from torch.nn import functional
+
+
+def _trunk(layers: nn.Sequential, x: torch.Tensor, head: bool) -> torch.Tensor:
+    """``layers(x)`` with the hidden layers in bfloat16 and the output layer (``head``: the
+    last module) in float32; the result is float32."""
+    modules = list(layers)
+    hidden, last = (modules[:-1], modules[-1]) if head else (modules, None)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        for module in hidden:
+            x = module(x)
+    x = x.float()
+    return last(x) if last is not None else x
+
+
+def _bf16_log_prob(actor: Any, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """SB3's ``Actor.action_log_prob`` with its hidden layers in bfloat16."""
+    features = actor.extract_features(obs, actor.features_extractor)
+    latent = _trunk(actor.latent_pi, features, head=False)
+    log_std = torch.clamp(actor.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)
+    actions, log_prob = actor.action_dist.log_prob_from_params(actor.mu(latent), log_std)
+    return actions, log_prob
+
+
+def _bf16_q(critic: Any, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """SB3's ``ContinuousCritic.forward`` (no shared extractor) with bfloat16 hidden layers."""
+    features = critic.extract_features(obs, critic.features_extractor)
+    x = torch.cat([features, actions], dim=1)
+    return tuple(_trunk(q_net, x, head=True) for q_net in critic.q_networks)
 
 
 class LeanSAC(SAC):
@@ -33,9 +69,11 @@ class LeanSAC(SAC):
 
     :param fused: fused Adam for the actor and the critics (``False``: SB3's own Adam, and the
         update equals SB3's bit for bit).
+    :param bf16: hidden layers in bfloat16 during the update (see the module docstring).
     """
 
-    def __init__(self, *args: Any, fused: bool = True, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, fused: bool = True, bf16: bool = False, **kwargs: Any) -> None:
+        self.bf16 = bf16
         if fused:
             policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
             optimizer_kwargs = dict(policy_kwargs.get("optimizer_kwargs") or {})
@@ -46,6 +84,28 @@ class LeanSAC(SAC):
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """SB3's SAC update, ``gradient_steps`` times (see the module docstring)."""
+        if not self.bf16:
+            self._train(gradient_steps, batch_size)
+            return
+        torch.set_flush_denormal(True)
+        try:
+            self._train(gradient_steps, batch_size)
+        finally:
+            torch.set_flush_denormal(False)
+
+    def _log_prob(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.bf16:
+            return _bf16_log_prob(self.actor, obs)
+        actions, log_prob = self.actor.action_log_prob(obs)
+        return actions, log_prob
+
+    def _q(self, critic: Any, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        if self.bf16:
+            return _bf16_q(critic, obs, actions)
+        values: tuple[torch.Tensor, ...] = critic(obs, actions)
+        return values
+
+    def _train(self, gradient_steps: int, batch_size: int) -> None:
         self.policy.set_training_mode(True)
         optimizers = [self.actor.optimizer, self.critic.optimizer]
         if self.ent_coef_optimizer is not None:
@@ -67,23 +127,25 @@ class LeanSAC(SAC):
             discounts = data.discounts if data.discounts is not None else self.gamma
             if self.use_sde:
                 self.actor.reset_noise()
-            actions_pi, log_prob = self.actor.action_log_prob(data.observations)
+            actions_pi, log_prob = self._log_prob(data.observations)
             log_prob = log_prob.reshape(-1, 1)
             ent_coef = self._entropy_step(log_prob, logged)
             with torch.no_grad():
-                next_actions, next_log_prob = self.actor.action_log_prob(data.next_observations)
-                next_q = torch.cat(self.critic_target(data.next_observations, next_actions), dim=1)
+                next_actions, next_log_prob = self._log_prob(data.next_observations)
+                next_q = torch.cat(
+                    self._q(self.critic_target, data.next_observations, next_actions), dim=1
+                )
                 next_q, _ = torch.min(next_q, dim=1, keepdim=True)
                 next_q = next_q - ent_coef * next_log_prob.reshape(-1, 1)
                 target_q = data.rewards + (1 - data.dones) * discounts * next_q
-            current_q = self.critic(data.observations, data.actions)
+            current_q = self._q(self.critic, data.observations, data.actions)
             critic_loss = 0.5 * sum(functional.mse_loss(q, target_q) for q in current_q)
             assert isinstance(critic_loss, torch.Tensor)
             logged["critic"].append(critic_loss.detach())
             self.critic.optimizer.zero_grad()
             critic_loss.backward()  # type: ignore[no-untyped-call]
             self.critic.optimizer.step()
-            q_pi = torch.cat(self.critic(data.observations, actions_pi), dim=1)
+            q_pi = torch.cat(self._q(self.critic, data.observations, actions_pi), dim=1)
             min_q_pi, _ = torch.min(q_pi, dim=1, keepdim=True)
             actor_loss = (ent_coef * log_prob - min_q_pi).mean()
             logged["actor"].append(actor_loss.detach())

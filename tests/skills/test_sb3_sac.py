@@ -81,6 +81,26 @@ def test_fused_adam_differs_from_sb3_by_rounding_only() -> None:
     assert all(g["fused"] for g in lean.critic.optimizer.param_groups)
 
 
+def test_bfloat16_hidden_layers_stay_near_the_float32_update() -> None:
+    start = _trained(SAC, 50)
+    lean = _trained(LeanSAC, 70)
+    half = _trained(LeanSAC, 70, bf16=True)
+    a, b, s = _weights(lean), _weights(half), _weights(start)
+    full = torch.cat([(a[k] - s[k]).flatten() for k in a])  # what twenty updates moved
+    mixed = torch.cat([(b[k] - s[k]).flatten() for k in a])
+    assert not torch.equal(full, mixed)  # bfloat16 products round differently...
+    # ...and the twenty updates move the weights the same way (Adam turns tiny gradients of
+    # either sign into whole steps, so single weights may differ by a few steps' worth)
+    assert float((full - mixed).norm() / full.norm()) < 0.05
+    assert float(full @ mixed / (full.norm() * mixed.norm())) > 0.99
+    assert all(v.dtype == torch.float32 for v in half.policy.state_dict().values())
+    # what SB3's own methods give after the update is what they gave before: float32 values
+    obs = torch.zeros(4, 3)
+    actions, _ = half.actor.action_log_prob(obs)
+    assert actions.dtype == torch.float32
+    assert all(q.dtype == torch.float32 for q in half.critic(obs, actions))
+
+
 @pytest.mark.pybullet
 def test_build_model_picks_the_update_and_the_lean_one_learns_on_the_plates() -> None:
     _, _, fspa = build_fspa("skillbank/PlatesEE-v0", "F psi_r")
@@ -92,7 +112,9 @@ def test_build_model_picks_the_update_and_the_lean_one_learns_on_the_plates() ->
     assert type(plain) is SAC
     config = SACConfig(budget=80, **small)
     lean = build_model(config, make_env("skillbank/PlatesEE-v0", fspa, config))
-    assert isinstance(lean, LeanSAC)
+    assert isinstance(lean, LeanSAC) and not lean.bf16
+    half = SACConfig(budget=80, update="lean_bf16", **small)
+    assert build_model(half, make_env("skillbank/PlatesEE-v0", fspa, half)).bf16
     before = {k: v.clone() for k, v in lean.policy.state_dict().items()}
     lean.learn(total_timesteps=config.budget)
     assert lean._n_updates == 40
@@ -103,6 +125,7 @@ def test_build_model_picks_the_update_and_the_lean_one_learns_on_the_plates() ->
 
 def test_the_update_is_a_checked_config_field() -> None:
     assert SACConfig().update == "lean"
+    assert SACConfig(update="lean_bf16").update == "lean_bf16"
     assert SACConfig.from_dict(SACConfig(update="sb3").to_dict()).update == "sb3"
     with pytest.raises(ConfigError, match="update must be one of"):
         SACConfig(update="fast")
