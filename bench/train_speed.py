@@ -25,7 +25,8 @@ Variants:
   work its threads wait on each other: measure it there);
 * ``lean bf16``: the lean update with the hidden layers' products in bfloat16
   (``update="lean_bf16"``), one thread;
-* ``sb3 batched 2 threads`` (``--two-threads``): SB3's update on two threads;
+* ``sb3 batched 2 threads`` and ``lean bf16 2 threads`` (``--two-threads``): SB3's update and
+  the bfloat16 one on two threads;
 * ``sbx batched``: SBX's SAC (JAX) with the same networks and the same buffer; JAX's CPU
   threads are set by ``--jax-threads`` (XLA flags, before JAX loads).
 
@@ -89,6 +90,7 @@ def main() -> None:
     ]
     if args.two_threads:
         sb3_variants.append(("sb3 batched 2 threads", True, 2, {"update": "sb3"}))
+        sb3_variants.append(("lean bf16 2 threads", True, 2, {"update": "lean_bf16"}))
     variants: dict[str, tuple[Any, int, SACConfig]] = {}
     for name, batched, threads, overrides in sb3_variants:
         config = SACConfig(budget=10**6, seed=args.seed, **{**PLATES_SAC, **overrides})
