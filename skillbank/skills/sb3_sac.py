@@ -20,7 +20,8 @@ learning curves of both are compared in ``bench/train_plates.py`` runs (``--upda
 of every network in bfloat16 (``torch.autocast``; weights, gradients, Adam and the output
 layers stay float32), which CPUs with bfloat16 matrix units (AMX) compute several times faster;
 subnormal floats are flushed to zero during the update (the bfloat16 gradients produce them,
-and fused Adam slows down tenfold on them).
+and fused Adam slows down tenfold on them), in the calling thread (torch's intra-op threads
+keep their own setting).
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN
 from torch import nn
 from torch.nn import functional
+
+from skillbank.errors import ConfigError
 
 
 def _trunk(layers: nn.Sequential, x: torch.Tensor, head: bool) -> torch.Tensor:
@@ -73,6 +76,8 @@ class LeanSAC(SAC):
     """
 
     def __init__(self, *args: Any, fused: bool = True, bf16: bool = False, **kwargs: Any) -> None:
+        if bf16 and kwargs.get("use_sde"):
+            raise ConfigError("the bfloat16 update has no gSDE path (use use_sde=False)")
         self.bf16 = bf16
         if fused:
             policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})

@@ -131,3 +131,8 @@ def test_the_update_is_a_checked_config_field() -> None:
         SACConfig(update="fast")
     with pytest.raises(ConfigError, match="update must be str"):
         SACConfig.from_dict({"algorithm": "sac", "update": 1})
+
+
+def test_the_bfloat16_update_refuses_gsde() -> None:
+    with pytest.raises(ConfigError, match="gSDE"):
+        _trained(LeanSAC, 10, bf16=True, use_sde=True)
