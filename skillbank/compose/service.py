@@ -375,7 +375,7 @@ def _exact_figures(
     skills: Sequence[TrainedSkill],
     critic: ComposedCritic,
     world_id: str,
-    digests: Sequence[str] | None = None,
+    digests: Sequence[str],
 ) -> dict[str, Any] | None:
     """Exact composed-vs-optimal figures, and each skill's own, on a world with a model
     (``digests``: the skills' :func:`skill_digest`, under which their own reports are kept)."""
@@ -395,13 +395,10 @@ def _exact_figures(
 
         return compute
 
-    if digests is None:
-        per_skill = [own(s)() for s in skills]
-    else:
-        per_skill = [
-            SKILL_REPORTS.get((d, discount, horizon), own(s))
-            for s, d in zip(skills, digests, strict=True)
-        ]
+    per_skill = [
+        SKILL_REPORTS.get((d, discount, horizon), own(s))
+        for s, d in zip(skills, digests, strict=True)
+    ]
     agreement = float(np.mean(composed == optimal))
     return {"composed": report.to_dict(), "skills": per_skill, "policy_agreement": agreement}
 
