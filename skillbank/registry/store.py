@@ -26,7 +26,7 @@ from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
@@ -406,12 +406,12 @@ class Registry:
     def _skill_row(self, s: Session, name: str) -> SkillRow:
         row = s.execute(queries.SKILL_BY_NAME, {"name": name}).scalar_one_or_none()
         if row is None:
-            self._no_skill(s, name)
+            raise self._missing(s, name)
         return row
 
-    def _no_skill(self, s: Session, name: str) -> NoReturn:
+    def _missing(self, s: Session, name: str) -> SkillNotFoundError:
         names = s.execute(sa.select(SkillRow.name)).scalars().all()
-        raise SkillNotFoundError(
+        return SkillNotFoundError(
             f"no skill named {name!r}", close=close_matches(name, names), name=name
         )
 
@@ -425,10 +425,15 @@ class Registry:
     def get_skill(self, name: str) -> Skill:
         """A skill with its versions and aliases; :class:`SkillNotFoundError` with close matches."""
         skill = self.find_skill(name)
-        if skill is None:  # the close matches read every skill's name
-            with self.db.session() as s:
-                self._no_skill(s, name)
+        if skill is None:
+            raise self.skill_not_found(name)
         return skill
+
+    def skill_not_found(self, name: str) -> SkillNotFoundError:
+        """The :class:`SkillNotFoundError` of ``name``, with the close matches among the skills'
+        names (a read of every name: for a name that was just not found)."""
+        with self.db.session() as s:
+            return self._missing(s, name)
 
     def list_skills(
         self,

@@ -199,7 +199,7 @@ async def get_skill(name: NamePath, registry: RegistryDep, _token: ReadAccess) -
     skill = registry.find_skill(name)
     if skill is None:
         # the 404's close matches read every skill's name: not in the event loop
-        skill = await run_in_threadpool(registry.get_skill, name)
+        raise await run_in_threadpool(registry.skill_not_found, name)
     return model_response(SkillRead.of(skill))
 
 
