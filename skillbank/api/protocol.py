@@ -81,14 +81,16 @@ def protocol_options(parser: str, max_header_bytes: int) -> dict[str, Any]:
     """The ``uvicorn.run`` keywords of ``parser`` (``auto``: httptools when installed)."""
     if parser == "auto":
         parser = "httptools" if httptools_available() else "h11"
-    if parser == "h11":
-        return {"http": SkillbankH11Protocol, "h11_max_incomplete_event_size": max_header_bytes}
-    if not httptools_available():
-        raise ConfigError("SKILLBANK_HTTP_PARSER is httptools, but httptools is not installed")
-    # optional library, and a cycle (that module builds on this one)
-    from skillbank.api.protocol_httptools import SkillbankHttpToolsProtocol  # noqa: PLC0415
+    protocol: type[Any] = SkillbankH11Protocol
+    if parser == "httptools":
+        if not httptools_available():
+            raise ConfigError("SKILLBANK_HTTP_PARSER is httptools, but httptools is not installed")
+        # optional library, and a cycle (that module builds on this one)
+        from skillbank.api.protocol_httptools import SkillbankHttpToolsProtocol  # noqa: PLC0415
 
-    return {"http": SkillbankHttpToolsProtocol, "h11_max_incomplete_event_size": max_header_bytes}
+        protocol = SkillbankHttpToolsProtocol
+    # both protocols read the head limit from h11's option (see the module docstring)
+    return {"http": protocol, "h11_max_incomplete_event_size": max_header_bytes}
 
 
 __all__ = [
