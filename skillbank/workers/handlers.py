@@ -44,6 +44,9 @@ class JobContext:
     lost: threading.Event = field(default_factory=threading.Event)
     _written_at: float | None = field(default=None, init=False, repr=False)
     _pending: tuple[float, str] | None = field(default=None, init=False, repr=False)
+    # the job's thread reports, the heartbeat thread writes what is pending: one at a time,
+    # so that a report kept back is never written after a later one
+    _writing: threading.Lock = field(default_factory=threading.Lock, init=False, repr=False)
 
     @property
     def store(self) -> JobStore:
@@ -60,22 +63,24 @@ class JobContext:
         """
         self.check()
         budget.check_time()
-        now = time.monotonic()
-        if self._written_at is not None and now - self._written_at < PROGRESS_EVERY_S:
-            self._pending = (fraction, message)
-            return
-        self._pending = None
-        self._written_at = now
-        if not self.store.heartbeat(self.job.id, self.worker_id, fraction, message):
-            self.lost.set()
+        with self._writing:
+            now = time.monotonic()
+            if self._written_at is not None and now - self._written_at < PROGRESS_EVERY_S:
+                self._pending = (fraction, message)
+                return
+            self._pending = None
+            self._written_at = now
+            if not self.store.heartbeat(self.job.id, self.worker_id, fraction, message):
+                self.lost.set()
         self.check()
 
     def beat(self) -> bool:
         """Heartbeat, with the progress report not written yet if there is one; False once the
         job no longer belongs to this worker."""
-        pending, self._pending = self._pending, None
-        fraction, message = pending if pending is not None else (None, None)
-        return self.store.heartbeat(self.job.id, self.worker_id, fraction, message)
+        with self._writing:
+            pending, self._pending = self._pending, None
+            fraction, message = pending if pending is not None else (None, None)
+            return self.store.heartbeat(self.job.id, self.worker_id, fraction, message)
 
     def check(self) -> None:
         """Raise :class:`JobAborted` when the job no longer belongs to this worker."""

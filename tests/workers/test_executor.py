@@ -248,3 +248,47 @@ def test_progress_is_written_at_most_so_often_and_the_latest_by_the_next_beat(
     done = executor.run_once()
     assert done is not None and done.id == job.id and done.status == "succeeded"
     assert done.result == {"seen": ["first", "first", "second"], "beat": True, "progress": 0.4}
+
+
+def test_a_report_kept_back_is_never_written_after_a_later_one(
+    registry: Any, monkeypatch: Any
+) -> None:
+    # the heartbeat thread writes a kept-back report while the job's thread reports anew:
+    # the writes take turns, so the later report is the one the job ends up showing
+    from skillbank.workers import handlers
+
+    monkeypatch.setattr(handlers, "PROGRESS_EVERY_S", 0.05)
+    store = JobStore(registry.db)
+    job = store.create("test.race", {})
+    claimed = store.claim("w", ("test.race",))
+    assert claimed is not None and claimed.id == job.id
+    ctx = JobContext(registry, claimed, "w")
+    ctx.progress(0.1, "first")
+    ctx.progress(0.2, "kept back")  # within the interval
+    entered, release = threading.Event(), threading.Event()
+    written: list[str | None] = []
+    heartbeat = JobStore.heartbeat
+
+    def slow(
+        self: JobStore, job_id: str, worker: str, fraction: Any = None, message: Any = None
+    ) -> bool:
+        if message == "kept back":
+            entered.set()
+            release.wait(5)
+        done = heartbeat(self, job_id, worker, fraction, message)
+        written.append(message)
+        return done
+
+    monkeypatch.setattr(JobStore, "heartbeat", slow)
+    beat = threading.Thread(target=ctx.beat)
+    beat.start()
+    assert entered.wait(5)
+    time.sleep(0.1)  # past the interval: the next report is written at once
+    later = threading.Thread(target=ctx.progress, args=(0.3, "later"))
+    later.start()
+    later.join(0.3)  # it waits for the heartbeat's write (without the turns it would not)
+    release.set()
+    beat.join(5)
+    later.join(5)
+    assert written == ["kept back", "later"]
+    assert store.get(job.id).message == "later"
