@@ -125,6 +125,23 @@ class WorldError(SkillbankError):
     code = "world_error"
 
 
+class WorldDefinitionError(WorldError):
+    """A world definition (a TOML file, an entry point, a Python mapping) that is wrong.
+
+    ``origin`` is where it came from (a file's path), ``key`` the dotted key at fault and
+    ``line`` its line in the file where one is known.
+    """
+
+    code = "world_definition_error"
+
+    def __init__(self, message: str, *, origin: str = "", key: str = "", line: int = 0) -> None:
+        where = origin + (f", line {line}" if line else "") if origin else ""
+        prefix = f"{where}: " if where else ""
+        keyed = f"{key}: " if key and not message.startswith(("unknown key", key)) else ""
+        super().__init__(f"{prefix}{keyed}{message}", origin=origin, key=key, line=line)
+        self.reason = message
+
+
 class ConfigError(SkillbankError):
     """A training or composition configuration is invalid."""
 

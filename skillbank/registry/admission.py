@@ -19,7 +19,7 @@ from skillbank.automata.fspa import ast_text, fspa_of_core
 from skillbank.automata.language import fingerprint_of_document
 from skillbank.automata.serialize import atoms_json, core_outline, fspa_outline
 from skillbank.automata.translate import translate
-from skillbank.errors import ArtifactError, WorldError, close_matches
+from skillbank.errors import ArtifactError, WorldError
 from skillbank.skills.bundle import BundleManifest, load_bundle
 from skillbank.spec import Atom, StateSignature, atoms, parse
 
@@ -41,19 +41,19 @@ def _canonical(doc: Any) -> str:
 
 
 def world_signature_dict(world_id: str) -> dict[str, Any]:
-    """The signature of a world skillbank.sim knows; :class:`WorldError` otherwise."""
+    """The signature of a world this server knows (by its id, not an alias);
+    :class:`WorldError` otherwise, with close matches and how an operator adds a world."""
     # the worlds import gymnasium; the registry loads without it
-    from skillbank import sim  # noqa: PLC0415
+    from skillbank import worlds  # noqa: PLC0415
 
-    if world_id not in sim.WORLDS:
-        matches = close_matches(world_id, sim.WORLDS)
-        hint = f"; did you mean {', '.join(repr(m) for m in matches)}?" if matches else ""
+    catalog = worlds.default_catalog()
+    if world_id not in catalog.ids():
+        known = catalog.resolve_id(world_id)  # an unknown id is refused here
         raise WorldError(
-            f"unknown world {world_id!r}{hint} (known: {', '.join(sim.WORLDS)})",
+            f"a bundle names its world by id: {world_id!r} is an alias of {known!r}",
             world_id=world_id,
-            close_matches=matches,
         )
-    return sim.world_signature(world_id).to_dict()
+    return catalog.get(world_id).signature.to_dict()
 
 
 def admit(manifest: BundleManifest) -> Admission:

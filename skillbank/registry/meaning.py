@@ -131,15 +131,15 @@ def world_of_spec(world: str, text: str) -> tuple[str, StateSignature]:
     (:class:`ConfigError` past :data:`MAX_SPEC_CHARS`, :class:`WorldError` for an unknown
     world)."""
     # the worlds import gymnasium; the registry loads without it
-    from skillbank import sim  # noqa: PLC0415
+    from skillbank import worlds  # noqa: PLC0415
 
     if len(text) > MAX_SPEC_CHARS:
         raise ConfigError(
             f"the spec has {len(text)} characters; at most {MAX_SPEC_CHARS} are accepted",
             limit=MAX_SPEC_CHARS,
         )
-    world_id = sim.resolve_world_id(world)
-    return world_id, sim.world_signature(world_id)
+    known = worlds.get_world(world)
+    return known.id, known.signature
 
 
 def spec_language(world: str, text: str) -> SpecLanguage:

@@ -205,13 +205,13 @@ class Registry:
     # -- worlds -------------------------------------------------------------------------
 
     def list_worlds(self) -> tuple[World, ...]:
-        """Worlds skillbank.sim knows, with those only the database knows after them."""
+        """Worlds this process knows, with those only the database knows after them."""
         # the worlds import gymnasium; the registry loads without it
-        from skillbank import sim  # noqa: PLC0415
+        from skillbank import worlds  # noqa: PLC0415
 
         known = {
-            w: World(w, sim.world_signature(w).to_dict(), i.description)
-            for w, i in sim.WORLDS.items()
+            w.id: World(w.id, w.signature.to_dict(), w.definition.description)
+            for w in worlds.known_worlds()
         }
         with self.db.session() as s:
             for row in s.execute(sa.select(WorldRow).order_by(WorldRow.id)).scalars():

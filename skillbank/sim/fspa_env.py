@@ -52,12 +52,15 @@ from skillbank.sim.starts import (
 )
 from skillbank.sim.transition import RewardMode, make_transition
 from skillbank.spec import StateSignature, parse
+from skillbank.worlds import WorldDefinition, get_world
 
 logger = logging.getLogger(__name__)
 
 __all__ = ["FSPAEnv", "ReverseCurriculum", "fspa_env_factory", "make_fspa_env", "parse_for_world"]
 
 Obs = NDArray[np.float32]
+#: a world id, an alias, or a definition (what factories carry to worker processes)
+WorldName = str | WorldDefinition
 
 
 class FSPAEnv(gym.Wrapper[Obs, Any, Any, Any], gym.utils.RecordConstructorArgs):
@@ -349,14 +352,14 @@ def _check_fits(sig: StateSignature, env: gym.Env[Any, Any], automaton: Automato
         )
 
 
-def parse_for_world(world_id: str, spec_text: str, signature: StateSignature | None = None) -> Any:
+def parse_for_world(
+    world_id: WorldName, spec_text: str, signature: StateSignature | None = None
+) -> Any:
     """Parse ``spec_text`` against a world's signature; unknown names are refused with the
     world's predicate names in the message (:class:`UnknownPredicateError`)."""
-    # a cycle: the package imports this module
-    from skillbank.sim import resolve_world_id, world_signature  # noqa: PLC0415
-
-    wid = resolve_world_id(world_id)
-    sig = signature if signature is not None else world_signature(wid)
+    world = get_world(world_id)
+    wid = world.id
+    sig = signature if signature is not None else world.signature
     try:
         return parse(spec_text, sig)
     except UnknownPredicateError as err:
@@ -366,7 +369,7 @@ def parse_for_world(world_id: str, spec_text: str, signature: StateSignature | N
 
 
 def make_fspa_env(
-    world_id: str,
+    world_id: WorldName,
     spec_text: str,
     *,
     world_kwargs: Mapping[str, Any] | None = None,
@@ -374,31 +377,25 @@ def make_fspa_env(
 ) -> FSPAEnv:
     """Parse ``spec_text`` against the world's signature, translate it (``to_fspa``), make the
     world and wrap it. The spec is checked before any simulator starts."""
-    # a cycle: the package imports this module
-    from skillbank.sim import resolve_world_id  # noqa: PLC0415
-
-    wid = resolve_world_id(world_id)
-    formula = parse_for_world(wid, spec_text)
-    env = gym.make(wid, **dict(world_kwargs or {}))
+    world = get_world(world_id)
+    formula = parse_for_world(world.id, spec_text, world.signature)
+    env = world.make(**dict(world_kwargs or {}))
     fspa = to_fspa(formula, _world_signature(env))
     return FSPAEnv(env, fspa, **wrapper_kwargs)
 
 
 def _wrap_world(
-    world_id: str,
+    world_id: WorldName,
     automaton: Automaton,
     world_kwargs: Mapping[str, Any] | None,
     wrapper_kwargs: Mapping[str, Any],
 ) -> FSPAEnv:
-    # a cycle: the package imports this module
-    from skillbank.sim import resolve_world_id  # noqa: PLC0415
-
-    env = gym.make(resolve_world_id(world_id), **dict(world_kwargs or {}))
+    env = get_world(world_id).make(**dict(world_kwargs or {}))
     return FSPAEnv(env, automaton, **dict(wrapper_kwargs))
 
 
 def fspa_env_factory(
-    world_id: str,
+    world_id: WorldName,
     spec_or_automaton: str | Automaton,
     *,
     world_kwargs: Mapping[str, Any] | None = None,
@@ -406,17 +403,20 @@ def fspa_env_factory(
 ) -> Callable[[], FSPAEnv]:
     """A picklable zero-argument factory for vector envs (``AsyncVectorEnv([f] * n)``).
 
-    The spec is checked here, once, so a bad spec fails before any worker starts.
+    The spec is checked here, once, so a bad spec fails before any worker starts; the factory
+    carries the world's definition, so a worker process makes the same world whatever it
+    has registered.
     """
+    definition = get_world(world_id).definition
     if isinstance(spec_or_automaton, str):
         parse_for_world(world_id, spec_or_automaton)
         return functools.partial(
             make_fspa_env,
-            world_id,
+            definition,
             spec_or_automaton,
             world_kwargs=dict(world_kwargs or {}),
             **wrapper_kwargs,
         )
     return functools.partial(
-        _wrap_world, world_id, spec_or_automaton, dict(world_kwargs or {}), wrapper_kwargs
+        _wrap_world, definition, spec_or_automaton, dict(world_kwargs or {}), wrapper_kwargs
     )

@@ -1,6 +1,6 @@
 """The augmented environment a Stable-Baselines3 learner trains and is evaluated on.
 
-The world is made with its registered episode length (:class:`skillbank.sim.WorldInfo`), wrapped
+The world is made through the world layer with the config's episode length, wrapped
 in :class:`skillbank.sim.FSPAEnv` with the config's reward, and, for training only, with the
 config's training aids (reverse curriculum, random automaton resets, shaping, penalties) and
 SB3's ``Monitor`` for the episode returns.
@@ -8,14 +8,17 @@ SB3's ``Monitor`` for the episode returns.
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import gymnasium as gym
 
-from skillbank.sim import world_info
+from skillbank.sim import get_world
 from skillbank.sim.fspa_env import FSPAEnv
 from skillbank.sim.starts import ReverseCurriculum
 from skillbank.skills.config import DeepConfig
+
+logger = logging.getLogger(__name__)
 
 
 def make_env(
@@ -25,11 +28,17 @@ def make_env(
     # SB3 loads when training starts
     from stable_baselines3.common.monitor import Monitor  # noqa: PLC0415
 
-    info = world_info(world_id)
-    world = gym.make(world_id, **info.episode_kwargs(config.horizon))
+    world = get_world(world_id).make(config.horizon)
     curriculum = None
-    if training and config.curriculum:
-        r0, r1 = info.curriculum_radii
+    radii = world.definition.training.curriculum_radii
+    if training and config.curriculum and (radii is None or not world.curriculum_capable):
+        logger.warning(
+            "world %s declares no %s: the reverse curriculum is off",
+            world.world_id,
+            "curriculum radii" if radii is None else "reset to chosen states",
+        )
+    elif training and config.curriculum and radii is not None:
+        r0, r1 = radii
         episodes = max(1, int(config.budget * config.curriculum_fraction / config.horizon))
         curriculum = ReverseCurriculum(r0, r1, episodes, config.curriculum_probability)
     env = FSPAEnv(

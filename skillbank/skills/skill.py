@@ -27,7 +27,7 @@ from skillbank.errors import (
     WorldError,
     validation_problems,
 )
-from skillbank.sim import resolve_world_id, world_signature
+from skillbank.sim import get_world
 from skillbank.sim.fspa_env import parse_for_world
 from skillbank.skills.actors import Actor, actor_from_arrays
 from skillbank.skills.bundle import (
@@ -197,14 +197,14 @@ def _check_consistent(critic: Critic, fspa: Any, signature: Any) -> None:
 
 def build_fspa(world_id: str, spec_text: str) -> tuple[str, Any, Any]:
     """(registered world id, signature, FSPA) of a spec on a world, with the world's errors."""
-    wid = resolve_world_id(world_id)
-    signature = world_signature(wid)
-    return wid, signature, to_fspa(parse_for_world(wid, spec_text, signature), signature)
+    world = get_world(world_id)
+    signature = world.signature
+    return world.id, signature, to_fspa(parse_for_world(world.id, spec_text, signature), signature)
 
 
 def world_spaces(world_id: str) -> tuple[dict[str, Any], dict[str, Any], gym.Env[Any, Any]]:
     """A world's observation and action spaces as JSON, and the environment made to read them."""
-    env = gym.make(world_id)
+    env = get_world(world_id).make()
     return space_to_dict(env.observation_space), space_to_dict(env.action_space), env
 
 

@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 import skillbank.sim  # registers the worlds
 from skillbank.errors import WorldError
 from skillbank.sim.gridworld import HEIGHT, MOVES, WIDTH, GridWorldEnv, build_grid_model
+from skillbank.worlds import WorldEnv
 
 # chi-square quantiles at 1 - 1e-4 by degrees of freedom (a fixed seed makes the test exact;
 # the level only says how unlucky a correct sampler would have to be to fail it)
@@ -23,7 +24,9 @@ def test_check_env_passes() -> None:
 
 def test_registered_id_makes_the_grid_world() -> None:
     env = gym.make("skillbank/GridWorld-v0")
-    assert isinstance(env.unwrapped, GridWorldEnv)
+    # the world layer's env, over the grid world made by the built-in definition
+    assert isinstance(env.unwrapped, WorldEnv)
+    assert isinstance(env.unwrapped.inner, GridWorldEnv)
     assert env.unwrapped.signature.dim == 2
     assert skillbank.sim.world_signature("skillbank/GridWorld-v0").predicate_names == (
         "b",

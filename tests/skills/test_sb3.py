@@ -7,7 +7,7 @@ import pytest
 import torch
 from skills_cases import PHI_1, PHI_2, grid_augmented, grid_fspa
 
-from skillbank.sim import world_info
+from skillbank.sim import get_world
 from skillbank.skills.config import DDPGConfig, DQNConfig, SACConfig, TD3Config
 from skillbank.skills.critics import MLPQCritic, TwinQCritic
 from skillbank.skills.exact import (
@@ -131,12 +131,12 @@ def test_seeded_counterfactual_run_fills_the_buffer_as_before() -> None:
 
 
 def test_make_env_asks_the_world_for_its_episode_length_and_curriculum() -> None:
-    """The world's registered facts, where the trainer matched substrings of world ids."""
-    assert world_info(GRID).episode_kwargs(7) == {"horizon": 7}
-    assert world_info("grid").curriculum_radii == (1.0, 15.0)
+    """The world's declared facts, where the trainer matched substrings of world ids."""
+    assert get_world(GRID).definition.episode_steps_kwarg == "horizon"
+    assert get_world("grid").definition.training.curriculum_radii == (1.0, 15.0)
     for plates in ("skillbank/Plates-v0", "skillbank/PlatesEE-v0"):
-        assert world_info(plates).episode_kwargs(7) == {"episode_steps": 7}
-        assert world_info(plates).curriculum_radii == (0.1, 0.6)
+        assert get_world(plates).definition.episode_steps_kwarg == "episode_steps"
+        assert get_world(plates).definition.training.curriculum_radii == (0.1, 0.6)
     _, _, fspa = build_fspa(GRID, "F r")
     env = make_env(GRID, fspa, DQNConfig(horizon=9, curriculum=True), training=False)
     assert env.unwrapped.horizon == 9  # type: ignore[attr-defined]
