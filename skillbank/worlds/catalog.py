@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
+import importlib.util
 import importlib.resources
 import logging
 import os
@@ -193,14 +194,27 @@ def _register_with_gymnasium(world: World) -> None:
 # ---- the sources ------------------------------------------------------------------------------
 
 
+def _installed(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):
+        return False
+
+
 def builtin_worlds() -> list[World]:
-    """The worlds shipped with skillbank."""
+    """The worlds shipped with skillbank whose packages are installed (the panda-gym world
+    only with ``skillbank[panda]``)."""
     folder = importlib.resources.files("skillbank.worlds") / "builtin"
     out = []
     for item in sorted(folder.iterdir(), key=lambda p: p.name):
         if item.name.endswith(".toml"):
             with importlib.resources.as_file(item) as path:
-                out.append(World(load_world_file(path), "built-in"))
+                definition = load_world_file(path)
+            missing = [m for m in definition.imports if not _installed(m)]
+            if missing:
+                logger.debug("built-in world %s needs %s: not installed", definition.id, missing)
+                continue
+            out.append(World(definition, "built-in"))
     return out
 
 
