@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
-import importlib.util
 import importlib.resources
+import importlib.util
 import logging
 import os
 import threading

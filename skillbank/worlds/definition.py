@@ -22,6 +22,7 @@ from typing import Any, Literal
 
 from skillbank.errors import SkillbankError, WorldDefinitionError, close_matches
 from skillbank.spec import StateSignature
+from skillbank.worlds.lines import line_in_file
 
 Termination = Literal["ignore", "end"]
 #: ``namespace/Name-vN`` (Gymnasium's id grammar with the namespace required).
@@ -158,8 +159,11 @@ class WorldDefinition:
             raise self.error(str(exc), key=_key_of(str(exc))) from None
 
     def error(self, message: str, key: str = "") -> WorldDefinitionError:
-        """A :class:`WorldDefinitionError` about this definition (its origin and ``key``)."""
-        return WorldDefinitionError(message, origin=self.origin, key=key)
+        """A :class:`WorldDefinitionError` about this definition (its origin, ``key`` and,
+        for a world file, the key's line)."""
+        return WorldDefinitionError(
+            message, origin=self.origin, key=key, line=line_in_file(self.origin, key)
+        )
 
     def to_json(self) -> dict[str, Any]:
         """The canonical, JSON-safe form (what the registry stores and ``world show`` prints)."""
@@ -234,8 +238,10 @@ class WorldDefinition:
 
 
 def _key_of(message: str) -> str:
-    match = re.search(r"(?:field|predicate) '([^']+)'", message)
-    return match.group(1) if match else ""
+    match = re.search(r"(field|predicate) '([^']+)'", message)
+    if not match:
+        return ""
+    return f"{'fields' if match.group(1) == 'field' else 'predicates'}.{match.group(2)}"
 
 
 def _plain(value: Any) -> Any:

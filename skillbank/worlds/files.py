@@ -8,34 +8,9 @@ from pathlib import Path
 
 from skillbank.errors import WorldDefinitionError
 from skillbank.worlds.definition import WorldDefinition
+from skillbank.worlds.lines import line_of
 
 _TOML_LINE = re.compile(r"\(at line (\d+), column (\d+)\)")
-
-
-def _line_of(text: str, key: str) -> int:
-    """The line where dotted ``key`` is written (0 when it cannot be found)."""
-    if not key:
-        return 0
-    parts = key.split(".")
-    section, name = (parts[0], parts[-1]) if len(parts) > 1 else ("", parts[0])
-    current = ""
-    section_line = 0
-    for number, line in enumerate(text.splitlines(), start=1):
-        stripped = line.strip()
-        header = re.match(r"^\[([^\[\]]+)\]", stripped)
-        if header:
-            current = header.group(1).strip()
-            if current == section:
-                section_line = number
-            continue
-        if current == section and re.match(rf'^"?{re.escape(name)}"?\s*=', stripped):
-            return number
-        if not section and current == "" and re.match(rf"^{re.escape(name)}\s*=", stripped):
-            return number
-        # inline tables: `kwargs = { name = ... }` on the section's key line
-        if section and current == "" and re.match(rf"^{re.escape(section)}\s*=", stripped):
-            return number
-    return section_line
 
 
 def load_world_file(path: str | Path) -> WorldDefinition:
@@ -61,7 +36,7 @@ def load_world_file(path: str | Path) -> WorldDefinition:
     except WorldDefinitionError as exc:
         key = str(exc.details.get("key", ""))
         raise WorldDefinitionError(
-            exc.reason, origin=origin, key=key, line=_line_of(text, key)
+            exc.reason, origin=origin, key=key, line=line_of(text, key)
         ) from None
 
 
