@@ -125,6 +125,30 @@ class ObservationLayout:
         pieces.append(self._extra)
         return np.concatenate(pieces)
 
+    def states(
+        self, obs: Any, labels: LabelFunction | None = None
+    ) -> tuple[NDArray[np.float64], bool]:
+        """State vectors ``(n, dim)`` of one observation or a batch, and whether it was one.
+
+        A batch is a list of observations, or what a vector env returns: a Box's ``(n, ...)``
+        array, a Dict of ``(n, ...)`` arrays, an array of ``n`` Discrete indices.
+        """
+        if isinstance(obs, list | tuple):
+            return np.stack([self.state(o, labels) for o in obs]), False
+        if self.kind == "dict" and isinstance(obs, Mapping):
+            first, width = self.keys[0]
+            n = np.asarray(obs[first]).size // max(width, 1) if first in obs else 1
+            if n <= 1:
+                return self.state(obs, labels)[None, :], True
+            entries = [{k: np.asarray(obs[k])[i] for k, _ in self.keys} for i in range(n)]
+            return np.stack([self.state(e, labels) for e in entries]), False
+        array = np.asarray(obs)
+        one = array.ndim == 0 if self.kind == "discrete" else array.size == self.size
+        if one:
+            return self.state(array, labels)[None, :], True
+        rows = array.reshape(len(array), -1) if self.kind == "box" else array.reshape(-1)
+        return np.stack([self.state(r, labels) for r in rows]), False
+
     def grid_states(self) -> NDArray[np.float64] | None:
         """Every state vector of a Discrete world, row ``i`` for index ``i`` (``None`` for
         other kinds or with labels, whose values the layout cannot know)."""

@@ -21,6 +21,7 @@ from safetensors.numpy import save as save_safetensors
 from skillbank.acceptance import Acceptance
 from skillbank.automata.fspa import FSPA
 from skillbank.errors import ArtifactError
+from skillbank.layout import box_layout
 from skillbank.runtime.gpi import GPIConfig
 from skillbank.runtime.policy import MANIFEST, POLICY_KIND, POLICY_SCHEMA_VERSION
 from skillbank.skills.actors import Actor
@@ -119,9 +120,14 @@ def policy_bundle_bytes(
     actor: Actor | None = None,
     gpi: GPIConfig | None = None,
     record: dict[str, Any] | None = None,
+    observation_layout: dict[str, Any] | None = None,
 ) -> bytes:
     """The zip bytes of a composed-policy bundle: greedy (no ``actor``, no ``gpi``), an
-    extracted ``actor``, or zero-shot ``gpi`` over the components' critics and actors."""
+    extracted ``actor``, or zero-shot ``gpi`` over the components' critics and actors.
+
+    ``observation_layout`` (:meth:`skillbank.layout.ObservationLayout.to_json`) says how the
+    world's own observation becomes the state vector; a policy takes the env's observation as
+    the env returns it. Without one, the observation is the state vector (a flat Box)."""
     if actor is not None and gpi is not None:
         raise ArtifactError("a policy is an extracted actor or a zero-shot search, not both")
     signature = components[0].fspa.signature
@@ -166,6 +172,7 @@ def policy_bundle_bytes(
         "world_id": world_id,
         "signature": signature.to_dict(),
         "obs_dim": signature.dim,
+        "observation_layout": observation_layout or box_layout(signature.dim).to_json(),
         "action_space": action_space,
         "atoms": atoms,
         "components": described,
@@ -205,4 +212,11 @@ def skill_policy_bytes(bundle: Any, version: int = 0) -> bytes:
         components=[PolicyComponent(name, version, skill.fspa, skill.critic)],
         actor=skill.actor,
         record={"skill": name, "version": version, "training": skill.record.to_dict()},
+        observation_layout=skill_layout(skill),
     )
+
+
+def skill_layout(skill: Any) -> dict[str, Any] | None:
+    """The observation layout a skill was trained with (``None``: a flat Box)."""
+    layout = getattr(skill, "observation_layout", None)
+    return dict(layout) if isinstance(layout, dict) else None

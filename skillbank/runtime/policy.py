@@ -30,7 +30,8 @@ import torch
 from numpy.typing import NDArray
 
 from skillbank.bounds import check_json_depth
-from skillbank.errors import ArtifactError, ShapeError
+from skillbank.errors import ArtifactError, ShapeError, WorldError
+from skillbank.layout import LabelFunction, ObservationLayout, box_layout
 from skillbank.methods import check_method
 from skillbank.runtime.automaton import ComponentTable, ProductTracker
 from skillbank.runtime.combine import combine_values
@@ -125,11 +126,19 @@ class ComposedPolicy:
     """A composed policy that tracks its product automaton from observations.
 
     Call :meth:`reset` with the first observation (the automaton reads ``s_0``), then
-    :meth:`act` with every observation, the first included. Observations are one state
-    ``(dim,)`` or a batch ``(n, dim)``; actions come back in the same form.
+    :meth:`act` with every observation, the first included. Observations are the world's
+    own, as its env returns them (a Box's array, a Dict, a Discrete index: the manifest's
+    ``observation_layout`` turns them into state vectors), one or a batch; actions come back
+    in the same form. A world whose predicates come partly from a label function needs that
+    function (``labels``): a policy never imports code named in its bundle.
     """
 
-    def __init__(self, manifest: dict[str, Any], files: dict[str, bytes]) -> None:
+    def __init__(
+        self,
+        manifest: dict[str, Any],
+        files: dict[str, bytes],
+        labels: LabelFunction | None = None,
+    ) -> None:
         self.manifest = manifest
         try:
             self.method = str(manifest["method"])
@@ -137,11 +146,26 @@ class ComposedPolicy:
             self.obs_dim = int(manifest["obs_dim"])
             self.policy_type = str(manifest["policy"]["type"])
             self.atom_trees: dict[str, Any] = dict(manifest["atoms"])
+            layout = manifest.get("observation_layout")
+            self.layout = (
+                box_layout(self.obs_dim) if layout is None else ObservationLayout.from_json(layout)
+            )
             components = manifest["components"]
             tables = [ComponentTable.from_fspa_json(c["fspa"]) for c in components]
         except (KeyError, TypeError, ValueError) as exc:
             raise ArtifactError(f"malformed policy manifest: {exc}") from None
         check_method(self.method, ArtifactError)
+        if self.layout.dim != self.obs_dim:
+            raise ArtifactError(
+                f"the observation layout gives {self.layout.dim} values, the policy reads "
+                f"{self.obs_dim}"
+            )
+        if self.layout.labels and labels is None:
+            raise ArtifactError(
+                f"this policy's world decides the predicates {list(self.layout.labels)} with a "
+                "label function: pass it, load_policy(path, labels=function)"
+            )
+        self.labels = labels
         missing = {a for t in tables for a in t.atoms} - set(self.atom_trees)
         if missing:
             raise ArtifactError(f"policy manifest has no predicate tree for {sorted(missing)}")
@@ -189,12 +213,35 @@ class ComposedPolicy:
 
     # -- automaton ------------------------------------------------------------------------
     def _states(self, obs: Any) -> NDArray[np.float64]:
+        if isinstance(obs, _States):
+            return obs.array
+        if not self.layout.passthrough and not self._is_state_vector(obs):
+            try:
+                return self.layout.states(obs, self.labels)[0]
+            except WorldError as exc:
+                raise ShapeError(f"not an observation of this policy's world: {exc}") from None
         array = np.asarray(obs, dtype=np.float64)
         single = array.ndim == 1
         array = array[None, :] if single else array
         if array.ndim != 2 or array.shape[1] != self.obs_dim:
             raise ShapeError(f"observations must be ({self.obs_dim},) or (n, {self.obs_dim})")
         return array
+
+    def _is_state_vector(self, obs: Any) -> bool:
+        """Whether ``obs`` already is state vectors (what ``gymnasium.make(world_id)``
+        returns: floats, ``dim`` of them), not the world's own observations."""
+        return (
+            isinstance(obs, np.ndarray)
+            and np.issubdtype(obs.dtype, np.floating)
+            and obs.ndim in (1, 2)
+            and obs.shape[-1] == self.obs_dim
+            and (self.layout.kind != "box" or self.layout.size != self.obs_dim)
+        )
+
+    def _is_single(self, obs: Any) -> bool:
+        if self.layout.passthrough or self._is_state_vector(obs):
+            return bool(np.asarray(obs).ndim == 1)
+        return self.layout.states(obs, self.labels)[1]
 
     def _read(self, states: NDArray[np.float64]) -> None:
         if len(states) != len(self._qs):
@@ -205,7 +252,7 @@ class ComposedPolicy:
     def reset(self, obs: Any) -> None:
         """Start new episodes: the automata read the first observation."""
         states = self._states(obs)
-        self._single = np.asarray(obs).ndim == 1
+        self._single = self._is_single(obs)
         self._qs = np.tile(np.array(self.tracker.initial(), dtype=np.int64), (len(states), 1))
         self._read(states)
         self._fresh = True
@@ -287,12 +334,13 @@ class ComposedPolicy:
 
     def act(self, obs: Any) -> Any:
         """The action for each observation (the automata first read it, after the first)."""
-        states = self._states(obs)
+        states = _States(self._states(obs))
         if not self._fresh:
-            self._read(states)
+            self._read(states.array)
         self._fresh = False
         if self.actor is not None:
-            x = np.concatenate([states.astype(np.float32), self.tracker.encode(self._qs)], 1)
+            codes = self.tracker.encode(self._qs)
+            x = np.concatenate([states.array.astype(np.float32), codes], 1)
             with torch.no_grad():
                 actions: NDArray[Any] = self.actor.torch_act(torch.from_numpy(x)).numpy()
         elif self.gpi is not None:
@@ -302,7 +350,20 @@ class ComposedPolicy:
         return actions[0] if self._single else actions
 
 
-def load_policy(source: str | Path | bytes) -> ComposedPolicy:
-    """Load and verify a composed-policy bundle (zip path, zip bytes or directory)."""
+class _States:
+    """State vectors already made from observations (so they are not converted twice)."""
+
+    __slots__ = ("array",)
+
+    def __init__(self, array: NDArray[np.float64]) -> None:
+        self.array = array
+
+
+def load_policy(source: str | Path | bytes, labels: LabelFunction | None = None) -> ComposedPolicy:
+    """Load and verify a composed-policy bundle (zip path, zip bytes or directory).
+
+    :param labels: the world's label function, when its predicates need one (the policy
+        refuses to load without it, naming the predicates).
+    """
     files = read_policy_files(source)
-    return ComposedPolicy(_manifest(files), files)
+    return ComposedPolicy(_manifest(files), files, labels)

@@ -238,7 +238,7 @@ def _definitions_of(obj: Any, origin: str) -> list[WorldDefinition]:
 
 def entry_point_worlds() -> list[World]:
     """The worlds installed packages declare in the ``skillbank.worlds`` entry-point group."""
-    out = []
+    out: list[World] = []
     for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
         origin = f"entry point {ep.name} ({ep.value})"
         try:
