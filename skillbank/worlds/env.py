@@ -135,6 +135,9 @@ class WorldEnv(gym.Env[NDArray[Any], Any]):
         self._passthrough = self.layout.passthrough
         self._end = definition.termination == "end"
         self._discrete = self.layout.kind == "discrete"
+        states = self.layout.grid_states() if self._discrete else None
+        # a finite world's state vectors, made once (a step then only copies one row)
+        self._grid_table = None if states is None else states.astype(np.float32)
         self._t = 0
         self._model: TabularModel | None = None
         self._reset_fn: Callable[..., Any] | None = None
@@ -194,6 +197,8 @@ class WorldEnv(gym.Env[NDArray[Any], Any]):
     def _state(self, obs: Any) -> NDArray[Any]:
         if self._passthrough:
             return np.asarray(obs)
+        if self._grid_table is not None:
+            return self._grid_table[int(obs)].copy()
         return self.layout.state(obs, self._labels).astype(np.float32)
 
     def reset(
