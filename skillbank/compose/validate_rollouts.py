@@ -24,6 +24,7 @@ from skillbank.acceptance import Acceptance
 from skillbank.runtime import ComposedPolicy, load_policy
 from skillbank.sim.models import world_horizon
 from skillbank.spec import StateSignature, parse, robustness
+from skillbank.worlds import make_world
 
 
 @dataclass
@@ -97,7 +98,9 @@ def rollout_chunk(
     manifest = policy.manifest
     signature = StateSignature.from_dict(manifest["signature"])
     formula = parse(composed_formula(manifest), signature)
-    envs = [gym.make(manifest["world_id"]) for _ in range(min(n_envs, len(seeds)))]
+    envs: list[gym.Env[Any, Any]] = [
+        make_world(manifest["world_id"]) for _ in range(min(n_envs, len(seeds)))
+    ]
     try:
         horizon = world_horizon(envs[0])
         out: list[EpisodeSummary] = []

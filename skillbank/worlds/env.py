@@ -198,7 +198,8 @@ class WorldEnv(gym.Env[NDArray[Any], Any]):
         if self._passthrough:
             return np.asarray(obs)
         if self._grid_table is not None:
-            return self._grid_table[int(obs)].copy()
+            row: NDArray[np.float32] = self._grid_table[int(obs)].copy()
+            return row
         return self.layout.state(obs, self._labels).astype(np.float32)
 
     def reset(
