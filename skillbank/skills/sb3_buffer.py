@@ -6,6 +6,7 @@ build_model`), as SB3 wires its own buffers. Importing this module imports SB3.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterator, Sequence
 from typing import Any
 
@@ -17,6 +18,8 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from skillbank.errors import ConfigError
 from skillbank.sim.fspa_env import FSPAEnv
 from skillbank.sim.relabel import transitions_from
+
+logger = logging.getLogger(__name__)
 
 
 def fspa_env_of(env: gym.Env[Any, Any]) -> Any:
@@ -73,7 +76,12 @@ class CounterfactualReplayBuffer(ReplayBuffer):
         self.slices = fspa_env.goal_slices() if self.hindsight else None
         self.sources = [int(q) for q in fspa_env.automaton.non_terminal_states()]
         if self.hindsight and self.slices is None:
-            raise ConfigError("hindsight relabelling needs a world with goal fields")
+            # an optional capability: the aid is off where the world lacks it, and says so
+            logger.warning(
+                "world %s declares no goal fields: hindsight relabelling is off",
+                getattr(fspa_env.unwrapped, "world_id", "?"),
+            )
+            self.hindsight = 0
         self.rng = np.random.default_rng(seed)
         self.batched = bool(batched) and not self.optimize_memory_usage
         self.observed = np.zeros(self.buffer_size, dtype=bool)

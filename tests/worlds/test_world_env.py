@@ -184,3 +184,29 @@ def test_unknown_worlds_name_close_matches_and_how_to_add_one() -> None:
         get_world("skillbank/GridWorld-v1")
     assert "did you mean 'skillbank/GridWorld-v0'" in str(info.value)
     assert "SKILLBANK_WORLD_PATH" in str(info.value)
+
+
+def test_an_aid_the_world_cannot_support_is_switched_off_and_said(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """Hindsight needs goal fields and the reverse curriculum a reset to chosen states: on a
+    world without them training goes on without the aid, and the log says which is off."""
+    from skillbank.skills.config import SACConfig
+    from skillbank.skills.skill import train_skill
+
+    world = get_world(WorldDefinition.from_mapping({**POINT, "id": "test/NoAids-v0"}))
+    config = SACConfig(
+        budget=64,
+        learning_starts=32,
+        horizon=6,
+        net_arch=(16,),
+        batch_size=16,
+        eval_episodes=2,
+        hindsight=2,
+        curriculum=True,
+    )
+    with caplog.at_level("WARNING"):
+        skill = train_skill(world.id, "F near_a", config)
+    assert skill.world_id == "test/NoAids-v0"
+    assert "declares no goal fields: hindsight relabelling is off" in caplog.text
+    assert "reverse curriculum is off" in caplog.text
