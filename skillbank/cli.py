@@ -9,7 +9,11 @@ Other modules add commands by being listed in :data:`COMMAND_MODULES`: each expo
 Errors are printed as one line on stderr with a non-zero exit status, never a traceback;
 pydantic's validation errors as ``field: message``
 (:func:`skillbank.errors.format_validation_error`).
-Every parser is a :class:`Parser`, whose help shows each option's default. Commands that open
+Every parser is a :class:`Parser`, whose help shows each option's default. Wherever a command
+takes a world (``args.world``: ``train WORLD``, ``--world``), an existing ``*.toml`` path is a
+world file and anything else a world id or alias (:func:`resolve_world_argument`, run before
+the command): a local command gets the file's world id, its world added to this process's
+catalog; a command that talks to a server refuses the file, saying why. Commands that open
 the registry database directly use :func:`open_registry`: it says on stderr which database it
 opened and brings it to the schema the server needs.
 """
@@ -31,7 +35,12 @@ from skillbank.errors import ConfigError, DatabaseError, SkillbankError, format_
 logger = logging.getLogger(__name__)
 
 #: Modules contributing commands (``register(groups)``), imported when the parser is built.
-COMMAND_MODULES: list[str] = ["skillbank.cli_skills", "skillbank.cli_compose", "skillbank.cli_zoo"]
+COMMAND_MODULES: list[str] = [
+    "skillbank.cli_skills",
+    "skillbank.cli_compose",
+    "skillbank.cli_zoo",
+    "skillbank.cli_worlds",
+]
 
 Groups = dict[str, "argparse._SubParsersAction[argparse.ArgumentParser]"]
 DEFAULT_URL = "http://127.0.0.1:8000"
@@ -128,6 +137,9 @@ environment:
   SKILLBANK_DATABASE_URL  the database that serve, worker, db and token open directly;
                           --database-url overrides it (default {database},
                           a file in the current directory)
+  SKILLBANK_WORLD_PATH    world files (or directories of them, separated by :) this process
+                          knows beside the built-in worlds; a command taking a world also
+                          takes a world file's path (local commands only)
   SKILLBANK_<SETTING>     any other setting of skillbank.config.Settings (e.g. SKILLBANK_PORT)
 """
 
@@ -564,6 +576,12 @@ def _register_skill(groups: Groups) -> None:
     )
     p = skill_sub.add_parser("register", help="upload a bundle (zip or directory)")
     p.add_argument("path", help="the bundle: a .zip file or a directory")
+    p.add_argument(
+        "--accept-world-mismatch",
+        action="store_true",
+        help="register it even if it was trained in another definition of its world than the "
+        "server's (recorded as a warning on the version)",
+    )
     p = skill_sub.add_parser("list", help="list skills")
     p.add_argument("--world", help="only skills of this world id")
     p.add_argument("--predicate", help="only skills whose spec uses this predicate")
@@ -645,6 +663,49 @@ def error_message(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {_one_line(str(exc))}"
 
 
+def talks_to_server(args: argparse.Namespace) -> bool:
+    """Whether the command parsed into ``args`` talks to a registry server: it says so with
+    ``remote``, else it has the client options (``--url``)."""
+    remote = getattr(args, "remote", None)
+    return bool(remote) if remote is not None else hasattr(args, "url")
+
+
+def resolve_world_argument(args: argparse.Namespace) -> None:
+    """Read ``args.world`` by the CLI's rule: an existing ``*.toml`` path is a world file,
+    anything else a world id or alias (left for the command to resolve).
+
+    A local command gets the file's world id in ``args.world`` (the world is added to this
+    process's catalog, so training and validation find it by id). A command that talks to a
+    server refuses the file (:class:`~skillbank.errors.WorldError`): the server takes worlds
+    only from its own configuration. A ``*.toml`` name that is no file is refused too: no
+    world id ends in ``.toml``.
+    """
+    name = getattr(args, "world", None)
+    if not isinstance(name, str) or not name.endswith(".toml"):
+        return
+    if not Path(name).is_file():
+        raise ConfigError(f"world {name!r}: there is no world file {Path(name).resolve()}")
+    from skillbank.worlds import get_world, resolve_world
+
+    if not talks_to_server(args):
+        args.world = get_world(name, files=True).id
+        return
+    from skillbank.errors import WorldError
+
+    try:
+        resolve_world(name, files=False)  # refuses the file, saying why
+        reason = f"{name!r} is a world file, which is local"
+    except WorldError as exc:
+        reason = exc.message
+    url = getattr(args, "url", None) or "the server"
+    raise WorldError(
+        f"{reason}. This command asks the registry at {url}, which takes worlds only from its "
+        f"own configuration: give the id of a world it knows (GET {API_PATH}/worlds lists "
+        "them), or ask its operator to add the file to SKILLBANK_WORLD_PATH",
+        world_id=name,
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``skillbank``; returns the exit status."""
     parser = build_parser()
@@ -654,6 +715,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
     )
     try:
+        resolve_world_argument(args)
         status: int = args.func(args)
         return status
     except KeyboardInterrupt:

@@ -274,7 +274,7 @@ def _solve(
         a.astype(np.int64),
         aug.reward[q, s2].astype(np.float32),
         aug.cell_obs[s2],
-        aug.terminal[q2],
+        aug.stops[q, s2],  # terminal automaton states and the model's end cells
         q.astype(np.int64),
         q2.astype(np.int64),
     )
