@@ -21,10 +21,10 @@ from numpy.typing import NDArray
 
 import skillbank.sim  # noqa: F401  (registers the worlds)
 from skillbank.acceptance import Acceptance
-from skillbank.runtime import ComposedPolicy, load_policy
+from skillbank.runtime import ComposedPolicy, load_policy, policy_manifest
 from skillbank.sim.models import world_horizon
 from skillbank.spec import StateSignature, parse, robustness
-from skillbank.worlds import make_world
+from skillbank.worlds import get_world, make_world
 
 
 @dataclass
@@ -94,7 +94,8 @@ def rollout_chunk(
     policy_zip: bytes, seeds: list[int], n_envs: int, keep: int
 ) -> list[EpisodeSummary]:
     """Roll out the episodes of ``seeds`` (a process or Ray task runs this on its own)."""
-    policy = load_policy(policy_zip)
+    world = get_world(str(policy_manifest(policy_zip)["world_id"]))
+    policy = load_policy(policy_zip, labels=world.label_function())
     manifest = policy.manifest
     signature = StateSignature.from_dict(manifest["signature"])
     formula = parse(composed_formula(manifest), signature)

@@ -14,6 +14,11 @@ Nothing here imports the rest of skillbank's stack (no parser, database, web fra
 simulator or RL library); a test loads a bundle with those imports blocked.
 """
 
-from skillbank.runtime.policy import POLICY_SCHEMA_VERSION, ComposedPolicy, load_policy
+from skillbank.runtime.policy import (
+    POLICY_SCHEMA_VERSION,
+    ComposedPolicy,
+    load_policy,
+    policy_manifest,
+)
 
-__all__ = ["POLICY_SCHEMA_VERSION", "ComposedPolicy", "load_policy"]
+__all__ = ["POLICY_SCHEMA_VERSION", "ComposedPolicy", "load_policy", "policy_manifest"]

@@ -359,6 +359,11 @@ class _States:
         self.array = array
 
 
+def policy_manifest(source: str | Path | bytes) -> dict[str, Any]:
+    """A policy bundle's verified manifest, without loading its weights."""
+    return _manifest(read_policy_files(source))
+
+
 def load_policy(source: str | Path | bytes, labels: LabelFunction | None = None) -> ComposedPolicy:
     """Load and verify a composed-policy bundle (zip path, zip bytes or directory).
 

@@ -31,7 +31,7 @@ import gymnasium as gym
 from skillbank.errors import WorldDefinitionError, WorldError, close_matches
 from skillbank.spec import StateSignature
 from skillbank.worlds.definition import WorldDefinition
-from skillbank.worlds.env import WorldEnv, make_inner_env
+from skillbank.worlds.env import WorldEnv, import_named, make_inner_env
 from skillbank.worlds.files import load_world_file, world_files
 from skillbank.worlds.spaces import layout_of
 from skillbank.worlds.versions import package_versions
@@ -93,6 +93,13 @@ class World:
             "goal_relabelling": bool(d.training.goal_fields and d.training.achieved_field),
             "label_function": bool(d.labels_function),
         }
+
+    def label_function(self) -> Any:
+        """The world's label function (``None`` without one): code an operator configured,
+        imported here, for the runtime of policies this process validates."""
+        if not self.definition.labels_function:
+            return None
+        return import_named(self.definition.labels_function, "labels.function")
 
     def make(self, episode_steps: int | None = None, **kwargs: Any) -> WorldEnv:
         """A new env of this world (the world layer's own, without Gymnasium's wrappers)."""

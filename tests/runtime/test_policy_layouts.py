@@ -122,3 +122,25 @@ def test_a_policy_whose_world_has_labels_needs_the_function(tmp_path: Path) -> N
 def _mlp_critic(fspa: Any, obs_dim: int) -> MLPQCritic:
     torch.manual_seed(0)
     return MLPQCritic(obs_dim, int(fspa.encoding_dim), 2, [16])
+
+
+def test_validation_gives_a_label_world_s_policy_its_function_from_the_catalog(
+    tmp_path: Path,
+) -> None:
+    """The server validates policies of worlds with label functions: the function comes from
+    the world its operator configured, never from the policy's bundle."""
+    from skillbank.compose.validate_rollouts import rollout_chunk
+    from skillbank.worlds import get_world
+
+    doc = {
+        **POINT,
+        "id": "test/LabelledPoint-v0",
+        "labels": {"function": "world_envs:door_labels", "predicates": ["door"]},
+    }
+    world = get_world(WorldDefinition.from_mapping(doc))
+    from world_envs import door_labels
+
+    _policy(tmp_path, world, "F door", lambda f: _mlp_critic(f, 8), door_labels)
+    episodes = rollout_chunk((tmp_path / "policy.zip").read_bytes(), [0, 1, 2], 3, keep=1)
+    assert [e.seed for e in episodes] == [0, 1, 2]
+    assert all(e.length >= 1 for e in episodes)
