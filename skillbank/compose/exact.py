@@ -1,4 +1,4 @@
-"""Exact composition on a world with a known model (the grid world).
+"""Exact composition on a world with a known model (the grid world, a toy-text MDP).
 
 Value iteration on the product MDP gives the optimal policy of the composed task; the composed
 greedy policy is evaluated exactly on the same model. The difference is the composition's
@@ -23,6 +23,7 @@ from skillbank.skills.exact import (
     augment,
     greedy_policy,
     greedy_policy_of,
+    start_distribution,
     success_probabilities,
     value_iteration,
 )
@@ -32,9 +33,10 @@ from skillbank.skills.exact import (
 class ExactReport:
     """Exact figures of a policy against the optimum of the same augmented MDP.
 
-    ``success`` / ``optimal_success``: probability of acceptance within ``horizon`` steps from a
-    uniformly random cell. ``value`` / ``optimal_value``: expected discounted return
-    ``E[V(s_0, q_0)]`` under the product reward. ``gap = optimal - policy`` for each.
+    ``success`` / ``optimal_success``: probability of acceptance within ``horizon`` steps from
+    the model's initial distribution (uniformly random cells where it has none). ``value`` /
+    ``optimal_value``: expected discounted return ``E[V(s_0, q_0)]`` under the product reward.
+    ``gap = optimal - policy`` for each.
     ``success_short`` / ``optimal_success_short``: the same within ``short_horizon`` steps,
     where speed shows (within the world's long horizon nearly every policy succeeds).
     """
@@ -84,10 +86,13 @@ def policy_values(
 
 
 def start_value(aug: AugmentedModel, values: NDArray[Any]) -> float:
-    """``E[V(s_0, q_0)]`` for ``s_0`` uniform over cells and ``q_0 = step(q_init, s_0)``."""
+    """``E[V(s_0, q_0)]`` for ``s_0`` from the model's initial distribution (uniform over cells
+    where it has none) and ``q_0 = step(q_init, s_0)``."""
     q0 = aug.initial_q
     start = np.where(aug.terminal[q0], 0.0, values[np.arange(aug.n_cells), q0])
-    return float(start.mean())
+    if aug.initial is None:
+        return float(start.mean())
+    return float(start_distribution(aug) @ start)
 
 
 def _probability(p: float) -> float:

@@ -1,8 +1,10 @@
 """The exact part of a validation: a greedy policy's success probability on a world's model.
 
-On a world with an exact model (the grid world) the policy's greedy action in every
-(cell, product state) is tabulated and the probability that the product automaton accepts
-within the world's horizon is computed on the augmented model, with no sampling error.
+On a world with an exact model (the grid world, a toy-text MDP) the policy's greedy action in
+every (cell, product state) is tabulated and the probability that the product automaton
+accepts within the world's horizon is computed on the augmented model, with no sampling
+error: from the model's own start distribution (uniform over cells where it has none), an
+episode ending where the model's end cells end it.
 """
 
 from __future__ import annotations

@@ -1,9 +1,17 @@
-"""Exact solutions of the FSPA-augmented MDP on a world with a known model (the grid world).
+"""Exact solutions of the FSPA-augmented MDP on a world with a known model.
 
 The augmented state is ``(s, q)`` (theory sec 3). From ``(s, q)`` under action ``a`` the world
 moves to ``s' ~ P(. | s, a)``, the automaton to ``q' = step(q, s')`` and the reward is
 ``r(q, s') = 1(rho(s', D(q)) > 0)`` (or the dense / penalised variants of the automaton's
 ``reward``). Terminal automaton states (final or trap) are absorbing with value 0.
+
+A model may also carry where episodes start and where they end (a toy-text world's, see
+:class:`skillbank.worlds.tabular.TabularModel`): ``initial``, a distribution over cells that
+``s_0`` is drawn from (without it, uniform over cells: the grid world), and ``ends``, the cells
+whose entering ends the episode (``termination = "end"``): the automaton reads such a cell,
+and then the episode is over, accepted iff the automaton's state then is accepting. A
+transition into an end cell is treated like one into a terminal automaton state: its reward is
+paid and nothing follows it.
 
 Everything here works for any automaton with the FSPA stepping/reward API, products included,
 by tabulating ``next_q[q, s']`` and ``r[q, s']`` once over every cell.
@@ -37,6 +45,21 @@ class GridModelLike(Protocol):
         ...
 
 
+def model_starts_and_ends(
+    model: GridModelLike,
+) -> tuple[NDArray[np.float64] | None, NDArray[np.bool_] | None]:
+    """A model's ``initial`` distribution over cells and its ``ends`` cells, where it has them
+    (``None`` each where it has not: uniform starts, no cell ends an episode)."""
+    initial, ends = getattr(model, "initial", None), getattr(model, "ends", None)
+    n_cells = int(np.asarray(model.P).shape[0])
+    if ends is not None and np.shape(ends) != (n_cells,):
+        raise ShapeError(f"the model's ends must be a mask over {n_cells} cells")
+    return (
+        None if initial is None else np.asarray(initial, dtype=np.float64),
+        None if ends is None else np.asarray(ends, dtype=np.bool_),
+    )
+
+
 @dataclass(frozen=True)
 class AugmentedModel:
     """The augmented MDP tabulated over cells and automaton states.
@@ -44,7 +67,9 @@ class AugmentedModel:
     ``P[s, a, s']`` the world's transitions; ``next_q[q, s']`` the automaton's step on reading
     cell ``s'``; ``reward[q, s']`` the reward of that transition; ``terminal[q]``,
     ``accepting[q]`` flags; ``initial_q[s]`` the automaton state after reading ``s_0 = s``;
-    ``cell_obs[s]`` the world observation of cell ``s``.
+    ``cell_obs[s]`` the world observation of cell ``s``; ``initial[s]`` the distribution of
+    ``s_0`` (``None``: uniform) and ``ends[s']`` the cells whose entering ends the episode
+    (``None``: none).
     """
 
     P: NDArray[np.float64]
@@ -54,6 +79,8 @@ class AugmentedModel:
     terminal: NDArray[np.bool_]
     accepting: NDArray[np.bool_]
     initial_q: NDArray[np.int64]
+    initial: NDArray[np.float64] | None = None
+    ends: NDArray[np.bool_] | None = None
 
     @property
     def n_cells(self) -> int:
@@ -75,10 +102,19 @@ class AugmentedModel:
         """The nonzero entries of ``P`` (computed on first use)."""
         return Successors.of(self.P)
 
+    @cached_property
+    def stops(self) -> NDArray[np.bool_]:
+        """``stops[q, s']``: the episode is over after reading ``s'`` in ``q`` (the automaton
+        state ``q' = next_q[q, s']`` is terminal, or ``s'`` is an end cell)."""
+        stops = self.terminal[self.next_q]
+        if self.ends is not None:
+            stops = stops | self.ends[None, :]
+        return np.asarray(stops, dtype=np.bool_)
+
     def continuation(self, values: NDArray[np.float64], discount: float) -> NDArray[np.float64]:
-        """``W[q, s'] = r(q, s') + discount * (1 - terminal(q')) * V(s', q')``."""
+        """``W[q, s'] = r(q, s') + discount * (1 - stops(q, s')) * V(s', q')``."""
         cells = np.arange(self.n_cells)[None, :]
-        v_next = values[cells, self.next_q] * ~self.terminal[self.next_q]
+        v_next = values[cells, self.next_q] * ~self.stops
         return self.reward + discount * v_next
 
 
@@ -152,7 +188,9 @@ def _is_accepting(automaton: Any, q: int) -> bool:
 def augment(
     model: GridModelLike, automaton: Any, reward_mode: str = "indicator", step_penalty: float = 0.0
 ) -> AugmentedModel:
-    """Tabulate the automaton over every cell and every (reachable) automaton state."""
+    """Tabulate the automaton over every cell and every (reachable) automaton state (with the
+    model's ``initial`` and ``ends`` where it has them, :func:`model_starts_and_ends`)."""
+    initial, ends = model_starts_and_ends(model)
     cells = np.asarray(model.cell_obs, dtype=np.float64)
     n_cells = len(cells)
     initial_q = np.asarray(
@@ -192,6 +230,8 @@ def augment(
         terminal=terminal,
         accepting=accepting,
         initial_q=initial_q,
+        initial=initial,
+        ends=ends,
     )
 
 
@@ -237,7 +277,11 @@ def greedy_policy(q_table: NDArray[Any]) -> NDArray[np.int64]:
     return np.asarray(np.argmax(q_table, axis=2), dtype=np.int64)
 
 
-def _initial_distribution(aug: AugmentedModel, initial: NDArray[Any] | None) -> NDArray[Any]:
+def start_distribution(aug: AugmentedModel, initial: NDArray[Any] | None = None) -> NDArray[Any]:
+    """The distribution of ``s_0``: ``initial`` when given, else the model's own, else uniform
+    over cells."""
+    if initial is None:
+        initial = aug.initial
     if initial is None:
         return np.full(aug.n_cells, 1.0 / aug.n_cells)
     dist = np.asarray(initial, dtype=np.float64)
@@ -261,8 +305,8 @@ def _success_values(
     """``V_0(s, q)``: probability of acceptance within ``horizon`` steps (policy or optimal).
 
     ``V_H(s, q) = accepting(q)``; ``V_t(s, q) = [max_a] sum_s' P(s, a, s') W_{t+1}(q, s')`` with
-    ``W(q, s') = accepting(q')`` when ``q'`` is terminal (the episode stops there), else
-    ``V_{t+1}(s', q')``.
+    ``W(q, s') = accepting(q')`` when the episode stops there (``q'`` terminal or ``s'`` an end
+    cell), else ``V_{t+1}(s', q')``.
     """
     return _success_values_at(aug, (horizon,), policy)[0]
 
@@ -275,7 +319,7 @@ def _success_values_at(
     once an iterate repeats the previous one exactly, so do all later ones)."""
     cells = np.arange(aug.n_cells)[None, :]
     values = np.tile(aug.accepting.astype(np.float64)[None, :], (aug.n_cells, 1))
-    term_next = aug.terminal[aug.next_q]
+    term_next = aug.stops
     acc_next = aug.accepting[aug.next_q].astype(np.float64)
     # expectations over each cell's few successors (:class:`Successors`)
     successors = aug.successors
@@ -298,7 +342,7 @@ def _success_values_at(
 
 
 def _start_value(aug: AugmentedModel, values: NDArray[Any], initial: NDArray[Any] | None) -> float:
-    dist = _initial_distribution(aug, initial)
+    dist = start_distribution(aug, initial)
     q0 = aug.initial_q
     start = np.where(aug.terminal[q0], aug.accepting[q0], values[np.arange(aug.n_cells), q0])
     return float(dist @ start)
@@ -309,8 +353,8 @@ def success_probability(
 ) -> float:
     """Exact ``P(accepted within horizon)`` of a deterministic policy ``pi[s, q]``.
 
-    ``s_0 ~ initial`` (uniform over cells by default), ``q_0 = step(q_init, s_0)``; by backward
-    dynamic programming over the horizon, no sampling.
+    ``s_0 ~ initial`` (by default the model's own, else uniform over cells),
+    ``q_0 = step(q_init, s_0)``; by backward dynamic programming over the horizon, no sampling.
     """
     return _start_value(aug, _success_values(aug, horizon, _check_policy(aug, policy)), initial)
 
@@ -347,10 +391,10 @@ def state_visitation(
 ) -> NDArray[np.float64]:
     """Expected number of visits to each ``(s, q)`` in ``horizon`` steps, by forward DP.
 
-    Terminal states count once on arrival (the episode stops there).
+    Terminal states and end cells count once on arrival (the episode stops there).
     """
     pol = _check_policy(aug, policy)
-    dist = _initial_distribution(aug, initial)
+    dist = start_distribution(aug, initial)
     mass = np.zeros((aug.n_cells, aug.n_q))
     np.add.at(mass, (np.arange(aug.n_cells), aug.initial_q), dist)
     visits = mass.copy()
@@ -364,6 +408,8 @@ def state_visitation(
             mass, (np.tile(np.arange(aug.n_cells), aug.n_q), aug.next_q.ravel()), moved.ravel()
         )
         visits += mass
+        if aug.ends is not None:
+            mass[aug.ends] = 0.0  # entered an end cell: counted, and the episode is over
     return visits
 
 

@@ -1,8 +1,9 @@
 """The training record's evaluation of a Stable-Baselines3 model.
 
 Two measures: the success rate of deterministic rollouts on the plain augmented env (any
-world), and, where the world has an exact model (the grid world), the exact success
-probability of the critic's greedy policy next to the optimal one.
+world), and, where the world has an exact model (the grid world, a toy-text MDP), the exact
+success probability of the critic's greedy policy next to the optimal one (from the model's
+own start distribution, with its end cells, :mod:`skillbank.skills.exact`).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from skillbank.errors import WorldError
 from skillbank.skills.critics import Critic
 from skillbank.skills.exact import (
     augment,
@@ -47,8 +49,11 @@ def exact_success(
     exact_model = getattr(env.unwrapped, "exact_model", None)
     if exact_model is None or not critic.discrete:
         return None
-
-    aug = augment(exact_model(), automaton)
+    try:
+        model = exact_model()
+    except WorldError:  # a world of the world layer that declares no model
+        return None
+    aug = augment(model, automaton)
     policy = greedy_policy_of(critic, aug.cell_obs, aug.n_q)
     return {
         "exact_success_probability": success_probability(policy, aug, horizon),

@@ -1,14 +1,17 @@
-"""Tabular Q-learning on the FSPA-augmented grid MDP (Watkins 1989; the thesis' sec 6.6.1).
+"""Tabular Q-learning on the FSPA-augmented MDP of a world with an exact model (Watkins 1989;
+the thesis' sec 6.6.1, on the grid world).
 
 Many episodes run in parallel in numpy. Transitions are sampled from the world's exact model
-``P(s' | s, a)`` (the same dynamics the grid world env samples, which its tests check) and the
+``P(s' | s, a)`` (the same dynamics the world's env samples, which its tests check) and the
 automaton's own step and reward, tabulated once per ``(q, cell)``:
 
-    Q(s,q,a) += lr * (r(q,s') + discount (1 - terminal(q')) max_a' Q(s',q',a') - Q(s,q,a))
+    Q(s,q,a) += lr * (r(q,s') + discount (1 - stops(q,s')) max_a' Q(s',q',a') - Q(s,q,a))
 
-Exploration is uniformly random (off-policy, as in the thesis), and episodes start in a random
-``(cell, q)`` so every augmented state is visited. Episodes are truncated at the horizon (the
-target still bootstraps there: truncation is not termination).
+where ``stops(q, s')`` is ``q'`` terminal or ``s'`` one of the model's end cells (a toy-text
+world's holes and goal under ``termination = "end"``). Exploration is uniformly random
+(off-policy, as in the thesis), and episodes start in a random ``(cell, q)`` (never in an end
+cell) so every augmented state is visited. Episodes are truncated at the horizon (the target
+still bootstraps there: truncation is not termination).
 """
 
 from __future__ import annotations
@@ -53,10 +56,15 @@ class _Episodes:
         self.rng = rng
         self.random_q = random_q
         self.live_q = np.flatnonzero(~aug.terminal)
-        # Start cells whose initial automaton state is not already terminal.
-        self.start_cells = np.flatnonzero(~aug.terminal[aug.initial_q])
+        # Start cells whose initial automaton state is not already terminal, and never a
+        # cell whose entering ends the episode (nothing is decided there).
+        open_cells = np.ones(aug.n_cells, dtype=bool) if aug.ends is None else ~aug.ends
+        self.cells = None if aug.ends is None else np.flatnonzero(open_cells)
+        self.start_cells = np.flatnonzero(~aug.terminal[aug.initial_q] & open_cells)
         if len(self.live_q) == 0 or (not random_q and len(self.start_cells) == 0):
             raise ConfigError("the automaton has no non-terminal state to learn in")
+        if self.cells is not None and len(self.cells) == 0:
+            raise ConfigError("every cell of the model ends the episode")
         self.s = np.zeros(n, dtype=np.int64)
         self.q = np.zeros(n, dtype=np.int64)
         self.t = np.zeros(n, dtype=np.int64)
@@ -65,8 +73,12 @@ class _Episodes:
 
     def reset(self, idx: NDArray[np.int64]) -> None:
         if self.random_q:
-            self.s[idx] = self.rng.integers(self.aug.n_cells, size=len(idx))
-            self.q[idx] = self.rng.choice(self.live_q, size=len(idx))
+            k = len(idx)
+            if self.cells is None:
+                self.s[idx] = self.rng.integers(self.aug.n_cells, size=k)
+            else:
+                self.s[idx] = self.rng.choice(self.cells, size=k)
+            self.q[idx] = self.rng.choice(self.live_q, size=k)
         else:
             self.s[idx] = self.rng.choice(self.start_cells, size=len(idx))
             self.q[idx] = self.aug.initial_q[self.s[idx]]
@@ -112,7 +124,7 @@ def q_learning(
         s2 = sample_next_cells(cum_p, eps.s, a, rng)
         q2 = aug.next_q[eps.q, s2]
         r = aug.reward[eps.q, s2]
-        term = aug.terminal[q2]
+        term = aug.terminal[q2] if aug.ends is None else aug.terminal[q2] | aug.ends[s2]
         q_next = table.reshape(aug.n_cells, aug.n_q, aug.n_actions)[s2, q2].max(axis=1)
         flat = (eps.s * aug.n_q + eps.q) * aug.n_actions + a
         td = r + config.discount * ~term * q_next - table[flat]
@@ -178,9 +190,14 @@ def evaluate_policy(
     horizon: int,
     rng: np.random.Generator,
 ) -> tuple[float, float]:
-    """Sampled success rate and mean return of ``pi[s, q]`` from uniform cells, ``q0`` read."""
+    """Sampled success rate and mean return of ``pi[s, q]`` from the model's initial cells
+    (uniform where it has none), ``q0`` read; an episode ends in a terminal automaton state
+    or on entering an end cell."""
     cum_p = np.cumsum(aug.P, axis=2)
-    s = rng.integers(aug.n_cells, size=n_episodes)
+    if aug.initial is None:
+        s = rng.integers(aug.n_cells, size=n_episodes)
+    else:
+        s = rng.choice(aug.n_cells, size=n_episodes, p=aug.initial)
     q = aug.initial_q[s].copy()
     ret = np.zeros(n_episodes)
     alive = ~aug.terminal[q]
@@ -192,7 +209,7 @@ def evaluate_policy(
         q2 = aug.next_q[q[idx], s2]
         ret[idx] += aug.reward[q[idx], s2]
         s[idx], q[idx] = s2, q2
-        alive[idx] = ~aug.terminal[q2]
+        alive[idx] = ~aug.terminal[q2] if aug.ends is None else ~(aug.terminal[q2] | aug.ends[s2])
     success = aug.accepting[q]
     return float(success.mean()), float(ret.mean())
 
