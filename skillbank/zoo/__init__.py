@@ -4,7 +4,9 @@ Each entry of ``index.json`` names a skill bundle (``skills/<name>.zip``) with i
 sha256 and size, its training record and the success the bundle's own policy reached when the
 zoo was built (validated on seeded episodes). Nothing is downloaded: the bundles are package
 data. :func:`register_zoo` uploads them into a registry, idempotently (a skill whose versions
-already hold a bundle of the same sha256 is left alone).
+already hold a bundle of the same sha256 is left alone); :func:`register_known_worlds` uploads
+only those whose worlds the registry knows, and says which it skipped and why (a panda skill on
+a server without panda-gym).
 
 End-effector skills carry the task's name (``traverse``); joint-control skills (``Plates-v0``,
 the thesis' own action space) the suffix ``_joints`` (``traverse_joints``), so that both worlds
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -94,13 +97,56 @@ class Registered:
     created: bool
 
 
+@dataclass(frozen=True)
+class Skipped:
+    """A zoo skill not registered, and why (its world is not the registry's)."""
+
+    name: str
+    world_id: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class ZooRegistration:
+    """What :func:`register_known_worlds` did: the skills registered (or already there) and
+    those skipped."""
+
+    registered: tuple[Registered, ...]
+    skipped: tuple[Skipped, ...]
+
+
 def register_zoo(client: Any, names: list[str] | None = None) -> list[Registered]:
     """Upload zoo skills (all, or ``names``) through ``client`` (:class:`skillbank.client.Client`).
 
     A skill whose stored versions already include a bundle with the zoo's sha256 is not
     uploaded again; every name is checked before anything is uploaded.
     """
+    return _register(client, [zoo_entry(n) for n in names] if names else zoo_entries())
+
+
+def register_known_worlds(
+    client: Any,
+    names: Sequence[str] | None = None,
+    advice: Callable[[str], str] | None = None,
+) -> ZooRegistration:
+    """:func:`register_zoo` for the skills whose worlds the registry knows (``GET /worlds``);
+    the others are skipped with the reason, ``advice(world_id)`` appended to it (how the
+    server would get the world)."""
     entries = [zoo_entry(n) for n in names] if names else zoo_entries()
+    known = {str(w.id) for w in client.list_worlds().data}
+    skipped = []
+    for entry in entries:
+        if entry.world_id not in known:
+            hint = advice(entry.world_id) if advice is not None else ""
+            reason = f"the registry does not know the world {entry.world_id!r}"
+            skipped.append(
+                Skipped(entry.name, entry.world_id, reason + (f": {hint}" if hint else ""))
+            )
+    kept = [e for e in entries if e.world_id in known]
+    return ZooRegistration(tuple(_register(client, kept)), tuple(skipped))
+
+
+def _register(client: Any, entries: list[ZooEntry]) -> list[Registered]:
     for entry in entries:  # a missing or altered bundle is refused before anything is uploaded
         entry.read_verified()
     out = []
