@@ -8,11 +8,12 @@ bundle format (safetensors + manifest); nothing of the trainer (SB3) is kept.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -27,6 +28,7 @@ from skillbank.errors import (
     WorldError,
     validation_problems,
 )
+from skillbank.layout import ObservationLayout
 from skillbank.sim import get_world
 from skillbank.sim.fspa_env import parse_for_world
 from skillbank.skills.actors import Actor, actor_from_arrays
@@ -54,6 +56,13 @@ from skillbank.skills.record import ProgressHook, Replay, TrainingRecord
 from skillbank.skills.shaped import shaped_critic
 from skillbank.skills.spaces import space_to_dict
 from skillbank.skills.tabular import evaluate_policy, q_learning, sample_next_cells
+from skillbank.skills.world_record import (
+    WorldRecord,
+    assumed_record,
+    made_layout,
+    record_of,
+    world_record,
+)
 from skillbank.spec import StateSignature
 
 logger = logging.getLogger(__name__)
@@ -65,6 +74,11 @@ class TrainedSkill:
 
     ``observation_space`` and ``action_space`` are the *world's* spaces as bundle dicts: the
     critic and actor read the world observation and the FSPA state separately.
+
+    The world's record (bundle schema 2): ``world_fingerprint`` (empty: not recorded; the
+    bundle then takes this process's world's), the ``world_identity`` it hashes, the
+    ``world_package_versions`` and the ``observation_layout``; ``lineage`` and ``card``
+    (``description``, ``license``, ``citation``) are carried from bundle to bundle.
     """
 
     spec: str
@@ -78,6 +92,12 @@ class TrainedSkill:
     record: TrainingRecord
     observation_space: dict[str, Any]
     action_space: dict[str, Any]
+    world_fingerprint: str = ""
+    world_package_versions: Mapping[str, str] = field(default_factory=dict)
+    observation_layout: ObservationLayout | None = None
+    world_identity: Mapping[str, Any] | None = None
+    lineage: Mapping[str, Any] | None = None
+    card: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def algorithm(self) -> str:
@@ -95,9 +115,28 @@ class TrainedSkill:
         return str(self.config.reward_mode)
 
 
-def to_bundle(skill: TrainedSkill, name: str, version_label: str = "") -> Any:
-    """The skill as a :class:`~skillbank.skills.bundle.SkillBundle` (manifest + tensors)."""
+def _record_to_write(skill: TrainedSkill) -> WorldRecord:
+    """The skill's world record, completed from this process's world where the skill lacks
+    one (a skill built by hand): a new bundle always records its world."""
+    if skill.world_fingerprint:
+        record = WorldRecord(
+            skill.world_fingerprint,
+            skill.world_identity,
+            skill.world_package_versions,
+            skill.observation_layout,
+        )
+    else:
+        record = world_record(skill.world_id, skill.observation_layout)
+    if record.layout is None:
+        record = dataclasses.replace(record, layout=made_layout(skill.world_id))
+    return record
 
+
+def to_bundle(skill: TrainedSkill, name: str, version_label: str = "") -> Any:
+    """The skill as a :class:`~skillbank.skills.bundle.SkillBundle` (manifest + tensors),
+    its manifest of schema version 2 with the world's record (:func:`_record_to_write`)."""
+
+    world = _record_to_write(skill)
     try:
         manifest = BundleManifest(
             name=name,
@@ -117,6 +156,12 @@ def to_bundle(skill: TrainedSkill, name: str, version_label: str = "") -> Any:
             if skill.actor is None
             else {"kind": skill.actor.kind, "arch": skill.actor.arch()},
             training_record=skill.record.to_dict(),
+            world_fingerprint=world.fingerprint,
+            world_identity=None if world.identity is None else dict(world.identity),
+            world_package_versions=dict(world.package_versions),
+            observation_layout=None if world.layout is None else world.layout.to_json(),
+            lineage=None if skill.lineage is None else dict(skill.lineage),
+            **dict(skill.card),
         )
     except ValidationError as exc:
         problems = validation_problems(exc)
@@ -167,7 +212,28 @@ def skill_from_bundle(bundle: Any) -> TrainedSkill:
         record=record,
         observation_space=dict(m.observation_space),
         action_space=dict(m.action_space),
+        **_world_fields(m),
     )
+
+
+def _world_fields(m: BundleManifest) -> dict[str, Any]:
+    """The skill's fields of its world record, lineage and card, from its manifest: a
+    manifest that records no world (schema 1) gets the built-in world's, where this process
+    has it."""
+    record: WorldRecord | None = WorldRecord(
+        m.world_fingerprint, m.world_identity, m.world_package_versions
+    )
+    if not m.records_world:
+        record = assumed_record(m.world_id)
+    card = {"description": m.description, "license": m.license, "citation": m.citation}
+    return {
+        "world_fingerprint": record.fingerprint if record else "",
+        "world_package_versions": dict(record.package_versions) if record else {},
+        "world_identity": record.identity if record else None,
+        "observation_layout": m.layout(),
+        "lineage": None if m.lineage is None else m.lineage.model_dump(mode="json"),
+        "card": {k: v for k, v in card.items() if v},
+    }
 
 
 @contextmanager
@@ -222,6 +288,7 @@ def train_skill(
     """
     wid, signature, fspa = build_fspa(world_id, spec_text)
     obs_space, act_space, env = world_spaces(wid)
+    world = record_of(get_world(wid), getattr(env.unwrapped, "layout", None))
     try:
         if isinstance(config, TabularQConfig | ValueIterationConfig):
             critic, replay, record = _train_exact_model(env, fspa, config, progress)
@@ -237,7 +304,21 @@ def train_skill(
     finally:
         env.close()
     return TrainedSkill(
-        spec_text, wid, signature, fspa, critic, actor, replay, config, record, obs_space, act_space
+        spec_text,
+        wid,
+        signature,
+        fspa,
+        critic,
+        actor,
+        replay,
+        config,
+        record,
+        obs_space,
+        act_space,
+        world_fingerprint=world.fingerprint,
+        world_package_versions=world.package_versions,
+        observation_layout=world.layout,
+        world_identity=world.identity,
     )
 
 

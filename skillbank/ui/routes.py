@@ -29,7 +29,7 @@ from skillbank.api.schemas import ID_PATTERN, PREDICATE_PATTERN, PREFIX_PATTERN,
 from skillbank.errors import InvalidRequestError, NotFoundError, SkillbankError
 from skillbank.methods import METHODS
 from skillbank.registry import Registry, TokenInfo
-from skillbank.ui import views
+from skillbank.ui import views, worlds
 from skillbank.ui.render import render_page
 from skillbank.ui.sections import composition_sections, version_sections
 
@@ -170,6 +170,21 @@ def _version_page(request: Request, registry: Registry, name: str, ref: str) -> 
         view=view,
         **version_sections(view),
     )
+
+
+@router.get("/worlds", response_class=HTMLResponse)
+def worlds_page(request: Request, registry: RegistryDep, _token: PageAccess) -> HTMLResponse:
+    """The worlds, as ``GET /api/v1/worlds`` lists them."""
+    return render_page(request, "worlds.html", title="Worlds", worlds=worlds.list_worlds(registry))
+
+
+@router.get("/worlds/{world_id:path}", response_class=HTMLResponse)
+def world_page(
+    request: Request, world_id: str, registry: RegistryDep, _token: PageAccess
+) -> HTMLResponse:
+    """One world (an id, which holds a ``/``, or an alias), as ``GET /api/v1/worlds/{id}``."""
+    view = worlds.find_world(registry, world_id[:256])
+    return render_page(request, "world.html", title=f"World {view.id}", w=view)
 
 
 @router.get("/compose", response_class=HTMLResponse)

@@ -19,12 +19,7 @@ from skillbank.registry import Registry
 from skillbank.registry.compositions import CompositionStore
 from skillbank.ui import views
 from skillbank.ui.diagram import fspa_diagram, product_diagram, render_diagram
-from skillbank.ui.pictures import (
-    GRID_WORLD,
-    grid_policy_svg,
-    is_plates_world,
-    robot_paths_svg,
-)
+from skillbank.ui.pictures import GRID_WORLD, grid_policy_svg, path_layout, robot_paths_svg
 from skillbank.ui.plots import render_plot, training_series
 
 logger = logging.getLogger(__name__)
@@ -79,9 +74,29 @@ def version_sections(view: views.VersionView) -> dict[str, Any]:
         "fspa_svg": fspa_svg,
         "curve_svg": curve_svg,
         "paths_svg": _episode_paths(v.world_id, view.validations),
+        "paths_legend": _paths_legend(v.world_id),
         "max_drawn": MAX_DRAWN_STATES,
         "fspa_states": list(view.fspa.get("states", ())),
     }
+
+
+def _paths_legend(world: str) -> str:
+    """What a world's path pictures show, said under them."""
+    layout = path_layout(world)
+    if layout is None:
+        return ""
+    if layout.hand is not None:
+        return (
+            "End-effector paths of the episodes the newest validation kept, seen from above: "
+            "plates red, green, blue (the reach radius), the sight box dashed, the hand in grey "
+            "while in sight; the path starts at the hollow dot."
+        )
+    targets = ", ".join(name for name, _, _ in layout.targets)
+    return (
+        f"Paths of {layout.label} in the episodes the newest validation kept, seen from above "
+        f"(x to the right, y upwards){f', with {targets}' if targets else ''}; the path starts "
+        "at the hollow dot."
+    )
 
 
 def _x_label(algorithm: str) -> str:
@@ -118,6 +133,7 @@ def composition_sections(registry: Registry, c: CompositionRead) -> dict[str, An
         "extraction": (record.get("extraction") or {}).get("kind"),
         "policy_svg": picture,
         "policy_note": picture_note,
+        "paths_legend": _paths_legend(world),
         "pending": c.status in ("queued", "running")
         or any(val.status in ("queued", "running") for val in c.validations),
     }
@@ -134,18 +150,20 @@ def _policy_picture(registry: Registry, c: CompositionRead, world: str) -> tuple
             return grid_policy_svg(CompositionStore(registry).policy_bytes(c.id))
 
         return _drawings.get(("grid-policy", sha), draw), ""
-    if is_plates_world(world):
+    if path_layout(world) is not None:
         paths = _episode_paths(world, c.validations)
         return paths, "" if paths else "no validation has kept episodes yet (each keeps two)"
     return None, f"no picture for the world {world}"
 
 
 def _episode_paths(world: str, validations: Sequence[ValidationRead]) -> str | None:
-    """A robot world's end-effector paths of the episodes the newest validation kept."""
-    if not is_plates_world(world):
+    """The path field's paths (a robot's end effector) in the episodes the newest validation
+    kept, for a world that declares one."""
+    layout = path_layout(world)
+    if layout is None:
         return None
     kept = views.first_trajectories(validations)
     if not kept:
         return None
-    key = ("paths", *(v.id for v in validations if v.report))
-    return _drawings.get(key, lambda: robot_paths_svg(kept))
+    key = ("paths", world, *(v.id for v in validations if v.report))
+    return _drawings.get(key, lambda: robot_paths_svg(kept, layout))

@@ -207,9 +207,10 @@ def test_pickle_renamed_safetensors_is_refused(bundle_dir: Path, redeclared: boo
         verify_bundle(bundle_dir)
 
 
-def test_unknown_schema_version_is_refused(bundle_dir: Path) -> None:
-    _rewrite_manifest(bundle_dir, lambda m: m.update(schema_version=2))
-    with pytest.raises(ArtifactError, match="unsupported bundle schema_version 2"):
+@pytest.mark.parametrize("version", [0, 3, "2", True])
+def test_unknown_schema_version_is_refused(bundle_dir: Path, version: Any) -> None:
+    _rewrite_manifest(bundle_dir, lambda m: m.update(schema_version=version))
+    with pytest.raises(ArtifactError, match=f"unsupported bundle schema_version {version!r}"):
         load_bundle(bundle_dir)
 
 
@@ -314,7 +315,7 @@ def test_manifest_nested_beyond_the_bound_is_refused(bundle_dir: Path) -> None:
     _rewrite_manifest(bundle_dir, lambda m: m.update(training_record=deeper))
     with pytest.raises(ArtifactError, match=rf"manifest\.json nests {MAX_NESTING_DEPTH + 1} "):
         load_bundle(bundle_dir)
-    text = (bundle_dir / "manifest.json").read_text().rstrip().rstrip("}")
+    text = (bundle_dir / "manifest.json").read_text().rstrip()[:-1]  # the object's own "}"
     (bundle_dir / "manifest.json").write_text(text + ', "x": ' + "[" * 5000 + "]" * 5000 + "}")
     with pytest.raises(ArtifactError, match="nests 5000 levels deep"):
         verify_bundle(bundle_dir)

@@ -2,7 +2,8 @@
 
 Layout::
 
-    manifest.json        schema-versioned description, sha256 + tensor shapes of every file
+    manifest.json        schema-versioned description (the skill, its world's record, its
+                         lineage and card), sha256 + tensor shapes of every file
     critic.safetensors   the critic's weights (required)
     actor.safetensors    the actor's weights (when the manifest names an actor)
     replay.safetensors   obs, actions, rewards, next_obs, terminated, fspa_q, fspa_next_q
@@ -36,11 +37,15 @@ from skillbank.skills.bundle.manifest import (
     REPLAY_FILE,
     REPLAY_TENSORS,
     SCHEMA_VERSION,
+    SCHEMA_VERSIONS,
     BundleManifest,
     CriticSpec,
     FileInfo,
+    Lineage,
+    LineageParent,
     ModelSpec,
     TensorInfo,
+    identity_fingerprint,
     manifest_bytes,
     parse_manifest,
 )
@@ -67,11 +72,14 @@ __all__ = [
     "REPLAY_FILE",
     "REPLAY_TENSORS",
     "SCHEMA_VERSION",
+    "SCHEMA_VERSIONS",
     "BundleFile",
     "BundleLimits",
     "BundleManifest",
     "CriticSpec",
     "FileInfo",
+    "Lineage",
+    "LineageParent",
     "ModelSpec",
     "SkillBundle",
     "TensorInfo",
@@ -79,6 +87,7 @@ __all__ = [
     "ZipSegment",
     "canonical_order",
     "canonical_zip_layout",
+    "identity_fingerprint",
     "iter_zip_range",
     "load_bundle",
     "manifest_bytes",
