@@ -419,7 +419,7 @@ def cmd_skill(args: argparse.Namespace) -> int:
     """skill register | list | show | download."""
     with _client(args) as client:
         if args.skill_command == "register":
-            v = client.register_skill(args.path)
+            v = client.register_skill(args.path, accept_world_mismatch=args.accept_world_mismatch)
             emit(args, _dump(v), [_dump(v)], _VERSION_COLUMNS)
         elif args.skill_command == "list":
             page = client.list_skills(

@@ -33,6 +33,7 @@ from skillbank.api.schemas import (
     SkillVersionRead,
     ValidationRead,
     WorldPage,
+    WorldRead,
 )
 from skillbank.api.waiting import MAX_JOB_WAIT_S
 
@@ -162,15 +163,26 @@ class Client:
         """GET /worlds."""
         return WorldPage.model_validate(self._request("GET", "/worlds").json())
 
-    def register_skill(self, path: str | os.PathLike[str]) -> SkillVersionRead:
-        """Upload a bundle (a zip, or a directory zipped on the fly) as a new version."""
+    def get_world(self, world_id: str) -> WorldRead:
+        """GET /worlds/{world_id} (an id, ``skillbank/GridWorld-v0``, or an alias)."""
+        return WorldRead.model_validate(self._request("GET", f"/worlds/{world_id}").json())
+
+    def register_skill(
+        self, path: str | os.PathLike[str], *, accept_world_mismatch: bool = False
+    ) -> SkillVersionRead:
+        """Upload a bundle (a zip, or a directory zipped on the fly) as a new version.
+
+        ``accept_world_mismatch``: register it even if its world fingerprint is not the
+        server's (the version then carries the mismatch in ``world_warnings``).
+        """
         source = Path(path)
+        data = {"accept_world_mismatch": "true"} if accept_world_mismatch else None
         with tempfile.TemporaryDirectory() as tmp:
             if source.is_dir():
                 source = zip_directory(source, Path(tmp) / "bundle.zip")
             with open(source, "rb") as fh:
                 files = {"bundle": (source.name, fh, "application/zip")}
-                response = self._request("POST", "/skills", files=files)
+                response = self._request("POST", "/skills", files=files, data=data)
         return SkillVersionRead.model_validate(response.json())
 
     def list_skills(

@@ -5,7 +5,8 @@ than :data:`MAX_OPERANDS` distinct skills, resolves every reference to a pinned 
 (unknown skills with close matches; archived versions refused), refuses a product automaton
 that could exceed the registry's work limit (:func:`check_product_bound`), checks the operands'
 compatibility on their manifests with the very check the composition runs
-(:func:`skillbank.compose.service.check_compatible`), and creates the composition and its job
+(:func:`skillbank.compose.service.check_compatible`) and that they were trained in one world
+definition (:func:`check_one_world`), and creates the composition and its job
 in one transaction, or returns the existing composition of the same pinned query, method and
 options. Only manifests are read (a few kilobytes each), never critics or replay buffers.
 """
@@ -28,7 +29,7 @@ from skillbank.compose.service import (
     resolve_query,
 )
 from skillbank.compose.validate import ValidationOptions
-from skillbank.errors import ConfigError, ConflictError, WorkLimitError
+from skillbank.errors import ConfigError, ConflictError, IncompatibleSkillsError, WorkLimitError
 from skillbank.registry import Registry, SkillVersion
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
 from skillbank.registry.spec_catalog import plan_by_spec
@@ -116,6 +117,24 @@ def check_product_bound(limits: WorkLimits, versions: Sequence[SkillVersion]) ->
         )
 
 
+def check_one_world(versions: Sequence[SkillVersion]) -> None:
+    """Refuse versions trained in different definitions of their world (different world
+    fingerprints, as their bundles recorded them): their critics value different MDPs."""
+    first = versions[0] if versions else None
+    for other in versions[1:]:
+        if first is not None and other.world_fingerprint != first.world_fingerprint:
+            a, b = f"{first.name}@{first.version}", f"{other.name}@{other.version}"
+            raise IncompatibleSkillsError(
+                f"{a} and {b} were trained in different definitions of world "
+                f"{first.world_id!r} (world fingerprints {first.world_fingerprint[:12]}... and "
+                f"{other.world_fingerprint[:12]}...): a composition needs one world "
+                "fingerprint across its skills",
+                skills=[a, b],
+                field="world_fingerprint",
+                world_fingerprints=[first.world_fingerprint, other.world_fingerprint],
+            )
+
+
 def submit_composition(
     registry: Registry,
     formula: str,
@@ -140,6 +159,7 @@ def submit_composition(
     check_compatible(
         [_manifest_operand(registry, v) for v in versions], opts.accept_mismatched_rewards
     )
+    check_one_world(versions)
     composition, queued = CompositionStore(registry).create_or_get(
         formula=pinned,
         method=opts.method,

@@ -5,6 +5,10 @@ never sits in memory and an oversized one is refused as soon as it crosses the l
 temporary file is one of the registry's (:class:`skillbank.registry.scratch.ScratchDir`), so
 that one left by a killed server is removed at the next start or by ``skillbank db gc``.
 
+Besides the ``bundle`` file, the form may hold the small fields of :data:`FORM_FIELDS`
+(``accept_world_mismatch``: ``true`` registers a bundle whose world fingerprint is not the
+server's, with a warning); other fields are ignored.
+
 Routes that stream an upload are marked with :func:`streams_upload`: the request guard
 (:mod:`skillbank.api.guard`) gives their body the upload limit instead of the JSON one.
 """
@@ -26,7 +30,13 @@ from skillbank.errors import InvalidRequestError, LimitExceededError
 from skillbank.registry.scratch import ScratchDir
 
 FIELD = "bundle"
+ACCEPT_WORLD_MISMATCH = "accept_world_mismatch"
+#: The form's small fields besides the bundle.
+FORM_FIELDS = (ACCEPT_WORLD_MISMATCH,)
+MAX_FIELD_BYTES = 16
 FORM_OVERHEAD = 64 * 1024  # boundaries, part headers and small fields around the file
+_TRUE = {"true", "1", "yes", "on"}
+_FALSE = {"false", "0", "no", "off", ""}
 
 Endpoint = TypeVar("Endpoint", bound=Callable[..., object])
 _STREAMING: set[Callable[..., object]] = set()
@@ -45,21 +55,44 @@ def body_limit(endpoint: object, settings: Settings) -> int:
     return settings.max_body_bytes
 
 
+@dataclass(frozen=True)
+class Upload:
+    """A received upload: the bundle's temporary file and the form's flags."""
+
+    path: Path
+    accept_world_mismatch: bool = False
+
+
+def _flag(name: str, value: bytes | None) -> bool:
+    if value is None:
+        return False
+    text = value.decode("ascii", "replace").strip().lower()
+    if text in _TRUE or text in _FALSE:
+        return text in _TRUE
+    raise InvalidRequestError(
+        f"form field {name!r} must be true or false, got {text[:MAX_FIELD_BYTES]!r}",
+        field=name,
+    )
+
+
 @dataclass
 class _Collector:
-    """Callbacks of the multipart parser: the ``bundle`` part goes to ``dest``."""
+    """Callbacks of the multipart parser: the ``bundle`` part goes to ``dest``, the fields of
+    :data:`FORM_FIELDS` to ``fields``."""
 
     dest: BinaryIO
     limit: int
     size: int = 0
     found: bool = False
+    fields: dict[str, bytes] = field(default_factory=dict)
     _in_bundle: bool = False
+    _in_field: str = ""
     _headers: dict[bytes, bytes] = field(default_factory=dict)
     _field: bytearray = field(default_factory=bytearray)
     _value: bytearray = field(default_factory=bytearray)
 
     def on_part_begin(self) -> None:
-        self._headers, self._in_bundle = {}, False
+        self._headers, self._in_bundle, self._in_field = {}, False, ""
 
     def on_header_field(self, data: bytes, start: int, end: int) -> None:
         self._field += data[start:end]
@@ -73,12 +106,24 @@ class _Collector:
 
     def on_headers_finished(self) -> None:
         _, params = parse_options_header(self._headers.get(b"content-disposition", b""))
-        if params.get(b"name") == FIELD.encode():
+        name = params.get(b"name")
+        if name == FIELD.encode():
             if self.found:
                 raise InvalidRequestError(f"the upload has more than one {FIELD!r} field")
             self.found = self._in_bundle = True
+        elif name is not None and name.decode("latin-1") in FORM_FIELDS:
+            self._in_field = name.decode("latin-1")
+            if self._in_field in self.fields:
+                raise InvalidRequestError(f"the upload has more than one {self._in_field!r} field")
+            self.fields[self._in_field] = b""
 
     def on_part_data(self, data: bytes, start: int, end: int) -> None:
+        if self._in_field:
+            value = self.fields[self._in_field] + data[start:end]
+            if len(value) > MAX_FIELD_BYTES:
+                raise InvalidRequestError(f"form field {self._in_field!r} is too long")
+            self.fields[self._in_field] = value
+            return
         if not self._in_bundle:
             return
         self.size += end - start
@@ -100,12 +145,16 @@ def _boundary(request: Request) -> bytes:
 
 
 @contextlib.asynccontextmanager
-async def receive_bundle(request: Request, limit: int, scratch: ScratchDir) -> AsyncIterator[Path]:
-    """Stream the ``bundle`` field of a multipart request to a temporary file of ``scratch``.
+async def receive_bundle(
+    request: Request, limit: int, scratch: ScratchDir
+) -> AsyncIterator[Upload]:
+    """Stream the ``bundle`` field of a multipart request to a temporary file of ``scratch``;
+    the upload with the form's flags (:data:`FORM_FIELDS`).
 
     The file exists while the block runs. Raises :class:`LimitExceededError` (413) beyond
     ``limit`` bytes and :class:`InvalidRequestError` (422) for anything but one ``bundle``
-    field. The body as a whole is bounded by the request guard.
+    field, or a flag that is neither true nor false. The body as a whole is bounded by the
+    request guard.
     """
     boundary = _boundary(request)
     with scratch.file(suffix=".zip") as (path, dest):
@@ -116,8 +165,9 @@ async def receive_bundle(request: Request, limit: int, scratch: ScratchDir) -> A
         _feed(parser, None)
         if not collector.found:
             raise InvalidRequestError(f"the upload has no {FIELD!r} file field")
+        accept = _flag(ACCEPT_WORLD_MISMATCH, collector.fields.get(ACCEPT_WORLD_MISMATCH))
         dest.flush()
-        yield path
+        yield Upload(path, accept_world_mismatch=accept)
 
 
 def _feed(parser: MultipartParser, chunk: bytes | None) -> None:

@@ -1,7 +1,9 @@
-"""What a verified bundle must also satisfy to be registered: a sound spec and its own FSPA,
-and every file readable by the code that reads it later.
+"""What a verified bundle must also satisfy to be registered: a world the server knows, of
+the same fingerprint, a sound spec and its own FSPA, and every file readable by the code that
+reads it later.
 
-The bundle's signature must be its world's; its spec is re-parsed against that signature and
+The bundle's world is checked first (:mod:`skillbank.registry.world_check`); its signature
+must be its world's; its spec is re-parsed against that signature and
 translated again, and the FSPA so rebuilt must equal the one the bundle carries (a bundle
 trained on another automaton than its spec's would compose into nonsense). Then the bundle is
 read as compositions read it (:func:`check_usable`).
@@ -19,7 +21,8 @@ from skillbank.automata.fspa import ast_text, fspa_of_core
 from skillbank.automata.language import fingerprint_of_document
 from skillbank.automata.serialize import atoms_json, core_outline, fspa_outline
 from skillbank.automata.translate import translate
-from skillbank.errors import ArtifactError, WorldError
+from skillbank.errors import ArtifactError
+from skillbank.registry.world_check import WorldCheck, check_world, server_world
 from skillbank.skills.bundle import BundleManifest, load_bundle
 from skillbank.spec import Atom, StateSignature, atoms, parse
 
@@ -34,6 +37,8 @@ class Admission:
     predicates: tuple[str, ...]
     #: the language fingerprint (:func:`skillbank.automata.language.fingerprint_of_document`)
     fingerprint: str = ""
+    #: the bundle's world against the server's (its record, the warnings, the server's world)
+    world: WorldCheck | None = None
 
 
 def _canonical(doc: Any) -> str:
@@ -43,24 +48,18 @@ def _canonical(doc: Any) -> str:
 def world_signature_dict(world_id: str) -> dict[str, Any]:
     """The signature of a world this server knows (by its id, not an alias);
     :class:`WorldError` otherwise, with close matches and how an operator adds a world."""
-    # the worlds import gymnasium; the registry loads without it
-    from skillbank import worlds  # noqa: PLC0415
-
-    catalog = worlds.default_catalog()
-    if world_id not in catalog.ids():
-        known = catalog.resolve_id(world_id)  # an unknown id is refused here
-        raise WorldError(
-            f"a bundle names its world by id: {world_id!r} is an alias of {known!r}",
-            world_id=world_id,
-        )
-    return catalog.get(world_id).signature.to_dict()
+    signature: dict[str, Any] = server_world(world_id).signature.to_dict()
+    return signature
 
 
-def admit(manifest: BundleManifest) -> Admission:
-    """Check a manifest's world, signature, spec and FSPA; return the derived facts.
+def admit(manifest: BundleManifest, accept_world_mismatch: bool = False) -> Admission:
+    """Check a manifest's world (:func:`~skillbank.registry.world_check.check_world`; a
+    different world fingerprint only with ``accept_world_mismatch``), signature, spec and
+    FSPA; return the derived facts.
 
     Raises :class:`WorldError`, :class:`SpecError` subclasses or :class:`ArtifactError`.
     """
+    world = check_world(manifest, accept_world_mismatch)
     expected = world_signature_dict(manifest.world_id)
     signature = StateSignature.from_dict(manifest.signature)
     if _canonical(signature.to_dict()) != _canonical(expected):
@@ -72,7 +71,7 @@ def admit(manifest: BundleManifest) -> Admission:
     check_own_fspa(manifest.spec, manifest.fspa, formula, signature)
     predicates = tuple(sorted({a.name for a in atoms(formula) if isinstance(a, Atom)}))
     fingerprint = fingerprint_of_document(manifest.fspa)  # the document is the spec's own now
-    return Admission(manifest.world_id, expected, str(formula), predicates, fingerprint)
+    return Admission(manifest.world_id, expected, str(formula), predicates, fingerprint, world)
 
 
 def check_own_fspa(spec_text: str, fspa: Mapping[str, Any], formula: Any, signature: Any) -> None:

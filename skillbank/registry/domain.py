@@ -34,11 +34,25 @@ class Artifact:
 
 @dataclass(frozen=True)
 class World:
-    """A world and its state signature (a ``StateSignature.to_dict()``)."""
+    """A world, its state signature (a ``StateSignature.to_dict()``) and its identity.
+
+    :param source: where the server's world comes from (``built-in``, ``entry point ...``,
+        ``file ...``), or ``database`` for a world only the registry's rows still know.
+    :param world_fingerprint: the hash of the definition's identity.
+    :param package_versions: ``distribution -> version`` of the world's code.
+    :param capabilities: which optional capabilities the world declares.
+    :param definition: the definition's canonical form (``WorldDefinition.to_json()``).
+    """
 
     id: str
     signature: Mapping[str, Any]
     description: str = ""
+    aliases: tuple[str, ...] = ()
+    source: str = ""
+    world_fingerprint: str = ""
+    package_versions: Mapping[str, str] = field(default_factory=dict)
+    capabilities: Mapping[str, bool] = field(default_factory=dict)
+    definition: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -72,6 +86,11 @@ class SkillVersion:
     id: int = field(default=0, compare=False)
     #: sha256 of the spec's canonical minimal automaton: equal for specs of equal language
     fingerprint: str = ""
+    #: the world's fingerprint and package versions as the bundle recorded them
+    world_fingerprint: str = ""
+    world_package_versions: Mapping[str, str] = field(default_factory=dict)
+    #: what registration accepted about the world: ``{"code", "message", "details"}`` each
+    world_warnings: tuple[Mapping[str, Any], ...] = ()
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 
+import sqlalchemy as sa
 from alembic import command
 from alembic.config import Config
 from alembic.runtime.migration import MigrationContext
@@ -47,10 +48,42 @@ def is_at_head(db: Database) -> bool:
 
 def _run(db: Database, action: str, revision: str) -> None:
     engine = db.engine.execution_options(skillbank_write=True)
-    with engine.begin() as conn:
-        cfg = alembic_config(db)
-        cfg.attributes["connection"] = conn
-        getattr(command, action)(cfg, revision)
+    with engine.connect() as conn:
+        sqlite = conn.dialect.name == "sqlite"
+        if sqlite:
+            _foreign_keys(conn, on=False)
+        try:
+            with conn.begin():
+                cfg = alembic_config(db)
+                cfg.attributes["connection"] = conn
+                getattr(command, action)(cfg, revision)
+                if sqlite:
+                    _check_foreign_keys(conn)
+        finally:
+            if sqlite:
+                _foreign_keys(conn, on=True)
+
+
+def _foreign_keys(conn: sa.Connection, *, on: bool) -> None:
+    """Turn SQLite's foreign key enforcement on or off, outside any transaction.
+
+    A migration that changes a table SQLite cannot ``ALTER`` copies it into a new one and
+    drops the old (Alembic's batch mode); the drop would fail on the rows other tables refer
+    to. So SQLite's own procedure for such changes is followed: enforcement off, the changes
+    in one transaction, ``PRAGMA foreign_key_check`` before the commit, enforcement on.
+    """
+    driver = conn.connection.driver_connection
+    if driver is not None:
+        driver.execute(f"PRAGMA foreign_keys={'ON' if on else 'OFF'}")
+
+
+def _check_foreign_keys(conn: sa.Connection) -> None:
+    broken = conn.exec_driver_sql("PRAGMA foreign_key_check").all()
+    if broken:
+        raise DatabaseError(
+            f"the migration leaves {len(broken)} row(s) referring to missing rows "
+            f"(first: {tuple(broken[0])})"
+        )
 
 
 def upgrade(db: Database, revision: str = "head") -> None:

@@ -41,12 +41,17 @@ class Base(DeclarativeBase):
 
 
 class WorldRow(Base):
-    """A world skills are trained in, with the state signature specs are checked against."""
+    """A world skills are trained in, with the state signature specs are checked against,
+    as the server last knew it: its definition (``WorldDefinition.to_json()``), world
+    fingerprint and package versions."""
 
     __tablename__ = "worlds"
     id: Mapped[str] = mapped_column(sa.String(128), primary_key=True)
     signature: Mapped[dict[str, Any]] = mapped_column(JSONType)
     created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+    definition: Mapped[dict[str, Any]] = mapped_column(JSONType)
+    world_fingerprint: Mapped[str] = mapped_column(sa.String(64))
+    package_versions: Mapped[dict[str, Any]] = mapped_column(JSONType)
 
 
 class SkillRow(Base):
@@ -94,6 +99,11 @@ class VersionRow(Base):
     archived: Mapped[bool] = mapped_column(sa.Boolean, default=False)
     # sha256 of the spec's canonical minimal automaton (skillbank.automata.language)
     fingerprint: Mapped[str] = mapped_column(sa.String(64))
+    # the world as the bundle recorded it (skillbank.worlds.World.fingerprint), the versions
+    # of its packages, and what registration accepted about them (a list of warnings)
+    world_fingerprint: Mapped[str] = mapped_column(sa.String(64))
+    world_package_versions: Mapped[dict[str, Any]] = mapped_column(JSONType)
+    world_warnings: Mapped[list[dict[str, Any]]] = mapped_column(JSONType)
 
 
 class VersionPredicateRow(Base):

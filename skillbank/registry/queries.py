@@ -75,6 +75,9 @@ def version_to_domain(s: Session, row: VersionRow, name: str) -> SkillVersion:
         artifacts=tuple(Artifact(*a) for a in artifacts),
         id=row.id,
         fingerprint=row.fingerprint,
+        world_fingerprint=row.world_fingerprint,
+        world_package_versions=row.world_package_versions,
+        world_warnings=tuple(row.world_warnings),
     )
 
 

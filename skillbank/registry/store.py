@@ -42,7 +42,7 @@ from skillbank.errors import (
     SkillNotFoundError,
     close_matches,
 )
-from skillbank.registry import queries
+from skillbank.registry import queries, world_rows
 from skillbank.registry.admission import Admission, admit, check_usable
 from skillbank.registry.blobs import BlobStore, insert_ignore
 from skillbank.registry.db import Database
@@ -55,7 +55,6 @@ from skillbank.registry.models import (
     VersionArtifactRow,
     VersionPredicateRow,
     VersionRow,
-    WorldRow,
     utcnow,
 )
 from skillbank.registry.scratch import ScratchDir, default_temp_dir, temp_dir_of
@@ -205,18 +204,13 @@ class Registry:
     # -- worlds -------------------------------------------------------------------------
 
     def list_worlds(self) -> tuple[World, ...]:
-        """Worlds this process knows, with those only the database knows after them."""
-        # the worlds import gymnasium; the registry loads without it
-        from skillbank import worlds  # noqa: PLC0415
+        """Worlds this process knows, with those only the database knows after them
+        (:mod:`skillbank.registry.world_rows`)."""
+        return world_rows.list_worlds(self.db)
 
-        known = {
-            w.id: World(w.id, w.signature.to_dict(), w.definition.description)
-            for w in worlds.known_worlds()
-        }
-        with self.db.session() as s:
-            for row in s.execute(sa.select(WorldRow).order_by(WorldRow.id)).scalars():
-                known.setdefault(row.id, World(row.id, row.signature))
-        return tuple(known.values())
+    def get_world(self, name: str) -> World:
+        """One world by id or alias; :class:`NotFoundError` with close matches otherwise."""
+        return world_rows.find_world(self.db, name)
 
     # -- registration -------------------------------------------------------------------
 
@@ -227,13 +221,22 @@ class Registry:
         limits: BundleLimits | None = None,
         *,
         present: Presenter = render_domain,
+        accept_world_mismatch: bool = False,
     ) -> SkillVersion:
         """Verify, admit and store a bundle (directory, zip path or zip bytes).
 
         ``present`` renders the new version as it will be read (see :func:`prove_readable`).
         A byte-identical bundle of a live version of the same skill returns that version.
+        A bundle whose world fingerprint is not the server's is refused unless
+        ``accept_world_mismatch`` (:mod:`skillbank.registry.world_check`).
         """
-        return self.register_bundle_outcome(source, created_by, limits, present=present).version
+        return self.register_bundle_outcome(
+            source,
+            created_by,
+            limits,
+            present=present,
+            accept_world_mismatch=accept_world_mismatch,
+        ).version
 
     def register_bundle_outcome(
         self,
@@ -242,13 +245,14 @@ class Registry:
         limits: BundleLimits | None = None,
         *,
         present: Presenter = render_domain,
+        accept_world_mismatch: bool = False,
     ) -> Registration:
         """:meth:`register_bundle`, saying whether a version was created and which skills of
         the same world have an equivalent spec (see :class:`Registration`)."""
         limits = limits or BundleLimits()
         verified = verify_bundle(source, limits)
         with self.admission_budget():
-            admission = admit(verified.manifest)
+            admission = admit(verified.manifest, accept_world_mismatch)
         check_usable(source, limits, self.admission_budget)
         return self.register_outcome(
             verified, source, admission, created_by, limits, present=present
@@ -306,16 +310,9 @@ class Registry:
         present: Presenter,
     ) -> Registration:
         manifest = verified.manifest
+        world = admission.world
         with self.db.session(write=True) as s:
-            insert_ignore(
-                s,
-                WorldRow,
-                {
-                    "id": admission.world_id,
-                    "signature": admission.signature,
-                    "created_at": utcnow(),
-                },
-            )
+            world_rows.store_world_row(s, admission)
             insert_ignore(
                 s,
                 SkillRow,
@@ -366,6 +363,9 @@ class Registry:
                 created_by=created_by,
                 archived=False,
                 fingerprint=admission.fingerprint,
+                world_fingerprint=world.world_fingerprint if world else "",
+                world_package_versions=dict(world.package_versions) if world else {},
+                world_warnings=[dict(w) for w in world.warnings] if world else [],
             )
             s.add(row)
             s.flush()

@@ -25,7 +25,7 @@ from skillbank.api.schemas import (
     model_response,
     render_new_version,
 )
-from skillbank.api.upload import FIELD, receive_bundle, streams_upload
+from skillbank.api.upload import ACCEPT_WORLD_MISMATCH, FIELD, receive_bundle, streams_upload
 from skillbank.config import Settings
 from skillbank.errors import ConfigError
 from skillbank.registry import meaning
@@ -47,7 +47,13 @@ _UPLOAD_BODY: dict[str, Any] = {
                             "type": "string",
                             "format": "binary",
                             "description": "The skill bundle (a zip, see skillbank.skills.bundle)",
-                        }
+                        },
+                        ACCEPT_WORLD_MISMATCH: {
+                            "type": "boolean",
+                            "default": False,
+                            "description": "Register a bundle whose world fingerprint is not "
+                            "the server's (recorded as a warning on the version)",
+                        },
                     },
                 }
             }
@@ -88,11 +94,21 @@ async def register_skill(
     with the new version, 422 with the reason otherwise. The byte-identical bundle of a live
     version of the skill answers 200 with that version (nothing stored); a spec of the same
     language as another skill's of the world answers 201 with a warning naming it.
+
+    The bundle's world must be one the server knows (422 with the id, close matches and how
+    an operator adds a world), of the same world fingerprint (422 naming the parts of the
+    definition that differ) unless the form field ``accept_world_mismatch`` is true; an
+    accepted mismatch and different package versions are stored as the version's
+    ``world_warnings``.
     """
-    async with receive_bundle(request, settings.max_upload_bytes, registry.scratch) as path:
+    async with receive_bundle(request, settings.max_upload_bytes, registry.scratch) as upload:
         outcome = await run_in_threadpool(
-            functools.partial(registry.register_bundle_outcome, present=render_new_version),
-            path,
+            functools.partial(
+                registry.register_bundle_outcome,
+                present=render_new_version,
+                accept_world_mismatch=upload.accept_world_mismatch,
+            ),
+            upload.path,
             principal(token),
             bundle_limits(settings),
         )

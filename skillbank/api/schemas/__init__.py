@@ -35,6 +35,7 @@ from skillbank.api.schemas.skills import (
     VersionSummaryRead,
     WorldPage,
     WorldRead,
+    WorldWarningRead,
     render_new_version,
 )
 from skillbank.api.schemas.work import (
@@ -85,6 +86,7 @@ __all__ = [
     "VersionSummaryRead",
     "WorldPage",
     "WorldRead",
+    "WorldWarningRead",
     "model_response",
     "model_with",
     "render",

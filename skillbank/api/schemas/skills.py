@@ -14,11 +14,29 @@ from skillbank.registry.domain import Skill, SkillVersion, World
 
 
 class WorldRead(Model):
-    """A world skills can be registered for."""
+    """A world skills can be registered for, and its identity."""
 
     id: str
     description: str = ""
     signature: dict[str, Any]
+    aliases: list[str] = Field(default_factory=list)
+    source: str = Field(
+        default="",
+        description="Where the server's world comes from (built-in, entry point ..., file ...), "
+        "or database for a world only the registry's rows still know",
+    )
+    world_fingerprint: str = Field(
+        default="", description="sha256 of the world definition's identity"
+    )
+    package_versions: dict[str, str] = Field(
+        default_factory=dict, description="Versions of the distributions the world's code is from"
+    )
+    capabilities: dict[str, bool] = Field(
+        default_factory=dict, description="The optional capabilities the world declares"
+    )
+    definition: dict[str, Any] = Field(
+        default_factory=dict, description="The world definition's canonical form"
+    )
 
 
 class WorldPage(Model):
@@ -60,6 +78,16 @@ class RegistrationWarning(Model):
     spec: str
 
 
+class WorldWarningRead(Model):
+    """What registration accepted about a version's world: ``world_mismatch_accepted`` (the
+    bundle's world fingerprint is not the server's; ``details.differences`` names the parts),
+    ``package_versions_differ`` (``details.differences``: package, bundle, server)."""
+
+    code: str
+    message: str
+    details: dict[str, Any] = Field(default_factory=dict)
+
+
 class SkillVersionRead(Model):
     """A registered (immutable) skill version. Its FSPA is at ``.../fspa``."""
 
@@ -93,6 +121,16 @@ class SkillVersionRead(Model):
     )
     warnings: list[RegistrationWarning] = Field(
         default_factory=list, description="Registration only: what it did not refuse"
+    )
+    world_fingerprint: str = Field(
+        default="", description="The world fingerprint the bundle was trained in"
+    )
+    world_package_versions: dict[str, str] = Field(
+        default_factory=dict, description="The versions of the world's packages it was trained with"
+    )
+    world_warnings: list[WorldWarningRead] = Field(
+        default_factory=list,
+        description="What registration accepted about the world (stored with the version)",
     )
 
 
