@@ -5,13 +5,10 @@ moves to ``s' ~ P(. | s, a)``, the automaton to ``q' = step(q, s')`` and the rew
 ``r(q, s') = 1(rho(s', D(q)) > 0)`` (or the dense / penalised variants of the automaton's
 ``reward``). Terminal automaton states (final or trap) are absorbing with value 0.
 
-A model may also carry where episodes start and where they end (a toy-text world's, see
-:class:`skillbank.worlds.tabular.TabularModel`): ``initial``, a distribution over cells that
-``s_0`` is drawn from (without it, uniform over cells: the grid world), and ``ends``, the cells
-whose entering ends the episode (``termination = "end"``): the automaton reads such a cell,
-and then the episode is over, accepted iff the automaton's state then is accepting. A
-transition into an end cell is treated like one into a terminal automaton state: its reward is
-paid and nothing follows it.
+A model may also say where episodes start and end (:class:`skillbank.worlds.TabularModel`):
+``initial``, the distribution of ``s_0`` (without it, uniform over cells: the grid world), and
+``ends``, the cells whose entering ends the episode (``termination = "end"``): the automaton
+reads such a cell, its reward is paid, and the episode is over, accepted iff ``q'`` accepts.
 
 Everything here works for any automaton with the FSPA stepping/reward API, products included,
 by tabulating ``next_q[q, s']`` and ``r[q, s']`` once over every cell.
@@ -43,21 +40,6 @@ class GridModelLike(Protocol):
     def cell_obs(self) -> NDArray[Any]:
         """The world observation of each cell, ``(n_cells, obs_dim)``."""
         ...
-
-
-def model_starts_and_ends(
-    model: GridModelLike,
-) -> tuple[NDArray[np.float64] | None, NDArray[np.bool_] | None]:
-    """A model's ``initial`` distribution over cells and its ``ends`` cells, where it has them
-    (``None`` each where it has not: uniform starts, no cell ends an episode)."""
-    initial, ends = getattr(model, "initial", None), getattr(model, "ends", None)
-    n_cells = int(np.asarray(model.P).shape[0])
-    if ends is not None and np.shape(ends) != (n_cells,):
-        raise ShapeError(f"the model's ends must be a mask over {n_cells} cells")
-    return (
-        None if initial is None else np.asarray(initial, dtype=np.float64),
-        None if ends is None else np.asarray(ends, dtype=np.bool_),
-    )
 
 
 @dataclass(frozen=True)
@@ -189,10 +171,12 @@ def augment(
     model: GridModelLike, automaton: Any, reward_mode: str = "indicator", step_penalty: float = 0.0
 ) -> AugmentedModel:
     """Tabulate the automaton over every cell and every (reachable) automaton state (with the
-    model's ``initial`` and ``ends`` where it has them, :func:`model_starts_and_ends`)."""
-    initial, ends = model_starts_and_ends(model)
+    model's ``initial`` and ``ends`` where it has them)."""
+    initial, ends = getattr(model, "initial", None), getattr(model, "ends", None)
     cells = np.asarray(model.cell_obs, dtype=np.float64)
     n_cells = len(cells)
+    if ends is not None and np.shape(ends) != (n_cells,):
+        raise ShapeError(f"the model's ends must be a mask over its {n_cells} cells")
     initial_q = np.asarray(
         automaton.step_batch(np.full(n_cells, automaton.initial, dtype=np.int64), cells),
         dtype=np.int64,
@@ -230,8 +214,8 @@ def augment(
         terminal=terminal,
         accepting=accepting,
         initial_q=initial_q,
-        initial=initial,
-        ends=ends,
+        initial=None if initial is None else np.asarray(initial, dtype=np.float64),
+        ends=None if ends is None else np.asarray(ends, dtype=np.bool_),
     )
 
 
