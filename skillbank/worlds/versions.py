@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import importlib
 import importlib.metadata
 from typing import Any
 
@@ -27,11 +26,8 @@ def _env_module(definition: WorldDefinition) -> str:
     env_id = definition.env
     if ":" in env_id:
         return _top_module(env_id)
-    for module in definition.imports:  # the env's registration comes from these
-        try:
-            importlib.import_module(module)
-        except ImportError:
-            return ""
+    # an env registered by one of the imports is that import's (listed already): nothing is
+    # imported here to find out
     spec: Any = gym.registry.get(env_id)
     entry = getattr(spec, "entry_point", None)
     if isinstance(entry, str):
