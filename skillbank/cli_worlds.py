@@ -258,8 +258,8 @@ def _print_check(report: Any) -> None:
     if report.never_held:
         print(
             f"\nnote: {', '.join(report.never_held)} never held in {report.steps} random steps: "
-            "check their fields, constants, units and signs (max_rho is how close each came); "
-            "a random policy may also just never get there"
+            "check the fields, constants, units and signs of the definition (max_rho: how "
+            "close it came); a random policy may also just never get there"
         )
 
 
