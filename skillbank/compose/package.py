@@ -217,6 +217,6 @@ def skill_policy_bytes(bundle: Any, version: int = 0) -> bytes:
 
 
 def skill_layout(skill: Any) -> dict[str, Any] | None:
-    """The observation layout a skill was trained with (``None``: a flat Box)."""
-    layout = getattr(skill, "observation_layout", None)
-    return dict(layout) if isinstance(layout, dict) else None
+    """The observation layout a skill was trained with, as JSON (``None``: a flat Box)."""
+    layout = skill.observation_layout
+    return None if layout is None else dict(layout.to_json())

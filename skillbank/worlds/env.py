@@ -70,7 +70,10 @@ def make_inner_env(
         kwargs[definition.episode_steps_kwarg] = episode_steps
     try:
         if definition.entry_point:
-            factory = import_named(definition.entry_point, "entry_point")
+            try:
+                factory = import_named(definition.entry_point, "entry_point")
+            except WorldError as exc:
+                raise definition.error(exc.message, key="entry_point") from None
             env: gym.Env[Any, Any] = factory(**kwargs)
             return env
         if definition.env not in gym.registry and ":" not in definition.env:
@@ -91,7 +94,8 @@ def make_inner_env(
     except Exception as exc:  # a user's env: report whatever it raised
         what = definition.entry_point or definition.env
         raise definition.error(
-            f"the env {what!r} failed to construct: {type(exc).__name__}: {exc}", key="env"
+            f"the env {what!r} failed to construct: {type(exc).__name__}: {exc}",
+            key="entry_point" if definition.entry_point else "env",
         ) from exc
 
 

@@ -64,13 +64,32 @@ def model_from_env(
     if raw is None:
         raise definition.error(f"the env has no attribute {source!r}", key="model.source")
     if callable(raw):
-        return raw()
+        return _with_constants(definition, layout, raw())
     if isinstance(raw, dict):
         return _from_toy_text(definition, env, layout, raw)
     raise definition.error(
         f"model.source {source!r} is a {type(raw).__name__}: expected a toy-text table "
         "P[s][a] = [(p, s', r, done)] or a method returning a model",
         key="model.source",
+    )
+
+
+def _with_constants(definition: WorldDefinition, layout: ObservationLayout, model: Any) -> Any:
+    """An env's own model, its cells' observations followed by the world's constants (the
+    state vectors the automaton reads)."""
+    if not layout.constants and not layout.labels:
+        return model
+    if layout.labels:
+        raise definition.error("an exact model needs a world without labels", key="model")
+    cells = np.asarray(model.cell_obs)
+    extra = np.broadcast_to(np.asarray(layout.constants), (len(cells), len(layout.constants)))
+    return TabularModel(
+        P=np.asarray(model.P, dtype=np.float64),
+        cell_obs=np.concatenate([cells, extra], axis=1).astype(np.float32),
+        width=int(model.width),
+        height=int(model.height),
+        initial=getattr(model, "initial", None),
+        ends=getattr(model, "ends", None),
     )
 
 

@@ -144,3 +144,30 @@ def test_validation_gives_a_label_world_s_policy_its_function_from_the_catalog(
     episodes = rollout_chunk((tmp_path / "policy.zip").read_bytes(), [0, 1, 2], 3, keep=1)
     assert [e.seed for e in episodes] == [0, 1, 2]
     assert all(e.length >= 1 for e in episodes)
+
+
+def test_a_trained_skill_s_policy_carries_its_layout_and_takes_the_env_s_index() -> None:
+    """From training to the downloaded policy on FrozenLake: the policy acts on the env's own
+    Discrete index, as the world layer's state vector."""
+    import gymnasium as gym
+
+    from skillbank.compose.package import skill_policy_bytes
+    from skillbank.skills.config import TabularQConfig
+    from skillbank.skills.skill import to_bundle, train_skill
+    from skillbank.worlds import get_world
+
+    lake = Path(__file__).parents[2] / "examples" / "worlds" / "frozen_lake.toml"
+    world = get_world(str(lake), files=True)
+    skill = train_skill(world.id, "F ne", TabularQConfig(n_updates=200_000, eval_episodes=10))
+    policy = load_policy(skill_policy_bytes(to_bundle(skill, "lake_ne")))
+    assert policy.layout.kind == "discrete" and policy.layout.grid == (8, 8)
+    env = gym.make("FrozenLake-v1", map_name="8x8", is_slippery=True)
+    index, _ = env.reset(seed=0)
+    policy.reset(index)
+    table = world.make().enumerate_states()
+    assert table is not None
+    for _ in range(5):
+        by_index = policy.q_values(index, policy.automaton_states)
+        by_state = policy.q_values(table[index][None, :], policy.automaton_states)
+        np.testing.assert_array_equal(by_index, by_state)
+        index, *_ = env.step(int(policy.act(index)))

@@ -210,3 +210,27 @@ def test_an_aid_the_world_cannot_support_is_switched_off_and_said(
     assert skill.world_id == "test/NoAids-v0"
     assert "declares no goal fields: hindsight relabelling is off" in caplog.text
     assert "reverse curriculum is off" in caplog.text
+
+
+def test_an_env_s_own_exact_model_reads_the_world_s_constants() -> None:
+    """The grid world's model, in a world that adds a constant: the cells' state vectors
+    carry it, so tabular training and exact reports read the predicates as rollouts do."""
+    from skillbank.skills.config import TabularQConfig
+    from skillbank.skills.skill import train_skill
+
+    grid = get_world("grid").definition.to_json()
+    doc = {
+        **{k: grid[k] for k in ("entry_point", "episode_steps", "episode_steps_kwarg")},
+        "id": "test/GridWithHome-v0",
+        "observation": {"size": 2},
+        "fields": grid["fields"],
+        "constants": {"HOME": [3.0, 4.0]},
+        "predicates": {"home": "norm(x - HOME[0]) + norm(y - HOME[1]) < 0.5"},
+        "model": {"source": "exact_model"},
+    }
+    world = get_world(WorldDefinition.from_mapping(doc))
+    model = world.make().exact_model()
+    assert model.cell_obs.shape == (80, 4)
+    np.testing.assert_array_equal(model.cell_obs[:, 2:], np.float32([[3.0, 4.0]] * 80))
+    skill = train_skill(world.id, "F home", TabularQConfig(n_updates=100_000, eval_episodes=20))
+    assert skill.record.eval_success_rate > 0.5

@@ -165,3 +165,11 @@ def test_the_same_structure_builds_a_definition_from_python() -> None:
     assert World(d).signature.predicate_names == ("corner",)
     with pytest.raises(WorldDefinitionError, match="the key 'episode_steps' is required"):
         WorldDefinition.from_mapping({"id": "test/X-v0", "env": "CartPole-v1"})
+
+
+def test_an_entry_point_that_cannot_be_imported_names_its_line(tmp_path: Path) -> None:
+    err = _error(tmp_path, GOOD.replace("world_envs:DictEnv", "no_such_module_xyz:Env"))
+    assert "cannot import 'no_such_module_xyz'" in str(err)
+    assert err.details["key"] == "entry_point" and err.details["line"] == 2
+    err = _error(tmp_path, GOOD.replace("world_envs:DictEnv", "world_envs:BrokenEnv"))
+    assert err.details["key"] == "entry_point" and err.details["line"] == 2
