@@ -34,7 +34,7 @@ from skillbank.compose.critic import ComposedCritic
 from skillbank.compose.exact import exact_composition, exact_report
 from skillbank.compose.extract import OBJECTIVES, ExtractionConfig, extract_actor
 from skillbank.compose.gpi import GPIPolicy
-from skillbank.compose.package import PolicyComponent, policy_bundle_bytes
+from skillbank.compose.package import PolicyComponent, policy_bundle_bytes, skill_layout
 from skillbank.compose.query import Query, QueryAnd, QueryNode, QueryOr, SkillRef
 from skillbank.compose.validate import world_model
 from skillbank.errors import ConfigError, IncompatibleSkillsError
@@ -475,6 +475,7 @@ def compose(
         actor=actor,
         gpi=gpi if not critic.discrete and options.extraction == "gpi" else None,
         record=record,
+        observation_layout=skill_layout(skills[0]),
     )
     say(1.0, "done")
     return CompositionOutcome(
