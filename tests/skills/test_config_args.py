@@ -104,10 +104,14 @@ def test_zoo_flags_give_the_zoo_configs() -> None:
     assert match is not None
     common = shlex.split(match.group(1).replace('"$out"', "out"))
     parser = _bench_parser()
-    bundles = sorted(Path(ZOO_DIR, "skills").glob("*.zip"))
-    assert len(bundles) == 6
-    for bundle in bundles:
+    manifests = {}
+    for bundle in sorted(Path(ZOO_DIR, "skills").glob("*.zip")):
         with zipfile.ZipFile(bundle) as zf:
-            stored = config_from_dict(json.loads(zf.read("manifest.json"))["config"])
+            manifests[bundle.name] = json.loads(zf.read("manifest.json"))
+    # the plates skills (the panda world's have a script of their own)
+    plates = {n: m for n, m in manifests.items() if m["world_id"].startswith("skillbank/Plates")}
+    assert len(plates) == 6
+    for name, manifest in plates.items():
+        stored = config_from_dict(manifest["config"])
         argv = [*common, "--budget", str(stored.budget)]
-        assert config_from_args(SACConfig, parser.parse_args(argv)) == stored, bundle.name
+        assert config_from_args(SACConfig, parser.parse_args(argv)) == stored, name
