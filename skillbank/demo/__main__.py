@@ -10,15 +10,16 @@ from skillbank.errors import SkillbankError
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m skillbank.demo`: run the grid or the robot case study; 0 on success."""
+    """`python -m skillbank.demo`: run the grid, plates or panda case study; 0 on success."""
     parser = argparse.ArgumentParser(prog="python -m skillbank.demo")
-    parser.add_argument("--world", choices=["grid", "plates"], default="grid")
+    parser.add_argument("--world", choices=["grid", "plates", "panda"], default="grid")
     parser.add_argument("--out", default="demo-out", help="folder for the database and figures")
     parser.add_argument("--episodes", type=int, default=200, help="validation episodes")
     parser.add_argument(
         "--retrain",
         action="store_true",
-        help="plates: train the zoo's skills anew first (about 95 minutes on 2 cores)",
+        help="plates, panda: train the world's zoo skills anew first (plates: about 95 minutes "
+        "on 2 cores)",
     )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
@@ -28,6 +29,11 @@ def main(argv: list[str] | None = None) -> int:
             from skillbank.demo.grid import run_grid  # noqa: PLC0415
 
             run_grid(args.out, args.episodes)
+        elif args.world == "panda":
+            # each demo imports its own world only
+            from skillbank.demo.panda import run_panda  # noqa: PLC0415
+
+            run_panda(args.out, args.episodes, args.retrain)
         else:
             # each demo imports its own world only
             from skillbank.demo.plates import run_plates  # noqa: PLC0415
