@@ -51,8 +51,9 @@ PANDA = CaseStudy(
     # tenth of a second or more to make: few envs cost less than batched inference saves
     validation_options={"n_envs": 4},
 )
-#: Minutes the panda zoo's training took on a 2-core machine (``bench/train_panda.sh``).
-RETRAIN_MINUTES = 15
+#: Minutes the panda zoo's training took on a 2-core machine shared with other work
+#: (``bench/train_panda.sh``: 37 minutes at a load average of 4 to 10).
+RETRAIN_MINUTES = 37
 _TARGETS = {"A": "tab:red", "B": "tab:green", "C": "tab:blue"}
 _REACH = 0.05
 
@@ -199,7 +200,7 @@ def retrain() -> None:
     script = Path(__file__).resolve().parents[2] / "bench" / "train_panda.sh"
     if not script.exists():
         raise ConfigError(f"--retrain needs a source checkout ({script} is missing)")
-    print(f"retraining the panda zoo with {script}: about {RETRAIN_MINUTES} minutes on 2 cores")
+    print(f"retraining the panda zoo with {script}: up to {RETRAIN_MINUTES} minutes on 2 cores")
     subprocess.run(["bash", str(script)], check=True)
 
 
