@@ -85,6 +85,11 @@ def main() -> None:
             f"{len(data) / 1e6:.1f} MB",
             flush=True,
         )
+    # the entries another script built (the panda world's: bench/train_panda.sh) are kept
+    built = {e["name"] for e in entries}
+    if INDEX.exists():
+        kept = [e for e in json.loads(INDEX.read_text())["entries"] if e["name"] not in built]
+        entries = kept + entries
     doc = {"command": COMMAND, "entries": entries}
     INDEX.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
     total = sum(e["size"] for e in entries)

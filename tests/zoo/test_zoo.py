@@ -27,6 +27,10 @@ EXPECTED = {
     "traverse_joints",
     "interrupt_joints",
     "reach_green_joints",
+    "panda_reach_a",
+    "panda_reach_b",
+    "panda_reach_c",
+    "panda_a_then_b",
 }
 
 
