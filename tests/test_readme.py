@@ -164,6 +164,7 @@ def readme_script(blocks: list[Block]) -> str:
     return "\n".join(parts) + "\n"
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(600)
 def test_the_readme_runs_as_written(tmp_path: Path) -> None:
     blocks = [b for b in readme_blocks(README.read_text()) if b.kind in {"python", "sh"}]

@@ -1090,6 +1090,7 @@ def test_a_job_past_its_deadline_fails_with_the_reason(
         assert composition["status"] == "failed" and "deadline" in composition["error"]
 
 
+@pytest.mark.e2e
 def test_a_small_job_completes_while_a_heavy_one_runs(
     database_url: str, bundle_factory: Any, tmp_path: Path
 ) -> None:

@@ -17,6 +17,8 @@ from serving import Server, cli, server_env
 
 from skillbank.skills.bundle import save_bundle
 
+pytestmark = pytest.mark.e2e  # processes killed mid-upload (make test-e2e)
+
 BOUNDARY = "killtestboundary"
 
 

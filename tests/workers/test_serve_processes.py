@@ -25,6 +25,8 @@ from skillbank.registry import Database, migrate
 from skillbank.registry.jobs import JobStore
 from skillbank.skills.bundle import SkillBundle, save_bundle
 
+pytestmark = pytest.mark.e2e  # servers on several processes (make test-e2e)
+
 CLAIMER = """
 import sys, time
 from skillbank.registry import Database
