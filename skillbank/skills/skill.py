@@ -59,7 +59,6 @@ from skillbank.skills.tabular import evaluate_policy, q_learning, sample_next_ce
 from skillbank.skills.world_record import (
     WorldRecord,
     assumed_record,
-    made_layout,
     record_of,
     world_record,
 )
@@ -128,7 +127,7 @@ def _record_to_write(skill: TrainedSkill) -> WorldRecord:
     else:
         record = world_record(skill.world_id, skill.observation_layout)
     if record.layout is None:
-        record = dataclasses.replace(record, layout=made_layout(skill.world_id))
+        record = dataclasses.replace(record, layout=get_world(skill.world_id).layout)
     return record
 
 

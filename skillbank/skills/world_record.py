@@ -52,15 +52,6 @@ def world_record(world_id: str, layout: ObservationLayout | None = None) -> Worl
     return record_of(get_world(world_id), layout)
 
 
-def made_layout(world_id: str) -> ObservationLayout:
-    """A world's observation layout, read off an env made for it (and closed)."""
-    env = get_world(world_id).make()
-    try:
-        return env.layout
-    finally:
-        env.close()
-
-
 def assumed_record(world_id: str) -> WorldRecord | None:
     """The record a bundle without one (schema version 1) is taken to have: that of the
     built-in world of its id, or None where this process has no such built-in world."""

@@ -29,6 +29,7 @@ from typing import Any
 import gymnasium as gym
 
 from skillbank.errors import WorldDefinitionError, WorldError, close_matches
+from skillbank.layout import ObservationLayout
 from skillbank.spec import StateSignature
 from skillbank.worlds.definition import WorldDefinition
 from skillbank.worlds.env import WorldEnv, import_named, make_inner_env
@@ -58,16 +59,21 @@ class World:
         return self.definition.id
 
     @cached_property
-    def observation_size(self) -> int:
-        """How many values the env's observation gives (made once to read it when the
-        definition does not declare ``observation.size``)."""
-        if self.definition.observation_size is not None:
-            return self.definition.observation_size
+    def layout(self) -> ObservationLayout:
+        """How the env's observation becomes the state vector (its env made once, in this
+        process, to read the observation space)."""
         env = make_inner_env(self.definition, self.definition.episode_steps)
         try:
-            return layout_of(self.definition, env.observation_space).size
+            return layout_of(self.definition, env.observation_space)
         finally:
             env.close()
+
+    @property
+    def observation_size(self) -> int:
+        """How many values the env's observation gives (the declared ``observation.size``,
+        else :attr:`layout`'s)."""
+        declared = self.definition.observation_size
+        return declared if declared is not None else self.layout.size
 
     @cached_property
     def signature(self) -> StateSignature:
