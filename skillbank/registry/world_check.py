@@ -48,7 +48,6 @@ MISMATCH_WARNING = "world_mismatch_accepted"
 PACKAGES_WARNING = "package_versions_differ"
 _MAX_DIFFERENCES = 32
 _MAX_SHOWN = 120
-BUILT_IN = "built-in"
 
 
 @dataclass(frozen=True)
@@ -105,7 +104,7 @@ def check_world(manifest: BundleManifest, accept_mismatch: bool = False) -> Worl
     server_fp, server_packages = world.fingerprint, dict(world.package_versions)
     if manifest.records_world:
         fingerprint, packages = manifest.world_fingerprint, dict(manifest.world_package_versions)
-    elif world.source == BUILT_IN:
+    elif world.built_in:
         fingerprint, packages = server_fp, server_packages
     else:
         raise WorldError(

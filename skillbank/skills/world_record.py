@@ -16,8 +16,6 @@ from skillbank.errors import WorldError
 from skillbank.layout import ObservationLayout
 from skillbank.worlds import World, get_world
 
-BUILT_IN = "built-in"
-
 
 @dataclass(frozen=True)
 class WorldRecord:
@@ -59,6 +57,6 @@ def assumed_record(world_id: str) -> WorldRecord | None:
         world = get_world(world_id)
     except WorldError:
         return None
-    if world.source != BUILT_IN or world.id != world_id:
+    if not world.built_in or world.id != world_id:
         return None
     return record_of(world)

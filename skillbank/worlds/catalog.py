@@ -41,6 +41,8 @@ logger = logging.getLogger(__name__)
 
 ENTRY_POINT_GROUP = "skillbank.worlds"
 WORLD_PATH_VARIABLE = "SKILLBANK_WORLD_PATH"
+#: the source of the worlds shipped in this package
+BUILT_IN = "built-in"
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +59,11 @@ class World:
     def id(self) -> str:
         """The world id."""
         return self.definition.id
+
+    @property
+    def built_in(self) -> bool:
+        """Whether the world is one shipped in this package."""
+        return self.source == BUILT_IN
 
     @cached_property
     def layout(self) -> ObservationLayout:
@@ -227,7 +234,7 @@ def builtin_worlds() -> list[World]:
             if missing:
                 logger.debug("built-in world %s needs %s: not installed", definition.id, missing)
                 continue
-            out.append(World(definition, "built-in"))
+            out.append(World(definition, BUILT_IN))
     return out
 
 
