@@ -29,6 +29,7 @@ from skillbank.sim.drawing import draw_grid
 from skillbank.sim.signatures import GRID_REGIONS, grid_signature
 from skillbank.spec import compile_atoms
 from skillbank.spec.ast import Atom
+from skillbank.worlds import TabularModel
 
 logger = logging.getLogger(__name__)
 
@@ -50,39 +51,16 @@ GoalTest = Callable[[NDArray[np.float64]], NDArray[np.bool_]]
 
 
 @dataclass(frozen=True)
-class GridModel:
-    """The exact model of a :class:`GridWorldEnv`.
-
-    ``P[s, a, s']`` is the probability of moving from cell ``s`` to ``s'`` under action ``a``;
-    ``cell_obs[s]`` is the observation ``(x, y)`` of cell ``s``. Cells are numbered row by row:
-    ``s = y * width + x``.
-    """
-
-    P: NDArray[np.float64]
-    cell_obs: NDArray[np.float32]
-    width: int = WIDTH
-    height: int = HEIGHT
-
-    @property
-    def n_cells(self) -> int:
-        """Number of cells (``width * height``)."""
-        return self.width * self.height
-
-    @property
-    def n_actions(self) -> int:
-        """Number of actions."""
-        return int(self.P.shape[1])
+class GridModel(TabularModel):
+    """The exact model of a :class:`GridWorldEnv`: a :class:`~skillbank.worlds.TabularModel`
+    (``P[s, a, s']`` over cells, ``cell_obs[s]`` the observation ``(x, y)`` of cell ``s``,
+    cells numbered row by row, ``s = y * width + x``) that also looks cells up by position."""
 
     def cell_index(self, x: int, y: int) -> int:
         """The index ``y * width + x`` of cell ``(x, y)``."""
         if not (0 <= x < self.width and 0 <= y < self.height):
             raise WorldError(f"cell ({x}, {y}) is outside the {self.width} x {self.height} grid")
         return int(y) * self.width + int(x)
-
-    def obs_index(self, obs: NDArray[Any]) -> NDArray[np.int64]:
-        """Cell indices of observations ``(..., 2)`` (rounded to the nearest cell)."""
-        xy: NDArray[np.int64] = np.rint(np.asarray(obs)).astype(np.int64)
-        return np.asarray(xy[..., 1] * self.width + xy[..., 0], dtype=np.int64)
 
 
 def _move_table(width: int, height: int) -> NDArray[np.int64]:
