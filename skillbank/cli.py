@@ -685,23 +685,19 @@ def resolve_world_argument(args: argparse.Namespace) -> None:
         return
     if not Path(name).is_file():
         raise ConfigError(f"world {name!r}: there is no world file {Path(name).resolve()}")
-    from skillbank.worlds import get_world, resolve_world
+    from skillbank.worlds import get_world
 
     if not talks_to_server(args):
         args.world = get_world(name, files=True).id
         return
     from skillbank.errors import WorldError
 
-    try:
-        resolve_world(name, files=False)  # refuses the file, saying why
-        reason = f"{name!r} is a world file, which is local"
-    except WorldError as exc:
-        reason = exc.message
     url = getattr(args, "url", None) or "the server"
     raise WorldError(
-        f"{reason}. This command asks the registry at {url}, which takes worlds only from its "
-        f"own configuration: give the id of a world it knows (GET {API_PATH}/worlds lists "
-        "them), or ask its operator to add the file to SKILLBANK_WORLD_PATH",
+        f"{name!r} is a world file, and a world file is local. This command asks the "
+        f"registry at {url}, which takes worlds only from its own configuration: give the "
+        f"id of a world it knows (GET {API_PATH}/worlds lists them), or ask its operator "
+        "to add the file to SKILLBANK_WORLD_PATH",
         world_id=name,
     )
 
