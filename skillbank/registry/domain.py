@@ -91,6 +91,10 @@ class SkillVersion:
     world_package_versions: Mapping[str, str] = field(default_factory=dict)
     #: what registration accepted about the world: ``{"code", "message", "details"}`` each
     world_warnings: tuple[Mapping[str, Any], ...] = ()
+    #: where the version came from (``{"method": ...}``; None when it was not recorded)
+    lineage: Mapping[str, Any] | None = None
+    #: the composition it was fine-tuned from, if any
+    finetuned_from: str | None = None
 
 
 @dataclass(frozen=True)

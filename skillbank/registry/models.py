@@ -26,7 +26,7 @@ NAMING_CONVENTION = {
 }
 
 JSONType = sa.JSON().with_variant(JSONB(), "postgresql")
-JOB_STATUSES = ("queued", "running", "succeeded", "failed")
+JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 
 
 def utcnow() -> datetime:
@@ -104,6 +104,13 @@ class VersionRow(Base):
     world_fingerprint: Mapped[str] = mapped_column(sa.String(64))
     world_package_versions: Mapped[dict[str, Any]] = mapped_column(JSONType)
     world_warnings: Mapped[list[dict[str, Any]]] = mapped_column(JSONType)
+    # where the version came from (revision 0005): {"method": "train" | "fine_tune" |
+    # "register", "request" | "command": ..., "composition": ..., "components": [...], ...}
+    lineage: Mapped[dict[str, Any] | None] = mapped_column(JSONType)
+    # the composition it was fine-tuned from, if any (a composition lists these)
+    finetuned_from: Mapped[str | None] = mapped_column(
+        sa.ForeignKey("compositions.id", ondelete="RESTRICT"), index=True
+    )
 
 
 class VersionPredicateRow(Base):
@@ -210,6 +217,10 @@ class CompositionRow(Base):
     created_by: Mapped[str | None] = mapped_column(sa.String(128))
     created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+    # the composition this one composed again (``POST .../recompose``; revision 0005)
+    recomposed_from: Mapped[str | None] = mapped_column(
+        sa.ForeignKey("compositions.id", ondelete="RESTRICT"), index=True
+    )
 
 
 class CompositionOperandRow(Base):
@@ -223,6 +234,9 @@ class CompositionOperandRow(Base):
     version_id: Mapped[int] = mapped_column(
         sa.ForeignKey("skill_versions.id", ondelete="RESTRICT"), index=True
     )
+    # the operand as the request wrote it (``name``, ``name@alias``, ``name@3``; revision
+    # 0005): NULL for compositions stored before, whose references were not kept
+    reference: Mapped[str | None] = mapped_column(sa.String(200))
 
 
 class JobRow(Base):
@@ -231,7 +245,8 @@ class JobRow(Base):
     __tablename__ = "jobs"
     __table_args__ = (
         sa.CheckConstraint(
-            "status IN ('queued', 'running', 'succeeded', 'failed')", name="status_known"
+            "status IN ('queued', 'running', 'succeeded', 'failed', 'cancelled')",
+            name="status_known",
         ),
         sa.CheckConstraint("progress >= 0 AND progress <= 1", name="progress_fraction"),
         sa.Index("ix_jobs_status_created_at", "status", "created_at"),

@@ -78,6 +78,8 @@ def version_to_domain(s: Session, row: VersionRow, name: str) -> SkillVersion:
         world_fingerprint=row.world_fingerprint,
         world_package_versions=row.world_package_versions,
         world_warnings=tuple(row.world_warnings),
+        lineage=None if row.lineage is None else dict(row.lineage),
+        finetuned_from=row.finetuned_from,
     )
 
 

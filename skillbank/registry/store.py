@@ -22,7 +22,7 @@ import dataclasses
 import json
 import logging
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
@@ -75,6 +75,21 @@ RESERVED_REFS = ("latest",)
 
 #: Renders a new version and its skill as reads will (raising whatever rendering raises).
 Presenter = Callable[[SkillVersion, Skill], object]
+
+
+@dataclass(frozen=True)
+class Origin:
+    """Where a version the registry makes itself comes from (a training job).
+
+    :param lineage: recorded as the version's lineage instead of the manifest's.
+    :param finetuned_from: the composition it was fine-tuned from.
+    :param then: run in the registering transaction with the new version's id, so that what
+        points at the version (the training marked done) commits with it or not at all.
+    """
+
+    lineage: Mapping[str, Any] | None = None
+    finetuned_from: str | None = None
+    then: Callable[[Session, int], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -222,13 +237,16 @@ class Registry:
         *,
         present: Presenter = render_domain,
         accept_world_mismatch: bool = False,
+        origin: Origin | None = None,
     ) -> SkillVersion:
         """Verify, admit and store a bundle (directory, zip path or zip bytes).
 
         ``present`` renders the new version as it will be read (see :func:`prove_readable`).
         A byte-identical bundle of a live version of the same skill returns that version.
         A bundle whose world fingerprint is not the server's is refused unless
-        ``accept_world_mismatch`` (:mod:`skillbank.registry.world_check`).
+        ``accept_world_mismatch`` (:mod:`skillbank.registry.world_check`). ``origin`` says
+        where the version came from when the registry made it (a training job); else the
+        bundle manifest's ``lineage`` is recorded.
         """
         return self.register_bundle_outcome(
             source,
@@ -236,6 +254,7 @@ class Registry:
             limits,
             present=present,
             accept_world_mismatch=accept_world_mismatch,
+            origin=origin,
         ).version
 
     def register_bundle_outcome(
@@ -246,6 +265,7 @@ class Registry:
         *,
         present: Presenter = render_domain,
         accept_world_mismatch: bool = False,
+        origin: Origin | None = None,
     ) -> Registration:
         """:meth:`register_bundle`, saying whether a version was created and which skills of
         the same world have an equivalent spec (see :class:`Registration`)."""
@@ -255,7 +275,7 @@ class Registry:
             admission = admit(verified.manifest, accept_world_mismatch)
         check_usable(source, limits, self.admission_budget)
         return self.register_outcome(
-            verified, source, admission, created_by, limits, present=present
+            verified, source, admission, created_by, limits, present=present, origin=origin
         )
 
     def register_outcome(
@@ -267,6 +287,7 @@ class Registry:
         limits: BundleLimits | None = None,
         *,
         present: Presenter = render_domain,
+        origin: Origin | None = None,
     ) -> Registration:
         """Store a verified, admitted bundle read from ``source``: the new version (or the live
         version holding the same bundle) and what the registration did (:class:`Registration`).
@@ -284,7 +305,7 @@ class Registry:
                         new.append(f.sha256)
             finally:
                 src.close()
-            return self._insert_version(verified, admission, created_by, present)
+            return self._insert_version(verified, admission, created_by, present, origin)
         except _AlreadyStored as stored:
             self._discard(new)
             logger.info(
@@ -308,8 +329,15 @@ class Registry:
         admission: Admission,
         created_by: str | None,
         present: Presenter,
+        origin: Origin | None = None,
     ) -> Registration:
         manifest = verified.manifest
+        if origin is not None and origin.lineage is not None:
+            lineage: dict[str, Any] | None = dict(origin.lineage)
+        elif manifest.lineage is not None:
+            lineage = manifest.lineage.model_dump(mode="json")
+        else:
+            lineage = None
         world = admission.world
         with self.db.session(write=True) as s:
             world_rows.store_world_row(s, admission)
@@ -366,6 +394,8 @@ class Registry:
                 world_fingerprint=world.world_fingerprint if world else "",
                 world_package_versions=dict(world.package_versions) if world else {},
                 world_warnings=[dict(w) for w in world.warnings] if world else [],
+                lineage=lineage,
+                finetuned_from=None if origin is None else origin.finetuned_from,
             )
             s.add(row)
             s.flush()
@@ -378,6 +408,8 @@ class Registry:
                 )
                 for f in verified.files
             )
+            if origin is not None and origin.then is not None:
+                origin.then(s, row.id)  # e.g. the training that made it marks itself done
             s.flush()
             s.expire(row)  # what follows reads the row back as the database holds it
             result = queries.version_to_domain(s, row, manifest.name)

@@ -54,6 +54,7 @@ def test_constraints_are_named(database_url: str) -> None:
         assert {fk["name"] for fk in fks} == {
             "fk_skill_versions_skill_id_skills",
             "fk_skill_versions_world_id_worlds",
+            "fk_skill_versions_finetuned_from_compositions",
         }
         uniques = {u["name"] for u in inspector.get_unique_constraints("skill_versions")}
         assert "uq_skill_versions_skill_id_version" in uniques
