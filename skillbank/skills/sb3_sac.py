@@ -26,6 +26,7 @@ keep their own setting).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -79,6 +80,11 @@ class LeanSAC(SAC):
         if bf16 and kwargs.get("use_sde"):
             raise ConfigError("the bfloat16 update has no gSDE path (use use_sde=False)")
         self.bf16 = bf16
+        #: an extra term of the actor's loss, given the batch's observations (e.g. a pull
+        #: towards a warm start's actor); None for none
+        self.actor_anchor: Callable[[torch.Tensor], torch.Tensor] | None = None
+        #: when True the update trains the critics (and the temperature) only
+        self.actor_frozen = False
         if fused:
             policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
             optimizer_kwargs = dict(policy_kwargs.get("optimizer_kwargs") or {})
@@ -153,11 +159,14 @@ class LeanSAC(SAC):
             q_pi = torch.cat(self._q(self.critic, data.observations, actions_pi), dim=1)
             min_q_pi, _ = torch.min(q_pi, dim=1, keepdim=True)
             actor_loss = (ent_coef * log_prob - min_q_pi).mean()
+            if self.actor_anchor is not None:
+                actor_loss = actor_loss + self.actor_anchor(data.observations)
             logged["actor"].append(actor_loss.detach())
-            grads = torch.autograd.grad(actor_loss, actor_params)
-            for param, grad in zip(actor_params, grads, strict=True):
-                param.grad = grad
-            self.actor.optimizer.step()
+            if not self.actor_frozen:
+                grads = torch.autograd.grad(actor_loss, actor_params)
+                for param, grad in zip(actor_params, grads, strict=True):
+                    param.grad = grad
+                self.actor.optimizer.step()
             if gradient_step % self.target_update_interval == 0:
                 with torch.no_grad():
                     torch._foreach_mul_(target, 1.0 - self.tau)

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skillbank.errors import ConfigError
+from skillbank.errors import ConfigError, ShapeError
 from skillbank.skills.config import TabularQConfig
 from skillbank.skills.critics import TabularCritic
 from skillbank.skills.exact import AugmentedModel, greedy_policy, success_probability
@@ -101,8 +101,12 @@ def q_learning(
     width: int,
     height: int,
     progress: ProgressHook | None = None,
+    initial: NDArray[Any] | None = None,
 ) -> TabularOutcome:
     """Learn ``Q[s, q, a]`` with the config's settings; returns critic, replay and record.
+
+    ``initial`` (``(n_cells, n_q, n_actions)``) is the table learning starts from (a warm
+    start, e.g. a composition's critic read in the spec's automaton states); zeros otherwise.
 
     Duplicate ``(s, q, a)`` in one parallel step are averaged, so the effective step size per
     entry never exceeds ``lr`` (a plain scatter-add would multiply it by the count).
@@ -110,7 +114,13 @@ def q_learning(
     rng = np.random.default_rng(config.seed)
     start = time.perf_counter()
     n_sa = aug.n_cells * aug.n_q * aug.n_actions
-    table = np.zeros(n_sa)
+    if initial is None:
+        table = np.zeros(n_sa)
+    else:
+        shape = (aug.n_cells, aug.n_q, aug.n_actions)
+        if np.shape(initial) != shape:
+            raise ShapeError(f"an initial Q table of shape {np.shape(initial)}, not {shape}")
+        table = np.asarray(initial, dtype=np.float64).reshape(-1).copy()
     cum_p = np.cumsum(aug.P, axis=2)
     eps = _Episodes(aug, config.n_envs, config.random_automaton_reset, rng)
     n_steps = max(1, config.n_updates // config.n_envs)

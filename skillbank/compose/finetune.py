@@ -1,0 +1,743 @@
+"""Fine-tuning a composition into a new skill of the composition's own spec.
+
+A composition answers a new task with no new exploration, but it cannot beat its components
+by much. A short training on the composition's own task, started from what the composition
+already knows, makes it a skill like any other: stored with its spec's own (minimal) FSPA and
+composed again.
+
+The composition's task is the TLTL spec its acceptance stands for (:func:`composition_spec`:
+the operands' specs combined by the query's ``&`` and ``|``). The product automaton and that
+spec's FSPA accept the same language but number (and encode) their states differently: the
+product of ``traverse & interrupt`` has 14 reachable states in an 8-value encoding, the spec's
+own automaton fewer, one-hot. Each product state is mapped to the spec state with the same
+residual language (:func:`skillbank.automata.residual.state_map`, which refuses automata whose
+languages differ), and every input is re-encoded.
+
+What the new skill starts from (:class:`WarmStart`, each part can be switched off to measure
+what it brings):
+
+* **actor**: the zero-shot choice distilled into the learner's actor: the composed policy's
+  actions (GPI over the components' actors, :mod:`skillbank.compose.gpi`) regressed at
+  observations from the components' replay buffers, each paired with a non-terminal spec
+  state read through a product state of the same residual; the exploration noise starts small
+  (``log_std``) so that the first episodes act as the composition does;
+* **critic**: the learner's critics regressed on the composed critic ``Q(s, a, p)`` at the same
+  pairs, with the composition's actions and uniform ones (less the spec's shaping potential
+  where the trainer shapes its reward, since the learner's critic is the shaped one), copied
+  into the target critics;
+* **replay**: the components' stored transitions relabelled for the spec: every world step read
+  from every non-terminal spec state, with the trainer's own reward (bonus, penalties and
+  shaping), so that learning starts on data instead of on nothing.
+
+On a world with an exact model (the grid) the learner is tabular Q-learning and its table
+starts from the composed critic read the same way (``critic``); actors and replay do not apply.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import logging
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from skillbank.automata.language import language_of
+from skillbank.automata.product import ProductFSPA, product
+from skillbank.automata.residual import product_language, state_map
+from skillbank.compose.critic import ComposedCritic
+from skillbank.compose.gpi import GPIPolicy
+from skillbank.compose.query import Query, QueryAnd, QueryNode, SkillRef
+from skillbank.compose.service import CompositionOptions, Operand, check_compatible
+from skillbank.errors import ConfigError
+from skillbank.sim import get_world
+from skillbank.skills.config import SACConfig, TabularQConfig, TrainingConfig
+from skillbank.skills.record import (
+    ProgressHook,
+    Replay,
+    TrainingProgress,
+    TrainingRecord,
+    summarise_curve,
+)
+from skillbank.skills.skill import TrainedSkill, build_fspa, skill_from_bundle, world_spaces
+from skillbank.skills.world_record import record_of
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["FineTuneOutcome", "WarmStart", "composition_spec", "finetune"]
+
+#: Called with the environment steps done and the skill as it stands then.
+CheckpointFn = Callable[[int, TrainedSkill], None]
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """What fine-tuning starts from (see the module docstring).
+
+    :param actor: distil the composed policy into the actor.
+    :param critic: regress the critics (the tabular table) on the composed critic.
+    :param replay: the components' replay, relabelled for the spec, in the learner's buffer.
+    :param behaviour_steps: environment steps (of the budget) acted by the composed policy
+        first; their transitions go into the learner's buffer and their states, labelled with
+        the composed policy's actions, into the actor's fit (continuous learners).
+    :param pairs: (observation, spec state) pairs from the replay the fits use.
+    :param updates: gradient steps of each fit.
+    :param critic_updates: the learner's own updates of its critics, the actor held, on the
+        buffer before learning goes on (no environment step).
+    :param anchor: weight of the pull of the actor's mean towards the warm-started actor's
+        (squared distance of the squashed means), falling linearly to 0 over
+        ``anchor_fraction`` of the budget; 0 for none.
+    :param log_std: the distilled actor's log standard deviation (before squashing).
+    """
+
+    actor: bool = True
+    critic: bool = True
+    replay: bool = True
+    behaviour_steps: int = 1_000
+    pairs: int = 16_384
+    updates: int = 3_000
+    critic_updates: int = 2_000
+    anchor: float = 10.0
+    anchor_fraction: float = 0.5
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    log_std: float = -1.5
+
+    def __post_init__(self) -> None:
+        counts = (self.behaviour_steps, self.updates, self.critic_updates)
+        if self.pairs < 1 or min(counts) < 0 or self.batch_size < 1:
+            raise ConfigError(
+                "a warm start needs pairs and batch_size >= 1, and steps and updates >= 0"
+            )
+        if self.anchor < 0 or not 0 < self.anchor_fraction <= 1:
+            raise ConfigError("a warm start needs anchor >= 0 and anchor_fraction in (0, 1]")
+        if not self.learning_rate > 0:
+            raise ConfigError("a warm start needs a positive learning_rate")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe fields."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None) -> WarmStart:
+        """Inverse of :meth:`to_dict`; unknown keys are refused."""
+        data = dict(data or {})
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"unknown warm start option(s) {unknown}; known: {sorted(known)}")
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class FineTuneOutcome:
+    """The fine-tuned skill and what the warm start did (JSON-safe)."""
+
+    skill: TrainedSkill
+    report: dict[str, Any]
+
+
+def composition_spec(query: Query, specs: Mapping[str, str]) -> str:
+    """The TLTL spec a composition's acceptance stands for: each operand's spec (``specs`` by
+    ``name@version`` of the pinned query's references) combined as the query combines them."""
+
+    def text(node: QueryNode, top: bool) -> str:
+        if isinstance(node, SkillRef):
+            label = f"{node.name}@{node.selector}"
+            if label not in specs:
+                raise ConfigError(f"no spec given for the operand {label}")
+            return f"({specs[label]})"
+        joiner = " & " if isinstance(node, QueryAnd) else " | "
+        inner = joiner.join(text(child, False) for child in node.operands)
+        return inner if top else f"({inner})"
+
+    return text(query.tree, True)
+
+
+def _representatives(mapping: NDArray[np.int64], spec: Any) -> dict[int, int]:
+    """A product state for every non-terminal spec state (the first reached of those mapped)."""
+    reps: dict[int, int] = {}
+    for p, t in enumerate(mapping.tolist()):
+        if t >= 0:
+            reps.setdefault(int(t), p)
+    missing = [q for q in spec.non_terminal_states() if q not in reps]
+    if missing:
+        raise ConfigError(f"spec states {missing} have no product state of the same residual")
+    return {q: reps[q] for q in spec.non_terminal_states()}
+
+
+def finetune(
+    operands: Sequence[Operand],
+    query: Query,
+    options: CompositionOptions,
+    config: TrainingConfig,
+    *,
+    spec_text: str | None = None,
+    warm: WarmStart | None = None,
+    progress: ProgressHook | None = None,
+    show_progress_bar: bool = False,
+    checkpoints: Sequence[int] = (),
+    on_checkpoint: CheckpointFn | None = None,
+) -> FineTuneOutcome:
+    """Train a skill for the composition's spec starting from the composition.
+
+    ``operands`` and ``query`` are the composition's (pinned, in component order), ``options``
+    its method and zero-shot settings; ``config`` the trainer's (``sac`` on continuous worlds,
+    ``tabular_q`` on worlds with an exact model), its ``budget`` the new environment steps
+    (tabular: updates). ``spec_text`` defaults to :func:`composition_spec`. At each step count of
+    ``checkpoints`` (continuous learners; 0 is the warm start itself) ``on_checkpoint`` gets the
+    skill as it stands.
+    """
+    warm = warm or WarmStart()
+    check_compatible(operands, options.accept_mismatched_rewards)
+    if len(query.refs) != len(operands):
+        raise ConfigError(f"the query names {len(query.refs)} skills, {len(operands)} given")
+    skills = [skill_from_bundle(op.bundle) for op in operands]
+    if spec_text is None:
+        spec_text = composition_spec(
+            query, {op.label: s.spec for op, s in zip(operands, skills, strict=True)}
+        )
+    world_id = skills[0].world_id
+    wid, signature, spec = build_fspa(world_id, spec_text)
+    prod = product([s.fspa for s in skills], query.acceptance(), lazy=False)
+    mapping = state_map(product_language(prod), language_of(spec))
+    reps = _representatives(mapping, spec)
+    critic = ComposedCritic([s.critic for s in skills], prod, options.method, options.alpha)
+    report: dict[str, Any] = {
+        "spec": spec_text,
+        "warm_start": warm.to_dict(),
+        "product_states": prod.n_states,
+        "spec_states": spec.n_states,
+        "state_map": [int(t) for t in mapping.tolist()],
+        "representatives": {str(q): p for q, p in reps.items()},
+    }
+    obs_space, act_space, env = world_spaces(wid)
+    world = record_of(get_world(wid), getattr(env.unwrapped, "layout", None))
+    try:
+        if isinstance(config, TabularQConfig):
+            if critic.discrete is False:
+                raise ConfigError("tabular_q fine-tunes compositions of discrete skills")
+            learned = _tabular(env, spec, critic, reps, config, warm, progress, report)
+        elif isinstance(config, SACConfig):
+            if critic.discrete:
+                raise ConfigError("sac fine-tunes compositions of continuous skills")
+            learned = _sac(
+                wid,
+                spec,
+                skills,
+                critic,
+                prod,
+                reps,
+                mapping,
+                options,
+                config,
+                warm,
+                progress,
+                show_progress_bar,
+                checkpoints,
+                on_checkpoint,
+                report,
+                lambda parts: _assemble(
+                    parts, spec_text, wid, signature, spec, config, world, obs_space, act_space
+                ),
+            )
+        else:
+            raise ConfigError(
+                f"fine-tuning trains tabular_q (exact-model worlds) or sac, not {config.algorithm}"
+            )
+    finally:
+        env.close()
+    skill = _assemble(learned, spec_text, wid, signature, spec, config, world, obs_space, act_space)
+    return FineTuneOutcome(skill, report)
+
+
+@dataclass(frozen=True)
+class _Parts:
+    critic: Any
+    actor: Any
+    replay: Replay
+    record: TrainingRecord
+
+
+def _assemble(
+    parts: _Parts,
+    spec_text: str,
+    wid: str,
+    signature: Any,
+    spec: Any,
+    config: TrainingConfig,
+    world: Any,
+    obs_space: dict[str, Any],
+    act_space: dict[str, Any],
+) -> TrainedSkill:
+    return TrainedSkill(
+        spec_text,
+        wid,
+        signature,
+        spec,
+        parts.critic,
+        parts.actor,
+        parts.replay,
+        config,
+        parts.record,
+        obs_space,
+        act_space,
+        world_fingerprint=world.fingerprint,
+        world_package_versions=world.package_versions,
+        observation_layout=world.layout,
+        world_identity=world.identity,
+    )
+
+
+# -- exact-model worlds: tabular Q-learning from the composed table ------------------------------
+
+
+def _tabular(
+    env: Any,
+    spec: Any,
+    critic: ComposedCritic,
+    reps: Mapping[int, int],
+    config: TabularQConfig,
+    warm: WarmStart,
+    progress: ProgressHook | None,
+    report: dict[str, Any],
+) -> _Parts:
+    from skillbank.skills.exact import augment, greedy_policy, success_probability  # noqa: PLC0415
+    from skillbank.skills.tabular import q_learning  # noqa: PLC0415
+
+    exact_model = getattr(env.unwrapped, "exact_model", None)
+    if exact_model is None:
+        raise ConfigError("tabular_q fine-tuning needs a world with an exact model")
+    model = exact_model()
+    aug = augment(model, spec, config.reward_mode, config.step_penalty)
+    table = np.zeros((aug.n_cells, aug.n_q, aug.n_actions))
+    if warm.critic:
+        cells = np.asarray(aug.cell_obs, dtype=np.float32)
+        for q, p in reps.items():
+            table[:, q, :] = critic.q_values(cells, np.full(len(cells), p, dtype=np.int64))
+        start = success_probability(greedy_policy(table), aug, config.horizon)
+        report["warm_exact_success_probability"] = start
+    out = q_learning(
+        aug, config, model.width, model.height, progress, initial=table if warm.critic else None
+    )
+    report["relabelled_transitions"] = 0
+    return _Parts(out.critic, None, out.replay, out.record)
+
+
+# -- continuous worlds: SAC from the distilled actor, fitted critics and relabelled replay -------
+
+
+def _sac(
+    wid: str,
+    spec: Any,
+    skills: Sequence[TrainedSkill],
+    critic: ComposedCritic,
+    prod: ProductFSPA,
+    reps: Mapping[int, int],
+    mapping: NDArray[np.int64],
+    options: CompositionOptions,
+    config: SACConfig,
+    warm: WarmStart,
+    progress: ProgressHook | None,
+    show_progress_bar: bool,
+    checkpoints: Sequence[int],
+    on_checkpoint: CheckpointFn | None,
+    report: dict[str, Any],
+    assemble: Callable[[_Parts], TrainedSkill],
+) -> _Parts:
+    # SB3 loads when training starts
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList  # noqa: PLC0415
+
+    from skillbank.skills.sb3 import evaluate, make_env, sb3_parts  # noqa: PLC0415
+    from skillbank.skills.sb3_buffer import fspa_env_of  # noqa: PLC0415
+    from skillbank.skills.sb3_model import build_model  # noqa: PLC0415
+    from skillbank.skills.sb3_progress import progress_callback  # noqa: PLC0415
+
+    start = time.perf_counter()
+    if warm.actor:  # the distilled actor acts from the first step: no random warm-up
+        config = dataclasses.replace(config, learning_starts=0)
+    env = make_env(wid, spec, config)
+    fenv = fspa_env_of(env)
+    model = build_model(config, env)
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    low = np.asarray(skills[0].action_space["low"], dtype=np.float64)
+    high = np.asarray(skills[0].action_space["high"], dtype=np.float64)
+    teacher = GPIPolicy(critic, [s.actor for s in skills], low, high, options.gpi_config())
+    pairs = _pairs(skills, fenv, spec, reps, warm.pairs, rng)
+    labels = _scaled(teacher.act(pairs.obs, pairs.product_q), low, high)
+    if warm.actor:
+        report["actor_fit"] = _fit_actor(model, pairs.inputs, labels, warm, rng)
+    if warm.critic:
+        report["critic_fit"] = _fit_critic(
+            model, pairs, labels, critic, fenv, config, warm, low, high, rng
+        )
+    report["relabelled_transitions"] = (
+        _relabel_into(model, skills, fenv, spec, low, high) if warm.replay else 0
+    )
+
+    def parts(record: TrainingRecord) -> _Parts:
+        c, a, replay = sb3_parts(model, spec, config)
+        return _Parts(c, a, replay, record)
+
+    def snapshot(steps: int) -> None:
+        if on_checkpoint is not None:
+            record = TrainingRecord(config.algorithm, steps, time.perf_counter() - start, 0, 0, 0)
+            on_checkpoint(steps, assemble(parts(record)))
+
+    pending = sorted({int(c) for c in checkpoints if 0 <= int(c) <= config.budget})
+    if pending and pending[0] == 0:
+        snapshot(0)
+        pending.pop(0)
+    behaviour = min(warm.behaviour_steps, config.budget)
+    if behaviour:
+        seen = _act(
+            model, env, fenv, prod, teacher, (mapping, reps), behaviour, (low, high), config.seed
+        )
+        report["behaviour"] = seen.summary
+        if warm.actor:  # DAgger's first round: the composed policy's own states
+            inputs = np.concatenate([pairs.inputs, seen.inputs])
+            targets = np.concatenate([labels, seen.labels])
+            report["actor_refit"] = _fit_actor(model, inputs, targets, warm, rng)
+    if warm.critic_updates and (warm.critic or warm.replay or behaviour):
+        from stable_baselines3.common.logger import Logger  # noqa: PLC0415
+
+        model.set_logger(Logger(folder=None, output_formats=[]))  # learn() keeps it
+        model.actor_frozen = True
+        model.train(gradient_steps=warm.critic_updates, batch_size=config.batch_size)
+        model.actor_frozen = False
+    remaining = config.budget - behaviour
+    if warm.actor and warm.anchor > 0:
+        model.actor_anchor = _anchor(model, warm, max(1, int(warm.anchor_fraction * remaining)))
+    report["warm_start_s"] = time.perf_counter() - start
+
+    class _Checkpoints(BaseCallback):  # type: ignore[misc]
+        def _on_step(self) -> bool:
+            while pending and behaviour + self.num_timesteps >= pending[0]:
+                snapshot(pending.pop(0))
+            return True
+
+    bar = progress_callback(config.budget, progress, show_progress_bar)
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=CallbackList([bar, _Checkpoints()]))
+    model.actor_anchor = None
+    while pending:
+        snapshot(pending.pop(0))
+    train_time = time.perf_counter() - start
+    eval_env = make_env(wid, spec, config, training=False)
+    rate, mean_ret, _ = evaluate(model, eval_env, config.eval_episodes, config.seed + 10_000)
+    eval_env.close()
+    record = TrainingRecord(
+        algorithm=config.algorithm,
+        budget=config.budget,
+        wall_time_s=time.perf_counter() - start,
+        eval_episodes=config.eval_episodes,
+        eval_success_rate=rate,
+        eval_mean_return=mean_ret,
+        return_curve=summarise_curve(bar.steps, bar.returns),
+        metrics={"train_time_s": train_time, "warm_start_s": float(report["warm_start_s"])},
+    )
+    if progress is not None:
+        progress(TrainingProgress(config.budget, config.budget, mean_ret, rate))
+    logger.info("fine-tuned %s: success %.3f in %.1fs", spec.formula_text, rate, train_time)
+    return parts(record)
+
+
+def _scaled(actions: NDArray[Any], low: NDArray[np.float64], high: NDArray[np.float64]) -> Any:
+    """World-unit actions in the learner's [-1, 1] (inside, for the squashing's sake)."""
+    return np.clip(2.0 * (np.asarray(actions) - low) / (high - low) - 1.0, -0.999, 0.999)
+
+
+def _anchor(model: Any, warm: WarmStart, steps: int) -> Callable[[torch.Tensor], torch.Tensor]:
+    """The actor's pull towards a frozen copy of itself as it is now, weighted by
+    ``warm.anchor`` falling linearly to 0 over ``steps`` of the learner's steps."""
+    frozen = copy.deepcopy(model.actor)
+    for param in frozen.parameters():
+        param.requires_grad_(False)
+
+    def pull(obs: torch.Tensor) -> torch.Tensor:
+        weight = warm.anchor * max(0.0, 1.0 - model.num_timesteps / steps)
+        if weight == 0.0:
+            return torch.zeros(())
+        with torch.no_grad():
+            reference = torch.tanh(frozen.get_action_dist_params(obs)[0])
+        mean = torch.tanh(model.actor.get_action_dist_params(obs)[0])
+        return weight * torch.mean((mean - reference) ** 2)
+
+    return pull
+
+
+@dataclass(frozen=True)
+class _Visited:
+    inputs: NDArray[np.float32]
+    labels: NDArray[np.float64]
+    summary: dict[str, Any]
+
+
+def _act(
+    model: Any,
+    env: Any,
+    fenv: Any,
+    prod: ProductFSPA,
+    teacher: GPIPolicy,
+    states: tuple[NDArray[np.int64], Mapping[int, int]],
+    steps: int,
+    bounds: tuple[NDArray[np.float64], NDArray[np.float64]],
+    seed: int,
+) -> _Visited:
+    """``steps`` environment steps acted by the composed policy, stored in the learner's
+    buffer as its own steps would be (counterfactual and hindsight copies included); the
+    augmented observations visited and the composed policy's actions there.
+
+    The composed policy reads product states: an episode starting in spec state ``q`` (the
+    trainer may reset into any) starts in the product state of ``q``'s residual, and the
+    product then steps beside the spec's automaton (``states``: the map and its inverse).
+    """
+    mapping, reps = states
+    low, high = bounds
+    buf = model.replay_buffer
+
+    def start(obs: NDArray[Any], info: Mapping[str, Any]) -> int:
+        q = int(info["fspa_state"])
+        return reps[q] if q in reps else int(np.flatnonzero(mapping == q)[0])
+
+    n = int(fenv.signature.dim)
+    inputs: list[NDArray[np.float32]] = []
+    labels: list[NDArray[np.float64]] = []
+    episodes = successes = mismatched = 0
+    obs, info = env.reset(seed=seed + 20_000)
+    p = start(obs, info)
+    for _ in range(steps):
+        q = int(info["fspa_state"])
+        mismatched += int(mapping[p] != q)
+        action = teacher.act(obs[None, :n].astype(np.float64), np.array([p]))[0]
+        scaled = _scaled(action, low, high)
+        inputs.append(np.asarray(obs, dtype=np.float32))
+        labels.append(scaled)
+        nxt, reward, terminated, truncated, info = env.step(action.astype(np.float32))
+        done = bool(terminated or truncated)
+        buf.add(
+            obs[None, :],
+            nxt[None, :],
+            scaled[None, :].astype(np.float32),
+            np.array([reward], dtype=np.float32),
+            np.array([done]),
+            [{"TimeLimit.truncated": bool(truncated and not terminated), **info}],
+        )
+        if done:
+            episodes += 1
+            successes += int(bool(info.get("satisfied")))
+            obs, info = env.reset()
+            p = start(obs, info)
+        else:
+            obs = nxt
+            p = prod.step(p, obs[:n])
+    summary = {
+        "steps": steps,
+        "episodes_finished": episodes,
+        "successes": successes,
+        "product_spec_mismatches": mismatched,
+    }
+    return _Visited(np.stack(inputs), np.stack(labels), summary)
+
+
+@dataclass(frozen=True)
+class _Pairs:
+    obs: NDArray[np.float64]  # world observations
+    spec_q: NDArray[np.int64]
+    product_q: NDArray[np.int64]
+    inputs: NDArray[np.float32]  # obs ++ the spec state's code
+
+
+def _pairs(
+    skills: Sequence[TrainedSkill],
+    fenv: Any,
+    spec: Any,
+    reps: Mapping[int, int],
+    n: int,
+    rng: np.random.Generator,
+) -> _Pairs:
+    pool = np.concatenate(
+        [np.concatenate([s.replay.obs, s.replay.next_obs]) for s in skills], axis=0
+    )
+    if len(pool) == 0:
+        raise ConfigError("the components store no replay: nothing to fit the warm start on")
+    obs = pool[rng.integers(len(pool), size=n)].astype(np.float64)
+    states = np.array(sorted(reps), dtype=np.int64)
+    spec_q = states[rng.integers(len(states), size=n)]
+    product_q = np.array([reps[int(q)] for q in spec_q], dtype=np.int64)
+    codes = np.stack([fenv.encode_state(np.zeros(obs.shape[1]), int(q)) for q in states])
+    lookup = {int(q): i for i, q in enumerate(states)}
+    inputs = codes[[lookup[int(q)] for q in spec_q]].astype(np.float32)
+    inputs[:, : obs.shape[1]] = obs
+    return _Pairs(obs, spec_q, product_q, inputs)
+
+
+def _batches(n: int, warm: WarmStart, rng: np.random.Generator) -> Any:
+    for _ in range(warm.updates):
+        yield torch.from_numpy(rng.integers(n, size=min(warm.batch_size, n)))
+
+
+def _fit_actor(
+    model: Any,
+    inputs: NDArray[np.float32],
+    targets: NDArray[np.float64],
+    warm: WarmStart,
+    rng: np.random.Generator,
+) -> dict[str, float]:
+    """Regress SAC's squashed mean on the composed policy's actions (and its log std on
+    ``warm.log_std``); the mean squared error of the actions before and after."""
+    actor = model.actor
+    x = torch.from_numpy(inputs)
+    y = torch.from_numpy(targets.astype(np.float32))
+    optimiser = torch.optim.Adam(actor.parameters(), lr=warm.learning_rate)
+
+    def error() -> float:
+        with torch.no_grad():
+            mean, _, _ = actor.get_action_dist_params(x)
+            return float(torch.mean((torch.tanh(mean) - y) ** 2))
+
+    before = error()
+    for idx in _batches(len(x), warm, rng):
+        mean, log_std, _ = actor.get_action_dist_params(x[idx])
+        loss = torch.mean((torch.tanh(mean) - y[idx]) ** 2)
+        loss = loss + 0.1 * torch.mean((log_std - warm.log_std) ** 2)
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    return {"action_mse_before": before, "action_mse_after": error()}
+
+
+def _fit_critic(
+    model: Any,
+    pairs: _Pairs,
+    scaled: NDArray[np.float64],
+    composed: ComposedCritic,
+    fenv: Any,
+    config: SACConfig,
+    warm: WarmStart,
+    low: NDArray[np.float64],
+    high: NDArray[np.float64],
+    rng: np.random.Generator,
+) -> dict[str, float]:
+    """Regress SAC's critics (and targets) on the composed critic, at the composition's own
+    actions and at uniform ones; the mean squared error before and after."""
+    n = len(pairs.obs)
+    uniform = rng.uniform(-1.0, 1.0, size=scaled.shape)
+    actions = np.concatenate([scaled, uniform])
+    obs = np.concatenate([pairs.obs, pairs.obs])
+    product_q = np.concatenate([pairs.product_q, pairs.product_q])
+    spec_q = np.concatenate([pairs.spec_q, pairs.spec_q])
+    world_actions = low + (actions + 1.0) * (high - low) / 2.0
+    target = composed.q_values(obs, product_q, world_actions)
+    weights = config.potential()
+    if weights is not None:  # the learner's critic is the shaped reward's: Q - Phi
+        from skillbank.automata.shaping import ShapingPotential  # noqa: PLC0415
+
+        target = target - ShapingPotential(fenv.automaton, weights)(spec_q, obs)
+    x = torch.from_numpy(np.concatenate([pairs.inputs, pairs.inputs]))
+    a = torch.from_numpy(actions.astype(np.float32))
+    y = torch.from_numpy(target.astype(np.float32))
+    critic = model.critic
+    optimiser = torch.optim.Adam(critic.parameters(), lr=warm.learning_rate)
+
+    def error() -> float:
+        with torch.no_grad():
+            return float(sum(torch.mean((q.reshape(-1) - y) ** 2) for q in critic(x, a)) / 2)
+
+    before = error()
+    for idx in _batches(2 * n, warm, rng):
+        loss = sum(torch.mean((q.reshape(-1) - y[idx]) ** 2) for q in critic(x[idx], a[idx]))
+        optimiser.zero_grad()
+        loss.backward()  # type: ignore[union-attr]
+        optimiser.step()
+    model.critic_target.load_state_dict(critic.state_dict())
+    return {"q_mse_before": before, "q_mse_after": error(), "target_mean": float(y.mean())}
+
+
+def _relabel_into(
+    model: Any,
+    skills: Sequence[TrainedSkill],
+    fenv: Any,
+    spec: Any,
+    low: NDArray[np.float64],
+    high: NDArray[np.float64],
+) -> int:
+    """Write every component transition, read from every non-terminal spec state with the
+    trainer's reward, into the learner's replay buffer; the rows written."""
+    from skillbank.sim.relabel import transitions_from  # noqa: PLC0415
+
+    buf = model.replay_buffer
+    sources = [int(q) for q in spec.non_terminal_states()]
+    codes = {
+        q: fenv.encode_state(np.zeros(fenv.signature.dim), q)[fenv.signature.dim :]
+        for q in range(spec.n_states)
+    }
+    written = 0
+    for skill in skills:
+        replay = skill.replay
+        m = len(replay)
+        if m == 0:
+            continue
+        states = replay.obs.astype(np.float64)
+        nexts = replay.next_obs.astype(np.float64)
+        scaled = np.clip(2.0 * (replay.actions - low) / (high - low) - 1.0, -1.0, 1.0)
+        for q in sources:
+            q2s, rewards, ends = transitions_from(fenv, [q] * m, states, nexts, [False] * m)
+            rows = min(m, buf.buffer_size - written)
+            if rows <= 0:
+                return written
+            _write(
+                buf,
+                states[:rows],
+                [q] * rows,
+                nexts[:rows],
+                q2s[:rows],
+                scaled[:rows],
+                rewards[:rows],
+                ends[:rows],
+                codes,
+            )
+            written += rows
+    return written
+
+
+def _write(
+    buf: Any,
+    states: NDArray[np.float64],
+    qs: Sequence[int],
+    nexts: NDArray[np.float64],
+    q2s: Sequence[int],
+    actions: NDArray[Any],
+    rewards: Sequence[float],
+    ends: Sequence[bool],
+    codes: Mapping[int, NDArray[Any]],
+) -> None:
+    """Rows into an SB3 replay buffer (one environment), as its ``add`` would store them."""
+    m = len(qs)
+    n = states.shape[1]
+    idx = (buf.pos + np.arange(m)) % buf.buffer_size
+    obs = np.empty((m, buf.observations.shape[-1]), dtype=np.float32)
+    obs[:, :n] = states
+    obs[:, n:] = [codes[int(q)] for q in qs]
+    nxt = np.empty_like(obs)
+    nxt[:, :n] = nexts
+    nxt[:, n:] = [codes[int(q)] for q in q2s]
+    observed = getattr(buf, "observed", None)
+    if observed is not None:  # relabelled rows are not the new skill's own experience
+        observed[idx] = False
+    buf.observations[idx, 0] = obs
+    buf.next_observations[idx, 0] = nxt
+    buf.actions[idx, 0] = actions.reshape(m, buf.action_dim)
+    buf.rewards[idx, 0] = np.asarray(rewards, dtype=np.float32)
+    buf.dones[idx, 0] = np.asarray(ends, dtype=bool)
+    if buf.handle_timeout_termination:
+        buf.timeouts[idx, 0] = False
+    if buf.pos + m >= buf.buffer_size:
+        buf.full = True
+    buf.pos = int((buf.pos + m) % buf.buffer_size)
