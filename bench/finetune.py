@@ -77,6 +77,11 @@ def _line(label: str, point: dict[str, Any]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--world", choices=sorted(WORLDS), default="ee")
+    parser.add_argument(
+        "--skills",
+        help="zoo skills to compose by & (default: the world's traverse and interrupt); one "
+        "skill fine-tunes that skill on its own spec, from its own networks",
+    )
     parser.add_argument("--steps", default="0,1000,2000,5000,10000")
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0, help="first validation episode's seed")
@@ -90,7 +95,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     steps = sorted({int(s) for s in args.steps.split(",")})
-    names = WORLDS[args.world]
+    names = tuple(args.skills.split(",")) if args.skills else WORLDS[args.world]
     operands = [
         Operand(name, 1, load_bundle(ZOO / f"{name}.zip", replay_data=True)) for name in names
     ]

@@ -159,6 +159,21 @@ def composition_spec(query: Query, specs: Mapping[str, str]) -> str:
     return text(query.tree, True)
 
 
+def _own_networks(skills: Sequence[TrainedSkill], spec: Any, config: TrainingConfig) -> bool:
+    """Whether the composition is one skill whose automaton *is* the spec's (states numbered
+    alike) and whose trainer shaped its reward as ``config`` does: its networks then take the
+    learner's inputs as they are and are copied rather than fitted."""
+    if len(skills) != 1 or skills[0].fspa.n_states != spec.n_states:
+        return False
+    mapping = state_map(language_of(skills[0].fspa), language_of(spec))
+    same_potential = (
+        getattr(skills[0].config, "potential", lambda: None)()
+        == getattr(config, "potential", lambda: None)()
+    )
+    same_kind = skills[0].config.algorithm == config.algorithm
+    return bool(np.array_equal(mapping, np.arange(spec.n_states))) and same_potential and same_kind
+
+
 def _representatives(mapping: NDArray[np.int64], spec: Any) -> dict[int, int]:
     """A product state for every non-terminal spec state (the first reached of those mapped)."""
     reps: dict[int, int] = {}
@@ -208,6 +223,7 @@ def finetune(
     mapping = state_map(product_language(prod), language_of(spec))
     reps = _representatives(mapping, spec)
     critic = ComposedCritic([s.critic for s in skills], prod, options.method, options.alpha)
+    own = _own_networks(skills, spec, config)
     report: dict[str, Any] = {
         "spec": spec_text,
         "warm_start": warm.to_dict(),
@@ -215,6 +231,7 @@ def finetune(
         "spec_states": spec.n_states,
         "state_map": [int(t) for t in mapping.tolist()],
         "representatives": {str(q): p for q, p in reps.items()},
+        "own_networks": own,
     }
     obs_space, act_space, env = world_spaces(wid)
     world = record_of(get_world(wid), getattr(env.unwrapped, "layout", None))
@@ -234,6 +251,7 @@ def finetune(
                 prod,
                 reps,
                 mapping,
+                own,
                 options,
                 config,
                 warm,
@@ -340,6 +358,7 @@ def _sac(
     prod: ProductFSPA,
     reps: Mapping[int, int],
     mapping: NDArray[np.int64],
+    own: bool,
     options: CompositionOptions,
     config: SACConfig,
     warm: WarmStart,
@@ -371,9 +390,14 @@ def _sac(
     teacher = GPIPolicy(critic, [s.actor for s in skills], low, high, options.gpi_config())
     pairs = _pairs(skills, fenv, spec, reps, warm.pairs, rng)
     labels = _scaled(teacher.act(pairs.obs, pairs.product_q), low, high)
-    if warm.actor:
+    if own and warm.actor and warm.critic:  # one skill of the spec itself: go on from it
+        from skillbank.skills.sb3_weights import load_into_sb3  # noqa: PLC0415
+
+        inner = getattr(skills[0].critic, "inner", skills[0].critic)
+        load_into_sb3(model, inner, skills[0].actor)
+    elif warm.actor:
         report["actor_fit"] = _fit_actor(model, pairs.inputs, labels, warm, rng)
-    if warm.critic:
+    if warm.critic and not own:
         report["critic_fit"] = _fit_critic(
             model, pairs, labels, critic, fenv, config, warm, low, high, rng
         )
@@ -400,7 +424,7 @@ def _sac(
             model, env, fenv, prod, teacher, (mapping, reps), behaviour, (low, high), config.seed
         )
         report["behaviour"] = seen.summary
-        if warm.actor:  # DAgger's first round: the composed policy's own states
+        if warm.actor and not own:  # DAgger's first round: the composed policy's own states
             inputs = np.concatenate([pairs.inputs, seen.inputs])
             targets = np.concatenate([labels, seen.labels])
             report["actor_refit"] = _fit_actor(model, inputs, targets, warm, rng)

@@ -159,3 +159,42 @@ def unscale_sb3_actions(model: Any, actions: np.ndarray[Any, Any]) -> np.ndarray
         high = np.asarray(space.high, dtype=np.float32)
         return (low + 0.5 * (actions.astype(np.float32) + 1.0) * (high - low)).astype(np.float32)
     return actions
+
+
+def _copy_back(src: nn.Sequential, dst: nn.Sequential) -> None:
+    """:func:`_copy_linears` the other way: skillbank's layers into an SB3 network."""
+    positions = _linear_positions(dst)
+    layers = linear_layers(src)
+    if len(layers) != len(positions):
+        raise ConfigError(f"{len(layers)} layers cannot fill an SB3 network of {len(positions)}")
+    dst.load_state_dict(
+        {
+            f"{j}.{p}": getattr(lin, p).detach().clone()
+            for lin, j in zip(layers, positions, strict=True)
+            for p in ("weight", "bias")
+        }
+    )
+
+
+def load_into_sb3(model: Any, critic: Any, actor: Any) -> None:
+    """A SAC skill's own networks copied into an SB3 SAC model of the same automaton and
+    architecture (critics, their targets and the actor): training goes on from the skill.
+
+    ``critic`` is the learner's critic (a :class:`TwinQCritic`; for a shaped skill the inner
+    critic of its :class:`~skillbank.skills.shaped.ShapedCritic`), ``actor`` a
+    :class:`GaussianActor`.
+    """
+    if sb3_algorithm(model) != "sac" or not isinstance(actor, GaussianActor):
+        raise ConfigError("only a SAC skill's own networks go back into a SAC model")
+    if not isinstance(critic, TwinQCritic):
+        raise ConfigError(f"a critic of kind {getattr(critic, 'kind', '?')!r} is not SAC's")
+    nets = list(model.policy.critic.q_networks)
+    if len(nets) != len(critic.nets):
+        raise ConfigError(f"{len(critic.nets)} critics for a model of {len(nets)}")
+    for src, dst in zip(critic.nets, nets, strict=True):
+        _copy_back(src, dst)
+    model.policy.critic_target.load_state_dict(model.policy.critic.state_dict())
+    sb3_actor = model.policy.actor
+    _copy_back(actor.latent, sb3_actor.latent_pi)
+    _copy_back(actor.mu, nn.Sequential(sb3_actor.mu))
+    _copy_back(actor.log_std, nn.Sequential(sb3_actor.log_std))
