@@ -55,6 +55,7 @@ from skillbank.compose.gpi import GPIPolicy
 from skillbank.compose.query import Query, QueryAnd, QueryNode, SkillRef
 from skillbank.compose.service import CompositionOptions, Operand, check_compatible
 from skillbank.errors import ConfigError
+from skillbank.runtime.gpi import GPIConfig
 from skillbank.sim import get_world
 from skillbank.skills.config import SACConfig, TabularQConfig, TrainingConfig
 from skillbank.skills.record import (
@@ -89,6 +90,8 @@ class WarmStart:
     :param updates: gradient steps of each fit.
     :param critic_updates: the learner's own updates of its critics, the actor held, on the
         buffer before learning goes on (no environment step).
+    :param freeze_fraction: share of the remaining budget over which the actor is held while
+        the critics learn from the new data (continuous learners).
     :param anchor: weight of the pull of the actor's mean towards the warm-started actor's
         (squared distance of the squashed means), falling linearly to 0 over
         ``anchor_fraction`` of the budget; 0 for none.
@@ -102,6 +105,7 @@ class WarmStart:
     pairs: int = 16_384
     updates: int = 3_000
     critic_updates: int = 2_000
+    freeze_fraction: float = 0.3
     anchor: float = 10.0
     anchor_fraction: float = 0.5
     batch_size: int = 256
@@ -114,6 +118,8 @@ class WarmStart:
             raise ConfigError(
                 "a warm start needs pairs and batch_size >= 1, and steps and updates >= 0"
             )
+        if not 0 <= self.freeze_fraction < 1:
+            raise ConfigError("a warm start needs freeze_fraction in [0, 1)")
         if self.anchor < 0 or not 0 < self.anchor_fraction <= 1:
             raise ConfigError("a warm start needs anchor >= 0 and anchor_fraction in (0, 1]")
         if not self.learning_rate > 0:
@@ -243,23 +249,25 @@ def finetune(
         elif isinstance(config, SACConfig):
             if critic.discrete:
                 raise ConfigError("sac fine-tunes compositions of continuous skills")
-            learned = _sac(
+            run = _SACRun(
                 wid,
                 spec,
                 skills,
                 critic,
                 prod,
-                reps,
-                mapping,
+                (mapping, reps),
                 own,
                 options,
                 config,
                 warm,
+                report,
+            )
+            learned = _sac(
+                run,
                 progress,
                 show_progress_bar,
                 checkpoints,
                 on_checkpoint,
-                report,
                 lambda parts: _assemble(
                     parts, spec_text, wid, signature, spec, config, world, obs_space, act_space
                 ),
@@ -350,116 +358,202 @@ def _tabular(
 # -- continuous worlds: SAC from the distilled actor, fitted critics and relabelled replay -------
 
 
+class _SACRun:
+    """One SAC fine-tuning run (see the module docstring), step by step."""
+
+    def __init__(
+        self,
+        wid: str,
+        spec: Any,
+        skills: Sequence[TrainedSkill],
+        critic: ComposedCritic,
+        prod: ProductFSPA,
+        states: tuple[NDArray[np.int64], Mapping[int, int]],
+        own: bool,
+        options: CompositionOptions,
+        config: SACConfig,
+        warm: WarmStart,
+        report: dict[str, Any],
+    ) -> None:
+        from skillbank.skills.sb3 import make_env  # noqa: PLC0415 (SB3 loads with training)
+        from skillbank.skills.sb3_buffer import fspa_env_of  # noqa: PLC0415
+        from skillbank.skills.sb3_model import build_model  # noqa: PLC0415
+
+        self.start = time.perf_counter()
+        if warm.actor:  # the distilled actor acts from the first step: no random warm-up
+            config = dataclasses.replace(config, learning_starts=0)
+        self.wid, self.spec, self.skills, self.critic, self.prod = wid, spec, skills, critic, prod
+        self.mapping, self.reps = states
+        self.own, self.config, self.warm, self.report = own, config, warm, report
+        self.env = make_env(wid, spec, config)
+        self.fenv = fspa_env_of(self.env)
+        self.model = build_model(config, self.env)
+        torch.manual_seed(config.seed)
+        self.rng = np.random.default_rng(config.seed)
+        self.low = np.asarray(skills[0].action_space["low"], dtype=np.float64)
+        self.high = np.asarray(skills[0].action_space["high"], dtype=np.float64)
+        actors = [s.actor for s in skills]
+        # the composition acts as it does when served; its choice among the components' own
+        # actions (no search around them) labels what the actor imitates
+        self.teacher = GPIPolicy(critic, actors, self.low, self.high, options.gpi_config())
+        choice = GPIConfig(samples=1, iterations=1, elite=1, noise=0.0)
+        self.labeller = GPIPolicy(critic, actors, self.low, self.high, choice)
+
+    def warm_start(self) -> None:
+        """The networks and the buffer before any environment step."""
+        warm, model = self.warm, self.model
+        pairs = _pairs(self.skills, self.fenv, self.spec, self.reps, warm.pairs, self.rng)
+        self.pairs = pairs
+        self.labels = self._label(pairs.obs, pairs.product_q)
+        if self.own and warm.actor and warm.critic:  # the spec's own skill: go on from it
+            from skillbank.skills.sb3_weights import load_into_sb3  # noqa: PLC0415
+
+            inner = getattr(self.skills[0].critic, "inner", self.skills[0].critic)
+            load_into_sb3(model, inner, self.skills[0].actor)
+        elif warm.actor:
+            self.report["actor_fit"] = _fit_actor(model, pairs.inputs, self.labels, warm, self.rng)
+        if warm.critic and not self.own:
+            self.report["critic_fit"] = _fit_critic(
+                model,
+                pairs,
+                self.labels,
+                self.critic,
+                self.fenv,
+                self.config,
+                warm,
+                self.low,
+                self.high,
+                self.rng,
+            )
+        self.report["relabelled_transitions"] = (
+            _relabel_into(model, self.skills, self.fenv, self.spec, self.low, self.high)
+            if warm.replay
+            else 0
+        )
+
+    def _label(self, obs: NDArray[np.float64], product_q: NDArray[np.int64]) -> Any:
+        return _scaled(self.labeller.act(obs, product_q), self.low, self.high)
+
+    def behave(self) -> int:
+        """The behaviour steps: the composition acts, then the distilled actor (DAgger), every
+        state labelled by the composition's choice; the actor refitted on them. The steps."""
+        from skillbank.skills.sb3 import make_env  # noqa: PLC0415
+
+        steps = min(self.warm.behaviour_steps, self.config.budget)
+        if not steps:
+            return 0
+        # episodes from the task's own start, as served, with the trainer's reward
+        plain = dataclasses.replace(self.config, random_automaton_reset=False, curriculum=False)
+        env = make_env(self.wid, self.spec, plain)
+        try:
+            first = steps // 2 if self.warm.actor and not self.own else steps
+            rounds = [("composition", first), ("actor", steps - first)]
+            visited = []
+            for i, (who, n) in enumerate(rounds):
+                if n == 0:
+                    continue
+                seen = _act(self, env, n, student=who == "actor", seed=self.config.seed + i)
+                self.report[f"behaviour_{who}"] = seen.summary
+                visited.append(seen)
+                if self.warm.actor and not self.own:
+                    inputs = np.concatenate([self.pairs.inputs] + [v.inputs for v in visited] * 4)
+                    labels = np.concatenate([self.labels] + [v.labels for v in visited] * 4)
+                    fit = _fit_actor(self.model, inputs, labels, self.warm, self.rng)
+                    self.report[f"actor_refit_{who}"] = fit
+        finally:
+            env.close()
+        return steps
+
+    def settle_critics(self) -> None:
+        """The learner's own critic updates on the buffer, the actor held."""
+        from stable_baselines3.common.logger import Logger  # noqa: PLC0415
+
+        if not self.warm.critic_updates:
+            return
+        self.model.set_logger(Logger(folder=None, output_formats=[]))  # learn() keeps it
+        self.model.actor_frozen = True
+        self.model.train(gradient_steps=self.warm.critic_updates, batch_size=self.config.batch_size)
+        self.model.actor_frozen = False
+
+    def parts(self, record: TrainingRecord) -> _Parts:
+        from skillbank.skills.sb3 import sb3_parts  # noqa: PLC0415
+
+        c, a, replay = sb3_parts(self.model, self.spec, self.config)
+        return _Parts(c, a, replay, record)
+
+    def learn(
+        self,
+        behaved: int,
+        progress: ProgressHook | None,
+        show_bar: bool,
+        snapshot: Callable[[int], None],
+        pending: list[int],
+    ) -> Any:
+        """The remaining budget of SAC: the actor held for ``freeze_fraction`` of it, then
+        pulled towards its warm start (``anchor``) while that pull falls to 0."""
+        from stable_baselines3.common.callbacks import BaseCallback, CallbackList  # noqa: PLC0415
+
+        from skillbank.skills.sb3_progress import progress_callback  # noqa: PLC0415
+
+        model, warm = self.model, self.warm
+        remaining = self.config.budget - behaved
+        frozen = int(warm.freeze_fraction * remaining) if warm.actor else 0
+        if warm.actor and warm.anchor > 0:
+            span = max(1, int(warm.anchor_fraction * remaining))
+            model.actor_anchor = _anchor(model, warm, frozen, span)
+
+        class _Steps(BaseCallback):  # type: ignore[misc]
+            def _on_step(self) -> bool:
+                model.actor_frozen = self.num_timesteps < frozen
+                while pending and behaved + self.num_timesteps >= pending[0]:
+                    snapshot(pending.pop(0))
+                return True
+
+        bar = progress_callback(self.config.budget, progress, show_bar)
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=CallbackList([bar, _Steps()]))
+        model.actor_anchor, model.actor_frozen = None, False
+        return bar
+
+
 def _sac(
-    wid: str,
-    spec: Any,
-    skills: Sequence[TrainedSkill],
-    critic: ComposedCritic,
-    prod: ProductFSPA,
-    reps: Mapping[int, int],
-    mapping: NDArray[np.int64],
-    own: bool,
-    options: CompositionOptions,
-    config: SACConfig,
-    warm: WarmStart,
+    run: _SACRun,
     progress: ProgressHook | None,
     show_progress_bar: bool,
     checkpoints: Sequence[int],
     on_checkpoint: CheckpointFn | None,
-    report: dict[str, Any],
     assemble: Callable[[_Parts], TrainedSkill],
 ) -> _Parts:
-    # SB3 loads when training starts
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList  # noqa: PLC0415
+    from skillbank.skills.sb3 import evaluate, make_env  # noqa: PLC0415
 
-    from skillbank.skills.sb3 import evaluate, make_env, sb3_parts  # noqa: PLC0415
-    from skillbank.skills.sb3_buffer import fspa_env_of  # noqa: PLC0415
-    from skillbank.skills.sb3_model import build_model  # noqa: PLC0415
-    from skillbank.skills.sb3_progress import progress_callback  # noqa: PLC0415
-
-    start = time.perf_counter()
-    if warm.actor:  # the distilled actor acts from the first step: no random warm-up
-        config = dataclasses.replace(config, learning_starts=0)
-    env = make_env(wid, spec, config)
-    fenv = fspa_env_of(env)
-    model = build_model(config, env)
-    torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
-    low = np.asarray(skills[0].action_space["low"], dtype=np.float64)
-    high = np.asarray(skills[0].action_space["high"], dtype=np.float64)
-    teacher = GPIPolicy(critic, [s.actor for s in skills], low, high, options.gpi_config())
-    pairs = _pairs(skills, fenv, spec, reps, warm.pairs, rng)
-    labels = _scaled(teacher.act(pairs.obs, pairs.product_q), low, high)
-    if own and warm.actor and warm.critic:  # one skill of the spec itself: go on from it
-        from skillbank.skills.sb3_weights import load_into_sb3  # noqa: PLC0415
-
-        inner = getattr(skills[0].critic, "inner", skills[0].critic)
-        load_into_sb3(model, inner, skills[0].actor)
-    elif warm.actor:
-        report["actor_fit"] = _fit_actor(model, pairs.inputs, labels, warm, rng)
-    if warm.critic and not own:
-        report["critic_fit"] = _fit_critic(
-            model, pairs, labels, critic, fenv, config, warm, low, high, rng
-        )
-    report["relabelled_transitions"] = (
-        _relabel_into(model, skills, fenv, spec, low, high) if warm.replay else 0
-    )
-
-    def parts(record: TrainingRecord) -> _Parts:
-        c, a, replay = sb3_parts(model, spec, config)
-        return _Parts(c, a, replay, record)
+    config, report = run.config, run.report
 
     def snapshot(steps: int) -> None:
         if on_checkpoint is not None:
-            record = TrainingRecord(config.algorithm, steps, time.perf_counter() - start, 0, 0, 0)
-            on_checkpoint(steps, assemble(parts(record)))
+            record = TrainingRecord(
+                config.algorithm, steps, time.perf_counter() - run.start, 0, 0, 0
+            )
+            on_checkpoint(steps, assemble(run.parts(record)))
 
+    run.warm_start()
     pending = sorted({int(c) for c in checkpoints if 0 <= int(c) <= config.budget})
     if pending and pending[0] == 0:
-        snapshot(0)
-        pending.pop(0)
-    behaviour = min(warm.behaviour_steps, config.budget)
-    if behaviour:
-        seen = _act(
-            model, env, fenv, prod, teacher, (mapping, reps), behaviour, (low, high), config.seed
-        )
-        report["behaviour"] = seen.summary
-        if warm.actor and not own:  # DAgger's first round: the composed policy's own states
-            inputs = np.concatenate([pairs.inputs, seen.inputs])
-            targets = np.concatenate([labels, seen.labels])
-            report["actor_refit"] = _fit_actor(model, inputs, targets, warm, rng)
-    if warm.critic_updates and (warm.critic or warm.replay or behaviour):
-        from stable_baselines3.common.logger import Logger  # noqa: PLC0415
-
-        model.set_logger(Logger(folder=None, output_formats=[]))  # learn() keeps it
-        model.actor_frozen = True
-        model.train(gradient_steps=warm.critic_updates, batch_size=config.batch_size)
-        model.actor_frozen = False
-    remaining = config.budget - behaviour
-    if warm.actor and warm.anchor > 0:
-        model.actor_anchor = _anchor(model, warm, max(1, int(warm.anchor_fraction * remaining)))
-    report["warm_start_s"] = time.perf_counter() - start
-
-    class _Checkpoints(BaseCallback):  # type: ignore[misc]
-        def _on_step(self) -> bool:
-            while pending and behaviour + self.num_timesteps >= pending[0]:
-                snapshot(pending.pop(0))
-            return True
-
-    bar = progress_callback(config.budget, progress, show_progress_bar)
-    if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=CallbackList([bar, _Checkpoints()]))
-    model.actor_anchor = None
+        snapshot(pending.pop(0))
+    behaved = run.behave()
+    run.settle_critics()
+    report["warm_start_s"] = time.perf_counter() - run.start
+    bar = run.learn(behaved, progress, show_progress_bar, snapshot, pending)
     while pending:
         snapshot(pending.pop(0))
-    train_time = time.perf_counter() - start
-    eval_env = make_env(wid, spec, config, training=False)
-    rate, mean_ret, _ = evaluate(model, eval_env, config.eval_episodes, config.seed + 10_000)
+    train_time = time.perf_counter() - run.start
+    eval_env = make_env(run.wid, run.spec, config, training=False)
+    rate, mean_ret, _ = evaluate(run.model, eval_env, config.eval_episodes, config.seed + 10_000)
     eval_env.close()
+    run.env.close()
     record = TrainingRecord(
         algorithm=config.algorithm,
         budget=config.budget,
-        wall_time_s=time.perf_counter() - start,
+        wall_time_s=time.perf_counter() - run.start,
         eval_episodes=config.eval_episodes,
         eval_success_rate=rate,
         eval_mean_return=mean_ret,
@@ -468,8 +562,8 @@ def _sac(
     )
     if progress is not None:
         progress(TrainingProgress(config.budget, config.budget, mean_ret, rate))
-    logger.info("fine-tuned %s: success %.3f in %.1fs", spec.formula_text, rate, train_time)
-    return parts(record)
+    logger.info("fine-tuned %s: success %.3f in %.1fs", run.spec.formula_text, rate, train_time)
+    return run.parts(record)
 
 
 def _scaled(actions: NDArray[Any], low: NDArray[np.float64], high: NDArray[np.float64]) -> Any:
@@ -477,15 +571,18 @@ def _scaled(actions: NDArray[Any], low: NDArray[np.float64], high: NDArray[np.fl
     return np.clip(2.0 * (np.asarray(actions) - low) / (high - low) - 1.0, -0.999, 0.999)
 
 
-def _anchor(model: Any, warm: WarmStart, steps: int) -> Callable[[torch.Tensor], torch.Tensor]:
+def _anchor(
+    model: Any, warm: WarmStart, after: int, steps: int
+) -> Callable[[torch.Tensor], torch.Tensor]:
     """The actor's pull towards a frozen copy of itself as it is now, weighted by
-    ``warm.anchor`` falling linearly to 0 over ``steps`` of the learner's steps."""
+    ``warm.anchor`` falling linearly to 0 over ``steps`` of the learner's steps from
+    ``after``."""
     frozen = copy.deepcopy(model.actor)
     for param in frozen.parameters():
         param.requires_grad_(False)
 
     def pull(obs: torch.Tensor) -> torch.Tensor:
-        weight = warm.anchor * max(0.0, 1.0 - model.num_timesteps / steps)
+        weight = warm.anchor * min(1.0, max(0.0, 1.0 - (model.num_timesteps - after) / steps))
         if weight == 0.0:
             return torch.zeros(())
         with torch.no_grad():
@@ -503,52 +600,48 @@ class _Visited:
     summary: dict[str, Any]
 
 
-def _act(
-    model: Any,
-    env: Any,
-    fenv: Any,
-    prod: ProductFSPA,
-    teacher: GPIPolicy,
-    states: tuple[NDArray[np.int64], Mapping[int, int]],
-    steps: int,
-    bounds: tuple[NDArray[np.float64], NDArray[np.float64]],
-    seed: int,
-) -> _Visited:
-    """``steps`` environment steps acted by the composed policy, stored in the learner's
-    buffer as its own steps would be (counterfactual and hindsight copies included); the
-    augmented observations visited and the composed policy's actions there.
+def _act(run: _SACRun, env: Any, steps: int, *, student: bool, seed: int) -> _Visited:
+    """``steps`` environment steps acted by the composition (or, ``student``, by the learner's
+    actor), stored in the learner's buffer as its own steps would be (counterfactual and
+    hindsight copies included); the augmented observations visited and the composition's
+    choice there.
 
-    The composed policy reads product states: an episode starting in spec state ``q`` (the
-    trainer may reset into any) starts in the product state of ``q``'s residual, and the
-    product then steps beside the spec's automaton (``states``: the map and its inverse).
+    The composition reads product states: an episode starting in spec state ``q`` starts in
+    the product state of ``q``'s residual, and the product then steps beside the spec's
+    automaton.
     """
-    mapping, reps = states
-    low, high = bounds
-    buf = model.replay_buffer
+    from skillbank.skills.sb3_buffer import fspa_env_of  # noqa: PLC0415
 
-    def start(obs: NDArray[Any], info: Mapping[str, Any]) -> int:
-        q = int(info["fspa_state"])
-        return reps[q] if q in reps else int(np.flatnonzero(mapping == q)[0])
-
+    buf, prod, fenv = run.model.replay_buffer, run.prod, fspa_env_of(env)
     n = int(fenv.signature.dim)
     inputs: list[NDArray[np.float32]] = []
     labels: list[NDArray[np.float64]] = []
     episodes = successes = mismatched = 0
-    obs, info = env.reset(seed=seed + 20_000)
-    p = start(obs, info)
-    for _ in range(steps):
+
+    def begin(info: Mapping[str, Any]) -> int:
         q = int(info["fspa_state"])
-        mismatched += int(mapping[p] != q)
-        action = teacher.act(obs[None, :n].astype(np.float64), np.array([p]))[0]
-        scaled = _scaled(action, low, high)
+        return run.reps[q] if q in run.reps else int(np.flatnonzero(run.mapping == q)[0])
+
+    obs, info = env.reset(seed=seed + 20_000)
+    p = begin(info)
+    for _ in range(steps):
+        mismatched += int(run.mapping[p] != int(info["fspa_state"]))
+        state = obs[None, :n].astype(np.float64)
+        label = run._label(state, np.array([p]))[0]
+        if student:
+            action = np.asarray(run.model.predict(obs, deterministic=False)[0], dtype=np.float64)
+            scaled = _scaled(action, run.low, run.high)
+        else:
+            action = run.teacher.act(state, np.array([p]))[0]
+            scaled = _scaled(action, run.low, run.high)
         inputs.append(np.asarray(obs, dtype=np.float32))
-        labels.append(scaled)
+        labels.append(label)
         nxt, reward, terminated, truncated, info = env.step(action.astype(np.float32))
         done = bool(terminated or truncated)
         buf.add(
             obs[None, :],
             nxt[None, :],
-            scaled[None, :].astype(np.float32),
+            np.asarray(scaled, dtype=np.float32)[None, :],
             np.array([reward], dtype=np.float32),
             np.array([done]),
             [{"TimeLimit.truncated": bool(truncated and not terminated), **info}],
@@ -557,7 +650,7 @@ def _act(
             episodes += 1
             successes += int(bool(info.get("satisfied")))
             obs, info = env.reset()
-            p = start(obs, info)
+            p = begin(info)
         else:
             obs = nxt
             p = prod.step(p, obs[:n])

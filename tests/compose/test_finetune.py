@@ -131,8 +131,9 @@ def test_a_robot_composition_fine_tunes_through_every_warm_start_part() -> None:
     assert seen == [0, 50]
     assert report["product_states"] == 14
     # the product's states and the spec's are paired by residual, and the run agrees
-    assert report["behaviour"]["product_spec_mismatches"] == 0
-    assert report["behaviour"]["steps"] == 40
+    for who in ("composition", "actor"):  # the composition acts, then the distilled actor
+        assert report[f"behaviour_{who}"]["product_spec_mismatches"] == 0
+        assert report[f"behaviour_{who}"]["steps"] == 20
     assert report["actor_fit"]["action_mse_after"] < report["actor_fit"]["action_mse_before"]
     assert report["critic_fit"]["q_mse_after"] < report["critic_fit"]["q_mse_before"]
     # every stored transition of both skills (10,000 each), from every non-terminal spec state
