@@ -101,7 +101,7 @@ class WarmStart:
     actor: bool = True
     critic: bool = True
     replay: bool = True
-    behaviour_steps: int = 1_000
+    behaviour_steps: int = 2_000
     pairs: int = 16_384
     updates: int = 3_000
     critic_updates: int = 2_000
