@@ -31,7 +31,7 @@ from typing import Any
 
 import torch
 
-from skillbank.compose.finetune import finetune
+from skillbank.compose.finetune import WarmStart, finetune
 from skillbank.compose.package import skill_policy_bytes
 from skillbank.compose.query import parse_query
 from skillbank.compose.service import CompositionOptions, Operand
@@ -71,7 +71,11 @@ def tune(name: str, args: argparse.Namespace) -> dict[str, Any]:
     bundle = load_bundle(source, replay_data=True)
     manifest = bundle.manifest
     base = dict(manifest.config)
-    config = SACConfig.from_dict({**base, "budget": args.budget, "seed": args.seed})
+    overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
+    config = SACConfig.from_dict({**base, "budget": args.budget, "seed": args.seed, **overrides})
+    warm = WarmStart.from_dict(
+        {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.warm)}
+    )
     checkpoints = list(range(0, args.budget + 1, args.every))
     selection: list[dict[str, Any]] = []
     best: tuple[float, int, TrainedSkill] | None = None
@@ -92,6 +96,7 @@ def tune(name: str, args: argparse.Namespace) -> dict[str, Any]:
         query,
         CompositionOptions(),
         config,
+        warm=warm,
         checkpoints=checkpoints,
         on_checkpoint=judge,
     )
@@ -165,6 +170,10 @@ def main() -> None:
     parser.add_argument("--select-episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument(
+        "--set", action="append", default=[], help="trainer option KEY=JSON over the skill's own"
+    )
+    parser.add_argument("--warm", action="append", default=[], help="WarmStart option KEY=JSON")
     parser.add_argument("--out", type=Path, default=Path("bench/out/zoo_finetuned"))
     parser.add_argument("--install", action="store_true", help="into skillbank/zoo")
     args = parser.parse_args()
