@@ -133,7 +133,6 @@ def main() -> None:
             checkpoints=steps,
             on_checkpoint=keep,
         )
-        snapshots[config.budget] = outcome.skill
         times.setdefault(config.budget, time.perf_counter() - began)
         points = []
         for n in steps:
@@ -143,7 +142,13 @@ def main() -> None:
             points.append(point)
             print(_line(f"{arm} @ {n} steps ({times[n]:.0f} s)", point), flush=True)
         report = {k: v for k, v in outcome.report.items() if k not in ("state_map",)}
-        out["arms"][arm] = {"points": points, "report": report}
+        # the skill the run returns: its best evaluated model (seeds no validation uses)
+        kept = _validate(
+            skill_policy_bytes(to_bundle(outcome.skill, "kept")), args.episodes, args.seed
+        )
+        kept["steps"] = outcome.report.get("kept_steps")
+        print(_line(f"{arm}: kept ({kept['steps']} steps)", kept), flush=True)
+        out["arms"][arm] = {"points": points, "kept": kept, "report": report}
         if arm == "finetune" and args.save_skill:
             skill = dataclasses.replace(outcome.skill)
             save_bundle(to_bundle(skill, f"{'_'.join(names)}_finetuned"), args.save_skill)

@@ -204,6 +204,7 @@ def finetune(
     show_progress_bar: bool = False,
     checkpoints: Sequence[int] = (),
     on_checkpoint: CheckpointFn | None = None,
+    select_every: int = 0,
 ) -> FineTuneOutcome:
     """Train a skill for the composition's spec starting from the composition.
 
@@ -212,7 +213,9 @@ def finetune(
     ``tabular_q`` on worlds with an exact model), its ``budget`` the new environment steps
     (tabular: updates). ``spec_text`` defaults to :func:`composition_spec`. At each step count of
     ``checkpoints`` (continuous learners; 0 is the warm start itself) ``on_checkpoint`` gets the
-    skill as it stands.
+    skill as it stands. A continuous learner is evaluated every ``select_every`` steps (default
+    a fifth of the budget), and the skill returned is the best evaluated model, not
+    necessarily the last: a run that gets worse gives back where it was best.
     """
     warm = warm or WarmStart()
     check_compatible(operands, options.accept_mismatched_rewards)
@@ -271,6 +274,7 @@ def finetune(
                 lambda parts: _assemble(
                     parts, spec_text, wid, signature, spec, config, world, obs_space, act_space
                 ),
+                select_every,
             )
         else:
             raise ConfigError(
@@ -486,7 +490,7 @@ class _SACRun:
         behaved: int,
         progress: ProgressHook | None,
         show_bar: bool,
-        snapshot: Callable[[int], None],
+        at: Callable[[int], None],
         pending: list[int],
     ) -> Any:
         """The remaining budget of SAC: the actor held for ``freeze_fraction`` of it, then
@@ -506,7 +510,7 @@ class _SACRun:
             def _on_step(self) -> bool:
                 model.actor_frozen = self.num_timesteps < frozen
                 while pending and behaved + self.num_timesteps >= pending[0]:
-                    snapshot(pending.pop(0))
+                    at(pending.pop(0))
                 return True
 
         bar = progress_callback(self.config.budget, progress, show_bar)
@@ -523,10 +527,19 @@ def _sac(
     checkpoints: Sequence[int],
     on_checkpoint: CheckpointFn | None,
     assemble: Callable[[_Parts], TrainedSkill],
+    select_every: int = 0,
 ) -> _Parts:
+    """Warm start, behaviour steps, critics settled, then SAC; the model is evaluated
+    (``config.eval_episodes`` deterministic episodes of seeds no validation uses) after the
+    behaviour steps, every ``select_every`` steps (default a fifth of the budget) and at the
+    end, and the best of those (the first on ties) is the skill kept."""
     from skillbank.skills.sb3 import evaluate, make_env  # noqa: PLC0415
 
     config, report = run.config, run.report
+    eval_env = make_env(run.wid, run.spec, config, training=False)
+    every = select_every if select_every > 0 else max(1, config.budget // 5)
+    best: list[Any] = []  # [success, steps, parts] of the best evaluated model so far
+    report["selection"] = []
 
     def snapshot(steps: int) -> None:
         if on_checkpoint is not None:
@@ -535,35 +548,67 @@ def _sac(
             )
             on_checkpoint(steps, assemble(run.parts(record)))
 
+    def select(steps: int) -> None:
+        rate, mean_ret, _ = evaluate(
+            run.model, eval_env, config.eval_episodes, config.seed + 10_000
+        )
+        report["selection"].append([steps, rate, mean_ret])
+        if progress is not None:
+            progress(TrainingProgress(steps, config.budget, mean_ret, rate))
+        if not best or rate > best[0]:
+            record = TrainingRecord(
+                config.algorithm,
+                config.budget,
+                0.0,
+                config.eval_episodes,
+                rate,
+                mean_ret,
+            )
+            best[:] = [rate, steps, run.parts(record)]
+
+    wanted = {int(c) for c in checkpoints if 0 <= int(c) <= config.budget}
+
+    def at(steps: int) -> None:
+        if steps in wanted:
+            snapshot(steps)
+        if steps in chosen:
+            select(steps)
+
     run.warm_start()
-    pending = sorted({int(c) for c in checkpoints if 0 <= int(c) <= config.budget})
-    if pending and pending[0] == 0:
-        snapshot(pending.pop(0))
+    if 0 in wanted:
+        snapshot(0)
+        wanted.discard(0)
     behaved = run.behave()
     run.settle_critics()
     report["warm_start_s"] = time.perf_counter() - run.start
-    bar = run.learn(behaved, progress, show_progress_bar, snapshot, pending)
+    chosen = {behaved, config.budget, *range(behaved, config.budget + 1, every)}
+    pending = sorted(wanted | chosen)
+    while pending and pending[0] <= behaved:
+        at(pending.pop(0))
+    bar = run.learn(behaved, progress, show_progress_bar, at, pending)
     while pending:
-        snapshot(pending.pop(0))
+        at(pending.pop(0))
     train_time = time.perf_counter() - run.start
-    eval_env = make_env(run.wid, run.spec, config, training=False)
-    rate, mean_ret, _ = evaluate(run.model, eval_env, config.eval_episodes, config.seed + 10_000)
     eval_env.close()
     run.env.close()
+    rate, steps, parts = best
+    report["kept_steps"] = steps
     record = TrainingRecord(
         algorithm=config.algorithm,
         budget=config.budget,
         wall_time_s=time.perf_counter() - run.start,
         eval_episodes=config.eval_episodes,
         eval_success_rate=rate,
-        eval_mean_return=mean_ret,
+        eval_mean_return=parts.record.eval_mean_return,
         return_curve=summarise_curve(bar.steps, bar.returns),
-        metrics={"train_time_s": train_time, "warm_start_s": float(report["warm_start_s"])},
+        metrics={
+            "train_time_s": train_time,
+            "warm_start_s": float(report["warm_start_s"]),
+            "kept_steps": float(steps),
+        },
     )
-    if progress is not None:
-        progress(TrainingProgress(config.budget, config.budget, mean_ret, rate))
-    logger.info("fine-tuned %s: success %.3f in %.1fs", run.spec.formula_text, rate, train_time)
-    return run.parts(record)
+    logger.info("fine-tuned %s: success %.3f at %d steps", run.spec.formula_text, rate, steps)
+    return _Parts(parts.critic, parts.actor, parts.replay, record)
 
 
 def _scaled(actions: NDArray[Any], low: NDArray[np.float64], high: NDArray[np.float64]) -> Any:

@@ -141,4 +141,11 @@ def test_a_robot_composition_fine_tunes_through_every_warm_start_part() -> None:
     assert report["relabelled_transitions"] == 2 * 10_000 * n_sources
     assert out.skill.fspa.n_states == report["spec_states"]
     assert out.skill.actor is not None
+    # the model was evaluated after the behaviour steps, every fifth of the budget and at the
+    # end, and the skill kept is the best of those
+    steps = [point[0] for point in report["selection"]]
+    assert steps[0] == 40 and steps[-1] == 60
+    best = max(point[1] for point in report["selection"])
+    assert out.skill.record.eval_success_rate == best
+    assert report["kept_steps"] in steps
     assert np.isfinite(out.skill.record.eval_mean_return)
