@@ -123,13 +123,16 @@ def main() -> None:
             snapshots[n] = skill
             times[n] = time.perf_counter() - began  # noqa: B023 (read during this arm's run)
 
+        # no point before the behaviour steps end stands for a model of fewer steps
+        first = min([n for n in steps if n > 0], default=config.budget)
+        warm = dataclasses.replace(ARMS[arm], behaviour_steps=min(ARMS[arm].behaviour_steps, first))
         outcome = finetune(
             operands,
             query,
             options,
             config,
             spec_text=spec,
-            warm=ARMS[arm],
+            warm=warm,
             checkpoints=steps,
             on_checkpoint=keep,
         )
@@ -160,10 +163,10 @@ def main() -> None:
 
 
 def _draw(out: dict[str, Any], path: Path) -> None:
-    import matplotlib  # noqa: PLC0415
+    import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
     z = out["zero_shot"]
