@@ -120,7 +120,7 @@ def main() -> None:
         began = time.perf_counter()
 
         def keep(n: int, skill: TrainedSkill) -> None:
-            snapshots[n] = skill
+            snapshots[n] = skill  # noqa: B023 (used during this arm's run)
             times[n] = time.perf_counter() - began  # noqa: B023 (read during this arm's run)
 
         # no point before the behaviour steps end stands for a model of fewer steps
