@@ -9,6 +9,8 @@ compatibility on their manifests with the very check the composition runs
 definition (:func:`check_one_world`), and creates the composition and its job
 in one transaction, or returns the existing composition of the same pinned query, method and
 options. Only manifests are read (a few kilobytes each), never critics or replay buffers.
+A new composition records the references as written (:func:`resolve_references`);
+:func:`submit_recomposition` composes a stale composition's references again.
 """
 
 from __future__ import annotations
@@ -76,9 +78,19 @@ def _manifest_operand(registry: Registry, version: SkillVersion) -> Operand:
     return Operand(version.name, version.version, SkillBundle(manifest, {}, None, {}, None))
 
 
-def resolve_formula(registry: Registry, formula: str) -> tuple[str, list[SkillVersion]]:
-    """The query pinned to versions, and the versions: syntax errors at their column, at most
-    :data:`MAX_OPERANDS` skills, unknown skills with close matches, archived versions refused."""
+@dataclass(frozen=True)
+class Resolved:
+    """A query resolved to versions: the query over pinned versions, the distinct versions
+    (component order) and, for each component, the references written for it (in order of
+    first appearance; several when more than one reference resolved to its version)."""
+
+    pinned: str
+    versions: list[SkillVersion]
+    references: list[list[str]]
+
+
+def resolve_references(registry: Registry, formula: str) -> Resolved:
+    """:func:`resolve_formula`, keeping each component's references as written."""
     query = parse_query(formula)
     if len(query.refs) > MAX_OPERANDS:
         raise ConfigError(
@@ -97,7 +109,18 @@ def resolve_formula(registry: Registry, formula: str) -> tuple[str, list[SkillVe
         )
     resolved = [(r, v.version) for r, v in zip(query.refs, versions, strict=True)]
     pinned, order = resolve_query(query, resolved)
-    return str(pinned), [versions[i] for i in order]
+    component = {(versions[i].name, versions[i].version): k for k, i in enumerate(order)}
+    references: list[list[str]] = [[] for _ in order]
+    for ref, v in zip(query.refs, versions, strict=True):
+        references[component[v.name, v.version]].append(str(ref))
+    return Resolved(str(pinned), [versions[i] for i in order], references)
+
+
+def resolve_formula(registry: Registry, formula: str) -> tuple[str, list[SkillVersion]]:
+    """The query pinned to versions, and the versions: syntax errors at their column, at most
+    :data:`MAX_OPERANDS` skills, unknown skills with close matches, archived versions refused."""
+    resolved = resolve_references(registry, formula)
+    return resolved.pinned, resolved.versions
 
 
 def check_product_bound(limits: WorkLimits, versions: Sequence[SkillVersion]) -> None:
@@ -145,29 +168,36 @@ def submit_composition(
     validate: Mapping[str, Any] | None = None,
     created_by: str | None = None,
     by_spec: Mapping[str, Any] | None = None,
+    recomposed_from: str | None = None,
 ) -> Submission:
     """Queue the composition of ``formula`` (or return the same one composed before).
 
     ``validate`` (validation options) queues a validation once the policy is stored; for a
     composition that already succeeded, the validation is queued now. ``by_spec`` records
-    the specification it was asked for (:func:`submit_composition_by_spec`).
+    the specification it was asked for (:func:`submit_composition_by_spec`). The references
+    as written and ``formula`` itself are recorded with a new composition;
+    ``recomposed_from`` names the composition it composes again (:func:`submit_recomposition`).
     """
     opts = _options(options, method=method, extraction=extraction)
     validation_options = None if validate is None else check_validation_options(validate)
-    pinned, versions = resolve_formula(registry, formula)
+    resolved = resolve_references(registry, formula)
+    versions = resolved.versions
     check_product_bound(registry.limits, versions)
     check_compatible(
         [_manifest_operand(registry, v) for v in versions], opts.accept_mismatched_rewards
     )
     check_one_world(versions)
     composition, queued = CompositionStore(registry).create_or_get(
-        formula=pinned,
+        formula=resolved.pinned,
         method=opts.method,
         options=opts.to_dict(),
         version_ids=[v.id for v in versions],
         payload={"validate": validation_options},
         created_by=created_by,
         by_spec=by_spec,
+        references=resolved.references,
+        written_formula=formula,
+        recomposed_from=recomposed_from,
     )
     validation = None
     if validation_options is not None and composition.status == "succeeded":
@@ -205,6 +235,52 @@ def submit_composition_by_spec(
         by_spec=plan.to_dict(),
     )
     return submission, plan
+
+
+def submit_recomposition(
+    registry: Registry,
+    composition_id: str,
+    *,
+    validate: Mapping[str, Any] | None = None,
+    created_by: str | None = None,
+) -> Submission:
+    """Compose the references of composition ``composition_id`` again, with its method and
+    options, as :func:`submit_composition` composes a query: a new composition recording
+    ``recomposed_from`` (or the existing composition of the versions they resolve to now).
+
+    Refused (:class:`ConflictError`, nothing queued) when its references were not recorded or
+    when none of them resolves to another version now, whatever its status: nothing would
+    change (``POST /compositions`` with its formula retries a failed composition). A
+    reference that resolves to no version now is refused as composing it would be (an
+    unknown alias, an archived version).
+    """
+    source = CompositionStore(registry).get(composition_id)
+    if source.references is None or source.written_formula is None:
+        raise ConflictError(
+            f"composition {composition_id} cannot be recomposed: {source.stale_note}; compose "
+            f"its formula {source.formula!r} again instead",
+            composition_id=composition_id,
+        )
+    if not source.stale:
+        hint = ""
+        if source.status == "failed":
+            hint = f"; composing {source.formula!r} again retries the failed composition"
+        elif source.by_spec is not None:
+            hint = "; composing its spec again chooses the skills anew"
+        raise ConflictError(
+            f"composition {composition_id} is not stale, recomposing would change nothing: "
+            f"{source.stale_note}{hint}",
+            composition_id=composition_id,
+            status=source.status,
+        )
+    return submit_composition(
+        registry,
+        source.written_formula,
+        options=source.options,
+        validate=validate,
+        created_by=created_by,
+        recomposed_from=source.id,
+    )
 
 
 def submit_validation(

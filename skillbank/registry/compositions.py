@@ -12,6 +12,18 @@ when no handler was left to say so.
 
 The composed policy is a blob referenced from ``composition_artifacts`` (``RESTRICT`` on the
 blob), so it cannot be deleted while its composition exists.
+
+A composition keeps the references its request wrote (``traverse``, ``reach@prod``,
+``reach@3``): each operand row holds those that resolved to its version
+(``composition_operands.reference``, space-separated when several references resolved to the
+same version and became one component), and the stored options hold the query as written
+(under :data:`WRITTEN_FORMULA`, never part of the options the canonical key and the job read).
+Reading a composition resolves its references again, in one query for a whole page
+(:func:`current_versions`): a reference that now resolves to another version (a newer
+``latest``, a moved alias) makes the composition *stale*, which is reported, never acted on;
+``POST .../recompose`` composes the same references again. Compositions stored before
+references were kept have none (their staleness is unknown). A composition also lists the
+compositions recomposed from it and the skill versions fine-tuned from it.
 """
 
 from __future__ import annotations
@@ -21,7 +33,7 @@ import json
 import logging
 import uuid
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
@@ -29,10 +41,11 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
-from skillbank.errors import ConflictError, JobError, NotFoundError
+from skillbank.errors import ConfigError, ConflictError, JobError, NotFoundError
 from skillbank.registry.blobs import insert_ignore
 from skillbank.registry.jobs import JobInfo, JobStore, job_to_domain
 from skillbank.registry.models import (
+    AliasRow,
     CompositionOperandRow,
     CompositionRow,
     JobRow,
@@ -47,18 +60,67 @@ from skillbank.registry.work_models import CompositionArtifactRow, CompositionJo
 logger = logging.getLogger(__name__)
 
 COMPOSITION_JOB = "composition"
+#: The key of a composition's stored options that holds its query as the request wrote it.
+WRITTEN_FORMULA = "written_formula"
+#: A component's references, space-separated, fit ``composition_operands.reference``.
+MAX_REFERENCES_CHARS = 200
 POLICY_ROLE = "policy"
 POLICY_FILE = "policy.zip"
 
 
 @dataclass(frozen=True)
 class OperandInfo:
-    """Component ``position`` of a composition is version ``version`` of ``skill``."""
+    """Component ``position`` of a composition is version ``version`` of ``skill``.
+
+    ``references``: the references written for it (``reach``, ``reach@prod``), more than one
+    when several resolved to this version; None when they were not recorded.
+    """
 
     position: int
     skill: str
     version: int
     version_id: int
+    references: tuple[str, ...] | None = None
+
+
+def split_reference(reference: str) -> tuple[str, str]:
+    """``(skill, selector)`` of a reference as written: ``reach`` is ``(reach, latest)``."""
+    name, _, selector = reference.partition("@")
+    return name, selector or "latest"
+
+
+def is_pinned(selector: str) -> bool:
+    """Whether a selector is a version number (it never resolves to another version)."""
+    return selector.isascii() and selector.isdigit()
+
+
+@dataclass(frozen=True)
+class ReferenceInfo:
+    """A reference as written, the version it resolved to when composed (``was``, that of
+    component ``position``) and the one it resolves to now (``now``; None when it resolves to
+    none, ``reason`` says why). ``now_archived``: the version it names now is archived (a
+    composition of it would be refused)."""
+
+    reference: str
+    skill: str
+    position: int
+    was: int
+    now: int | None
+    now_archived: bool = False
+    reason: str | None = None
+
+    @property
+    def moved(self) -> bool:
+        """Whether the reference resolves to another version (or to none) now."""
+        return self.now != self.was
+
+
+@dataclass(frozen=True)
+class VersionRef:
+    """Version ``version`` of skill ``name``."""
+
+    name: str
+    version: int
 
 
 @dataclass(frozen=True)
@@ -91,6 +153,53 @@ class CompositionInfo:
     updated_at: datetime
     #: asked for by specification: spec, world, chosen query, skills and equivalence proof
     by_spec: Mapping[str, Any] | None = None
+    #: the query as its request wrote it (None: not recorded)
+    written_formula: str | None = None
+    #: every reference with the version it resolved to then and now (None: not recorded)
+    references: tuple[ReferenceInfo, ...] | None = None
+    #: the composition this one composed again, and those that composed this one again
+    recomposed_from: str | None = None
+    recomposed_as: tuple[str, ...] = ()
+    #: the skill versions fine-tuned from this composition
+    finetuned: tuple[VersionRef, ...] = ()
+
+    @property
+    def stale(self) -> bool | None:
+        """Whether some reference resolves to another version now (None: not recorded)."""
+        return None if self.references is None else any(r.moved for r in self.references)
+
+    @property
+    def moved(self) -> tuple[ReferenceInfo, ...]:
+        """The references that resolve to another version (or to none) now."""
+        return tuple(r for r in self.references or () if r.moved)
+
+    @property
+    def stale_note(self) -> str:
+        """One sentence on whether the composition is stale and why."""
+        if self.references is None:
+            return (
+                "its references were not recorded (composed before they were kept): whether "
+                "it is stale is unknown"
+            )
+        if self.moved:
+            return "; ".join(_moved_text(r) for r in self.moved)
+        archived = [r for r in self.references if r.now_archived]
+        if archived:
+            names = ", ".join(f"{r.skill}@{r.now}" for r in archived)
+            return f"nothing moved, but {names} is archived now"
+        if self.by_spec is not None:
+            return (
+                "nothing moved: chosen by specification, its references pin versions, which "
+                "never move"
+            )
+        return "nothing moved: every reference resolves to the version it was composed with"
+
+
+def _moved_text(r: ReferenceInfo) -> str:
+    if r.now is None:
+        return f"{r.reference} resolves to no version now ({r.reason}; was {r.skill}@{r.was})"
+    text = f"{r.reference} resolves to {r.skill}@{r.now} now (was {r.skill}@{r.was})"
+    return f"{text}; {r.reason}" if r.reason else text
 
 
 def canonical_key(pinned_formula: str, method: str, options: Mapping[str, Any]) -> str:
@@ -117,8 +226,141 @@ def composition_to_domain(s: Session, row: CompositionRow) -> CompositionInfo:
     return compositions_to_domain(s, [row])[0]
 
 
+def encode_references(references: Sequence[str]) -> str:
+    """A component's references as ``composition_operands.reference`` holds them."""
+    return " ".join(references)
+
+
+def decode_references(column: str | None) -> tuple[str, ...] | None:
+    """The references :func:`encode_references` wrote (None for a row without any)."""
+    return None if column is None else tuple(column.split())
+
+
+def current_versions(
+    s: Session, references: Iterable[tuple[str, str]]
+) -> dict[tuple[str, str], tuple[int, bool]]:
+    """What each ``(skill, selector)`` resolves to now: ``(version, archived)``, by the rules
+    of :meth:`Registry.get_version` (``latest``: the newest version not archived; an alias:
+    the version it points at; a number: itself). One query for all of them (none when every
+    reference is a number); a reference that resolves to nothing is left out."""
+    wanted = set(references)
+    out: dict[tuple[str, str], tuple[int, bool]] = {}
+    for name, selector in wanted:
+        if is_pinned(selector):
+            out[name, selector] = (int(selector), False)
+    latest = sorted({n for n, sel in wanted if sel == "latest"})
+    aliases = {(n, sel) for n, sel in wanted if sel != "latest" and not is_pinned(sel)}
+    parts: list[sa.Select[str, str, int, bool]] = []
+    if latest:
+        parts.append(
+            sa.select(
+                SkillRow.name,
+                sa.literal("latest").label("selector"),
+                sa.func.max(VersionRow.version).label("version"),
+                sa.literal(False).label("archived"),
+            )
+            .join(VersionRow, VersionRow.skill_id == SkillRow.id)
+            .where(SkillRow.name.in_(latest), ~VersionRow.archived)
+            .group_by(SkillRow.name)
+        )
+    if aliases:
+        parts.append(
+            sa.select(SkillRow.name, AliasRow.alias, VersionRow.version, VersionRow.archived)
+            .join(AliasRow, AliasRow.skill_id == SkillRow.id)
+            .join(VersionRow, VersionRow.id == AliasRow.version_id)
+            .where(
+                SkillRow.name.in_(sorted({n for n, _ in aliases})),
+                AliasRow.alias.in_(sorted({a for _, a in aliases})),
+            )
+        )
+    if not parts:
+        return out
+    statement: sa.Select[str, str, int, bool] | sa.CompoundSelect[str, str, int, bool] = (
+        parts[0] if len(parts) == 1 else sa.union_all(*parts)
+    )
+    for name, selector, version, archived in s.execute(statement).all():
+        key = (str(name), str(selector))
+        if key in wanted:
+            out[key] = (int(version), bool(archived))
+    return out
+
+
+def _references(
+    operands: Sequence[OperandInfo], now: Mapping[tuple[str, str], tuple[int, bool]]
+) -> tuple[ReferenceInfo, ...] | None:
+    """Each reference of a composition's operands, with the version it resolves to now."""
+    if not operands or any(op.references is None for op in operands):
+        return None
+    out = []
+    for op in operands:
+        for reference in op.references or ():
+            name, selector = split_reference(reference)
+            found = now.get((name, selector))
+            reason = None
+            if found is None:
+                reason = (
+                    f"{name} has no version that is not archived"
+                    if selector == "latest"
+                    else f"{name} has no alias {selector!r}"
+                )
+            elif found[1]:
+                reason = f"{name}@{found[0]} is archived: a composition of it would be refused"
+            out.append(
+                ReferenceInfo(
+                    reference=reference,
+                    skill=op.skill,
+                    position=op.position,
+                    was=op.version,
+                    now=None if found is None else found[0],
+                    now_archived=found is not None and found[1],
+                    reason=reason,
+                )
+            )
+    return tuple(out)
+
+
+def _links(
+    s: Session, ids: Sequence[str]
+) -> tuple[dict[str, list[str]], dict[str, list[VersionRef]]]:
+    """The compositions recomposed from each of ``ids`` and the versions fine-tuned from
+    each, oldest first (one query)."""
+    recomposed = sa.select(
+        sa.literal(0).label("kind"),
+        CompositionRow.recomposed_from.label("source"),
+        CompositionRow.id.label("item"),
+        sa.cast(sa.null(), sa.Integer).label("number"),
+        CompositionRow.created_at.label("created_at"),
+    ).where(CompositionRow.recomposed_from.in_(ids))
+    finetuned = (
+        sa.select(
+            sa.literal(1),
+            VersionRow.finetuned_from,
+            SkillRow.name,
+            VersionRow.version,
+            VersionRow.created_at,
+        )
+        .join(SkillRow, SkillRow.id == VersionRow.skill_id)
+        .where(VersionRow.finetuned_from.in_(ids))
+    )
+    statement = sa.union_all(recomposed, finetuned).order_by(
+        sa.literal_column("kind"),
+        sa.literal_column("created_at"),
+        sa.literal_column("item"),
+        sa.literal_column("number"),
+    )
+    recomposed_as: dict[str, list[str]] = {}
+    tuned: dict[str, list[VersionRef]] = {}
+    for kind, source, item, number, _ in s.execute(statement).all():
+        if kind == 0:
+            recomposed_as.setdefault(str(source), []).append(str(item))
+        else:
+            tuned.setdefault(str(source), []).append(VersionRef(str(item), int(number)))
+    return recomposed_as, tuned
+
+
 def compositions_to_domain(s: Session, rows: Sequence[CompositionRow]) -> list[CompositionInfo]:
-    """:func:`composition_to_domain` of many rows with three queries in all, not per row."""
+    """:func:`composition_to_domain` of many rows with a fixed number of queries in all (jobs,
+    operands, policies, links, and the references' current versions), not per row."""
     ids = [r.id for r in rows]
     if not ids:
         return []
@@ -139,14 +381,25 @@ def compositions_to_domain(s: Session, rows: Sequence[CompositionRow]) -> list[C
             SkillRow.name,
             VersionRow.version,
             VersionRow.id,
+            CompositionOperandRow.reference,
         )
         .join(VersionRow, VersionRow.id == CompositionOperandRow.version_id)
         .join(SkillRow, SkillRow.id == VersionRow.skill_id)
         .where(CompositionOperandRow.composition_id.in_(ids))
         .order_by(CompositionOperandRow.composition_id, CompositionOperandRow.position)
     ).all()
-    for c, p, n, v, i in operand_rows:
-        operands[str(c)].append(OperandInfo(int(p), str(n), int(v), int(i)))
+    for c, p, n, v, i, ref in operand_rows:
+        operands[str(c)].append(OperandInfo(int(p), str(n), int(v), int(i), decode_references(ref)))
+    now = current_versions(
+        s,
+        {
+            split_reference(reference)
+            for ops in operands.values()
+            for op in ops
+            for reference in op.references or ()
+        },
+    )
+    recomposed_as, finetuned = _links(s, ids)
     artifacts = {
         a.composition_id: a
         for a in s.execute(
@@ -173,7 +426,7 @@ def compositions_to_domain(s: Session, rows: Sequence[CompositionRow]) -> list[C
                 formula=row.formula,
                 canonical_key=row.canonical_key,
                 method=row.method,
-                options=dict(row.options),
+                options={k: v for k, v in row.options.items() if k != WRITTEN_FORMULA},
                 status=status,
                 operands=tuple(operands[row.id]),
                 product=None if row.product_fspa is None else dict(row.product_fspa),
@@ -185,9 +438,40 @@ def compositions_to_domain(s: Session, rows: Sequence[CompositionRow]) -> list[C
                 created_at=aware(row.created_at),
                 updated_at=aware(row.updated_at),
                 by_spec=None if row.by_spec is None else dict(row.by_spec),
+                written_formula=_written(row),
+                references=_references(operands[row.id], now),
+                recomposed_from=row.recomposed_from,
+                recomposed_as=tuple(recomposed_as.get(row.id, ())),
+                finetuned=tuple(finetuned.get(row.id, ())),
             )
         )
     return out
+
+
+def _encoded_references(
+    references: Sequence[Sequence[str]] | None, version_ids: Sequence[int]
+) -> list[str] | None:
+    """Each component's references as stored; :class:`ConfigError` when they do not fit."""
+    if references is None:
+        return None
+    if len(references) != len(version_ids):
+        raise ConfigError(
+            f"{len(references)} lists of references for {len(version_ids)} components"
+        )
+    encoded = [encode_references(refs) for refs in references]
+    for text in encoded:
+        if not text or len(text) > MAX_REFERENCES_CHARS:
+            raise ConfigError(
+                f"the references {text!r} resolve to one skill version and exceed "
+                f"{MAX_REFERENCES_CHARS} characters together; write fewer of them",
+                limit=MAX_REFERENCES_CHARS,
+            )
+    return encoded
+
+
+def _written(row: CompositionRow) -> str | None:
+    value = row.options.get(WRITTEN_FORMULA)
+    return value if isinstance(value, str) else None
 
 
 class CompositionStore:
@@ -235,6 +519,9 @@ class CompositionStore:
         payload: Mapping[str, Any] | None = None,
         created_by: str | None = None,
         by_spec: Mapping[str, Any] | None = None,
+        references: Sequence[Sequence[str]] | None = None,
+        written_formula: str | None = None,
+        recomposed_from: str | None = None,
     ) -> tuple[CompositionInfo, bool]:
         """The composition of ``version_ids`` (component order) under the pinned ``formula``.
 
@@ -243,23 +530,36 @@ class CompositionStore:
         composition (queued, running or succeeded) is returned as is. Archived versions are
         refused with :class:`ConflictError`. ``by_spec`` records the specification the
         composition was asked for (kept on an existing composition that has none).
+
+        ``references`` gives each component the references written for it, and
+        ``written_formula`` the query as written; an existing composition keeps its own (those
+        of the request that created it), or takes these when it has none. ``recomposed_from``
+        names the composition this one composes again: recorded on a new composition, and on
+        an existing one that has no such link yet (unless the link would close a cycle).
         """
         key = canonical_key(formula, method, options)
+        encoded = _encoded_references(references, version_ids)
+        stored_options = dict(options)
+        if written_formula is not None:
+            stored_options[WRITTEN_FORMULA] = written_formula
         now = utcnow()
         with self.db.session(write=True) as s:
             self._check_usable(s, version_ids)
+            if recomposed_from is not None:
+                self._row(s, recomposed_from)
             new_id = str(uuid.uuid4())
             values: dict[str, object] = {
                 "id": new_id,
                 "formula": formula,
                 "canonical_key": key,
                 "method": method,
-                "options": dict(options),
+                "options": stored_options,
                 "status": "queued",
                 "created_by": created_by,
                 "created_at": now,
                 "updated_at": now,
                 "by_spec": None if by_spec is None else dict(by_spec),
+                "recomposed_from": recomposed_from,
             }
             inserted = insert_ignore(s, CompositionRow, values)
             existing = sa.select(CompositionRow).where(CompositionRow.canonical_key == key)
@@ -269,13 +569,22 @@ class CompositionStore:
             row = s.execute(existing).scalar_one()
             if inserted:
                 s.add_all(
-                    CompositionOperandRow(composition_id=row.id, position=i, version_id=v)
+                    CompositionOperandRow(
+                        composition_id=row.id,
+                        position=i,
+                        version_id=v,
+                        reference=None if encoded is None else encoded[i],
+                    )
                     for i, v in enumerate(version_ids)
                 )
             else:
                 if by_spec is not None and row.by_spec is None:
                     row.by_spec = dict(by_spec)
-                    s.flush()
+                if encoded is not None:
+                    self._keep_references(s, row, encoded, written_formula)
+                if recomposed_from is not None:
+                    self._link_recomposed(s, row, recomposed_from)
+                s.flush()
                 current = composition_to_domain(s, row)
                 if current.status != "failed":
                     return current, False
@@ -283,6 +592,43 @@ class CompositionStore:
             self._queue(s, row.id, payload or {})
             s.flush()
             return composition_to_domain(s, row), True
+
+    @staticmethod
+    def _keep_references(
+        s: Session, row: CompositionRow, encoded: Sequence[str], written: str | None
+    ) -> None:
+        """Record references on an existing composition that has none (stored before)."""
+        operands = (
+            s.execute(
+                sa.select(CompositionOperandRow)
+                .where(CompositionOperandRow.composition_id == row.id)
+                .order_by(CompositionOperandRow.position)
+            )
+            .scalars()
+            .all()
+        )
+        if len(operands) != len(encoded) or any(op.reference is not None for op in operands):
+            return
+        for op, text in zip(operands, encoded, strict=True):
+            op.reference = text
+        if written is not None and WRITTEN_FORMULA not in row.options:
+            row.options = {**row.options, WRITTEN_FORMULA: written}
+
+    def _link_recomposed(self, s: Session, row: CompositionRow, source: str) -> None:
+        """Mark an existing composition as the recomposition of ``source`` when it has no
+        link yet and is not ``source`` itself or one of the compositions ``source`` came from."""
+        if row.recomposed_from is not None:
+            return
+        ancestor: str | None = source
+        seen: set[str] = set()
+        while ancestor is not None and ancestor not in seen:
+            if ancestor == row.id:
+                return
+            seen.add(ancestor)
+            ancestor = s.execute(
+                sa.select(CompositionRow.recomposed_from).where(CompositionRow.id == ancestor)
+            ).scalar_one_or_none()
+        row.recomposed_from = source
 
     def _queue(self, s: Session, composition_id: str, payload: Mapping[str, Any]) -> JobRow:
         job = JobStore.add(s, COMPOSITION_JOB, {**payload, "composition_id": composition_id})

@@ -6,13 +6,19 @@ job, or ``200`` with the composition of the same pinned query, method and option
 (or being computed) before. Refusals: ``422`` for a malformed query (with its column), bad
 options, incompatible skills or more than ten distinct skills; ``404`` for an unknown skill or
 version (with close matches); ``409`` for an archived version.
+
+A composition's read resolves its references as written again (``stale``, ``moved``);
+``POST /compositions/{id}/recompose`` composes them again, only when asked: ``202`` with the
+new composition (``recomposed_from`` = id), ``200`` with the existing composition of the
+versions they resolve to now, ``409`` when nothing moved (nor for a failed composition:
+composing its formula again retries it) or its references were not recorded.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Header, Path, Query, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse, StreamingResponse
@@ -29,6 +35,7 @@ from skillbank.api.schemas import (
     CompositionRead,
     CompositionSubmitted,
     JobRead,
+    RecomposeCreate,
     ValidationRead,
 )
 from skillbank.automata import FSPA, product
@@ -38,6 +45,9 @@ from skillbank.errors import ConfigError
 from skillbank.registry import Registry
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
 from skillbank.registry.validations import ValidationInfo, ValidationStore
+
+if TYPE_CHECKING:
+    from skillbank.api.submit import Submission
 
 router = APIRouter(tags=["compositions"])
 
@@ -105,11 +115,19 @@ def create_composition(
             validate=validate,
             created_by=principal(token),
         )
+    return _submitted(registry, request, response, submission, f"{request.url.path}/")
+
+
+def _submitted(
+    registry: Registry, request: Request, response: Response, submission: Submission, base: str
+) -> CompositionSubmitted:
+    """The answer to a submission: 202 when a job was queued, else 200; ``Location`` is the
+    composition's address (``base`` + its id)."""
     if submission.queued or submission.validation is not None:
         wake_executor(request)
     composition = submission.composition
     response.status_code = 202 if submission.queued else 200
-    response.headers["Location"] = f"{request.url.path}/{composition.id}"
+    response.headers["Location"] = f"{base}{composition.id}"
     validation = submission.validation
     return CompositionSubmitted(
         queued=submission.queued,
@@ -117,6 +135,47 @@ def create_composition(
         job=None if composition.job is None else JobRead.of(composition.job),
         validation=None if validation is None else ValidationRead.of(validation),
     )
+
+
+@router.post(
+    "/compositions/{composition_id}/recompose",
+    status_code=202,
+    response_model=CompositionSubmitted,
+    responses={
+        200: {
+            "model": CompositionSubmitted,
+            "description": "The composition of the versions the references resolve to now "
+            "exists already",
+        },
+        409: error_responses(409)[409]
+        | {
+            "description": "Nothing moved (every reference resolves to the version it was "
+            "composed with), its references were not recorded, or a version they resolve to "
+            "now is archived"
+        },
+        **error_responses(401, 403, 404, 422),
+    },
+)
+def recompose(
+    composition_id: CompositionPath,
+    request: Request,
+    response: Response,
+    registry: RegistryDep,
+    token: WriteAccess,
+    body: Annotated[RecomposeCreate | None, Body()] = None,
+) -> CompositionSubmitted:
+    """Compose a stale composition's references (as written) again, with its method and
+    options: a new composition recording ``recomposed_from``; nothing is ever recomposed
+    without this request."""
+    from skillbank.api.submit import submit_recomposition  # noqa: PLC0415 (imports torch)
+
+    wanted = None if body is None else body.validate_
+    validate = {} if wanted is True else wanted or None
+    submission = submit_recomposition(
+        registry, composition_id, validate=validate, created_by=principal(token)
+    )
+    base = request.url.path.removesuffix(f"{composition_id}/recompose")
+    return _submitted(registry, request, response, submission, base)
 
 
 @router.get(

@@ -47,8 +47,11 @@ from skillbank.api.schemas.work import (
     JobRead,
     OperandRead,
     PolicyRead,
+    RecomposeCreate,
+    ReferenceRead,
     ValidationCreate,
     ValidationRead,
+    VersionRefRead,
 )
 
 __all__ = [
@@ -75,6 +78,8 @@ __all__ = [
     "ModelSpecRead",
     "OperandRead",
     "PolicyRead",
+    "RecomposeCreate",
+    "ReferenceRead",
     "RegistrationWarning",
     "SkillMatchRead",
     "SkillPage",
@@ -83,6 +88,7 @@ __all__ = [
     "SkillVersionRead",
     "ValidationCreate",
     "ValidationRead",
+    "VersionRefRead",
     "VersionSummaryRead",
     "WorldPage",
     "WorldRead",

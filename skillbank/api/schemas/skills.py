@@ -132,6 +132,26 @@ class SkillVersionRead(Model):
         default_factory=list,
         description="What registration accepted about the world (stored with the version)",
     )
+    lineage: dict[str, Any] | None = Field(
+        default=None,
+        description="Where the version came from, as recorded when it was registered: "
+        "`method` (`train`: trained from scratch, with the `request` or `command` and its "
+        "`config`; `fine_tune`: warm-started from `composition`, with its `components`; or "
+        "the bundle manifest's lineage: `method`, `parents`, `details`); null when nothing "
+        "was recorded",
+        examples=[
+            {
+                "method": "fine_tune",
+                "composition": "0b6f1c2e-5d4a-4f3e-9c8b-7a6d5e4f3a2b",
+                "components": [{"skill": "phi1", "version": 1}, {"skill": "phi2", "version": 1}],
+            }
+        ],
+    )
+    finetuned_from: str | None = Field(
+        default=None,
+        description="The composition this version was fine-tuned from (it lists the version "
+        "in its `finetuned`)",
+    )
 
 
 class VersionSummaryRead(Model):

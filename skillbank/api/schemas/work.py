@@ -172,6 +172,40 @@ class OperandRead(Model):
     position: int
     skill: str
     version: int
+    references: list[str] | None = Field(
+        default=None,
+        description="The references the request wrote for it (`reach`, `reach@production`, "
+        "`reach@3`; several when more than one resolved to this version); null when they "
+        "were not recorded",
+        examples=[["reach", "reach@production"]],
+    )
+
+
+class ReferenceRead(Model):
+    """A reference as the request wrote it, the version it resolved to when composed and the
+    one it resolves to now (resolved again at every read)."""
+
+    reference: str = Field(examples=["reach@production"])
+    skill: str
+    position: int = Field(description="The component (operand position) it resolved to")
+    was: int = Field(description="The version it resolved to when composed")
+    now: int | None = Field(
+        description="The version it resolves to now; null when it resolves to none (`reason`)"
+    )
+    now_archived: bool = Field(
+        default=False, description="The version it names now is archived (composing it is refused)"
+    )
+    moved: bool = Field(description="`now` is not `was`: the composition is stale")
+    reason: str | None = Field(
+        default=None, description="Why it resolves to no version, or what is wrong with `now`"
+    )
+
+
+class VersionRefRead(Model):
+    """Version ``version`` of skill ``name``."""
+
+    name: str
+    version: int
 
 
 class PolicyRead(Model):
@@ -207,6 +241,39 @@ class CompositionRead(Model):
         description="Asked for by specification: the spec, world, chosen query and skills, "
         "and the proof that the product has the spec's language (states searched)",
     )
+    written_formula: str | None = Field(
+        default=None,
+        description="The query as the request that created the composition wrote it "
+        "(references unpinned); null when it was not recorded",
+        examples=["traverse & interrupt@production | reach@3"],
+    )
+    references: list[ReferenceRead] | None = Field(
+        default=None,
+        description="Every reference as written, with the version it resolved to then and "
+        "now; null when the references were not recorded (compositions stored before)",
+    )
+    stale: bool | None = Field(
+        default=None,
+        description="Some reference resolves to another version now (a newer `latest`, a "
+        "moved alias); null when the references were not recorded. Nothing is recomposed by "
+        "itself: `POST .../recompose` does",
+    )
+    moved: list[ReferenceRead] = Field(
+        default_factory=list, description="The references that resolve to another version now"
+    )
+    stale_note: str = Field(default="", description="Whether it is stale and why, in words")
+    recomposed_from: str | None = Field(
+        default=None, description="The composition this one composed again (`.../recompose`)"
+    )
+    recomposed_as: list[str] = Field(
+        default_factory=list,
+        description="The compositions that composed this one's references again, oldest first",
+    )
+    finetuned: list[VersionRefRead] = Field(
+        default_factory=list,
+        description="The skill versions fine-tuned from this composition (their "
+        "`finetuned_from`), oldest first",
+    )
 
     @classmethod
     def of_with(cls, c: CompositionInfo, validations: Sequence[ValidationInfo]) -> Self:
@@ -219,6 +286,18 @@ class CompositionRead(Model):
             message=c.job.message if live and c.job is not None else "done",
             validations=[ValidationRead.of(v) for v in validations],
         )
+
+
+class RecomposeCreate(Model):
+    """Body of ``POST /compositions/{id}/recompose`` (optional): whether to validate the new
+    composition's policy, as ``POST /compositions`` takes it."""
+
+    validate_: bool | dict[str, Any] | None = Field(
+        default=None,
+        alias="validate",
+        description="Validate the policy once composed: `true`, or validation options "
+        "(episodes, seed, threshold, sprt, ...)",
+    )
 
 
 class CompositionSubmitted(Model):
