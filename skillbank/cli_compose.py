@@ -4,7 +4,10 @@
   queues a composition on the server (``--url`` / ``SKILLBANK_URL``) and, with ``--wait``,
   follows its job, and with ``--validate`` then its validation's, to the end (exit 1 if either
   failed) and prints the success rate with its interval.
-* ``compositions list [--offset N] [--limit N]`` and ``compositions show ID``.
+* ``compositions list [--offset N] [--limit N]`` and ``compositions show ID`` (with each
+  reference as written, the version it resolved to then and now, and whether it is stale).
+* ``compositions recompose ID [--validate] [--wait]`` composes a stale composition's references
+  again (a new composition; refused when nothing moved), following it like ``compose``.
 * ``policy download <composition-id> -o policy.zip`` fetches the composed policy, checked
   against its sha256.
 * ``worker [--once]`` runs jobs in this process against the shared database
@@ -123,6 +126,30 @@ def register(groups: Groups) -> None:
     show.add_argument("composition_id", help="the composition's id (a UUID)")
     add_client_options(show)
     show.set_defaults(func=cmd_compositions_show)
+    recompose = comp_sub.add_parser(
+        "recompose",
+        help="compose a stale composition's references again (a new composition)",
+        description="Compose the references of a composition, as its request wrote them, "
+        "again with its method and options: a new composition that records where it came "
+        "from. Refused when no reference resolves to another version now.",
+    )
+    recompose.add_argument("composition_id", help="the composition's id (a UUID)")
+    recompose.add_argument(
+        "--validate", action="store_true", help="validate the new policy once composed (a job)"
+    )
+    recompose.add_argument(
+        "--wait",
+        action="store_true",
+        help="follow the new composition's job, and with --validate the validation's, to the end",
+    )
+    recompose.add_argument(
+        "-q", "--quiet", action="store_true", help="print only the new composition's id"
+    )
+    recompose.add_argument(
+        "--timeout", type=float, default=3600.0, help="seconds --wait waits for each job"
+    )
+    add_client_options(recompose)
+    recompose.set_defaults(func=cmd_compositions_recompose)
 
     policy = top.add_parser("policy", help="composed policies")
     groups["policy"] = policy_sub = policy.add_subparsers(
@@ -314,11 +341,17 @@ def cmd_compose(args: argparse.Namespace) -> int:
         )
         if submitted.composition.by_spec is not None and not args.quiet and not args.json:
             _tell_choice(submitted.composition.by_spec)
-        composition = submitted.composition
-        if not args.wait:
-            _show(args, composition)
-            return EXIT_JOB_FAILED if composition.status == "failed" else 0
-        composition, validation = _wait_composed(client, args, submitted)
+        return _finish(client, args, submitted)
+
+
+def _finish(client: Any, args: argparse.Namespace, submitted: Any) -> int:
+    """Show a submitted composition; with ``--wait`` once it (and its validation) ended. The
+    exit status: 1 when either failed (or the validation missed its threshold)."""
+    composition = submitted.composition
+    if not args.wait:
+        _show(args, composition)
+        return EXIT_JOB_FAILED if composition.status == "failed" else 0
+    composition, validation = _wait_composed(client, args, submitted)
     _show(args, composition)
     if validation is not None and not args.json:
         print(validation_line(validation), file=sys.stderr if args.quiet else sys.stdout)
@@ -392,12 +425,50 @@ def cmd_compositions_show(args: argparse.Namespace) -> int:
     emit(args, data, [_row(composition)], _COLUMNS)
     operands = ", ".join(f"{o.skill}@{o.version}" for o in composition.operands)
     print(f"\noperands: {operands or '-'}")
+    _print_lineage(composition)
     if composition.policy is not None:
         print(f"policy: {composition.policy.filename} ({composition.policy.size} bytes)")
     if composition.validations:
         print()
         emit(args, data, [validation_row(v) for v in composition.validations], _VALIDATION_COLUMNS)
     return 0
+
+
+def _print_lineage(composition: Any) -> None:
+    """The references as written (then and now), the staleness, and the compositions and
+    versions linked to a composition."""
+    if composition.written_formula is not None:
+        print(f"written: {composition.written_formula}")
+    for r in composition.references or ():
+        now = "none" if r.now is None else f"{r.skill}@{r.now}"
+        mark = " (moved)" if r.moved else ""
+        print(f"  {r.reference}: composed {r.skill}@{r.was}, now {now}{mark}")
+    state = {True: "STALE", False: "up to date", None: "unknown"}[composition.stale]
+    print(f"stale: {state} ({composition.stale_note})")
+    if composition.stale:
+        print(f"  `skillbank compositions recompose {composition.id}` composes it again")
+    if composition.recomposed_from:
+        print(f"recomposed from: {composition.recomposed_from}")
+    for other in composition.recomposed_as:
+        print(f"recomposed as: {other}")
+    for v in composition.finetuned:
+        print(f"fine-tuned: {v.name}@{v.version}")
+
+
+def cmd_compositions_recompose(args: argparse.Namespace) -> int:
+    """Compose a stale composition's references again; with ``--wait``, follow the new one."""
+    ident = args.composition_id
+    with _client(args) as client:
+        submitted = composition_call(
+            client,
+            ident,
+            lambda: client.recompose(ident, validate=True if args.validate else None),
+        )
+        composition = submitted.composition
+        if not args.quiet and not args.json:
+            what = "recomposed as" if submitted.queued else "already composed as"
+            print(f"{ident} {what} {composition.id}: {composition.formula}", file=sys.stderr)
+        return _finish(client, args, submitted)
 
 
 def cmd_policy_download(args: argparse.Namespace) -> int:

@@ -302,6 +302,19 @@ class Client:
         response = self._request("POST", "/compositions", json=body)
         return CompositionSubmitted.model_validate(response.json())
 
+    def recompose(
+        self, composition_id: str, *, validate: bool | Mapping[str, Any] | None = None
+    ) -> CompositionSubmitted:
+        """POST /compositions/{id}/recompose: compose a stale composition's references again
+        (a new composition recording ``recomposed_from``, or the existing one of the versions
+        they resolve to now); :class:`ConflictError` when nothing moved."""
+        body: dict[str, Any] = {}
+        if validate is not None and validate is not False:
+            body["validate"] = True if validate is True else dict(validate)
+        url = f"/compositions/{composition_id}/recompose"
+        response = self._request("POST", url, json=body or None)
+        return CompositionSubmitted.model_validate(response.json())
+
     def get_composition(self, composition_id: str) -> CompositionRead:
         """GET /compositions/{id}."""
         response = self._request("GET", f"/compositions/{composition_id}")

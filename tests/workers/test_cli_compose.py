@@ -213,3 +213,52 @@ def test_compose_help_lists_every_option_key(capsys: pytest.CaptureFixture[str])
 def test_bad_option_says_where_the_keys_are(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["compose", "a & b", "--option", "alpha", "--url", "http://127.0.0.1:9"]) == 1
     assert "`skillbank compose --help` lists the keys" in capsys.readouterr().err
+
+
+def test_compositions_show_says_what_moved_and_recompose_composes_it_again(
+    tmp_path: Path, grid_bundles: dict[str, SkillBundle], capsys: pytest.CaptureFixture[str]
+) -> None:
+    import dataclasses
+
+    app, _, secret = _server(tmp_path, grid_bundles, workers=1)
+    for base in _serve(app):
+        client = ["--url", base, "--token", secret]
+        assert cli.main(["compose", "phi1 & phi2", "--wait", *client, "--json"]) == 0
+        old = json.loads(capsys.readouterr().out)["id"]
+        assert cli.main(["compositions", "show", old, *client]) == 0
+        out = capsys.readouterr().out
+        assert "written: phi1 & phi2" in out and "  phi2: composed phi2@1, now phi2@1\n" in out
+        assert "stale: up to date" in out
+        # nothing moved: refused, one line, and nothing queued
+        assert cli.main(["compositions", "recompose", old, *client]) == 1
+        assert "is not stale, recomposing would change nothing" in capsys.readouterr().err
+
+        phi2 = grid_bundles["phi2"]
+        newer = phi2.manifest.model_copy(update={"version_label": "newer"})
+        save_bundle(dataclasses.replace(phi2, manifest=newer), tmp_path / "phi2-v2.zip")
+        app.state.registry.register_bundle(tmp_path / "phi2-v2.zip")
+        assert cli.main(["compositions", "show", old, *client]) == 0
+        out = capsys.readouterr().out
+        assert "  phi2: composed phi2@1, now phi2@2 (moved)\n" in out
+        assert "stale: STALE (phi2 resolves to phi2@2 now (was phi2@1))" in out
+        assert f"`skillbank compositions recompose {old}`" in out
+
+        assert cli.main(["compositions", "recompose", old, "--wait", "-q", *client]) == 0
+        out, err = capsys.readouterr()
+        new = out.strip()
+        assert re.fullmatch(r"[0-9a-f-]{36}", new) and new != old
+        assert "recomposed as" not in err  # --quiet: the id alone
+        assert "composition: succeeded" in err  # its job was followed
+        assert cli.main(["compositions", "show", new, *client, "--json"]) == 0
+        shown = json.loads(capsys.readouterr().out)
+        assert (shown["status"], shown["recomposed_from"], shown["stale"]) == (
+            "succeeded",
+            old,
+            False,
+        )
+        assert cli.main(["compositions", "show", old, *client]) == 0
+        assert f"recomposed as: {new}" in capsys.readouterr().out
+        # again: the same recomposition, said so
+        assert cli.main(["compositions", "recompose", old, *client]) == 0
+        assert f"already composed as {new}" in capsys.readouterr().err
+    app.state.registry.db.dispose()
