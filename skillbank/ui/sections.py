@@ -19,6 +19,7 @@ from skillbank.registry import Registry
 from skillbank.registry.compositions import CompositionStore
 from skillbank.ui import views
 from skillbank.ui.diagram import fspa_diagram, product_diagram, render_diagram
+from skillbank.ui.lineage import composition_chain, version_lineage
 from skillbank.ui.pictures import GRID_WORLD, grid_policy_svg, path_layout, robot_paths_svg
 from skillbank.ui.plots import render_plot, training_series
 
@@ -77,6 +78,7 @@ def version_sections(view: views.VersionView) -> dict[str, Any]:
         "paths_legend": _paths_legend(v.world_id),
         "max_drawn": MAX_DRAWN_STATES,
         "fspa_states": list(view.fspa.get("states", ())),
+        **version_lineage(v, view.origin),
     }
 
 
@@ -134,6 +136,7 @@ def composition_sections(registry: Registry, c: CompositionRead) -> dict[str, An
         "policy_svg": picture,
         "policy_note": picture_note,
         "paths_legend": _paths_legend(world),
+        "lineage_svg": composition_chain(c),
         "pending": c.status in ("queued", "running")
         or any(val.status in ("queued", "running") for val in c.validations),
     }

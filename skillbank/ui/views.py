@@ -143,12 +143,14 @@ def version_validations(registry: Registry, version_id: int) -> list[ValidationR
 
 @dataclass(frozen=True)
 class VersionView:
-    """A version's page: the version, its skill, its FSPA document and its validations."""
+    """A version's page: the version, its skill, its FSPA document and its validations, and
+    the composition it was fine-tuned from (as ``GET /api/v1/compositions/{id}`` shows it)."""
 
     skill: SkillRead
     version: SkillVersionRead
     fspa: Mapping[str, Any]
     validations: tuple[ValidationRead, ...]
+    origin: CompositionRead | None = None
 
 
 def version_view(registry: Registry, name: str, ref: str) -> VersionView:
@@ -157,11 +159,15 @@ def version_view(registry: Registry, name: str, ref: str) -> VersionView:
     if ref == "latest" and skill.latest is None and skill.versions:
         ref = str(skill.versions[-1].version)  # every version archived: show the newest
     version = registry.get_version(name, ref)
+    origin = None
+    if version.finetuned_from is not None:
+        origin = get_composition(registry, version.finetuned_from)
     return VersionView(
         skill=SkillRead.of(skill),
         version=SkillVersionRead.of(version),
         fspa=version.fspa,
         validations=tuple(version_validations(registry, version.id)),
+        origin=origin,
     )
 
 

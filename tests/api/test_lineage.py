@@ -113,17 +113,13 @@ def _served(
 
 
 @pytest.fixture
-def served(
-    database_url: str, bundles: dict[str, SkillBundle], tmp_path: Path
-) -> Iterator[Served]:
+def served(database_url: str, bundles: dict[str, SkillBundle], tmp_path: Path) -> Iterator[Served]:
     """The app with no job worker: compositions stay queued."""
     yield from _served(database_url, 0, bundles, tmp_path)
 
 
 @pytest.fixture
-def running(
-    database_url: str, bundles: dict[str, SkillBundle], tmp_path: Path
-) -> Iterator[Served]:
+def running(database_url: str, bundles: dict[str, SkillBundle], tmp_path: Path) -> Iterator[Served]:
     """The app with one job worker: compositions run."""
     yield from _served(database_url, 1, bundles, tmp_path)
 
