@@ -44,7 +44,7 @@ from skillbank.errors import ConfigError, NotFoundError
 from skillbank.methods import METHODS
 
 EXIT_JOB_FAILED = 1
-_COLUMNS = ["id", "status", "formula", "method", "progress", "job", "error"]
+_COLUMNS = ["id", "status", "formula", "method", "progress", "job", "error", "stale"]
 _VALIDATION_COLUMNS = ["id", "status", "episodes", "success", "interval", "passed", "error"]
 _DONE = ("succeeded", "failed")
 #: A composition, job or validation id (the API's ``ID_PATTERN``).
@@ -200,6 +200,7 @@ def _row(composition: Any) -> dict[str, Any]:
         "progress": f"{composition.progress:.0%}",
         "job": composition.job.id if composition.job else None,
         "error": composition.error,
+        "stale": {True: "yes", False: "no", None: "unknown"}[composition.stale],
     }
 
 

@@ -39,7 +39,7 @@ from datetime import datetime
 from typing import Any
 
 import sqlalchemy as sa
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, aliased
 
 from skillbank.errors import ConfigError, ConflictError, JobError, NotFoundError
 from skillbank.registry.blobs import insert_ignore
@@ -236,49 +236,64 @@ def decode_references(column: str | None) -> tuple[str, ...] | None:
     return None if column is None else tuple(column.split())
 
 
+# Built once: constructing a statement costs more than running it on a small page; the
+# expanding parameters take the lists.
+_LATEST_OF = (
+    sa.select(
+        SkillRow.name,
+        sa.literal("latest").label("selector"),
+        sa.func.max(VersionRow.version).label("version"),
+        sa.literal(False).label("archived"),
+    )
+    .join(VersionRow, VersionRow.skill_id == SkillRow.id)
+    .where(SkillRow.name.in_(sa.bindparam("latest", expanding=True)), ~VersionRow.archived)
+    .group_by(SkillRow.name)
+)
+_ALIASES_OF = (
+    sa.select(SkillRow.name, AliasRow.alias, VersionRow.version, VersionRow.archived)
+    .join(AliasRow, AliasRow.skill_id == SkillRow.id)
+    .join(VersionRow, VersionRow.id == AliasRow.version_id)
+    .where(
+        SkillRow.name.in_(sa.bindparam("alias_names", expanding=True)),
+        AliasRow.alias.in_(sa.bindparam("aliases", expanding=True)),
+    )
+)
+_RESOLVE: dict[tuple[bool, bool], Any] = {
+    (True, False): _LATEST_OF,
+    (False, True): _ALIASES_OF,
+    (True, True): sa.union_all(_LATEST_OF, _ALIASES_OF),
+}
+
+
 def current_versions(
-    s: Session, references: Iterable[tuple[str, str]]
+    s: Session,
+    references: Iterable[tuple[str, str]],
+    known: Mapping[tuple[str, str], tuple[int, bool]] | None = None,
 ) -> dict[tuple[str, str], tuple[int, bool]]:
     """What each ``(skill, selector)`` resolves to now: ``(version, archived)``, by the rules
     of :meth:`Registry.get_version` (``latest``: the newest version not archived; an alias:
-    the version it points at; a number: itself). One query for all of them (none when every
-    reference is a number); a reference that resolves to nothing is left out."""
+    the version it points at; a number: itself). ``known`` holds what was read already (the
+    operands' query reads each skill's latest version). One query for the rest (none when
+    nothing is left); a reference that resolves to nothing is left out."""
     wanted = set(references)
-    out: dict[tuple[str, str], tuple[int, bool]] = {}
+    out: dict[tuple[str, str], tuple[int, bool]] = {
+        key: value for key, value in (known or {}).items() if key in wanted
+    }
     for name, selector in wanted:
         if is_pinned(selector):
             out[name, selector] = (int(selector), False)
-    latest = sorted({n for n, sel in wanted if sel == "latest"})
-    aliases = {(n, sel) for n, sel in wanted if sel != "latest" and not is_pinned(sel)}
-    parts: list[sa.Select[str, str, int, bool]] = []
-    if latest:
-        parts.append(
-            sa.select(
-                SkillRow.name,
-                sa.literal("latest").label("selector"),
-                sa.func.max(VersionRow.version).label("version"),
-                sa.literal(False).label("archived"),
-            )
-            .join(VersionRow, VersionRow.skill_id == SkillRow.id)
-            .where(SkillRow.name.in_(latest), ~VersionRow.archived)
-            .group_by(SkillRow.name)
-        )
-    if aliases:
-        parts.append(
-            sa.select(SkillRow.name, AliasRow.alias, VersionRow.version, VersionRow.archived)
-            .join(AliasRow, AliasRow.skill_id == SkillRow.id)
-            .join(VersionRow, VersionRow.id == AliasRow.version_id)
-            .where(
-                SkillRow.name.in_(sorted({n for n, _ in aliases})),
-                AliasRow.alias.in_(sorted({a for _, a in aliases})),
-            )
-        )
-    if not parts:
+    left = wanted - set(out)
+    latest = sorted({n for n, sel in left if sel == "latest"})
+    aliases = {(n, sel) for n, sel in left if sel != "latest"}
+    if not latest and not aliases:
         return out
-    statement: sa.Select[str, str, int, bool] | sa.CompoundSelect[str, str, int, bool] = (
-        parts[0] if len(parts) == 1 else sa.union_all(*parts)
-    )
-    for name, selector, version, archived in s.execute(statement).all():
+    params = {
+        "latest": latest,
+        "alias_names": sorted({n for n, _ in aliases}),
+        "aliases": sorted({a for _, a in aliases}),
+    }
+    statement = _RESOLVE[bool(latest), bool(aliases)]
+    for name, selector, version, archived in s.execute(statement, params).all():
         key = (str(name), str(selector))
         if key in wanted:
             out[key] = (int(version), bool(archived))
@@ -319,48 +334,97 @@ def _references(
     return tuple(out)
 
 
-def _links(
-    s: Session, ids: Sequence[str]
-) -> tuple[dict[str, list[str]], dict[str, list[VersionRef]]]:
-    """The compositions recomposed from each of ``ids`` and the versions fine-tuned from
-    each, oldest first (one query)."""
-    recomposed = sa.select(
-        sa.literal(0).label("kind"),
-        CompositionRow.recomposed_from.label("source"),
-        CompositionRow.id.label("item"),
-        sa.cast(sa.null(), sa.Integer).label("number"),
-        CompositionRow.created_at.label("created_at"),
-    ).where(CompositionRow.recomposed_from.in_(ids))
-    finetuned = (
-        sa.select(
-            sa.literal(1),
-            VersionRow.finetuned_from,
-            SkillRow.name,
-            VersionRow.version,
-            VersionRow.created_at,
-        )
-        .join(SkillRow, SkillRow.id == VersionRow.skill_id)
-        .where(VersionRow.finetuned_from.in_(ids))
+_POLICY, _RECOMPOSED, _FINETUNED = 0, 1, 2
+# The rows related to compositions ``ids``, in one statement (built once): the policy
+# (``item`` its filename, ``sha256``, ``number`` its size), the compositions recomposed from
+# each (``item`` their id) and the versions fine-tuned from each (``item`` the skill, ``number``
+# the version), oldest first.
+_RELATED: sa.CompoundSelect[*tuple[Any, ...]] = sa.union_all(
+    sa.select(
+        sa.literal(_POLICY).label("kind"),
+        CompositionArtifactRow.composition_id.label("source"),
+        CompositionArtifactRow.filename.label("item"),
+        CompositionArtifactRow.blob_sha256.label("sha256"),
+        CompositionArtifactRow.size.label("number"),
+        CompositionArtifactRow.created_at.label("created_at"),
+    ).where(
+        CompositionArtifactRow.composition_id.in_(sa.bindparam("ids", expanding=True)),
+        CompositionArtifactRow.role == POLICY_ROLE,
+    ),
+    sa.select(
+        sa.literal(_RECOMPOSED),
+        CompositionRow.recomposed_from,
+        CompositionRow.id,
+        sa.cast(sa.null(), sa.String),
+        sa.cast(sa.null(), sa.BigInteger),
+        CompositionRow.created_at,
+    ).where(CompositionRow.recomposed_from.in_(sa.bindparam("ids", expanding=True))),
+    sa.select(
+        sa.literal(_FINETUNED),
+        VersionRow.finetuned_from,
+        SkillRow.name,
+        sa.cast(sa.null(), sa.String),
+        sa.cast(VersionRow.version, sa.BigInteger),
+        VersionRow.created_at,
     )
-    statement = sa.union_all(recomposed, finetuned).order_by(
-        sa.literal_column("kind"),
-        sa.literal_column("created_at"),
-        sa.literal_column("item"),
-        sa.literal_column("number"),
-    )
-    recomposed_as: dict[str, list[str]] = {}
-    tuned: dict[str, list[VersionRef]] = {}
-    for kind, source, item, number, _ in s.execute(statement).all():
-        if kind == 0:
-            recomposed_as.setdefault(str(source), []).append(str(item))
+    .join(SkillRow, SkillRow.id == VersionRow.skill_id)
+    .where(VersionRow.finetuned_from.in_(sa.bindparam("ids", expanding=True))),
+).order_by(
+    sa.literal_column("kind"),
+    sa.literal_column("created_at"),
+    sa.literal_column("item"),
+    sa.literal_column("number"),
+)
+
+
+@dataclass
+class _Related:
+    policies: dict[str, PolicyInfo]
+    recomposed_as: dict[str, list[str]]
+    finetuned: dict[str, list[VersionRef]]
+
+
+def _related(s: Session, ids: Sequence[str]) -> _Related:
+    """The policies of compositions ``ids``, the compositions recomposed from each and the
+    versions fine-tuned from each (one query)."""
+    found = _Related({}, {}, {})
+    for kind, source, item, sha256, number, _ in s.execute(_RELATED, {"ids": list(ids)}).all():
+        if kind == _POLICY:
+            found.policies[str(source)] = PolicyInfo(str(sha256), int(number), str(item))
+        elif kind == _RECOMPOSED:
+            found.recomposed_as.setdefault(str(source), []).append(str(item))
         else:
-            tuned.setdefault(str(source), []).append(VersionRef(str(item), int(number)))
-    return recomposed_as, tuned
+            found.finetuned.setdefault(str(source), []).append(VersionRef(str(item), int(number)))
+    return found
+
+
+_NEWER = aliased(VersionRow)
+# The operands of compositions ``ids`` with their references as written and the newest version
+# of each one's skill that is not archived (what its ``latest`` resolves to now).
+_OPERANDS_OF = (
+    sa.select(
+        CompositionOperandRow.composition_id,
+        CompositionOperandRow.position,
+        SkillRow.name,
+        VersionRow.version,
+        VersionRow.id,
+        CompositionOperandRow.reference,
+        sa.select(sa.func.max(_NEWER.version))
+        .where(_NEWER.skill_id == VersionRow.skill_id, ~_NEWER.archived)
+        .scalar_subquery(),
+    )
+    .join(VersionRow, VersionRow.id == CompositionOperandRow.version_id)
+    .join(SkillRow, SkillRow.id == VersionRow.skill_id)
+    .where(CompositionOperandRow.composition_id.in_(sa.bindparam("ids", expanding=True)))
+    .order_by(CompositionOperandRow.composition_id, CompositionOperandRow.position)
+)
 
 
 def compositions_to_domain(s: Session, rows: Sequence[CompositionRow]) -> list[CompositionInfo]:
-    """:func:`composition_to_domain` of many rows with a fixed number of queries in all (jobs,
-    operands, policies, links, and the references' current versions), not per row."""
+    """:func:`composition_to_domain` of many rows with a fixed number of queries in all, not
+    per row: their jobs; their operands (with each skill's latest version now); their
+    policies, recompositions and fine-tuned versions; and, when some reference is an alias,
+    what the aliases point at now."""
     ids = [r.id for r in rows]
     if not ids:
         return []
@@ -374,22 +438,11 @@ def compositions_to_domain(s: Session, rows: Sequence[CompositionRow]) -> list[C
     for composition_id, newest in job_rows:
         jobs.setdefault(str(composition_id), newest)  # the first is the newest
     operands: dict[str, list[OperandInfo]] = {i: [] for i in ids}
-    operand_rows = s.execute(
-        sa.select(
-            CompositionOperandRow.composition_id,
-            CompositionOperandRow.position,
-            SkillRow.name,
-            VersionRow.version,
-            VersionRow.id,
-            CompositionOperandRow.reference,
-        )
-        .join(VersionRow, VersionRow.id == CompositionOperandRow.version_id)
-        .join(SkillRow, SkillRow.id == VersionRow.skill_id)
-        .where(CompositionOperandRow.composition_id.in_(ids))
-        .order_by(CompositionOperandRow.composition_id, CompositionOperandRow.position)
-    ).all()
-    for c, p, n, v, i, ref in operand_rows:
+    latest: dict[tuple[str, str], tuple[int, bool]] = {}
+    for c, p, n, v, i, ref, newest in s.execute(_OPERANDS_OF, {"ids": ids}).all():
         operands[str(c)].append(OperandInfo(int(p), str(n), int(v), int(i), decode_references(ref)))
+        if newest is not None:
+            latest[str(n), "latest"] = (int(newest), False)
     now = current_versions(
         s,
         {
@@ -398,28 +451,15 @@ def compositions_to_domain(s: Session, rows: Sequence[CompositionRow]) -> list[C
             for op in ops
             for reference in op.references or ()
         },
+        latest,
     )
-    recomposed_as, finetuned = _links(s, ids)
-    artifacts = {
-        a.composition_id: a
-        for a in s.execute(
-            sa.select(CompositionArtifactRow).where(
-                CompositionArtifactRow.composition_id.in_(ids),
-                CompositionArtifactRow.role == POLICY_ROLE,
-            )
-        ).scalars()
-    }
+    related = _related(s, ids)
     out = []
     for row in rows:
         job_row = jobs.get(row.id)
         job = None if job_row is None else job_to_domain(job_row)
         status, error = _effective(row, job)
-        artifact = artifacts.get(row.id)
-        policy = (
-            None
-            if artifact is None
-            else PolicyInfo(artifact.blob_sha256, int(artifact.size), artifact.filename)
-        )
+        policy = related.policies.get(row.id)
         out.append(
             CompositionInfo(
                 id=row.id,
@@ -441,8 +481,8 @@ def compositions_to_domain(s: Session, rows: Sequence[CompositionRow]) -> list[C
                 written_formula=_written(row),
                 references=_references(operands[row.id], now),
                 recomposed_from=row.recomposed_from,
-                recomposed_as=tuple(recomposed_as.get(row.id, ())),
-                finetuned=tuple(finetuned.get(row.id, ())),
+                recomposed_as=tuple(related.recomposed_as.get(row.id, ())),
+                finetuned=tuple(related.finetuned.get(row.id, ())),
             )
         )
     return out

@@ -235,7 +235,8 @@ class CompositionOperandRow(Base):
         sa.ForeignKey("skill_versions.id", ondelete="RESTRICT"), index=True
     )
     # the operand as the request wrote it (``name``, ``name@alias``, ``name@3``; revision
-    # 0005): NULL for compositions stored before, whose references were not kept
+    # 0005), space-separated when several references resolved to this version and became one
+    # component: NULL for compositions stored before, whose references were not kept
     reference: Mapped[str | None] = mapped_column(sa.String(200))
 
 

@@ -244,6 +244,22 @@ def test_references_merged_into_one_component_are_each_kept_and_recomposed(
     assert [o["references"] for o in n["operands"]] == [["phi2"], ["phi2@prod"]]
 
 
+def test_references_too_long_for_one_component_are_refused_and_nothing_stored(
+    served: Served, error_of: Callable[[Any], dict[str, Any]]
+) -> None:
+    served.register("phi2")
+    aliases = [letter * 64 for letter in "abc"]
+    for alias in aliases:
+        served.registry.set_alias("phi2", alias, 1)
+    refused = served.compose(" | ".join(f"phi2@{a}" for a in aliases))
+    assert refused.status_code == 422
+    assert "exceed 200 characters together" in error_of(refused)["message"]
+    assert served.client.get("/api/v1/compositions").json()["count"] == 0
+    assert served.client.get("/api/v1/jobs").json()["data"] == []
+    # two of them fit
+    assert created(served.compose(" | ".join(f"phi2@{a}" for a in aliases[:2])))
+
+
 def test_an_alias_now_on_an_archived_version_is_said_and_recomposing_it_refused(
     served: Served,
 ) -> None:

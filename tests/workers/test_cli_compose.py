@@ -242,6 +242,9 @@ def test_compositions_show_says_what_moved_and_recompose_composes_it_again(
         assert "  phi2: composed phi2@1, now phi2@2 (moved)\n" in out
         assert "stale: STALE (phi2 resolves to phi2@2 now (was phi2@1))" in out
         assert f"`skillbank compositions recompose {old}`" in out
+        assert cli.main(["compositions", "list", *client]) == 0
+        header, row = capsys.readouterr().out.splitlines()
+        assert header.split()[-1] == "STALE" and row.startswith(old) and row.endswith("yes")
 
         assert cli.main(["compositions", "recompose", old, "--wait", "-q", *client]) == 0
         out, err = capsys.readouterr()
