@@ -46,6 +46,7 @@ def test_an_up_to_date_composition_shows_its_references_and_its_chain(ui: UI) ->
     cid = ui.data.composition_id
     html = page(ui, f"/compositions/{cid}")
     assert 'id="fresh"' in html and 'id="stale"' not in html
+    assert not Elements(page(ui, "/compositions")).having("span", "stale")
     assert '<code class="reference">phi1</code>' in html
     assert '<code class="written">phi1 &amp; phi2</code>' in html
     svg = svg_block(html, "lineage")
@@ -80,6 +81,8 @@ def test_a_finetuned_newer_version_makes_the_composition_stale_and_both_pages_li
     notice = html[html.index('id="stale"') : html.index("</div>", html.index('id="stale"'))]
     assert 'href="/skills/phi2/versions/1"' in notice and 'href="/skills/phi2/versions/2"' in notice
     assert f"/compositions/{cid}/recompose" in notice
+    listed = page(ui, "/compositions")
+    assert len(Elements(listed).having("span", "stale")) == 1
     assert [a["href"] for a in Elements(html).having("a", "finetuned")] == [
         "/skills/phi2/versions/2"
     ]
