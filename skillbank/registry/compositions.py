@@ -18,12 +18,14 @@ A composition keeps the references its request wrote (``traverse``, ``reach@prod
 (``composition_operands.reference``, space-separated when several references resolved to the
 same version and became one component), and the stored options hold the query as written
 (under :data:`WRITTEN_FORMULA`, never part of the options the canonical key and the job read).
-Reading a composition resolves its references again, in one query for a whole page
-(:func:`current_versions`): a reference that now resolves to another version (a newer
-``latest``, a moved alias) makes the composition *stale*, which is reported, never acted on;
-``POST .../recompose`` composes the same references again. Compositions stored before
-references were kept have none (their staleness is unknown). A composition also lists the
-compositions recomposed from it and the skill versions fine-tuned from it.
+Reading a composition resolves its references again, for a whole page at once: each operand's
+``latest`` comes with the operands' query, the aliases with one more query when there are any
+(:func:`current_versions`), never a query per composition. A reference that now resolves to
+another version (a newer ``latest``, a moved alias) makes the composition *stale*, which is
+reported, never acted on; ``POST .../recompose`` composes the same references again.
+Compositions stored before references were kept have none (their staleness is unknown). A
+composition also lists the compositions recomposed from it and the skill versions fine-tuned
+from it.
 """
 
 from __future__ import annotations
