@@ -282,6 +282,27 @@ def test_an_alias_now_on_an_archived_version_is_said_and_recomposing_it_refused(
     assert served.client.get("/api/v1/compositions").json()["count"] == 1
 
 
+def test_an_alias_that_no_longer_exists_resolves_to_no_version_and_says_so(
+    served: Served,
+) -> None:
+    from skillbank.registry.models import AliasRow
+
+    served.register("phi1"), served.register("phi2")
+    served.registry.set_alias("phi2", "prod", 1)
+    cid = created(served.compose("phi1 & phi2@prod"))
+    # the API deletes no alias; one removed from the database is read as gone
+    with served.registry.db.session(write=True) as s:
+        s.execute(sa.delete(AliasRow))
+    c = served.get(cid)
+    (ref,) = c["moved"]
+    assert (ref["reference"], ref["was"], ref["now"]) == ("phi2@prod", 1, None)
+    assert ref["reason"] == "phi2 has no alias 'prod'" and c["stale"] is True
+    assert "phi2@prod resolves to no version now" in c["stale_note"]
+    refused = served.recompose(cid)
+    assert refused.status_code == 404 and "prod" in refused.json()["error"]["message"]
+    assert served.client.get("/api/v1/compositions").json()["count"] == 1
+
+
 def test_a_composition_stored_without_references_is_of_unknown_staleness(
     served: Served,
 ) -> None:
