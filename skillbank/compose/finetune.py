@@ -399,9 +399,10 @@ class _SACRun:
         actors = [s.actor for s in skills]
         # the composition acts as it does when served; its choice among the components' own
         # actions (no search around them) labels what the actor imitates
-        self.teacher = GPIPolicy(critic, actors, self.low, self.high, options.gpi_config())
+        bounds = (self.low.tolist(), self.high.tolist())
+        self.teacher = GPIPolicy(critic, actors, *bounds, options.gpi_config())
         choice = GPIConfig(samples=1, iterations=1, elite=1, noise=0.0)
-        self.labeller = GPIPolicy(critic, actors, self.low, self.high, choice)
+        self.labeller = GPIPolicy(critic, actors, *bounds, choice)
 
     def warm_start(self) -> None:
         """The networks and the buffer before any environment step."""
@@ -506,7 +507,7 @@ class _SACRun:
             span = max(1, int(warm.anchor_fraction * remaining))
             model.actor_anchor = _anchor(model, warm, frozen, span)
 
-        class _Steps(BaseCallback):  # type: ignore[misc]
+        class _Steps(BaseCallback):
             def _on_step(self) -> bool:
                 model.actor_frozen = self.num_timesteps < frozen
                 while pending and behaved + self.num_timesteps >= pending[0]:
@@ -770,7 +771,7 @@ def _fit_actor(
         loss = torch.mean((torch.tanh(mean) - y[idx]) ** 2)
         loss = loss + 0.1 * torch.mean((log_std - warm.log_std) ** 2)
         optimiser.zero_grad()
-        loss.backward()
+        loss.backward()  # type: ignore[no-untyped-call]
         optimiser.step()
     return {"action_mse_before": before, "action_mse_after": error()}
 

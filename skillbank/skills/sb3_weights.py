@@ -192,7 +192,7 @@ def load_into_sb3(model: Any, critic: Any, actor: Any) -> None:
     if len(nets) != len(critic.nets):
         raise ConfigError(f"{len(critic.nets)} critics for a model of {len(nets)}")
     for src, dst in zip(critic.nets, nets, strict=True):
-        _copy_back(src, dst)
+        _copy_back(src, dst)  # type: ignore[arg-type]
     model.policy.critic_target.load_state_dict(model.policy.critic.state_dict())
     sb3_actor = model.policy.actor
     _copy_back(actor.latent, sb3_actor.latent_pi)
