@@ -13,8 +13,10 @@ as it goes, without the budget being passed down every call:
 
 Either raises :class:`~skillbank.errors.WorkLimitError`, naming the bound and the setting
 that raises it (``SKILLBANK_WORK_MAX_*``, ``SKILLBANK_ADMISSION_SECONDS``,
-``SKILLBANK_JOB_SECONDS``): the API answers 422, a job fails with that reason. Outside any
-:func:`within` (a library user, a loaded policy) nothing is bounded.
+``SKILLBANK_JOB_SECONDS``, ``SKILLBANK_TRAINING_SECONDS`` for a training job): the API answers
+422, a job fails with that reason. Outside any :func:`within` (a library user, a loaded
+policy) nothing is bounded. ``training_steps`` bounds the budget a training job may ask for
+(checked when it is submitted, ``SKILLBANK_MAX_TRAINING_STEPS``).
 """
 
 from __future__ import annotations
@@ -33,6 +35,9 @@ MAX_PRODUCT_STATES = 4096
 MAX_GUARD_WORK = 1 << 22
 ADMISSION_SECONDS = 20.0
 JOB_SECONDS = 1800.0
+#: A training job's own deadline (four hours) and the largest budget one may ask for.
+TRAINING_SECONDS = 4 * 3600.0
+MAX_TRAINING_STEPS = 1_000_000
 
 _SETTINGS = {
     "automaton_states": "SKILLBANK_WORK_MAX_AUTOMATON_STATES",
@@ -54,6 +59,8 @@ class WorkLimits:
     :param guard_work: truth-table bits one automaton's guards may be minimised over.
     :param admission_seconds: wall-clock bound of the automaton work of one registration.
     :param job_seconds: wall-clock bound of one job (None: unbounded).
+    :param training_seconds: wall-clock bound of one training job's attempt (None: unbounded).
+    :param training_steps: the largest step budget a training may ask for.
     """
 
     automaton_states: int = MAX_AUTOMATON_STATES
@@ -61,6 +68,8 @@ class WorkLimits:
     guard_work: int = MAX_GUARD_WORK
     admission_seconds: float | None = ADMISSION_SECONDS
     job_seconds: float | None = JOB_SECONDS
+    training_seconds: float | None = TRAINING_SECONDS
+    training_steps: int = MAX_TRAINING_STEPS
 
     def size_limit(self, resource: str) -> int:
         """The bound of ``automaton_states``, ``product_states`` or ``guard_work``."""

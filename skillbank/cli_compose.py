@@ -43,7 +43,7 @@ from skillbank.methods import METHODS
 EXIT_JOB_FAILED = 1
 _COLUMNS = ["id", "status", "formula", "method", "progress", "job", "error"]
 _VALIDATION_COLUMNS = ["id", "status", "episodes", "success", "interval", "passed", "error"]
-_DONE = ("succeeded", "failed")
+_DONE = ("succeeded", "failed", "cancelled")
 #: A composition, job or validation id (the API's ``ID_PATTERN``).
 UUID_RE = re.compile(r"^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$")
 T = TypeVar("T")

@@ -332,7 +332,8 @@ class Client:
         poll: float = 0.5,
         progress: ProgressFn | None = None,
     ) -> JobRead:
-        """Follow a job until it succeeded or failed; :class:`JobError` after ``timeout`` s.
+        """Follow a job until it succeeded, failed or was cancelled; :class:`JobError` after
+        ``timeout`` s.
 
         Each request waits on the server up to ``poll`` seconds (``GET /jobs/{id}?wait=``), so
         the job's end is seen as soon as it comes and ``progress`` is called every ``poll``
@@ -344,7 +345,7 @@ class Client:
             job = self.get_job(job_id, wait=min(poll, max(deadline - asked, 0.0)))
             if progress is not None:
                 progress(job)
-            if job.status in ("succeeded", "failed"):
+            if job.status in ("succeeded", "failed", "cancelled"):
                 return job
             if time.monotonic() > deadline:
                 raise errors.JobError(

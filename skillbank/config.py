@@ -92,6 +92,18 @@ class Settings(BaseSettings):
         gt=0,
         description="Deadline of one job (it fails with the reason past it); unset: none.",
     )
+    training_seconds: float | None = Field(
+        default=budget.TRAINING_SECONDS,
+        gt=0,
+        description="Deadline of one attempt of a training job (it fails with the reason past "
+        "it; other jobs have `job_seconds`); unset: none.",
+    )
+    max_training_steps: int = Field(
+        default=budget.MAX_TRAINING_STEPS,
+        ge=1,
+        description="The largest budget (environment steps, updates or iterations) a training "
+        "may ask for; a larger one is refused (422) before it is queued.",
+    )
     blob_gc_grace_seconds: int = Field(
         default=3600,
         ge=0,
@@ -131,4 +143,6 @@ class Settings(BaseSettings):
             guard_work=self.work_max_guard_work,
             admission_seconds=self.admission_seconds,
             job_seconds=self.job_seconds,
+            training_seconds=self.training_seconds,
+            training_steps=self.max_training_steps,
         )

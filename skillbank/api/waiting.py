@@ -1,4 +1,4 @@
-"""Waiting for a job in a request: ``GET /jobs/{id}?wait=S`` answers once the job has finished,
+"""Waiting for a job in a request: ``GET /jobs/{id}?wait=S`` answers once the job has finished (succeeded, failed or cancelled),
 or after ``S`` seconds (at most :data:`MAX_JOB_WAIT_S`) with its state then.
 
 The app's executor tells :class:`JobEvents` when it has finished a job (its outcome stored), and
@@ -17,13 +17,12 @@ from contextlib import contextmanager, suppress
 
 from fastapi.concurrency import run_in_threadpool
 
-from skillbank.registry.jobs import JobInfo, JobStore
+from skillbank.registry.jobs import FINISHED, JobInfo, JobStore
 
 #: The longest wait a request may ask for, in seconds.
 MAX_JOB_WAIT_S = 30.0
 #: While waiting, the job is read again this often (for jobs that other processes run).
 RECHECK_S = 0.5
-FINISHED = frozenset({"succeeded", "failed"})
 
 
 class JobEvents:

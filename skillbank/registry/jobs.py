@@ -1,6 +1,7 @@
 """The job store: background work queued, claimed, tracked and finished in the database.
 
-A job is ``queued`` -> ``running`` -> ``succeeded`` | ``failed``, never lost:
+A job is ``queued`` -> ``running`` -> ``succeeded`` | ``failed``, never lost, or ``cancelled``
+while queued or running:
 
 * :meth:`JobStore.claim` hands the oldest queued job to exactly one worker. PostgreSQL locks
   the candidate row with ``SELECT ... FOR UPDATE SKIP LOCKED`` (concurrent claimers skip it
@@ -11,6 +12,10 @@ A job is ``queued`` -> ``running`` -> ``succeeded`` | ``failed``, never lost:
   dead is never overwritten by that worker if it turns out to be alive.
 * :meth:`JobStore.recover` fails running jobs whose heartbeat is older than a bound
   ("worker lost: ..."); :meth:`JobStore.mark_lost` fails given jobs of workers known dead.
+* :meth:`JobStore.cancel` ends a queued or running job as ``cancelled``: a queued one is never
+  claimed, and the worker of a running one loses it (its next heartbeat or progress report
+  finds the job no longer running, :class:`~skillbank.workers.JobAborted`) and stops without
+  writing anything. A finished job (cancelled included) is never written again.
 """
 
 from __future__ import annotations
@@ -32,8 +37,10 @@ from skillbank.registry.queries import aware
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["JOB_STATUSES", "JobInfo", "JobStore"]
+__all__ = ["FINISHED", "JOB_STATUSES", "JobInfo", "JobStore"]
 
+#: The statuses of a finished job: none of them is ever written again.
+FINISHED = frozenset({"succeeded", "failed", "cancelled"})
 _MAX_MESSAGE = 2000
 _MAX_ERROR = 20_000
 
@@ -59,8 +66,8 @@ class JobInfo:
 
     @property
     def done(self) -> bool:
-        """Whether the job has finished (succeeded or failed)."""
-        return self.status in ("succeeded", "failed")
+        """Whether the job has finished (succeeded, failed or cancelled)."""
+        return self.status in FINISHED
 
 
 def _opt(ts: datetime | None) -> datetime | None:
@@ -269,6 +276,37 @@ class JobStore:
         return self._finish(
             job_id, worker_id, {"status": "failed", "message": text[:200], "error": text}
         )
+
+    @staticmethod
+    def cancel_in(session: Session, job_id: str, reason: str = "cancelled") -> bool:
+        """Cancel the job in the caller's transaction if it is queued or running; whether it
+        was."""
+        now = utcnow()
+        result = session.execute(
+            sa.update(JobRow)
+            .where(JobRow.id == job_id, JobRow.status.in_(("queued", "running")))
+            .values(
+                status="cancelled",
+                message=reason[:200],
+                finished_at=now,
+                updated_at=now,
+            )
+            .execution_options(synchronize_session=False)
+        )
+        return _rowcount(result) == 1
+
+    def cancel(self, job_id: str, reason: str = "cancelled") -> JobInfo:
+        """Cancel a queued or running job (a finished one is returned as it is).
+
+        A running job's worker finds at its next heartbeat or progress report that it no
+        longer runs the job and stops, writing nothing. :class:`NotFoundError` for no job.
+        """
+        with self.db.session(write=True) as s:
+            if s.get(JobRow, job_id) is None:
+                raise NotFoundError(f"no job {job_id!r}", job_id=job_id)
+            if self.cancel_in(s, job_id, reason):
+                logger.info("job %s cancelled", job_id)
+        return self.get(job_id)
 
     # -- recovery -------------------------------------------------------------------------
 

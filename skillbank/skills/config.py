@@ -24,6 +24,8 @@ C = TypeVar("C", bound="_ConfigBase")
 @dataclass(frozen=True)
 class _ConfigBase:
     algorithm: ClassVar[str] = ""
+    #: the field holding the run's budget (updates, iterations or environment steps)
+    budget_field: ClassVar[str] = "budget"
 
     def __post_init__(self) -> None:
         self._validate()
@@ -44,6 +46,12 @@ class _ConfigBase:
                 raise ConfigError(f"{self.algorithm}: {f.name} must be positive, got {value}")
             if f.name in ("curriculum_fraction", "curriculum_probability") and not 0 < value <= 1:
                 raise ConfigError(f"{self.algorithm}: {f.name} must lie in (0, 1]")
+
+    @property
+    def steps(self) -> int:
+        """The run's budget: the value of :attr:`budget_field`."""
+        value: int = getattr(self, self.budget_field)
+        return value
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe form, with the algorithm name under ``"algorithm"``."""
@@ -119,6 +127,7 @@ class TabularQConfig(_ConfigBase):
     """
 
     algorithm: ClassVar[str] = "tabular_q"
+    budget_field: ClassVar[str] = "n_updates"
     discount: float = 0.95
     learning_rate: float = 0.1
     lr_final: float | None = 0.01
@@ -142,6 +151,7 @@ class ValueIterationConfig(_ConfigBase):
     """
 
     algorithm: ClassVar[str] = "value_iteration"
+    budget_field: ClassVar[str] = "max_iterations"
     discount: float = 0.95
     tol: float = 1e-10
     max_iterations: int = 10_000
@@ -355,6 +365,17 @@ CONFIG_TYPES: dict[str, type[_ConfigBase]] = {
     cls.algorithm: cls
     for cls in (TabularQConfig, ValueIterationConfig, DQNConfig, SACConfig, TD3Config, DDPGConfig)
 }
+
+
+def budget_field(algorithm: str) -> str:
+    """The config field holding ``algorithm``'s budget (``n_updates`` for tabular Q-learning,
+    ``max_iterations`` for value iteration, ``budget`` for the SB3 learners)."""
+    cls = CONFIG_TYPES.get(algorithm)
+    if cls is None:
+        hint = close_matches(algorithm, CONFIG_TYPES)
+        extra = f"; did you mean {', '.join(map(repr, hint))}?" if hint else ""
+        raise ConfigError(f"unknown training algorithm {algorithm!r}{extra}")
+    return cls.budget_field
 
 
 def config_from_dict(data: dict[str, Any]) -> TrainingConfig:

@@ -22,7 +22,13 @@ class TrainingProgress:
     success_rate: float | None = None
 
 
+#: A progress hook. Trainers call it at their own fractions of the run and also at least every
+#: :data:`HOOK_EVERY_S` seconds, and once more when the run is evaluated (with its success
+#: rate). Whatever it raises stops the training and goes on to the caller of the trainer (a
+#: job that was cancelled stops this way).
 ProgressHook = Callable[[TrainingProgress], None]
+#: The longest a trainer goes without calling its progress hook, in seconds.
+HOOK_EVERY_S = 1.0
 
 REPLAY_KEYS = ("obs", "actions", "rewards", "next_obs", "terminated", "fspa_q", "fspa_next_q")
 

@@ -52,7 +52,7 @@ from skillbank.skills.config import (
 )
 from skillbank.skills.critics import Critic, TabularCritic, critic_from_arrays
 from skillbank.skills.exact import augment, greedy_policy, success_probability, value_iteration
-from skillbank.skills.record import ProgressHook, Replay, TrainingRecord
+from skillbank.skills.record import ProgressHook, Replay, TrainingProgress, TrainingRecord
 from skillbank.skills.shaped import shaped_critic
 from skillbank.skills.spaces import space_to_dict
 from skillbank.skills.tabular import evaluate_policy, q_learning, sample_next_cells
@@ -283,7 +283,9 @@ def train_skill(
     """Train a skill for ``spec_text`` on ``world_id``, dispatching on the config's type.
 
     Tabular Q-learning and value iteration need a world with an exact model (the grid world);
-    DQN needs discrete actions; SAC/TD3/DDPG continuous ones.
+    DQN needs discrete actions; SAC/TD3/DDPG continuous ones. ``progress`` is called as the
+    trainer goes (:data:`~skillbank.skills.record.ProgressHook`) and a last time with the
+    evaluated success rate of the run's record; what it raises stops the training.
     """
     wid, signature, fspa = build_fspa(world_id, spec_text)
     obs_space, act_space, env = world_spaces(wid)
@@ -302,6 +304,12 @@ def train_skill(
             raise ConfigError(f"no trainer for config type {type(config).__name__}")
     finally:
         env.close()
+    if progress is not None:
+        progress(
+            TrainingProgress(
+                record.budget, config.steps, record.eval_mean_return, record.eval_success_rate
+            )
+        )
     return TrainedSkill(
         spec_text,
         wid,

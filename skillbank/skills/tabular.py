@@ -29,6 +29,7 @@ from skillbank.skills.config import TabularQConfig
 from skillbank.skills.critics import TabularCritic
 from skillbank.skills.exact import AugmentedModel, greedy_policy, success_probability
 from skillbank.skills.record import (
+    HOOK_EVERY_S,
     ProgressHook,
     Replay,
     TrainingProgress,
@@ -118,6 +119,7 @@ def q_learning(
     ep_steps: list[int] = []
     ep_returns: list[float] = []
     report_every = max(1, n_steps // 20)
+    reported = time.monotonic()
     for step in range(n_steps):
         lr = _learning_rate(config, step, n_steps)
         a = rng.integers(aug.n_actions, size=config.n_envs)
@@ -139,9 +141,11 @@ def q_learning(
             ep_returns.extend(eps.ret[done].tolist())
             ep_steps.extend([(step + 1) * config.n_envs] * len(done))
             eps.reset(done)
-        if progress is not None and ((step + 1) % report_every == 0 or step == n_steps - 1):
+        due = (step + 1) % report_every == 0 or step == n_steps - 1
+        if progress is not None and (due or time.monotonic() - reported >= HOOK_EVERY_S):
             recent = float(np.mean(ep_returns[-500:])) if ep_returns else None
             progress(TrainingProgress((step + 1) * config.n_envs, n_steps * config.n_envs, recent))
+            reported = time.monotonic()
     q_table = table.reshape(aug.n_cells, aug.n_q, aug.n_actions)
     q_table[:, aug.terminal, :] = 0.0
     critic = TabularCritic(q_table.astype(np.float32), width, height, "y_major")

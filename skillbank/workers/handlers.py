@@ -29,7 +29,8 @@ PROGRESS_EVERY_S = 0.1
 
 
 class JobAborted(JobError):
-    """The job was taken away from this worker (failed by recovery); stop working on it."""
+    """The job was taken away from this worker (failed by recovery, or cancelled); stop working
+    on it."""
 
     code = "job_aborted"
 
@@ -90,22 +91,34 @@ class JobContext:
 
 @dataclass(frozen=True)
 class Handler:
-    """How to run jobs of one kind, and how to record their failure."""
+    """How to run jobs of one kind, and how to record their failure.
+
+    ``seconds`` names the :class:`~skillbank.budget.WorkLimits` field that bounds one job's
+    wall-clock time (``job_seconds``; a training has ``training_seconds``), its setting
+    ``SKILLBANK_<FIELD>``.
+    """
 
     run: Callable[[JobContext], Result]
     on_failure: Callable[[Registry, JobInfo, str], None] | None = None
+    seconds: str = "job_seconds"
 
 
 Handlers = Mapping[str, Handler]
 
 
 def default_handlers() -> dict[str, Handler]:
-    """The handlers of skillbank's own job kinds (``composition``, ``validation``)."""
+    """The handlers of skillbank's own job kinds (``composition``, ``validation``,
+    ``training``)."""
     # the jobs import torch and the worlds; a server that runs no job starts without them
     from skillbank.workers.composition_job import COMPOSITION_HANDLER  # noqa: PLC0415
+    from skillbank.workers.training_job import TRAINING_HANDLER  # noqa: PLC0415
     from skillbank.workers.validation_job import VALIDATION_HANDLER  # noqa: PLC0415
 
-    return {"composition": COMPOSITION_HANDLER, "validation": VALIDATION_HANDLER}
+    return {
+        "composition": COMPOSITION_HANDLER,
+        "validation": VALIDATION_HANDLER,
+        "training": TRAINING_HANDLER,
+    }
 
 
 def json_safe(value: Any) -> Any:

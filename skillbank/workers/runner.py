@@ -4,6 +4,7 @@
 error's message (and calls the handler's ``on_failure``); an interrupt of the worker itself
 fails it as well before the interrupt goes on. The handler runs within the job's work budget
 (:func:`job_budget`): beyond its limits or its deadline the job fails, with that reason.
+A cancelled job is lost to its worker like a recovered one: its outcome is never written.
 While the handler runs, a heartbeat thread beats every ``heartbeat_s`` seconds, so a long
 computation that reports no progress is not taken for a dead one; when a beat finds the job
 taken away (recovered meanwhile), the handler's next progress report raises
@@ -37,10 +38,15 @@ def describe_error(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 
 
-def job_budget(registry: Registry, job: JobInfo) -> AbstractContextManager[WorkBudget]:
-    """The work bounds of one job: the registry's limits, ``job_seconds`` from now."""
+def job_budget(
+    registry: Registry, job: JobInfo, handler: Handler | None = None
+) -> AbstractContextManager[WorkBudget]:
+    """The work bounds of one job: the registry's limits, with the deadline the handler's
+    ``seconds`` limit names (``job_seconds`` by default) from now."""
     limits = registry.limits
-    return within(limits, limits.job_seconds, f"job {job.id} ({job.kind})", "SKILLBANK_JOB_SECONDS")
+    field = "job_seconds" if handler is None else handler.seconds
+    seconds: float | None = getattr(limits, field)
+    return within(limits, seconds, f"job {job.id} ({job.kind})", f"SKILLBANK_{field.upper()}")
 
 
 def _beat(ctx: JobContext, stop: threading.Event, every_s: float) -> None:
@@ -84,7 +90,7 @@ def run_job(
     )
     beater.start()
     try:
-        with job_budget(registry, job):
+        with job_budget(registry, job, handler):
             result = handler.run(ctx)
         ctx.check()
     except JobAborted as exc:

@@ -33,12 +33,13 @@ async def get_job(
             ge=0,
             le=MAX_JOB_WAIT_S,
             description="Seconds to wait for the job to finish before answering (at most "
-            f"{MAX_JOB_WAIT_S:g}): the answer comes as soon as it has succeeded or failed, "
-            "else with its state once the wait is over. 0 (the default): at once.",
+            f"{MAX_JOB_WAIT_S:g}): the answer comes as soon as it has succeeded, failed or been "
+            "cancelled, else with its state once the wait is over. 0 (the default): at once.",
         ),
     ] = 0.0,
 ) -> JobRead:
-    """A job: queued, running (with progress and message), succeeded (result) or failed."""
+    """A job: queued, running (with progress and message), succeeded (result), failed (the
+    reason) or cancelled."""
     store = JobStore(registry.db)
     if wait <= 0:
         return JobRead.of(await run_in_threadpool(store.get, job_id))

@@ -30,7 +30,7 @@ PREFIX_PATTERN = r"^[A-Za-z0-9_]{0,64}$"
 #: Job, composition and validation ids (UUIDs).
 ID_PATTERN = r"^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$"
 
-JobStatus = Literal["queued", "running", "succeeded", "failed"]
+JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
 _M = TypeVar("_M", bound="Model")

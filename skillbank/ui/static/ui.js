@@ -114,7 +114,7 @@ function followJob(api, jobId, done) {
     status.className = "status status-" + job.status;
     document.getElementById("job-progress").value = job.progress;
     document.getElementById("job-message").textContent = job.error || job.message;
-    if (job.status === "succeeded" || job.status === "failed") { done(job); return; }
+    if (!busy(job.status)) { done(job); return; }
     setTimeout(poll, 300);
   }
   poll();

@@ -1,0 +1,206 @@
+"""The ``training`` job: train a skill for a spec on a world and register it as a new version.
+
+Payload: ``{"training_id": ..., "run_id": ..., "validate": {...} | None}``. The run trains with
+the training's stored config (its seed the run's), reports its progress to the job (so that
+heartbeats, the deadline ``SKILLBANK_TRAINING_SECONDS`` and a cancel reach the trainer: the
+:class:`JobAborted` or :class:`~skillbank.errors.WorkLimitError` the report raises stops the
+training where it is) and to the run's row (steps done, the curve, the evaluated success),
+then writes the skill's bundle with its lineage and registers it. The version, the training's
+success, its alias and the version's validation (``validate``) are stored in the one
+registering transaction (:meth:`TrainingStore.succeed_in`): a training cancelled meanwhile
+rolls the registration back, and nothing is half-stored.
+
+A failed job fails its training with the reason (:func:`training_failed`), a cancelled one
+leaves it cancelled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from skillbank.errors import ConfigError
+from skillbank.registry import Registry
+from skillbank.registry.jobs import JobInfo
+from skillbank.registry.store import Origin
+from skillbank.registry.trainings import CurvePoint, TrainingInfo, TrainingRunInfo, TrainingStore
+from skillbank.skills.bundle import save_bundle
+from skillbank.skills.config import TrainingConfig, config_from_dict
+from skillbank.skills.record import TrainingProgress
+from skillbank.skills.skill import TrainedSkill, to_bundle, train_skill
+from skillbank.workers.handlers import Handler, JobAborted, JobContext, Result, json_safe
+
+logger = logging.getLogger(__name__)
+
+#: The fraction of the job's progress the training takes; registering takes the rest.
+_TRAINED = 0.95
+
+
+class ProgressReporter:
+    """The trainer's progress hook: the job's progress and the run's steps and curve.
+
+    The job's report comes first: it raises :class:`JobAborted` once the job is no longer this
+    worker's (cancelled, or recovered as lost) and past the job's deadline, before anything
+    is written to the run.
+    """
+
+    def __init__(self, ctx: JobContext, store: TrainingStore, run_id: str) -> None:
+        self.ctx = ctx
+        self.store = store
+        self.run_id = run_id
+        self.calls = 0
+
+    def __call__(self, report: TrainingProgress) -> None:
+        """Record ``report`` (the trainer calls this)."""
+        self.calls += 1
+        done = min(report.step / max(report.total, 1), 1.0)
+        message = f"training: step {report.step} of {report.total}"
+        self.ctx.progress(_TRAINED * done, message)
+        point = CurvePoint(int(report.step), report.success_rate, report.mean_return)
+        written = self.store.record_progress(
+            self.run_id,
+            self.ctx.worker_id,
+            steps_done=int(report.step),
+            points=[point],
+            latest_success=report.success_rate,
+        )
+        if not written:
+            self.ctx.lost.set()
+            self.ctx.check()
+
+
+def _ids(job: JobInfo) -> tuple[str, str]:
+    training_id, run_id = job.payload.get("training_id"), job.payload.get("run_id")
+    if not isinstance(training_id, str) or not isinstance(run_id, str):
+        raise ConfigError(f"job {job.id} names no training run")
+    return training_id, run_id
+
+
+def run_config(training: TrainingInfo, run: TrainingRunInfo) -> TrainingConfig:
+    """The config run ``run`` trains with: the training's, with the run's seed."""
+    return config_from_dict({**dict(training.config), "seed": run.seed})
+
+
+def scratch_lineage(
+    training: TrainingInfo, config: TrainingConfig, seed: int
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(the version's lineage, the bundle manifest's) of a training from scratch."""
+    facts = {
+        "training_id": training.id,
+        "request": dict(training.request),
+        "config": config.to_dict(),
+        "seed": seed,
+    }
+    return {"method": "train", **facts}, {"method": "train", "parents": [], "details": facts}
+
+
+@dataclasses.dataclass(frozen=True)
+class Trained:
+    """What a run trained, and where it came from."""
+
+    skill: TrainedSkill
+    lineage: Mapping[str, Any]
+    manifest_lineage: Mapping[str, Any]
+    finetuned_from: str | None = None
+    report: Mapping[str, Any] | None = None
+
+
+def _train(ctx: JobContext, training: TrainingInfo, run: TrainingRunInfo, hook: Any) -> Trained:
+    config = run_config(training, run)
+    if training.from_composition_id is not None:
+        raise ConfigError(
+            f"training {training.id} starts from composition {training.from_composition_id}; "
+            "this worker cannot fine-tune"
+        )
+    skill = train_skill(training.world_id, training.spec, config, progress=hook)
+    lineage, manifest = scratch_lineage(training, config, run.seed)
+    return Trained(skill, lineage, manifest)
+
+
+def _register(
+    ctx: JobContext,
+    store: TrainingStore,
+    training: TrainingInfo,
+    run: TrainingRunInfo,
+    trained: Trained,
+) -> Result:
+    """Register the trained skill; the training succeeds in the same transaction."""
+    skill = dataclasses.replace(trained.skill, lineage=dict(trained.manifest_lineage))
+    outcome: dict[str, Any] = {"record": skill.record.to_dict()}
+    if trained.report is not None:
+        outcome["report"] = dict(trained.report)
+    validate = ctx.job.payload.get("validate")
+    options = dict(validate) if isinstance(validate, Mapping) else None
+
+    def then(s: Session, version_id: int) -> None:
+        done = store.succeed_in(
+            s,
+            version_id,
+            training_id=training.id,
+            run_id=run.id,
+            worker_id=ctx.worker_id,
+            result=json_safe(outcome),
+            validate=options,
+        )
+        if not done:
+            raise JobAborted(f"training {training.id} was cancelled before its skill was stored")
+
+    origin = Origin(
+        lineage=json_safe(dict(trained.lineage)), finetuned_from=trained.finetuned_from, then=then
+    )
+    with tempfile.TemporaryDirectory(prefix="skillbank-training-") as tmp:
+        path = Path(tmp) / "bundle.zip"
+        save_bundle(to_bundle(skill, training.name, training.version_label), path)
+        ctx.check()
+        registration = ctx.registry.register_bundle_outcome(
+            path, training.created_by, origin=origin
+        )
+    if not registration.created:  # the same bundle was a version already: it is the outcome
+        with ctx.registry.db.session(write=True) as s:
+            then(s, registration.version.id)
+    final = store.get(training.id)
+    version = registration.version
+    logger.info("training %s registered %s v%d", training.id, version.name, version.version)
+    return {
+        "training_id": training.id,
+        "run_id": run.id,
+        "version_id": version.id,
+        "skill": version.name,
+        "version": version.version,
+        "validation_id": final.validation_id,
+        "steps_done": max((r.steps_done for r in final.runs if r.id == run.id), default=0),
+    }
+
+
+def run_training(ctx: JobContext) -> Result:
+    """Run the training run named by the job's payload; the version it registered as result."""
+    training_id, run_id = _ids(ctx.job)
+    store = TrainingStore(ctx.registry.db)
+    training = store.get(training_id)
+    run = store.start_run(training_id, run_id, ctx.worker_id)
+    ctx.progress(0.0, "training")
+    try:
+        trained = _train(ctx, training, run, ProgressReporter(ctx, store, run_id))
+        ctx.progress(_TRAINED, "registering the skill")
+        return _register(ctx, store, training, run, trained)
+    except JobAborted:
+        if ctx.store.get(ctx.job.id).status == "cancelled":
+            store.mark_cancelled(training_id)  # a job cancelled by itself cancels its training
+        raise
+
+
+def training_failed(registry: Registry, job: JobInfo, error: str) -> None:
+    """Record the failure (with its reason) on the training."""
+    training_id, _ = _ids(job)
+    TrainingStore(registry.db).fail(training_id, error)
+
+
+TRAINING_HANDLER = Handler(
+    run=run_training, on_failure=training_failed, seconds="training_seconds"
+)
