@@ -1,5 +1,6 @@
-"""Waiting for a job in a request: ``GET /jobs/{id}?wait=S`` answers once the job has finished (succeeded, failed or cancelled),
-or after ``S`` seconds (at most :data:`MAX_JOB_WAIT_S`) with its state then.
+"""Waiting for a job in a request: ``GET /jobs/{id}?wait=S`` answers once the job has finished
+(succeeded, failed or cancelled), or after ``S`` seconds (at most :data:`MAX_JOB_WAIT_S`) with
+its state then.
 
 The app's executor tells :class:`JobEvents` when it has finished a job (its outcome stored), and
 the waiting requests read the job again at once. Jobs run elsewhere (``skillbank worker``

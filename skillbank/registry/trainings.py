@@ -210,7 +210,11 @@ def trainings_to_domain(s: Session, rows: Sequence[TrainingRow]) -> list[Trainin
         status, error = _effective(row, mine)
         named = versions.get(row.version_id) if row.version_id is not None else None
         validation = next(
-            (str(r.result["validation_id"]) for r in mine if (r.result or {}).get("validation_id")),
+            (
+                str(r.result["validation_id"])
+                for r in mine
+                if r.result and "validation_id" in r.result
+            ),
             None,
         )
         out.append(
@@ -461,7 +465,9 @@ class TrainingStore:
         ).scalar_one()
         existing = s.get(AliasRow, (skill_id, alias))
         if existing is None:
-            s.add(AliasRow(skill_id=skill_id, alias=alias, version_id=version_id, updated_at=utcnow()))
+            s.add(
+                AliasRow(skill_id=skill_id, alias=alias, version_id=version_id, updated_at=utcnow())
+            )
         else:
             existing.version_id, existing.updated_at = version_id, utcnow()
 

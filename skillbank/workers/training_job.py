@@ -201,6 +201,4 @@ def training_failed(registry: Registry, job: JobInfo, error: str) -> None:
     TrainingStore(registry.db).fail(training_id, error)
 
 
-TRAINING_HANDLER = Handler(
-    run=run_training, on_failure=training_failed, seconds="training_seconds"
-)
+TRAINING_HANDLER = Handler(run=run_training, on_failure=training_failed, seconds="training_seconds")

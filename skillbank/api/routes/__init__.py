@@ -19,6 +19,7 @@ ROUTER_MODULES: list[str] = [
     "skillbank.api.routes.jobs",
     "skillbank.api.routes.compositions",
     "skillbank.api.routes.validations",
+    "skillbank.api.routes.trainings",
 ]
 
 

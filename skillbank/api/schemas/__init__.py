@@ -2,7 +2,8 @@
 
 :mod:`~skillbank.api.schemas.base` holds the base model, the parameter patterns and the error
 shape; :mod:`~skillbank.api.schemas.skills` the worlds, skills and versions;
-:mod:`~skillbank.api.schemas.work` the jobs, validations and compositions.
+:mod:`~skillbank.api.schemas.work` the jobs, validations and compositions;
+:mod:`~skillbank.api.schemas.training` the trainings.
 """
 
 from skillbank.api.schemas.base import (
@@ -38,6 +39,13 @@ from skillbank.api.schemas.skills import (
     WorldWarningRead,
     render_new_version,
 )
+from skillbank.api.schemas.training import (
+    CurvePointRead,
+    TrainingCreate,
+    TrainingPage,
+    TrainingRead,
+    TrainingRunRead,
+)
 from skillbank.api.schemas.work import (
     CompositionCreate,
     CompositionPage,
@@ -65,6 +73,7 @@ __all__ = [
     "CompositionPage",
     "CompositionRead",
     "CompositionSubmitted",
+    "CurvePointRead",
     "ErrorDetail",
     "ErrorResponse",
     "HealthRead",
@@ -81,6 +90,10 @@ __all__ = [
     "SkillRead",
     "SkillSearchPage",
     "SkillVersionRead",
+    "TrainingCreate",
+    "TrainingPage",
+    "TrainingRead",
+    "TrainingRunRead",
     "ValidationCreate",
     "ValidationRead",
     "VersionSummaryRead",

@@ -1,0 +1,187 @@
+"""Submitting a training from a request: check everything, then enqueue; never train here.
+
+:func:`submit_training` refuses, before anything is stored, a name a bundle could not carry, an
+alias that cannot be set, a world this process does not know, a spec that does not parse over
+it or whose automaton exceeds the registry's work limits, an unknown algorithm or config key
+(with close matches), a budget outside ``1..SKILLBANK_MAX_TRAINING_STEPS``, a seed that is no
+integer, and a composition to start from that is unknown (404) or has not succeeded (422);
+then it stores the training with its run and job in one transaction
+(:meth:`skillbank.registry.trainings.TrainingStore.create`).
+
+The budget is the config's budget field (``n_updates`` of tabular Q-learning,
+``max_iterations`` of value iteration, ``budget`` of the SB3 learners): given both ways they
+must agree; given neither, the config's default is the budget (and bounded as well).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from skillbank.api.submit import check_validation_options
+from skillbank.bounds import MAX_DB_INT
+from skillbank.errors import ConfigError, WorkLimitError
+from skillbank.registry import Registry
+from skillbank.registry.compositions import CompositionInfo, CompositionStore
+from skillbank.registry.store import RESERVED_REFS
+from skillbank.registry.trainings import TrainingInfo, TrainingStore
+from skillbank.skills.bundle.manifest import NAME_PATTERN
+from skillbank.skills.config import TrainingConfig, budget_field, config_from_dict
+from skillbank.skills.skill import build_fspa
+
+#: The algorithm of a training from scratch that names none (as ``skillbank train``'s).
+DEFAULT_ALGORITHM = "tabular_q"
+MAX_LABEL = 128
+_ALIAS = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]{0,63}$")
+
+
+@dataclass(frozen=True)
+class TrainingRequest:
+    """What a training asks for, as the request wrote it (None: not given)."""
+
+    name: str
+    world: str | None = None
+    spec: str | None = None
+    version_label: str = ""
+    alias: str | None = None
+    algorithm: str | None = None
+    config: Mapping[str, Any] | None = None
+    budget: int | None = None
+    seed: int = 0
+    from_composition: str | None = None
+    validate: bool | Mapping[str, Any] | None = True
+
+
+def _check_names(request: TrainingRequest) -> None:
+    if not isinstance(request.name, str) or not re.match(NAME_PATTERN, request.name):
+        raise ConfigError(
+            f"name {request.name!r} is not a skill name: a letter, then letters, digits or _ "
+            "(64 characters at most), e.g. reach_b",
+            field="name",
+        )
+    if len(request.version_label) > MAX_LABEL:
+        raise ConfigError(
+            f"version_label has {len(request.version_label)} characters; at most {MAX_LABEL}",
+            field="version_label",
+        )
+    alias = request.alias
+    if alias is not None and (not _ALIAS.match(alias) or alias in RESERVED_REFS or alias.isdigit()):
+        raise ConfigError(
+            f"alias {alias!r} cannot be set: a letter, then letters, digits, _ or - (64 at "
+            f"most), and not {', '.join(RESERVED_REFS)}",
+            field="alias",
+        )
+
+
+def _check_int(value: Any, what: str, low: int, high: int) -> int:
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise ConfigError(f"{what} must be an integer, got {value!r}", field=what)
+    if not low <= value <= high:
+        raise ConfigError(f"{what} must lie in {low}..{high}, got {value}", field=what)
+    return value
+
+
+def _agree(config: dict[str, Any], key: str, value: Any, what: str) -> None:
+    if key in config and config[key] != value:
+        raise ConfigError(
+            f"{what} {value!r} disagrees with config.{key} {config[key]!r}; give one of them",
+            field=what,
+        )
+
+
+def training_config(
+    algorithm: str, options: Mapping[str, Any] | None, budget: int | None, seed: int
+) -> TrainingConfig:
+    """The config a training runs with: ``options`` with the algorithm, budget and seed set
+    (the budget in the algorithm's own field), checked (:class:`ConfigError` on unknown keys,
+    wrong types, bad values)."""
+    if options is not None and not isinstance(options, Mapping):
+        raise ConfigError("config must be a JSON object of training options", field="config")
+    data = dict(options or {})
+    _agree(data, "algorithm", algorithm, "algorithm")
+    field = budget_field(algorithm)
+    if budget is not None:
+        _check_int(budget, "budget", 1, MAX_DB_INT)
+        _agree(data, field, budget, "budget")
+        data[field] = budget
+    _agree(data, "seed", seed, "seed")
+    return config_from_dict({**data, "algorithm": algorithm, "seed": seed})
+
+
+def check_budget(registry: Registry, config: TrainingConfig) -> int:
+    """The config's budget, refused beyond the registry's ``training_steps``."""
+    steps, limit = config.steps, registry.limits.training_steps
+    if not 1 <= steps <= limit:
+        raise WorkLimitError(
+            f"a training's budget must lie in 1..{limit} ({config.budget_field} of "
+            f"{config.algorithm}), got {steps} (setting SKILLBANK_MAX_TRAINING_STEPS)",
+            resource="training_steps",
+            size=steps,
+            limit=limit,
+            setting="SKILLBANK_MAX_TRAINING_STEPS",
+        )
+    return steps
+
+
+def _validation(validate: bool | Mapping[str, Any] | None) -> dict[str, Any] | None:
+    if validate is None or validate is False:
+        return None
+    return check_validation_options({} if validate is True else validate)
+
+
+def _composition(registry: Registry, composition_id: str) -> CompositionInfo:
+    composition = CompositionStore(registry).get(composition_id)  # 404 for an unknown id
+    if composition.status != "succeeded":
+        reason = f": {composition.error}" if composition.error else ""
+        raise ConfigError(
+            f"composition {composition_id} has {composition.status}{reason}; a training starts "
+            "only from a composition that succeeded",
+            composition_id=composition_id,
+            status=composition.status,
+        )
+    raise ConfigError(
+        "fine-tuning from a composition is not available in this version of the registry",
+        composition_id=composition_id,
+    )
+
+
+def submit_training(
+    registry: Registry,
+    request: TrainingRequest,
+    *,
+    written: Mapping[str, Any],
+    created_by: str | None = None,
+) -> TrainingInfo:
+    """Check ``request`` whole, then queue its training (one run, seed ``request.seed``).
+
+    ``written`` is the request as its author wrote it, stored with the training and recorded
+    in the lineage of the version it registers.
+    """
+    _check_names(request)
+    seed = _check_int(request.seed, "seed", 0, MAX_DB_INT)
+    validate = _validation(request.validate)
+    if request.from_composition is not None:
+        _composition(registry, request.from_composition)
+    if request.world is None or request.spec is None:
+        raise ConfigError("give the world and the spec to train for", field="spec")
+    algorithm = request.algorithm or DEFAULT_ALGORITHM
+    config = training_config(algorithm, request.config, request.budget, seed)
+    budget = check_budget(registry, config)
+    with registry.admission_budget():
+        world_id, _, _ = build_fspa(request.world, request.spec)
+    return TrainingStore(registry.db).create(
+        name=request.name,
+        world_id=world_id,
+        spec_text=request.spec,
+        algorithm=config.algorithm,
+        config=config.to_dict(),
+        budget=budget,
+        seeds=[seed],
+        request=dict(written),
+        version_label=request.version_label,
+        alias=request.alias,
+        validate=validate,
+        created_by=created_by,
+    )
