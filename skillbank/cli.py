@@ -40,6 +40,7 @@ COMMAND_MODULES: list[str] = [
     "skillbank.cli_compose",
     "skillbank.cli_zoo",
     "skillbank.cli_worlds",
+    "skillbank.cli_trainings",
 ]
 
 Groups = dict[str, "argparse._SubParsersAction[argparse.ArgumentParser]"]
@@ -706,6 +707,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``skillbank``; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = ["skillbank", *(sys.argv[1:] if argv is None else argv)]  # the command as run
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",

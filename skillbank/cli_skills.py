@@ -6,7 +6,9 @@ fetched from the server). It exits 0 when the policy passes, 1 when it fails the
 on bad input (saying what the argument was taken for; ``--junit-xml`` then writes an error).
 
 ``train`` checks every argument (name, world, spec, algorithm and options, output path) before
-it starts training.
+it starts training, and records in the bundle's lineage the command that trained it and the
+config it ran with. With ``--remote`` the server trains and registers the skill instead
+(:mod:`skillbank.cli_trainings`).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from skillbank.cli import Groups, add_client_options, add_output_options
+from skillbank.cli_trainings import add_remote_options
 from skillbank.errors import ConfigError, SkillbankError
 
 EXIT_FAILED = 1
@@ -41,8 +44,18 @@ def register(groups: Groups) -> None:
         help="tabular_q, value_iteration, dqn, sac, td3 or ddpg",
     )
     train.add_argument("--config", default="{}", help="JSON object of training options")
-    train.add_argument("-o", "--out", required=True, help="bundle path (.zip, else a directory)")
-    add_output_options(train)
+    train.add_argument(
+        "--steps",
+        "--budget",
+        dest="budget",
+        type=int,
+        help="the budget: environment steps, updates (tabular_q) or iterations "
+        "(value_iteration); default the config's",
+    )
+    train.add_argument("--seed", type=int, help="the run's seed (default the config's, 0)")
+    train.add_argument("-o", "--out", help="bundle path (.zip, else a directory); or --remote")
+    add_remote_options(train)
+    add_client_options(train)
     train.set_defaults(func=cmd_train)
 
     find = groups["skill"].add_parser(
@@ -177,17 +190,49 @@ def cmd_find(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    """``skillbank train``: train a skill for a spec on a world and write its bundle."""
+    """``skillbank train``: train a skill for a spec on a world and write its bundle (or, with
+    ``--remote``, have the server train and register it)."""
+    import dataclasses
+
     from skillbank.skills.bundle import save_bundle
-    from skillbank.skills.config import config_from_dict
+    from skillbank.skills.config import training_config
     from skillbank.skills.skill import build_fspa, to_bundle, train_skill
 
+    options = _options(args.config)
+    if args.remote:
+        if args.out:
+            raise ConfigError("-o writes a local bundle; --remote registers the skill instead")
+        from skillbank.cli_trainings import submit_remote
+
+        check_skill_name(args.name)
+        return submit_remote(args, options)
+    remote_only = [
+        flag
+        for flag, value in (
+            ("--version-label", args.version_label),
+            ("--alias", args.alias),
+            ("--no-wait", args.no_wait),
+            ("--no-validate", args.no_validate),
+        )
+        if value
+    ]
+    if remote_only:
+        raise ConfigError(f"{', '.join(remote_only)}: only with --remote")
+    if not args.out:
+        raise ConfigError("give -o OUT (the bundle to write), or --remote to train on the server")
     # every argument is checked before training starts (training may take hours)
     check_skill_name(args.name)
-    config = config_from_dict({**_options(args.config), "algorithm": args.algorithm})
+    config = training_config(args.algorithm, options, args.budget, args.seed)
     build_fspa(args.world, args.spec)
     _check_out(args.out)
     skill = train_skill(args.world, args.spec, config, show_progress_bar=not args.json)
+    command = list(getattr(args, "argv", None) or ["skillbank", *sys.argv[1:]])
+    lineage = {
+        "method": "train",
+        "parents": [],
+        "details": {"command": command, "config": config.to_dict()},
+    }
+    skill = dataclasses.replace(skill, lineage=lineage)
     digest = save_bundle(to_bundle(skill, args.name), args.out)
     record = skill.record.to_dict()
     data = {"name": args.name, "out": args.out, "sha256": digest, "record": record}

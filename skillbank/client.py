@@ -31,6 +31,8 @@ from skillbank.api.schemas import (
     SkillRead,
     SkillSearchPage,
     SkillVersionRead,
+    TrainingPage,
+    TrainingRead,
     ValidationRead,
     WorldPage,
     WorldRead,
@@ -40,6 +42,7 @@ from skillbank.api.waiting import MAX_JOB_WAIT_S
 logger = logging.getLogger(__name__)
 
 ProgressFn = Callable[[JobRead], None]
+TrainingProgressFn = Callable[[TrainingRead], None]
 
 API_PREFIX = "/api/v1"
 _HTTP_CODES: dict[str, type[errors.SkillbankError]] = {
@@ -394,6 +397,89 @@ class Client:
             if target.is_dir():
                 target = target / f"composition-{composition_id}.zip"
             return save_verified(response, target, "policy")
+
+    # -- trainings ----------------------------------------------------------------------
+
+    def train(
+        self,
+        world: str | None,
+        spec: str | None,
+        name: str,
+        *,
+        algorithm: str | None = None,
+        config: Mapping[str, Any] | None = None,
+        budget: int | None = None,
+        seed: int | None = None,
+        version_label: str | None = None,
+        alias: str | None = None,
+        from_composition: str | None = None,
+        validate: bool | Mapping[str, Any] | None = None,
+    ) -> TrainingRead:
+        """POST /trainings: queue the training of ``name`` for ``spec`` on ``world`` (or
+        fine-tuned from the composition ``from_composition``); the training as queued."""
+        body: dict[str, Any] = {"name": name}
+        given: dict[str, Any] = {
+            "world": world,
+            "spec": spec,
+            "algorithm": algorithm,
+            "config": None if config is None else dict(config),
+            "budget": budget,
+            "seed": seed,
+            "version_label": version_label,
+            "alias": alias,
+            "from_composition": from_composition,
+            "validate": validate if not isinstance(validate, Mapping) else dict(validate),
+        }
+        body.update({k: v for k, v in given.items() if v is not None})
+        response = self._request("POST", "/trainings", json=body)
+        return TrainingRead.model_validate(response.json())
+
+    def get_training(self, training_id: str) -> TrainingRead:
+        """GET /trainings/{id}."""
+        response = self._request("GET", f"/trainings/{training_id}")
+        return TrainingRead.model_validate(response.json())
+
+    def list_trainings(self, *, offset: int = 0, limit: int = 50) -> TrainingPage:
+        """GET /trainings: a page of trainings, newest first, and their total count."""
+        params = {"offset": offset, "limit": limit}
+        response = self._request("GET", "/trainings", params=params)
+        return TrainingPage.model_validate(response.json())
+
+    def cancel_training(self, training_id: str) -> TrainingRead:
+        """POST /trainings/{id}/cancel; :class:`ConflictError` (409) once it finished."""
+        response = self._request("POST", f"/trainings/{training_id}/cancel")
+        return TrainingRead.model_validate(response.json())
+
+    def wait_training(
+        self,
+        training_id: str,
+        *,
+        timeout: float = 4 * 3600.0,
+        poll: float = 0.5,
+        progress: TrainingProgressFn | None = None,
+    ) -> TrainingRead:
+        """Follow a training until it succeeded, failed or was cancelled (its runs' jobs
+        waited for as :meth:`wait_job` does); :class:`JobError` after ``timeout`` s.
+        ``progress`` gets the training every ``poll`` seconds meanwhile."""
+        deadline = time.monotonic() + timeout
+        while True:
+            training = self.get_training(training_id)
+            if progress is not None:
+                progress(training)
+            if training.status in ("succeeded", "failed", "cancelled"):
+                return training
+            if time.monotonic() > deadline:
+                raise errors.JobError(
+                    f"training {training_id} still {training.status} after {timeout:g} s",
+                    training_id=training_id,
+                )
+            asked = time.monotonic()
+            live = [r.job.id for r in training.runs if r.status in ("queued", "running")]
+            if live:
+                self.get_job(live[0], wait=min(poll, max(deadline - asked, 0.0)))
+            rest = poll - (time.monotonic() - asked)
+            if rest > 0:
+                time.sleep(rest)
 
 
 def save_verified(response: httpx.Response, target: Path, what: str) -> Path:

@@ -28,7 +28,7 @@ from skillbank.registry.compositions import CompositionInfo, CompositionStore
 from skillbank.registry.store import RESERVED_REFS
 from skillbank.registry.trainings import TrainingInfo, TrainingStore
 from skillbank.skills.bundle.manifest import NAME_PATTERN
-from skillbank.skills.config import TrainingConfig, budget_field, config_from_dict
+from skillbank.skills.config import budget_field, training_config
 from skillbank.skills.skill import build_fspa
 
 #: The algorithm of a training from scratch that names none (as ``skillbank train``'s).
@@ -49,7 +49,7 @@ class TrainingRequest:
     algorithm: str | None = None
     config: Mapping[str, Any] | None = None
     budget: int | None = None
-    seed: int = 0
+    seed: int | None = None
     from_composition: str | None = None
     validate: bool | Mapping[str, Any] | None = True
 
@@ -83,40 +83,16 @@ def _check_int(value: Any, what: str, low: int, high: int) -> int:
     return value
 
 
-def _agree(config: dict[str, Any], key: str, value: Any, what: str) -> None:
-    if key in config and config[key] != value:
-        raise ConfigError(
-            f"{what} {value!r} disagrees with config.{key} {config[key]!r}; give one of them",
-            field=what,
-        )
-
-
-def training_config(
-    algorithm: str, options: Mapping[str, Any] | None, budget: int | None, seed: int
-) -> TrainingConfig:
-    """The config a training runs with: ``options`` with the algorithm, budget and seed set
-    (the budget in the algorithm's own field), checked (:class:`ConfigError` on unknown keys,
-    wrong types, bad values)."""
-    if options is not None and not isinstance(options, Mapping):
-        raise ConfigError("config must be a JSON object of training options", field="config")
-    data = dict(options or {})
-    _agree(data, "algorithm", algorithm, "algorithm")
-    field = budget_field(algorithm)
-    if budget is not None:
-        _check_int(budget, "budget", 1, MAX_DB_INT)
-        _agree(data, field, budget, "budget")
-        data[field] = budget
-    _agree(data, "seed", seed, "seed")
-    return config_from_dict({**data, "algorithm": algorithm, "seed": seed})
-
-
-def check_budget(registry: Registry, config: TrainingConfig) -> int:
-    """The config's budget, refused beyond the registry's ``training_steps``."""
-    steps, limit = config.steps, registry.limits.training_steps
+def check_budget(registry: Registry, steps: Any, algorithm: str) -> int:
+    """``steps``, the budget of a training of ``algorithm``, refused (:class:`WorkLimitError`,
+    422) outside ``1..`` the registry's ``training_steps``."""
+    if not isinstance(steps, int) or isinstance(steps, bool):
+        raise ConfigError(f"budget must be an integer, got {steps!r}", field="budget")
+    limit = registry.limits.training_steps
     if not 1 <= steps <= limit:
         raise WorkLimitError(
-            f"a training's budget must lie in 1..{limit} ({config.budget_field} of "
-            f"{config.algorithm}), got {steps} (setting SKILLBANK_MAX_TRAINING_STEPS)",
+            f"a training's budget ({budget_field(algorithm)} of {algorithm}) must lie in "
+            f"1..{limit}, got {steps} (setting SKILLBANK_MAX_TRAINING_STEPS)",
             resource="training_steps",
             size=steps,
             limit=limit,
@@ -160,15 +136,19 @@ def submit_training(
     in the lineage of the version it registers.
     """
     _check_names(request)
-    seed = _check_int(request.seed, "seed", 0, MAX_DB_INT)
+    if request.seed is not None:
+        _check_int(request.seed, "seed", 0, MAX_DB_INT)
+    algorithm = request.algorithm or DEFAULT_ALGORITHM
+    if request.budget is not None:
+        check_budget(registry, request.budget, algorithm)
     validate = _validation(request.validate)
     if request.from_composition is not None:
         _composition(registry, request.from_composition)
     if request.world is None or request.spec is None:
         raise ConfigError("give the world and the spec to train for", field="spec")
-    algorithm = request.algorithm or DEFAULT_ALGORITHM
-    config = training_config(algorithm, request.config, request.budget, seed)
-    budget = check_budget(registry, config)
+    config = training_config(algorithm, request.config, request.budget, request.seed)
+    budget = check_budget(registry, config.steps, config.algorithm)
+    seed = _check_int(config.to_dict()["seed"], "seed", 0, MAX_DB_INT)
     with registry.admission_budget():
         world_id, _, _ = build_fspa(request.world, request.spec)
     return TrainingStore(registry.db).create(

@@ -10,6 +10,7 @@ plates worlds.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
@@ -376,6 +377,39 @@ def budget_field(algorithm: str) -> str:
         extra = f"; did you mean {', '.join(map(repr, hint))}?" if hint else ""
         raise ConfigError(f"unknown training algorithm {algorithm!r}{extra}")
     return cls.budget_field
+
+
+def _agree(data: dict[str, Any], key: str, value: Any, what: str) -> None:
+    if key in data and data[key] != value:
+        raise ConfigError(
+            f"{what} {value!r} disagrees with config.{key} {data[key]!r}; give one of them",
+            field=what,
+        )
+
+
+def training_config(
+    algorithm: str,
+    options: Mapping[str, Any] | None = None,
+    budget: int | None = None,
+    seed: int | None = None,
+) -> TrainingConfig:
+    """The config of ``algorithm`` from ``options`` (its fields, as JSON), with ``budget`` in
+    the algorithm's budget field (:func:`budget_field`) and ``seed`` set where given: each
+    must agree with the same field in ``options`` if that has it. :class:`ConfigError` on
+    unknown keys, wrong types and bad values."""
+    if options is not None and not isinstance(options, Mapping):
+        raise ConfigError("config must be a JSON object of training options", field="config")
+    data = dict(options or {})
+    _agree(data, "algorithm", algorithm, "algorithm")
+    field = budget_field(algorithm)
+    for what, key, value in (("budget", field, budget), ("seed", "seed", seed)):
+        if value is None:
+            continue
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ConfigError(f"{what} must be an integer, got {value!r}", field=what)
+        _agree(data, key, value, what)
+        data[key] = value
+    return config_from_dict({**data, "algorithm": algorithm})
 
 
 def config_from_dict(data: dict[str, Any]) -> TrainingConfig:

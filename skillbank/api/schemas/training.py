@@ -60,13 +60,14 @@ class TrainingCreate(Model):
     )
     budget: int | None = Field(
         default=None,
-        ge=1,
-        le=MAX_DB_INT,
-        description="Environment steps, updates (tabular_q) or iterations (value_iteration), "
-        "at most the server's SKILLBANK_MAX_TRAINING_STEPS; default the config's",
+        description="Environment steps, updates (tabular_q) or iterations (value_iteration): "
+        "1 to the server's SKILLBANK_MAX_TRAINING_STEPS (422 naming it otherwise); default "
+        "the config's",
         examples=[200_000],
     )
-    seed: int = Field(default=0, ge=0, le=MAX_DB_INT, description="Seed of the run")
+    seed: int | None = Field(
+        default=None, ge=0, le=MAX_DB_INT, description="Seed of the run (default the config's, 0)"
+    )
     from_composition: str | None = Field(
         default=None,
         pattern=ID_PATTERN,
