@@ -68,7 +68,8 @@ class CurvePoint:
 
 @dataclass(frozen=True)
 class TrainingRunInfo:
-    """One seed of a training, run by ``job``; its status is its job's."""
+    """One seed of a training, run by ``job``; its status is its job's, ``succeeded`` as soon
+    as its outcome (``result``) is stored."""
 
     id: str
     seed: int
@@ -154,7 +155,8 @@ def _run_to_domain(row: TrainingRunRow, job: JobRow) -> TrainingRunInfo:
     return TrainingRunInfo(
         id=row.id,
         seed=int(row.seed),
-        status=job.status,
+        # its outcome commits with the version it registered, before its job is marked done
+        status="succeeded" if row.result is not None and job.status == "running" else job.status,
         steps_done=int(row.steps_done),
         latest_success=row.latest_success,
         curve=_curve(row.curve or []),

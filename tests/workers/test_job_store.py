@@ -126,3 +126,38 @@ def test_two_workers_never_claim_the_same_job(registry: Any, database_url: str) 
     owners = {j.id: j.worker_id for j in JobStore(registry.db).list(limit=100)}
     for worker, ids in claims.items():
         assert all(owners[j] == worker for j in ids)
+
+
+def test_a_queued_or_running_job_is_cancelled_and_never_written_again(registry: Any) -> None:
+    store = JobStore(registry.db)
+    running = store.create("k", {})
+    finished = store.create("k", {})
+    store.claim("w1")
+    store.claim("w1")
+    queued = store.create("k", {})
+    assert store.get(running.id).status == store.get(finished.id).status == "running"
+    store.succeed(finished.id, {"done": True}, "w1")
+    assert store.cancel(queued.id).status == "cancelled"
+    assert store.claim("w2") is None  # a cancelled job is never claimed
+    cancelled = store.cancel(running.id, "cancelled by the test")
+    assert (cancelled.status, cancelled.message, cancelled.done) == (
+        "cancelled",
+        "cancelled by the test",
+        True,
+    )
+    assert cancelled.finished_at is not None and cancelled.result is None
+    # its worker has lost it: every write of its is refused
+    assert not store.heartbeat(running.id, "w1", 0.5)
+    assert not store.succeed(running.id, {}, "w1")
+    assert not store.fail(running.id, "late", "w1")
+    assert not store.fail(running.id, "late")  # nor failed by anyone
+    assert store.cancel(finished.id).status == "succeeded"  # a finished job stays as it is
+    assert store.cancel(running.id).message == "cancelled by the test"
+    assert {j.id for j in store.list(status="cancelled")} == {queued.id, running.id}
+    assert store.count("cancelled") == 2
+    with registry.db.session(write=True) as s:  # a beat long gone: recovery leaves it alone
+        s.execute(sa.update(JobRow).values(heartbeat_at=utcnow() - timedelta(hours=1)))
+    assert store.recover(1.0) == ()
+    assert store.get(running.id).status == "cancelled"
+    with pytest.raises(NotFoundError):
+        store.cancel("0b6f1c2e-5d4a-4f3e-9c8b-7a6d5e4f3a2b")
