@@ -4,9 +4,10 @@
 alias that cannot be set, a world this process does not know, a spec that does not parse over
 it or whose automaton exceeds the registry's work limits, an unknown algorithm or config key
 (with close matches), a budget outside ``1..SKILLBANK_MAX_TRAINING_STEPS``, a seed that is no
-integer, and a composition to start from that is unknown (404) or has not succeeded (422);
-then it stores the training with its run and job in one transaction
-(:meth:`skillbank.registry.trainings.TrainingStore.create`).
+integer, and a composition to start from that is unknown (404) or has not succeeded (422), or
+whose spec or world the request contradicts (a fine-tuning trains for the composition's own
+spec, :func:`finetune_task`, with tabular Q-learning or SAC); then it stores the training with
+its run and job in one transaction (:meth:`skillbank.registry.trainings.TrainingStore.create`).
 
 The budget is the config's budget field (``n_updates`` of tabular Q-learning,
 ``max_iterations`` of value iteration, ``budget`` of the SB3 learners): given both ways they
@@ -22,17 +23,22 @@ from typing import Any
 
 from skillbank.api.submit import check_validation_options
 from skillbank.bounds import MAX_DB_INT
+from skillbank.compose.query import parse_query
 from skillbank.errors import ConfigError, WorkLimitError
-from skillbank.registry import Registry
+from skillbank.registry import Registry, SkillVersion
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
 from skillbank.registry.store import RESERVED_REFS
 from skillbank.registry.trainings import TrainingInfo, TrainingStore
+from skillbank.sim import get_world
 from skillbank.skills.bundle.manifest import NAME_PATTERN
 from skillbank.skills.config import budget_field, training_config
 from skillbank.skills.skill import build_fspa
 
 #: The algorithm of a training from scratch that names none (as ``skillbank train``'s).
 DEFAULT_ALGORITHM = "tabular_q"
+#: What fine-tuning trains (:func:`skillbank.compose.finetune.finetune`): tabular Q-learning
+#: on worlds with an exact model (discrete skills), SAC otherwise; the default by the skills.
+FINETUNE_ALGORITHMS = ("tabular_q", "sac")
 MAX_LABEL = 128
 _ALIAS = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]{0,63}$")
 
@@ -107,6 +113,21 @@ def _validation(validate: bool | Mapping[str, Any] | None) -> dict[str, Any] | N
     return check_validation_options({} if validate is True else validate)
 
 
+@dataclass(frozen=True)
+class FineTuneTask:
+    """What a training from a composition trains for: the composition's spec and world."""
+
+    composition: CompositionInfo
+    spec: str
+    world_id: str
+    versions: tuple[SkillVersion, ...]
+
+    @property
+    def discrete(self) -> bool:
+        """Whether the components act with discrete actions."""
+        return all(v.action_space.get("type") == "discrete" for v in self.versions)
+
+
 def _composition(registry: Registry, composition_id: str) -> CompositionInfo:
     composition = CompositionStore(registry).get(composition_id)  # 404 for an unknown id
     if composition.status != "succeeded":
@@ -117,10 +138,62 @@ def _composition(registry: Registry, composition_id: str) -> CompositionInfo:
             composition_id=composition_id,
             status=composition.status,
         )
-    raise ConfigError(
-        "fine-tuning from a composition is not available in this version of the registry",
-        composition_id=composition_id,
-    )
+    return composition
+
+
+def finetune_task(registry: Registry, composition_id: str) -> FineTuneTask:
+    """The spec and world of a fine-tuning of ``composition_id``: its by-spec request's spec,
+    else the spec its acceptance stands for (:func:`~skillbank.compose.finetune.composition_spec`),
+    over its components' world. 404 for no such composition, 422 unless it succeeded."""
+    # the fine-tuning module imports torch; a training from scratch does not need it
+    from skillbank.compose.finetune import composition_spec  # noqa: PLC0415
+
+    composition = _composition(registry, composition_id)
+    versions = tuple(registry.get_version(op.skill, op.version) for op in composition.operands)
+    if composition.by_spec is not None and isinstance(composition.by_spec.get("spec"), str):
+        spec = str(composition.by_spec["spec"])
+    else:
+        specs = {f"{v.name}@{v.version}": v.spec for v in versions}
+        spec = composition_spec(parse_query(composition.formula), specs)
+    return FineTuneTask(composition, spec, versions[0].world_id, versions)
+
+
+def _task(registry: Registry, request: TrainingRequest) -> tuple[str, str, FineTuneTask | None]:
+    """(world, spec, fine-tuning task or None) of the request."""
+    if request.from_composition is None:
+        if request.world is None or request.spec is None:
+            raise ConfigError("give the world and the spec to train for", field="spec")
+        return request.world, request.spec, None
+    task = finetune_task(registry, request.from_composition)
+    if request.spec is not None and request.spec.strip() != task.spec:
+        raise ConfigError(
+            f"a training from composition {task.composition.id} trains for its spec "
+            f"{task.spec!r}, not {request.spec!r}; leave spec out",
+            field="spec",
+        )
+    if request.world is not None:
+        world_id = get_world(request.world).id
+        if world_id != task.world_id:
+            raise ConfigError(
+                f"composition {task.composition.id} is over world {task.world_id}, not "
+                f"{world_id}; leave world out",
+                field="world",
+            )
+    return task.world_id, task.spec, task
+
+
+def _algorithm(request: TrainingRequest, task: FineTuneTask | None) -> str:
+    if task is None:
+        return request.algorithm or DEFAULT_ALGORITHM
+    default = "tabular_q" if task.discrete else "sac"
+    algorithm = request.algorithm or default
+    if algorithm not in FINETUNE_ALGORITHMS:
+        raise ConfigError(
+            f"fine-tuning trains {' or '.join(FINETUNE_ALGORITHMS)}, not {algorithm!r} "
+            f"({default} for composition {task.composition.id})",
+            field="algorithm",
+        )
+    return algorithm
 
 
 def submit_training(
@@ -138,23 +211,20 @@ def submit_training(
     _check_names(request)
     if request.seed is not None:
         _check_int(request.seed, "seed", 0, MAX_DB_INT)
-    algorithm = request.algorithm or DEFAULT_ALGORITHM
+    validate = _validation(request.validate)
+    world, spec, task = _task(registry, request)
+    algorithm = _algorithm(request, task)
     if request.budget is not None:
         check_budget(registry, request.budget, algorithm)
-    validate = _validation(request.validate)
-    if request.from_composition is not None:
-        _composition(registry, request.from_composition)
-    if request.world is None or request.spec is None:
-        raise ConfigError("give the world and the spec to train for", field="spec")
     config = training_config(algorithm, request.config, request.budget, request.seed)
     budget = check_budget(registry, config.steps, config.algorithm)
     seed = _check_int(config.to_dict()["seed"], "seed", 0, MAX_DB_INT)
     with registry.admission_budget():
-        world_id, _, _ = build_fspa(request.world, request.spec)
+        world_id, _, _ = build_fspa(world, spec)
     return TrainingStore(registry.db).create(
         name=request.name,
         world_id=world_id,
-        spec_text=request.spec,
+        spec_text=spec,
         algorithm=config.algorithm,
         config=config.to_dict(),
         budget=budget,
@@ -162,6 +232,7 @@ def submit_training(
         request=dict(written),
         version_label=request.version_label,
         alias=request.alias,
+        from_composition_id=None if task is None else task.composition.id,
         validate=validate,
         created_by=created_by,
     )

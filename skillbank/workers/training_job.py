@@ -1,5 +1,10 @@
 """The ``training`` job: train a skill for a spec on a world and register it as a new version.
 
+From scratch it trains with :func:`~skillbank.skills.skill.train_skill`; from a composition
+(``from_composition``) it fine-tunes the composition into a skill of the composition's own spec
+(:func:`skillbank.compose.finetune.finetune`, its components' bundles read with their replay),
+and the version records the composition (``finetuned_from``) and the exact component versions.
+
 Payload: ``{"training_id": ..., "run_id": ..., "validate": {...} | None}``. The run trains with
 the training's stored config (its seed the run's), reports its progress to the job (so that
 heartbeats, the deadline ``SKILLBANK_TRAINING_SECONDS`` and a cancel reach the trainer: the
@@ -25,8 +30,11 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
+from skillbank.compose.query import parse_query
+from skillbank.compose.service import CompositionOptions, Operand
 from skillbank.errors import ConfigError
-from skillbank.registry import Registry
+from skillbank.registry import Registry, SkillVersion
+from skillbank.registry.compositions import CompositionInfo, CompositionStore
 from skillbank.registry.jobs import JobInfo
 from skillbank.registry.store import Origin
 from skillbank.registry.trainings import CurvePoint, TrainingInfo, TrainingRunInfo, TrainingStore
@@ -34,6 +42,7 @@ from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import TrainingConfig, config_from_dict
 from skillbank.skills.record import TrainingProgress
 from skillbank.skills.skill import TrainedSkill, to_bundle, train_skill
+from skillbank.workers.composition_job import load_operand_bundle
 from skillbank.workers.handlers import Handler, JobAborted, JobContext, Result, json_safe
 
 logger = logging.getLogger(__name__)
@@ -54,11 +63,11 @@ class ProgressReporter:
         self.ctx = ctx
         self.store = store
         self.run_id = run_id
-        self.calls = 0
+        self.last: TrainingProgress | None = None
 
     def __call__(self, report: TrainingProgress) -> None:
         """Record ``report`` (the trainer calls this)."""
-        self.calls += 1
+        self.last = report
         done = min(report.step / max(report.total, 1), 1.0)
         message = f"training: step {report.step} of {report.total}"
         self.ctx.progress(_TRAINED * done, message)
@@ -111,13 +120,99 @@ class Trained:
     report: Mapping[str, Any] | None = None
 
 
-def _train(ctx: JobContext, training: TrainingInfo, run: TrainingRunInfo, hook: Any) -> Trained:
+def _components(registry: Registry, composition: CompositionInfo) -> list[SkillVersion]:
+    return [registry.get_version(op.skill, op.version) for op in composition.operands]
+
+
+def finetune_lineage(
+    training: TrainingInfo,
+    composition: CompositionInfo,
+    components: list[SkillVersion],
+    config: TrainingConfig,
+    seed: int,
+    report: Mapping[str, Any],
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(the version's lineage, the bundle manifest's) of a fine-tuning of ``composition``."""
+    facts = {
+        "training_id": training.id,
+        "composition": composition.id,
+        "formula": composition.formula,
+        "composition_method": composition.method,
+        "components": [
+            {
+                "name": v.name,
+                "version": v.version,
+                "fingerprint": v.fingerprint,
+                "bundle_sha256": v.bundle_sha256,
+            }
+            for v in components
+        ],
+        "budget": training.budget,
+        "request": dict(training.request),
+        "config": config.to_dict(),
+        "seed": seed,
+        "report": dict(report),
+    }
+    parents = [
+        {
+            "name": v.name,
+            "version": v.version,
+            "role": "component",
+            "bundle_sha256": v.bundle_sha256,
+        }
+        for v in components
+    ]
+    return {"method": "fine_tune", **facts}, {
+        "method": "fine_tune",
+        "parents": parents,
+        "details": facts,
+    }
+
+
+def _finetune(
+    ctx: JobContext, training: TrainingInfo, run: TrainingRunInfo, hook: ProgressReporter
+) -> Trained:
+    # the fine-tuning module loads with the job (torch, the composition's machinery)
+    from skillbank.compose.finetune import WarmStart, finetune  # noqa: PLC0415
+
+    composition_id = str(training.from_composition_id)
+    composition = CompositionStore(ctx.registry).get(composition_id)
+    components = _components(ctx.registry, composition)
+    operands = []
+    for v in components:
+        ctx.progress(0.0, f"loading {v.name}@{v.version}")
+        bundle = load_operand_bundle(ctx.registry, v.name, v.version, replay_data=True)
+        operands.append(Operand(v.name, v.version, bundle))
     config = run_config(training, run)
-    if training.from_composition_id is not None:
-        raise ConfigError(
-            f"training {training.id} starts from composition {training.from_composition_id}; "
-            "this worker cannot fine-tune"
+    outcome = finetune(
+        operands,
+        parse_query(composition.formula),
+        CompositionOptions.from_dict(dict(composition.options)),
+        config,
+        spec_text=training.spec,
+        warm=WarmStart(),
+        progress=hook,
+    )
+    record = outcome.skill.record
+    if hook.last is None or hook.last.success_rate is None:  # the run's evaluated success
+        hook(
+            TrainingProgress(
+                record.budget, config.steps, record.eval_mean_return, record.eval_success_rate
+            )
         )
+    report = json_safe(outcome.report)
+    lineage, manifest = finetune_lineage(
+        training, composition, components, config, run.seed, report
+    )
+    return Trained(outcome.skill, lineage, manifest, finetuned_from=composition_id, report=report)
+
+
+def _train(
+    ctx: JobContext, training: TrainingInfo, run: TrainingRunInfo, hook: ProgressReporter
+) -> Trained:
+    if training.from_composition_id is not None:
+        return _finetune(ctx, training, run, hook)
+    config = run_config(training, run)
     skill = train_skill(training.world_id, training.spec, config, progress=hook)
     lineage, manifest = scratch_lineage(training, config, run.seed)
     return Trained(skill, lineage, manifest)

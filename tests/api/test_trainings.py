@@ -103,7 +103,11 @@ def test_a_training_from_scratch_registers_a_version_whose_lineage_names_the_req
     assert [p["step"] for p in run["curve"]] == sorted(p["step"] for p in run["curve"])
     assert run["result"]["record"]["algorithm"] == "tabular_q"
     job = client.get(f"/api/v1/jobs/{run['job']['id']}", params={"wait": 10}).json()
-    assert job["status"] == "succeeded" and job["result"]["version"] == 1 and job["result"]["training_id"] == done["id"]
+    assert (
+        job["status"] == "succeeded"
+        and job["result"]["version"] == 1
+        and job["result"]["training_id"] == done["id"]
+    )
 
     version = app.state.registry.get_version("reach_b", "candidate")
     assert version.version == 1 and version.version_label == "first"
@@ -314,3 +318,81 @@ def test_a_training_past_its_deadline_fails_with_the_setting(database_url: str) 
         assert done["runs"][0]["job"]["status"] == "failed"
         assert counts(app)["skill_versions"] == 0
     app.state.registry.db.dispose()
+
+
+@pytest.fixture(scope="module")
+def grid_bundles(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """Two exactly solved grid skills (value iteration), as bundle zips."""
+    from skillbank.skills.bundle import save_bundle
+    from skillbank.skills.config import ValueIterationConfig
+    from skillbank.skills.skill import to_bundle, train_skill
+
+    out = tmp_path_factory.mktemp("grid-bundles")
+    paths = {}
+    for name, spec in (("phi1", "F r & F g"), ("phi2", "F b")):
+        skill = train_skill(GRID, spec, ValueIterationConfig(tol=1e-6, eval_episodes=4))
+        paths[name] = out / f"{name}.zip"
+        save_bundle(to_bundle(skill, name), paths[name])
+    return paths
+
+
+def test_a_fine_tuning_of_a_composition_registers_a_version_naming_it_and_its_components(
+    served: tuple[FastAPI, TestClient, dict[str, str]], grid_bundles: dict[str, Any]
+) -> None:
+    app, client, headers = served
+    registry = app.state.registry
+    versions = [registry.register_bundle(grid_bundles[n]) for n in ("phi1", "phi2")]
+    composed = client.post(
+        "/api/v1/compositions", json={"formula": "phi1 & phi2"}, headers=headers
+    ).json()
+    cid = composed["composition"]["id"]
+    client.get(f"/api/v1/jobs/{composed['job']['id']}", params={"wait": 30})
+    assert client.get(f"/api/v1/compositions/{cid}").json()["status"] == "succeeded"
+
+    refused = [
+        ({"spec": "F b"}, "trains for its spec '(F r & F g) & (F b)', not 'F b'"),
+        ({"world": "plates"}, "is over world skillbank/GridWorld-v0, not skillbank/Plates-v0"),
+        ({"algorithm": "dqn"}, "fine-tuning trains tabular_q or sac, not 'dqn'"),
+    ]
+    for change, says in refused:
+        body = {"from_composition": cid, "name": "both", "budget": 20_000, **change}
+        answer = client.post("/api/v1/trainings", json=body, headers=headers)
+        assert answer.status_code == 422 and says in answer.json()["error"]["message"], answer.text
+    assert counts(app)["trainings"] == 0
+
+    body = {
+        "from_composition": cid,
+        "name": "both",
+        "budget": 20_000,
+        "config": QUICK,
+        "validate": False,
+    }
+    answer = client.post("/api/v1/trainings", json=body, headers=headers)
+    assert answer.status_code == 202, answer.text
+    queued = answer.json()
+    assert queued["from_composition_id"] == cid and queued["world_id"] == GRID
+    assert queued["spec"] == "(F r & F g) & (F b)" and queued["algorithm"] == "tabular_q"
+    done = wait_training(client, queued["id"])
+    assert done["status"] == "succeeded", done["error"]
+    assert done["validation_id"] is None
+    [run] = done["runs"]
+    report = run["result"]["report"]
+    assert report["spec"] == done["spec"] and report["warm_exact_success_probability"] > 0.9
+    assert run["latest_success"] is not None and run["steps_done"] > 0
+
+    version = registry.get_version("both", 1)
+    assert version.spec == "(F r & F g) & (F b)" and version.finetuned_from == cid
+    lineage = dict(version.lineage or {})
+    assert lineage["method"] == "fine_tune" and lineage["training_id"] == done["id"]
+    assert (lineage["composition"], lineage["formula"]) == (cid, "phi1@1 & phi2@1")
+    assert lineage["composition_method"] == "max" and lineage["request"] == body
+    assert lineage["budget"] == 20_000 and lineage["report"] == report
+    assert lineage["components"] == [
+        {
+            "name": v.name,
+            "version": v.version,
+            "fingerprint": v.fingerprint,
+            "bundle_sha256": v.bundle_sha256,
+        }
+        for v in versions
+    ]
