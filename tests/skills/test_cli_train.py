@@ -74,3 +74,43 @@ def test_a_name_the_manifest_refuses_is_field_and_message() -> None:
         "the skill does not fit a bundle manifest: name: String should match pattern "
         "'^[A-Za-z][A-Za-z0-9_]{0,63}$', got '9lives'"
     )
+
+
+def test_the_bundle_records_the_command_and_the_config_it_was_trained_with(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "phi2.zip"
+    argv = ["train", "grid", "F b", "--name", "phi2", "--algorithm", "value_iteration"]
+    argv += ["--config", '{"eval_episodes": 4}', "--steps", "500", "--seed", "7", "-o", str(out)]
+    assert main(argv) == 0, capsys.readouterr().err
+    manifest = load_bundle(out).manifest
+    assert manifest.config["max_iterations"] == 500 and manifest.config["seed"] == 7
+    assert manifest.lineage is not None and manifest.lineage.method == "train"
+    assert manifest.lineage.parents == ()
+    assert manifest.lineage.details == {"command": ["skillbank", *argv], "config": manifest.config}
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--alias", "prod"], "error: --alias: only with --remote\n"),
+        (["--no-wait"], "error: --no-wait: only with --remote\n"),
+        (["--remote"], "error: -o writes a local bundle; --remote registers the skill instead\n"),
+        (["--steps", "10", "--config", '{"n_updates": 20}'], "budget 10 disagrees with"),
+    ],
+)
+def test_remote_options_and_a_contradicted_budget_are_refused(
+    argv: list[str], says: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = str(tmp_path / "b.zip")
+    assert main(["train", "grid", "F b", "--name", "phi2", "-o", out, *argv]) == 1
+    err = capsys.readouterr().err
+    assert err == says if says.endswith("\n") else says in err
+    assert not (tmp_path / "b.zip").exists()
+
+
+def test_a_local_training_needs_an_output(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", "grid", "F b", "--name", "phi2"]) == 1
+    assert capsys.readouterr().err == (
+        "error: give -o OUT (the bundle to write), or --remote to train on the server\n"
+    )

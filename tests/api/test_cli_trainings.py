@@ -1,0 +1,99 @@
+"""``skillbank train --remote`` and ``skillbank trainings list|show|cancel`` against a server."""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import uvicorn
+
+from skillbank.api import create_app
+from skillbank.cli import main
+from skillbank.config import Settings
+from skillbank.registry import tokens
+
+QUICK = '{"n_envs": 256, "eval_episodes": 10}'
+
+
+def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    status = main(list(argv))
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+@pytest.fixture
+def conn(tmp_path: Path) -> Iterator[list[str]]:
+    """``--url`` and ``--token`` of a server (SQLite) whose app runs one job worker."""
+    settings = Settings(
+        database_url=f"sqlite:///{tmp_path / 'cli.db'}", workers=1, chunk_size=64 * 1024
+    )
+    app = create_app(settings)
+    secret = tokens.create_token(app.state.registry.db, ["write"], "cli")[0]
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.bind(("127.0.0.1", 0))
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        assert time.monotonic() < deadline and thread.is_alive(), "uvicorn did not start"
+        time.sleep(0.02)
+    try:
+        yield ["--url", f"http://127.0.0.1:{sock.getsockname()[1]}", "--token", secret]
+    finally:
+        server.should_exit = True
+        thread.join(timeout=20)
+        sock.close()
+        app.state.registry.db.dispose()
+
+
+def test_a_remote_training_is_followed_to_its_version_listed_shown_and_not_cancelled(
+    conn: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    train = ["train", "grid", "F b", "--name", "reach_b", "--remote", "--config", QUICK]
+    status, out, err = _run(
+        capsys, *train, "--steps", "4096", "--seed", "2", "--alias", "candidate", *conn
+    )
+    assert status == 0, err
+    assert out.startswith("registered reach_b@1 (training ") and "evaluated success" in out
+    assert "; validation " in out and "queued" in out
+    assert "training reach_b" in err and "4096" in err  # the progress bar, on stderr
+    training_id = out.split("(training ", 1)[1].split(")", 1)[0]
+
+    status, out, _ = _run(capsys, "trainings", "list", *conn)
+    assert status == 0 and out.splitlines()[0].split()[:3] == ["ID", "STATUS", "NAME"]
+    assert training_id in out and "reach_b@1" in out
+    status, out, _ = _run(capsys, "trainings", "show", training_id, *conn, "--json")
+    shown = json.loads(out)
+    assert status == 0 and shown["status"] == "succeeded" and shown["seeds"] == [2]
+    assert shown["alias"] == "candidate" and shown["runs"][0]["curve"]
+    status, out, _ = _run(capsys, "trainings", "show", training_id, *conn)
+    assert status == 0 and "spec: F b" in out and "registered reach_b@1" in out
+    status, _, err = _run(capsys, "trainings", "cancel", training_id, *conn)
+    assert status == 1 and "has succeeded (registered reach_b@1)" in err
+    status, _, err = _run(capsys, "trainings", "show", "reach_b", *conn)
+    assert status == 1 and "is not a training id" in err
+
+
+def test_a_remote_training_queued_without_waiting_is_cancelled(
+    conn: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    long = ["--steps", "1000000", "--config", '{"n_envs": 16, "eval_episodes": 10}']
+    train = ["train", "grid", "F b", "--name", "slow", "--remote", "--no-wait", *long]
+    status, out, err = _run(capsys, *train, *conn, "--json")
+    assert status == 0, err
+    queued = json.loads(out)
+    assert queued["status"] in ("queued", "running") and queued["budget"] == 1_000_000
+    status, out, err = _run(capsys, "trainings", "cancel", queued["id"], *conn, "--json")
+    assert status == 0, err
+    assert json.loads(out)["status"] == "cancelled"
+    status, out, _ = _run(capsys, "trainings", "list", *conn)
+    assert "cancelled" in out.splitlines()[1]
+    bad = ["train", "grid", "F b", "--name", "x", "--remote", "--steps", "0", *conn]
+    status, _, err = _run(capsys, *bad)
+    assert status == 1 and "must lie in 1..1000000, got 0" in err and err.count("\n") == 1
