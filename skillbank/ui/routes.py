@@ -5,7 +5,8 @@ reads are allowed, the default; a token presented must be valid). Any error a pa
 the registry's (unknown skill, composition), access (bad token) or a malformed address, is
 answered by an HTML page with the status and message the API gives for it
 (:class:`PageRoute`). Writes are not made by these routes: the compose page's script calls
-``POST /api/v1/compositions`` itself, with the token the user typed.
+``POST /api/v1/compositions`` itself, with the token the user typed, and a training page's
+cancel button ``POST /api/v1/trainings/{id}/cancel``.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from skillbank.methods import METHODS
 from skillbank.registry import Registry, TokenInfo
 from skillbank.ui import views, worlds
 from skillbank.ui.render import render_page
-from skillbank.ui.sections import composition_sections, version_sections
+from skillbank.ui.sections import composition_sections, training_sections, version_sections
 
 logger = logging.getLogger(__name__)
 
@@ -243,11 +244,46 @@ def composition_page(
     )
 
 
-def _check_id(composition_id: str) -> str:
-    """An id of the API's form; any other names no composition (404, as the store says)."""
-    if re.fullmatch(ID_PATTERN.strip("^$"), composition_id) is None:
-        raise NotFoundError(f"no composition {composition_id!r}", composition_id=composition_id)
-    return composition_id
+def _check_id(ident: str, what: str = "composition") -> str:
+    """An id of the API's form; any other names no composition (or training: 404, as the
+    store says)."""
+    if re.fullmatch(ID_PATTERN.strip("^$"), ident) is None:
+        raise NotFoundError(f"no {what} {ident!r}", **{f"{what}_id": ident})
+    return ident
+
+
+@router.get("/trainings", response_class=HTMLResponse)
+def trainings_page(
+    request: Request,
+    registry: RegistryDep,
+    _token: PageAccess,
+    offset: Offset = 0,
+    limit: Limit = views.DEFAULT_LIMIT,
+) -> HTMLResponse:
+    """Trainings, newest first, paged as ``GET /api/v1/trainings``."""
+    items, count = views.list_trainings(registry, offset, limit)
+    return render_page(
+        request,
+        "trainings.html",
+        title="Trainings",
+        items=items,
+        count=count,
+        offset=offset,
+        limit=limit,
+        pages=views.page_links(count, offset, limit),
+    )
+
+
+@router.get("/trainings/{training_id}", response_class=HTMLResponse)
+def training_page(
+    request: Request, training_id: str, registry: RegistryDep, _token: PageAccess
+) -> HTMLResponse:
+    """A training: status and progress, request and config, its curve, the version it
+    registered (and the composition it started from), a cancel button while it runs."""
+    t = views.get_training(registry, _check_id(training_id, "training"))
+    return render_page(
+        request, "training.html", title=f"Training {t.name}", t=t, **training_sections(t)
+    )
 
 
 @router.get("/jobs", response_class=HTMLResponse)

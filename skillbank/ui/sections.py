@@ -12,7 +12,7 @@ from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from skillbank.api.schemas import CompositionRead, ValidationRead
+from skillbank.api.schemas import CompositionRead, TrainingRead, ValidationRead
 from skillbank.compose.query import parse_query
 from skillbank.errors import SkillbankError
 from skillbank.registry import Registry
@@ -20,7 +20,7 @@ from skillbank.registry.compositions import CompositionStore
 from skillbank.ui import views
 from skillbank.ui.diagram import fspa_diagram, product_diagram, render_diagram
 from skillbank.ui.pictures import GRID_WORLD, grid_policy_svg, path_layout, robot_paths_svg
-from skillbank.ui.plots import render_plot, training_series
+from skillbank.ui.plots import Series, render_plot, training_series
 
 logger = logging.getLogger(__name__)
 
@@ -167,3 +167,26 @@ def _episode_paths(world: str, validations: Sequence[ValidationRead]) -> str | N
         return None
     key = ("paths", world, *(v.id for v in validations if v.report))
     return _drawings.get(key, lambda: robot_paths_svg(kept, layout))
+
+
+def training_sections(t: TrainingRead) -> dict[str, Any]:
+    """A training page's curve: each run's mean episode return and evaluated success as it
+    reported them (drawn afresh: a running training's curve grows)."""
+    series = []
+    several = len(t.runs) > 1
+    for run in t.runs:
+        suffix = f" (seed {run.seed})" if several else ""
+        returns = tuple(
+            (float(p.step), float(p.mean_return)) for p in run.curve if p.mean_return is not None
+        )
+        success = tuple(
+            (float(p.step), float(p.success)) for p in run.curve if p.success is not None
+        )
+        if returns:
+            series.append(Series(f"mean return{suffix}", returns))
+        if success:
+            series.append(Series(f"evaluated success{suffix}", success))
+    return {
+        "curve_svg": render_plot(series, _x_label(t.algorithm)) if series else None,
+        "pending": t.status in ("queued", "running"),
+    }

@@ -1,8 +1,9 @@
 """What the pages show, read through the same stores and response models as the API.
 
 Every page renders the API's own read models (:class:`SkillRead`, :class:`SkillVersionRead`,
-:class:`CompositionRead`, :class:`JobRead`, :class:`ValidationRead`) built by the same
-functions the routes call, so a page shows nothing a ``GET`` under ``/api/v1`` would not. The
+:class:`CompositionRead`, :class:`JobRead`, :class:`ValidationRead`, :class:`TrainingRead`)
+built by the same functions the routes call, so a page shows nothing a ``GET`` under
+``/api/v1`` would not. The
 one read the API's routes do not list is the validations of a skill version (each is served by
 ``GET /api/v1/validations/{id}``); :func:`version_validations` finds their ids.
 """
@@ -22,12 +23,14 @@ from skillbank.api.schemas import (
     JobRead,
     SkillRead,
     SkillVersionRead,
+    TrainingRead,
     ValidationRead,
 )
 from skillbank.registry import Registry
 from skillbank.registry.compositions import CompositionStore
 from skillbank.registry.jobs import JobStore
 from skillbank.registry.models import SkillRow, VersionRow
+from skillbank.registry.trainings import TrainingStore
 from skillbank.registry.validations import ValidationStore
 from skillbank.registry.work_models import ValidationRow
 
@@ -189,8 +192,19 @@ def jobs_by_status(registry: Registry, limit: int = 50) -> dict[str, list[JobRea
     store = JobStore(registry.db)
     return {
         status: [JobRead.of(j) for j in store.list(status=status, kind=None, offset=0, limit=limit)]
-        for status in ("running", "queued", "failed", "succeeded")
+        for status in ("running", "queued", "failed", "cancelled", "succeeded")
     }
+
+
+def list_trainings(registry: Registry, offset: int, limit: int) -> tuple[list[TrainingRead], int]:
+    """A page of trainings as ``GET /api/v1/trainings`` answers it."""
+    items, count = TrainingStore(registry.db).list(offset=offset, limit=limit)
+    return [TrainingRead.of(t) for t in items], count
+
+
+def get_training(registry: Registry, training_id: str) -> TrainingRead:
+    """A training as ``GET /api/v1/trainings/{id}`` answers it."""
+    return TrainingRead.of(TrainingStore(registry.db).get(training_id))
 
 
 def page_links(count: int, offset: int, limit: int) -> dict[str, int | None]:

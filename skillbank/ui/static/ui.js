@@ -1,5 +1,6 @@
-// skillbank's pages: the compose form (formula check, token, submission, job progress) and
-// live progress of compositions and jobs. Talks only to this server.
+// skillbank's pages: the compose form (formula check, token, submission, job progress), a
+// training's cancel button, and live progress of compositions, trainings and jobs. Talks only
+// to this server.
 "use strict";
 
 const TOKEN_KEY = "skillbank.token";
@@ -120,6 +121,34 @@ function followJob(api, jobId, done) {
   poll();
 }
 
+// -- a training's cancel button -------------------------------------------------------------
+
+function setupCancel(form) {
+  const token = document.getElementById("token");
+  const error = document.getElementById("cancel-error");
+  token.value = sessionStorage.getItem(TOKEN_KEY) || "";
+  token.addEventListener("input", () => {
+    if (token.value) sessionStorage.setItem(TOKEN_KEY, token.value);
+    else sessionStorage.removeItem(TOKEN_KEY);
+  });
+  form.addEventListener("submit", async (event) => {
+    event.preventDefault();
+    error.hidden = true;
+    const url = form.dataset.api + "/trainings/" + form.dataset.id + "/cancel";
+    const answer = await fetch(url, { method: "POST", headers: authHeaders() });
+    let data = null;
+    try { data = await answer.json(); } catch (e) { data = null; }
+    if (!answer.ok) {
+      const e = errorOf({ status: answer.status, body: data });
+      error.textContent = answer.status + " " + e.code + ": " + e.message;
+      error.dataset.status = String(answer.status);
+      error.hidden = false;
+      return;
+    }
+    window.location.reload();
+  });
+}
+
 // -- live pages ---------------------------------------------------------------------------
 
 function setupLive(live) {
@@ -135,7 +164,7 @@ function setupLive(live) {
       const bar = live.querySelector("progress");
       if (bar) bar.value = c.progress;
       const message = document.getElementById("live-message");
-      if (message) message.textContent = c.message;
+      if (message && c.message !== undefined) message.textContent = c.message;
       const pending = busy(c.status) || (c.validations || []).some((v) => busy(v.status));
       if (!pending) { window.location.reload(); return; }
     }
@@ -147,6 +176,8 @@ function setupLive(live) {
 document.addEventListener("DOMContentLoaded", () => {
   const form = document.getElementById("compose");
   if (form) setupCompose(form);
+  const cancel = document.getElementById("cancel");
+  if (cancel) setupCancel(cancel);
   const live = document.getElementById("live");
   if (live && live.dataset.poll) setupLive(live);
 });
