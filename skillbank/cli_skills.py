@@ -17,10 +17,9 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
 
 from skillbank.cli import Groups, add_client_options, add_output_options
-from skillbank.cli_trainings import add_remote_options
+from skillbank.cli_trainings import add_remote_options, check_skill_name, parse_config
 from skillbank.errors import ConfigError, SkillbankError
 
 EXIT_FAILED = 1
@@ -49,6 +48,7 @@ def register(groups: Groups) -> None:
         "--budget",
         dest="budget",
         type=int,
+        metavar="N",
         help="the budget: environment steps, updates (tabular_q) or iterations "
         "(value_iteration); default the config's",
     )
@@ -122,16 +122,6 @@ def register(groups: Groups) -> None:
     validate.set_defaults(func=cmd_validate)
 
 
-def _options(text: str) -> dict[str, Any]:
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"--config is not valid JSON: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError("--config must be a JSON object")
-    return data
-
-
 def _check_out(out: str) -> None:
     """Refuse now an output path that ``save_bundle`` would refuse after training."""
     path = Path(out)
@@ -142,19 +132,6 @@ def _check_out(out: str) -> None:
         raise ConfigError(f"-o {out}: a directory is there, not a .zip file")
     if path.suffix.lower() != ".zip" and path.exists() and not path.is_dir():
         raise ConfigError(f"-o {out}: a file is there; a bundle is a .zip file or a directory")
-
-
-def check_skill_name(name: str, option: str = "--name") -> None:
-    """Refuse a name a bundle manifest would refuse (:data:`NAME_PATTERN`)."""
-    import re
-
-    from skillbank.skills.bundle.manifest import NAME_PATTERN
-
-    if not re.match(NAME_PATTERN, name):
-        raise ConfigError(
-            f"{option} {name!r} is not a skill name: a letter, then letters, digits or _ "
-            "(64 characters at most), e.g. reach_b"
-        )
 
 
 def cmd_find(args: argparse.Namespace) -> int:
@@ -198,7 +175,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     from skillbank.skills.config import training_config
     from skillbank.skills.skill import build_fspa, to_bundle, train_skill
 
-    options = _options(args.config)
+    options = parse_config(args.config)
     if args.remote:
         if args.out:
             raise ConfigError("-o writes a local bundle; --remote registers the skill instead")

@@ -5,6 +5,9 @@
   end, then prints the version it registered (exit 1 if it failed or was cancelled);
   ``--no-wait`` prints the queued training and returns. Interrupting the wait leaves the
   training running on the server (``trainings cancel ID`` stops it).
+* ``compositions finetune ID --name N [--steps N] [--algorithm sac] [--config JSON]`` queues
+  and follows a training from a succeeded composition: a skill of the composition's own spec,
+  warm-started from it (:mod:`skillbank.compose.finetune`).
 * ``trainings list [--offset N] [--limit N]``, ``trainings show ID`` (its runs and curve) and
   ``trainings cancel ID``.
 """
@@ -12,6 +15,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from typing import Any
 
@@ -25,7 +29,7 @@ _RUN_COLUMNS = ["seed", "status", "steps", "success", "attempts", "node", "job"]
 
 
 def register(groups: Groups) -> None:
-    """Add ``trainings list|show|cancel``."""
+    """Add ``trainings list|show|cancel`` and ``compositions finetune``."""
     top = groups[""]
     trainings = top.add_parser("trainings", help="list, show and cancel trainings on the server")
     groups["trainings"] = sub = trainings.add_subparsers(
@@ -44,6 +48,8 @@ def register(groups: Groups) -> None:
     cancel.add_argument("training_id", help="the training's id (a UUID)")
     add_client_options(cancel)
     cancel.set_defaults(func=cmd_trainings_cancel)
+    if "compositions" in groups:  # the group of skillbank.cli_compose
+        _register_finetune(groups)
 
 
 def add_remote_options(parser: argparse.ArgumentParser) -> None:
@@ -53,19 +59,87 @@ def add_remote_options(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="train on the server (a job) and register the skill there, instead of writing -o",
     )
-    parser.add_argument("--version-label", help="with --remote: the new version's label")
-    parser.add_argument("--alias", help="with --remote: point this alias at the new version")
+    add_submit_options(parser, "with --remote: ")
+
+
+def add_submit_options(parser: argparse.ArgumentParser, when: str = "") -> None:
+    """The options of a training submitted to the server: label, alias, waiting, validation
+    (their help starts with ``when``, e.g. ``with --remote: ``)."""
+    parser.add_argument("--version-label", help=f"{when}the new version's label")
+    parser.add_argument("--alias", help=f"{when}point this alias at the new version")
     parser.add_argument(
-        "--no-wait", action="store_true", help="with --remote: print the queued training, return"
+        "--no-wait", action="store_true", help=f"{when}print the queued training and return"
     )
     parser.add_argument(
         "--no-validate",
         action="store_true",
-        help="with --remote: do not validate the new version (validated by default)",
+        help=f"{when}do not validate the new version (validated by default)",
     )
     parser.add_argument(
-        "--timeout", type=float, default=4 * 3600.0, help="with --remote: seconds to wait"
+        "--timeout", type=float, default=4 * 3600.0, help=f"{when}seconds to wait for it"
     )
+
+
+def _register_finetune(groups: Groups) -> None:
+    """``compositions finetune ID --name N --steps S``: a training from a composition."""
+    finetune = groups["compositions"].add_parser(
+        "finetune",
+        help="train a skill of a composition's own spec, warm-started from it (on the server)",
+        description="Queue a training on the server that fine-tunes a succeeded composition\n"
+        "into a skill of the composition's own spec (tabular_q on the grid, sac on robot\n"
+        "worlds), registers it as NAME and follows it to the end (unless --no-wait).",
+    )
+    finetune.add_argument("composition_id", help="the composition's id (a UUID)")
+    finetune.add_argument("--name", required=True, help="the skill the new version is stored as")
+    finetune.add_argument(
+        "--steps",
+        "--budget",
+        dest="budget",
+        type=int,
+        metavar="N",
+        help="the budget: updates (tabular_q) or environment steps (sac); default the config's",
+    )
+    finetune.add_argument(
+        "--algorithm", help="tabular_q or sac (default: by the composition's skills)"
+    )
+    finetune.add_argument("--config", default="{}", help="JSON object of training options")
+    finetune.add_argument("--seed", type=int, help="the run's seed (default the config's, 0)")
+    add_submit_options(finetune)
+    add_client_options(finetune)
+    finetune.set_defaults(func=cmd_compositions_finetune, world=None, spec=None)
+
+
+def cmd_compositions_finetune(args: argparse.Namespace) -> int:
+    """Queue the fine-tuning of a composition; follow it unless ``--no-wait``."""
+    from skillbank.cli_compose import check_composition_id
+
+    check_composition_id(args.composition_id)
+    check_skill_name(args.name)
+    return submit_remote(args, parse_config(args.config), from_composition=args.composition_id)
+
+
+def parse_config(text: str) -> dict[str, Any]:
+    """The ``--config`` JSON object of training options."""
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"--config is not valid JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError("--config must be a JSON object")
+    return data
+
+
+def check_skill_name(name: str, option: str = "--name") -> None:
+    """Refuse a name a bundle manifest would refuse (:data:`NAME_PATTERN`)."""
+    import re
+
+    from skillbank.skills.bundle.manifest import NAME_PATTERN
+
+    if not re.match(NAME_PATTERN, name):
+        raise ConfigError(
+            f"{option} {name!r} is not a skill name: a letter, then letters, digits or _ "
+            "(64 characters at most), e.g. reach_b"
+        )
 
 
 def check_training_id(value: str) -> None:
@@ -148,13 +222,17 @@ def follow(client: Any, training: Any, args: argparse.Namespace) -> Any:
         bar.close()
 
 
-def submit_remote(args: argparse.Namespace, options: dict[str, Any]) -> int:
-    """``train --remote``: queue the training, follow it unless ``--no-wait``."""
+def submit_remote(
+    args: argparse.Namespace, options: dict[str, Any], from_composition: str | None = None
+) -> int:
+    """``train --remote`` (and ``compositions finetune``): queue the training, follow it
+    unless ``--no-wait``."""
     with _client(args) as client:
         training = client.train(
             args.world,
             args.spec,
             args.name,
+            from_composition=from_composition,
             algorithm=args.algorithm,
             config=options or None,
             budget=args.budget,

@@ -97,3 +97,28 @@ def test_a_remote_training_queued_without_waiting_is_cancelled(
     bad = ["train", "grid", "F b", "--name", "x", "--remote", "--steps", "0", *conn]
     status, _, err = _run(capsys, *bad)
     assert status == 1 and "must lie in 1..1000000, got 0" in err and err.count("\n") == 1
+
+
+def test_a_composition_is_fine_tuned_from_the_command_line(
+    conn: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from skillbank.skills.bundle import save_bundle
+    from skillbank.skills.config import ValueIterationConfig
+    from skillbank.skills.skill import to_bundle, train_skill
+
+    for name, spec in (("phi1", "F r & F g"), ("phi2", "F b")):
+        skill = train_skill("grid", spec, ValueIterationConfig(tol=1e-6, eval_episodes=4))
+        save_bundle(to_bundle(skill, name), tmp_path / f"{name}.zip")
+        assert _run(capsys, "skill", "register", str(tmp_path / f"{name}.zip"), *conn)[0] == 0
+    status, out, err = _run(capsys, "compose", "phi1 & phi2", "--wait", "-q", *conn)
+    assert status == 0, err
+    composition = out.strip()
+    finetune = ["compositions", "finetune", composition, "--name", "both", "--steps", "20000"]
+    status, out, err = _run(capsys, *finetune, "--config", QUICK, "--no-validate", *conn)
+    assert status == 0, err
+    assert out.startswith("registered both@1 (training ") and "validation" not in out
+    training_id = out.split("(training ", 1)[1].split(")", 1)[0]
+    status, out, _ = _run(capsys, "trainings", "show", training_id, *conn)
+    assert f"from composition: {composition}" in out and "spec: (F r & F g) & (F b)" in out
+    status, _, err = _run(capsys, "compositions", "finetune", "nope", "--name", "x", *conn)
+    assert status == 1 and "'nope' is not a composition id" in err
