@@ -31,7 +31,7 @@ from typing import Any, cast
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
-from skillbank.errors import ConflictError, NotFoundError
+from skillbank.errors import ConfigError, ConflictError, NotFoundError
 from skillbank.registry.db import Database
 from skillbank.registry.jobs import JobInfo, JobStore, job_to_domain
 from skillbank.registry.models import AliasRow, JobRow, SkillRow, VersionRow, utcnow
@@ -290,7 +290,7 @@ class TrainingStore:
         before (:mod:`skillbank.api.submit_training`).
         """
         if not seeds:
-            raise ConflictError("a training needs at least one seed")
+            raise ConfigError("a training needs at least one seed", field="seeds")
         now = utcnow()
         training_id = str(uuid.uuid4())
         with self.db.session(write=True) as s:

@@ -4,8 +4,9 @@
   :mod:`skillbank.workers.ray_executor`; imports Ray only when used), :func:`make_executor`.
 * :func:`run_job` runs one claimed job (heartbeats, failure handling); :func:`recover_jobs`
   fails the jobs of workers that are gone.
-* Job kinds: ``composition`` (:mod:`skillbank.workers.composition_job`) and ``validation``
-  (:mod:`skillbank.workers.validation_job`); :class:`Handler` for others.
+* Job kinds: ``composition`` (:mod:`skillbank.workers.composition_job`), ``validation``
+  (:mod:`skillbank.workers.validation_job`) and ``training``
+  (:mod:`skillbank.workers.training_job`); :class:`Handler` for others.
 * :func:`submit_composition` / :func:`submit_validation`: what the API calls (enqueue only).
 """
 

@@ -28,7 +28,7 @@ class JobRead(Model):
     """A background job: its status, progress and, once finished, its result or error."""
 
     id: str
-    kind: str = Field(examples=["composition", "validation"])
+    kind: str = Field(examples=["composition", "validation", "training"])
     status: JobStatus
     progress: float = Field(ge=0.0, le=1.0)
     message: str
