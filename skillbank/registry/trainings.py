@@ -3,7 +3,8 @@
 A training is created with one run per seed, each run with its own ``training`` job, in one
 transaction: a queued training always has its jobs. The worker of a run writes its progress
 to the run (steps done, the latest evaluated success, the curve so far, at most
-:data:`MAX_CURVE_POINTS` points: older ones are thinned out as new ones come) and registers
+:data:`MAX_CURVE_POINTS` points: past them it is thinned to evenly spaced steps,
+:func:`append_curve`) and registers
 the skill it trained; the training is marked succeeded, with the new version, its alias and
 the validation of the version queued, inside the registering transaction
 (:meth:`TrainingStore.succeed_in`), so that a version made by a training is never stored
@@ -22,6 +23,7 @@ registration rolls back.
 
 from __future__ import annotations
 
+import bisect
 import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -50,7 +52,7 @@ __all__ = [
 ]
 
 TRAINING_JOB = "training"
-#: The most curve points a run keeps; beyond it every other older point is dropped.
+#: The most curve points a run keeps (see :func:`append_curve`).
 MAX_CURVE_POINTS = 256
 _FINAL = ("succeeded", "failed", "cancelled")
 _LIVE = ("queued", "running")
@@ -143,12 +145,23 @@ def _curve(points: Sequence[Sequence[Any]]) -> tuple[CurvePoint, ...]:
 def append_curve(
     curve: Sequence[Sequence[Any]], points: Sequence[Sequence[Any]], limit: int = MAX_CURVE_POINTS
 ) -> list[list[Any]]:
-    """``curve`` with ``points`` appended, at most ``limit`` points: while longer, every other
-    point but the newest is dropped (the first is kept), so the whole run stays drawn."""
+    """``curve`` with ``points`` appended, at most ``limit`` points: once longer, it is thinned
+    to half the bound, the points nearest to evenly spaced steps from its first to its newest
+    (both kept), so the whole run stays drawn at an even resolution."""
     out = [list(p) for p in (*curve, *points)]
-    while len(out) > max(limit, 2):
-        out = [*out[:-1:2], out[-1]]
-    return out
+    if len(out) <= max(limit, 2):
+        return out
+    keep = max(limit // 2, 2)
+    steps = [float(p[0]) for p in out]
+    first, last = steps[0], steps[-1]
+    chosen = []
+    for i in range(keep):
+        target = first + (last - first) * i / (keep - 1)
+        j = min(bisect.bisect_left(steps, target), len(out) - 1)
+        if j > 0 and target - steps[j - 1] <= steps[j] - target:
+            j -= 1
+        chosen.append(j)
+    return [out[j] for j in sorted(set(chosen))]
 
 
 def _run_to_domain(row: TrainingRunRow, job: JobRow) -> TrainingRunInfo:
@@ -354,11 +367,6 @@ class TrainingStore:
                 .limit(limit)
             ).scalars()
             return tuple(trainings_to_domain(s, list(rows))), int(count)
-
-    def count(self) -> int:
-        """How many trainings are stored."""
-        with self.db.session() as s:
-            return int(s.execute(sa.select(sa.func.count()).select_from(TrainingRow)).scalar_one())
 
     # -- the worker's side ----------------------------------------------------------------
 
