@@ -48,7 +48,7 @@ WORLDS = {
 }
 ARMS: dict[str, WarmStart] = {
     "finetune": WarmStart(),
-    "scratch": WarmStart(actor=False, critic=False, replay=False),
+    "scratch": WarmStart(actor=False, critic=False, replay=False, behaviour_steps=0),
     "actor": WarmStart(critic=False, replay=False),
     "actor+critic": WarmStart(replay=False),
     "actor+replay": WarmStart(critic=False),
@@ -92,7 +92,11 @@ def main() -> None:
     parser.add_argument("--out", help="write every figure here as JSON")
     parser.add_argument("--save-skill", help="write the fine-tuned skill's bundle here")
     parser.add_argument("--png", help="draw the curves into this PNG")
+    parser.add_argument("--redraw", help="draw --png from this JSON of an earlier run, run nothing")
     args = parser.parse_args()
+    if args.redraw:
+        _draw(json.loads(Path(args.redraw).read_text()), Path(args.png))
+        return
     torch.set_num_threads(args.threads)
     steps = sorted({int(s) for s in args.steps.split(",")})
     names = tuple(args.skills.split(",")) if args.skills else WORLDS[args.world]
@@ -172,12 +176,20 @@ def _draw(out: dict[str, Any], path: Path) -> None:
     z = out["zero_shot"]
     ax.axhline(z["success_rate"], color="grey", linestyle="--", label="zero-shot composition")
     for arm, data in out["arms"].items():
-        xs = [p["steps"] for p in data["points"]]
-        ys = [p["success_rate"] for p in data["points"]]
-        lo = [p["interval"][0] for p in data["points"]]
-        hi = [p["interval"][1] for p in data["points"]]
-        wall = data["points"][-1]["train_s"]
-        ax.plot(xs, ys, marker="o", label=f"{arm} ({wall / 60:.0f} min)")
+        report = data.get("report", {})
+        rounds = ("composition", "actor")
+        acted = sum(report.get(f"behaviour_{w}", {}).get("steps", 0) for w in rounds)
+        # a point inside the behaviour steps is the model after them: not drawn
+        points = [p for p in data["points"] if p["steps"] == 0 or p["steps"] >= acted]
+        xs = [p["steps"] for p in points]
+        ys = [p["success_rate"] for p in points]
+        lo = [p["interval"][0] for p in points]
+        hi = [p["interval"][1] for p in points]
+        wall = points[-1]["train_s"]
+        label = arm
+        if not report.get("actor_fit") and report.get("behaviour_composition"):
+            label = f"{arm} (the composition acting its first {acted:,} steps)"
+        ax.plot(xs, ys, marker="o", label=f"{label}, {wall / 60:.0f} min")
         ax.fill_between(xs, lo, hi, alpha=0.15)
     ax.set_xlabel("new environment steps")
     ax.set_ylabel(f"validated success ({z['episodes']} seeded episodes)")

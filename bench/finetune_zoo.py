@@ -144,6 +144,8 @@ def install(result: dict[str, Any]) -> None:
     shutil.copyfile(result["file"], target)
     data = target.read_bytes()
     bundle = load_bundle(target)
+    lineage = bundle.manifest.lineage
+    lineage_command = lineage.details.get("command") if lineage is not None else None
     for entry in doc["entries"]:
         if entry["name"] == result["name"]:
             history = entry.get("training", {}).get("history", [])
@@ -155,7 +157,10 @@ def install(result: dict[str, Any]) -> None:
                 "fine_tune": {
                     "kept_steps": result["kept_steps"],
                     "selection": result["selection"],
-                    "command": " ".join(sys.argv),
+                    "demo_validation": result["demo_validation"],
+                    "demo_validation_before": result["demo_validation_before"],
+                    # the command that fine-tuned it, as its lineage recorded it
+                    "command": lineage_command,
                 },
             }
             entry["validation"] = result["validation"]
@@ -176,7 +181,18 @@ def main() -> None:
     parser.add_argument("--warm", action="append", default=[], help="WarmStart option KEY=JSON")
     parser.add_argument("--out", type=Path, default=Path("bench/out/zoo_finetuned"))
     parser.add_argument("--install", action="store_true", help="into skillbank/zoo")
+    parser.add_argument(
+        "--install-from",
+        type=Path,
+        help="install the results of an earlier run (its results.json) and train nothing",
+    )
     args = parser.parse_args()
+    if args.install_from:
+        wanted = set(args.skills.split(","))
+        for result in json.loads(args.install_from.read_text()):
+            if result["name"] in wanted:
+                install(result)
+        return
     torch.set_num_threads(args.threads)
     results = [tune(name, args) for name in args.skills.split(",")]
     (args.out / "results.json").write_text(json.dumps(results, indent=1))
