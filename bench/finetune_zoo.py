@@ -31,6 +31,7 @@ from typing import Any
 
 import torch
 
+from skillbank.automata.language import fingerprint_of
 from skillbank.compose.finetune import WarmStart, finetune
 from skillbank.compose.package import skill_policy_bytes
 from skillbank.compose.query import parse_query
@@ -38,7 +39,7 @@ from skillbank.compose.service import CompositionOptions, Operand
 from skillbank.compose.validate import ValidationOptions, validate_policy
 from skillbank.skills.bundle import load_bundle, save_bundle
 from skillbank.skills.config import SACConfig
-from skillbank.skills.skill import TrainedSkill, to_bundle
+from skillbank.skills.skill import TrainedSkill, build_fspa, skill_from_bundle, to_bundle
 from skillbank.zoo import INDEX, ZOO_DIR
 
 SELECT_SEED, ZOO_SEED, DEMO_SEED = 200_000, 100_000, 0
@@ -137,10 +138,27 @@ def tune(name: str, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def _own_spec(path: Path, spec_text: str) -> None:
+    """Rewrite a bundle whose spec text is not the zoo's (``(F a)`` for ``F a``, as an earlier
+    spelling of a one-skill composition's spec had it) with the zoo's text and its automaton,
+    after checking that the two mean the same (equal language fingerprints)."""
+    skill = skill_from_bundle(load_bundle(path, replay_data=True))
+    if skill.spec == spec_text:
+        return
+    _, _, fspa = build_fspa(skill.world_id, spec_text)
+    if fingerprint_of(fspa) != fingerprint_of(skill.fspa):
+        raise SystemExit(f"{path}: {skill.spec!r} does not mean {spec_text!r}")
+    manifest = load_bundle(path).manifest
+    fixed = dataclasses.replace(skill, spec=spec_text, fspa=fspa)
+    save_bundle(to_bundle(fixed, manifest.name, manifest.version_label), path)
+
+
 def install(result: dict[str, Any]) -> None:
     """Copy the fine-tuned bundle into the zoo and update its index entry."""
     doc = json.loads(INDEX.read_text())
     target = ZOO_DIR / "skills" / f"{result['name']}.zip"
+    spec_text = next(e["spec"] for e in doc["entries"] if e["name"] == result["name"])
+    _own_spec(Path(result["file"]), spec_text)
     shutil.copyfile(result["file"], target)
     data = target.read_bytes()
     bundle = load_bundle(target)

@@ -157,7 +157,7 @@ def composition_spec(query: Query, specs: Mapping[str, str]) -> str:
             label = f"{node.name}@{node.selector}"
             if label not in specs:
                 raise ConfigError(f"no spec given for the operand {label}")
-            return f"({specs[label]})"
+            return specs[label] if top else f"({specs[label]})"
         joiner = " & " if isinstance(node, QueryAnd) else " | "
         inner = joiner.join(text(child, False) for child in node.operands)
         return inner if top else f"({inner})"

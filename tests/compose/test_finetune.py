@@ -17,7 +17,7 @@ from skillbank.sim.models import world_model
 from skillbank.skills.bundle import load_bundle
 from skillbank.skills.config import SACConfig, TabularQConfig
 from skillbank.skills.exact import augment, greedy_policy_of
-from skillbank.skills.skill import TrainedSkill, build_fspa, to_bundle
+from skillbank.skills.skill import TrainedSkill, build_fspa, skill_from_bundle, to_bundle
 
 GRID = "skillbank/GridWorld-v0"
 ZOO = Path(__file__).resolve().parents[2] / "skillbank" / "zoo" / "skills"
@@ -34,6 +34,7 @@ def test_the_spec_of_a_composition_combines_its_operands_specs() -> None:
     query = parse_query("a@1 & (b@2 | c@1)")
     specs = {"a@1": "F r", "b@2": "F g & F b", "c@1": "G !b"}
     assert composition_spec(query, specs) == "(F r) & ((F g & F b) | (G !b))"
+    assert composition_spec(parse_query("b@2"), specs) == "F g & F b"  # one skill: its own
     with pytest.raises(ConfigError, match="no spec given for the operand c@1"):
         composition_spec(query, {"a@1": "F r", "b@2": "F g"})
 
@@ -136,9 +137,11 @@ def test_a_robot_composition_fine_tunes_through_every_warm_start_part() -> None:
         assert report[f"behaviour_{who}"]["steps"] == 20
     assert report["actor_fit"]["action_mse_after"] < report["actor_fit"]["action_mse_before"]
     assert report["critic_fit"]["q_mse_after"] < report["critic_fit"]["q_mse_before"]
-    # every stored transition of both skills (10,000 each), from every non-terminal spec state
+    # every stored transition of both skills, from every non-terminal spec state
     n_sources = len(out.skill.fspa.non_terminal_states())
-    assert report["relabelled_transitions"] == 2 * 10_000 * n_sources
+    stored = sum(len(skill_from_bundle(op.bundle).replay) for op in operands)
+    assert stored > 0
+    assert report["relabelled_transitions"] == stored * n_sources
     assert out.skill.fspa.n_states == report["spec_states"]
     assert out.skill.actor is not None
     # the model was evaluated after the behaviour steps, every fifth of the budget and at the

@@ -98,7 +98,9 @@ def test_bench_options_are_sac_config_fields_with_its_defaults() -> None:
 
 def test_zoo_flags_give_the_zoo_configs() -> None:
     """``bench/train_zoo.sh``'s shared options, with each task's budget, parse to the config
-    stored in the zoo's bundle of that task: the zoo stays reproducible from its script."""
+    stored in the zoo's bundle of that task: the zoo stays reproducible from its script. A
+    bundle fine-tuned from itself (``bench/finetune_zoo.py``, its lineage says so and names the
+    command) holds that config with the fine-tuning's budget and seed."""
     script = (ROOT / "bench" / "train_zoo.sh").read_text()
     match = re.search(r"^common=\((.*?)\)", script, re.MULTILINE | re.DOTALL)
     assert match is not None
@@ -114,4 +116,9 @@ def test_zoo_flags_give_the_zoo_configs() -> None:
     for name, manifest in plates.items():
         stored = config_from_dict(manifest["config"])
         argv = [*common, "--budget", str(stored.budget)]
+        lineage = manifest.get("lineage")
+        if lineage is not None and lineage["method"] == "fine_tune":
+            assert "bench/finetune_zoo.py" in lineage["details"]["command"], name
+            assert [p["name"] for p in lineage["parents"]] == [name.removesuffix(".zip")]
+            argv = [*argv, "--seed", str(stored.seed)]
         assert config_from_args(SACConfig, parser.parse_args(argv)) == stored, name
