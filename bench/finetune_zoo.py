@@ -9,12 +9,13 @@ Each skill goes on training from itself (:func:`skillbank.compose.finetune.finet
 one-skill composition: its automaton is its spec's, so its critics, actor and replay are
 copied into the learner rather than fitted, and the actor is held near where it started while
 the critics learn; the zoo's own SAC settings and training aids). Every ``--every`` steps the
-skill is evaluated on ``--select-episodes`` episodes of seeds 200000 on, which neither the
-demo's validation (seeds 0-199) nor the zoo's (100000 on) uses; the best of those checkpoints
-(the first on ties; step 0 is the skill as it was) is kept, written to ``--out`` with its lineage
-(fine-tuned from itself), validated on the zoo's 200 seeds and the demo's 200, and, with
-``--install``, copied into ``skillbank/zoo/skills/`` with its index entry updated (the other
-entries stay as they are).
+run evaluates itself (the config's evaluation episodes, seeds 10000 on) and keeps its best model
+(the first on ties; the first evaluation is after the behaviour steps); each checkpoint is also
+validated on ``--select-episodes`` episodes of seeds 200000 on for the curve, seeds neither the
+demo's validation (0-199) nor the zoo's (100000 on) uses. The kept skill is written to ``--out``
+with its lineage (fine-tuned from itself), validated on the zoo's 200 seeds and the demo's 200,
+and, with ``--install``, copied into ``skillbank/zoo/skills/`` with its index entry updated (the
+other entries stay as they are).
 """
 
 from __future__ import annotations
@@ -79,17 +80,13 @@ def tune(name: str, args: argparse.Namespace) -> dict[str, Any]:
     )
     checkpoints = list(range(0, args.budget + 1, args.every))
     selection: list[dict[str, Any]] = []
-    best: tuple[float, int, TrainedSkill] | None = None
     began = time.perf_counter()
 
     def judge(steps: int, skill: TrainedSkill) -> None:
-        nonlocal best
         point = _validate(skill, args.select_episodes, SELECT_SEED)
         point.update(steps=steps, wall_s=time.perf_counter() - began)
         selection.append(point)
-        print(f"  {name} @ {steps:>6} steps: {_text(point)} (selection seeds)", flush=True)
-        if best is None or point["success_rate"] > best[0]:
-            best = (point["success_rate"], steps, skill)
+        print(f"  {name} @ {steps:>6} steps: {_text(point)} (curve seeds)", flush=True)
 
     query = parse_query(f"{name}@1")
     outcome = finetune(
@@ -100,16 +97,17 @@ def tune(name: str, args: argparse.Namespace) -> dict[str, Any]:
         warm=warm,
         checkpoints=checkpoints,
         on_checkpoint=judge,
+        select_every=args.every,
     )
-    assert best is not None
-    _, steps, skill = best
+    # the run's own best evaluated model (its record holds that evaluation)
+    skill, steps = outcome.skill, int(outcome.report["kept_steps"])
     lineage = {
         "method": "fine_tune",
         "parents": [{"name": name, "version": 1, "role": "itself", "bundle_sha256": ""}],
         "details": {
             "steps": steps,
             "budget": args.budget,
-            "selected_on": {"seed": SELECT_SEED, "episodes": args.select_episodes},
+            "selected_on": {"evaluations": outcome.report["selection"]},
             "command": " ".join(sys.argv),
             "own_networks": outcome.report["own_networks"],
         },
