@@ -55,7 +55,7 @@ from skillbank.registry.models import (
     VersionRow,
     utcnow,
 )
-from skillbank.registry.queries import aware
+from skillbank.registry.queries import aware, newest_first
 from skillbank.registry.store import Registry
 from skillbank.registry.work_models import CompositionArtifactRow, CompositionJobRow
 
@@ -685,14 +685,8 @@ class CompositionStore:
     def list(self, *, offset: int = 0, limit: int = 50) -> tuple[tuple[CompositionInfo, ...], int]:
         """Compositions, newest first, and their total count."""
         with self.db.session() as s:
-            count = s.execute(sa.select(sa.func.count()).select_from(CompositionRow)).scalar_one()
-            rows = s.execute(
-                sa.select(CompositionRow)
-                .order_by(CompositionRow.created_at.desc(), CompositionRow.id)
-                .offset(offset)
-                .limit(limit)
-            ).scalars()
-            return tuple(compositions_to_domain(s, list(rows))), int(count)
+            rows, count = newest_first(s, CompositionRow, offset, limit)
+            return tuple(compositions_to_domain(s, rows)), count
 
     # -- the worker's side ----------------------------------------------------------------
 

@@ -233,3 +233,13 @@ def filter_skills(
         .all()
     )
     return list(rows), int(count)
+
+
+def newest_first(s: Session, model: Any, offset: int, limit: int) -> tuple[list[Any], int]:
+    """A page of ``model``'s rows, newest first (then by id: a stable order), and how many
+    rows there are."""
+    count = s.execute(sa.select(sa.func.count()).select_from(model)).scalar_one()
+    rows = s.execute(
+        sa.select(model).order_by(model.created_at.desc(), model.id).offset(offset).limit(limit)
+    ).scalars()
+    return list(rows), int(count)

@@ -37,7 +37,7 @@ from skillbank.errors import ConfigError, ConflictError, NotFoundError
 from skillbank.registry.db import Database
 from skillbank.registry.jobs import JobInfo, JobStore, job_to_domain
 from skillbank.registry.models import AliasRow, JobRow, SkillRow, VersionRow, utcnow
-from skillbank.registry.queries import aware
+from skillbank.registry.queries import aware, newest_first
 from skillbank.registry.training_models import TRAINING_STATUSES, TrainingRow, TrainingRunRow
 from skillbank.registry.validations import ValidationStore
 
@@ -359,14 +359,8 @@ class TrainingStore:
     def list(self, *, offset: int = 0, limit: int = 50) -> tuple[tuple[TrainingInfo, ...], int]:
         """A page of trainings, newest first, and how many there are."""
         with self.db.session() as s:
-            count = s.execute(sa.select(sa.func.count()).select_from(TrainingRow)).scalar_one()
-            rows = s.execute(
-                sa.select(TrainingRow)
-                .order_by(TrainingRow.created_at.desc(), TrainingRow.id)
-                .offset(offset)
-                .limit(limit)
-            ).scalars()
-            return tuple(trainings_to_domain(s, list(rows))), int(count)
+            rows, count = newest_first(s, TrainingRow, offset, limit)
+            return tuple(trainings_to_domain(s, rows)), count
 
     # -- the worker's side ----------------------------------------------------------------
 

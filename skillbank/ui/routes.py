@@ -204,6 +204,22 @@ def compose_page(
     )
 
 
+def _list_page(
+    request: Request, kind: str, items: Any, count: int, offset: int, limit: int
+) -> HTMLResponse:
+    """A paged list page (``compositions``, ``trainings``): its template and its page links."""
+    return render_page(
+        request,
+        f"{kind}.html",
+        title=kind.capitalize(),
+        items=items,
+        count=count,
+        offset=offset,
+        limit=limit,
+        pages=views.page_links(count, offset, limit),
+    )
+
+
 @router.get("/compositions", response_class=HTMLResponse)
 def compositions_page(
     request: Request,
@@ -214,16 +230,7 @@ def compositions_page(
 ) -> HTMLResponse:
     """Compositions, newest first, paged as ``GET /api/v1/compositions``."""
     items, count = views.list_compositions(registry, offset, limit)
-    return render_page(
-        request,
-        "compositions.html",
-        title="Compositions",
-        items=items,
-        count=count,
-        offset=offset,
-        limit=limit,
-        pages=views.page_links(count, offset, limit),
-    )
+    return _list_page(request, "compositions", items, count, offset, limit)
 
 
 @router.get("/compositions/{composition_id}", response_class=HTMLResponse)
@@ -262,16 +269,7 @@ def trainings_page(
 ) -> HTMLResponse:
     """Trainings, newest first, paged as ``GET /api/v1/trainings``."""
     items, count = views.list_trainings(registry, offset, limit)
-    return render_page(
-        request,
-        "trainings.html",
-        title="Trainings",
-        items=items,
-        count=count,
-        offset=offset,
-        limit=limit,
-        pages=views.page_links(count, offset, limit),
-    )
+    return _list_page(request, "trainings", items, count, offset, limit)
 
 
 @router.get("/trainings/{training_id}", response_class=HTMLResponse)
