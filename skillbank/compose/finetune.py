@@ -834,13 +834,11 @@ def _relabel_into(
     """Write every component transition, read from every non-terminal spec state with the
     trainer's reward, into the learner's replay buffer; the rows written."""
     from skillbank.sim.relabel import transitions_from  # noqa: PLC0415
+    from skillbank.skills.sb3_buffer import put_rows  # noqa: PLC0415
 
     buf = model.replay_buffer
     sources = [int(q) for q in spec.non_terminal_states()]
-    codes = {
-        q: fenv.encode_state(np.zeros(fenv.signature.dim), q)[fenv.signature.dim :]
-        for q in range(spec.n_states)
-    }
+    codes = [fenv._facts(q)[0] for q in range(spec.n_states)]
     written = 0
     for skill in skills:
         replay = skill.replay
@@ -855,52 +853,14 @@ def _relabel_into(
             rows = min(m, buf.buffer_size - written)
             if rows <= 0:
                 return written
-            _write(
+            put_rows(
                 buf,
-                states[:rows],
-                [q] * rows,
-                nexts[:rows],
-                q2s[:rows],
+                (states[:rows], nexts[:rows]),
+                ([codes[q]] * rows, [codes[q2] for q2 in q2s[:rows]]),
                 scaled[:rows],
                 rewards[:rows],
                 ends[:rows],
-                codes,
+                [False] * rows,
             )
             written += rows
     return written
-
-
-def _write(
-    buf: Any,
-    states: NDArray[np.float64],
-    qs: Sequence[int],
-    nexts: NDArray[np.float64],
-    q2s: Sequence[int],
-    actions: NDArray[Any],
-    rewards: Sequence[float],
-    ends: Sequence[bool],
-    codes: Mapping[int, NDArray[Any]],
-) -> None:
-    """Rows into an SB3 replay buffer (one environment), as its ``add`` would store them."""
-    m = len(qs)
-    n = states.shape[1]
-    idx = (buf.pos + np.arange(m)) % buf.buffer_size
-    obs = np.empty((m, buf.observations.shape[-1]), dtype=np.float32)
-    obs[:, :n] = states
-    obs[:, n:] = [codes[int(q)] for q in qs]
-    nxt = np.empty_like(obs)
-    nxt[:, :n] = nexts
-    nxt[:, n:] = [codes[int(q)] for q in q2s]
-    observed = getattr(buf, "observed", None)
-    if observed is not None:  # relabelled rows are not the new skill's own experience
-        observed[idx] = False
-    buf.observations[idx, 0] = obs
-    buf.next_observations[idx, 0] = nxt
-    buf.actions[idx, 0] = actions.reshape(m, buf.action_dim)
-    buf.rewards[idx, 0] = np.asarray(rewards, dtype=np.float32)
-    buf.dones[idx, 0] = np.asarray(ends, dtype=bool)
-    if buf.handle_timeout_termination:
-        buf.timeouts[idx, 0] = False
-    if buf.pos + m >= buf.buffer_size:
-        buf.full = True
-    buf.pos = int((buf.pos + m) % buf.buffer_size)

@@ -32,6 +32,50 @@ def fspa_env_of(env: gym.Env[Any, Any]) -> Any:
     return inner
 
 
+def put_rows(
+    buf: ReplayBuffer,
+    states: tuple[NDArray[np.float64], NDArray[np.float64]],
+    codes: tuple[Sequence[NDArray[Any]], Sequence[NDArray[Any]]],
+    actions: NDArray[Any],
+    rewards: Sequence[float],
+    ends: Sequence[bool],
+    cuts: Sequence[bool],
+) -> None:
+    """Rows ``i`` into an SB3 replay buffer of one environment, in one block of its arrays
+    (wrapping around the ring as SB3's ``add`` does): the world states before and after
+    (``states``), the automaton codes before and after (``codes``), actions in the learner's
+    units, rewards, and whether each row ends (``ends``) or is cut by the time limit
+    (``cuts``). Rows written so are marked as not observed where the buffer keeps that mark
+    (:class:`CounterfactualReplayBuffer`): they are read off steps, not taken."""
+    before, after = states
+    m = len(rewards)
+    if m == 0:
+        return
+    n = before.shape[1]
+    idx = (buf.pos + np.arange(m)) % buf.buffer_size
+    obs = np.empty((m, buf.observations.shape[-1]), dtype=np.float32)
+    obs[:, :n] = before
+    obs[:, n:] = codes[0]
+    nxt = np.empty_like(obs)
+    nxt[:, :n] = after
+    nxt[:, n:] = codes[1]
+    end = np.asarray(ends, dtype=bool)
+    cut = np.asarray(cuts, dtype=bool)
+    observed = getattr(buf, "observed", None)
+    if observed is not None:
+        observed[idx] = False
+    buf.observations[idx, 0] = obs
+    buf.next_observations[idx, 0] = nxt
+    buf.actions[idx, 0] = actions.reshape(m, buf.action_dim)
+    buf.rewards[idx, 0] = np.asarray(rewards, dtype=np.float32)
+    buf.dones[idx, 0] = end | cut
+    if buf.handle_timeout_termination:
+        buf.timeouts[idx, 0] = cut & ~end
+    if buf.pos + m >= buf.buffer_size:
+        buf.full = True
+    buf.pos = int((buf.pos + m) % buf.buffer_size)
+
+
 class CounterfactualReplayBuffer(ReplayBuffer):
     """An SB3 replay buffer that stores each observed transition plus transitions read off it.
 
@@ -149,31 +193,9 @@ class CounterfactualReplayBuffer(ReplayBuffer):
     ) -> None:
         """Rows ``i`` as :meth:`_put` would write them one by one, in one block of the arrays
         (wrapping around the ring as SB3's ``add`` does)."""
-        m = len(qs)
-        if m == 0:
-            return
         env = self.fspa_env
-        n = states.shape[1]
-        idx = (self.pos + np.arange(m)) % self.buffer_size
-        obs = np.empty((m, self.observations.shape[-1]), dtype=np.float32)
-        obs[:, :n] = states
-        obs[:, n:] = [env._facts(int(q))[0] for q in qs]
-        nxt = np.empty_like(obs)
-        nxt[:, :n] = nexts
-        nxt[:, n:] = [env._facts(int(q))[0] for q in q2s]
-        end = np.asarray(ends, dtype=bool)
-        cut = np.asarray(cuts, dtype=bool)
-        self.observed[idx] = False
-        self.observations[idx, 0] = obs
-        self.next_observations[idx, 0] = nxt
-        self.actions[idx, 0] = actions.reshape(m, self.action_dim)
-        self.rewards[idx, 0] = np.asarray(rewards, dtype=np.float32)
-        self.dones[idx, 0] = end | cut
-        if self.handle_timeout_termination:
-            self.timeouts[idx, 0] = cut & ~end
-        if self.pos + m >= self.buffer_size:
-            self.full = True
-        self.pos = int((self.pos + m) % self.buffer_size)
+        codes = [env._facts(int(q))[0] for q in qs], [env._facts(int(q))[0] for q in q2s]
+        put_rows(self, (states, nexts), codes, actions, rewards, ends, cuts)
 
     def _add_counterfactuals(
         self,
