@@ -65,7 +65,7 @@ from skillbank.skills.record import (
     TrainingRecord,
     summarise_curve,
 )
-from skillbank.skills.skill import TrainedSkill, build_fspa, skill_from_bundle, world_spaces
+from skillbank.skills.skill import TrainedSkill, build_fspa, skill_from_bundle
 from skillbank.skills.world_record import record_of
 
 logger = logging.getLogger(__name__)
@@ -242,46 +242,49 @@ def finetune(
         "representatives": {str(q): p for q, p in reps.items()},
         "own_networks": own,
     }
-    obs_space, act_space, env = world_spaces(wid)
-    world = record_of(get_world(wid), getattr(env.unwrapped, "layout", None))
-    try:
-        if isinstance(config, TabularQConfig):
-            if critic.discrete is False:
-                raise ConfigError("tabular_q fine-tunes compositions of discrete skills")
+    found = get_world(wid)
+    world = record_of(found, found.layout)
+    # the components' spaces are the world's (they were admitted for it, and compose)
+    obs_space, act_space = dict(skills[0].observation_space), dict(skills[0].action_space)
+    if isinstance(config, TabularQConfig):
+        if critic.discrete is False:
+            raise ConfigError("tabular_q fine-tunes compositions of discrete skills")
+        env = found.make()
+        try:
             learned = _tabular(env, spec, critic, reps, config, warm, progress, report)
-        elif isinstance(config, SACConfig):
-            if critic.discrete:
-                raise ConfigError("sac fine-tunes compositions of continuous skills")
-            run = _SACRun(
-                wid,
-                spec,
-                skills,
-                critic,
-                prod,
-                (mapping, reps),
-                own,
-                options,
-                config,
-                warm,
-                report,
-            )
-            learned = _sac(
-                run,
-                progress,
-                show_progress_bar,
-                checkpoints,
-                on_checkpoint,
-                lambda parts: _assemble(
-                    parts, spec_text, wid, signature, spec, config, world, obs_space, act_space
-                ),
-                select_every,
-            )
-        else:
-            raise ConfigError(
-                f"fine-tuning trains tabular_q (exact-model worlds) or sac, not {config.algorithm}"
-            )
-    finally:
-        env.close()
+        finally:
+            env.close()
+    elif isinstance(config, SACConfig):
+        if critic.discrete:
+            raise ConfigError("sac fine-tunes compositions of continuous skills")
+        run = _SACRun(
+            wid,
+            spec,
+            skills,
+            critic,
+            prod,
+            (mapping, reps),
+            own,
+            options,
+            config,
+            warm,
+            report,
+        )
+        learned = _sac(
+            run,
+            progress,
+            show_progress_bar,
+            checkpoints,
+            on_checkpoint,
+            lambda parts: _assemble(
+                parts, spec_text, wid, signature, spec, config, world, obs_space, act_space
+            ),
+            select_every,
+        )
+    else:
+        raise ConfigError(
+            f"fine-tuning trains tabular_q (exact-model worlds) or sac, not {config.algorithm}"
+        )
     skill = _assemble(learned, spec_text, wid, signature, spec, config, world, obs_space, act_space)
     return FineTuneOutcome(skill, report)
 
