@@ -16,7 +16,7 @@ from typing import Any
 from skillbank.compose.query import parse_query
 from skillbank.compose.service import CompositionOptions, Operand, compose
 from skillbank.errors import ConfigError
-from skillbank.registry import Registry
+from skillbank.registry import Registry, SkillVersion
 from skillbank.registry.compositions import CompositionStore, OperandInfo
 from skillbank.registry.jobs import JobInfo
 from skillbank.registry.validations import ValidationStore
@@ -39,7 +39,13 @@ def load_operand_bundle(
     Admission checked it whole; whoever reads it later (actor extraction, a download) reads it
     against its hash.
     """
-    stored = registry.get_version(skill, version)
+    return load_version_bundle(registry, registry.get_version(skill, version), replay_data)
+
+
+def load_version_bundle(
+    registry: Registry, stored: SkillVersion, replay_data: bool = True
+) -> SkillBundle:
+    """:func:`load_operand_bundle` of a version already read."""
     return load_bundle(
         registry.bundle_files(stored), replay_data=replay_data, check_replay=replay_data
     )

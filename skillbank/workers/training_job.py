@@ -42,7 +42,7 @@ from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import TrainingConfig, config_from_dict
 from skillbank.skills.record import TrainingProgress
 from skillbank.skills.skill import TrainedSkill, to_bundle, train_skill
-from skillbank.workers.composition_job import load_operand_bundle
+from skillbank.workers.composition_job import load_version_bundle
 from skillbank.workers.handlers import Handler, JobAborted, JobContext, Result, json_safe
 
 logger = logging.getLogger(__name__)
@@ -181,7 +181,7 @@ def _finetune(
     operands = []
     for v in components:
         ctx.progress(0.0, f"loading {v.name}@{v.version}")
-        bundle = load_operand_bundle(ctx.registry, v.name, v.version, replay_data=True)
+        bundle = load_version_bundle(ctx.registry, v, replay_data=True)
         operands.append(Operand(v.name, v.version, bundle))
     config = run_config(training, run)
     outcome = finetune(
