@@ -121,22 +121,30 @@ def policy_bundle_bytes(
     gpi: GPIConfig | None = None,
     record: dict[str, Any] | None = None,
     observation_layout: dict[str, Any] | None = None,
+    temporal: dict[str, Any] | None = None,
+    temporal_fspa: FSPA | None = None,
 ) -> bytes:
     """The zip bytes of a composed-policy bundle: greedy (no ``actor``, no ``gpi``), an
     extracted ``actor``, or zero-shot ``gpi`` over the components' critics and actors.
 
     ``observation_layout`` (:meth:`skillbank.layout.ObservationLayout.to_json`) says how the
     world's own observation becomes the state vector; a policy takes the env's observation as
-    the env returns it. Without one, the observation is the state vector (a flat Box)."""
+    the env returns it. Without one, the observation is the state vector (a flat Box).
+
+    ``temporal`` (:meth:`skillbank.compose.temporal.TemporalPlan.runtime_doc`) makes the
+    policy follow the automaton ``temporal_fspa`` of its spec, its components read state by
+    state (:mod:`skillbank.runtime.temporal`)."""
     if actor is not None and gpi is not None:
         raise ArtifactError("a policy is an extracted actor or a zero-shot search, not both")
     signature = components[0].fspa.signature
     files: dict[str, bytes] = {}
     atoms: dict[str, Any] = {}
     described = []
-    for i, comp in enumerate(components):
-        for text, atom in zip(comp.fspa.atoms, comp.fspa.atom_formulas, strict=True):
+    followed = [c.fspa for c in components] + ([temporal_fspa] if temporal_fspa else [])
+    for fspa in followed:
+        for text, atom in zip(fspa.atoms, fspa.atom_formulas, strict=True):
             atoms[text] = formula_tree(atom, signature)
+    for i, comp in enumerate(components):
         critic_doc: dict[str, Any] | None = None
         entry: dict[str, Any] = {"skill": comp.skill, "version": comp.version}
         if actor is None:
@@ -178,6 +186,7 @@ def policy_bundle_bytes(
         "components": described,
         "policy": policy,
         "record": record or {},
+        **({} if temporal is None else {"temporal": temporal}),
         "files": {
             name: {"sha256": hashlib.sha256(data).hexdigest(), "size": len(data)}
             for name, data in sorted(files.items())

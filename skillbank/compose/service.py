@@ -84,6 +84,10 @@ class CompositionOptions:
     :param exact: on a world with a known model, report the exact optimality gap.
     :param accept_mismatched_rewards: compose skills whose reward parameters differ (the
         composed critic is then a heuristic; the record says so).
+    :param temporal: a TLTL spec: compose along its automaton, state by state
+        (:mod:`skillbank.compose.temporal`), instead of the query's product.
+    :param plan_rho, avoid_weight: the temporal plan's factor per option and the weight of
+        the critics of the trap's predicates.
     """
 
     method: str = "max"
@@ -99,9 +103,18 @@ class CompositionOptions:
     seed: int = 0
     exact: bool = True
     accept_mismatched_rewards: bool = False
+    temporal: str | None = None
+    plan_rho: float = 0.9
+    avoid_weight: float = 0.5
 
     def __post_init__(self) -> None:
         check_method(self.method)
+        if not (math.isfinite(self.plan_rho) and 0 < self.plan_rho <= 1):
+            raise ConfigError(f"plan_rho must lie in (0, 1], got {self.plan_rho}")
+        if not (math.isfinite(self.avoid_weight) and 0 <= self.avoid_weight <= 10):
+            raise ConfigError(f"avoid_weight must lie in [0, 10], got {self.avoid_weight}")
+        if self.temporal is not None and not 0 < len(self.temporal) <= 4096:
+            raise ConfigError("temporal must be a spec of 1 to 4096 characters")
         if not (math.isfinite(self.alpha) and self.alpha > 0):
             raise ConfigError(f"alpha must be a positive number, got {self.alpha}")
         if not 0 <= self.extraction_updates <= 10_000_000:
@@ -140,6 +153,9 @@ class CompositionOptions:
             "accept_mismatched_rewards": bool,
             "alpha": (int, float),
             "gpi_noise": (int, float),
+            "plan_rho": (int, float),
+            "avoid_weight": (int, float),
+            "temporal": (str, type(None)),
         }
         for key, value in data.items():
             want = types.get(key, int)
@@ -410,6 +426,10 @@ def compose(
     progress: ProgressFn | None = None,
 ) -> CompositionOutcome:
     """Run a composition; see the module docstring for the steps."""
+    if options.temporal is not None:
+        from skillbank.compose.temporal_service import compose_temporal  # noqa: PLC0415
+
+        return compose_temporal(operands, options, progress)
     say = progress or (lambda fraction, message: None)
     start = time.perf_counter()
     mismatches = check_compatible(operands, options.accept_mismatched_rewards)

@@ -38,6 +38,7 @@ from skillbank.runtime.combine import combine_values
 from skillbank.runtime.gpi import GPIConfig, gpi_actions, noise_table
 from skillbank.runtime.predicates import evaluate_truth
 from skillbank.runtime.shaping import TabulatedPotential
+from skillbank.runtime.temporal import TemporalChoice
 from skillbank.runtime.tensors import read_safetensors
 from skillbank.skills.actors import Actor, actor_from_arrays
 from skillbank.skills.critics import Critic, critic_from_arrays
@@ -166,10 +167,18 @@ class ComposedPolicy:
                 "label function: pass it, load_policy(path, labels=function)"
             )
         self.labels = labels
-        missing = {a for t in tables for a in t.atoms} - set(self.atom_trees)
+        # a temporal policy follows its spec's own automaton, its components read per state
+        self.temporal = (
+            None
+            if "temporal" not in manifest
+            else TemporalChoice(manifest["temporal"], len(tables))
+        )
+        followed = tables if self.temporal is None else [self.temporal.table]
+        missing = {a for t in followed for a in t.atoms} - set(self.atom_trees)
         if missing:
             raise ArtifactError(f"policy manifest has no predicate tree for {sorted(missing)}")
-        self.tracker = ProductTracker(tables, manifest.get("acceptance"))
+        acceptance = 0 if self.temporal is not None else manifest.get("acceptance")
+        self.tracker = ProductTracker(followed, acceptance)
         self.critics: list[Critic] = []
         self.potentials: list[TabulatedPotential | None] = []
         self.actor: Actor | None = None
@@ -287,6 +296,8 @@ class ComposedPolicy:
     # -- acting ---------------------------------------------------------------------------
     def _relevant(self, qs: NDArray[np.int64]) -> NDArray[np.bool_]:
         """``(k, n)``: the components still relevant at each row's product state."""
+        if self.temporal is not None:
+            return self.temporal.relevant(qs[:, 0])
         mask = np.zeros((len(self.tracker.components), len(qs)), dtype=bool)
         for row, q in enumerate(qs.tolist()):
             mask[list(self.tracker.status(q).relevant), row] = True
@@ -306,10 +317,29 @@ class ComposedPolicy:
         """Composed ``Q(s, ., q)`` for component states ``qs (n, k)``: ``(n, n_actions)`` for
         discrete critics, ``(n,)`` for continuous ones at ``actions (n, A)``."""
         states = self._states(obs)
+        if self.temporal is not None:
+            return self._temporal_q(states, qs[:, 0], actions)
         values = np.stack(
             [self._component_q(i, states, qs[:, i], actions) for i in range(len(self.critics))]
         )
         return combine_values(values, self._relevant(qs), self.method, self.alpha)
+
+    def _temporal_q(
+        self, states: NDArray[np.float64], spec_qs: NDArray[np.int64], actions: Any = None
+    ) -> NDArray[np.float64]:
+        """The temporal composition's value at spec states ``spec_qs`` (module
+        :mod:`skillbank.runtime.temporal`)."""
+        choice = self.temporal
+        if choice is None:
+            raise ArtifactError("this policy is not a temporal composition")
+
+        def component(i: int, rows: NDArray[np.int64], cq: NDArray[np.int64]) -> Any:
+            chosen = None if actions is None else np.asarray(actions)[rows]
+            return self._component_q(i, states[rows], cq, chosen)
+
+        n = len(states)
+        shape = (n,) if actions is not None else (n, int(self.manifest["action_space"]["n"]))
+        return choice.values(component, spec_qs, shape)
 
     def gpi_act(self, obs: Any, qs: NDArray[np.int64]) -> NDArray[np.float64]:
         """The zero-shot action at component states ``qs (n, k)`` (gpi policies)."""
@@ -317,12 +347,15 @@ class ComposedPolicy:
             raise ArtifactError("this policy is not a zero-shot (gpi) policy")
         states = self._states(obs)
         k = len(self.actors)
+        cqs = qs if self.temporal is None else self.temporal.component_states(qs[:, 0])
         proposals = np.stack(
-            [self.actors[i].act(states.astype(np.float32), qs[:, i]) for i in range(k)], axis=1
+            [self.actors[i].act(states.astype(np.float32), cqs[:, i]) for i in range(k)], axis=1
         ).astype(np.float64)
         relevant = self._relevant(qs)
 
         def score(rows: NDArray[np.int64], actions: NDArray[np.float64]) -> NDArray[np.float64]:
+            if self.temporal is not None:
+                return self._temporal_q(states[rows], qs[rows, 0], actions)
             values = np.stack(
                 [self._component_q(i, states[rows], qs[rows, i], actions) for i in range(k)]
             )
