@@ -65,9 +65,7 @@ def option_keys_help() -> str:
     )
 
 
-def register(groups: Groups) -> None:
-    """Add ``compose``, ``compositions``, ``policy download`` and ``worker``."""
-    top = groups[""]
+def _register_compose(top: Any) -> None:
     compose = top.add_parser("compose", help="compose stored skills into a policy (a job)")
     compose.add_argument(
         "formula",
@@ -80,6 +78,17 @@ def register(groups: Groups) -> None:
         "stored skills whose composition has exactly its language",
     )
     compose.add_argument("--world", help="the world --spec is over (an id, or grid, plates, ...)")
+    compose.add_argument(
+        "--temporal",
+        action="store_true",
+        help="with --spec: when no Boolean combination of stored skills has its language, "
+        "compose along the spec's own automaton (exact states and options)",
+    )
+    compose.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="with --spec: print the plan (which stored skills serve which states) and stop",
+    )
     compose.add_argument(
         "--method",
         choices=METHODS,
@@ -112,6 +121,12 @@ def register(groups: Groups) -> None:
     )
     add_client_options(compose)
     compose.set_defaults(func=cmd_compose)
+
+
+def register(groups: Groups) -> None:
+    """Add ``compose``, ``compositions``, ``policy download`` and ``worker``."""
+    top = groups[""]
+    _register_compose(top)
 
     compositions = top.add_parser("compositions", help="list and show compositions")
     groups["compositions"] = comp_sub = compositions.add_subparsers(
@@ -330,7 +345,13 @@ def cmd_compose(args: argparse.Namespace) -> int:
         raise ConfigError("give a FORMULA over skill names, or --spec (with --world)")
     if (args.spec is None) != (args.world is None):
         raise ConfigError("--spec and --world go together")
+    if args.spec is None and (args.temporal or args.dry_run):
+        raise ConfigError("--temporal and --dry-run go with --spec")
     with _client(args) as client:
+        if args.dry_run:
+            planned = client.plan(args.spec, args.world, temporal=args.temporal)
+            _print_plan(args, planned.plan)
+            return 0
         submitted = client.compose(
             args.formula,
             method=args.method,
@@ -339,6 +360,7 @@ def cmd_compose(args: argparse.Namespace) -> int:
             validate=True if args.validate else None,
             spec=args.spec,
             world=args.world,
+            temporal=args.temporal,
         )
         if submitted.composition.by_spec is not None and not args.quiet and not args.json:
             _tell_choice(submitted.composition.by_spec)
@@ -363,8 +385,35 @@ def _finish(client: Any, args: argparse.Namespace, submitted: Any) -> int:
     return 0
 
 
+def _print_plan(args: argparse.Namespace, plan: dict[str, Any]) -> None:
+    """A dry run's plan: JSON with ``--json``, else the query and, for a temporal plan, one
+    line per state of the spec's automaton."""
+    if args.json:
+        print(json.dumps(plan, indent=2, sort_keys=True))
+        return
+    print(f"{plan['spec']!r} over {plan['world']}: {plan['query']} ({plan.get('mode', 'boolean')})")
+    for state in plan.get("states", ()):
+        served = "; ".join(
+            f"{t['kind']} {'/'.join(t['skills'])}"
+            + (f" -> {t['target']}" if t["kind"] != "exact" else "")
+            for t in state["terms"]
+        )
+        print(
+            f"  state {state['state']}: {state['kind']:8s} {served or '-'}  ({state['guarantee']})"
+        )
+
+
 def _tell_choice(chosen: Any) -> None:
     """Say which stored skills a composition by specification chose, and the proof's size."""
+    if chosen.get("mode") == "temporal":
+        counts = chosen["counts"]
+        print(
+            f"{chosen['spec']!r} over {chosen['world']}: along its automaton with "
+            f"{chosen['query']} ({counts['exact']} exact states, {counts['option']} option "
+            "states: validated only)",
+            file=sys.stderr,
+        )
+        return
     proof = chosen["proof"]
     print(
         f"{chosen['spec']!r} over {chosen['world']}: {chosen['query']} (same language, "

@@ -23,6 +23,7 @@ import httpx
 from skillbank import errors
 from skillbank.api.schemas import (
     CompositionPage,
+    CompositionPlanRead,
     CompositionRead,
     CompositionSubmitted,
     HealthRead,
@@ -286,14 +287,18 @@ class Client:
         validate: bool | Mapping[str, Any] | None = None,
         spec: str | None = None,
         world: str | None = None,
+        temporal: bool = False,
     ) -> CompositionSubmitted:
         """POST /compositions: the composition, and its job when one was queued.
 
         Give ``formula`` (skills by name), or ``spec`` and ``world`` (the stored skills whose
-        product has the spec's language are found by the server)."""
+        product has the spec's language are found by the server; with ``temporal``, composed
+        along the spec's automaton when no Boolean combination exists)."""
         body: dict[str, Any] = (
             {"formula": formula} if spec is None else {"spec": spec, "world": world}
         )
+        if temporal:
+            body["temporal"] = True
         if method is not None:
             body["method"] = method
         if extraction is not None:
@@ -304,6 +309,13 @@ class Client:
             body["validate"] = True if validate is True else dict(validate)
         response = self._request("POST", "/compositions", json=body)
         return CompositionSubmitted.model_validate(response.json())
+
+    def plan(self, spec: str, world: str, *, temporal: bool = False) -> CompositionPlanRead:
+        """POST /compositions as a dry run: which stored skills would serve ``spec`` (and, with
+        ``temporal``, which states of its automaton are exact and which options)."""
+        body = {"spec": spec, "world": world, "temporal": temporal, "dry_run": True}
+        response = self._request("POST", "/compositions", json=body)
+        return CompositionPlanRead.model_validate(response.json())
 
     def recompose(
         self, composition_id: str, *, validate: bool | Mapping[str, Any] | None = None

@@ -30,11 +30,12 @@ from skillbank.compose.service import (
     check_compatible,
     resolve_query,
 )
+from skillbank.compose.temporal import TemporalPlan
 from skillbank.compose.validate import ValidationOptions
 from skillbank.errors import ConfigError, ConflictError, IncompatibleSkillsError, WorkLimitError
 from skillbank.registry import Registry, SkillVersion
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
-from skillbank.registry.spec_catalog import plan_by_spec
+from skillbank.registry.spec_catalog import plan_spec
 from skillbank.registry.validations import ValidationInfo, ValidationStore
 from skillbank.skills.bundle import MANIFEST_FILE, SkillBundle, parse_manifest
 
@@ -217,19 +218,35 @@ def submit_composition_by_spec(
     options: Mapping[str, Any] | None = None,
     validate: Mapping[str, Any] | None = None,
     created_by: str | None = None,
-) -> tuple[Submission, SpecPlan]:
+    temporal: bool = False,
+    dry_run: bool = False,
+) -> tuple[Submission | None, SpecPlan | TemporalPlan]:
     """Queue the composition of the stored skills of ``world`` whose product has exactly the
     language of ``spec`` (:func:`skillbank.registry.spec_catalog.plan_by_spec`); from the chosen
     query on, exactly :func:`submit_composition`. The composition records the spec, the
-    query and the proof (``by_spec``)."""
-    _options(options, method=method, extraction=extraction)  # bad options before any search
-    plan = plan_by_spec(registry, spec, world)
+    query and the proof (``by_spec``).
+
+    With ``temporal``, a spec no Boolean combination serves is composed along its own
+    automaton (:func:`skillbank.registry.spec_catalog.plan_spec`): the plan's stored
+    versions are the composition's operands and the spec is its ``temporal`` option. With
+    ``dry_run`` nothing is stored or queued: the plan alone comes back (no submission)."""
+    opts = _options(options, method=method, extraction=extraction)  # before any search
+    if opts.temporal is not None:
+        raise ConfigError("the option temporal is set from the spec; give temporal: true")
+    plan = plan_spec(registry, spec, world, temporal=temporal)
+    if dry_run:
+        return None, plan
+    extra: dict[str, Any] = {}
+    if isinstance(plan, TemporalPlan):
+        extra = {"temporal": plan.spec}
+        if opts.extraction == "actor":
+            raise ConfigError("a temporal composition extracts by gpi only (not actor)")
     submission = submit_composition(
         registry,
-        str(plan.query),
+        plan.query_text() if isinstance(plan, TemporalPlan) else str(plan.query),
         method=method,
         extraction=extraction,
-        options=options,
+        options={**dict(options or {}), **extra},
         validate=validate,
         created_by=created_by,
         by_spec=plan.to_dict(),

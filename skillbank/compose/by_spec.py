@@ -352,6 +352,7 @@ def _not_covered(planner: _Planner, root: SpecNode) -> SpecNotCoveredError:
         missing.append(
             {
                 "formula": str(node.formula),
+                "kind": "subformula",
                 "implies_it": [{"skill": c.label, "spec": c.spec} for c in implies],
                 "implied_by_it": [{"skill": c.label, "spec": c.spec} for c in implied],
             }
@@ -361,6 +362,7 @@ def _not_covered(planner: _Planner, root: SpecNode) -> SpecNotCoveredError:
         f"no combination of stored skills has the language of {root.formula}: no skill for "
         f"{names} (train one; `uncovered` lists the closest stored specs)",
         spec=str(root.formula),
+        mode="boolean",
         uncovered=missing,
     )
 

@@ -14,7 +14,9 @@ can be walked with stored skills, state by state (theory sec. 9):
   ``q``, ``g`` the guard taken: reaching ``g`` while never leaving ``q`` another way, the exact
   one-step task), else one for ``F c`` per DNF clause ``c`` of ``g`` (its actionable positive
   literals), else, for a conjunctive clause, the ``F p`` skills of its parts combined by
-  ``min`` (a declared heuristic: ``F a & F b`` never makes both hold at once). The stored
+  ``min`` (a declared heuristic: ``F a & F b`` never makes both hold at once; used only at a
+  state that no other option serves, since parts that never hold together draw the agent to
+  a point between them). The stored
   ``F t`` skills of the positive literals of the guard to the trap are kept as critics to
   stay away from.
 * **The plan.** Value iteration over the automaton's states with a factor ``rho`` per option
@@ -326,7 +328,7 @@ class _Planner:
     def option_formulas(self, q: int, edges: _Edges) -> list[ast.Formula]:
         atoms = self.fspa.atom_formulas
         stay = _dnf_formula(edges.stay, atoms)
-        out: list[ast.Formula] = []
+        out: list[ast.Formula] = [ast.Until(stay, self.exits(edges))]
         for clauses in edges.out.values():
             out.append(ast.Until(stay, _dnf_formula(clauses, atoms)))
             for clause in clauses:
@@ -337,6 +339,11 @@ class _Planner:
         for clause in edges.trap:
             out.extend(ast.Eventually(atoms[i]) for i in self.positives(clause))
         return out
+
+    def exits(self, edges: _Edges) -> ast.Formula:
+        """The guard of leaving a state other than to the trap."""
+        clauses = [c for dst in sorted(edges.out) for c in edges.out[dst]]
+        return _dnf_formula(clauses, self.fspa.atom_formulas)
 
     def positives(self, clause: Clause) -> list[int]:
         return [i for i, pos in clause if pos and self.fspa.actionable[i]]
@@ -356,6 +363,15 @@ class _Planner:
         if self.fspa.is_accepting(q) and avoid:
             # the episode may end here: staying away from the trap is worth acting for
             terms.append(Term("stay", (), 1.0, q, "", tuple(avoid), self.avoid_weight))
+        # leaving q by any exit but the trap, as one stored task: it serves every exit (at
+        # the weight of the worst), and the heuristic reach options are then not needed
+        leave = self.lookup.get(ast.Until(stay, self.exits(edges)))
+        worst = min((values[d] for d in edges.out), default=0.0)
+        if leave is not None and worst > 0 and len(edges.out) > 1:
+            best = max(edges.out, key=lambda d: values[d])
+            serve = ((self.component(leave), self.stored_fspa(leave).initial),)
+            terms.append(Term("until", serve, self.rho * worst, best, str(self.exits(edges))))
+            return terms
         for dst, clauses in sorted(edges.out.items()):
             weight = self.rho * values[dst]
             if weight <= 0:
@@ -370,7 +386,10 @@ class _Planner:
                 term = self.reach(clause, weight, dst, tuple(avoid))
                 if term is not None:
                     terms.append(term)
-        return terms
+        # the min of parts' critics is a heuristic of last resort: where the parts can never
+        # hold together (disjoint regions) it draws the agent to a point between them
+        sound = [t for t in terms if t.kind != "parts"]
+        return sound if any(t.kind != "stay" for t in sound) else terms
 
     def reach(
         self, clause: Clause, weight: float, dst: int, avoid: tuple[tuple[int, int], ...]
@@ -541,22 +560,30 @@ def _compact(
 
 
 def _not_covered(plan: TemporalPlan, planner: _Planner, edges: dict[int, _Edges]) -> Exception:
-    """The pieces no stored skill serves: per unserved state, each guard out of it."""
+    """The pieces no stored skill serves: per unserved state, the ``F`` of each guard out of
+    it, fewest predicates first, leaving out a piece whose predicates include a listed one's
+    (once that one is trained, the parts' heuristic serves the larger guard)."""
     fspa = plan.fspa
     atoms = fspa.atom_formulas
-    missing: list[dict[str, Any]] = []
-    seen: set[str] = set()
+    wanted: dict[frozenset[int], tuple[int, int]] = {}
     for s in plan.states:
         if s.kind not in ("unserved", "option") or s.plan_value > 0:
             continue
         for dst, clauses in sorted(edges[s.state].out.items()):
             for clause in clauses:
-                pos = planner.positives(clause)
-                piece = ast.Eventually(_conj([atoms[i] for i in pos])) if pos else None
-                if piece is None or str(piece) in seen:
-                    continue
-                seen.add(str(piece))
-                missing.append(_missing_piece(planner, piece, s.state, dst))
+                pos = frozenset(planner.positives(clause))
+                if pos:
+                    wanted.setdefault(pos, (s.state, dst))
+    chosen: list[frozenset[int]] = []
+    for pos in sorted(wanted, key=lambda p: (len(p), sorted(p))):
+        if not any(c <= pos for c in chosen):
+            chosen.append(pos)
+    missing = [
+        _missing_piece(
+            planner, ast.Eventually(_conj([atoms[i] for i in sorted(pos)])), *wanted[pos]
+        )
+        for pos in chosen
+    ]
     names = "; ".join(m["formula"] for m in missing) or "a guard the agent can make true"
     return SpecNotCoveredError(
         f"no stored skills serve {plan.canonical_spec} along its automaton: no skill for "

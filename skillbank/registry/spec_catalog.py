@@ -12,6 +12,8 @@ from sqlalchemy.orm import Session
 from skillbank.automata.fspa import FSPA
 from skillbank.automata.language import Language
 from skillbank.compose.by_spec import Candidate, SpecPlan, plan_composition
+from skillbank.compose.temporal import TemporalPlan, plan_temporal
+from skillbank.errors import SpecNotCoveredError
 from skillbank.registry.meaning import (
     COLUMNS,
     related_versions,
@@ -100,3 +102,29 @@ def plan_by_spec(registry: Registry, spec: str, world: str) -> SpecPlan:
         formula = parse(spec, signature)
         catalog = RegistryCatalog(registry, world_id)
         return plan_composition(formula, signature, world_id, catalog, text=spec)
+
+
+def plan_spec(
+    registry: Registry, spec: str, world: str, temporal: bool = False
+) -> SpecPlan | TemporalPlan:
+    """:func:`plan_by_spec`; when no Boolean combination exists and ``temporal`` allows it,
+    the plan along the spec's own automaton (:func:`skillbank.compose.temporal.
+    plan_temporal`), within the same work limits."""
+    try:
+        return plan_by_spec(registry, spec, world)
+    except SpecNotCoveredError as boolean:
+        if not temporal:
+            raise
+        world_id, signature = world_of_spec(world, spec)
+        with search_budget(registry.limits, "composing along the spec's automaton"):
+            formula = parse(spec, signature)
+            catalog = RegistryCatalog(registry, world_id)
+            try:
+                return plan_temporal(formula, signature, world_id, catalog, text=spec)
+            except SpecNotCoveredError as along:
+                raise SpecNotCoveredError(
+                    f"{boolean.message}; along its automaton: {along.message}",
+                    spec=spec,
+                    mode="temporal",
+                    uncovered=[*boolean.details["uncovered"], *along.details["uncovered"]],
+                ) from None

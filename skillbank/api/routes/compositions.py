@@ -32,6 +32,7 @@ from skillbank.api.schemas import (
     ID_PATTERN,
     CompositionCreate,
     CompositionPage,
+    CompositionPlanRead,
     CompositionRead,
     CompositionSubmitted,
     JobRead,
@@ -71,9 +72,12 @@ def composition_read(
 @router.post(
     "/compositions",
     status_code=202,
-    response_model=CompositionSubmitted,
+    response_model=CompositionSubmitted | CompositionPlanRead,
     responses={
-        200: {"model": CompositionSubmitted, "description": "The same composition exists"},
+        200: {
+            "model": CompositionSubmitted | CompositionPlanRead,
+            "description": "The same composition exists, or the plan of a dry run",
+        },
         **error_responses(401, 403, 404, 409, 422),
     },
 )
@@ -83,10 +87,11 @@ def create_composition(
     response: Response,
     registry: RegistryDep,
     token: WriteAccess,
-) -> CompositionSubmitted:
+) -> CompositionSubmitted | CompositionPlanRead:
     """Queue the composition of stored skills named by ``formula``, or of those found for
     ``spec`` over ``world`` (422 naming each part of the spec no stored skill serves, with the
-    closest stored specs); nothing runs here."""
+    closest stored specs; with ``temporal``, composed along the spec's automaton when no
+    Boolean combination exists; with ``dry_run``, the plan alone); nothing runs here."""
     # imported on first use: checking options imports torch, which the server starts without
     from skillbank.api.submit import (  # noqa: PLC0415
         submit_composition,
@@ -95,7 +100,7 @@ def create_composition(
 
     validate = {} if body.validate_ is True else body.validate_ or None
     if body.spec is not None and body.world is not None:
-        submission, _ = submit_composition_by_spec(
+        found, plan = submit_composition_by_spec(
             registry,
             body.spec,
             body.world,
@@ -104,7 +109,14 @@ def create_composition(
             options=body.options,
             validate=validate,
             created_by=principal(token),
+            temporal=body.temporal,
+            dry_run=body.dry_run,
         )
+        if found is None:
+            response.status_code = 200
+            doc = plan.to_dict()
+            return CompositionPlanRead(mode=str(doc.get("mode", "boolean")), plan=doc)
+        submission = found
     else:
         submission = submit_composition(
             registry,

@@ -49,6 +49,7 @@ from skillbank.api.schemas.training import (
 from skillbank.api.schemas.work import (
     CompositionCreate,
     CompositionPage,
+    CompositionPlanRead,
     CompositionRead,
     CompositionSubmitted,
     JobPage,
@@ -74,6 +75,7 @@ __all__ = [
     "ArtifactRead",
     "CompositionCreate",
     "CompositionPage",
+    "CompositionPlanRead",
     "CompositionRead",
     "CompositionSubmitted",
     "CurvePointRead",

@@ -156,6 +156,17 @@ class CompositionCreate(Model):
         description="Validate the policy once composed: `true`, or validation options "
         "(episodes, seed, threshold, sprt, ...)",
     )
+    temporal: bool = Field(
+        default=False,
+        description="With `spec`: when no Boolean combination of stored skills has its "
+        "language, compose along the spec's own automaton (exact reuse of stored states "
+        "where their residual languages agree, options elsewhere)",
+    )
+    dry_run: bool = Field(
+        default=False,
+        description="With `spec`: return the plan (which stored skills serve which states, "
+        "exact or option) without storing or composing anything",
+    )
 
     @model_validator(mode="after")
     def _formula_or_spec(self) -> CompositionCreate:
@@ -163,7 +174,21 @@ class CompositionCreate(Model):
             raise ValueError("give exactly one of formula and spec")
         if (self.spec is None) != (self.world is None):
             raise ValueError("spec and world go together")
+        if self.spec is None and (self.temporal or self.dry_run):
+            raise ValueError("temporal and dry_run go with spec")
         return self
+
+
+class CompositionPlanRead(Model):
+    """A dry run of ``POST /compositions`` by spec: the plan, nothing stored or queued."""
+
+    dry_run: bool = Field(default=True, description="Always true: nothing was composed")
+    mode: str = Field(description="`boolean` (a product of stored skills) or `temporal`")
+    plan: dict[str, Any] = Field(
+        description="Boolean: the query, its skills and the proof; temporal: every state of "
+        "the spec's automaton with its kind (exact, option, final, trap, unserved), the stored "
+        "skills serving it and the guarantee it has"
+    )
 
 
 class OperandRead(Model):

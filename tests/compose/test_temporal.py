@@ -1,0 +1,200 @@
+"""Temporal composition: specs served along their own automata, checked on the exact model."""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Sequence
+from typing import Any, Literal
+
+import numpy as np
+import pytest
+
+from skillbank import budget
+from skillbank.automata import FSPA, to_fspa
+from skillbank.automata.language import canonical, fingerprint, includes, language_of
+from skillbank.automata.residual import residual_fingerprints
+from skillbank.compose.by_spec import Candidate
+from skillbank.compose.query import parse_query
+from skillbank.compose.service import CompositionOptions, Operand, compose
+from skillbank.compose.temporal import plan_temporal
+from skillbank.errors import ConfigError, SpecNotCoveredError, UnknownPredicateError, WorkLimitError
+from skillbank.runtime import load_policy
+from skillbank.sim.models import world_model
+from skillbank.sim.signatures import grid_signature
+from skillbank.skills.config import ValueIterationConfig
+from skillbank.skills.exact import augment, success_values
+from skillbank.skills.skill import TrainedSkill, to_bundle, train_skill
+from skillbank.spec import parse
+
+GRID = "skillbank/GridWorld-v0"
+SIG = grid_signature()
+
+
+class ResidualCatalog:
+    """Stored specs as (name, version, spec), with every state's residual fingerprint."""
+
+    def __init__(self, skills: Sequence[tuple[str, int, str]]) -> None:
+        self.items: list[tuple[Candidate, FSPA, tuple[str, ...]]] = []
+        for i, (name, version, spec) in enumerate(skills, start=1):
+            fspa = to_fspa(parse(spec, SIG), SIG)
+            lang = language_of(fspa)
+            c = Candidate(name, version, i, spec, fingerprint(lang), canonical(lang))
+            self.items.append((c, fspa, residual_fingerprints(lang)))
+
+    def equivalent(self, fingerprints: Collection[str]) -> dict[str, list[Candidate]]:
+        out: dict[str, list[Candidate]] = {}
+        for c, _, _ in self.items:
+            if c.fingerprint in fingerprints:
+                out.setdefault(c.fingerprint, []).append(c)
+        return out
+
+    def residuals(self, fingerprints: Collection[str]) -> dict[str, list[tuple[Candidate, int]]]:
+        out: dict[str, list[tuple[Candidate, int]]] = {}
+        for c, _, prints in self.items:
+            for q, fp in enumerate(prints):
+                if fp in fingerprints:
+                    out.setdefault(fp, []).append((c, q))
+        return out
+
+    def closest(
+        self, language: Any, predicates: Sequence[str]
+    ) -> list[tuple[Candidate, Literal["implies", "implied_by"]]]:
+        out: list[tuple[Candidate, Literal["implies", "implied_by"]]] = []
+        for c, _, _ in self.items:
+            if set(predicates) & set(c.language.atoms):
+                if includes(c.language, language).holds:
+                    out.append((c, "implies"))
+                elif includes(language, c.language).holds:
+                    out.append((c, "implied_by"))
+        return out
+
+    def fspa(self, candidate: Candidate) -> FSPA:
+        return self.items[candidate.version_id - 1][1]
+
+
+PRIMITIVES = [("reach_r", 1, "F r"), ("reach_g", 1, "F g"), ("reach_b", 1, "F b")]
+
+
+def _plan(spec: str, catalog: Any) -> Any:
+    return plan_temporal(parse(spec, SIG), SIG, GRID, catalog)
+
+
+@pytest.fixture(scope="module")
+def exact_skills() -> dict[str, TrainedSkill]:
+    """Grid skills whose critics are the exact optimum (value iteration, well under a second)."""
+    specs = {name: spec for name, _, spec in PRIMITIVES}
+    specs["b_then_rg"] = "F(b & F(r & F g))"
+    return {name: train_skill(GRID, spec, ValueIterationConfig()) for name, spec in specs.items()}
+
+
+def _compose(skills: dict[str, TrainedSkill], names: Sequence[str], spec: str) -> Any:
+    operands = [Operand(n, 1, to_bundle(skills[n], n)) for n in names]
+    query = parse_query(" | ".join(f"{n}@1" for n in names))
+    return compose(operands, query, CompositionOptions(temporal=spec))
+
+
+def test_a_state_with_a_stored_residual_is_exact_the_others_options() -> None:
+    plan = _plan("F(b & F r)", ResidualCatalog(PRIMITIVES))
+    kinds = {s.state: s.kind for s in plan.states}
+    assert sorted(kinds.values()) == ["exact", "final", "option"]
+    start = plan.states[plan.fspa.initial]
+    assert start.kind == "option"
+    assert [plan.components[i].name for t in start.terms for i, _ in t.serve] == ["reach_b"]
+    exact = next(s for s in plan.states if s.kind == "exact")
+    (term,) = exact.terms
+    assert plan.components[term.serve[0][0]].name == "reach_r"
+    assert term.kind == "exact" and term.serve[0][1] == 0
+
+
+def test_the_report_never_calls_an_option_state_exact() -> None:
+    plan = _plan("!b U (r & F(g & F b))", ResidualCatalog(PRIMITIVES))
+    doc = plan.to_dict()
+    assert doc["counts"]["option"] >= 2
+    for state in doc["states"]:
+        if state["kind"] == "option":
+            assert "exact" not in state["guarantee"]
+            assert all(t["kind"] != "exact" for t in state["terms"])
+        if state["kind"] == "exact":
+            assert [t["kind"] for t in state["terms"]] == ["exact"]
+
+
+def test_a_stored_until_skill_serves_its_guard_exactly_as_an_option() -> None:
+    catalog = ResidualCatalog([*PRIMITIVES, ("r_avoid_b", 1, "!b U r")])
+    plan = _plan("!b U (r & F g)", catalog)
+    start = plan.states[plan.fspa.initial]
+    assert [t.kind for t in start.terms] == ["until"]
+    assert plan.components[start.terms[0].serve[0][0]].name == "r_avoid_b"
+
+
+def test_a_spec_served_exactly_everywhere_has_the_optimal_value(
+    exact_skills: dict[str, TrainedSkill],
+) -> None:
+    # F(r & F g) is nothing stored, but every state's residual is a state of F(b & F(r & F g))
+    catalog = ResidualCatalog([("b_then_rg", 1, "F(b & F(r & F g))")])
+    plan = _plan("F(r & F g)", catalog)
+    assert plan.counts()["option"] == 0 and plan.counts()["exact"] == 2
+    out = _compose(exact_skills, ["b_then_rg"], "F(r & F g)")
+    exact = out.record["exact"]
+    assert exact["value"] == pytest.approx(exact["optimal_value"], abs=1e-6)
+    assert exact["success"] == pytest.approx(exact["optimal_success"], abs=1e-9)
+
+
+def test_option_chaining_on_a_three_step_sequence_is_near_optimal_from_every_start(
+    exact_skills: dict[str, TrainedSkill],
+) -> None:
+    spec = "F(r & F(g & F b))"
+    out = _compose(exact_skills, ["reach_r", "reach_g", "reach_b"], spec)
+    assert out.record["temporal"]["counts"]["option"] == 2
+    policy = load_policy(out.policy_zip)
+    model, horizon = world_model(GRID)
+    fspa = to_fspa(parse(spec, SIG), SIG)
+    aug = augment(model, fspa)
+    cells = np.asarray(aug.cell_obs, dtype=np.float64)
+    table = np.zeros((len(cells), aug.n_q), dtype=np.int64)
+    for q in fspa.non_terminal_states():
+        qs = np.full((len(cells), 1), q)
+        table[:, q] = np.argmax(policy.q_values(cells, qs), axis=1)
+    starts = np.arange(len(cells)), aug.initial_q
+    mine = success_values(aug, horizon, table)[starts]
+    best = success_values(aug, horizon)[starts]
+    assert (mine >= best - 0.05).all(), np.min(mine - best)
+
+
+def test_the_downloaded_policy_follows_the_spec_automaton(
+    exact_skills: dict[str, TrainedSkill],
+) -> None:
+    out = _compose(exact_skills, ["reach_r", "reach_g", "reach_b"], "F(b & F r)")
+    policy = load_policy(out.policy_zip)
+    path = np.array([[0.0, 0.0], [2.0, 7.0], [4.0, 4.0], [2.0, 2.0]])
+    policy.reset(path[:1])
+    assert policy.automaton_states.shape == (1, 1)
+    seen = []
+    for obs in path[1:]:
+        policy.observe(obs[None])
+        seen.append(bool(policy.satisfied[0]))
+    assert seen == [False, False, True]
+    assert policy.act(np.array([0.0, 0.0])) in range(5)
+
+
+def test_no_skill_for_a_guard_names_the_missing_pieces() -> None:
+    with pytest.raises(SpecNotCoveredError) as err:
+        _plan("F(g & F b)", ResidualCatalog([("reach_r", 1, "F r"), ("reach_b", 1, "F b")]))
+    details = err.value.details
+    assert details["mode"] == "temporal"
+    pieces = [m["formula"] for m in details["uncovered"]]
+    assert pieces == ["F g"]
+    assert all(m["kind"] == "guard" for m in details["uncovered"])
+
+
+def test_bad_specs_are_refused_clearly() -> None:
+    with pytest.raises(UnknownPredicateError):
+        _plan("F(r & F purple)", ResidualCatalog(PRIMITIVES))
+    from skillbank.sim.signatures import plates_signature
+
+    sig = plates_signature()
+    with pytest.raises(ConfigError, match="cannot make true"):
+        plan_temporal(
+            parse("F hand_in_sight", sig), sig, "skillbank/PlatesEE-v0", ResidualCatalog([])
+        )
+    limits = budget.WorkLimits(automaton_states=3)
+    with budget.within(limits, None, "planning", "X"), pytest.raises(WorkLimitError):
+        _plan("F(r & F(g & F(b & F(r & F g))))", ResidualCatalog(PRIMITIVES))
