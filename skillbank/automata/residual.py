@@ -7,8 +7,8 @@ an episode can end there). Two states with equal residuals behave alike from the
 worth the same to an agent, so a critic of one serves the other (theory sec. 8).
 
 * :func:`residual` is the language started at ``q``; :func:`residual_fingerprint` hashes it
-  with ``q``'s acceptance, so that an accepting and a non-accepting state that behave alike
-  afterwards get different fingerprints.
+  with ``q``'s acceptance (:func:`residual_hash`), so that an accepting and a non-accepting
+  state that behave alike afterwards get different fingerprints.
 * :func:`product_language` reads a :class:`~skillbank.automata.product.ProductFSPA` as a
   complete DFA *in the product's own state numbering* (terminal states absorbing).
 * :func:`state_map` maps every reachable state of one language to the state of another with
@@ -67,11 +67,13 @@ def residual_fingerprint(lang: Language, q: int) -> str:
     """sha256 of state ``q``'s residual language and whether ``q`` accepts: equal for two
     states (of any automata over the same predicates) iff they accept the same continuations
     and agree on the empty one."""
-    doc = {
-        "v": RESIDUAL_VERSION,
-        "accepting": bool(lang.accepting[q]),
-        "language": fingerprint(residual(lang, q)),
-    }
+    return residual_hash(bool(lang.accepting[q]), fingerprint(residual(lang, q)))
+
+
+def residual_hash(accepting: bool, language: str) -> str:
+    """sha256 of a state's acceptance and the :func:`fingerprint` of its residual language:
+    the residual fingerprint, however the residual language was obtained."""
+    doc = {"v": RESIDUAL_VERSION, "accepting": bool(accepting), "language": language}
     text = json.dumps(doc, separators=(",", ":"), sort_keys=True)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
