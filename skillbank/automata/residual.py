@@ -87,6 +87,13 @@ def residual_fingerprints(lang: Language) -> tuple[str, ...]:
     return tuple(out)
 
 
+def state_residuals(lang: Language) -> tuple[tuple[str, bool], ...]:
+    """Every state's :func:`residual_fingerprint` and acceptance, in state order (what the
+    registry stores per version)."""
+    prints = residual_fingerprints(lang)
+    return tuple((fp, bool(lang.accepting[q])) for q, fp in enumerate(prints))
+
+
 def product_language(prod: Any) -> Language:
     """A :class:`~skillbank.automata.product.ProductFSPA` as a complete DFA over its atoms,
     states numbered as the product numbers them (every reachable state materialised);

@@ -74,6 +74,15 @@ class Catalog(Protocol):
         """The live versions whose fingerprint is one of ``fingerprints``, by fingerprint."""
         ...
 
+    def residuals(
+        self, fingerprints: Collection[str]
+    ) -> Mapping[str, Sequence[tuple[Candidate, int]]]:
+        """The live versions having an automaton state whose residual fingerprint
+        (:func:`skillbank.automata.residual.residual_fingerprint`) is one of
+        ``fingerprints``, by fingerprint, each with that state, newest first: a stored
+        critic read at that state serves a spec's state of the same residual."""
+        ...
+
     def closest(
         self, language: Language, predicates: Sequence[str]
     ) -> Sequence[tuple[Candidate, Literal["implies", "implied_by"]]]:

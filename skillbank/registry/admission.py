@@ -18,7 +18,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from skillbank.automata.fspa import ast_text, fspa_of_core
-from skillbank.automata.language import fingerprint_of_document
+from skillbank.automata.language import fingerprint, language_of_document
+from skillbank.automata.residual import state_residuals
 from skillbank.automata.serialize import atoms_json, core_outline, fspa_outline
 from skillbank.automata.translate import translate
 from skillbank.errors import ArtifactError
@@ -39,6 +40,9 @@ class Admission:
     fingerprint: str = ""
     #: the bundle's world against the server's (its record, the warnings, the server's world)
     world: WorldCheck | None = None
+    #: every FSPA state's residual fingerprint and acceptance
+    #: (:func:`skillbank.automata.residual.state_residuals`), in state order
+    residuals: tuple[tuple[str, bool], ...] = ()
 
 
 def _canonical(doc: Any) -> str:
@@ -70,8 +74,16 @@ def admit(manifest: BundleManifest, accept_world_mismatch: bool = False) -> Admi
     formula = parse(manifest.spec, signature)
     check_own_fspa(manifest.spec, manifest.fspa, formula, signature)
     predicates = tuple(sorted({a.name for a in atoms(formula) if isinstance(a, Atom)}))
-    fingerprint = fingerprint_of_document(manifest.fspa)  # the document is the spec's own now
-    return Admission(manifest.world_id, expected, str(formula), predicates, fingerprint, world)
+    lang = language_of_document(manifest.fspa)  # the document is the spec's own now
+    return Admission(
+        manifest.world_id,
+        expected,
+        str(formula),
+        predicates,
+        fingerprint(lang),
+        world,
+        state_residuals(lang),
+    )
 
 
 def check_own_fspa(spec_text: str, fspa: Mapping[str, Any], formula: Any, signature: Any) -> None:

@@ -20,6 +20,7 @@ from skillbank.registry.meaning import (
     world_of_spec,
 )
 from skillbank.registry.models import SkillRow, VersionRow
+from skillbank.registry.residual_models import VersionResidualRow
 from skillbank.spec import parse
 
 if TYPE_CHECKING:
@@ -62,6 +63,30 @@ class RegistryCatalog:
             ).all()
             for c in self._candidates(s, rows):
                 out.setdefault(c.fingerprint, []).append(c)
+        return out
+
+    def residuals(self, fingerprints: Collection[str]) -> dict[str, list[tuple[Candidate, int]]]:
+        """Live versions of the world having a state whose residual fingerprint is one of
+        ``fingerprints``, by fingerprint, each with that state; newest version first, then
+        by state (one query)."""
+        out: dict[str, list[tuple[Candidate, int]]] = {}
+        if not fingerprints:
+            return out
+        with self.registry.session() as s:
+            rows = s.execute(
+                sa.select(*COLUMNS, VersionResidualRow.fingerprint, VersionResidualRow.state)
+                .join(VersionRow, VersionRow.id == VersionResidualRow.version_id)
+                .join(SkillRow, SkillRow.id == VersionRow.skill_id)
+                .where(
+                    VersionRow.world_id == self.world_id,
+                    VersionResidualRow.fingerprint.in_(sorted(fingerprints)),
+                    ~VersionRow.archived,
+                )
+                .order_by(VersionRow.id.desc(), VersionResidualRow.state)
+            ).all()
+            candidates = self._candidates(s, [row[:5] for row in rows])
+        for c, row in zip(candidates, rows, strict=True):
+            out.setdefault(row[5], []).append((c, int(row[6])))
         return out
 
     def closest(

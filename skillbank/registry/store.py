@@ -57,6 +57,7 @@ from skillbank.registry.models import (
     VersionRow,
     utcnow,
 )
+from skillbank.registry.residual_models import VersionResidualRow
 from skillbank.registry.scratch import ScratchDir, default_temp_dir, temp_dir_of
 from skillbank.skills.bundle import (
     MANIFEST_FILE,
@@ -407,6 +408,10 @@ class Registry:
                     version_id=row.id, role=_role(f.name), filename=f.name, blob_sha256=f.sha256
                 )
                 for f in verified.files
+            )
+            s.add_all(
+                VersionResidualRow(version_id=row.id, state=q, fingerprint=fp, accepting=acc)
+                for q, (fp, acc) in enumerate(admission.residuals)
             )
             if origin is not None and origin.then is not None:
                 origin.then(s, row.id)  # e.g. the training that made it marks itself done
