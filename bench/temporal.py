@@ -213,8 +213,7 @@ def summary(rows: list[dict[str, Any]], world: str) -> dict[str, Any]:
 
 
 def print_table(rows: list[dict[str, Any]], world: str) -> None:
-    head = "spec                                      exact  option  success          optimum  compose s"
-    print(head)
+    print(f"{'spec':42s} exact  option  success          optimum  compose s")
     for r in rows:
         if not r["composed"]:
             print(f"{r['spec']:42s} not composed: {r['error'][:60]}")
