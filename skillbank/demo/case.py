@@ -34,6 +34,8 @@ class CaseStudy:
     :param compositions: composed with every one of ``methods``; ``extra``: (formula, method).
     :param by_spec: tasks composed by specification (``POST /compositions`` with ``spec``):
         the registry finds the stored skills whose composition has the task's language.
+    :param temporal: tasks no Boolean combination serves, composed along their automata
+        (``temporal: true``): exact states and options.
     """
 
     world: str
@@ -45,6 +47,7 @@ class CaseStudy:
     extra: Sequence[tuple[str, str]] = ()
     validation_options: Mapping[str, Any] = field(default_factory=dict)
     by_spec: Sequence[str] = ()
+    temporal: Sequence[str] = ()
 
     def submissions(self) -> list[tuple[str, str]]:
         """(formula, method) of every composition the case submits."""
@@ -73,6 +76,29 @@ def _train(case: CaseStudy, out: Path) -> dict[str, Path]:
             flush=True,
         )
     return paths
+
+
+def _compose_temporal(client: Client, case: CaseStudy) -> dict[str, Any]:
+    """Compose each of ``case.temporal`` along its automaton; the plan's counts and, on a world
+    with a model, the exact success against the spec's optimum."""
+    out: dict[str, Any] = {}
+    for spec in case.temporal:
+        answer = client.compose(spec=spec, world=case.world, temporal=True)
+        if answer.job is not None:
+            _finished(client, answer.job.id, f"temporal composition of {spec!r}")
+        comp = client.get_composition(answer.composition.id)
+        record = comp.record or {}
+        counts = (record.get("temporal") or {}).get("counts", {})
+        exact = record.get("exact") or {}
+        line = f"  {spec!r} along its automaton: {comp.formula} ({counts.get('exact')} exact "
+        line += f"states, {counts.get('option')} option states)"
+        if exact:
+            line += (
+                f", exact success {exact['success']:.4f} (optimum {exact['optimal_success']:.4f})"
+            )
+        print(line, flush=True)
+        out[spec] = {"composition": comp.id, "counts": counts, "exact": exact or None}
+    return out
 
 
 def _compose_by_spec(client: Client, case: CaseStudy) -> dict[str, Any]:
@@ -186,6 +212,15 @@ def run_case(
                 spec: found
                 for case in cases
                 for spec, found in _compose_by_spec(client, case).items()
+            }
+        if any(case.temporal for case in cases):
+            print(
+                "5. composing along a new spec's automaton (exact states and options)", flush=True
+            )
+            details["temporal"] = {
+                spec: found
+                for case in cases
+                for spec, found in _compose_temporal(client, case).items()
             }
         composed_rows = _collect_compositions(client, submitted, out, draw, details, exact_of_skill)
         skill_rows = _collect_skills(

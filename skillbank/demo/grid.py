@@ -14,10 +14,13 @@ GRID = CaseStudy(
     skills={
         "phi1": ("F r & F g", TabularQConfig(seed=0)),
         "phi2": ("F b", TabularQConfig(seed=0)),
+        "reach_r": ("F r", TabularQConfig(seed=0)),
+        "reach_g": ("F g", TabularQConfig(seed=0)),
     },
     compositions=("phi1 & phi2", "phi1 | phi2"),
     methods=("max", "average"),
     by_spec=("F b & F g & F r",),
+    temporal=("F(b & F(r & F g))",),
 )
 
 
