@@ -560,8 +560,8 @@ def _compact(
 
 
 def _not_covered(plan: TemporalPlan, planner: _Planner, edges: dict[int, _Edges]) -> Exception:
-    """The pieces no stored skill serves: per unserved state, the ``F`` of each guard out of
-    it, fewest predicates first, leaving out a piece whose predicates include a listed one's
+    """The pieces no stored skill serves: per state that cannot reach acceptance, the ``F`` of
+    each guard out of it that no stored skill makes true, fewest predicates first, leaving out a piece whose predicates include a listed one's
     (once that one is trained, the parts' heuristic serves the larger guard)."""
     fspa = plan.fspa
     atoms = fspa.atom_formulas
@@ -572,7 +572,8 @@ def _not_covered(plan: TemporalPlan, planner: _Planner, edges: dict[int, _Edges]
         for dst, clauses in sorted(edges[s.state].out.items()):
             for clause in clauses:
                 pos = frozenset(planner.positives(clause))
-                if pos:
+                piece = ast.Eventually(_conj([atoms[i] for i in sorted(pos)]))
+                if pos and planner.lookup.get(piece) is None:
                     wanted.setdefault(pos, (s.state, dst))
     chosen: list[frozenset[int]] = []
     for pos in sorted(wanted, key=lambda p: (len(p), sorted(p))):

@@ -61,3 +61,31 @@ def test_compose_by_spec(conn: list[str], capsys: pytest.CaptureFixture[str]) ->
     assert status == 1 and "no skill for G !r " in err
     status, _, err = _run(capsys, "compose", "phi1", "--spec", "F r", "--world", "grid", *conn)
     assert status == 1 and "FORMULA" in err
+
+
+def test_compose_along_the_automaton_with_a_dry_run(
+    conn: list[str], capsys: pytest.CaptureFixture[str], bundle_factory: Any, tmp_path: Path
+) -> None:
+    spec = ["--spec", "F(b & F(r & F g))", "--world", "grid"]
+    status, _, err = _run(capsys, "compose", *spec, "--temporal", "--dry-run", *conn)
+    # phi2 leads out of the start, but nothing stored pursues r: only F r is missing
+    assert status == 1 and "no skill for F r " in err, err
+    for name, one in [("reach_r", "F r"), ("reach_g", "F g")]:
+        save_bundle(bundle_factory(name=name, spec=one), tmp_path / f"{name}.zip")
+        assert main(["skill", "register", str(tmp_path / f"{name}.zip"), *conn]) == 0
+    capsys.readouterr()
+    status, _, err = _run(capsys, "compose", *spec, *conn)
+    assert status == 1 and "no combination" in err
+    status, out, err = _run(capsys, "compose", *spec, "--temporal", "--dry-run", *conn)
+    assert status == 0, err
+    lines = out.splitlines()
+    assert "(temporal)" in lines[0]
+    kinds = [line.split()[2] for line in lines[1:]]
+    assert sorted(kinds) == ["exact", "final", "option", "option"], out
+    status, out, _ = _run(capsys, "compose", *spec, "--temporal", "--dry-run", "--json", *conn)
+    assert status == 0 and json.loads(out)["mode"] == "temporal"
+    status, out, err = _run(capsys, "compose", *spec, "--temporal", "--json", *conn)
+    assert status == 0, err
+    assert json.loads(out)["options"]["temporal"] == "F(b & F(r & F g))"
+    status, _, err = _run(capsys, "compose", "phi1", "--dry-run", *conn)
+    assert status == 1 and "--spec" in err
