@@ -24,8 +24,12 @@ from skillbank.spec import StateSignature
 
 
 def policy_product(manifest: dict[str, Any]) -> ProductFSPA:
-    """The (eager) product automaton of a policy bundle's components, with the library."""
+    """The (eager) product automaton of a policy bundle's components, with the library (for
+    a temporal policy, the one automaton of its spec)."""
     signature = StateSignature.from_dict(manifest["signature"])
+    temporal = manifest.get("temporal")
+    if temporal is not None:  # a temporal policy follows its spec's own automaton
+        return product([FSPA.from_json(temporal["fspa"], signature=signature)], Acceptance.var(0))
     fspas = [FSPA.from_json(c["fspa"], signature=signature) for c in manifest["components"]]
     return product(fspas, Acceptance.from_json(manifest["acceptance"]))
 

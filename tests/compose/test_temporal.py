@@ -198,3 +198,14 @@ def test_bad_specs_are_refused_clearly() -> None:
     limits = budget.WorkLimits(automaton_states=3)
     with budget.within(limits, None, "planning", "X"), pytest.raises(WorkLimitError):
         _plan("F(r & F(g & F(b & F(r & F g))))", ResidualCatalog(PRIMITIVES))
+
+
+def test_a_validation_of_a_temporal_policy_reads_the_spec_automaton(
+    exact_skills: dict[str, TrainedSkill],
+) -> None:
+    from skillbank.compose.validate import ValidationOptions, validate_policy
+
+    out = _compose(exact_skills, ["reach_r", "reach_g", "reach_b"], "F(b & F r)")
+    report = validate_policy(out.policy_zip, ValidationOptions(episodes=20, seed=0))
+    assert report.exact_success == pytest.approx(out.record["exact"]["success"], abs=1e-9)
+    assert report.successes == 20
