@@ -560,9 +560,10 @@ def _compact(
 
 
 def _not_covered(plan: TemporalPlan, planner: _Planner, edges: dict[int, _Edges]) -> Exception:
-    """The pieces no stored skill serves: per state that cannot reach acceptance, the ``F`` of
-    each guard out of it that no stored skill makes true, fewest predicates first, leaving out a piece whose predicates include a listed one's
-    (once that one is trained, the parts' heuristic serves the larger guard)."""
+    """The pieces no stored skill serves: per state that cannot reach acceptance, the ``F``
+    of each guard out of it that no stored skill makes true, fewest predicates first, leaving
+    out a piece whose predicates include a listed one's (once that one is trained, the parts'
+    heuristic serves the larger guard)."""
     fspa = plan.fspa
     atoms = fspa.atom_formulas
     wanted: dict[frozenset[int], tuple[int, int]] = {}
