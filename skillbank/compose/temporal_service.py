@@ -165,7 +165,8 @@ def compose_temporal(
 
     if discrete and options.exact:
         say(0.6, "exact evaluation on the world's model")
-        record["exact"] = temporal_exact(bundle(record), plan, first)
+        report = temporal_exact(bundle(record), plan, first)
+        record["exact"] = None if report is None else {"composed": report, "skills": []}
     record["wall_time_s"] = time.perf_counter() - start
     say(0.95, "writing the policy bundle")
     policy = bundle(record)

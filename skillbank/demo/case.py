@@ -89,7 +89,7 @@ def _compose_temporal(client: Client, case: CaseStudy) -> dict[str, Any]:
         comp = client.get_composition(answer.composition.id)
         record = comp.record or {}
         counts = (record.get("temporal") or {}).get("counts", {})
-        exact = record.get("exact") or {}
+        exact = (record.get("exact") or {}).get("composed") or {}
         line = f"  {spec!r} along its automaton: {comp.formula} ({counts.get('exact')} exact "
         line += f"states, {counts.get('option')} option states)"
         if exact:

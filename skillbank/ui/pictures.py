@@ -57,12 +57,16 @@ def grid_panels(policy_zip: bytes) -> list[tuple[str, str, list[int]]]:
     manifest = policy.manifest
     prod = policy_product(manifest)
     table = greedy_table(policy, prod, _grid_layout()[3])
+    # the automata the policy follows: its components', or a temporal policy's own spec's
+    temporal = manifest.get("temporal")
+    followed = (
+        [c["fspa"] for c in manifest["components"]] if temporal is None else [temporal["fspa"]]
+    )
     panels = []
     for q in prod.non_terminal_states():
         states = prod.component_states(q)
         todo = " ; ".join(
-            _decided(c["fspa"]["states"][qi])
-            for c, qi in zip(manifest["components"], states, strict=True)
+            _decided(doc["states"][qi]) for doc, qi in zip(followed, states, strict=True)
         )
         name = ",".join(map(str, states))
         panels.append((f"q = {q} ({name})" if len(states) > 1 else f"q = {q}", todo, table[:, q]))

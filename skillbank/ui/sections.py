@@ -114,7 +114,10 @@ def composition_sections(registry: Registry, c: CompositionRead) -> dict[str, An
     for v in versions:
         bound *= int(v.fspa.get("n_states", 1))
     n_states = int((c.product or {}).get("n_states", bound))
-    if n_states > MAX_DRAWN_STATES:
+    temporal = (c.record or {}).get("temporal")
+    if temporal is not None:
+        product_svg, product_note = _spec_drawing(registry, c)
+    elif n_states > MAX_DRAWN_STATES:
         product_note = f"{n_states} states: only products of at most {MAX_DRAWN_STATES} are drawn"
     else:
         acceptance = parse_query(c.formula).acceptance()
@@ -137,9 +140,29 @@ def composition_sections(registry: Registry, c: CompositionRead) -> dict[str, An
         "policy_note": picture_note,
         "paths_legend": _paths_legend(world),
         "lineage_svg": composition_chain(c),
+        "temporal": temporal,
         "pending": c.status in ("queued", "running")
         or any(val.status in ("queued", "running") for val in c.validations),
     }
+
+
+def _spec_drawing(registry: Registry, c: CompositionRead) -> tuple[str | None, str]:
+    """A temporal composition's automaton: its spec's own FSPA (from the policy bundle)."""
+    if c.policy is None:
+        return None, "drawn once the policy is stored"
+    sha = c.policy.sha256
+
+    def draw() -> str:
+        # the runtime imports torch; pages load without it
+        from skillbank.runtime import policy_manifest  # noqa: PLC0415
+
+        policy = CompositionStore(registry).policy_bytes(c.id)
+        return render_diagram(fspa_diagram(policy_manifest(policy)["temporal"]["fspa"]))
+
+    try:
+        return _drawings.get(("temporal", sha), draw), ""
+    except SkillbankError as exc:
+        return None, f"not drawn: {exc.message}"
 
 
 def _policy_picture(registry: Registry, c: CompositionRead, world: str) -> tuple[str | None, str]:

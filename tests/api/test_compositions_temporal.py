@@ -114,7 +114,7 @@ def test_a_temporal_composition_is_near_the_optimum_and_its_policy_follows_the_s
     job = _wait(client, answer.json()["job"]["id"])
     assert job["status"] == "succeeded", job["error"]
     shown = client.get(f"{V1}/compositions/{composition['id']}").json()
-    exact = shown["record"]["exact"]
+    exact = shown["record"]["exact"]["composed"]
     assert exact["success"] >= exact["optimal_success"] - 0.05
     counts = shown["record"]["temporal"]["counts"]
     assert counts["option"] == 2 and counts["exact"] == 1

@@ -133,7 +133,7 @@ def test_a_spec_served_exactly_everywhere_has_the_optimal_value(
     plan = _plan("F(r & F g)", catalog)
     assert plan.counts()["option"] == 0 and plan.counts()["exact"] == 2
     out = _compose(exact_skills, ["b_then_rg"], "F(r & F g)")
-    exact = out.record["exact"]
+    exact = out.record["exact"]["composed"]
     assert exact["value"] == pytest.approx(exact["optimal_value"], abs=1e-6)
     assert exact["success"] == pytest.approx(exact["optimal_success"], abs=1e-9)
 
@@ -207,5 +207,7 @@ def test_a_validation_of_a_temporal_policy_reads_the_spec_automaton(
 
     out = _compose(exact_skills, ["reach_r", "reach_g", "reach_b"], "F(b & F r)")
     report = validate_policy(out.policy_zip, ValidationOptions(episodes=20, seed=0))
-    assert report.exact_success == pytest.approx(out.record["exact"]["success"], abs=1e-9)
+    assert report.exact_success == pytest.approx(
+        out.record["exact"]["composed"]["success"], abs=1e-9
+    )
     assert report.successes == 20

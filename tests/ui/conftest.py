@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
-from ui_registry import EPISODES, GRID, UI, populate
+from ui_registry import EPISODES, GRID, UI, UI_SKILLS, populate
 
 from skillbank.api import create_app
 from skillbank.config import Settings
@@ -29,7 +29,8 @@ def demo_bundles(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
     out = tmp_path_factory.mktemp("demo-bundles")
     paths = {}
-    for name, trained in CASE.skills.items():
+    for name in UI_SKILLS:
+        trained = CASE.skills[name]
         assert trained is not None
         spec, config = trained
         quick = dataclasses.replace(config, n_updates=1_000_000, eval_episodes=EPISODES)

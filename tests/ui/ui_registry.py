@@ -21,11 +21,15 @@ GRID = "skillbank/GridWorld-v0"
 EPISODES = 20
 
 
+#: The grid demo's case-study skills the UI registry holds (the demo also trains primitives).
+UI_SKILLS = ("phi1", "phi2")
+
+
 def demo_specs() -> dict[str, str]:
-    """The grid demo's skills: name -> spec."""
+    """The grid demo's case-study skills: name -> spec."""
     from skillbank.demo.grid import GRID as CASE
 
-    return {name: trained[0] for name, trained in CASE.skills.items() if trained is not None}
+    return {name: CASE.skills[name][0] for name in UI_SKILLS}  # type: ignore[index]
 
 
 @dataclass
