@@ -78,7 +78,11 @@ class RegistryCatalog:
                 .join(VersionRow, VersionRow.id == VersionResidualRow.version_id)
                 .join(SkillRow, SkillRow.id == VersionRow.skill_id)
                 .where(
-                    VersionRow.world_id == self.world_id,
+                    # a world holds most versions and residuals are rare: the fingerprints'
+                    # index must drive the join, so the world is compared as an expression
+                    # no index serves (SQLite, without table statistics, would otherwise
+                    # walk every version of the world)
+                    VersionRow.world_id.concat("") == self.world_id,
                     VersionResidualRow.fingerprint.in_(sorted(fingerprints)),
                     ~VersionRow.archived,
                 )
