@@ -72,21 +72,24 @@ class RegistryCatalog:
         out: dict[str, list[tuple[Candidate, int]]] = {}
         if not fingerprints:
             return out
+        # The states with these residuals first, through the fingerprints' index, then their
+        # versions by key: a world holds most versions, and without table statistics both
+        # SQLite and PostgreSQL would walk every version of the world instead. OFFSET 0 keeps
+        # the planners from merging the subquery back into the join.
+        hits = (
+            sa.select(VersionResidualRow)
+            .where(VersionResidualRow.fingerprint.in_(sorted(fingerprints)))
+            .offset(0)
+            .subquery("hits")
+        )
         with self.registry.session() as s:
             rows = s.execute(
-                sa.select(*COLUMNS, VersionResidualRow.fingerprint, VersionResidualRow.state)
-                .join(VersionRow, VersionRow.id == VersionResidualRow.version_id)
+                sa.select(*COLUMNS, hits.c.fingerprint, hits.c.state)
+                .select_from(hits)
+                .join(VersionRow, VersionRow.id == hits.c.version_id)
                 .join(SkillRow, SkillRow.id == VersionRow.skill_id)
-                .where(
-                    # a world holds most versions and residuals are rare: the fingerprints'
-                    # index must drive the join, so the world is compared as an expression
-                    # no index serves (SQLite, without table statistics, would otherwise
-                    # walk every version of the world)
-                    VersionRow.world_id.concat("") == self.world_id,
-                    VersionResidualRow.fingerprint.in_(sorted(fingerprints)),
-                    ~VersionRow.archived,
-                )
-                .order_by(VersionRow.id.desc(), VersionResidualRow.state)
+                .where(VersionRow.world_id == self.world_id, ~VersionRow.archived)
+                .order_by(VersionRow.id.desc(), hits.c.state)
             ).all()
             candidates = self._candidates(s, [row[:5] for row in rows])
         for c, row in zip(candidates, rows, strict=True):
