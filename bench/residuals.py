@@ -15,9 +15,10 @@ stored ones:
 * the same with every state's residual fingerprint (final and trap states included: their
   residuals, ``true`` and ``false``, are shared by most stored versions).
 
-Each figure is the median (and p95) of ``--calls`` calls, in a shuffled order each round,
-the language cache warm (both lookups build the same candidates), with the rows each
-returned.
+On PostgreSQL the tables are analysed after the bulk insert, as autovacuum analyses a live
+registry's. Each figure is the median (and p95) of ``--calls`` calls, in a shuffled order
+each round, the language cache warm (both lookups build the same candidates), with the rows
+each returned.
 
     python bench/residuals.py                                  # SQLite in a temporary directory
     python bench/residuals.py --database-url postgresql+psycopg://postgres@127.0.0.1:5432/db
@@ -159,6 +160,11 @@ def run(url: str | None, tmp: Path, versions: int, calls: int) -> None:
     registry = Registry(db)
     texts = specs(versions)
     took = bulk_register(registry, texts)
+    if db.engine.dialect.name == "postgresql":
+        # what autovacuum does to a live registry's tables: without statistics the planner
+        # takes the world's 2,000 versions for a handful, for either lookup
+        with db.engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
+            conn.execute(sa.text("ANALYZE"))
     with registry.session() as s:
         n_rows = s.execute(sa.select(sa.func.count()).select_from(VersionResidualRow)).scalar_one()
     print(
