@@ -172,7 +172,7 @@ def run_spec(
         non_terminal=plan.fspa.n_states - counts["final"] - counts["trap"],
         skills=[c.label for c in plan.components],
     )
-    exact = out.record.get("exact")
+    exact = (out.record.get("exact") or {}).get("composed")
     if exact is not None:
         row.update(success=exact["success"], optimum=exact["optimal_success"])
         row["gap"] = exact["optimal_success"] - exact["success"]
