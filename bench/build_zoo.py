@@ -5,6 +5,11 @@ figures ``<name>.json``)::
 
     .venv/bin/python bench/build_zoo.py [--src bench/out/zoo] [--episodes 200]
 
+or after ``bash bench/train_primitives.sh`` (the reach primitives)::
+
+    .venv/bin/python bench/build_zoo.py --src bench/out/primitives \
+        --command "bash bench/train_primitives.sh"
+
 Each bundle's own policy (its actor, run by the downloaded-policy runtime) is validated on
 ``--episodes`` seeded episodes (seeds 100000 on, none of them seen in training or in the
 training evaluation), then the bundle is copied to ``skillbank/zoo/skills/<name>.zip`` and
@@ -39,6 +44,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--src", default="bench/out/zoo")
     parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument(
+        "--command", default=None, help="the command that trained these bundles (each entry's)"
+    )
     args = parser.parse_args()
     src = Path(args.src)
     (ZOO_DIR / "skills").mkdir(exist_ok=True)
@@ -70,6 +78,7 @@ def main() -> None:
                     "history": figures.get("history", []),
                     "steps_run": figures.get("steps_run"),
                 },
+                **({} if args.command is None else {"command": args.command}),
                 "validation": {
                     "episodes": report.episodes,
                     "successes": report.successes,
