@@ -26,6 +26,12 @@ already serves (``plan_by_spec`` succeeds), is left out and drawn again.
 
 from __future__ import annotations
 
+import os
+
+# one torch thread per process: the validation's two worker processes share two cores, and
+# more threads than cores made each small critic batch four times slower here
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import argparse
 import json
 import random
@@ -146,7 +152,12 @@ def ee_bundles(world: dict[str, Any], skills: Path) -> dict[str, Any]:
 
 
 def run_spec(
-    registry: Registry, bundles: dict[str, Any], world: dict[str, Any], spec: str, episodes: int
+    registry: Registry,
+    bundles: dict[str, Any],
+    world: dict[str, Any],
+    spec: str,
+    episodes: int,
+    workers: int = 1,
 ) -> dict[str, Any]:
     """Plan, compose and judge one spec; its row of the table."""
     row: dict[str, Any] = {"spec": spec}
@@ -177,7 +188,8 @@ def run_spec(
         row.update(success=exact["success"], optimum=exact["optimal_success"])
         row["gap"] = exact["optimal_success"] - exact["success"]
     else:
-        report = validate_policy(out.policy_zip, ValidationOptions(episodes=episodes, seed=0))
+        options = ValidationOptions(episodes=episodes, seed=0, workers=workers, keep_trajectories=0)
+        report = validate_policy(out.policy_zip, options)
         row.update(
             success=report.success_rate,
             successes=report.successes,
@@ -238,6 +250,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--skills", type=Path, default=Path("bench/out/primitives"))
+    parser.add_argument("--workers", type=int, default=2, help="validation worker processes")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
     world = WORLDS[args.world]
@@ -251,7 +264,7 @@ def main() -> None:
         specs = specs_for(registry, world, args.specs, args.seed)
         rows = []
         for spec in specs:
-            rows.append(run_spec(registry, bundles, world, spec, args.episodes))
+            rows.append(run_spec(registry, bundles, world, spec, args.episodes, args.workers))
             print(json.dumps(rows[-1]), flush=True)
         registry.db.dispose()
     print_table(rows, args.world)
