@@ -95,6 +95,8 @@ class SkillVersion:
     lineage: Mapping[str, Any] | None = None
     #: the composition it was fine-tuned from, if any
     finetuned_from: str | None = None
+    #: the version's own tags (``key -> value``, by key)
+    tags: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -119,6 +121,8 @@ class Skill:
     aliases: Mapping[str, int]
     world_ids: tuple[str, ...]
     spec: str
+    #: the skill's tags (``key -> value``, by key)
+    tags: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -58,6 +58,7 @@ class SkillRow(Base):
     """A skill name; ``next_version`` is the per-name counter versions are drawn from."""
 
     __tablename__ = "skills"
+    __table_args__ = (sa.Index("ix_skills_created_at", "created_at"),)
     id: Mapped[int] = mapped_column(sa.Integer, primary_key=True)
     name: Mapped[str] = mapped_column(sa.String(64), unique=True)
     next_version: Mapped[int] = mapped_column(sa.Integer, default=1)
@@ -72,6 +73,10 @@ class VersionRow(Base):
         sa.UniqueConstraint("skill_id", "version"),
         sa.CheckConstraint("version >= 1", name="version_positive"),
         sa.Index("ix_skill_versions_world_id_fingerprint", "world_id", "fingerprint"),
+        # the search's filters (revision 0007)
+        sa.Index("ix_skill_versions_fingerprint", "fingerprint"),
+        sa.Index("ix_skill_versions_world_fingerprint", "world_fingerprint"),
+        sa.Index("ix_skill_versions_created_by", "created_by"),
     )
     id: Mapped[int] = mapped_column(sa.Integer, primary_key=True)
     skill_id: Mapped[int] = mapped_column(sa.ForeignKey("skills.id", ondelete="RESTRICT"))
@@ -139,8 +144,21 @@ class TagRow(Base):
     """A key/value tag on a version."""
 
     __tablename__ = "tags"
+    __table_args__ = (sa.Index("ix_tags_key_value", "key", "value"),)
     version_id: Mapped[int] = mapped_column(
         sa.ForeignKey("skill_versions.id", ondelete="CASCADE"), primary_key=True
+    )
+    key: Mapped[str] = mapped_column(sa.String(64), primary_key=True)
+    value: Mapped[str] = mapped_column(sa.String(256))
+
+
+class SkillTagRow(Base):
+    """A key/value tag on a skill (revision 0007)."""
+
+    __tablename__ = "skill_tags"
+    __table_args__ = (sa.Index("ix_skill_tags_key_value", "key", "value"),)
+    skill_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("skills.id", ondelete="CASCADE"), primary_key=True
     )
     key: Mapped[str] = mapped_column(sa.String(64), primary_key=True)
     value: Mapped[str] = mapped_column(sa.String(256))

@@ -15,6 +15,8 @@ from skillbank.registry.models import (
     AliasRow,
     BlobRow,
     SkillRow,
+    SkillTagRow,
+    TagRow,
     VersionArtifactRow,
     VersionPredicateRow,
     VersionRow,
@@ -48,6 +50,9 @@ def version_to_domain(s: Session, row: VersionRow, name: str) -> SkillVersion:
         .where(VersionArtifactRow.version_id == row.id)
         .order_by(VersionArtifactRow.filename)
     ).all()
+    tags = s.execute(
+        sa.select(TagRow.key, TagRow.value).where(TagRow.version_id == row.id).order_by(TagRow.key)
+    ).all()
     return SkillVersion(
         name=name,
         version=row.version,
@@ -80,6 +85,7 @@ def version_to_domain(s: Session, row: VersionRow, name: str) -> SkillVersion:
         world_warnings=tuple(row.world_warnings),
         lineage=None if row.lineage is None else dict(row.lineage),
         finetuned_from=row.finetuned_from,
+        tags=dict(tags),
     )
 
 
@@ -105,6 +111,11 @@ _ALIASES_OF = (
     sa.select(AliasRow.skill_id, AliasRow.alias, VersionRow.version)
     .join(VersionRow, VersionRow.id == AliasRow.version_id)
     .where(AliasRow.skill_id.in_(sa.bindparam("ids", expanding=True)))
+)
+_TAGS_OF = (
+    sa.select(SkillTagRow.skill_id, SkillTagRow.key, SkillTagRow.value)
+    .where(SkillTagRow.skill_id.in_(sa.bindparam("ids", expanding=True)))
+    .order_by(SkillTagRow.key)
 )
 #: A skill row by its name (parameter ``name``).
 SKILL_BY_NAME = sa.select(SkillRow).where(SkillRow.name == sa.bindparam("name"))
@@ -135,16 +146,39 @@ _ALIAS_ROWS = (
     .join(VersionRow, VersionRow.id == AliasRow.version_id)
     .where(SkillRow.name == sa.bindparam("name"))
 )
+# a tag's value in the spec's column and its key in the alias's
+_TAG_ROWS = (
+    sa.select(
+        sa.literal(2),
+        SkillRow.id,
+        SkillRow.name,
+        SkillRow.created_at,
+        *(sa.null() for _ in _SUMMARY_COLUMNS[1:-1]),
+        SkillTagRow.value,
+        SkillTagRow.key,
+    )
+    .select_from(SkillTagRow)
+    .join(SkillRow, SkillRow.id == SkillTagRow.skill_id)
+    .where(SkillRow.name == sa.bindparam("name"))
+)
 #: One skill by name (``name``) in one statement, so one snapshot without a transaction:
 #: a row (``kind`` 0) for each version with its summary columns (one of NULL versions for a
-#: skill without any), by number, then a row (``kind`` 1) for each alias with its version.
+#: skill without any), by number, then a row (``kind`` 1) for each alias with its version,
+#: then a row (``kind`` 2) for each of the skill's tags (key in ``alias``, value in
+#: ``spec_text``).
 SKILL_BY_NAME_WHOLE: sa.CompoundSelect[*tuple[Any, ...]] = sa.union_all(
-    _VERSION_ROWS, _ALIAS_ROWS
+    _VERSION_ROWS, _ALIAS_ROWS, _TAG_ROWS
 ).order_by(sa.literal_column("kind"), sa.literal_column("version"))
 
 
-def _skill(name: str, created_at: datetime, vs: Sequence[Any], aliases: dict[str, int]) -> Skill:
-    """A skill from its versions' summary columns (by number) and its aliases."""
+def _skill(
+    name: str,
+    created_at: datetime,
+    vs: Sequence[Any],
+    aliases: dict[str, int],
+    tags: dict[str, str],
+) -> Skill:
+    """A skill from its versions' summary columns (by number), its aliases and its tags."""
     live = [v for v in vs if not v.archived]
     latest = live[-1] if live else None
     return Skill(
@@ -160,11 +194,12 @@ def _skill(name: str, created_at: datetime, vs: Sequence[Any], aliases: dict[str
         aliases=dict(sorted(aliases.items())),
         world_ids=tuple(sorted({v.world_id for v in vs})),
         spec=(latest or vs[-1]).spec_text if vs else "",
+        tags=dict(sorted(tags.items())),
     )
 
 
 def skills_to_domain(s: Session, rows: Sequence[SkillRow]) -> list[Skill]:
-    """Skill rows with their versions and aliases (three queries for the whole page)."""
+    """Skill rows with their versions, aliases and tags (four queries for the whole page)."""
     ids = [r.id for r in rows]
     versions: dict[int, list[Any]] = defaultdict(list)  # rows of _SUMMARY_COLUMNS
     # the summary's columns only: a whole row would decode every JSON column of every version
@@ -173,7 +208,10 @@ def skills_to_domain(s: Session, rows: Sequence[SkillRow]) -> list[Skill]:
     aliases: dict[int, dict[str, int]] = defaultdict(dict)
     for skill_id, alias, number in s.execute(_ALIASES_OF, {"ids": ids}).all():
         aliases[skill_id][alias] = number
-    return [_skill(r.name, r.created_at, versions[r.id], aliases[r.id]) for r in rows]
+    tags: dict[int, dict[str, str]] = defaultdict(dict)
+    for skill_id, key, value in s.execute(_TAGS_OF, {"ids": ids}).all():
+        tags[skill_id][key] = value
+    return [_skill(r.name, r.created_at, versions[r.id], aliases[r.id], tags[r.id]) for r in rows]
 
 
 def skill_by_name(conn: sa.Connection, name: str) -> Skill | None:
@@ -187,52 +225,8 @@ def skill_by_name(conn: sa.Connection, name: str) -> Skill | None:
     head = rows[0]
     vs = [r for r in rows if r.kind == 0 and r.version is not None]
     aliases = {r.alias: r.version for r in rows if r.kind == 1}
-    return _skill(head.name, head.skill_created_at, vs, aliases)
-
-
-def _escape_like(text: str) -> str:
-    return text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
-
-
-def filter_skills(
-    s: Session,
-    world: str | None,
-    predicate: str | None,
-    prefix: str | None,
-    offset: int,
-    limit: int,
-) -> tuple[list[SkillRow], int]:
-    """Skills (by name) having a version in ``world`` / using ``predicate``, named ``prefix*``."""
-    conditions: list[sa.ColumnElement[bool]] = []
-    if prefix:
-        conditions.append(SkillRow.name.like(_escape_like(prefix) + "%", escape="\\"))
-    if world:
-        conditions.append(
-            sa.exists().where(VersionRow.skill_id == SkillRow.id, VersionRow.world_id == world)
-        )
-    if predicate:
-        conditions.append(
-            sa.exists().where(
-                VersionRow.skill_id == SkillRow.id,
-                VersionPredicateRow.version_id == VersionRow.id,
-                VersionPredicateRow.predicate == predicate,
-            )
-        )
-    count = s.execute(
-        sa.select(sa.func.count()).select_from(SkillRow).where(*conditions)
-    ).scalar_one()
-    rows = (
-        s.execute(
-            sa.select(SkillRow)
-            .where(*conditions)
-            .order_by(SkillRow.name)
-            .offset(offset)
-            .limit(limit)
-        )
-        .scalars()
-        .all()
-    )
-    return list(rows), int(count)
+    tags = {r.alias: r.spec_text for r in rows if r.kind == 2}
+    return _skill(head.name, head.skill_created_at, vs, aliases, tags)
 
 
 def newest_first(s: Session, model: Any, offset: int, limit: int) -> tuple[list[Any], int]:

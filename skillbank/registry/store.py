@@ -58,6 +58,7 @@ from skillbank.registry.models import (
     utcnow,
 )
 from skillbank.registry.scratch import ScratchDir, default_temp_dir, temp_dir_of
+from skillbank.registry.search import SkillFilter, search_skills
 from skillbank.skills.bundle import (
     MANIFEST_FILE,
     BundleLimits,
@@ -447,6 +448,16 @@ class Registry:
             f"no skill named {name!r}", close=close_matches(name, names), name=name
         )
 
+    def locate_skill(self, s: Session, name: str) -> SkillRow:
+        """Skill ``name``'s row in the caller's session (for store extensions: tags);
+        :class:`SkillNotFoundError` with close matches otherwise."""
+        return self._skill_row(s, name)
+
+    def locate_version(self, s: Session, name: str, ref: str | int) -> tuple[SkillRow, VersionRow]:
+        """The rows of skill ``name`` and of its version ``ref`` (number, ``latest`` or alias)
+        in the caller's session (for store extensions: tags)."""
+        return self._version_row(s, name, ref)
+
     def find_skill(self, name: str) -> Skill | None:
         """A skill with its versions and aliases; ``None`` when there is none of that name.
 
@@ -469,6 +480,7 @@ class Registry:
 
     def list_skills(
         self,
+        where: SkillFilter | None = None,
         *,
         world: str | None = None,
         predicate: str | None = None,
@@ -476,9 +488,17 @@ class Registry:
         offset: int = 0,
         limit: int = 50,
     ) -> SkillPage:
-        """Skills matching every filter given, by name; with the total count."""
+        """Skills matching every filter of ``where`` (and ``world``, ``predicate``,
+        ``prefix`` when given), by name; with the total count (:mod:`.search`)."""
+        where = where or SkillFilter()
+        where = dataclasses.replace(
+            where,
+            world=where.world if world is None else world,
+            predicate=where.predicate if predicate is None else predicate,
+            prefix=where.prefix if prefix is None else prefix,
+        )
         with self.db.session() as s:
-            rows, count = queries.filter_skills(s, world, predicate, prefix, offset, limit)
+            rows, count = search_skills(s, where, offset, limit)
             return SkillPage(tuple(queries.skills_to_domain(s, rows)), count)
 
     def _version_row(self, s: Session, name: str, ref: str | int) -> tuple[SkillRow, VersionRow]:

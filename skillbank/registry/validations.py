@@ -78,6 +78,32 @@ def _to_domain(s: Session, row: ValidationRow) -> ValidationInfo:
     )
 
 
+def _with_jobs(s: Session, rows: list[ValidationRow]) -> list[ValidationInfo]:
+    """Validation rows as domain values, their jobs read in one query."""
+    job_ids = [r.job_id for r in rows]
+    if job_ids:  # _to_domain then finds them in the session
+        list(s.execute(sa.select(JobRow).where(JobRow.id.in_(job_ids))).scalars())
+    return [_to_domain(s, r) for r in rows]
+
+
+def _newest_first(
+    s: Session, condition: sa.ColumnElement[bool], offset: int, limit: int
+) -> tuple[tuple[ValidationInfo, ...], int]:
+    """A page of the validations meeting ``condition``, newest first (then by id: a stable
+    order), and how many meet it."""
+    count = s.execute(
+        sa.select(sa.func.count()).select_from(ValidationRow).where(condition)
+    ).scalar_one()
+    rows = s.execute(
+        sa.select(ValidationRow)
+        .where(condition)
+        .order_by(ValidationRow.created_at.desc(), ValidationRow.id)
+        .offset(offset)
+        .limit(limit)
+    ).scalars()
+    return tuple(_with_jobs(s, list(rows))), int(count)
+
+
 class ValidationStore:
     """Validations over one :class:`Database`."""
 
@@ -166,18 +192,32 @@ class ValidationStore:
     def _where(self, condition: sa.ColumnElement[bool]) -> list[ValidationInfo]:
         """The validations meeting ``condition``, oldest first; their jobs in one query."""
         with self.db.session() as s:
-            rows = list(
-                s.execute(
-                    sa.select(ValidationRow)
-                    .where(condition)
-                    .order_by(ValidationRow.created_at, ValidationRow.id)
-                ).scalars()
-            )
-            # their jobs in one query; _to_domain then finds them in the session
-            job_ids = [r.job_id for r in rows]
-            if job_ids:
-                list(s.execute(sa.select(JobRow).where(JobRow.id.in_(job_ids))).scalars())
-            return [_to_domain(s, r) for r in rows]
+            rows = s.execute(
+                sa.select(ValidationRow)
+                .where(condition)
+                .order_by(ValidationRow.created_at, ValidationRow.id)
+            ).scalars()
+            return _with_jobs(s, list(rows))
+
+    def page_of_composition(
+        self, composition_id: str, offset: int, limit: int
+    ) -> tuple[tuple[ValidationInfo, ...], int]:
+        """A page of a composition's validations, newest first, and how many it has;
+        :class:`NotFoundError` when there is no such composition."""
+        with self.db.session() as s:
+            if s.get(CompositionRow, composition_id) is None:
+                raise NotFoundError(
+                    f"no composition {composition_id!r}", composition_id=composition_id
+                )
+            condition = ValidationRow.composition_id == composition_id
+            return _newest_first(s, condition, offset, limit)
+
+    def page_of_version(
+        self, version_id: int, offset: int, limit: int
+    ) -> tuple[tuple[ValidationInfo, ...], int]:
+        """A page of a skill version's validations, newest first, and how many it has."""
+        with self.db.session() as s:
+            return _newest_first(s, ValidationRow.version_id == version_id, offset, limit)
 
     def record(self, validation_id: str, report: Mapping[str, Any], passed: bool | None) -> None:
         """Store the report of a finished validation."""

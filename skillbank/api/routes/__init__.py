@@ -16,6 +16,7 @@ ROUTER_MODULES: list[str] = [
     "skillbank.api.routes.worlds",
     "skillbank.api.routes.skills",
     "skillbank.api.routes.versions",
+    "skillbank.api.routes.tags",
     "skillbank.api.routes.jobs",
     "skillbank.api.routes.compositions",
     "skillbank.api.routes.validations",

@@ -22,3 +22,14 @@ VersionPath = Annotated[
 AliasPath = Annotated[
     str, Path(pattern=ALIAS_PATTERN, description="Alias name", examples=["production"])
 ]
+#: Checked by the registry (:func:`skillbank.registry.tags.check_key`), whose 422 says what a
+#: key may hold.
+TagKeyPath = Annotated[
+    str,
+    Path(
+        min_length=1,
+        max_length=200,
+        description="Tag key: a letter, then letters, digits, `_`, `.` or `-` (64 at most)",
+        examples=["team", "robot.arm"],
+    ),
+]

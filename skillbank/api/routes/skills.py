@@ -11,6 +11,7 @@ from fastapi.concurrency import run_in_threadpool
 from skillbank.api.deps import ReadAccess, RegistryDep, SettingsDep, WriteAccess, principal
 from skillbank.api.errors import error_responses
 from skillbank.api.routes.params import AliasPath, NamePath, VersionPath
+from skillbank.api.routes.search_params import SearchFilter
 from skillbank.api.schemas import (
     PREDICATE_PATTERN,
     PREFIX_PATTERN,
@@ -30,6 +31,7 @@ from skillbank.config import Settings
 from skillbank.errors import ConfigError
 from skillbank.registry import meaning
 from skillbank.registry.meaning import MAX_SPEC_CHARS
+from skillbank.registry.search import SkillFilter
 from skillbank.skills.bundle import BundleLimits
 
 router = APIRouter(tags=["skills"])
@@ -136,6 +138,7 @@ async def register_skill(
 def list_skills(
     registry: RegistryDep,
     _token: ReadAccess,
+    where: SearchFilter,
     world: Annotated[str | None, Query(pattern=WORLD_ID_PATTERN)] = None,
     predicate: Annotated[str | None, Query(pattern=PREDICATE_PATTERN)] = None,
     prefix: Annotated[str | None, Query(pattern=PREFIX_PATTERN)] = None,
@@ -162,18 +165,25 @@ def list_skills(
         str | None, Query(pattern=PREDICATE_PATTERN, description="Same as `predicate`")
     ] = None,
 ) -> SkillPage | SkillSearchPage:
-    """Skills by name, filtered by world, predicate used (``predicate`` or ``uses``) and name
-    prefix; paginated. With ``equivalent_to`` or ``implies`` (and ``world``), the skills found
-    by the meaning of their specs, decided exactly on their automata (see
+    """Skills by name, filtered by world, predicate used (``predicate`` or ``uses``), name
+    prefix, tags (``tag=KEY=VALUE``, repeatable, all must hold), world and language
+    fingerprints, creator, creation time and text in the name or spec (``q``); paginated
+    (``offset``, ``limit``). With ``equivalent_to`` or ``implies`` (and ``world``), the skills
+    found by the meaning of their specs, decided exactly on their automata (see
     :mod:`skillbank.registry.meaning`)."""
     if predicate is not None and uses is not None and predicate != uses:
         raise ConfigError(f"predicate {predicate!r} and uses {uses!r} disagree")
     predicate = predicate or uses
     if equivalent_to is None and implies is None:
         page = registry.list_skills(
-            world=world, predicate=predicate, prefix=prefix, offset=offset, limit=limit
+            where, world=world, predicate=predicate, prefix=prefix, offset=offset, limit=limit
         )
         return SkillPage(data=[SkillRead.of(s) for s in page.data], count=page.count)
+    if where != SkillFilter():
+        raise ConfigError(
+            "a search by meaning takes world, uses and prefix only: search by tag, "
+            "fingerprint, creator, time or text without equivalent_to or implies"
+        )
     if world is None:
         raise ConfigError("a search by meaning needs the world its spec is over: give world=")
     return search_page(

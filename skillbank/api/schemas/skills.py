@@ -152,6 +152,10 @@ class SkillVersionRead(Model):
         description="The composition this version was fine-tuned from (it lists the version "
         "in its `finetuned`)",
     )
+    tags: dict[str, str] = Field(
+        default_factory=dict,
+        description="The version's own tags (`PUT .../versions/{v}/tags/{key}`), by key",
+    )
 
 
 class VersionSummaryRead(Model):
@@ -174,6 +178,9 @@ class SkillRead(Model):
     world_ids: list[str]
     aliases: dict[str, int]
     versions: list[VersionSummaryRead]
+    tags: dict[str, str] = Field(
+        default_factory=dict, description="The skill's tags (`PUT .../tags/{key}`), by key"
+    )
 
 
 class SkillPage(Model):
@@ -221,3 +228,10 @@ class AliasUpdate(Model):
     """Body of ``PUT /skills/{name}/aliases/{alias}``."""
 
     version: Annotated[int, Field(ge=1, le=MAX_DB_INT)]
+
+
+class TagUpdate(Model):
+    """Body of ``PUT /skills/{name}/tags/{key}`` (and of a version's): the tag's value, checked
+    by the registry (1 to 256 letters, digits or ``_ . : / @ + -``)."""
+
+    value: Annotated[str, Field(min_length=1, max_length=256, examples=["production"])]

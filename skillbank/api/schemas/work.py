@@ -314,3 +314,10 @@ class CompositionPage(Model):
 
     data: list[CompositionRead]
     count: int
+
+
+class ValidationPage(Model):
+    """Validations of a composition or a skill version, newest first, and their total count."""
+
+    data: list[ValidationRead]
+    count: int
