@@ -41,6 +41,7 @@ COMMAND_MODULES: list[str] = [
     "skillbank.cli_zoo",
     "skillbank.cli_worlds",
     "skillbank.cli_trainings",
+    "skillbank.cli_catalog",
 ]
 
 Groups = dict[str, "argparse._SubParsersAction[argparse.ArgumentParser]"]
@@ -417,21 +418,11 @@ _VERSION_COLUMNS = [
 
 
 def cmd_skill(args: argparse.Namespace) -> int:
-    """skill register | list | show | download."""
+    """skill register | show | download (``skill list`` and ``tag``: :mod:`.cli_catalog`)."""
     with _client(args) as client:
         if args.skill_command == "register":
             v = client.register_skill(args.path, accept_world_mismatch=args.accept_world_mismatch)
             emit(args, _dump(v), [_dump(v)], _VERSION_COLUMNS)
-        elif args.skill_command == "list":
-            page = client.list_skills(
-                world=args.world,
-                predicate=args.predicate,
-                prefix=args.prefix,
-                offset=args.offset,
-                limit=args.limit,
-            )
-            rows = [_dump(s) for s in page.data]
-            emit(args, _dump(page), rows, ["name", "latest", "spec", "world_ids", "aliases"])
         elif args.skill_command == "show":
             if args.version is None:
                 skill = client.get_skill(args.name)
@@ -583,12 +574,6 @@ def _register_skill(groups: Groups) -> None:
         help="register it even if it was trained in another definition of its world than the "
         "server's (recorded as a warning on the version)",
     )
-    p = skill_sub.add_parser("list", help="list skills")
-    p.add_argument("--world", help="only skills of this world id")
-    p.add_argument("--predicate", help="only skills whose spec uses this predicate")
-    p.add_argument("--prefix", help="only names starting with this")
-    p.add_argument("--offset", type=int, default=0, help="skip this many skills")
-    p.add_argument("--limit", type=int, default=50, help="list at most this many (1 to 200)")
     p = skill_sub.add_parser("show", help="a skill, or one version with --version")
     p.add_argument("name", help="the skill's name")
     p.add_argument("--version", help="a version number, alias or latest (default: all versions)")

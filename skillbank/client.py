@@ -27,7 +27,6 @@ from skillbank.api.schemas import (
     CompositionSubmitted,
     HealthRead,
     JobRead,
-    SkillPage,
     SkillRead,
     SkillSearchPage,
     SkillVersionRead,
@@ -38,6 +37,7 @@ from skillbank.api.schemas import (
     WorldRead,
 )
 from skillbank.api.waiting import MAX_JOB_WAIT_S
+from skillbank.client_search import SearchCalls
 
 logger = logging.getLogger(__name__)
 
@@ -93,7 +93,7 @@ def zip_directory(directory: Path, dest: Path) -> Path:
     return dest
 
 
-class Client:
+class Client(SearchCalls):
     """Client of a skillbank registry at ``base_url`` (e.g. ``http://127.0.0.1:8000``).
 
     A registry that refuses the connection (one still starting, as right after
@@ -187,22 +187,6 @@ class Client:
                 files = {"bundle": (source.name, fh, "application/zip")}
                 response = self._request("POST", "/skills", files=files, data=data)
         return SkillVersionRead.model_validate(response.json())
-
-    def list_skills(
-        self,
-        *,
-        world: str | None = None,
-        predicate: str | None = None,
-        prefix: str | None = None,
-        offset: int = 0,
-        limit: int = 50,
-    ) -> SkillPage:
-        """GET /skills with filters."""
-        params: dict[str, Any] = {"offset": offset, "limit": limit}
-        params.update(
-            {k: v for k, v in (("world", world), ("predicate", predicate), ("prefix", prefix)) if v}
-        )
-        return SkillPage.model_validate(self._request("GET", "/skills", params=params).json())
 
     def find_skills(
         self,

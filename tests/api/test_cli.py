@@ -49,6 +49,7 @@ def test_skill_commands_against_a_server(
         "SPEC",
         "WORLD_IDS",
         "ALIASES",
+        "TAGS",
     ]
     assert "reach_b" in out.splitlines()[1]
     status, out, _ = _run(capsys, "skill", "show", "reach_b", "--version", "1", *conn)
