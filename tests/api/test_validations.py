@@ -90,7 +90,12 @@ def test_a_composition_is_validated_and_its_results_are_shown(
     second = wait(client, f"/api/v1/validations/{again.json()['id']}")
     assert second["report"]["episodes"] == 8
     assert second["passed"] is (second["report"]["ci_low"] >= 1.0)  # False: ci_low < 1 at n=8
-    assert len(client.get(f"/api/v1/compositions/{cid}").json()["validations"]) == 2
+    inline = [v["id"] for v in client.get(f"/api/v1/compositions/{cid}").json()["validations"]]
+    assert inline == [validation_id, second["id"]]  # the composition's read: oldest first
+    listed = client.get(f"/api/v1/compositions/{cid}/validations").json()
+    assert ([v["id"] for v in listed["data"]], listed["count"]) == (inline[::-1], 2)
+    paged = client.get(f"/api/v1/compositions/{cid}/validations", params={"offset": 1}).json()
+    assert [v["id"] for v in paged["data"]] == [validation_id]
 
 
 def test_a_skill_version_is_validated(served: tuple[TestClient, dict[str, str]]) -> None:
@@ -103,6 +108,9 @@ def test_a_skill_version_is_validated(served: tuple[TestClient, dict[str, str]])
     done = wait(client, f"/api/v1/validations/{answer.json()['id']}")
     assert done["status"] == "succeeded", done["error"]
     assert done["report"]["successes"] == 8 and done["passed"] is None
+    listed = client.get("/api/v1/skills/phi2/versions/1/validations").json()
+    assert (listed["count"], listed["data"][0]["id"]) == (1, done["id"])
+    assert listed["data"][0]["report"] == done["report"]
 
 
 @pytest.mark.parametrize(
