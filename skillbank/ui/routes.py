@@ -15,7 +15,6 @@ import logging
 import re
 from collections.abc import Callable, Coroutine
 from typing import Annotated, Any
-from urllib.parse import urlencode
 
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.exceptions import RequestValidationError
@@ -26,11 +25,12 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from skillbank.api.deps import RegistryDep, SettingsDep, authenticate, check_access
 from skillbank.api.errors import status_for
 from skillbank.api.routes.params import NamePath, VersionPath
-from skillbank.api.schemas import ID_PATTERN, PREDICATE_PATTERN, PREFIX_PATTERN, WORLD_ID_PATTERN
-from skillbank.errors import InvalidRequestError, NotFoundError, SkillbankError
+from skillbank.api.schemas import ID_PATTERN
+from skillbank.errors import NotFoundError, SkillbankError
 from skillbank.methods import METHODS
 from skillbank.registry import Registry, TokenInfo
 from skillbank.ui import views, worlds
+from skillbank.ui.filters import read_filters
 from skillbank.ui.render import render_page
 from skillbank.ui.sections import composition_sections, training_sections, version_sections
 
@@ -96,50 +96,30 @@ Limit = Annotated[int, Query(ge=1, le=views.MAX_LIMIT)]
 router = APIRouter(route_class=PageRoute, include_in_schema=False)
 
 
-def _filter(value: str | None, pattern: str, what: str) -> str | None:
-    """A filter of the form (empty: none), checked against the API's pattern for it."""
-    if value is None or not value.strip():
-        return None
-    value = value.strip()
-    if re.fullmatch(pattern.strip("^$"), value) is None:
-        raise InvalidRequestError(f"invalid {what} {value!r}", value=value)
-    return value
-
-
 @router.get("/", response_class=HTMLResponse)
 def skills_page(
     request: Request,
     registry: RegistryDep,
     _token: PageAccess,
-    world: str | None = None,
-    predicate: str | None = None,
-    prefix: str | None = None,
     offset: Offset = 0,
     limit: Limit = views.DEFAULT_LIMIT,
 ) -> HTMLResponse:
-    """The skills, filtered and paged as ``GET /api/v1/skills``."""
-    filters = {
-        "world": _filter(world, WORLD_ID_PATTERN, "world"),
-        "predicate": _filter(predicate, PREDICATE_PATTERN, "predicate"),
-        "prefix": _filter(prefix, PREFIX_PATTERN, "name prefix"),
-    }
-    listing = views.list_skills(registry, **filters, offset=offset, limit=limit)
+    """The skills, filtered (:mod:`skillbank.ui.filters`) and paged as ``GET /api/v1/skills``."""
+    query = request.query_params
+    filters = read_filters(query, query.getlist("tag"))
+    listing = views.list_skills(registry, filters.where, offset=offset, limit=limit)
     return render_page(
         request,
         "skills.html",
         title="Skills",
         listing=listing,
-        filters=filters,
+        filters=filters.values,
+        tags=filters.tags,
+        filtered=filters.any,
         worlds=[w.id for w in registry.list_worlds()],
         pages=views.page_links(listing.count, offset, limit),
-        page_base=_page_base(filters),
+        page_base=filters.page_base(),
     )
-
-
-def _page_base(filters: dict[str, str | None]) -> str:
-    """The list's address with its filters, ready for ``offset=...&limit=...``."""
-    query = urlencode({k: v for k, v in filters.items() if v})
-    return f"/?{query}&" if query else "/?"
 
 
 @router.get("/skills/{name}", response_class=HTMLResponse)

@@ -30,6 +30,7 @@ from skillbank.registry import Registry
 from skillbank.registry.compositions import CompositionStore
 from skillbank.registry.jobs import JobStore
 from skillbank.registry.models import SkillRow, VersionRow
+from skillbank.registry.search import SkillFilter
 from skillbank.registry.trainings import TrainingStore
 from skillbank.registry.validations import ValidationStore
 from skillbank.registry.work_models import ValidationRow
@@ -86,20 +87,10 @@ class SkillListing:
     limit: int
 
 
-def list_skills(
-    registry: Registry,
-    *,
-    world: str | None,
-    predicate: str | None,
-    prefix: str | None,
-    offset: int,
-    limit: int,
-) -> SkillListing:
+def list_skills(registry: Registry, where: SkillFilter, *, offset: int, limit: int) -> SkillListing:
     """A page of skills as ``GET /api/v1/skills`` answers it, with each latest version's
     newest validated success."""
-    page = registry.list_skills(
-        world=world, predicate=predicate, prefix=prefix, offset=offset, limit=limit
-    )
+    page = registry.list_skills(where, offset=offset, limit=limit)
     skills = [SkillRead.of(s) for s in page.data]
     wanted = {(s.name, s.latest) for s in skills if s.latest is not None}
     found = latest_success(registry, wanted)

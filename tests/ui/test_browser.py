@@ -279,6 +279,35 @@ def test_the_other_pages_and_an_error_page_render(
     )
 
 
+def test_the_filter_form_finds_skills_by_tag_and_text(
+    page: Any, served: tuple[Server, Populated]
+) -> None:
+    server, data = served
+    put = httpx.put(
+        f"{server.url}/api/v1/skills/phi2/tags/team",
+        json={"value": "nav"},
+        headers={"Authorization": f"Bearer {data.token}"},
+    )
+    assert put.status_code == 200, put.text
+    page.goto(server.url + "/")
+    page.locator('form.filters input[name="tag"]').last.fill("team=nav")
+    page.locator("form.filters button[type=submit]").click()
+    page.wait_for_url(re.compile(r"tag=team%3Dnav"))
+    rows = page.locator("tr.skill")
+    assert [rows.nth(i).get_attribute("data-name") for i in range(rows.count())] == ["phi2"]
+    shot(page, "skills-by-tag")
+    page.locator('form.filters input[name="q"]').fill("F r")
+    page.locator("form.filters button[type=submit]").click()
+    page.wait_for_url(re.compile(r"q=F\+r"))
+    assert page.locator("tr.skill").count() == 0  # phi2 is F b: both filters must hold
+    page.locator("form.filters a", has_text="clear").click()
+    page.wait_for_url(server.url + "/")
+    assert page.locator("tr.skill").count() == 2
+    page.locator("td.tags a.tag", has_text="team=nav").click()
+    page.wait_for_url(re.compile(r"tag=team%3Dnav"))
+    assert page.locator("tr.skill").count() == 1
+
+
 @pytest.mark.pybullet
 def test_a_robot_composition_shows_end_effector_paths(
     page: Any, served: tuple[Server, Populated]
