@@ -2,12 +2,14 @@
 
 Every fenced block of README.md has an info string, and the test refuses any other:
 
-* ``python`` and ``sh``: executed, all of them in document order by one bash script in a
-  scratch directory (python blocks as ``python - <<EOF``), so that a later block sees what an
-  earlier one made: ``skillbank serve &`` starts a real server, ``export SKILLBANK_TOKEN=...``
-  holds for the commands after it, the downloaded ``policy.zip`` is there for the runtime
-  snippet. Only the port is chosen by the test (``SKILLBANK_PORT`` / ``SKILLBANK_URL``), so that
-  parallel runs do not collide.
+* ``python`` and ``sh``: executed, all of them in document order by one bash script at the
+  root of a copy of the repository (python blocks as ``python - <<EOF``), so that a later block
+  sees what an earlier one made: ``skillbank serve &`` starts a real server, ``export
+  SKILLBANK_TOKEN=...`` holds for the commands after it, the downloaded ``policy.zip`` is there
+  for the runtime snippet. The script starts as a new shell would after ``make demo``: the
+  copy's ``.venv`` is the environment running the tests, and the PATH does not hold its
+  ``bin``, so the README must put it there itself. Only the port is chosen by the test
+  (``SKILLBANK_PORT`` / ``SKILLBANK_URL``), so that parallel runs do not collide.
 * ``sh setup``: ``make demo`` and ``make test``, which CI (``.ci/run``) runs itself; the test
   checks that it does.
 * ``sh long``: training and benchmarks that take tens of minutes to hours. They cannot run in
@@ -21,6 +23,7 @@ from __future__ import annotations
 import os
 import re
 import shlex
+import shutil
 import signal
 import socket
 import subprocess
@@ -164,27 +167,110 @@ def readme_script(blocks: list[Block]) -> str:
     return "\n".join(parts) + "\n"
 
 
+#: The environment the tests run in: what ``make demo`` made ``.venv``.
+VENV = Path(sys.prefix)
+
+
+def _venv_bins() -> set[Path]:
+    """The environment's ``bin`` directory, as written and as resolved."""
+    bin_dir = Path(sys.executable).parent
+    return {bin_dir, bin_dir.resolve(), (VENV / "bin"), (VENV / "bin").resolve()}
+
+
+def path_without_venv(path: str) -> str:
+    """``path`` (a PATH value) without the environment's ``bin`` directory."""
+    bins = {str(b) for b in _venv_bins()}
+    kept = [p for p in path.split(os.pathsep) if p and str(Path(p)) not in bins]
+    kept = [p for p in kept if str(Path(p).resolve()) not in bins]
+    return os.pathsep.join(kept)
+
+
+def repository_copy(dest: Path) -> Path:
+    """A copy of the repository's files (those git tracks or would track) at ``dest``, with
+    ``.venv`` a link to the environment running the tests."""
+    dest.mkdir(parents=True, exist_ok=True)
+    listed = subprocess.run(
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        cwd=ROOT,
+        capture_output=True,
+        check=True,
+    ).stdout.split(b"\0")
+    for name in (n.decode() for n in listed if n):
+        source = ROOT / name
+        if source.is_file() and not source.is_symlink():
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, dest / name)
+    (dest / ".venv").symlink_to(VENV, target_is_directory=True)
+    return dest
+
+
+def readme_env(copy: Path, port: int) -> dict[str, str]:
+    """The script's environment: a new shell's, without the environment's ``bin`` on PATH.
+
+    ``PYTHONPATH`` names the copy, so that the installed ``skillbank`` command runs the
+    copy's code, as an editable install of the checkout (``make install``) would.
+    """
+    env = {
+        key: value
+        for key, value in os.environ.items()
+        if not key.startswith("SKILLBANK_") and key not in {"PYTHONPATH", "VIRTUAL_ENV"}
+    }
+    env.update(
+        PATH=path_without_venv(env.get("PATH", "/usr/bin:/bin")),
+        PYTHONPATH=str(copy),
+        SKILLBANK_PORT=str(port),
+        SKILLBANK_URL=f"http://127.0.0.1:{port}",
+    )
+    return env
+
+
+def test_the_script_starts_without_the_venv_on_its_path(tmp_path: Path) -> None:
+    env = readme_env(tmp_path, 8000)
+    for entry in env["PATH"].split(os.pathsep):
+        assert Path(entry).resolve() not in {b.resolve() for b in _venv_bins()}, entry
+    found = shutil.which("skillbank", path=env["PATH"])
+    assert found is None or Path(found).resolve().parent not in {b.resolve() for b in _venv_bins()}
+    assert "VIRTUAL_ENV" not in env
+    assert path_without_venv(f"/usr/bin{os.pathsep}{Path(sys.executable).parent}") == "/usr/bin"
+
+
+def test_the_readme_puts_the_venv_on_the_path_before_its_first_command() -> None:
+    blocks = [b for b in readme_blocks(README.read_text()) if b.kind in {"python", "sh"}]
+    first = blocks[0]
+    assert first.kind == "sh", f"README.md:{first.line}: the first block to run is {first.kind}"
+    sourced = [argv for argv in _commands(first.code) if argv[:1] in (["."], ["source"])]
+    assert [".venv/bin/activate"] in [argv[1:2] for argv in sourced], (
+        f"README.md:{first.line}: the first block does not activate .venv"
+    )
+
+
+def test_the_copy_holds_the_repository_and_links_the_venv(tmp_path: Path) -> None:
+    copy = repository_copy(tmp_path)
+    assert (copy / "README.md").read_text() == README.read_text()
+    assert (copy / "skillbank" / "__init__.py").is_file()
+    assert (copy / ".venv" / "bin" / "activate").is_file()
+    done = subprocess.run(
+        ["bash", "-c", ". .venv/bin/activate && command -v skillbank python"],
+        cwd=copy,
+        env=readme_env(copy, _free_port()),
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    assert [Path(p).name for p in done.stdout.split()] == ["skillbank", "python"]
+
+
 @pytest.mark.e2e
 @pytest.mark.timeout(600)
 def test_the_readme_runs_as_written(tmp_path: Path) -> None:
     blocks = [b for b in readme_blocks(README.read_text()) if b.kind in {"python", "sh"}]
+    copy = repository_copy(tmp_path / "repo")
     script = tmp_path / "readme.sh"
     script.write_text(readme_script(blocks))
-    port = _free_port()
-    env = {
-        key: value
-        for key, value in os.environ.items()
-        if not key.startswith("SKILLBANK_") and key != "PYTHONPATH"
-    }
-    env.update(
-        PATH=f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}",
-        SKILLBANK_PORT=str(port),
-        SKILLBANK_URL=f"http://127.0.0.1:{port}",
-    )
     process = subprocess.Popen(
         ["bash", str(script)],
-        cwd=tmp_path,
-        env=env,
+        cwd=copy,
+        env=readme_env(copy, _free_port()),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -199,5 +285,5 @@ def test_the_readme_runs_as_written(tmp_path: Path) -> None:
     assert process.returncode == 0, output[-6000:]
     # what the blocks promise, seen in their output
     assert "satisfied: True" in output, output[-3000:]
-    assert (tmp_path / "report.xml").is_file()
-    assert (tmp_path / "policy.zip").is_file()
+    assert (copy / "report.xml").is_file()
+    assert (copy / "policy.zip").is_file()

@@ -3,7 +3,9 @@ compose, validate, report."""
 
 from __future__ import annotations
 
+import os
 import shutil
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import closing
@@ -275,5 +277,21 @@ def _print_summary(out: Path, rows: list[list[str]], details: Mapping[str, Any])
     print(f"wall time {details['wall_time_s']:.1f} s")
     print(
         f"browse the registry: SKILLBANK_DATABASE_URL=sqlite:///{out / 'skillbank.db'} "
-        f"skillbank serve, then open {UI_URL}"
+        f"{skillbank_command()} serve, then open {UI_URL}"
     )
+
+
+def skillbank_command() -> str:
+    """How a new shell in the current directory runs this installation's ``skillbank``.
+
+    ``make demo`` installs into ``.venv`` and puts nothing on the PATH: the command beside
+    this interpreter, by a path relative to the current directory when it is below it
+    (``.venv/bin/skillbank``); plain ``skillbank`` when that is what the PATH finds anyway.
+    """
+    script = Path(sys.executable).parent / "skillbank"
+    found = shutil.which("skillbank")
+    if not script.is_file() or (found is not None and Path(found) == script):
+        return "skillbank"
+    # the interpreter's own path, not its target: .venv may be a link to the environment
+    relative = os.path.relpath(script)
+    return str(script) if relative.startswith("..") else relative
