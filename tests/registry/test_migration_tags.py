@@ -39,7 +39,7 @@ def test_upgrade_and_downgrade_of_0007(
         assert "skill_tags" not in sa.inspect(db.engine).get_table_names()
         assert INDEXES.isdisjoint(_indexes(db))
         migrate.upgrade(db)
-        assert INDEXES <= _indexes(db)
+        assert _indexes(db) >= INDEXES
         registry = Registry(db, temp_dir=tmp_path / "scratch")
         save_bundle(bundle_factory(), tmp_path / "b.zip")
         registry.register_bundle(tmp_path / "b.zip")
