@@ -31,6 +31,11 @@ every authenticated request).
 imported from another checkout (``git worktree add DIR <commit>``), for before/after figures
 from the same run.
 
+The list and search routes (``GET /api/v1/skills`` unfiltered and filtered by tags, world,
+creator, fingerprint, time and text) are measured on a registry of ``--search-skills`` skills
+(10,000 by default; 0 skips them) beside a detail read of the same server, by
+:mod:`registry_search` (``--search-only``: those figures alone).
+
 Run: ``.venv/bin/python bench/registry.py [--replay-mib 256] [--no-postgres]``
 """
 
@@ -661,7 +666,21 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         help="a checkout whose server is measured beside this one's (before/after)",
     )
+    parser.add_argument(
+        "--search-skills",
+        type=int,
+        default=10_000,
+        help="skills in the registry the list and search routes are measured on (0: skip)",
+    )
+    parser.add_argument(
+        "--search-clients", type=int, default=1, help="connections loading each search"
+    )
+    parser.add_argument(
+        "--search-only", action="store_true", help="the list and search figures alone"
+    )
     args = parser.parse_args(argv)
+    if args.search_only and args.search_skills < 2:
+        parser.error("--search-only needs --search-skills of at least 2")
     chunk = args.chunk_mib * MiB
     plan = CpuPlan(not args.no_pin)
     counts = [int(w) for w in args.serve_workers.split(",") if w.strip()] or [1]
@@ -674,7 +693,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"load generator: {gen.name}, {args.clients} connections{with_token}")
         print(f"pinning: {'taskset, cores ' + _cpus(plan.cores) if plan.enabled else 'none'}")
         big, small = work / "big.zip", work / "small.zip"
-        if not args.no_transfers:
+        if not (args.no_transfers or args.search_only):
             save_bundle(grid_bundle(args.replay_mib * MiB), big)
             print(f"bundle {big.stat().st_size / MiB:.1f} MiB, chunk {args.chunk_mib} MiB")
         save_bundle(grid_bundle(64 * 1024), small)
@@ -683,6 +702,12 @@ def main(argv: list[str] | None = None) -> int:
         if pg is not None:
             backends.append(("postgresql", pg[1], pg[0]))
         for label, url, pg_name in backends:
+            if args.search_skills >= 2:
+                search_once(label, url, chunk, small, gen, plan, args)
+            if args.search_only:
+                if pg_name:
+                    drop_pg_database(pg_name)
+                continue
             try:
                 if not args.no_transfers:
                     server = Server(url, chunk)
@@ -707,6 +732,33 @@ def main(argv: list[str] | None = None) -> int:
                         f"{ours['server_cpu_ms']:.2f} vs {theirs['server_cpu_ms']:.2f} ms/req"
                     )
     return 0
+
+
+def search_once(
+    label: str,
+    url: str,
+    chunk: int,
+    small: Path,
+    gen: LoadGenerator,
+    plan: CpuPlan,
+    args: argparse.Namespace,
+) -> None:
+    """The list and search figures (:mod:`registry_search`) on a fresh database."""
+    from registry_search import run_search
+
+    pg_name = None
+    if url.startswith("sqlite:///"):
+        db_url = url.replace(".db", "-search.db")
+    else:
+        made = create_pg_database(suffix="search")
+        if made is None:
+            return
+        pg_name, db_url = made
+    try:
+        run_search(label, db_url, chunk, small, gen, plan, args, Server, measure_get)
+    finally:
+        if pg_name:
+            drop_pg_database(pg_name)
 
 
 def scaling(

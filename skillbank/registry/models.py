@@ -73,10 +73,12 @@ class VersionRow(Base):
         sa.UniqueConstraint("skill_id", "version"),
         sa.CheckConstraint("version >= 1", name="version_positive"),
         sa.Index("ix_skill_versions_world_id_fingerprint", "world_id", "fingerprint"),
-        # the search's filters (revision 0007)
-        sa.Index("ix_skill_versions_fingerprint", "fingerprint"),
-        sa.Index("ix_skill_versions_world_fingerprint", "world_fingerprint"),
-        sa.Index("ix_skill_versions_created_by", "created_by"),
+        # the search's filters (revision 0007): each with skill_id, so that the skills of a
+        # filter are read from the index alone, not from the (wide) version rows
+        sa.Index("ix_skill_versions_world_id_skill_id", "world_id", "skill_id"),
+        sa.Index("ix_skill_versions_fingerprint_skill_id", "fingerprint", "skill_id"),
+        sa.Index("ix_skill_versions_world_fingerprint_skill_id", "world_fingerprint", "skill_id"),
+        sa.Index("ix_skill_versions_created_by_skill_id", "created_by", "skill_id"),
     )
     id: Mapped[int] = mapped_column(sa.Integer, primary_key=True)
     skill_id: Mapped[int] = mapped_column(sa.ForeignKey("skills.id", ondelete="RESTRICT"))

@@ -13,9 +13,11 @@ Every filter given must hold (AND); a skill matches
 * ``created_after`` / ``created_before``: when the skill was created at or after / before then;
 * ``q``: when its name, or a version's spec, contains the text (case-insensitive).
 
-The page is ordered by name (unique: a stable order for ``offset``/``limit``). The filters
-on versions and tags are ``IN`` subqueries over indexed columns (revision 0007), so that a
-selective filter reads the matching skills from an index rather than testing every skill.
+The page is ordered by name (unique: a stable order for ``offset``/``limit``). A tag filter
+is an ``IN`` over the skills an index of ``(key, value)`` names, so that the skills holding a
+tag are read from it rather than every skill tested; the filters on versions are correlated
+``EXISTS`` probes of indexes ending in ``skill_id`` (revision 0007), which read no version
+row. Only ``q`` reads the versions' specs.
 """
 
 from __future__ import annotations
@@ -61,8 +63,10 @@ def _utc(ts: datetime) -> datetime:
 
 
 def _skills_with_versions(*where: sa.ColumnElement[bool]) -> sa.ColumnElement[bool]:
-    """Skills having a version meeting ``where``."""
-    return SkillRow.id.in_(sa.select(VersionRow.skill_id).where(*where))
+    """Skills having a version meeting ``where``: a correlated ``EXISTS``, one probe of an
+    index ending in ``skill_id`` per candidate skill (the candidates come from the selective
+    filters: tags, name)."""
+    return sa.exists().where(VersionRow.skill_id == SkillRow.id, *where)
 
 
 def _tagged(key: str, value: str) -> sa.ColumnElement[bool]:
@@ -97,11 +101,8 @@ def conditions(f: SkillFilter) -> list[sa.ColumnElement[bool]]:
     if f.predicate:
         found.append(
             _skills_with_versions(
-                VersionRow.id.in_(
-                    sa.select(VersionPredicateRow.version_id).where(
-                        VersionPredicateRow.predicate == f.predicate
-                    )
-                )
+                VersionPredicateRow.version_id == VersionRow.id,
+                VersionPredicateRow.predicate == f.predicate,
             )
         )
     found.extend(_tagged(key, value) for key, value in f.tags)

@@ -14,9 +14,10 @@ from skillbank.skills.bundle import save_bundle
 INDEXES = {
     ("tags", "ix_tags_key_value"),
     ("skill_tags", "ix_skill_tags_key_value"),
-    ("skill_versions", "ix_skill_versions_fingerprint"),
-    ("skill_versions", "ix_skill_versions_world_fingerprint"),
-    ("skill_versions", "ix_skill_versions_created_by"),
+    ("skill_versions", "ix_skill_versions_world_id_skill_id"),
+    ("skill_versions", "ix_skill_versions_fingerprint_skill_id"),
+    ("skill_versions", "ix_skill_versions_world_fingerprint_skill_id"),
+    ("skill_versions", "ix_skill_versions_created_by_skill_id"),
     ("skills", "ix_skills_created_at"),
 }
 

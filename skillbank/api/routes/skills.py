@@ -164,7 +164,7 @@ def list_skills(
     uses: Annotated[
         str | None, Query(pattern=PREDICATE_PATTERN, description="Same as `predicate`")
     ] = None,
-) -> SkillPage | SkillSearchPage:
+) -> Response | SkillSearchPage:
     """Skills by name, filtered by world, predicate used (``predicate`` or ``uses``), name
     prefix, tags (``tag=KEY=VALUE``, repeatable, all must hold), world and language
     fingerprints, creator, creation time and text in the name or spec (``q``); paginated
@@ -178,7 +178,10 @@ def list_skills(
         page = registry.list_skills(
             where, world=world, predicate=predicate, prefix=prefix, offset=offset, limit=limit
         )
-        return SkillPage(data=[SkillRead.of(s) for s in page.data], count=page.count)
+        # the page as model_response writes it: FastAPI would validate its items again
+        return model_response(
+            SkillPage(data=[SkillRead.of(s) for s in page.data], count=page.count)
+        )
     if where != SkillFilter():
         raise ConfigError(
             "a search by meaning takes world, uses and prefix only: search by tag, "

@@ -3,9 +3,11 @@
 * ``skill_tags``: key/value tags on a skill (a version's tags stay in ``tags``).
 * ``ix_skill_tags_key_value`` and ``ix_tags_key_value``: a search by ``tag=k=v`` reads the
   skills holding the tag from an index instead of probing every skill.
-* ``ix_skill_versions_fingerprint``, ``ix_skill_versions_world_fingerprint``,
-  ``ix_skill_versions_created_by`` and ``ix_skills_created_at``: the other filters of
-  ``GET /skills`` (language fingerprint, world fingerprint, creator, created before/after).
+* ``ix_skill_versions_{world_id,fingerprint,world_fingerprint,created_by}_skill_id`` and
+  ``ix_skills_created_at``: the other filters of ``GET /skills`` (world, language
+  fingerprint, world fingerprint, creator, created before/after); each version index ends in
+  ``skill_id``, so that the skills a filter names are read from the index alone, never from
+  the wide version rows.
 
 Revision ID: 0007
 Revises: 0005
@@ -25,9 +27,14 @@ depends_on: str | Sequence[str] | None = None
 
 _INDEXES = (
     ("ix_tags_key_value", "tags", ["key", "value"]),
-    ("ix_skill_versions_fingerprint", "skill_versions", ["fingerprint"]),
-    ("ix_skill_versions_world_fingerprint", "skill_versions", ["world_fingerprint"]),
-    ("ix_skill_versions_created_by", "skill_versions", ["created_by"]),
+    ("ix_skill_versions_world_id_skill_id", "skill_versions", ["world_id", "skill_id"]),
+    ("ix_skill_versions_fingerprint_skill_id", "skill_versions", ["fingerprint", "skill_id"]),
+    (
+        "ix_skill_versions_world_fingerprint_skill_id",
+        "skill_versions",
+        ["world_fingerprint", "skill_id"],
+    ),
+    ("ix_skill_versions_created_by_skill_id", "skill_versions", ["created_by", "skill_id"]),
     ("ix_skills_created_at", "skills", ["created_at"]),
 )
 
