@@ -28,6 +28,7 @@ from datetime import UTC, datetime
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
+from skillbank.errors import InvalidRequestError
 from skillbank.registry.models import (
     SkillRow,
     SkillTagRow,
@@ -59,7 +60,12 @@ def _escape_like(text: str) -> str:
 
 def _utc(ts: datetime) -> datetime:
     """``ts`` in UTC (a naive time is taken as UTC, as everything stored is)."""
-    return ts.replace(tzinfo=UTC) if ts.tzinfo is None else ts.astimezone(UTC)
+    if ts.tzinfo is None:
+        return ts.replace(tzinfo=UTC)
+    try:
+        return ts.astimezone(UTC)
+    except OverflowError:  # 0001-01-01 east of UTC, 9999-12-31 west of it
+        raise InvalidRequestError(f"time {ts.isoformat()} is out of range in UTC") from None
 
 
 def _skills_with_versions(*where: sa.ColumnElement[bool]) -> sa.ColumnElement[bool]:
