@@ -88,3 +88,10 @@ def test_a_filter_the_api_would_refuse_is_a_422_page(
 ) -> None:
     _, html = _shown(tagged, query, 422)
     assert says in html
+
+
+def test_a_skill_page_shows_the_skills_and_the_versions_tags(tagged: UI) -> None:
+    answer = tagged.client.get("/skills/phi2")
+    assert answer.status_code == 200
+    assert '<a class="tag" href="/?tag=team%3Dnav">team=nav</a>' in answer.text
+    assert 'href="/?tag=stage%3Dprod">stage=prod (v1)</a>' in answer.text

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from skillbank.registry.jobs import JobStore
+from skillbank.registry.search import SkillFilter
 from skillbank.registry.validations import ValidationStore
 from skillbank.ui import views
 
@@ -53,9 +54,7 @@ def test_latest_success_is_the_newest_report_of_that_version(
     assert [v.status for v in listed] == ["queued", "queued", "queued"]
     assert listed[1].report is not None and listed[1].report["successes"] == 3
     assert jobs.count("queued") == 5
-    listing = views.list_skills(
-        registry, world=None, predicate=None, prefix=None, offset=0, limit=50
-    )
+    listing = views.list_skills(registry, SkillFilter(), offset=0, limit=50)
     assert [(r.skill.name, r.success and r.success.successes) for r in listing.rows] == [
         ("other", 4),
         ("reach_b", 3),
