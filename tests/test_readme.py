@@ -201,6 +201,14 @@ def repository_copy(dest: Path) -> Path:
             (dest / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(source, dest / name)
     (dest / ".venv").symlink_to(VENV, target_is_directory=True)
+    # compiled as a checkout that has run is: every process of the script would otherwise
+    # compile the package anew (PYTHONDONTWRITEBYTECODE keeps it from caching), and a server
+    # started with ``skillbank serve &`` would take longer to answer than clients wait for it
+    subprocess.run(
+        [sys.executable, "-m", "compileall", "-q", str(dest / "skillbank")],
+        check=True,
+        capture_output=True,
+    )
     return dest
 
 
