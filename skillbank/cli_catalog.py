@@ -51,7 +51,8 @@ def register(groups: Groups) -> None:
     p = skill.add_parser(
         "tag",
         help="set or remove tags of a skill (or of a version with --version)",
-        description="Set each KEY=VALUE tag and remove each --remove KEY, then print the tags.",
+        description="Set each KEY=VALUE tag and remove each --remove KEY, then print the tags.\n"
+        "The tags come right after NAME: skillbank skill tag NAME k=v --version 1",
     )
     p.add_argument("name", help="the skill's name")
     p.add_argument("tags", nargs="*", metavar="KEY=VALUE", help="tags to set")
