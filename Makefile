@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	@echo "installing skillbank and its dependencies into $(VENV) (a minute or two on a fresh machine)"
-	$(BIN)/python -m pip install --progress-bar on -c constraints.txt -e '.[dev,ray,panda]'
+	$(BIN)/python -m pip install --progress-bar on -c constraints.txt -e '.[dev,ray,panda,onnx]'
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -8,6 +8,7 @@ raised as the domain error classes the server raised (mapped by their ``code``),
 from __future__ import annotations
 
 import hashlib
+import json
 import logging
 import os
 import tempfile
@@ -171,22 +172,36 @@ class Client:
         return WorldRead.model_validate(self._request("GET", f"/worlds/{world_id}").json())
 
     def register_skill(
-        self, path: str | os.PathLike[str], *, accept_world_mismatch: bool = False
+        self,
+        path: str | os.PathLike[str],
+        *,
+        accept_world_mismatch: bool = False,
+        training_supplement: Mapping[str, Any] | None = None,
     ) -> SkillVersionRead:
         """Upload a bundle (a zip, or a directory zipped on the fly) as a new version.
 
         ``accept_world_mismatch``: register it even if its world fingerprint is not the
         server's (the version then carries the mismatch in ``world_warnings``).
+        ``training_supplement``: ``history`` and ``command`` to add to the stored training
+        record where the bundle's lacks them (the bundle is uploaded as it is).
         """
         source = Path(path)
-        data = {"accept_world_mismatch": "true"} if accept_world_mismatch else None
+        data: dict[str, str] = {}
+        if accept_world_mismatch:
+            data["accept_world_mismatch"] = "true"
+        if training_supplement is not None:
+            data["training_supplement"] = json.dumps(dict(training_supplement))
         with tempfile.TemporaryDirectory() as tmp:
             if source.is_dir():
                 source = zip_directory(source, Path(tmp) / "bundle.zip")
             with open(source, "rb") as fh:
                 files = {"bundle": (source.name, fh, "application/zip")}
-                response = self._request("POST", "/skills", files=files, data=data)
+                response = self._request("POST", "/skills", files=files, data=data or None)
         return SkillVersionRead.model_validate(response.json())
+
+    def get_card(self, name: str, version: str | int = "latest") -> str:
+        """The version's model card as Markdown (GET .../card)."""
+        return self._request("GET", f"/skills/{name}/versions/{version}/card").text
 
     def list_skills(
         self,

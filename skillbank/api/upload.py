@@ -7,7 +7,9 @@ that one left by a killed server is removed at the next start or by ``skillbank 
 
 Besides the ``bundle`` file, the form may hold the small fields of :data:`FORM_FIELDS`
 (``accept_world_mismatch``: ``true`` registers a bundle whose world fingerprint is not the
-server's, with a warning); other fields are ignored.
+server's, with a warning; ``training_supplement``: a JSON object adding to the stored training
+record what the bundle's lacks, :func:`skillbank.skills.record.check_supplement`); other
+fields are ignored.
 
 Routes that stream an upload are marked with :func:`streams_upload`: the request guard
 (:mod:`skillbank.api.guard`) gives their body the upload limit instead of the JSON one.
@@ -19,22 +21,27 @@ import contextlib
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO, TypeVar
+from typing import Any, BinaryIO, TypeVar
 
 from fastapi import Request
 from python_multipart.exceptions import MultipartParseError
 from python_multipart.multipart import MultipartParser, parse_options_header
 
 from skillbank.config import Settings
-from skillbank.errors import InvalidRequestError, LimitExceededError
+from skillbank.errors import ArtifactError, InvalidRequestError, LimitExceededError
 from skillbank.registry.scratch import ScratchDir
+from skillbank.skills.bundle.manifest import parse_json_object
 
 FIELD = "bundle"
 ACCEPT_WORLD_MISMATCH = "accept_world_mismatch"
+TRAINING_SUPPLEMENT = "training_supplement"
 #: The form's small fields besides the bundle.
-FORM_FIELDS = (ACCEPT_WORLD_MISMATCH,)
+FORM_FIELDS = (ACCEPT_WORLD_MISMATCH, TRAINING_SUPPLEMENT)
 MAX_FIELD_BYTES = 16
-FORM_OVERHEAD = 64 * 1024  # boundaries, part headers and small fields around the file
+#: A training supplement's JSON, at most (a zoo skill's history is a few kilobytes).
+MAX_SUPPLEMENT_BYTES = 64 * 1024
+_FIELD_LIMITS = {TRAINING_SUPPLEMENT: MAX_SUPPLEMENT_BYTES}
+FORM_OVERHEAD = 128 * 1024  # boundaries, part headers and small fields around the file
 _TRUE = {"true", "1", "yes", "on"}
 _FALSE = {"false", "0", "no", "off", ""}
 
@@ -61,6 +68,7 @@ class Upload:
 
     path: Path
     accept_world_mismatch: bool = False
+    training_supplement: dict[str, Any] | None = None
 
 
 def _flag(name: str, value: bytes | None) -> bool:
@@ -73,6 +81,16 @@ def _flag(name: str, value: bytes | None) -> bool:
         f"form field {name!r} must be true or false, got {text[:MAX_FIELD_BYTES]!r}",
         field=name,
     )
+
+
+def _json_field(name: str, value: bytes | None) -> dict[str, Any] | None:
+    """A form field holding a JSON object (None when absent)."""
+    if value is None:
+        return None
+    try:
+        return parse_json_object(value, f"form field {name!r}")
+    except ArtifactError as exc:
+        raise InvalidRequestError(exc.message, field=name) from None
 
 
 @dataclass
@@ -120,7 +138,7 @@ class _Collector:
     def on_part_data(self, data: bytes, start: int, end: int) -> None:
         if self._in_field:
             value = self.fields[self._in_field] + data[start:end]
-            if len(value) > MAX_FIELD_BYTES:
+            if len(value) > _FIELD_LIMITS.get(self._in_field, MAX_FIELD_BYTES):
                 raise InvalidRequestError(f"form field {self._in_field!r} is too long")
             self.fields[self._in_field] = value
             return
@@ -166,8 +184,9 @@ async def receive_bundle(
         if not collector.found:
             raise InvalidRequestError(f"the upload has no {FIELD!r} file field")
         accept = _flag(ACCEPT_WORLD_MISMATCH, collector.fields.get(ACCEPT_WORLD_MISMATCH))
+        supplement = _json_field(TRAINING_SUPPLEMENT, collector.fields.get(TRAINING_SUPPLEMENT))
         dest.flush()
-        yield Upload(path, accept_world_mismatch=accept)
+        yield Upload(path, accept_world_mismatch=accept, training_supplement=supplement)
 
 
 def _feed(parser: MultipartParser, chunk: bytes | None) -> None:

@@ -68,6 +68,7 @@ from skillbank.skills.bundle import (
     verify_bundle,
 )
 from skillbank.skills.bundle.zipformat import BundleFile, open_source
+from skillbank.skills.record import check_supplement
 
 logger = logging.getLogger(__name__)
 
@@ -238,6 +239,7 @@ class Registry:
         present: Presenter = render_domain,
         accept_world_mismatch: bool = False,
         origin: Origin | None = None,
+        training_supplement: Mapping[str, Any] | None = None,
     ) -> SkillVersion:
         """Verify, admit and store a bundle (directory, zip path or zip bytes).
 
@@ -246,7 +248,9 @@ class Registry:
         A bundle whose world fingerprint is not the server's is refused unless
         ``accept_world_mismatch`` (:mod:`skillbank.registry.world_check`). ``origin`` says
         where the version came from when the registry made it (a training job); else the
-        bundle manifest's ``lineage`` is recorded.
+        bundle manifest's ``lineage`` is recorded. ``training_supplement`` adds to the stored
+        training record what the bundle's lacks (:func:`~skillbank.skills.record.check_supplement`;
+        the bundle itself is stored as it came).
         """
         return self.register_bundle_outcome(
             source,
@@ -255,6 +259,7 @@ class Registry:
             present=present,
             accept_world_mismatch=accept_world_mismatch,
             origin=origin,
+            training_supplement=training_supplement,
         ).version
 
     def register_bundle_outcome(
@@ -266,16 +271,27 @@ class Registry:
         present: Presenter = render_domain,
         accept_world_mismatch: bool = False,
         origin: Origin | None = None,
+        training_supplement: Mapping[str, Any] | None = None,
     ) -> Registration:
         """:meth:`register_bundle`, saying whether a version was created and which skills of
         the same world have an equivalent spec (see :class:`Registration`)."""
         limits = limits or BundleLimits()
         verified = verify_bundle(source, limits)
+        if training_supplement is not None:
+            record = verified.manifest.training_record
+            training_supplement = check_supplement(training_supplement, record)
         with self.admission_budget():
             admission = admit(verified.manifest, accept_world_mismatch)
         check_usable(source, limits, self.admission_budget)
         return self.register_outcome(
-            verified, source, admission, created_by, limits, present=present, origin=origin
+            verified,
+            source,
+            admission,
+            created_by,
+            limits,
+            present=present,
+            origin=origin,
+            training_supplement=training_supplement,
         )
 
     def register_outcome(
@@ -288,9 +304,11 @@ class Registry:
         *,
         present: Presenter = render_domain,
         origin: Origin | None = None,
+        training_supplement: Mapping[str, Any] | None = None,
     ) -> Registration:
         """Store a verified, admitted bundle read from ``source``: the new version (or the live
         version holding the same bundle) and what the registration did (:class:`Registration`).
+        ``training_supplement`` (checked) is added to the stored training record.
 
         The version is read back inside the registering transaction and rendered by
         ``present`` before the commit (:func:`prove_readable`).
@@ -305,7 +323,9 @@ class Registry:
                         new.append(f.sha256)
             finally:
                 src.close()
-            return self._insert_version(verified, admission, created_by, present, origin)
+            return self._insert_version(
+                verified, admission, created_by, present, origin, training_supplement
+            )
         except _AlreadyStored as stored:
             self._discard(new)
             logger.info(
@@ -330,8 +350,10 @@ class Registry:
         created_by: str | None,
         present: Presenter,
         origin: Origin | None = None,
+        training_supplement: Mapping[str, Any] | None = None,
     ) -> Registration:
         manifest = verified.manifest
+        training_record = {**manifest.training_record, **(training_supplement or {})}
         if origin is not None and origin.lineage is not None:
             lineage: dict[str, Any] | None = dict(origin.lineage)
         elif manifest.lineage is not None:
@@ -384,7 +406,7 @@ class Registry:
                 critic_arch=manifest.critic.arch,
                 actor_kind=manifest.actor.kind if manifest.actor else None,
                 actor_arch=manifest.actor.arch if manifest.actor else None,
-                training_record=manifest.training_record,
+                training_record=training_record,
                 bundle_sha256=verified.sha256,
                 bundle_size=verified.size,
                 created_at=utcnow(),

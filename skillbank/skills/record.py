@@ -147,3 +147,76 @@ def summarise_curve(
     chunks = np.array_split(np.arange(len(returns)), min(points, len(returns)))
     r = np.asarray(returns, dtype=np.float64)
     return tuple((int(steps[c[-1]]), float(r[c].mean())) for c in chunks if len(c))
+
+
+#: What a training supplement may add to a stored training record (:func:`check_supplement`).
+SUPPLEMENT_KEYS = ("history", "command")
+MAX_HISTORY_POINTS = 1024
+_HISTORY_KEYS = {"steps", "return", "success", "wall_s"}
+
+
+def _finite(value: Any, what: str, low: float | None = None, high: float | None = None) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+        raise ArtifactError(f"{what} must be a finite number, got {value!r:.40}")
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise ArtifactError(f"{what} must lie in [{low}, {high}], got {value}")
+    return float(value)
+
+
+def _history_point(i: int, point: Any) -> dict[str, Any]:
+    what = f"training history point {i}"
+    if not isinstance(point, Mapping) or not set(point) <= _HISTORY_KEYS or "steps" not in point:
+        raise ArtifactError(
+            f"{what} must be an object with 'steps' and any of 'return', 'success', 'wall_s'"
+        )
+    steps = point["steps"]
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+        raise ArtifactError(f"{what}: steps must be an integer >= 0, got {steps!r:.40}")
+    out: dict[str, Any] = {"steps": steps}
+    for key, low, high in (("return", None, None), ("success", 0.0, 1.0), ("wall_s", 0.0, None)):
+        if key in point:
+            out[key] = _finite(point[key], f"{what}: {key}", low, high)
+    return out
+
+
+def check_supplement(
+    supplement: Mapping[str, Any], record: Mapping[str, Any]
+) -> dict[str, Any]:
+    """A validated supplement of a training record: what a bundle's record lacks and its
+    maker knows (the zoo's evaluation ``history``, the ``command`` that trained it).
+
+    ``history`` is a list (at most :data:`MAX_HISTORY_POINTS`) of ``{"steps", "return",
+    "success", "wall_s"}`` points, steps not decreasing; ``command`` a string or a list of
+    strings. A supplement adds to the record and never replaces what it holds
+    (:class:`ArtifactError`).
+    """
+    unknown = sorted(set(supplement) - set(SUPPLEMENT_KEYS))
+    if unknown:
+        raise ArtifactError(
+            f"a training supplement holds {list(SUPPLEMENT_KEYS)}, not {unknown}", unknown=unknown
+        )
+    taken = sorted(k for k in supplement if record.get(k))
+    if taken:
+        raise ArtifactError(f"the bundle's training record already holds {taken}")
+    out: dict[str, Any] = {}
+    history = supplement.get("history")
+    if history is not None:
+        if not isinstance(history, list) or len(history) > MAX_HISTORY_POINTS:
+            raise ArtifactError(
+                f"training history must be a list of at most {MAX_HISTORY_POINTS} points"
+            )
+        points = [_history_point(i, p) for i, p in enumerate(history)]
+        if any(b["steps"] < a["steps"] for a, b in zip(points, points[1:], strict=False)):
+            raise ArtifactError("training history steps must not decrease")
+        out["history"] = points
+    command = supplement.get("command")
+    if command is not None:
+        parts = [command] if isinstance(command, str) else command
+        if (
+            not isinstance(parts, list)
+            or not all(isinstance(p, str) for p in parts)
+            or sum(len(p) for p in parts) > 4096
+        ):
+            raise ArtifactError("a training command must be text, or a list of texts (4096 chars)")
+        out["command"] = command
+    return out

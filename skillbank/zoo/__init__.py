@@ -4,7 +4,9 @@ Each entry of ``index.json`` names a skill bundle (``skills/<name>.zip``) with i
 sha256 and size, its training record and the success the bundle's own policy reached when the
 zoo was built (validated on seeded episodes). Nothing is downloaded: the bundles are package
 data. :func:`register_zoo` uploads them into a registry, idempotently (a skill whose versions
-already hold a bundle of the same sha256 is left alone); :func:`register_known_worlds` uploads
+already hold a bundle of the same sha256 is left alone), with the evaluation history and
+command of the index added to the stored training record (:func:`supplement`; the bundles'
+own ``return_curve`` is empty); :func:`register_known_worlds` uploads
 only those whose worlds the registry knows, and says which it skipped and why (a panda skill on
 a server without panda-gym).
 
@@ -146,6 +148,20 @@ def register_known_worlds(
     return ZooRegistration(tuple(_register(client, kept)), tuple(skipped))
 
 
+def supplement(entry: ZooEntry, index: dict[str, Any] | None = None) -> dict[str, Any] | None:
+    """What the index knows of an entry's training and its bundle's record lacks: the
+    evaluation ``history`` and the ``command`` that trained it (the entry's, else the
+    index's), for the stored training record; the bundle is uploaded as it is (its sha256 is
+    the index's)."""
+    out: dict[str, Any] = {}
+    if entry.training.get("history"):
+        out["history"] = list(entry.training["history"])
+    command = entry.training.get("command") or (index or load_index()).get("command")
+    if command:
+        out["command"] = command
+    return out or None
+
+
 def _register(client: Any, entries: list[ZooEntry]) -> list[Registered]:
     for entry in entries:  # a missing or altered bundle is refused before anything is uploaded
         entry.read_verified()
@@ -163,6 +179,6 @@ def _register(client: Any, entries: list[ZooEntry]) -> list[Registered]:
         if same:
             out.append(Registered(entry.name, max(same), False))
             continue
-        version = client.register_skill(entry.path)
+        version = client.register_skill(entry.path, training_supplement=supplement(entry))
         out.append(Registered(entry.name, int(version.version), True))
     return out

@@ -25,7 +25,13 @@ from skillbank.api.schemas import (
     model_response,
     render_new_version,
 )
-from skillbank.api.upload import ACCEPT_WORLD_MISMATCH, FIELD, receive_bundle, streams_upload
+from skillbank.api.upload import (
+    ACCEPT_WORLD_MISMATCH,
+    FIELD,
+    TRAINING_SUPPLEMENT,
+    receive_bundle,
+    streams_upload,
+)
 from skillbank.config import Settings
 from skillbank.errors import ConfigError
 from skillbank.registry import meaning
@@ -53,6 +59,13 @@ _UPLOAD_BODY: dict[str, Any] = {
                             "default": False,
                             "description": "Register a bundle whose world fingerprint is not "
                             "the server's (recorded as a warning on the version)",
+                        },
+                        TRAINING_SUPPLEMENT: {
+                            "type": "string",
+                            "description": "A JSON object adding to the stored training record "
+                            "what the bundle's lacks: `history` (evaluation points `{steps, "
+                            "return, success, wall_s}`) and `command`; never replaces what the "
+                            "bundle's record holds, and the bundle is stored as it came",
                         },
                     },
                 }
@@ -99,7 +112,8 @@ async def register_skill(
     an operator adds a world), of the same world fingerprint (422 naming the parts of the
     definition that differ) unless the form field ``accept_world_mismatch`` is true; an
     accepted mismatch and different package versions are stored as the version's
-    ``world_warnings``.
+    ``world_warnings``. The form field ``training_supplement`` (JSON) adds an evaluation
+    ``history`` and a ``command`` to the stored training record where the bundle's lacks them.
     """
     async with receive_bundle(request, settings.max_upload_bytes, registry.scratch) as upload:
         outcome = await run_in_threadpool(
@@ -107,6 +121,7 @@ async def register_skill(
                 registry.register_bundle_outcome,
                 present=render_new_version,
                 accept_world_mismatch=upload.accept_world_mismatch,
+                training_supplement=upload.training_supplement,
             ),
             upload.path,
             principal(token),

@@ -1,4 +1,5 @@
-"""A version: its record, its FSPA (JSON or DOT) and its bundle (streamed, with ranges)."""
+"""A version: its record, its FSPA (JSON or DOT), its model card (Markdown) and its bundle
+(streamed, with ranges)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from skillbank.api.routes.params import NamePath, VersionPath
 from skillbank.api.schemas import SkillVersionRead
 from skillbank.automata import FSPA
 from skillbank.registry import Registry
+from skillbank.registry.card import version_card
 from skillbank.registry.domain import SkillVersion
 
 router = APIRouter(tags=["versions"])
@@ -61,6 +63,27 @@ def get_fspa(
     if format == "json":
         return JSONResponse(dict(fspa))
     return PlainTextResponse(FSPA.from_json(dict(fspa)).to_dot(), media_type="text/vnd.graphviz")
+
+
+@router.get(
+    "/skills/{name}/versions/{version}/card",
+    response_model=None,
+    responses={
+        200: {
+            "description": "The version's model card (Markdown)",
+            "content": {"text/markdown": {"schema": {"type": "string"}}},
+        },
+        **error_responses(401, 403, 404, 422),
+    },
+)
+def get_card(
+    name: NamePath, version: VersionPath, registry: RegistryDep, _token: ReadAccess
+) -> Response:
+    """The version's model card: its bundle's description, licence and citation, spec and
+    FSPA, world, training (command, config, curve), validations and lineage, every figure as
+    the registry stored it (what ``skillbank skill card NAME@V -o README.md`` writes)."""
+    card = version_card(registry, name, version)
+    return PlainTextResponse(card, media_type="text/markdown; charset=utf-8")
 
 
 def parse_range(header: str | None, size: int) -> tuple[int, int] | Literal["invalid"] | None:
