@@ -41,6 +41,7 @@ COMMAND_MODULES: list[str] = [
     "skillbank.cli_zoo",
     "skillbank.cli_worlds",
     "skillbank.cli_trainings",
+    "skillbank.cli_export",
 ]
 
 Groups = dict[str, "argparse._SubParsersAction[argparse.ArgumentParser]"]

@@ -233,17 +233,17 @@ HEAVY_IMPORTS = (
 
 
 @pytest.fixture(scope="session")
-def without_heavy_imports() -> Callable[[str, str], str]:
-    """``run(script, stdin)``: run ``script`` in a fresh interpreter where importing any of
-    :data:`HEAVY_IMPORTS` fails; returns its standard output."""
+def without_heavy_imports() -> Callable[..., str]:
+    """``run(script, stdin, also=())``: run ``script`` in a fresh interpreter where importing
+    any of :data:`HEAVY_IMPORTS` (and of ``also``) fails; returns its standard output."""
     import subprocess
     import sys
     import textwrap
 
     guard = textwrap.dedent(
-        f"""
+        """
         import importlib.abc, sys
-        BLOCKED = {HEAVY_IMPORTS!r}
+        BLOCKED = {blocked!r}
         class Block(importlib.abc.MetaPathFinder):
             def find_spec(self, name, path, target=None):
                 if any(name == b or name.startswith(b + ".") for b in BLOCKED):
@@ -253,8 +253,8 @@ def without_heavy_imports() -> Callable[[str, str], str]:
         """
     )
 
-    def run(script: str, stdin: str = "") -> str:
-        code = guard + textwrap.dedent(script)
+    def run(script: str, stdin: str = "", also: tuple[str, ...] = ()) -> str:
+        code = guard.format(blocked=(*HEAVY_IMPORTS, *also)) + textwrap.dedent(script)
         out = subprocess.run(
             [sys.executable, "-c", code],
             input=stdin,

@@ -33,8 +33,8 @@ from skillbank.registry.card_sections import (
     world_section,
 )
 from skillbank.registry.domain import SkillVersion
-from skillbank.registry.trainings import TrainingInfo, TrainingStore
 from skillbank.registry.training_models import TrainingRow
+from skillbank.registry.trainings import TrainingInfo, TrainingStore
 from skillbank.registry.validations import ValidationInfo, ValidationStore
 from skillbank.skills.bundle.manifest import MANIFEST_FILE, parse_manifest
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -179,9 +180,7 @@ def _history_point(i: int, point: Any) -> dict[str, Any]:
     return out
 
 
-def check_supplement(
-    supplement: Mapping[str, Any], record: Mapping[str, Any]
-) -> dict[str, Any]:
+def check_supplement(supplement: Mapping[str, Any], record: Mapping[str, Any]) -> dict[str, Any]:
     """A validated supplement of a training record: what a bundle's record lacks and its
     maker knows (the zoo's evaluation ``history``, the ``command`` that trained it).
 
@@ -206,7 +205,7 @@ def check_supplement(
                 f"training history must be a list of at most {MAX_HISTORY_POINTS} points"
             )
         points = [_history_point(i, p) for i, p in enumerate(history)]
-        if any(b["steps"] < a["steps"] for a, b in zip(points, points[1:], strict=False)):
+        if any(b["steps"] < a["steps"] for a, b in itertools.pairwise(points)):
             raise ArtifactError("training history steps must not decrease")
         out["history"] = points
     command = supplement.get("command")
