@@ -121,3 +121,24 @@ def test_zoo_list_prints_every_skill(capsys: pytest.CaptureFixture[str]) -> None
     assert cli_main(["zoo", "list", "--world", "Plates-v0"]) == 0
     out = capsys.readouterr().out
     assert "traverse_joints" in out and "interrupt " not in out
+
+
+def test_registration_carries_the_index_history_into_the_stored_record(
+    registry: Client, tmp_path: Path
+) -> None:
+    register_zoo(registry, ["traverse"])
+    entry = zoo_entry("traverse")
+    version = registry.get_version("traverse", 1)
+    assert version.training_record["history"] == entry.training["history"]
+    assert version.training_record["command"] == json.loads(
+        (ZOO_DIR / "index.json").read_text()
+    )["command"]
+    # the bundle is stored as shipped: its bytes are the index's
+    assert version.bundle_sha256 == entry.sha256
+    path = registry.download_bundle("traverse", 1, tmp_path)
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == entry.sha256
+    assert load_bundle(path).manifest.training_record["return_curve"] == []
+    card = registry.get_card("traverse", 1)
+    for point in entry.training["history"]:
+        assert f"| {point['steps']} | {point['return']:.6g} | {point['success']:.6g} |" in card
+    assert "x-axis \"steps\" [" in card
