@@ -38,7 +38,9 @@ def _with_card(bundle: SkillBundle) -> SkillBundle:
             "description": "Reaches the blue region | and stays.",
             "license": "CC-BY-4.0",
             "citation": CITATION,
-            "lineage": Lineage(method="fine_tune", parents=(LineageParent(name="reach_a", version=3),)),
+            "lineage": Lineage(
+                method="fine_tune", parents=(LineageParent(name="reach_a", version=3),)
+            ),
         }
     )
     return SkillBundle(manifest, bundle.critic, bundle.actor, bundle.replay, bundle.metrics)
