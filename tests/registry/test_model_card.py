@@ -24,9 +24,7 @@ HISTORY = [
 ]
 
 
-def _register(
-    registry: Any, tmp_path: Path, bundle: SkillBundle, **kwargs: Any
-) -> Any:
+def _register(registry: Any, tmp_path: Path, bundle: SkillBundle, **kwargs: Any) -> Any:
     path = tmp_path / f"{bundle.manifest.name}.zip"
     save_bundle(bundle, path)
     return registry.register_bundle(path, **kwargs)

@@ -130,9 +130,10 @@ def test_registration_carries_the_index_history_into_the_stored_record(
     entry = zoo_entry("traverse")
     version = registry.get_version("traverse", 1)
     assert version.training_record["history"] == entry.training["history"]
-    assert version.training_record["command"] == json.loads(
-        (ZOO_DIR / "index.json").read_text()
-    )["command"]
+    assert (
+        version.training_record["command"]
+        == json.loads((ZOO_DIR / "index.json").read_text())["command"]
+    )
     # the bundle is stored as shipped: its bytes are the index's
     assert version.bundle_sha256 == entry.sha256
     path = registry.download_bundle("traverse", 1, tmp_path)
@@ -141,4 +142,4 @@ def test_registration_carries_the_index_history_into_the_stored_record(
     card = registry.get_card("traverse", 1)
     for point in entry.training["history"]:
         assert f"| {point['steps']} | {point['return']:.6g} | {point['success']:.6g} |" in card
-    assert "x-axis \"steps\" [" in card
+    assert 'x-axis "steps" [' in card
