@@ -30,6 +30,7 @@ from skillbank.api.schemas import ID_PATTERN, PREDICATE_PATTERN, PREFIX_PATTERN,
 from skillbank.errors import InvalidRequestError, NotFoundError, SkillbankError
 from skillbank.methods import METHODS
 from skillbank.registry import Registry, TokenInfo
+from skillbank.registry.card import CARD_FIELDS, card_facts, render_card
 from skillbank.ui import views, worlds
 from skillbank.ui.render import render_page
 from skillbank.ui.sections import composition_sections, training_sections, version_sections
@@ -160,6 +161,29 @@ def version_page(
 ) -> HTMLResponse:
     """A version by number, ``latest`` or alias."""
     return _version_page(request, registry, name, version)
+
+
+@router.get("/skills/{name}/versions/{version}/card", response_class=HTMLResponse)
+def card_page(
+    request: Request,
+    name: NamePath,
+    version: VersionPath,
+    registry: RegistryDep,
+    _token: PageAccess,
+) -> HTMLResponse:
+    """A version's model card: its manifest's description, licence and citation, its
+    automaton and curve drawn, and the Markdown ``GET .../card`` serves."""
+    view = views.version_view(registry, name, version)
+    facts = card_facts(registry, name, str(view.version.version))
+    return render_page(
+        request,
+        "card.html",
+        title=f"{view.version.name} v{view.version.version} model card",
+        view=view,
+        card={k: facts.card.get(k, "") for k in CARD_FIELDS},
+        markdown=render_card(facts),
+        **version_sections(view),
+    )
 
 
 def _version_page(request: Request, registry: Registry, name: str, ref: str) -> HTMLResponse:
