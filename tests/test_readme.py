@@ -199,5 +199,7 @@ def test_the_readme_runs_as_written(tmp_path: Path) -> None:
     assert process.returncode == 0, output[-6000:]
     # what the blocks promise, seen in their output
     assert "satisfied: True" in output, output[-3000:]
+    assert "ONNX acts as torch: True" in output, output[-3000:]
+    assert (tmp_path / "phi1" / "README.md").is_file()
     assert (tmp_path / "report.xml").is_file()
     assert (tmp_path / "policy.zip").is_file()

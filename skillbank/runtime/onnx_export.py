@@ -141,6 +141,9 @@ def _export(module: nn.Module, inputs: dict[str, torch.Tensor], output: str) -> 
     module.eval()
     batch = torch.export.Dim("batch", min=1)
     shapes = tuple({0: batch} for _ in inputs)  # by position: graph and forward names differ
+    quiet = logging.getLogger("torch.onnx")  # it notes optional packages it lacks
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)
     try:
         with warnings.catch_warnings():
             # the exporter's notes on its own internals (deprecations, merged axis names)
@@ -159,6 +162,8 @@ def _export(module: nn.Module, inputs: dict[str, torch.Tensor], output: str) -> 
         raise ConfigError(
             f"ONNX export needs the onnx extra (pip install 'skillbank[onnx]'): {exc}"
         ) from None
+    finally:
+        quiet.setLevel(level)
     if program is None:
         raise ArtifactError("torch.onnx.export returned no program")
     data: bytes = program.model_proto.SerializeToString()

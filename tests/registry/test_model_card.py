@@ -178,3 +178,34 @@ def test_a_supplement_never_replaces_the_bundles_record(
     own = SkillBundle(manifest, bundle.critic, bundle.actor, bundle.replay, bundle.metrics)
     with pytest.raises(ArtifactError, match="already holds \\['history'\\]"):
         _register(registry, tmp_path, own, training_supplement={"history": HISTORY[:1]})
+
+
+def test_a_version_the_registry_trained_shows_how_it_was_asked_for(
+    registry: Any, tmp_path: Path, bundle_factory: Callable[..., SkillBundle]
+) -> None:
+    import sqlalchemy as sa
+
+    from skillbank.registry.training_models import TrainingRow
+    from skillbank.registry.trainings import TrainingStore
+
+    version = _register(registry, tmp_path, bundle_factory())
+    request = {"name": "reach_b", "world": "grid", "spec": "F b", "budget": 1234}
+    training = TrainingStore(registry.db).create(
+        name="reach_b",
+        world_id=version.world_id,
+        spec_text="F b",
+        algorithm="tabular_q",
+        config={"algorithm": "tabular_q"},
+        budget=1234,
+        seeds=[7],
+        request=request,
+    )
+    with registry.db.session(write=True) as s:  # as succeed_in marks it, without a worker
+        s.execute(
+            sa.update(TrainingRow)
+            .where(TrainingRow.id == training.id)
+            .values(status="succeeded", version_id=version.id)
+        )
+    card = version_card(registry, "reach_b", 1)
+    assert f"training `{training.id}`, succeeded, seeds 7" in card
+    assert '"budget": 1234' in card
