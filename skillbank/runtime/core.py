@@ -114,6 +114,13 @@ class PolicyCore:
         self.gpi = config
         self._table = table
 
+    @property
+    def perturbations(self) -> NDArray[np.float64]:
+        """The gpi search's fixed standard normal draws ``(iterations, samples, A)``."""
+        if self.gpi is None:
+            raise ArtifactError("this policy is not a zero-shot (gpi) policy")
+        return self._table
+
     def extracted_actions(self, states: NDArray[np.float64], qs: NDArray[np.int64]) -> Any:
         """An extracted actor's actions at states ``(n, dim)`` and component states ``qs``."""
         raise ArtifactError("this policy has no extracted actor")

@@ -235,7 +235,7 @@ def onnx_manifest(policy: ComposedPolicy) -> tuple[dict[str, Any], dict[str, byt
     selection: dict[str, Any] = {"rule": policy.policy_type}
     if policy.policy_type == "gpi" and policy.gpi is not None:
         selection["gpi"] = policy.gpi.to_dict()
-        selection["noise_table"] = np.asarray(policy._table).tolist()
+        selection["noise_table"] = np.asarray(policy.perturbations).tolist()
     elif policy.policy_type == "actor" and policy.actor is not None:
         sizes = [int(t.next.shape[0]) for t in policy.tracker.components]
         graphs["actor.onnx"] = _actor_graph(policy, policy.actor, sizes)

@@ -141,7 +141,7 @@ def test_zero_shot_export_scores_and_chooses_like_the_torch_runtime(tmp_path: Pa
     path = _plates_policy(tmp_path, "gpi")
     export_onnx(path, tmp_path / "onnx")
     torch_policy, onnx_policy = load_policy(path), load_onnx_policy(tmp_path / "onnx")
-    np.testing.assert_array_equal(onnx_policy._table, torch_policy._table)
+    np.testing.assert_array_equal(onnx_policy.perturbations, torch_policy.perturbations)
     states, qs = _random_rows(torch_policy, 512, seed=4)
     actions = np.random.default_rng(5).uniform(-1, 1, size=(512, 7)).astype(np.float32)
     for i in range(2):
