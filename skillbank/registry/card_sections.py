@@ -150,6 +150,16 @@ def _command(v: SkillVersion) -> list[str]:
     return found
 
 
+_RECORD_LABELS = {
+    "budget": "budget",
+    "steps_run": "steps run",
+    "wall_time_s": "wall time (s)",
+    "eval_episodes": "evaluation episodes",
+    "eval_success_rate": "evaluation success rate",
+    "eval_mean_return": "evaluation mean return",
+}
+
+
 def training_section(v: SkillVersion, trainings: Sequence[TrainingInfo]) -> str:
     """How the skill was trained: command or request, config, record and curve."""
     r = v.training_record
@@ -169,12 +179,9 @@ def training_section(v: SkillVersion, trainings: Sequence[TrainingInfo]) -> str:
         ["discount", num(v.discount)],
         ["reward", f"`{cell(v.reward_mode)}`"],
     ]
-    for key in ("budget", "steps_run", "wall_time_s", "eval_episodes"):
+    for key, label in _RECORD_LABELS.items():
         if key in r:
-            rows.append([key.replace("_", " "), num(r[key])])
-    for key in ("eval_success_rate", "eval_mean_return"):
-        if key in r:
-            rows.append([key.replace("_", " "), num(r[key])])
+            rows.append([label, num(r[key])])
     for key, value in sorted(dict(r.get("metrics") or {}).items()):
         rows.append([f"metric `{cell(str(key))}`", num(value)])
     parts.append(table(["", ""], rows))
