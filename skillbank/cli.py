@@ -42,6 +42,7 @@ COMMAND_MODULES: list[str] = [
     "skillbank.cli_worlds",
     "skillbank.cli_trainings",
     "skillbank.cli_catalog",
+    "skillbank.cli_export",
 ]
 
 Groups = dict[str, "argparse._SubParsersAction[argparse.ArgumentParser]"]
