@@ -244,3 +244,35 @@ def test_the_onnx_runner_runs_without_torch(
         also=("torch", "safetensors"),
     )
     assert json.loads(out) == expected.tolist()
+
+
+def test_a_temporal_policy_exports_its_per_state_choice(tmp_path: Path) -> None:
+    from skillbank.compose.query import parse_query
+    from skillbank.compose.service import CompositionOptions, Operand, compose
+    from skillbank.skills.config import ValueIterationConfig
+    from skillbank.skills.skill import to_bundle, train_skill
+
+    config = ValueIterationConfig(eval_episodes=4)
+    names = {"reach_r": "F r", "reach_g": "F g", "reach_b": "F b"}
+    operands = [
+        Operand(n, 1, to_bundle(train_skill("skillbank/GridWorld-v0", s, config), n))
+        for n, s in names.items()
+    ]
+    spec = "!b U (r & F(g & F b))"
+    query = parse_query(" | ".join(f"{n}@1" for n in names))
+    out = compose(operands, query, CompositionOptions(temporal=spec, exact=False))
+    path = tmp_path / "temporal.zip"
+    path.write_bytes(out.policy_zip)
+    export_onnx(path, tmp_path / "onnx")
+    doc = json.loads((tmp_path / "onnx" / ONNX_MANIFEST).read_text())
+    assert doc["temporal"]["spec"] == spec
+    torch_policy, onnx_policy = load_policy(path), load_onnx_policy(tmp_path / "onnx")
+    assert onnx_policy.temporal is not None
+    rng = np.random.default_rng(4)
+    walks = rng.integers(0, [8, 10], size=(40, 64, 2)).astype(np.float64)
+    torch_policy.reset(walks[0])
+    onnx_policy.reset(walks[0])
+    for t in range(40):
+        np.testing.assert_array_equal(onnx_policy.act(walks[t]), torch_policy.act(walks[t]))
+        np.testing.assert_array_equal(onnx_policy.automaton_states, torch_policy.automaton_states)
+    assert len(np.unique(torch_policy.automaton_states)) > 1  # the walks moved the automaton
