@@ -17,12 +17,9 @@ This is the work a composition job does (``skillbank.workers`` runs it outside a
 from __future__ import annotations
 
 import hashlib
-import json
 import logging
 import math
-import threading
 import time
-from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
@@ -31,17 +28,17 @@ import numpy as np
 
 from skillbank.automata.product import ProductFSPA, product
 from skillbank.compose.critic import ComposedCritic
-from skillbank.compose.exact import exact_composition, exact_report
+from skillbank.compose.exact import exact_composition
 from skillbank.compose.extract import OBJECTIVES, ExtractionConfig, extract_actor
 from skillbank.compose.gpi import GPIPolicy
 from skillbank.compose.package import PolicyComponent, policy_bundle_bytes, skill_layout
 from skillbank.compose.query import Query, QueryAnd, QueryNode, QueryOr, SkillRef
+from skillbank.compose.skill_reports import DISCRETE_CRITICS, own_report, skill_digest
 from skillbank.compose.validate import world_model
 from skillbank.errors import ConfigError, IncompatibleSkillsError
 from skillbank.methods import check_method
 from skillbank.runtime.gpi import GPIConfig
 from skillbank.skills.bundle import SkillBundle
-from skillbank.skills.exact import augment, greedy_policy_of
 from skillbank.skills.skill import TrainedSkill, skill_from_bundle
 
 logger = logging.getLogger(__name__)
@@ -51,7 +48,6 @@ ProgressFn = Callable[[float, str], None]
 LAZY_LIMIT = 50_000
 #: Composition of more distinct skills than this is refused (the product would not be usable).
 MAX_COMPONENTS = 10
-DISCRETE_CRITICS = frozenset({"tabular", "mlp_q"})
 #: Policy extraction for continuous worlds (discrete ones are always greedy).
 EXTRACTIONS: tuple[str, ...] = ("gpi", "actor")
 
@@ -323,54 +319,6 @@ def product_dot(operands: Sequence[Operand], query: Query) -> str:
     return _build_product(skills, query).to_dot()
 
 
-def skill_digest(bundle: SkillBundle) -> str:
-    """A digest of what a skill's own exact figures depend on: its world, automaton, reward
-    mode and critic (kind, architecture and every tensor's bytes)."""
-    m = bundle.manifest
-    digest = hashlib.sha256()
-    head = [m.world_id, m.fspa, m.reward_mode, m.critic.kind, m.critic.arch]
-    digest.update(json.dumps(head, sort_keys=True, default=str).encode())
-    for name in sorted(bundle.critic):
-        array = np.ascontiguousarray(bundle.critic[name])
-        digest.update(f"\0{name}\0{array.dtype.str}\0{array.shape}\0".encode())
-        digest.update(array.data)
-    return digest.hexdigest()
-
-
-class _SkillReports:
-    """Each operand's own exact report by :func:`skill_digest`, discount and horizon (the
-    same in every composition that uses the skill), the most recent ``size`` kept."""
-
-    def __init__(self, size: int = 256) -> None:
-        self.size = size
-        self._reports: OrderedDict[tuple[str, float, int], dict[str, float]] = OrderedDict()
-        self._lock = threading.Lock()
-
-    def get(
-        self, key: tuple[str, float, int], compute: Callable[[], dict[str, float]]
-    ) -> dict[str, float]:
-        with self._lock:
-            found = self._reports.get(key)
-            if found is not None:
-                self._reports.move_to_end(key)
-                return dict(found)
-        report = compute()  # outside the lock: two threads may both compute a new key
-        with self._lock:
-            self._reports[key] = report
-            self._reports.move_to_end(key)
-            while len(self._reports) > self.size:
-                self._reports.popitem(last=False)
-        return dict(report)
-
-    def clear(self) -> None:
-        """Forget every report."""
-        with self._lock:
-            self._reports.clear()
-
-
-SKILL_REPORTS = _SkillReports()
-
-
 def _exact_figures(
     skills: Sequence[TrainedSkill],
     critic: ComposedCritic,
@@ -386,18 +334,8 @@ def _exact_figures(
         return None
     discount = skills[0].discount
     report, composed, optimal = exact_composition(model, critic, discount, horizon)
-
-    def own(s: TrainedSkill) -> Callable[[], dict[str, float]]:
-        def compute() -> dict[str, float]:
-            aug = augment(model, s.fspa, reward_mode=s.reward_mode)
-            policy = greedy_policy_of(s.critic, aug.cell_obs, aug.n_q)
-            return exact_report(policy, aug, discount, horizon).to_dict()
-
-        return compute
-
     per_skill = [
-        SKILL_REPORTS.get((d, discount, horizon), own(s))
-        for s, d in zip(skills, digests, strict=True)
+        own_report(s, d, model, discount, horizon) for s, d in zip(skills, digests, strict=True)
     ]
     agreement = float(np.mean(composed == optimal))
     return {"composed": report.to_dict(), "skills": per_skill, "policy_agreement": agreement}

@@ -37,10 +37,13 @@ from skillbank.registry.queries import aware
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["FINISHED", "JOB_STATUSES", "JobInfo", "JobStore"]
+__all__ = ["FINISHED", "JOB_STATUSES", "SKILL_EXACT_JOB", "JobInfo", "JobStore"]
 
 #: The statuses of a finished job: none of them is ever written again.
 FINISHED = frozenset({"succeeded", "failed", "cancelled"})
+#: The kind of the job a registration queues to compute the skill's own exact figures
+#: (:mod:`skillbank.workers.skill_exact_job`) on a world with a known model.
+SKILL_EXACT_JOB = "skill_exact"
 _MAX_MESSAGE = 2000
 _MAX_ERROR = 20_000
 

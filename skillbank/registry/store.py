@@ -47,6 +47,7 @@ from skillbank.registry.admission import Admission, admit, check_usable
 from skillbank.registry.blobs import BlobStore, insert_ignore
 from skillbank.registry.db import Database
 from skillbank.registry.domain import GcReport, Skill, SkillPage, SkillVersion, World
+from skillbank.registry.jobs import SKILL_EXACT_JOB, JobStore
 from skillbank.registry.meaning import Match, equivalent_versions
 from skillbank.registry.models import (
     AliasRow,
@@ -134,6 +135,15 @@ def prove_readable(present: Presenter, version: SkillVersion, skill: Skill) -> N
             f"{str(exc)[:500]}",
             reason=type(exc).__name__,
         ) from exc
+
+
+def _has_own_exact_figures(admission: Admission, critic_kind: str) -> bool:
+    """Whether a skill has exact figures of its own to compute: a greedy critic (a table over
+    cells and automaton states) on a world whose definition gives an exact model."""
+    definition = admission.world.definition if admission.world is not None else {}
+    model = definition.get("model")
+    has_model = isinstance(model, Mapping) and bool(model.get("source"))
+    return has_model and critic_kind in ("tabular", "mlp_q")
 
 
 def _role(filename: str) -> str:
@@ -410,6 +420,9 @@ class Registry:
             )
             if origin is not None and origin.then is not None:
                 origin.then(s, row.id)  # e.g. the training that made it marks itself done
+            if _has_own_exact_figures(admission, manifest.critic.kind):
+                # committed with the version: its first composition finds the figures kept
+                JobStore.add(s, SKILL_EXACT_JOB, {"skill": manifest.name, "version": number})
             s.flush()
             s.expire(row)  # what follows reads the row back as the database holds it
             result = queries.version_to_domain(s, row, manifest.name)

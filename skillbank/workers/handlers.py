@@ -108,9 +108,10 @@ Handlers = Mapping[str, Handler]
 
 def default_handlers() -> dict[str, Handler]:
     """The handlers of skillbank's own job kinds (``composition``, ``validation``,
-    ``training``)."""
+    ``training``, ``skill_exact``)."""
     # the jobs import torch and the worlds; a server that runs no job starts without them
     from skillbank.workers.composition_job import COMPOSITION_HANDLER  # noqa: PLC0415
+    from skillbank.workers.skill_exact_job import SKILL_EXACT_HANDLER  # noqa: PLC0415
     from skillbank.workers.training_job import TRAINING_HANDLER  # noqa: PLC0415
     from skillbank.workers.validation_job import VALIDATION_HANDLER  # noqa: PLC0415
 
@@ -118,6 +119,7 @@ def default_handlers() -> dict[str, Handler]:
         "composition": COMPOSITION_HANDLER,
         "validation": VALIDATION_HANDLER,
         "training": TRAINING_HANDLER,
+        "skill_exact": SKILL_EXACT_HANDLER,
     }
 
 

@@ -207,7 +207,7 @@ def test_each_skill_s_own_figures_are_kept_by_its_content(
     # skill that differs only in its critic (same name, version, spec) gets figures of its own
     import dataclasses
 
-    from skillbank.compose.service import SKILL_REPORTS, skill_digest
+    from skillbank.compose.skill_reports import SKILL_REPORTS, skill_digest
 
     a, b = grid_operands["phi1"], grid_operands["phi2"]
     query = parse_query("phi1 & phi2")

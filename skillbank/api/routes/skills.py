@@ -10,6 +10,7 @@ from fastapi.concurrency import run_in_threadpool
 
 from skillbank.api.deps import ReadAccess, RegistryDep, SettingsDep, WriteAccess, principal
 from skillbank.api.errors import error_responses
+from skillbank.api.executor import wake_executor
 from skillbank.api.routes.params import AliasPath, NamePath, VersionPath
 from skillbank.api.schemas import (
     PREDICATE_PATTERN,
@@ -113,6 +114,8 @@ async def register_skill(
             bundle_limits(settings),
         )
     version = outcome.version
+    if outcome.created:
+        wake_executor(request)  # the job computing its own exact figures, where it has any
     response.status_code = 201 if outcome.created else 200
     response.headers["Location"] = f"{request.url.path}/{version.name}/versions/{version.version}"
     warnings = [
