@@ -214,6 +214,13 @@ class PermissionDeniedError(SkillbankError):
     code = "forbidden"
 
 
+class CSRFError(PermissionDeniedError):
+    """A write authenticated by the browser's session cookie without its page's CSRF token
+    (missing or wrong), or a sign-in or sign-out posted from another site."""
+
+    code = "csrf_failed"
+
+
 class LimitExceededError(SkillbankError):
     """An upload or request beyond a configured limit."""
 

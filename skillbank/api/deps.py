@@ -4,7 +4,9 @@ Access is decided once per request by :func:`decide_access`: by the route's depe
 earlier by the request guard (:mod:`skillbank.api.guard`) when the route reads a body, so that
 an unauthenticated client is refused before its body is read. The token found is kept in the
 request's scope under :data:`TOKEN_KEY`; the dependencies reuse it instead of asking the
-database again.
+database again. A request without an ``Authorization`` header is authenticated by the
+browser's session cookie when it has one, a write only with the session's CSRF token
+(:mod:`skillbank.api.session`).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Annotated, Any
 from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from skillbank.api import session
 from skillbank.config import Settings
 from skillbank.errors import AuthError, PermissionDeniedError
 from skillbank.registry import Registry, TokenInfo
@@ -67,7 +70,7 @@ async def authenticate(
     if isinstance(credentials, _Unread):
         credentials = await _bearer(request)
     if credentials is None:
-        token = None
+        token = _from_session(request, registry)
     elif credentials.scheme.lower() != "bearer" or not credentials.credentials:
         raise AuthError("expected `Authorization: Bearer <token>`")
     else:
@@ -75,6 +78,19 @@ async def authenticate(
         # hop to the thread pool (``tokens.authenticate``)
         token = token_store.authenticate(registry.db, credentials.credentials)
     request.scope[TOKEN_KEY] = token
+    return token
+
+
+def _from_session(request: Request, registry: Registry) -> TokenInfo | None:
+    """The token of the browser's session cookie, if any (:mod:`skillbank.api.session`); a
+    write it authenticates must carry the session's CSRF token, checked before the token."""
+    secret = session.session_secret(request)
+    if secret is None:
+        return None
+    if request.method not in session.SAFE_METHODS:
+        session.check_csrf(secret, request.headers.get(session.CSRF_HEADER))
+    token = token_store.authenticate(registry.db, secret)
+    request.scope[session.CSRF_KEY] = session.csrf_token(secret)
     return token
 
 
@@ -88,7 +104,9 @@ def check_access(settings: Settings, token: TokenInfo | None, scope: str) -> Non
     if token is None:
         if scope == "read" and settings.allow_anonymous_reads:
             return
-        raise AuthError(f"this request needs a bearer token with scope {scope!r}")
+        raise AuthError(
+            f"this request needs a bearer token (or a signed-in session) with scope {scope!r}"
+        )
     if not token.allows(scope):
         raise PermissionDeniedError(
             f"token {token.name or token.id!r} lacks scope {scope!r}",
@@ -100,9 +118,16 @@ def check_access(settings: Settings, token: TokenInfo | None, scope: str) -> Non
 async def decide_access(
     request: Request, registry: Registry, settings: Settings, scopes: Iterator[str]
 ) -> TokenInfo | None:
-    """The request's token, after checking it grants every scope of ``scopes``."""
+    """The request's token, after checking it grants every scope of ``scopes``.
+
+    A write that demands no scope is left to its route (signing in or out reads the session
+    cookie itself, and must not be refused for the CSRF token it has no page to take from).
+    """
+    needed = list(scopes)
+    if not needed and request.method not in session.SAFE_METHODS:
+        return None
     token = await authenticate(request, registry)
-    for scope in scopes:
+    for scope in needed:
         check_access(settings, token, scope)
     return token
 

@@ -20,9 +20,10 @@ STATIC_DIR = Path(__file__).parent / "static"
 
 def install_ui(app: FastAPI) -> None:
     """Mount the pages, the formula check and the static files on ``app``."""
-    from skillbank.ui import check, routes  # noqa: PLC0415 (a cycle: the pages import this package)
+    from skillbank.ui import check, routes, session  # noqa: PLC0415 (a cycle: the pages import this package)
 
     app.include_router(routes.router)
+    app.include_router(session.router)
     app.include_router(check.router)
     app.mount(STATIC_PATH, StaticFiles(directory=STATIC_DIR), name="ui-static")
 

@@ -13,6 +13,8 @@ from jinja2 import Environment, PackageLoader, StrictUndefined, select_autoescap
 from markupsafe import Markup
 
 import skillbank
+from skillbank.api.deps import TOKEN_KEY
+from skillbank.api.session import CSRF_FIELD, CSRF_KEY
 
 #: Where the UI's own static files are served (its style sheet and script).
 STATIC_PATH = "/ui/static"
@@ -62,9 +64,21 @@ def environment() -> Environment:
     env.globals.update(
         static=STATIC_PATH,
         api=API_PREFIX,
+        csrf_field=CSRF_FIELD,
         version=getattr(skillbank, "__version__", "0"),
     )
     return env
+
+
+def _session(request: Request) -> dict[str, str] | None:
+    """Who the page's browser is signed in as and its CSRF token (``None``: not signed in by
+    the session cookie); the pages' script sends the token with every write."""
+    csrf = request.scope.get(CSRF_KEY)
+    if csrf is None:
+        return None
+    token = request.scope.get(TOKEN_KEY)
+    name = "" if token is None else (token.name or f"token {token.id}")
+    return {"name": name, "csrf": csrf}
 
 
 def render_page(
@@ -76,6 +90,7 @@ def render_page(
     **context: Any,
 ) -> HTMLResponse:
     """``template`` rendered with ``context`` as an HTML answer."""
+    context.setdefault("session", _session(request))
     html = environment().get_template(template).render(path=request.url.path, **context)
     answer = HTMLResponse(html, status_code=status, headers=headers)
     answer.headers["Content-Security-Policy"] = CONTENT_SECURITY_POLICY

@@ -1,12 +1,15 @@
 """The pages: server-rendered HTML beside ``/api/v1``, with the same access rule as its reads.
 
 A page needs what a ``GET`` of the API needs (a token with scope ``read`` unless anonymous
-reads are allowed, the default; a token presented must be valid). Any error a page meets,
-the registry's (unknown skill, composition), access (bad token) or a malformed address, is
-answered by an HTML page with the status and message the API gives for it
-(:class:`PageRoute`). Writes are not made by these routes: the compose page's script calls
-``POST /api/v1/compositions`` itself, with the token the user typed, and a training page's
-cancel button ``POST /api/v1/trainings/{id}/cancel``.
+reads are allowed, the default; a token presented must be valid). A browser presents its
+token through the session cookie it got by signing in (:mod:`skillbank.ui.session`); one
+that presents none where a token is needed, or a session whose token was revoked, is sent to
+the sign-in form, and back to the page afterwards. Any other error a page meets, the
+registry's (unknown skill, composition), access (a bad bearer token, a missing scope) or a
+malformed address, is answered by an HTML page with the status and message the API gives
+for it (:class:`PageRoute`). Writes are not made by these routes: the compose page's script
+calls ``POST /api/v1/compositions`` itself, and a training page's cancel button
+``POST /api/v1/trainings/{id}/cancel``, with the session's cookie and CSRF token.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from urllib.parse import urlencode
 
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import HTMLResponse, Response
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.routing import APIRoute
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
@@ -27,7 +30,8 @@ from skillbank.api.deps import RegistryDep, SettingsDep, authenticate, check_acc
 from skillbank.api.errors import status_for
 from skillbank.api.routes.params import NamePath, VersionPath
 from skillbank.api.schemas import ID_PATTERN, PREDICATE_PATTERN, PREFIX_PATTERN, WORLD_ID_PATTERN
-from skillbank.errors import InvalidRequestError, NotFoundError, SkillbankError
+from skillbank.api.session import clear_session_cookie, session_secret
+from skillbank.errors import AuthError, InvalidRequestError, NotFoundError, SkillbankError
 from skillbank.methods import METHODS
 from skillbank.registry import Registry, TokenInfo
 from skillbank.ui import views, worlds
@@ -48,6 +52,9 @@ class PageRoute(APIRoute):
             try:
                 return await handler(request)
             except SkillbankError as exc:
+                if isinstance(exc, AuthError) and "authorization" not in request.headers:
+                    # a browser without a valid session: to the sign-in form, and back
+                    return sign_in_redirect(request, ended=session_secret(request) is not None)
                 headers = {"WWW-Authenticate": "Bearer"} if status_for(exc) == 401 else None
                 return error_page(request, status_for(exc), exc.code, exc.message, headers)
             except RequestValidationError as exc:
@@ -62,6 +69,33 @@ class PageRoute(APIRoute):
                 return error_page(request, 500, "internal_error", "internal server error")
 
         return page
+
+
+#: Longest ``next`` kept (a page's path and query).
+MAX_NEXT = 2000
+
+
+def safe_next(target: str | None) -> str:
+    """``target`` if it is a path of this server (``/...``, never ``//host`` or ``/\\host``,
+    which a browser reads as another site), else ``/``: sign-in redirects nowhere else."""
+    if not target or len(target) > MAX_NEXT or not target.startswith("/"):
+        return "/"
+    if target.startswith(("//", "/\\")) or any(c in target for c in "\r\n\t\\"):
+        return "/"
+    return target
+
+
+def sign_in_redirect(request: Request, ended: bool) -> RedirectResponse:
+    """To the sign-in page, then back to ``request``'s page; ``ended``: the session's token is
+    no longer valid, so its cookie goes too."""
+    here = request.url.path + (f"?{request.url.query}" if request.url.query else "")
+    query = {"next": safe_next(here)}
+    if ended:
+        query["ended"] = "1"
+    answer = RedirectResponse(f"/sign-in?{urlencode(query)}", status_code=303)
+    if ended:
+        clear_session_cookie(answer, request)
+    return answer
 
 
 def error_page(

@@ -211,7 +211,9 @@ def test_refusals_come_before_anything_is_queued(
     assert disagree.status_code == 422
 
     assert compose(client, {}, "phi1").status_code == 401
-    assert client.get("/api/v1/jobs").json()["data"] == []
+    # the registrations queued their skills' own exact figures; the refusals queued nothing
+    jobs = client.get("/api/v1/jobs").json()["data"]
+    assert {j["kind"] for j in jobs} <= {"skill_exact"}
 
 
 def test_a_failing_composition_reports_why_and_can_be_retried(

@@ -203,14 +203,18 @@ def test_the_compositions_list_links_each_composition(ui: UI) -> None:
     assert "phi1@1 &amp; phi2@1" in html
 
 
-def test_the_compose_page_offers_the_methods_and_keeps_no_token_on_the_server(ui: UI) -> None:
+def test_the_compose_page_offers_the_methods_and_keeps_no_token_in_the_page(ui: UI) -> None:
     from skillbank.methods import METHODS
 
     html = page(ui, "/compose", params={"formula": "phi1 & phi2"})
     assert all(f'<option value="{m}">' in html for m in METHODS)
     assert 'value="phi1 &amp; phi2"' in html
-    assert 'id="token" name="token" type="password"' in html
-    assert "sessionStorage" in ui.client.get("/ui/static/ui.js").text
+    # not signed in: no token field, a link to sign in and back; the script keeps no token
+    assert 'name="token"' not in html and 'name="csrf-token"' not in html
+    assert 'id="write-sign-in" href="/sign-in?next=/compose"' in html
+    script = ui.client.get("/ui/static/ui.js").text
+    assert "sessionStorage" not in script and "localStorage" not in script
+    assert "X-CSRF-Token" in script
 
 
 def test_the_formula_check_answers_like_the_api(ui: UI) -> None:
@@ -240,11 +244,12 @@ def test_pages_need_what_the_api_reads_need(
     )
     app = create_app(settings)
     secret, _ = tokens.create_token(app.state.registry.db, ["read"], "reader")
-    with TestClient(app) as client:
-        api = client.get("/api/v1/skills")
-        html = client.get("/")
-        assert html.status_code == api.status_code == 401
-        assert api.json()["error"]["message"].replace("'", "&#39;") in html.text
+    with TestClient(app, follow_redirects=False) as client:
+        assert client.get("/api/v1/skills").status_code == 401
+        # a browser (no bearer header) is sent to sign in, and back, not given a bare 401
+        html = client.get("/worlds")
+        assert html.status_code == 303
+        assert html.headers["location"] == "/sign-in?next=%2Fworlds"
         assert client.get("/", headers={"Authorization": f"Bearer {secret}"}).status_code == 200
     app.state.registry.db.dispose()
 

@@ -1,17 +1,17 @@
-// skillbank's pages: the compose form (formula check, token, submission, job progress), a
-// training's cancel button, and live progress of compositions, trainings and jobs. Talks only
-// to this server.
+// skillbank's pages: the compose form (formula check, submission, job progress), a training's
+// cancel button, and live progress of compositions, trainings and jobs. Talks only to this
+// server. The browser's session cookie (HttpOnly: this script never sees the token) goes with
+// every request by itself; a write also carries the session's CSRF token, which the page holds
+// in its csrf-token meta tag.
 "use strict";
 
-const TOKEN_KEY = "skillbank.token";
-
-function authHeaders() {
-  const token = sessionStorage.getItem(TOKEN_KEY);
-  return token ? { Authorization: "Bearer " + token } : {};
+function writeHeaders() {
+  const meta = document.querySelector('meta[name="csrf-token"]');
+  return meta ? { "X-CSRF-Token": meta.content } : {};
 }
 
 async function getJSON(url) {
-  const answer = await fetch(url, { headers: authHeaders() });
+  const answer = await fetch(url, { credentials: "same-origin" });
   let body = null;
   try { body = await answer.json(); } catch (e) { body = null; }
   return { ok: answer.ok, status: answer.status, body: body };
@@ -32,13 +32,7 @@ function setupCompose(form) {
   const formula = document.getElementById("formula");
   const caret = document.getElementById("formula-caret");
   const status = document.getElementById("formula-status");
-  const token = document.getElementById("token");
   const submitError = document.getElementById("submit-error");
-  token.value = sessionStorage.getItem(TOKEN_KEY) || "";
-  token.addEventListener("input", () => {
-    if (token.value) sessionStorage.setItem(TOKEN_KEY, token.value);
-    else sessionStorage.removeItem(TOKEN_KEY);
-  });
 
   let timer = null;
   let asked = 0;
@@ -85,7 +79,8 @@ function setupCompose(form) {
     if (episodes > 0) body.validate = { episodes: episodes, seed: 0 };
     const answer = await fetch(api + "/compositions", {
       method: "POST",
-      headers: Object.assign({ "Content-Type": "application/json" }, authHeaders()),
+      credentials: "same-origin",
+      headers: Object.assign({ "Content-Type": "application/json" }, writeHeaders()),
       body: JSON.stringify(body),
     });
     let data = null;
@@ -124,18 +119,14 @@ function followJob(api, jobId, done) {
 // -- a training's cancel button -------------------------------------------------------------
 
 function setupCancel(form) {
-  const token = document.getElementById("token");
   const error = document.getElementById("cancel-error");
-  token.value = sessionStorage.getItem(TOKEN_KEY) || "";
-  token.addEventListener("input", () => {
-    if (token.value) sessionStorage.setItem(TOKEN_KEY, token.value);
-    else sessionStorage.removeItem(TOKEN_KEY);
-  });
   form.addEventListener("submit", async (event) => {
     event.preventDefault();
     error.hidden = true;
     const url = form.dataset.api + "/trainings/" + form.dataset.id + "/cancel";
-    const answer = await fetch(url, { method: "POST", headers: authHeaders() });
+    const answer = await fetch(url, {
+      method: "POST", credentials: "same-origin", headers: writeHeaders(),
+    });
     let data = null;
     try { data = await answer.json(); } catch (e) { data = null; }
     if (!answer.ok) {
