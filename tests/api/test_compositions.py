@@ -259,7 +259,7 @@ def test_a_restarted_server_fails_the_composition_its_worker_was_running(
         body = compose(client, {"Authorization": f"Bearer {secret}"}, "phi2").json()
     # a worker of an earlier process on this host (same pid, another token) took the job
     earlier = ProcessIdentity(token="00000001")
-    claimed = JobStore(app.state.registry.db).claim(earlier.worker_id("local", 0))
+    claimed = JobStore(app.state.registry.db).claim(earlier.worker_id("local", 0), ["composition"])
     assert claimed is not None and claimed.id == body["job"]["id"]
     app.state.registry.db.dispose()
 

@@ -127,4 +127,5 @@ def test_bad_validation_requests_are_refused(
     answer = client.post("/api/v1/validations", json=body, headers=headers)
     assert answer.status_code == status, answer.text
     error_of(answer)
-    assert client.get("/api/v1/jobs").json()["data"] == []
+    # nothing queued by the refusal (the registrations queued their skills' own figures)
+    assert {j["kind"] for j in client.get("/api/v1/jobs").json()["data"]} <= {"skill_exact"}

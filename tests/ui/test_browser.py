@@ -15,6 +15,7 @@ import re
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import httpx
 import pytest
@@ -74,7 +75,7 @@ def served(
 
 @pytest.fixture
 def page(browser: Any, served: tuple[Server, Populated]) -> Iterator[Any]:
-    """A fresh tab (its own session storage); every request it makes and every error it logs
+    """A fresh tab (its own cookies); every request it makes and every error it logs
     are recorded: none may go outside the server, none may be logged."""
     context = browser.new_context(viewport={"width": 1360, "height": 900})
     tab = context.new_page()
@@ -198,11 +199,20 @@ def test_a_malformed_formula_shows_its_error_at_its_column(
     assert not caret.is_visible()
 
 
-def test_a_write_without_a_token_shows_the_api_message(
+def sign_in(page: Any, url: str, token: str, next_page: str = "/") -> None:
+    """Sign the tab in through the sign-in form, which sends it back to ``next_page``."""
+    page.goto(f"{url}/sign-in?next={quote(next_page)}")
+    page.locator("#token").fill(token)
+    page.locator("#sign-in-submit").click()
+    page.locator("#signed-in").wait_for()
+
+
+def test_a_write_without_a_session_shows_the_api_message_and_a_bad_token_signs_no_one_in(
     page: Any, served: tuple[Server, Populated]
 ) -> None:
     server, _ = served
     page.goto(server.url + "/compose")
+    assert page.locator("#write-sign-in").is_visible()
     _type_formula(page, "phi1 | phi2")
     page.locator("#formula-status.ok").wait_for()
     page.locator("#submit").click()
@@ -212,26 +222,25 @@ def test_a_write_without_a_token_shows_the_api_message(
     assert api.status_code == 401
     assert error.get_attribute("data-status") == "401"
     assert api.json()["error"]["message"] in error.inner_text()
+    page.locator("#write-sign-in").click()
+    page.wait_for_url(re.compile(r".*/sign-in\?next=/compose$"))
     page.locator("#token").fill("sb_not_a_token")
-    page.locator("#submit").click()
-    page.wait_for_function(
-        "document.getElementById('submit-error').textContent.includes('invalid')"
+    page.locator("#sign-in-submit").click()
+    page.locator("#sign-in-error").wait_for()
+    bad = httpx.get(
+        f"{server.url}/api/v1/skills", headers={"Authorization": "Bearer sb_not_a_token"}
     )
-    bad = httpx.post(
-        f"{server.url}/api/v1/compositions",
-        json={"formula": "phi1 | phi2"},
-        headers={"Authorization": "Bearer sb_not_a_token"},
-    )
-    assert bad.json()["error"]["message"] in error.inner_text()
-    shot(page, "compose-unauthorized")
+    assert bad.json()["error"]["message"] in page.locator("#sign-in-error").inner_text()
+    assert page.context.cookies() == []
+    shot(page, "sign-in-refused")
 
 
 def test_composing_from_the_form_ends_on_the_composition_with_policy_and_validation(
     page: Any, served: tuple[Server, Populated]
 ) -> None:
     server, data = served
-    page.goto(server.url + "/compose")
-    page.locator("#token").fill(data.token)
+    sign_in(page, server.url, data.token, "/compose")
+    page.wait_for_url(re.compile(r".*/compose$"))
     _type_formula(page, "phi1 & phi2")
     page.locator("#formula-status.ok").wait_for()
     assert "phi1@1 & phi2@1" in page.locator("#formula-status").inner_text()
@@ -247,13 +256,90 @@ def test_composing_from_the_form_ends_on_the_composition_with_policy_and_validat
     assert "average" in page.locator("table.operands").inner_text()
     assert page.locator("#policy-download").get_attribute("href", timeout=1000)
     assert re.search(rf"\d+/{EPISODES} = ", page.locator("tr.validation").inner_text())
-    stored = page.evaluate("() => JSON.stringify(sessionStorage)")
-    assert data.token in stored  # the token stays in the tab's session storage
-    assert data.token not in page.evaluate("() => JSON.stringify(localStorage) + document.cookie")
+    # the token is in an HttpOnly, SameSite=Strict cookie: no script of the page can read it
+    (cookie,) = page.context.cookies()
+    assert (cookie["name"], cookie["value"]) == ("skillbank_session", data.token)
+    assert cookie["httpOnly"] and cookie["sameSite"] == "Strict" and cookie["expires"] == -1
+    seen = page.evaluate(
+        "() => JSON.stringify(sessionStorage) + JSON.stringify(localStorage) + document.cookie"
+    )
+    assert data.token not in seen
     shot(page, "composition")
     operand = page.locator("table.operands a").first
     operand.click()
     page.wait_for_url(re.compile(r".*/skills/phi1/versions/1$"))
+
+
+#: A write from the page's own script, with or without the page's CSRF token.
+_FETCH_WRITE = """async (withToken) => {
+  const meta = document.querySelector('meta[name="csrf-token"]');
+  const headers = { "Content-Type": "application/json" };
+  if (withToken) headers["X-CSRF-Token"] = meta.content;
+  const answer = await fetch("/api/v1/compositions", {
+    method: "POST", headers: headers, body: JSON.stringify({ formula: "phi1 | phi2" }),
+  });
+  return { status: answer.status, body: await answer.json() };
+}"""
+
+
+def test_a_write_by_the_session_needs_the_page_csrf_token(
+    page: Any, served: tuple[Server, Populated]
+) -> None:
+    server, data = served
+    sign_in(page, server.url, data.token, "/compositions")
+    refused = page.evaluate(_FETCH_WRITE, False)
+    assert refused["status"] == 403
+    assert refused["body"]["error"]["code"] == "csrf_failed"
+    accepted = page.evaluate(_FETCH_WRITE, True)
+    assert accepted["status"] in (201, 202), accepted
+
+
+@pytest.fixture(scope="module")
+def closed(browser: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str]]:
+    """``skillbank serve`` with anonymous reads off (no job worker), and a write token."""
+    tmp = tmp_path_factory.mktemp("ui-closed")
+    env = server_env(
+        f"sqlite:///{tmp / 'registry.db'}",
+        workers=0,
+        temp_dir=tmp / "tmp",
+        allow_anonymous_reads="false",
+    )
+    server = Server(env)
+    server.start()
+    try:
+        yield server.url, cli(env, "token", "create", "--scope", "write", "--quiet").strip()
+    finally:
+        server.stop()
+
+
+def test_with_anonymous_reads_off_a_page_asks_to_sign_in_and_sign_out_ends_it(
+    browser: Any, closed: tuple[str, str]
+) -> None:
+    url, token = closed
+    context = browser.new_context(viewport={"width": 1360, "height": 900})
+    tab = context.new_page()
+    tab.set_default_timeout(30_000)
+    errors: list[str] = []
+    tab.on("pageerror", lambda e: errors.append(f"script error: {e}"))
+    try:
+        answer = tab.goto(url + "/jobs")
+        assert answer is not None and answer.status == 200
+        assert re.search(r"/sign-in\?next=%2Fjobs$", tab.url)
+        shot(tab, "sign-in")
+        tab.locator("#token").fill(token)
+        tab.locator("#sign-in-submit").click()
+        tab.wait_for_url(re.compile(r".*/jobs$"))
+        assert tab.locator("#signed-in").is_visible()
+        tab.goto(url + "/worlds")
+        assert tab.locator("#signed-in").is_visible()
+        tab.locator("#sign-out button").click()
+        tab.wait_for_url(re.compile(r".*/sign-in$"))
+        assert context.cookies() == []
+        tab.goto(url + "/worlds")
+        assert re.search(r"/sign-in\?next=%2Fworlds$", tab.url)
+    finally:
+        context.close()
+    assert errors == []
 
 
 def test_the_other_pages_and_an_error_page_render(

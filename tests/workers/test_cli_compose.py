@@ -92,7 +92,8 @@ def test_worker_once_runs_what_a_server_without_workers_queued(
         queued = json.loads(capsys.readouterr().out)
         assert queued["status"] == "queued"
         assert cli.main(["worker", "--once", "--database-url", url, "--json"]) == 0
-        assert json.loads(capsys.readouterr().out) == {"jobs_run": 1, "jobs_recovered": 0}
+        # the composition, and the registrations' two jobs of the skills' own exact figures
+        assert json.loads(capsys.readouterr().out) == {"jobs_run": 3, "jobs_recovered": 0}
         target = tmp_path / "or.zip"
         assert cli.main(["policy", "download", queued["id"], "-o", str(target), *client]) == 0
         assert load_policy(target).manifest["formula"] == "phi1@1 | phi2@1"

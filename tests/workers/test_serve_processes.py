@@ -176,7 +176,11 @@ def test_serve_on_two_processes_composes_and_dies_whole(
                         pending.discard(cid)
                 time.sleep(0.2)
             jobs = client.get("/jobs", params={"limit": 50}).json()["data"]
-        assert len(jobs) == 6 and all(j["status"] == "succeeded" for j in jobs)
+        # the six compositions; beside them the registrations' jobs of the skills' own figures
+        compositions = [j for j in jobs if j["kind"] == "composition"]
+        assert len(compositions) == 6 and all(j["status"] == "succeeded" for j in compositions)
+        assert {j["kind"] for j in jobs} == {"composition", "skill_exact"}
+        assert all(j["status"] != "failed" for j in jobs)
         children = [c for c in _children(server.pid) if _alive(c)]
         assert len(children) >= 2  # the worker processes (and multiprocessing's tracker)
     finally:
