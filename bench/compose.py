@@ -1,14 +1,22 @@
 """Benchmark: composition latency through the API, composed-Q throughput, extraction speed.
 
-Run: ``.venv/bin/python bench/compose.py [--breakdown] [--repeats N] [--latency-only]``. Prints
+Run: ``.venv/bin/python bench/compose.py [--breakdown] [--repeats N] [--latency-only]
+[--first-only] [--later N] [--rounds R] [--baseline-src DIR]``. Prints
 
+0. the first composition after a server starts against later ones: ``skillbank serve`` started
+   as a process of its own on a fresh SQLite registry, two grid skills registered and their
+   registration jobs (each skill's own exact figures, ``skill_exact``) waited for, then the
+   first two-skill composition and ``--later`` (10) more of the same skills timed; the ratio
+   of the first to the median of the later ones (``--first-only``: this section alone;
+   ``--rounds R``: R times; ``--baseline-src DIR``: each time also with a server of another
+   checkout's code, e.g. one without the registration jobs);
 1. ``POST /api/v1/compositions`` to composed-policy-ready latency for 2, 4 and 8 grid-world
    skills (a registry served on loopback with SQLite and its in-process worker; the exact
    optimality report is included in the work, as the API does it by default); with
    ``--breakdown``, where that time goes, stage by stage (median ms over the repeats). The
-   median is that of repeated compositions of the same skills, which read each skill's own
-   exact figures kept from the first; the ``first`` column is the composition that computed
-   them;
+   median is that of repeated compositions of the same skills; the ``first`` column is the
+   first composition of each size, whose skills' own exact figures the registrations' jobs
+   computed (when the jobs have not run yet, the composition computes them);
 2. composed-Q evaluation of a batch of 4096 states for k = 1, 2, 4, 8 critics against a single
    critic's cost measured in the same run (target: at most k times the single cost);
 3. policy-extraction updates per second against the frozen composed critic of
@@ -18,7 +26,11 @@ Run: ``.venv/bin/python bench/compose.py [--breakdown] [--repeats N] [--latency-
 from __future__ import annotations
 
 import argparse
+import os
+import socket
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from collections import defaultdict
@@ -27,6 +39,7 @@ from contextlib import closing, contextmanager
 from pathlib import Path
 from typing import Any
 
+import httpx
 import numpy as np
 import torch
 
@@ -36,6 +49,7 @@ from skillbank.client import Client
 from skillbank.compose.critic import ComposedCritic
 from skillbank.compose.extract import ExtractionConfig, extract_actor
 from skillbank.demo.server import serve
+from skillbank.registry import Database, migrate, tokens
 from skillbank.sim.signatures import grid_signature, plates_signature
 from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import TabularQConfig
@@ -157,6 +171,90 @@ def print_breakdown(rows: dict[int, list[dict[str, float]]]) -> None:
         print(f"   {stage:<28}{cells}")
 
 
+def _grid_skill(tmp: Path, name: str) -> Path:
+    path = tmp / f"{name}.zip"
+    config = TabularQConfig(n_updates=300_000, seed=0)
+    save_bundle(to_bundle(train_skill("grid", GRID_SPECS[name], config), name), path)
+    return path
+
+
+@contextmanager
+def _server_process(database_url: str, src: str | None = None) -> Iterator[str]:
+    """``skillbank serve`` (one process, one job thread) in a process of its own, of the code
+    in ``src`` (a checkout; this one by default); its URL."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    env = {**os.environ, "SKILLBANK_DATABASE_URL": database_url, "SKILLBANK_WORKERS": "1"}
+    if src is not None:
+        env["PYTHONPATH"] = str(Path(src).resolve())
+    command = [sys.executable, "-m", "skillbank.cli", "serve", "--workers", "1"]
+    proc = subprocess.Popen(
+        [*command, "--port", str(port), "--log-level", "warning"], env=env, cwd=Path.cwd()
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise SystemExit("the server did not start")
+            try:
+                if httpx.get(f"{url}/api/v1/healthz", timeout=2).status_code == 200:
+                    break
+            except httpx.TransportError:
+                time.sleep(0.1)
+        yield url
+    finally:
+        proc.terminate()
+        proc.wait(timeout=60)
+
+
+def _composed(client: Client, formula: str, alpha: float) -> float:
+    """Seconds from ``POST /compositions`` to its policy ready."""
+    start = time.perf_counter()
+    answer = client.compose(formula, method="soft", options={"alpha": alpha})
+    if answer.job is not None:
+        client.wait_job(answer.job.id, poll=0.02)
+    seen = time.perf_counter() - start
+    if client.get_composition(answer.composition.id).status != "succeeded":
+        raise SystemExit(f"composition {formula} failed")
+    return seen
+
+
+def first_after_start(later: int = 10, src: str | None = None) -> None:
+    where = f" (server from {src})" if src else ""
+    print(f"0. first composition after the server starts vs later ones (2 grid skills){where}")
+    with tempfile.TemporaryDirectory() as tmp:
+        names = ["reach_r", "reach_g"]
+        paths = [_grid_skill(Path(tmp), n) for n in names]
+        url_db = f"sqlite:///{tmp}/first.db"
+        db = Database(url_db)
+        migrate.upgrade(db)
+        secret, _ = tokens.create_token(db, ["read", "write"], "bench")
+        db.dispose()
+        with _server_process(url_db, src) as url, closing(Client(url, token=secret)) as client:
+            for path in paths:
+                client.register_skill(path)
+            # the registrations' jobs: each skill's own exact figures, kept in the server
+            jobs = httpx.get(
+                f"{url}/api/v1/jobs",
+                params={"kind": "skill_exact"},
+                headers={"Authorization": f"Bearer {secret}"},
+            ).json()["data"]
+            states = [client.wait_job(j["id"], poll=0.02).status for j in jobs]
+            print(f"   registration jobs: {len(jobs)} ({', '.join(states) or 'none'})")
+            formula = " & ".join(names)
+            # a different alpha each time, so that no earlier composition is reused
+            first = _composed(client, formula, 0.1)
+            rest = [_composed(client, formula, 0.1 + 0.01 * (i + 1)) for i in range(later)]
+    median = statistics.median(rest)
+    print(
+        f"   first {first:.3f} s; later: median {median:.3f} s, min {min(rest):.3f} s, "
+        f"max {max(rest):.3f} s (n={later}); first / median {first / median:.2f} "
+        "(target: at most 1.30)"
+    )
+
+
 def latency(repeats: int = 3, breakdown: bool = False) -> None:
     print("1. POST /compositions -> policy ready (grid world, SQLite, in-process worker)")
     stages = Stages()
@@ -172,8 +270,8 @@ def latency(repeats: int = 3, breakdown: bool = False) -> None:
             save_bundle(to_bundle(train_skill("grid", spec, config), name), path)
             client.register_skill(path)
         names = list(GRID_SPECS)
-        # "first": the first composition of k skills, which computes the skills' own exact
-        # figures not yet kept from a composition before (kept by content afterwards)
+        # "first": the first composition of k skills; the registrations' jobs computed the
+        # skills' own exact figures, unless the composition came before they ran
         print(
             f"   {'skills':>6}  {'product states':>14}  {'median s':>9}  {'min s':>7}  "
             f"{'first s':>7}"
@@ -285,8 +383,22 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--breakdown", action="store_true", help="time each stage of section 1")
     parser.add_argument("--repeats", type=int, default=3, help="requests per size in section 1")
-    parser.add_argument("--latency-only", action="store_true", help="run section 1 only")
+    parser.add_argument("--latency-only", action="store_true", help="run sections 0 and 1 only")
+    parser.add_argument("--first-only", action="store_true", help="run section 0 only")
+    parser.add_argument("--later", type=int, default=10, help="later compositions in section 0")
+    parser.add_argument(
+        "--baseline-src",
+        metavar="DIR",
+        help="section 0 also against a server of another checkout's code, alternated",
+    )
+    parser.add_argument("--rounds", type=int, default=1, help="runs of section 0 (each side)")
     args = parser.parse_args()
+    for _ in range(max(args.rounds, 1)):
+        first_after_start(max(args.later, 1))
+        if args.baseline_src:
+            first_after_start(max(args.later, 1), args.baseline_src)
+    if args.first_only:
+        raise SystemExit(0)
     latency(args.repeats, args.breakdown)
     if not args.latency_only:
         throughput()
