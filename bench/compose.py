@@ -179,18 +179,18 @@ def _grid_skill(tmp: Path, name: str) -> Path:
 
 
 @contextmanager
-def _server_process(database_url: str, src: str | None = None) -> Iterator[str]:
+def _server_process(database_url: str, src: str | None = None) -> Iterator[tuple[str, int]]:
     """``skillbank serve`` (one process, one job thread) in a process of its own, of the code
-    in ``src`` (a checkout; this one by default); its URL."""
+    in ``src`` (a checkout; this one by default); its URL and pid."""
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
     env = {**os.environ, "SKILLBANK_DATABASE_URL": database_url, "SKILLBANK_WORKERS": "1"}
-    if src is not None:
-        env["PYTHONPATH"] = str(Path(src).resolve())
+    here = Path(src).resolve() if src is not None else Path.cwd()
+    env["PYTHONPATH"] = str(here)  # and the working directory: `-m` puts it first on the path
     command = [sys.executable, "-m", "skillbank.cli", "serve", "--workers", "1"]
     proc = subprocess.Popen(
-        [*command, "--port", str(port), "--log-level", "warning"], env=env, cwd=Path.cwd()
+        [*command, "--port", str(port), "--log-level", "warning"], env=env, cwd=here
     )
     url = f"http://127.0.0.1:{port}"
     try:
@@ -203,22 +203,28 @@ def _server_process(database_url: str, src: str | None = None) -> Iterator[str]:
                     break
             except httpx.TransportError:
                 time.sleep(0.1)
-        yield url
+        yield url, proc.pid
     finally:
         proc.terminate()
         proc.wait(timeout=60)
 
 
-def _composed(client: Client, formula: str, alpha: float) -> float:
-    """Seconds from ``POST /compositions`` to its policy ready."""
-    start = time.perf_counter()
+def _cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) a process has used so far."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _composed(client: Client, pid: int, formula: str, alpha: float) -> tuple[float, float]:
+    """Seconds from ``POST /compositions`` to its policy ready, and the server's CPU seconds."""
+    cpu, start = _cpu_s(pid), time.perf_counter()
     answer = client.compose(formula, method="soft", options={"alpha": alpha})
     if answer.job is not None:
         client.wait_job(answer.job.id, poll=0.02)
-    seen = time.perf_counter() - start
+    seen, used = time.perf_counter() - start, _cpu_s(pid) - cpu
     if client.get_composition(answer.composition.id).status != "succeeded":
         raise SystemExit(f"composition {formula} failed")
-    return seen
+    return seen, used
 
 
 def first_after_start(later: int = 10, src: str | None = None) -> None:
@@ -232,7 +238,10 @@ def first_after_start(later: int = 10, src: str | None = None) -> None:
         migrate.upgrade(db)
         secret, _ = tokens.create_token(db, ["read", "write"], "bench")
         db.dispose()
-        with _server_process(url_db, src) as url, closing(Client(url, token=secret)) as client:
+        with (
+            _server_process(url_db, src) as (url, pid),
+            closing(Client(url, token=secret)) as client,
+        ):
             for path in paths:
                 client.register_skill(path)
             # the registrations' jobs: each skill's own exact figures, kept in the server
@@ -245,14 +254,15 @@ def first_after_start(later: int = 10, src: str | None = None) -> None:
             print(f"   registration jobs: {len(jobs)} ({', '.join(states) or 'none'})")
             formula = " & ".join(names)
             # a different alpha each time, so that no earlier composition is reused
-            first = _composed(client, formula, 0.1)
-            rest = [_composed(client, formula, 0.1 + 0.01 * (i + 1)) for i in range(later)]
-    median = statistics.median(rest)
-    print(
-        f"   first {first:.3f} s; later: median {median:.3f} s, min {min(rest):.3f} s, "
-        f"max {max(rest):.3f} s (n={later}); first / median {first / median:.2f} "
-        "(target: at most 1.30)"
-    )
+            first = _composed(client, pid, formula, 0.1)
+            rest = [_composed(client, pid, formula, 0.11 + 0.01 * i) for i in range(later)]
+    for i, what in enumerate(("wall", "server CPU")):
+        median = statistics.median(r[i] for r in rest)
+        print(
+            f"   {what:<10}  first {first[i]:.3f} s; later (n={later}): median {median:.3f} s, "
+            f"min {min(r[i] for r in rest):.3f} s; first / median {first[i] / median:.2f} "
+            "(target: at most 1.30)"
+        )
 
 
 def latency(repeats: int = 3, breakdown: bool = False) -> None:
