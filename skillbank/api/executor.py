@@ -10,6 +10,7 @@ that requests waiting for it (``GET /jobs/{id}?wait=S``) answer at once.
 
 from __future__ import annotations
 
+import importlib
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -53,6 +54,10 @@ async def executor_lifespan(app: FastAPI) -> AsyncIterator[None]:
         executor.on_finished(finished)
         await run_in_threadpool(executor.start)
         logger.info("started the %s executor", executor.kind)
+        # its job handlers loaded torch and the composition service, which is why the routes
+        # import the submissions' module on first use (a server without workers starts
+        # without them); the little it adds now is not paid by the first composition request
+        await run_in_threadpool(importlib.import_module, "skillbank.api.submit")
     state.executor = executor
     try:
         yield

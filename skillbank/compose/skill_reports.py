@@ -72,6 +72,10 @@ class SkillReports:
                 self._reports.popitem(last=False)
         return dict(report)
 
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._reports)
+
     def __contains__(self, key: object) -> bool:
         with self._lock:
             return key in self._reports

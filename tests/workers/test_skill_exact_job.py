@@ -83,10 +83,10 @@ def test_a_failed_job_loses_nothing_the_composition_computes_the_figures(
     failed = JobStore(registry.db).list(kind=SKILL_EXACT_JOB)
     assert [j.status for j in failed] == ["failed", "failed"]
     assert all("the model could not be built" in (j.error or "") for j in failed)
-    assert len(SKILL_REPORTS._reports) == 0
+    assert len(SKILL_REPORTS) == 0
     monkeypatch.undo()
     figures = _own_figures(registry, ["phi1", "phi2"])
-    assert len(SKILL_REPORTS._reports) == 2  # computed by the composition, and kept
+    assert len(SKILL_REPORTS) == 2  # computed by the composition, and kept
     SKILL_REPORTS.clear()
     fresh = [skill_reports.precompute_own_report(grid_bundles[n]) for n in ("phi1", "phi2")]
     assert figures == [f["exact"] for f in fresh if f is not None]
