@@ -255,7 +255,9 @@ def test_references_too_long_for_one_component_are_refused_and_nothing_stored(
     assert refused.status_code == 422
     assert "exceed 200 characters together" in error_of(refused)["message"]
     assert served.client.get("/api/v1/compositions").json()["count"] == 0
-    assert served.client.get("/api/v1/jobs").json()["data"] == []
+    # nothing queued by the refusal (the registration queued the skill's own exact figures)
+    jobs = served.client.get("/api/v1/jobs").json()["data"]
+    assert {j["kind"] for j in jobs} <= {"skill_exact"}
     # two of them fit
     assert created(served.compose(" | ".join(f"phi2@{a}" for a in aliases[:2])))
 

@@ -52,7 +52,8 @@ def test_latest_success_is_the_newest_report_of_that_version(
     assert [v.id for v in listed[:2]] == ids[1:3]
     assert [v.status for v in listed] == ["queued", "queued", "queued"]
     assert listed[1].report is not None and listed[1].report["successes"] == 3
-    assert jobs.count("queued") == 5
+    # the five validations' jobs (beside them, the registrations' jobs of each skill's figures)
+    assert len(jobs.list(status="queued", kind="validation")) == 5
     listing = views.list_skills(
         registry, world=None, predicate=None, prefix=None, offset=0, limit=50
     )
