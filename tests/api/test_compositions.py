@@ -211,7 +211,9 @@ def test_refusals_come_before_anything_is_queued(
     assert disagree.status_code == 422
 
     assert compose(client, {}, "phi1").status_code == 401
-    assert client.get("/api/v1/jobs").json()["data"] == []
+    # the registrations queued their skills' own exact figures; the refusals queued nothing
+    jobs = client.get("/api/v1/jobs").json()["data"]
+    assert {j["kind"] for j in jobs} <= {"skill_exact"}
 
 
 def test_a_failing_composition_reports_why_and_can_be_retried(
@@ -257,7 +259,7 @@ def test_a_restarted_server_fails_the_composition_its_worker_was_running(
         body = compose(client, {"Authorization": f"Bearer {secret}"}, "phi2").json()
     # a worker of an earlier process on this host (same pid, another token) took the job
     earlier = ProcessIdentity(token="00000001")
-    claimed = JobStore(app.state.registry.db).claim(earlier.worker_id("local", 0))
+    claimed = JobStore(app.state.registry.db).claim(earlier.worker_id("local", 0), ["composition"])
     assert claimed is not None and claimed.id == body["job"]["id"]
     app.state.registry.db.dispose()
 
