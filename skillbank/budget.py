@@ -38,6 +38,10 @@ JOB_SECONDS = 1800.0
 #: A training job's own deadline (four hours) and the largest budget one may ask for.
 TRAINING_SECONDS = 4 * 3600.0
 MAX_TRAINING_STEPS = 1_000_000
+#: Environment steps between two checkpoints of a training (``SKILLBANK_CHECKPOINT_STEPS``).
+CHECKPOINT_STEPS = 20_000
+#: Attempts of a training run whose worker is lost (``SKILLBANK_TRAINING_ATTEMPTS``).
+TRAINING_ATTEMPTS = 3
 
 _SETTINGS = {
     "automaton_states": "SKILLBANK_WORK_MAX_AUTOMATON_STATES",
@@ -61,6 +65,10 @@ class WorkLimits:
     :param job_seconds: wall-clock bound of one job (None: unbounded).
     :param training_seconds: wall-clock bound of one training job's attempt (None: unbounded).
     :param training_steps: the largest step budget a training may ask for.
+    :param checkpoint_steps: environment steps between two checkpoints of a training's
+        state (0: none).
+    :param training_attempts: attempts a training run makes when its worker is lost
+        (resuming from its checkpoint), the first included.
     """
 
     automaton_states: int = MAX_AUTOMATON_STATES
@@ -70,6 +78,8 @@ class WorkLimits:
     job_seconds: float | None = JOB_SECONDS
     training_seconds: float | None = TRAINING_SECONDS
     training_steps: int = MAX_TRAINING_STEPS
+    checkpoint_steps: int = CHECKPOINT_STEPS
+    training_attempts: int = TRAINING_ATTEMPTS
 
     def size_limit(self, resource: str) -> int:
         """The bound of ``automaton_states``, ``product_states`` or ``guard_work``."""

@@ -371,6 +371,7 @@ def _database(args: argparse.Namespace) -> Any:
 def cmd_db(args: argparse.Namespace) -> int:
     """db upgrade | downgrade | current | gc."""
     from skillbank.registry import BlobStore, migrate
+    from skillbank.registry.checkpoints import CheckpointStore
     from skillbank.registry.scratch import ScratchDir, temp_dir_of
 
     # gc needs the tables; the migration commands are what brings them
@@ -385,7 +386,9 @@ def cmd_db(args: argparse.Namespace) -> int:
             grace = (
                 settings.blob_gc_grace_seconds if args.grace_seconds is None else args.grace_seconds
             )
-            report = BlobStore(db, settings.chunk_size).gc(grace)
+            blobs = BlobStore(db, settings.chunk_size)
+            CheckpointStore(blobs).release_finished()  # a finished training's are garbage
+            report = blobs.gc(grace)
             cleaned = ScratchDir(temp_dir_of(settings)).clean()
             removed = {
                 "blobs_removed": report.blobs_removed,

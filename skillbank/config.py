@@ -104,6 +104,20 @@ class Settings(BaseSettings):
         description="The largest budget (environment steps, updates or iterations) a training "
         "may ask for; a larger one is refused (422) before it is queued.",
     )
+    checkpoint_steps: int = Field(
+        default=budget.CHECKPOINT_STEPS,
+        ge=0,
+        description="Environment steps between two checkpoints of a training's state (its "
+        "trainer's weights, optimiser, replay, counters, random states), saved at an episode "
+        "boundary to the blob store; 0: none. Only tabular Q-learning saves them yet.",
+    )
+    training_attempts: int = Field(
+        default=budget.TRAINING_ATTEMPTS,
+        ge=1,
+        description="Attempts of a training run whose worker is lost (a killed process, a "
+        "dead node), the first included; each resumes from the run's last checkpoint and has "
+        "its own `training_seconds`.",
+    )
     blob_gc_grace_seconds: int = Field(
         default=3600,
         ge=0,
@@ -145,4 +159,6 @@ class Settings(BaseSettings):
             job_seconds=self.job_seconds,
             training_seconds=self.training_seconds,
             training_steps=self.max_training_steps,
+            checkpoint_steps=self.checkpoint_steps,
+            training_attempts=self.training_attempts,
         )

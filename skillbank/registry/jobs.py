@@ -329,6 +329,31 @@ class JobStore:
             logger.warning("job %s (%s) failed: %s", job.id, job.kind, text)
         return done
 
+    def requeue_lost(self, job: JobInfo, reason: str, *extra: sa.ColumnElement[bool]) -> bool:
+        """Queue a running job whose worker is gone again (to be claimed anew and resume),
+        unless it changed hands meanwhile; whether it was."""
+        if job.worker_id is None:
+            return False
+        now = utcnow()
+        text = f"worker lost: {reason}; queued again"
+        with self.db.session(write=True) as s:
+            result = s.execute(
+                sa.update(JobRow)
+                .where(_running_by(job.id, job.worker_id), *extra)
+                .values(status="queued", worker_id=None, message=text[:200], updated_at=now)
+            )
+            done = _rowcount(result) == 1
+        if done:
+            logger.warning("job %s (%s) queued again: %s", job.id, job.kind, text)
+        return done
+
+    def stale(self, stale_after_s: float) -> tuple[tuple[JobInfo, ...], datetime]:
+        """Running jobs without a heartbeat for ``stale_after_s`` seconds, and the cutoff."""
+        cutoff = utcnow() - timedelta(seconds=stale_after_s)
+        query = sa.select(JobRow).where(JobRow.status == "running", JobRow.heartbeat_at < cutoff)
+        with self.db.session() as s:
+            return tuple(job_to_domain(r) for r in s.execute(query).scalars()), cutoff
+
     def recover(self, stale_after_s: float) -> tuple[JobInfo, ...]:
         """Fail running jobs without a heartbeat for ``stale_after_s`` seconds; the jobs failed.
 

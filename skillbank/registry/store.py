@@ -45,6 +45,7 @@ from skillbank.errors import (
 from skillbank.registry import queries, world_rows
 from skillbank.registry.admission import Admission, admit, check_usable
 from skillbank.registry.blobs import BlobStore, insert_ignore
+from skillbank.registry.checkpoints import CheckpointStore
 from skillbank.registry.db import Database
 from skillbank.registry.domain import GcReport, Skill, SkillPage, SkillVersion, World
 from skillbank.registry.meaning import Match, equivalent_versions
@@ -604,5 +605,7 @@ class Registry:
         return path
 
     def gc(self, grace_seconds: float = 3600.0) -> GcReport:
-        """Remove blobs no version refers to (see :meth:`BlobStore.gc`)."""
+        """Release the checkpoints of finished trainings, then remove blobs nothing refers to
+        (see :meth:`BlobStore.gc`)."""
+        CheckpointStore(self.blobs).release_finished()
         return self.blobs.gc(grace_seconds)

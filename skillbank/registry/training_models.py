@@ -1,10 +1,12 @@
-"""SQLAlchemy models of training jobs (revision 0005).
+"""SQLAlchemy models of training jobs (revisions 0005 and 0008).
 
 * :class:`TrainingRow`: a request to train a skill (from scratch, or warm-started from a
   composition), the version it registered, and why it stopped otherwise.
 * :class:`TrainingRunRow`: one seed of a training, run by one job: its progress (steps done,
-  the latest evaluated success, the curve so far) and where it ran. A training of this
-  revision has one run; the record is made for several (one per seed).
+  the latest evaluated success, the curve so far), where it ran and each attempt
+  (``history``).
+* :class:`TrainingCheckpointRow`: a run's latest trainer state, or the skill it trained
+  waiting for the choice of the best seed, as a blob (`db gc` keeps it while the row lives).
 
 They share :data:`skillbank.registry.models.Base`; like the other rows they never leave
 :mod:`skillbank.registry`.
@@ -20,9 +22,17 @@ from sqlalchemy.orm import Mapped, mapped_column
 
 from skillbank.registry.models import Base, JSONType, utcnow
 
-__all__ = ["TRAINING_STATUSES", "TrainingRow", "TrainingRunRow"]
+__all__ = [
+    "CHECKPOINT_KINDS",
+    "TRAINING_STATUSES",
+    "TrainingCheckpointRow",
+    "TrainingRow",
+    "TrainingRunRow",
+]
 
 TRAINING_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+#: ``state``: the trainer's state to resume from; ``candidate``: the skill's bundle, trained.
+CHECKPOINT_KINDS = ("state", "candidate")
 
 
 class TrainingRow(Base):
@@ -85,5 +95,27 @@ class TrainingRunRow(Base):
     attempts: Mapped[int] = mapped_column(sa.Integer, default=0)
     # what the seed reached (its training record and validation) once it finished
     result: Mapped[dict[str, Any] | None] = mapped_column(JSONType)
+    # one entry per attempt: {attempt, node_id, worker_id, started_at, resumed_from, ended}
+    history: Mapped[list[dict[str, Any]] | None] = mapped_column(JSONType)
     created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)
+
+
+class TrainingCheckpointRow(Base):
+    """A blob of run ``run_id``: its latest ``state`` (at ``step``) or its ``candidate``."""
+
+    __tablename__ = "training_checkpoints"
+    __table_args__ = (
+        sa.UniqueConstraint("run_id", "kind"),
+        sa.CheckConstraint("kind IN ('state', 'candidate')", name="kind_known"),
+    )
+    id: Mapped[str] = mapped_column(sa.String(36), primary_key=True)
+    run_id: Mapped[str] = mapped_column(sa.ForeignKey("training_runs.id", ondelete="CASCADE"))
+    kind: Mapped[str] = mapped_column(sa.String(16))
+    step: Mapped[int] = mapped_column(sa.BigInteger)
+    attempt: Mapped[int] = mapped_column(sa.Integer)
+    blob_sha256: Mapped[str] = mapped_column(
+        sa.ForeignKey("blobs.sha256", ondelete="RESTRICT"), index=True
+    )
+    size: Mapped[int] = mapped_column(sa.BigInteger)
+    created_at: Mapped[datetime] = mapped_column(sa.DateTime(timezone=True), default=utcnow)

@@ -34,6 +34,7 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from skillbank.errors import ConfigError, ConflictError, NotFoundError
+from skillbank.registry.checkpoints import release_in
 from skillbank.registry.db import Database
 from skillbank.registry.jobs import JobInfo, JobStore, job_to_domain
 from skillbank.registry.models import AliasRow, JobRow, SkillRow, VersionRow, utcnow
@@ -81,6 +82,7 @@ class TrainingRunInfo:
     curve: tuple[CurvePoint, ...]
     node_id: str | None
     attempts: int
+    history: tuple[Mapping[str, Any], ...]
     result: Mapping[str, Any] | None
     job: JobInfo
     created_at: datetime
@@ -175,6 +177,7 @@ def _run_to_domain(row: TrainingRunRow, job: JobRow) -> TrainingRunInfo:
         curve=_curve(row.curve or []),
         node_id=row.node_id,
         attempts=int(row.attempts),
+        history=tuple(dict(h) for h in row.history or []),
         result=None if row.result is None else dict(row.result),
         job=job_to_domain(job),
         created_at=aware(row.created_at),
@@ -364,9 +367,13 @@ class TrainingStore:
 
     # -- the worker's side ----------------------------------------------------------------
 
-    def start_run(self, training_id: str, run_id: str, worker_id: str) -> TrainingRunInfo:
-        """Run ``run_id`` is starting on ``worker_id``: the training is running, the run's
-        attempts counted; :class:`ConflictError` once the training has finished."""
+    def start_run(
+        self, training_id: str, run_id: str, worker_id: str, node_id: str | None = None
+    ) -> TrainingRunInfo:
+        """Run ``run_id`` is starting on ``worker_id`` (on node ``node_id``, default the
+        worker): the training is running, the run's attempt counted and added to its history
+        (the attempt before, if it never said how it ended, ended as its job's message says:
+        its worker was lost); :class:`ConflictError` once the training has finished."""
         now = utcnow()
         with self.db.session(write=True) as s:
             row = self._row(s, training_id)
@@ -377,10 +384,24 @@ class TrainingStore:
             run = s.get(TrainingRunRow, run_id)
             if run is None or run.training_id != training_id:
                 raise NotFoundError(f"training {training_id} has no run {run_id!r}")
+            job = s.get_one(JobRow, run.job_id)
+            history = [dict(h) for h in run.history or []]
+            if history and "ended" not in history[-1]:
+                history[-1]["ended"] = history[-1].get("lost") or "worker lost"
+            attempt = int(run.attempts) + 1
+            history.append(
+                {
+                    "attempt": attempt,
+                    "node_id": node_id or worker_id,
+                    "worker_id": worker_id,
+                    "started_at": now.isoformat(),
+                }
+            )
             row.status, row.updated_at = "running", now
-            run.attempts, run.node_id, run.updated_at = int(run.attempts) + 1, worker_id, now
+            run.attempts, run.node_id, run.updated_at = attempt, node_id or worker_id, now
+            run.history = history
             s.flush()
-            return _run_to_domain(run, s.get_one(JobRow, run.job_id))
+            return _run_to_domain(run, job)
 
     def record_progress(
         self,
@@ -423,14 +444,17 @@ class TrainingStore:
         worker_id: str,
         result: Mapping[str, Any],
         validate: Mapping[str, Any] | None = None,
+        best_run_id: str | None = None,
     ) -> bool:
-        """In the registering transaction ``s``: the training succeeded with ``version_id``,
-        its alias set on it and its validation queued (``validate``: the options).
+        """In the registering transaction ``s``: the training succeeded with ``version_id``
+        (the skill of run ``best_run_id``, default ``run_id``), its alias set on it, its
+        validation queued (``validate``: the options) and its checkpoints released.
 
-        False, changing nothing, when the training is no longer queued or running (it was
-        cancelled) or ``worker_id`` no longer runs the run's job: the caller must then roll
-        the registration back. The guarded update locks the training row first, then the
-        job is read, the order :meth:`cancel` takes them in.
+        ``result`` is merged into the best run's stored result (``selected`` set). False,
+        changing nothing, when the training is no longer queued or running (it was cancelled)
+        or ``worker_id`` no longer runs run ``run_id``'s job: the caller must then roll the
+        registration back. The guarded update locks the training row first, then the job is
+        read, the order :meth:`cancel` takes them in.
         """
         now = utcnow()
         updated = s.execute(
@@ -452,13 +476,15 @@ class TrainingStore:
         training = s.get_one(TrainingRow, training_id, populate_existing=True)
         if training.alias:
             self._point_alias(s, training.alias, version_id)
-        outcome = dict(result)
+        best = run if best_run_id in (None, run_id) else s.get_one(TrainingRunRow, best_run_id)
+        outcome = {**dict(best.result or {}), **dict(result), "selected": True}
         if validate is not None:
             validation = ValidationStore.add(
                 s, options=validate, version_id=version_id, created_by=training.created_by
             )
             outcome["validation_id"] = validation.id
-        run.result, run.updated_at = outcome, now
+        best.result, best.updated_at = outcome, now
+        release_in(s, training_id)
         s.flush()
         return True
 
@@ -476,7 +502,8 @@ class TrainingStore:
             existing.version_id, existing.updated_at = version_id, utcnow()
 
     def fail(self, training_id: str, error: str) -> bool:
-        """Mark a queued or running training failed with ``error``; whether it was."""
+        """Mark a queued or running training failed with ``error``, and stop its other seeds
+        (their jobs cancelled); whether it was."""
         with self.db.session(write=True) as s:
             result = s.execute(
                 sa.update(TrainingRow)
@@ -484,7 +511,14 @@ class TrainingStore:
                 .values(status="failed", error=error[:_MAX_ERROR] or "failed", updated_at=utcnow())
                 .execution_options(synchronize_session=False)
             )
-            return _rowcount(result) == 1
+            failed = _rowcount(result) == 1
+            if failed:
+                jobs = sa.select(TrainingRunRow.job_id).where(
+                    TrainingRunRow.training_id == training_id
+                )
+                for job_id in s.execute(jobs).scalars().all():
+                    JobStore.cancel_in(s, job_id, "cancelled: another seed of its training failed")
+            return failed
 
     def mark_cancelled(self, training_id: str) -> bool:
         """Mark a queued or running training cancelled (its job was); whether it was."""

@@ -40,6 +40,7 @@ from skillbank.skills.bundle import (
     BundleManifest,
     SkillBundle,
 )
+from skillbank.skills.checkpoint import Checkpointer
 from skillbank.skills.config import (
     DDPGConfig,
     DQNConfig,
@@ -279,6 +280,7 @@ def train_skill(
     config: TrainingConfig,
     progress: ProgressHook | None = None,
     show_progress_bar: bool = False,
+    checkpoints: Checkpointer | None = None,
 ) -> TrainedSkill:
     """Train a skill for ``spec_text`` on ``world_id``, dispatching on the config's type.
 
@@ -286,13 +288,15 @@ def train_skill(
     DQN needs discrete actions; SAC/TD3/DDPG continuous ones. ``progress`` is called as the
     trainer goes (:data:`~skillbank.skills.record.ProgressHook`) and a last time with the
     evaluated success rate of the run's record; what it raises stops the training.
+    ``checkpoints`` saves and resumes the trainer's state where the trainer supports it
+    (tabular Q-learning); the other trainers start afresh and save none.
     """
     wid, signature, fspa = build_fspa(world_id, spec_text)
     obs_space, act_space, env = world_spaces(wid)
     world = record_of(get_world(wid), getattr(env.unwrapped, "layout", None))
     try:
         if isinstance(config, TabularQConfig | ValueIterationConfig):
-            critic, replay, record = _train_exact_model(env, fspa, config, progress)
+            critic, replay, record = _train_exact_model(env, fspa, config, progress, checkpoints)
             actor: Actor | None = None
         elif isinstance(config, DQNConfig | SACConfig | TD3Config | DDPGConfig):
             # SB3 loads when training starts
@@ -334,6 +338,7 @@ def _train_exact_model(
     fspa: Any,
     config: TabularQConfig | ValueIterationConfig,
     progress: ProgressHook | None,
+    checkpoints: Checkpointer | None = None,
 ) -> tuple[Critic, Replay, TrainingRecord]:
     exact_model = getattr(env.unwrapped, "exact_model", None)
     if exact_model is None:
@@ -341,7 +346,7 @@ def _train_exact_model(
     model = exact_model()
     aug = augment(model, fspa, config.reward_mode, config.step_penalty)
     if isinstance(config, TabularQConfig):
-        out = q_learning(aug, config, model.width, model.height, progress)
+        out = q_learning(aug, config, model.width, model.height, progress, checkpoints=checkpoints)
         return out.critic, out.replay, out.record
     return _solve(aug, config, model.width, model.height)
 

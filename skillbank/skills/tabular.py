@@ -12,6 +12,12 @@ world's holes and goal under ``termination = "end"``). Exploration is uniformly 
 (off-policy, as in the thesis), and episodes start in a random ``(cell, q)`` (never in an end
 cell) so every augmented state is visited. Episodes are truncated at the horizon (the target
 still bootstraps there: truncation is not termination).
+
+With a :class:`~skillbank.skills.checkpoint.Checkpointer` the learner saves its whole state
+(the table, the episodes' positions and returns, the replay ring, the episode log and the
+random generator's state) every ``every_steps`` environment steps, and resumes from the state
+it is given: a run resumed from a checkpoint ends with the table an uninterrupted run of the
+same seed and config ends with.
 """
 
 from __future__ import annotations
@@ -24,7 +30,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from skillbank.errors import ConfigError, ShapeError
+from skillbank.errors import ArtifactError, ConfigError, ShapeError
+from skillbank.skills.checkpoint import Checkpointer, TrainerState
 from skillbank.skills.config import TabularQConfig
 from skillbank.skills.critics import TabularCritic
 from skillbank.skills.exact import AugmentedModel, greedy_policy, success_probability
@@ -103,6 +110,7 @@ def q_learning(
     height: int,
     progress: ProgressHook | None = None,
     initial: NDArray[Any] | None = None,
+    checkpoints: Checkpointer | None = None,
 ) -> TabularOutcome:
     """Learn ``Q[s, q, a]`` with the config's settings; returns critic, replay and record.
 
@@ -111,17 +119,13 @@ def q_learning(
 
     Duplicate ``(s, q, a)`` in one parallel step are averaged, so the effective step size per
     entry never exceeds ``lr`` (a plain scatter-add would multiply it by the count).
+    ``checkpoints`` saves the learner's state as it goes and gives the state to resume from
+    (see the module docstring).
     """
     rng = np.random.default_rng(config.seed)
     start = time.perf_counter()
     n_sa = aug.n_cells * aug.n_q * aug.n_actions
-    if initial is None:
-        table = np.zeros(n_sa)
-    else:
-        shape = (aug.n_cells, aug.n_q, aug.n_actions)
-        if np.shape(initial) != shape:
-            raise ShapeError(f"an initial Q table of shape {np.shape(initial)}, not {shape}")
-        table = np.asarray(initial, dtype=np.float64).reshape(-1).copy()
+    table = _initial_table(aug, initial)
     cum_p = np.cumsum(aug.P, axis=2)
     eps = _Episodes(aug, config.n_envs, config.random_automaton_reset, rng)
     n_steps = max(1, config.n_updates // config.n_envs)
@@ -130,7 +134,12 @@ def q_learning(
     ep_returns: list[float] = []
     report_every = max(1, n_steps // 20)
     reported = time.monotonic()
-    for step in range(n_steps):
+    first = 0
+    resumed = None if checkpoints is None else checkpoints.resume()
+    if resumed is not None:
+        first = _restore(resumed, config, table, eps, replay, ep_steps, ep_returns)
+    every = 0 if checkpoints is None else max(int(checkpoints.every_steps), 0)
+    for step in range(first, n_steps):
         lr = _learning_rate(config, step, n_steps)
         a = rng.integers(aug.n_actions, size=config.n_envs)
         s2 = sample_next_cells(cum_p, eps.s, a, rng)
@@ -151,6 +160,8 @@ def q_learning(
             ep_returns.extend(eps.ret[done].tolist())
             ep_steps.extend([(step + 1) * config.n_envs] * len(done))
             eps.reset(done)
+        if checkpoints is not None and every and _crosses(step, config.n_envs, every, n_steps):
+            checkpoints.save(_state(config, step + 1, table, eps, replay, ep_steps, ep_returns))
         due = (step + 1) % report_every == 0 or step == n_steps - 1
         if progress is not None and (due or time.monotonic() - reported >= HOOK_EVERY_S):
             recent = float(np.mean(ep_returns[-500:])) if ep_returns else None
@@ -163,6 +174,77 @@ def q_learning(
         aug, q_table, config, n_steps, time.perf_counter() - start, ep_steps, ep_returns
     )
     return TabularOutcome(critic, replay.to_replay(aug.cell_obs), record)
+
+
+def _initial_table(aug: AugmentedModel, initial: NDArray[Any] | None) -> NDArray[np.float64]:
+    """The flat table learning starts from: ``initial`` (checked) or zeros."""
+    if initial is None:
+        return np.zeros(aug.n_cells * aug.n_q * aug.n_actions)
+    shape = (aug.n_cells, aug.n_q, aug.n_actions)
+    if np.shape(initial) != shape:
+        raise ShapeError(f"an initial Q table of shape {np.shape(initial)}, not {shape}")
+    return np.asarray(initial, dtype=np.float64).reshape(-1).copy()
+
+
+_TRAINER = "tabular_q"
+_EPISODES = ("s", "q", "t", "ret")
+
+
+def _crosses(step: int, n_envs: int, every: int, n_steps: int) -> bool:
+    """Whether iteration ``step`` passes a multiple of ``every`` environment steps (the last
+    iteration never: the run is over)."""
+    return step + 1 < n_steps and (step + 1) * n_envs // every > step * n_envs // every
+
+
+def _state(
+    config: TabularQConfig,
+    steps: int,
+    table: NDArray[np.float64],
+    eps: _Episodes,
+    replay: _ReplayRing,
+    ep_steps: list[int],
+    ep_returns: list[float],
+) -> TrainerState:
+    arrays: dict[str, NDArray[Any]] = {"table": table.copy()}
+    arrays.update({f"episodes.{k}": getattr(eps, k).copy() for k in _EPISODES})
+    arrays.update({f"replay.{k}": v.copy() for k, v in replay.cols.items()})
+    arrays["log.steps"] = np.asarray(ep_steps, dtype=np.int64)
+    arrays["log.returns"] = np.asarray(ep_returns, dtype=np.float64)
+    meta = {
+        "iteration": steps,
+        "config": config.to_dict(),
+        "rng": eps.rng.bit_generator.state,
+        "replay": {"pos": replay.pos, "n": replay.n},
+    }
+    return TrainerState(_TRAINER, steps * config.n_envs, arrays, meta)
+
+
+def _restore(
+    state: TrainerState,
+    config: TabularQConfig,
+    table: NDArray[np.float64],
+    eps: _Episodes,
+    replay: _ReplayRing,
+    ep_steps: list[int],
+    ep_returns: list[float],
+) -> int:
+    """Load ``state`` into the learner's parts; the iteration to go on from."""
+    if state.trainer != _TRAINER or dict(state.meta.get("config", {})) != config.to_dict():
+        raise ArtifactError("the checkpoint is of another training (trainer or config differ)")
+    arrays = state.arrays
+    if "table" not in arrays or np.shape(arrays["table"]) != table.shape:
+        raise ArtifactError("the checkpoint's table has another shape than this training's")
+    table[:] = arrays["table"]
+    for k in _EPISODES:
+        getattr(eps, k)[:] = arrays[f"episodes.{k}"]
+    replay.cols = {
+        k: arrays[f"replay.{k}"].copy() for k in _ReplayRing.NAMES if f"replay.{k}" in arrays
+    }
+    replay.pos, replay.n = int(state.meta["replay"]["pos"]), int(state.meta["replay"]["n"])
+    ep_steps[:] = arrays["log.steps"].tolist()
+    ep_returns[:] = arrays["log.returns"].tolist()
+    eps.rng.bit_generator.state = dict(state.meta["rng"])
+    return int(state.meta["iteration"])
 
 
 def _learning_rate(config: TabularQConfig, step: int, n_steps: int) -> float:

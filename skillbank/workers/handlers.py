@@ -95,12 +95,15 @@ class Handler:
 
     ``seconds`` names the :class:`~skillbank.budget.WorkLimits` field that bounds one job's
     wall-clock time (``job_seconds``; a training has ``training_seconds``), its setting
-    ``SKILLBANK_<FIELD>``.
+    ``SKILLBANK_<FIELD>``. ``resume`` says whether a job whose worker was lost is queued
+    again (to resume where it stopped) rather than failed; a handler without it fails such a
+    job, once and for all.
     """
 
     run: Callable[[JobContext], Result]
     on_failure: Callable[[Registry, JobInfo, str], None] | None = None
     seconds: str = "job_seconds"
+    resume: Callable[[Registry, JobInfo, str], bool] | None = None
 
 
 Handlers = Mapping[str, Handler]

@@ -11,6 +11,7 @@ import os
 import re
 import secrets
 import socket
+import sys
 from dataclasses import dataclass, field
 
 #: Drawn once per process: every executor of this process shares it (and so its jobs).
@@ -59,3 +60,15 @@ class ProcessIdentity:
         if not _pid_alive(pid):
             return f"process {pid} of {worker_id} on {self.host} is gone"
         return None
+
+
+def node_name() -> str:
+    """The node this code runs on: the Ray node id inside a Ray worker or driver
+    (``ray.get_runtime_context().get_node_id()``), else ``local:<host>``."""
+    ray = sys.modules.get("ray")  # never imported here: only a process running Ray has it
+    if ray is not None and ray.is_initialized():
+        try:
+            return str(ray.get_runtime_context().get_node_id())
+        except Exception:  # a driver connected to no node (cannot happen once initialised)
+            return f"local:{socket.gethostname()}"
+    return f"local:{socket.gethostname()}"

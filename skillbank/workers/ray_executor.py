@@ -5,7 +5,9 @@ and submits each as a task; the task rebuilds a :class:`Registry` from the datab
 runs the job with :func:`run_job` exactly as a local worker would (heartbeats, progress,
 failure handling). The dispatcher beats for its tasks while they are pending, and a task
 that dies with its worker (a crashed or killed Ray worker) fails its job as "worker lost".
-Ray never retries a task by itself: a job is run once, or failed with the reason.
+Ray never retries a task by itself: the job store does. A job lost with its task is failed
+with the reason, except a training run with attempts left, which is queued again and resumes
+from its last checkpoint on whichever node takes it (:func:`~skillbank.workers.runner.lose_job`).
 
 ``address`` connects to a running cluster (``SKILLBANK_RAY_ADDRESS``); without it a local
 Ray instance is started (``ray.init(num_cpus=1, include_dashboard=False)``) and shut down
@@ -30,7 +32,7 @@ from skillbank.registry.jobs import JobInfo, JobStore
 from skillbank.workers.executor import Executor, Timing
 from skillbank.workers.handlers import Handler
 from skillbank.workers.identity import ProcessIdentity
-from skillbank.workers.runner import describe_error, record_failure, run_job
+from skillbank.workers.runner import describe_error, lose_job, run_job
 
 logger = logging.getLogger(__name__)
 
@@ -57,6 +59,18 @@ class DatabaseSpec:
         )
 
 
+def set_torch_threads() -> int:
+    """Torch's intra-op threads set to the CPUs Ray gave this task (Ray sets
+    OMP_NUM_THREADS=1 in its workers, which torch would otherwise follow); how many."""
+    import torch  # noqa: PLC0415 (the jobs load torch; the executor itself need not)
+
+    assigned: dict[str, float] = ray.get_runtime_context().get_assigned_resources()  # type: ignore[no-untyped-call]
+    cpus = assigned.get("CPU", 1.0)
+    threads = max(int(cpus), 1)
+    torch.set_num_threads(threads)
+    return threads
+
+
 def run_remote(
     spec: DatabaseSpec,
     job_id: str,
@@ -65,6 +79,7 @@ def run_remote(
     heartbeat_s: float,
 ) -> str:
     """The body of a Ray task: run one claimed job against its own connection; its status."""
+    set_torch_threads()
     db = Database(spec.url, busy_timeout_ms=spec.busy_timeout_ms)
     try:
         registry = Registry(db, chunk_size=spec.chunk_size, limits=spec.limits)
@@ -131,10 +146,7 @@ class RayExecutor(Executor):
                 ray.get(ref)
             except Exception as exc:  # the task died (worker crashed, killed, unpicklable...)
                 reason = f"Ray task of {worker_id} failed: {describe_error(exc)}"
-                if self.store.mark_lost(job, reason):
-                    record_failure(
-                        self.registry, self.handlers.get(job.kind), job, f"worker lost: {reason}"
-                    )
+                lose_job(self.registry, self.handlers, job, reason)
             finally:
                 self._finished(job.id)
 

@@ -18,10 +18,13 @@ import threading
 from collections.abc import Mapping
 from contextlib import AbstractContextManager
 
+import sqlalchemy as sa
+
 from skillbank.budget import WorkBudget, within
 from skillbank.errors import SkillbankError
 from skillbank.registry import Registry
 from skillbank.registry.jobs import JobInfo, JobStore
+from skillbank.registry.models import JobRow
 from skillbank.workers.handlers import Handler, Handlers, JobAborted, JobContext, json_safe
 from skillbank.workers.identity import ProcessIdentity
 
@@ -113,13 +116,41 @@ def run_job(
     return store.get(job.id)
 
 
+def lose_job(
+    registry: Registry,
+    handlers: Mapping[str, Handler],
+    job: JobInfo,
+    reason: str,
+    *extra: sa.ColumnElement[bool],
+) -> JobInfo | None:
+    """A running job whose worker is gone: queued again when its handler's ``resume`` says so
+    (a training with attempts left resumes from its checkpoint), else failed as lost with its
+    ``on_failure`` called; the job afterwards, or None when it changed hands meanwhile."""
+    store = JobStore(registry.db)
+    handler = handlers.get(job.kind)
+    resume = False
+    if handler is not None and handler.resume is not None:
+        try:
+            resume = handler.resume(registry, job, reason)
+        except Exception:  # deciding failed: the old rule, the job fails
+            logger.exception("resume of job %s (%s) raised", job.id, job.kind)
+    if resume and store.requeue_lost(job, reason, *extra):
+        return store.get(job.id)
+    if store.mark_lost(job, reason, *extra):
+        after = store.get(job.id)
+        record_failure(registry, handler, after, after.error or "worker lost")
+        return after
+    return None
+
+
 def recover_jobs(
     registry: Registry,
     handlers: Mapping[str, Handler],
     identity: ProcessIdentity,
     stale_after_s: float = DEFAULT_STALE_AFTER_S,
 ) -> tuple[JobInfo, ...]:
-    """Fail the running jobs of workers that are gone; the jobs failed.
+    """Fail, or queue again to resume (:func:`lose_job`), the running jobs of workers that
+    are gone; those jobs as they are afterwards.
 
     Workers on this host whose process is gone (or an earlier incarnation of this process)
     are recognised at once; any other worker once its heartbeat is ``stale_after_s`` old.
@@ -128,9 +159,13 @@ def recover_jobs(
     lost: list[JobInfo] = []
     for job in store.running():
         reason = identity.lost_reason(job.worker_id)
-        if reason is not None and store.mark_lost(job, reason):
-            lost.append(store.get(job.id))
-    lost.extend(store.recover(stale_after_s))
-    for job in lost:
-        record_failure(registry, handlers.get(job.kind), job, job.error or "worker lost")
+        if reason is not None and (after := lose_job(registry, handlers, job, reason)):
+            lost.append(after)
+    stale, cutoff = store.stale(stale_after_s)
+    for job in stale:
+        reason = f"no heartbeat for more than {stale_after_s:g} s from {job.worker_id}"
+        # the beat must still be stale when the job is failed (a late beat saves it)
+        after = lose_job(registry, handlers, job, reason, JobRow.heartbeat_at < cutoff)
+        if after is not None:
+            lost.append(after)
     return tuple(lost)

@@ -1,4 +1,4 @@
-"""The ``training`` job: train a skill for a spec on a world and register it as a new version.
+"""The ``training`` job: train one seed of a training; the last seed registers the best.
 
 From scratch it trains with :func:`~skillbank.skills.skill.train_skill`; from a composition
 (``from_composition``) it fine-tunes the composition into a skill of the composition's own spec
@@ -7,28 +7,30 @@ and the version records the composition (``finetuned_from``) and the exact compo
 
 Payload: ``{"training_id": ..., "run_id": ..., "validate": {...} | None}``. The run trains with
 the training's stored config (its seed the run's), reports its progress to the job (so that
-heartbeats, the deadline ``SKILLBANK_TRAINING_SECONDS`` and a cancel reach the trainer: the
-:class:`JobAborted` or :class:`~skillbank.errors.WorkLimitError` the report raises stops the
-training where it is) and to the run's row (steps done, the curve, the evaluated success),
-then writes the skill's bundle with its lineage and registers it. The version, the training's
-success, its alias and the version's validation (``validate``) are stored in the one
-registering transaction (:meth:`TrainingStore.succeed_in`): a training cancelled meanwhile
-rolls the registration back, and nothing is half-stored.
+heartbeats, the deadline ``SKILLBANK_TRAINING_SECONDS`` of each attempt and a cancel reach the
+trainer: the :class:`JobAborted` or :class:`~skillbank.errors.WorkLimitError` the report raises
+stops the training where it is) and to the run's row (steps done, the curve, the evaluated
+success), and saves the trainer's state every ``SKILLBANK_CHECKPOINT_STEPS`` steps
+(:mod:`skillbank.workers.training_checkpoints`). It then stores its candidate, and the run that
+completes the training's set registers the best seed
+(:mod:`skillbank.workers.training_seeds`): the version, the training's success, its alias and
+the version's validation (``validate``) are stored in one registering transaction
+(:meth:`TrainingStore.succeed_in`): a training cancelled meanwhile rolls the registration
+back, and nothing is half-stored.
 
-A failed job fails its training with the reason (:func:`training_failed`), a cancelled one
-leaves it cancelled.
+A run whose worker is lost (a killed process, a dead Ray node) is queued again while it has
+attempts left (``SKILLBANK_TRAINING_ATTEMPTS``, :func:`training_resumes`) and resumes from its
+last checkpoint; a run that stored its candidate before it was lost goes straight to the
+choice. A failed job fails its training with the reason (:func:`training_failed`) and stops
+its other seeds; a cancelled one leaves it cancelled.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
-import tempfile
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
-
-from sqlalchemy.orm import Session
 
 from skillbank.compose.query import parse_query
 from skillbank.compose.service import CompositionOptions, Operand
@@ -36,19 +38,18 @@ from skillbank.errors import ConfigError
 from skillbank.registry import Registry, SkillVersion
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
 from skillbank.registry.jobs import JobInfo
-from skillbank.registry.store import Origin
+from skillbank.registry.training_runs import RunStore
 from skillbank.registry.trainings import CurvePoint, TrainingInfo, TrainingRunInfo, TrainingStore
-from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import TrainingConfig, config_from_dict
 from skillbank.skills.record import TrainingProgress
-from skillbank.skills.skill import TrainedSkill, to_bundle, train_skill
+from skillbank.skills.skill import TrainedSkill, train_skill
 from skillbank.workers.composition_job import load_version_bundle
 from skillbank.workers.handlers import Handler, JobAborted, JobContext, Result, json_safe
+from skillbank.workers.identity import node_name
+from skillbank.workers.training_checkpoints import StoredCheckpoints
+from skillbank.workers.training_seeds import TRAINED, VALIDATED, register_best, store_candidate
 
 logger = logging.getLogger(__name__)
-
-#: The fraction of the job's progress the training takes; registering takes the rest.
-_TRAINED = 0.95
 
 
 class ProgressReporter:
@@ -70,7 +71,7 @@ class ProgressReporter:
         self.last = report
         done = min(report.step / max(report.total, 1), 1.0)
         message = f"training: step {report.step} of {report.total}"
-        self.ctx.progress(_TRAINED * done, message)
+        self.ctx.progress(TRAINED * done, message)
         point = CurvePoint(int(report.step), report.success_rate, report.mean_return)
         written = self.store.record_progress(
             self.run_id,
@@ -208,86 +209,69 @@ def _finetune(
 
 
 def _train(
-    ctx: JobContext, training: TrainingInfo, run: TrainingRunInfo, hook: ProgressReporter
+    ctx: JobContext,
+    training: TrainingInfo,
+    run: TrainingRunInfo,
+    hook: ProgressReporter,
+    checkpoints: StoredCheckpoints | None = None,
 ) -> Trained:
     if training.from_composition_id is not None:
         return _finetune(ctx, training, run, hook)
     config = run_config(training, run)
-    skill = train_skill(training.world_id, training.spec, config, progress=hook)
+    if checkpoints is None:
+        skill = train_skill(training.world_id, training.spec, config, progress=hook)
+    else:
+        skill = train_skill(
+            training.world_id, training.spec, config, progress=hook, checkpoints=checkpoints
+        )
     lineage, manifest = scratch_lineage(training, config, run.seed)
     return Trained(skill, lineage, manifest)
 
 
-def _register(
-    ctx: JobContext,
-    store: TrainingStore,
-    training: TrainingInfo,
-    run: TrainingRunInfo,
-    trained: Trained,
-) -> Result:
-    """Register the trained skill; the training succeeds in the same transaction."""
-    skill = dataclasses.replace(trained.skill, lineage=dict(trained.manifest_lineage))
-    outcome: dict[str, Any] = {"record": skill.record.to_dict()}
-    if trained.report is not None:
-        outcome["report"] = dict(trained.report)
-    validate = ctx.job.payload.get("validate")
-    options = dict(validate) if isinstance(validate, Mapping) else None
-
-    def then(s: Session, version_id: int) -> None:
-        done = store.succeed_in(
-            s,
-            version_id,
-            training_id=training.id,
-            run_id=run.id,
-            worker_id=ctx.worker_id,
-            result=json_safe(outcome),
-            validate=options,
-        )
-        if not done:
-            raise JobAborted(f"training {training.id} was cancelled before its skill was stored")
-
-    origin = Origin(
-        lineage=json_safe(dict(trained.lineage)), finetuned_from=trained.finetuned_from, then=then
-    )
-    with tempfile.TemporaryDirectory(prefix="skillbank-training-") as tmp:
-        path = Path(tmp) / "bundle.zip"
-        save_bundle(to_bundle(skill, training.name, training.version_label), path)
-        ctx.check()
-        registration = ctx.registry.register_bundle_outcome(
-            path, training.created_by, origin=origin
-        )
-    if not registration.created:  # the same bundle was a version already: it is the outcome
-        with ctx.registry.db.session(write=True) as s:
-            then(s, registration.version.id)
-    final = store.get(training.id)
-    version = registration.version
-    logger.info("training %s registered %s v%d", training.id, version.name, version.version)
-    return {
-        "training_id": training.id,
-        "run_id": run.id,
-        "version_id": version.id,
-        "skill": version.name,
-        "version": version.version,
-        "validation_id": final.validation_id,
-        "steps_done": max((r.steps_done for r in final.runs if r.id == run.id), default=0),
-    }
-
-
 def run_training(ctx: JobContext) -> Result:
-    """Run the training run named by the job's payload; the version it registered as result."""
+    """Run the training run named by the job's payload: train (resuming from its checkpoint),
+    store its candidate, and register the best seed when it is the last; the outcome."""
     training_id, run_id = _ids(ctx.job)
     store = TrainingStore(ctx.registry.db)
     training = store.get(training_id)
-    run = store.start_run(training_id, run_id, ctx.worker_id)
-    ctx.progress(0.0, "training")
+    run = store.start_run(training_id, run_id, ctx.worker_id, node_name())
     try:
-        trained = _train(ctx, training, run, ProgressReporter(ctx, store, run_id))
-        ctx.progress(_TRAINED, "registering the skill")
-        return _register(ctx, store, training, run, trained)
+        if run.result is None:
+            ctx.progress(0.0, "training")
+            every = ctx.registry.limits.checkpoint_steps
+            checkpoints = StoredCheckpoints(ctx, run, every)
+            hook = ProgressReporter(ctx, store, run_id)
+            trained = _train(ctx, training, run, hook, checkpoints)
+            ctx.progress(TRAINED, "storing the candidate")
+            complete = store_candidate(ctx, training, run, trained, checkpoints.resumed_from)
+        else:  # stored before its worker was lost
+            complete = all(r.result is not None for r in store.get(training_id).runs)
+        if not complete:
+            RunStore(ctx.registry.db).end_attempt(run_id, ctx.worker_id, "trained")
+            return {"training_id": training_id, "run_id": run_id, "waiting_for_seeds": True}
+        ctx.progress(VALIDATED, "registering the best seed")
+        outcome = register_best(ctx, store, training, run_id)
+        RunStore(ctx.registry.db).end_attempt(run_id, ctx.worker_id, "registered")
+        return outcome
     except JobAborted:
         if ctx.store.get(ctx.job.id).status == "cancelled":
             store.mark_cancelled(training_id)  # a job cancelled by itself cancels its training
         raise
+
+
+def training_resumes(registry: Registry, job: JobInfo, reason: str) -> bool:
+    """Whether a training job whose worker was lost is queued again: its training is still
+    live and its run has attempts left (``SKILLBANK_TRAINING_ATTEMPTS``); its attempt is
+    marked lost either way."""
+    runs = RunStore(registry.db)
+    runs.note_lost(job.id, reason)
+    attempts = runs.attempts(job.id)
+    if attempts is None:
+        return False
+    training_id, _ = _ids(job)
+    if TrainingStore(registry.db).get(training_id).done:
+        return False
+    return attempts < registry.limits.training_attempts
 
 
 def training_failed(registry: Registry, job: JobInfo, error: str) -> None:
@@ -296,4 +280,9 @@ def training_failed(registry: Registry, job: JobInfo, error: str) -> None:
     TrainingStore(registry.db).fail(training_id, error)
 
 
-TRAINING_HANDLER = Handler(run=run_training, on_failure=training_failed, seconds="training_seconds")
+TRAINING_HANDLER = Handler(
+    run=run_training,
+    on_failure=training_failed,
+    seconds="training_seconds",
+    resume=training_resumes,
+)
