@@ -190,6 +190,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             ("--alias", args.alias),
             ("--no-wait", args.no_wait),
             ("--no-validate", args.no_validate),
+            ("--seeds", args.seeds),
         )
         if value
     ]

@@ -1,10 +1,11 @@
 """``skillbank trainings list|show|cancel`` and the server side of ``skillbank train --remote``.
 
-* ``train WORLD SPEC --name N --remote [--steps N] [--seed S]`` queues the training on the
-  server (``--url`` / ``SKILLBANK_URL``) and follows it with a progress bar of its steps to the
-  end, then prints the version it registered (exit 1 if it failed or was cancelled);
-  ``--no-wait`` prints the queued training and returns. Interrupting the wait leaves the
-  training running on the server (``trainings cancel ID`` stops it).
+* ``train WORLD SPEC --name N --remote [--steps N] [--seed S | --seeds 0,1,2,3]`` queues the
+  training on the server (``--url`` / ``SKILLBANK_URL``, one job per seed) and follows it with a
+  progress bar per seed to the end, then prints the version it registered (the best seed;
+  exit 1 if it failed or was cancelled); ``--no-wait`` prints the queued training and
+  returns. Interrupting the wait leaves the training running on the server (``trainings
+  cancel ID`` stops it).
 * ``compositions finetune ID --name N [--steps N] [--algorithm sac] [--config JSON]`` queues
   and follows a training from a succeeded composition: a skill of the composition's own spec,
   warm-started from it (:mod:`skillbank.compose.finetune`).
@@ -25,7 +26,17 @@ from skillbank.errors import ConfigError
 
 EXIT_FAILED = 1
 _COLUMNS = ["id", "status", "name", "world", "algorithm", "steps", "success", "version", "error"]
-_RUN_COLUMNS = ["seed", "status", "steps", "success", "attempts", "node", "job"]
+_RUN_COLUMNS = [
+    "seed",
+    "status",
+    "steps",
+    "success",
+    "validated",
+    "attempts",
+    "resumed",
+    "node",
+    "job",
+]
 
 
 def register(groups: Groups) -> None:
@@ -59,7 +70,25 @@ def add_remote_options(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="train on the server (a job) and register the skill there, instead of writing -o",
     )
+    parser.add_argument(
+        "--seeds",
+        type=parse_seeds,
+        metavar="S,S,...",
+        help="with --remote: train these seeds (one job each) and register the best by a "
+        "validation (instead of --seed)",
+    )
     add_submit_options(parser, "with --remote: ")
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``--seeds 0,1,2,3``: the seeds, each a non-negative integer."""
+    try:
+        seeds = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a list of seeds such as 0,1,2") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a list of seeds such as 0,1,2")
+    return seeds
 
 
 def add_submit_options(parser: argparse.ArgumentParser, when: str = "") -> None:
@@ -179,7 +208,11 @@ def training_row(t: Any) -> dict[str, Any]:
 def outcome_line(t: Any) -> str:
     """One line saying how a training ended."""
     if t.status == "succeeded":
-        line = f"registered {t.skill}@{t.version} (training {t.id})"
+        line = f"registered {t.skill}@{t.version} (training {t.id}"
+        chosen = [r for r in t.runs if r.result and r.result.get("selected")]
+        if len(t.runs) > 1 and chosen:
+            line += f", seed {chosen[0].seed} the best of {len(t.runs)}"
+        line += ")"
         latest = [r.latest_success for r in t.runs if r.latest_success is not None]
         if latest:
             line += f", evaluated success {latest[-1]:.3f}"
@@ -191,23 +224,31 @@ def outcome_line(t: Any) -> str:
 
 
 def follow(client: Any, training: Any, args: argparse.Namespace) -> Any:
-    """Follow ``training`` to its end with a progress bar of its steps (none with --json)."""
+    """Follow ``training`` to its end with a progress bar per seed (none with --json)."""
     from tqdm import tqdm
 
-    bar = tqdm(
-        total=training.budget,
-        unit="step",
-        desc=f"training {training.name}",
-        disable=bool(args.json),
-        file=sys.stderr,
-    )
+    bars = {
+        run.seed: tqdm(
+            total=training.budget,
+            unit="step",
+            desc=f"{training.name} seed {run.seed}",
+            disable=bool(args.json),
+            file=sys.stderr,
+            position=i,
+        )
+        for i, run in enumerate(training.runs)
+    }
 
     def show(current: Any) -> None:
-        bar.n = min(current.steps_done, bar.total)
-        latest = [r.latest_success for r in current.runs if r.latest_success is not None]
-        extra = f", success {latest[-1]:.3f}" if latest else ""
-        bar.set_postfix_str(f"{current.status}{extra}", refresh=False)
-        bar.refresh()
+        for run in current.runs:
+            bar = bars.get(run.seed)
+            if bar is None:
+                continue
+            bar.n = min(run.steps_done, bar.total)
+            extra = "" if run.latest_success is None else f", success {run.latest_success:.3f}"
+            where = f", attempt {run.attempts}" if run.attempts > 1 else ""
+            bar.set_postfix_str(f"{run.status}{extra}{where}", refresh=False)
+            bar.refresh()
 
     try:
         return client.wait_training(training.id, timeout=args.timeout, progress=show)
@@ -219,7 +260,8 @@ def follow(client: Any, training: Any, args: argparse.Namespace) -> Any:
         )
         raise
     finally:
-        bar.close()
+        for bar in bars.values():
+            bar.close()
 
 
 def submit_remote(
@@ -237,6 +279,7 @@ def submit_remote(
             config=options or None,
             budget=args.budget,
             seed=args.seed,
+            seeds=getattr(args, "seeds", None),
             version_label=args.version_label,
             alias=args.alias,
             validate=False if args.no_validate else None,
@@ -268,12 +311,23 @@ def cmd_trainings_list(args: argparse.Namespace) -> int:
 
 
 def _run_row(run: Any) -> dict[str, Any]:
+    result = run.result or {}
+    selection = result.get("selection") or {}
+    validated = (
+        f"{selection['successes']}/{selection['episodes']}"
+        if "successes" in selection and "episodes" in selection
+        else None
+    )
+    if result.get("selected"):
+        validated = f"{validated or ''} (registered)".strip()
     return {
         "seed": run.seed,
         "status": run.status,
         "steps": run.steps_done,
         "success": _success(run.latest_success),
+        "validated": validated,
         "attempts": run.attempts,
+        "resumed": result.get("resumed_from"),
         "node": run.node_id,
         "job": run.job.id,
     }

@@ -13,7 +13,7 @@ import os
 import tempfile
 import time
 import zipfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -423,13 +423,15 @@ class Client:
         config: Mapping[str, Any] | None = None,
         budget: int | None = None,
         seed: int | None = None,
+        seeds: Sequence[int] | None = None,
         version_label: str | None = None,
         alias: str | None = None,
         from_composition: str | None = None,
         validate: bool | Mapping[str, Any] | None = None,
     ) -> TrainingRead:
         """POST /trainings: queue the training of ``name`` for ``spec`` on ``world`` (or
-        fine-tuned from the composition ``from_composition``); the training as queued."""
+        fine-tuned from the composition ``from_composition``; one job per seed of ``seeds``,
+        the best registered); the training as queued."""
         body: dict[str, Any] = {"name": name}
         given: dict[str, Any] = {
             "world": world,
@@ -438,6 +440,7 @@ class Client:
             "config": None if config is None else dict(config),
             "budget": budget,
             "seed": seed,
+            "seeds": None if seeds is None else [int(x) for x in seeds],
             "version_label": version_label,
             "alias": alias,
             "from_composition": from_composition,

@@ -4,10 +4,11 @@
 alias that cannot be set, a world this process does not know, a spec that does not parse over
 it or whose automaton exceeds the registry's work limits, an unknown algorithm or config key
 (with close matches), a budget outside ``1..SKILLBANK_MAX_TRAINING_STEPS``, a seed that is no
-integer, and a composition to start from that is unknown (404) or has not succeeded (422), or
-whose spec or world the request contradicts (a fine-tuning trains for the composition's own
-spec, :func:`finetune_task`, with tabular Q-learning or SAC); then it stores the training with
-its run and job in one transaction (:meth:`skillbank.registry.trainings.TrainingStore.create`).
+integer, seeds repeated or more than :data:`MAX_SEEDS` of them, and a composition to start
+from that is unknown (404) or has not succeeded (422), or whose spec or world the request
+contradicts (a fine-tuning trains for the composition's own spec, :func:`finetune_task`, with
+tabular Q-learning or SAC); then it stores the training with its runs and jobs (one per seed)
+in one transaction (:meth:`skillbank.registry.trainings.TrainingStore.create`).
 
 The budget is the config's budget field (``n_updates`` of tabular Q-learning,
 ``max_iterations`` of value iteration, ``budget`` of the SB3 learners): given both ways they
@@ -40,6 +41,8 @@ DEFAULT_ALGORITHM = "tabular_q"
 #: on worlds with an exact model (discrete skills), SAC otherwise; the default by the skills.
 FINETUNE_ALGORITHMS = ("tabular_q", "sac")
 MAX_LABEL = 128
+#: The most seeds one training may run (each is a job of its own).
+MAX_SEEDS = 64
 _ALIAS = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]{0,63}$")
 
 
@@ -56,6 +59,7 @@ class TrainingRequest:
     config: Mapping[str, Any] | None = None
     budget: int | None = None
     seed: int | None = None
+    seeds: tuple[int, ...] | None = None
     from_composition: str | None = None
     validate: bool | Mapping[str, Any] | None = True
 
@@ -105,6 +109,22 @@ def check_budget(registry: Registry, steps: Any, algorithm: str) -> int:
             setting="SKILLBANK_MAX_TRAINING_STEPS",
         )
     return steps
+
+
+def check_seeds(request: TrainingRequest) -> tuple[int, ...] | None:
+    """The request's seeds (``seeds``, or ``seed`` alone), checked; None when it names none."""
+    if request.seeds is not None and request.seed is not None:
+        raise ConfigError("give seed or seeds, not both", field="seeds")
+    if request.seeds is None:
+        return None if request.seed is None else (_check_int(request.seed, "seed", 0, MAX_DB_INT),)
+    seeds = tuple(_check_int(x, "seeds", 0, MAX_DB_INT) for x in request.seeds)
+    if not 1 <= len(seeds) <= MAX_SEEDS:
+        raise ConfigError(
+            f"a training runs 1 to {MAX_SEEDS} seeds, not {len(seeds)}", field="seeds"
+        )
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"seeds {list(seeds)} name a seed twice", field="seeds")
+    return seeds
 
 
 def _validation(validate: bool | Mapping[str, Any] | None) -> dict[str, Any] | None:
@@ -203,22 +223,24 @@ def submit_training(
     written: Mapping[str, Any],
     created_by: str | None = None,
 ) -> TrainingInfo:
-    """Check ``request`` whole, then queue its training (one run, seed ``request.seed``).
+    """Check ``request`` whole, then queue its training (one run per seed: ``request.seeds``,
+    or ``request.seed`` alone, or the config's).
 
     ``written`` is the request as its author wrote it, stored with the training and recorded
     in the lineage of the version it registers.
     """
     _check_names(request)
-    if request.seed is not None:
-        _check_int(request.seed, "seed", 0, MAX_DB_INT)
+    seeds = check_seeds(request)
     validate = _validation(request.validate)
     world, spec, task = _task(registry, request)
     algorithm = _algorithm(request, task)
     if request.budget is not None:
         check_budget(registry, request.budget, algorithm)
-    config = training_config(algorithm, request.config, request.budget, request.seed)
+    first = None if seeds is None else seeds[0]
+    config = training_config(algorithm, request.config, request.budget, first)
     budget = check_budget(registry, config.steps, config.algorithm)
     seed = _check_int(config.to_dict()["seed"], "seed", 0, MAX_DB_INT)
+    seeds = (seed,) if seeds is None else seeds
     with registry.admission_budget():
         world_id, _, _ = build_fspa(world, spec)
     return TrainingStore(registry.db).create(
@@ -228,7 +250,7 @@ def submit_training(
         algorithm=config.algorithm,
         config=config.to_dict(),
         budget=budget,
-        seeds=[seed],
+        seeds=list(seeds),
         request=dict(written),
         version_label=request.version_label,
         alias=request.alias,

@@ -55,6 +55,12 @@ def _pieces(data: bytes, size: int) -> Iterator[bytes]:
         yield data[start : start + size]
 
 
+def _owner(job_id: str, worker_id: str) -> sa.Select[tuple[str]]:
+    return sa.select(JobRow.id).where(
+        JobRow.id == job_id, JobRow.status == "running", JobRow.worker_id == worker_id
+    )
+
+
 def release_in(s: Session, training_id: str) -> int:
     """Delete the checkpoint rows of ``training_id``'s runs in transaction ``s``; how many."""
     runs = sa.select(TrainingRunRow.id).where(TrainingRunRow.training_id == training_id)
@@ -88,33 +94,48 @@ class CheckpointStore:
         ``worker_id`` no longer runs job ``job_id``."""
         if kind not in CHECKPOINT_KINDS:
             raise ValueError(f"unknown checkpoint kind {kind!r}")
+        if not self._owns(job_id, worker_id):
+            return None
         sha = hashlib.sha256(data).hexdigest()
-        self.blobs.put(
-            sha,
-            len(data),
-            zlib.crc32(data),
-            _pieces(data, self.blobs.chunk_size) if data else [b""],
-        )
+        pieces = _pieces(data, self.blobs.chunk_size) if data else iter([b""])
+        self.blobs.put(sha, len(data), zlib.crc32(data), pieces)
         with self.db.session(write=True) as s:
-            owner = s.execute(
-                sa.select(JobRow.id).where(
-                    JobRow.id == job_id, JobRow.status == "running", JobRow.worker_id == worker_id
-                )
-            ).first()
-            if owner is None:
-                return None
-            row = s.execute(
-                sa.select(TrainingCheckpointRow).where(
-                    TrainingCheckpointRow.run_id == run_id, TrainingCheckpointRow.kind == kind
-                )
-            ).scalar_one_or_none()
-            if row is None:
-                row = TrainingCheckpointRow(id=str(uuid.uuid4()), run_id=run_id, kind=kind)
-                s.add(row)
-            row.step, row.attempt, row.blob_sha256, row.size = step, attempt, sha, len(data)
-            row.created_at = utcnow()
+            written = self._write(s, run_id, kind, step, attempt, sha, len(data), job_id, worker_id)
+        if not written:  # lost meanwhile: the blob is nobody's (unless another put shares it)
+            self.blobs.discard_new([sha])
+            return None
         logger.info("run %s: %s checkpoint at step %d (%d bytes)", run_id, kind, step, len(data))
         return Checkpoint(run_id, kind, step, attempt, sha, len(data))
+
+    def _owns(self, job_id: str, worker_id: str) -> bool:
+        with self.db.session() as s:
+            return s.execute(_owner(job_id, worker_id)).first() is not None
+
+    @staticmethod
+    def _write(
+        s: Session,
+        run_id: str,
+        kind: str,
+        step: int,
+        attempt: int,
+        sha: str,
+        size: int,
+        job_id: str,
+        worker_id: str,
+    ) -> bool:
+        if s.execute(_owner(job_id, worker_id)).first() is None:
+            return False
+        row = s.execute(
+            sa.select(TrainingCheckpointRow).where(
+                TrainingCheckpointRow.run_id == run_id, TrainingCheckpointRow.kind == kind
+            )
+        ).scalar_one_or_none()
+        if row is None:
+            row = TrainingCheckpointRow(id=str(uuid.uuid4()), run_id=run_id, kind=kind)
+            s.add(row)
+        row.step, row.attempt, row.blob_sha256, row.size = step, attempt, sha, size
+        row.created_at = utcnow()
+        return True
 
     def latest(self, run_id: str, kind: str) -> Checkpoint | None:
         """The run's ``kind`` checkpoint, or None."""

@@ -1,14 +1,9 @@
-"""The training job: a cancel racing the registration, a worker killed mid-training, a job
-cancelled by itself, a failure's reason: nothing half-stored, the training says what happened."""
+"""The training job: a cancel racing the registration, a job cancelled by itself, a failure's
+reason: nothing half-stored, the training says what happened (a worker killed mid-training:
+tests/workers/test_training_resume.py)."""
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
-import time
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -20,9 +15,6 @@ from skillbank.registry.trainings import TrainingInfo, TrainingStore
 from skillbank.skills.config import TabularQConfig
 from skillbank.workers import (
     LocalExecutor,
-    ProcessIdentity,
-    default_handlers,
-    recover_jobs,
     training_job,
 )
 
@@ -85,7 +77,7 @@ def test_a_job_cancelled_by_itself_cancels_its_training(
     training = queue(registry)
     jobs = JobStore(registry.db)
 
-    def cancelled_midway(world: str, spec: str, config: Any, progress: Any) -> Any:
+    def cancelled_midway(world: str, spec: str, config: Any, progress: Any, **_: Any) -> Any:
         progress(TrainingProgress(10, config.steps, 0.0))
         jobs.cancel(training.runs[0].job.id)
         progress(TrainingProgress(20, config.steps, 0.0))
@@ -115,45 +107,3 @@ def test_a_failed_training_says_why(registry: Any, monkeypatch: pytest.MonkeyPat
     assert after.status == "failed"
     assert after.error == "WorldError: tabular_q needs a world with an exact model (the grid world)"
     assert rows(registry, VersionRow) == 0
-
-
-_WORKER = """
-import sys
-from skillbank.registry import Database, Registry
-from skillbank.workers import LocalExecutor
-
-LocalExecutor(Registry(Database(sys.argv[1]))).run_once()
-"""
-
-
-def test_a_worker_killed_mid_training_leaves_nothing_half_stored(
-    registry: Any, database_url: str, tmp_path: Path
-) -> None:
-    training = queue(registry, n_updates=1_000_000, n_envs=16)  # about 10 s unless killed
-    store = TrainingStore(registry.db)
-    script = tmp_path / "worker.py"
-    script.write_text(_WORKER)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    proc = subprocess.Popen([sys.executable, str(script), database_url], env=env)
-    try:
-        deadline = time.monotonic() + 60
-        while store.get(training.id).runs[0].steps_done == 0:
-            assert proc.poll() is None, "the worker ended before training"
-            assert time.monotonic() < deadline, "the worker reported no progress"
-            time.sleep(0.05)
-        os.kill(proc.pid, signal.SIGKILL)
-        assert proc.wait(timeout=30) == -signal.SIGKILL
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    orphan = store.get(training.id)
-    assert orphan.status == "running" and orphan.runs[0].job.status == "running"
-    lost = recover_jobs(registry, default_handlers(), ProcessIdentity())
-    assert [j.id for j in lost] == [orphan.runs[0].job.id]
-    after = store.get(training.id)
-    job = after.runs[0].job
-    assert job.status == "failed" and job.error is not None
-    assert job.error.startswith(f"worker lost: process {proc.pid} of ")
-    assert after.status == "failed" and after.error == job.error
-    assert 0 < after.runs[0].steps_done < 1_000_000 and after.version_id is None
-    assert rows(registry, VersionRow) == 0 and rows(registry, BlobRow) == 0

@@ -56,6 +56,7 @@ def create_training(
             config=body.config,
             budget=body.budget,
             seed=body.seed,
+            seeds=None if body.seeds is None else tuple(body.seeds),
             from_composition=body.from_composition,
             validate=body.validate_,
         ),

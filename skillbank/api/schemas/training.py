@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Self
+from typing import Annotated, Any, Self
 
 from pydantic import ConfigDict, Field, model_validator
 
@@ -68,6 +68,15 @@ class TrainingCreate(Model):
     seed: int | None = Field(
         default=None, ge=0, le=MAX_DB_INT, description="Seed of the run (default the config's, 0)"
     )
+    seeds: list[Annotated[int, Field(ge=0, le=MAX_DB_INT)]] | None = Field(
+        default=None,
+        min_length=1,
+        max_length=64,
+        description="Seeds to train, one job each (instead of `seed`): the best by a "
+        "validation (the same episodes for every seed) is registered, the others' figures kept "
+        "in its lineage",
+        examples=[[0, 1, 2, 3]],
+    )
     from_composition: str | None = Field(
         default=None,
         pattern=ID_PATTERN,
@@ -107,8 +116,15 @@ class TrainingRunRead(Model):
     steps_done: int
     latest_success: float | None = Field(description="The latest evaluated success rate")
     curve: list[CurvePointRead]
-    node_id: str | None = Field(description="The worker that ran it (last)")
+    node_id: str | None = Field(
+        description="The node that ran it (last): its Ray node id, or `local:<host>`"
+    )
     attempts: int
+    history: list[dict[str, Any]] = Field(
+        default_factory=list,
+        description="Its attempts: node, worker, when it started, the step it resumed from, "
+        "how it ended",
+    )
     result: dict[str, Any] | None = Field(
         description="What it reached: its training record, the validation queued"
     )
