@@ -62,7 +62,7 @@ def test_a_remote_training_is_followed_to_its_version_listed_shown_and_not_cance
     assert status == 0, err
     assert out.startswith("registered reach_b@1 (training ") and "evaluated success" in out
     assert "; validation " in out and "queued" in out
-    assert "training reach_b" in err and "4096" in err  # the progress bar, on stderr
+    assert "reach_b seed 2" in err and "4096" in err  # the progress bar, on stderr
     training_id = out.split("(training ", 1)[1].split(")", 1)[0]
 
     status, out, _ = _run(capsys, "trainings", "list", *conn)

@@ -111,12 +111,16 @@ def test_a_training_from_scratch_registers_a_version_whose_lineage_names_the_req
 
     version = app.state.registry.get_version("reach_b", "candidate")
     assert version.version == 1 and version.version_label == "first"
+    assert version.lineage is not None
+    [figures] = version.lineage.pop("seeds")  # one seed: its figures, no validation to choose
+    assert (figures["seed"], figures["node_id"], figures["validation"]) == (3, run["node_id"], None)
     assert version.lineage == {
         "method": "train",
         "training_id": done["id"],
         "request": body,
         "config": done["config"],
         "seed": 3,
+        "selected_seed": 3,
     }
     assert version.finetuned_from is None
     validation = client.get(f"/api/v1/validations/{done['validation_id']}").json()
@@ -208,6 +212,9 @@ def test_a_running_training_cancelled_midway_stops_and_stores_nothing(
     assert after["status"] == "cancelled" and run["job"]["status"] == "cancelled"
     assert run["job"]["result"] is None and after["version_id"] is None
     assert 0 < run["steps_done"] < 1_000_000  # stopped mid-way
+    assert counts(app)["skill_versions"] == 0
+    # its checkpoints are garbage now: `db gc` collects them, and nothing else was stored
+    app.state.registry.gc(grace_seconds=0)
     rows = counts(app)
     assert rows["skill_versions"] == 0 and rows["blobs"] == 0
 
