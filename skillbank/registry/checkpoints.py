@@ -55,7 +55,7 @@ def _pieces(data: bytes, size: int) -> Iterator[bytes]:
         yield data[start : start + size]
 
 
-def _owner(job_id: str, worker_id: str) -> sa.Select[tuple[str]]:
+def _owner(job_id: str, worker_id: str) -> sa.Select[Any]:
     return sa.select(JobRow.id).where(
         JobRow.id == job_id, JobRow.status == "running", JobRow.worker_id == worker_id
     )

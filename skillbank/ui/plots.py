@@ -112,3 +112,24 @@ def render_plot(series: Sequence[Series], x_label: str, css_class: str = "plot")
         svg.text(_LEFT + 28, _TOP + 13 + 16 * i, s.name, "legend", "start")
         svg.close_group()
     return svg.close()
+
+
+def sparkline(series: Sequence[Series], width: float = 160.0, height: float = 36.0) -> str:
+    """A small SVG of ``series`` (one polyline each, no axes; each scaled to its own range):
+    the curves of a list's row, one per seed, named in their titles."""
+    svg = Svg(width, height, "sparkline", "curves: " + ", ".join(s.name for s in series))
+    for i, s in enumerate(series):
+        xs = [x for x, _ in s.points]
+        ys = [y for _, y in s.points]
+        x_lo, x_hi = min(xs), max(xs) if max(xs) > min(xs) else min(xs) + 1
+        y_lo, y_hi = min(ys), max(ys) if max(ys) > min(ys) else min(ys) + 1
+        points = " ".join(
+            f"{2 + (x - x_lo) / (x_hi - x_lo) * (width - 4):.1f},"
+            f"{height - 2 - (y - y_lo) / (y_hi - y_lo) * (height - 4):.1f}"
+            for x, y in s.points
+        )
+        svg.open(f'<g class="series series-{i}">')
+        svg.title(s.name)
+        svg.raw(f'<polyline points="{points}"/>')
+        svg.close_group()
+    return svg.close()

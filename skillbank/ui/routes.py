@@ -32,7 +32,12 @@ from skillbank.methods import METHODS
 from skillbank.registry import Registry, TokenInfo
 from skillbank.ui import views, worlds
 from skillbank.ui.render import render_page
-from skillbank.ui.sections import composition_sections, training_sections, version_sections
+from skillbank.ui.sections import (
+    composition_sections,
+    seed_curves,
+    training_sections,
+    version_sections,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -205,7 +210,7 @@ def compose_page(
 
 
 def _list_page(
-    request: Request, kind: str, items: Any, count: int, offset: int, limit: int
+    request: Request, kind: str, items: Any, count: int, offset: int, limit: int, **extra: Any
 ) -> HTMLResponse:
     """A paged list page (``compositions``, ``trainings``): its template and its page links."""
     return render_page(
@@ -217,6 +222,7 @@ def _list_page(
         offset=offset,
         limit=limit,
         pages=views.page_links(count, offset, limit),
+        **extra,
     )
 
 
@@ -269,7 +275,8 @@ def trainings_page(
 ) -> HTMLResponse:
     """Trainings, newest first, paged as ``GET /api/v1/trainings``."""
     items, count = views.list_trainings(registry, offset, limit)
-    return _list_page(request, "trainings", items, count, offset, limit)
+    curves = {t.id: seed_curves(t) for t in items}
+    return _list_page(request, "trainings", items, count, offset, limit, curves=curves)
 
 
 @router.get("/trainings/{training_id}", response_class=HTMLResponse)

@@ -21,7 +21,7 @@ from skillbank.ui import views
 from skillbank.ui.diagram import fspa_diagram, product_diagram, render_diagram
 from skillbank.ui.lineage import composition_chain, version_lineage
 from skillbank.ui.pictures import GRID_WORLD, grid_policy_svg, path_layout, robot_paths_svg
-from skillbank.ui.plots import Series, render_plot, training_series
+from skillbank.ui.plots import Series, render_plot, sparkline, training_series
 
 logger = logging.getLogger(__name__)
 
@@ -193,3 +193,20 @@ def training_sections(t: TrainingRead) -> dict[str, Any]:
         "curve_svg": render_plot(series, _x_label(t.algorithm)) if series else None,
         "pending": t.status in ("queued", "running"),
     }
+
+
+def seed_curves(t: TrainingRead) -> str | None:
+    """A training's row in the list: one small curve per seed, its evaluated success where
+    it has one, else its mean episode return; None before any progress."""
+    series = []
+    for run in t.runs:
+        success = tuple(
+            (float(p.step), float(p.success)) for p in run.curve if p.success is not None
+        )
+        returns = tuple(
+            (float(p.step), float(p.mean_return)) for p in run.curve if p.mean_return is not None
+        )
+        points, what = (success, "evaluated success") if len(success) > 1 else (returns, "return")
+        if points:
+            series.append(Series(f"seed {run.seed}: {what}", points))
+    return sparkline(series) if series else None

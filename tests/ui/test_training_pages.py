@@ -98,3 +98,27 @@ def test_an_unknown_or_malformed_training_is_a_404_page(
     for ident in ("0b6f1c2e-5d4a-4f3e-9c8b-7a6d5e4f3a2b", "nope"):
         answer = client.get(f"/trainings/{ident}")
         assert answer.status_code == 404 and f"no training &#39;{ident}&#39;" in answer.text
+
+
+def test_the_list_shows_each_seed_and_its_curve_and_the_page_each_seed_s_attempts(
+    served: tuple[FastAPI, TestClient, dict[str, str]],
+) -> None:
+    _, client, headers = served
+    config = {"n_envs": 64, "eval_episodes": 10}
+    body = {"budget": 6000, "config": config, "seeds": [4, 7], "validate": {"episodes": 10}}
+    t = _done(client, _train(client, headers, **body)["id"])
+    assert t["status"] == "succeeded", t["error"]
+    chosen = [r["seed"] for r in t["runs"] if r["result"].get("selected")]
+    listing = client.get("/trainings").text
+    assert len(Elements(listing).having("tr", "training")) == 1
+    assert [s["data-seed"] for s in Elements(listing).having("div", "seed")] == ["4", "7"]
+    line = svg_block(listing, "sparkline")
+    assert len(Elements(line).having("g", "series")) == 2
+    assert "seed 4: evaluated success" in line or "seed 4: return" in line
+    assert "seed 7:" in line and listing.count("<strong>registered</strong>") == 1
+    page = client.get(f"/trainings/{t['id']}").text
+    plot = svg_block(page, "plot")
+    assert "(seed 4)" in plot and "(seed 7)" in plot
+    assert len(Elements(page).having("tr", "run")) == 2
+    assert page.count("<strong>registered</strong>") == 1 and chosen
+    assert len(Elements(page).having("div", "attempt")) == 2  # one attempt each, on this host
