@@ -17,6 +17,7 @@ must agree; given neither, the config's default is the budget (and bounded as we
 
 from __future__ import annotations
 
+import hashlib
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -24,6 +25,7 @@ from typing import Any
 
 from skillbank.api.submit import check_validation_options
 from skillbank.bounds import MAX_DB_INT
+from skillbank.budget import MAX_TRAINING_STEPS
 from skillbank.compose.query import parse_query
 from skillbank.errors import ConfigError, WorkLimitError
 from skillbank.registry import Registry, SkillVersion
@@ -258,3 +260,45 @@ def submit_training(
         validate=validate,
         created_by=created_by,
     )
+
+
+#: The seeds a training request made for a missing piece asks for.
+REQUEST_SEEDS = (0, 1, 2, 3)
+_WORDS = {"&": "and", "|": "or", "!": "not", "->": "then"}
+
+
+def skill_name_for(spec: str) -> str:
+    """A skill name made from a spec's text (``F r & F g`` -> ``f_r_and_f_g``), at most 64
+    characters (a long one ends with 8 hex digits of the spec's sha256, so that two specs
+    differing past the cut get two names)."""
+    text = spec
+    for symbol, word in _WORDS.items():
+        text = text.replace(symbol, f" {word} ")
+    name = re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_") or "skill"
+    if not name[0].isalpha():
+        name = f"s_{name}"
+    if len(name) > 64:
+        digest = hashlib.sha256(spec.encode()).hexdigest()[:8]
+        name = f"{name[:55].rstrip('_')}_{digest}"
+    return name
+
+
+def training_request_for(piece_spec: str, world_id: str) -> dict[str, Any]:
+    """A ``POST /api/v1/trainings`` body that trains a skill for ``piece_spec`` on
+    ``world_id``: the piece a composition by spec lacks. Tabular Q-learning on a world with
+    an exact model, SAC otherwise, with its config's default budget bounded by the default
+    ``SKILLBANK_MAX_TRAINING_STEPS``, over :data:`REQUEST_SEEDS` (the best by validation
+    registered); nothing is trained until it is posted. :class:`~skillbank.errors.WorldError`
+    for an unknown world."""
+    world = get_world(world_id)
+    algorithm = "tabular_q" if world.capabilities()["exact_model"] else "sac"
+    steps = min(training_config(algorithm, None, None, None).steps, MAX_TRAINING_STEPS)
+    return {
+        "world": world.id,
+        "spec": piece_spec,
+        "name": skill_name_for(piece_spec),
+        "algorithm": algorithm,
+        "budget": steps,
+        "seeds": list(REQUEST_SEEDS),
+        "validate": True,
+    }
