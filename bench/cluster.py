@@ -1,0 +1,258 @@
+"""Benchmark: trainings of several seeds on a two-node Ray cluster against one node, in one run.
+
+Run (CPU-heavy: it keeps two cores busy for several minutes)::
+
+    .venv/bin/python bench/cluster.py --budget 2000 --seeds 0,1,2,3 --episodes 200
+
+Everything runs on this machine, in this order, so that a load change falls on all of it:
+
+1. **ceiling**: the same trainings (SAC with the zoo's settings, ``PLATES_SAC``, on
+   ``reach_green`` = ``F psi_g`` in PlatesEE-v0, each followed by its selection validation of
+   ``--select-episodes`` episodes) as two plain processes side by side, no Ray, no server: each
+   process trains half the seeds one after the other. Its wall time is the best two cores do.
+2. **one node**: a Ray head of one CPU, a server on PostgreSQL with the Ray executor
+   (``SKILLBANK_WORKERS=2``, checkpoints every ``--checkpoint-steps``), the training of all the
+   seeds posted and followed to its registered version.
+3. **two nodes**: the same with a second node of one CPU joined (``ray start --address``).
+
+It prints the wall times, the speed-up of two nodes over one, the two nodes' share of the
+ceiling, and the overhead of a training as a job: the jobs' time (claimed to finished, the
+registration included) on two nodes against the plain processes' time for the same trainings
+(on one node of one CPU the second job in flight waits in Ray's queue, so its jobs' time is
+not the work's). Then a
+``--episodes``-episode validation of the zoo's ``reach_green`` on the two-node cluster (Ray
+tasks, two chunks) against one process, and whether the per-episode outcomes are identical.
+
+The cluster is started with ``tests/ray_cluster.py`` (token authentication on; every node
+stopped by its process group at the end, never with ``ray stop``). PostgreSQL must answer at
+``SKILLBANK_TEST_POSTGRES_URL`` (default ``postgresql+psycopg://postgres@127.0.0.1:5432/test``);
+a fresh database is made and dropped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+WORLD = "skillbank/PlatesEE-v0"
+SPEC = "F psi_g"
+
+_PLAIN = """
+import json, sys, time
+import torch
+torch.set_num_threads(1)
+from skillbank.compose.package import skill_policy_bytes
+from skillbank.compose.validate import ValidationOptions, validate_policy
+from skillbank.skills.config import PLATES_SAC, SACConfig
+from skillbank.skills.skill import to_bundle, train_skill
+budget, episodes, seeds = int(sys.argv[1]), int(sys.argv[2]), json.loads(sys.argv[3])
+walls = []
+for seed in seeds:
+    start = time.perf_counter()
+    config = SACConfig(budget=budget, seed=seed, eval_episodes=10, **PLATES_SAC)
+    skill = train_skill("skillbank/PlatesEE-v0", "F psi_g", config)
+    options = ValidationOptions(episodes=episodes, seed=100_000, n_envs=min(episodes, 8))
+    validate_policy(skill_policy_bytes(to_bundle(skill, "reach_green")), options)
+    walls.append(time.perf_counter() - start)
+print(json.dumps(walls))
+"""
+
+
+def ceiling(args: argparse.Namespace, seeds: list[int]) -> tuple[float, list[float]]:
+    """The trainings as two plain processes side by side: (wall, each training's wall)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    halves = [seeds[0::2], seeds[1::2]]
+    start = time.perf_counter()
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                _PLAIN,
+                str(args.budget),
+                str(args.select_episodes),
+                json.dumps(h),
+            ],
+            env=env,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        for h in halves
+        if h
+    ]
+    walls: list[float] = []
+    for proc in procs:
+        out, _ = proc.communicate()
+        if proc.returncode != 0:
+            raise RuntimeError("a plain training process failed")
+        walls += json.loads(out.strip().splitlines()[-1])
+    return time.perf_counter() - start, walls
+
+
+def _body(args: argparse.Namespace, seeds: list[int], name: str) -> dict[str, Any]:
+    from skillbank.skills.config import PLATES_SAC
+
+    return {
+        "world": WORLD,
+        "spec": SPEC,
+        "name": name,
+        "algorithm": "sac",
+        "budget": args.budget,
+        "config": {**PLATES_SAC, "eval_episodes": 10},
+        "seeds": seeds,
+        "validate": {"episodes": args.select_episodes, "seed": 100_000, "n_envs": 8},
+    }
+
+
+def on_cluster(
+    args: argparse.Namespace, seeds: list[int], nodes: int, name: str
+) -> tuple[float, float, dict[str, Any]]:
+    """Post the training to a server on a cluster of ``nodes`` nodes: (wall from the post to
+    the registered version, the jobs' time summed, the training)."""
+    import httpx
+    from backends import create_pg_database, drop_pg_database, fresh_database_name
+    from ray_cluster import RayCluster
+    from serving import Server, cli, server_env
+
+    db_name = fresh_database_name("bench_cluster")
+    url = create_pg_database(db_name)
+    cluster = RayCluster()
+    server = None
+    try:
+        cluster.start_head()
+        for _ in range(nodes - 1):
+            cluster.add_node()
+        cluster.wait_alive(nodes)
+        env = server_env(
+            url,
+            executor="ray",
+            ray_address=cluster.address,
+            workers=2,
+            checkpoint_steps=args.checkpoint_steps,
+        )
+        env["RAY_AUTH_TOKEN_PATH"] = cluster.env["RAY_AUTH_TOKEN_PATH"]
+        cli(env, "db", "upgrade")
+        token = json.loads(cli(env, "token", "create", "--scope", "write", "--json"))["token"]
+        server = Server(env)
+        server.start()
+        start = time.perf_counter()
+        answer = httpx.post(
+            f"{server.url}/api/v1/trainings",
+            json=_body(args, seeds, name),
+            headers={"Authorization": f"Bearer {token}"},
+            timeout=60,
+        )
+        answer.raise_for_status()
+        training_id = answer.json()["id"]
+        while True:
+            training = httpx.get(f"{server.url}/api/v1/trainings/{training_id}", timeout=30).json()
+            # the last seed's job finishes just after the version it registered
+            if training["status"] in ("succeeded", "failed", "cancelled") and all(
+                r["job"]["finished_at"] for r in training["runs"]
+            ):
+                break
+            time.sleep(0.5)
+        wall = time.perf_counter() - start
+        if training["status"] != "succeeded":
+            raise RuntimeError(f"the training {training['status']}: {training['error']}")
+        jobs = sum(_seconds(r["job"]) for r in training["runs"])
+        return wall, jobs, training
+    finally:
+        if server is not None:
+            server.stop()
+        cluster.stop()
+        drop_pg_database(db_name)
+
+
+def _seconds(job: dict[str, Any]) -> float:
+    from datetime import datetime
+
+    started = datetime.fromisoformat(job["started_at"])
+    finished = datetime.fromisoformat(job["finished_at"])
+    return (finished - started).total_seconds()
+
+
+def validation(episodes: int) -> tuple[float, float, bool, int]:
+    """The zoo's reach_green over ``episodes`` episodes on a two-node cluster and in one
+    process: (cluster wall, one-process wall, outcomes identical, successes)."""
+    from ray_cluster import RayCluster
+
+    from skillbank.compose.package import skill_policy_bytes
+    from skillbank.compose.validate_rollouts import fan_out, rollout_chunk
+    from skillbank.skills.bundle import load_bundle
+
+    policy = skill_policy_bytes(
+        load_bundle(ROOT / "skillbank" / "zoo" / "skills" / "reach_green.zip")
+    )
+    seeds = list(range(episodes))
+    start = time.perf_counter()
+    local = rollout_chunk(policy, seeds, 8, 0)
+    one = time.perf_counter() - start
+    cluster = RayCluster()
+    try:
+        cluster.start_head()
+        cluster.add_node()
+        cluster.wait_alive(2)
+        os.environ["RAY_AUTH_TOKEN_PATH"] = cluster.env["RAY_AUTH_TOKEN_PATH"]
+        import ray
+
+        ray.init(address=cluster.address, log_to_driver=False)
+        try:
+            start = time.perf_counter()
+            spread = fan_out(policy, seeds, 2, "ray", 8, 0)
+            two = time.perf_counter() - start
+        finally:
+            ray.shutdown()
+    finally:
+        cluster.stop()
+    same = [(e.seed, e.satisfied, e.length) for e in local] == [
+        (e.seed, e.satisfied, e.length) for e in spread
+    ]
+    return two, one, same, sum(e.satisfied for e in local)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--budget", type=int, default=2000, help="SAC steps per seed")
+    parser.add_argument("--seeds", default="0,1,2,3", help="the seeds, comma-separated")
+    parser.add_argument("--select-episodes", type=int, default=10, help="selection episodes")
+    parser.add_argument("--checkpoint-steps", type=int, default=2000)
+    parser.add_argument("--episodes", type=int, default=200, help="robot validation episodes")
+    args = parser.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",")]
+    os.chdir(ROOT)  # the cluster's members import skillbank from this checkout
+
+    plain_wall, plain_walls = ceiling(args, seeds)
+    print(f"ceiling (two plain processes): {plain_wall:.1f} s; trainings {sum(plain_walls):.1f} s")
+    one_wall, one_jobs, _ = on_cluster(args, seeds, 1, "reach_green_one")
+    print(f"one node: {one_wall:.1f} s (jobs {one_jobs:.1f} s)")
+    two_wall, two_jobs, training = on_cluster(args, seeds, 2, "reach_green_two")
+    nodes = sorted({r["node_id"] for r in training["runs"]})
+    print(f"two nodes: {two_wall:.1f} s (jobs {two_jobs:.1f} s, on {len(nodes)} nodes)")
+    print(f"speed-up two nodes / one node: {one_wall / two_wall:.2f}x")
+    print(f"two nodes' share of the ceiling: {plain_wall / two_wall:.0%}")
+    # on one node of one CPU a second job in flight waits in Ray's queue while its job runs:
+    # only the two nodes' jobs (each running as soon as it is claimed) time the work alone
+    print(
+        "overhead of a training as a job (jobs' time, claimed to registered, against the plain "
+        f"trainings' time, same work): {two_jobs / sum(plain_walls) - 1:+.1%}"
+    )
+    cluster_s, one_s, same, successes = validation(args.episodes)
+    print(
+        f"validation of {args.episodes} episodes: cluster {cluster_s:.1f} s, one process "
+        f"{one_s:.1f} s ({one_s / cluster_s:.2f}x); per-episode outcomes identical: {same}; "
+        f"{successes}/{args.episodes} satisfied"
+    )
+
+
+if __name__ == "__main__":
+    main()
