@@ -25,7 +25,18 @@ from skillbank.cli_compose import UUID_RE
 from skillbank.errors import ConfigError
 
 EXIT_FAILED = 1
-_COLUMNS = ["id", "status", "name", "world", "algorithm", "steps", "success", "version", "error"]
+_COLUMNS = [
+    "id",
+    "status",
+    "name",
+    "world",
+    "algorithm",
+    "seeds",
+    "steps",
+    "success",
+    "version",
+    "error",
+]
 _RUN_COLUMNS = [
     "seed",
     "status",
@@ -189,6 +200,13 @@ def _success(value: float | None) -> str | None:
     return None if value is None else f"{value:.3f}"
 
 
+def _seeds(t: Any) -> str:
+    """The seeds and how many finished, the registered one starred: ``0,1*,2 (3/3)``."""
+    marks = [f"{r.seed}*" if r.result and r.result.get("selected") else str(r.seed) for r in t.runs]
+    done = sum(r.status == "succeeded" for r in t.runs)
+    return f"{','.join(marks)} ({done}/{len(t.runs)})"
+
+
 def training_row(t: Any) -> dict[str, Any]:
     """A training as a table row."""
     latest = [r.latest_success for r in t.runs if r.latest_success is not None]
@@ -198,7 +216,8 @@ def training_row(t: Any) -> dict[str, Any]:
         "name": t.name,
         "world": t.world_id,
         "algorithm": t.algorithm,
-        "steps": f"{t.steps_done}/{t.budget}",
+        "seeds": _seeds(t),
+        "steps": f"{t.steps_done}/{t.budget * max(len(t.runs), 1)}",
         "success": _success(latest[-1] if latest else None),
         "version": f"{t.skill}@{t.version}" if t.version is not None else None,
         "error": t.error,

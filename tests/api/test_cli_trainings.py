@@ -39,7 +39,7 @@ def conn(tmp_path: Path) -> Iterator[list[str]]:
     server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + 120  # a loaded machine starts the app slowly
     while not server.started:
         assert time.monotonic() < deadline and thread.is_alive(), "uvicorn did not start"
         time.sleep(0.02)
@@ -78,6 +78,37 @@ def test_a_remote_training_is_followed_to_its_version_listed_shown_and_not_cance
     assert status == 1 and "has succeeded (registered reach_b@1)" in err
     status, _, err = _run(capsys, "trainings", "show", "reach_b", *conn)
     assert status == 1 and "is not a training id" in err
+
+
+def test_a_remote_training_of_several_seeds_shows_each_and_registers_the_best(
+    conn: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = '{"n_envs": 64, "eval_episodes": 10}'
+    train = ["train", "grid", "F r & F g", "--name", "reach_rg", "--remote", "--config", config]
+    status, out, err = _run(capsys, *train, "--steps", "6000", "--seeds", "3,5", *conn)
+    assert status == 0, err
+    assert "reach_rg seed 3" in err and "reach_rg seed 5" in err  # a bar per seed
+    assert out.startswith("registered reach_rg@1 (training ") and "the best of 2)" in out
+    registered = out
+    training_id = out.split("(training ", 1)[1].split(",", 1)[0]
+    status, out, _ = _run(capsys, "trainings", "show", training_id, *conn, "--json")
+    shown = json.loads(out)
+    best = [r["seed"] for r in shown["runs"] if r["result"].get("selected")]
+    assert shown["seeds"] == [3, 5] and len(best) == 1
+    assert f"seed {best[0]} the best of 2" in registered
+    status, out, _ = _run(capsys, "trainings", "show", training_id, *conn)
+    lines = out.splitlines()
+    runs = [line.split() for line in lines if line.split()[:1] in (["3"], ["5"])]
+    assert [r[0] for r in runs] == ["3", "5"] and all(r[1] == "succeeded" for r in runs)
+    assert sum("(registered)" in line for line in lines) == 1
+    status, out, _ = _run(capsys, "trainings", "list", *conn)
+    header = out.splitlines()[0].split()
+    assert "SEEDS" in header
+    row = next(line for line in out.splitlines() if training_id in line)
+    assert f"{best[0]}*" in row and "(2/2)" in row
+    with pytest.raises(SystemExit) as exited:
+        main([*train, "--seeds", "1,x", *conn])
+    assert exited.value.code == 2 and "not a list of seeds" in capsys.readouterr().err
 
 
 def test_a_remote_training_queued_without_waiting_is_cancelled(
