@@ -23,6 +23,10 @@ not the work's). Then a
 ``--episodes``-episode validation of the zoo's ``reach_green`` on the two-node cluster (Ray
 tasks, two chunks) against one process, and whether the per-episode outcomes are identical.
 
+The phases run one after the other, not interleaved: on a machine whose load changes while it
+runs (other work on the same cores) their ratios measure the load as much as the cluster; a
+negative overhead or a share of the ceiling above 100% says so.
+
 The cluster is started with ``tests/ray_cluster.py`` (token authentication on; every node
 stopped by its process group at the end, never with ``ray stop``). PostgreSQL must answer at
 ``SKILLBANK_TEST_POSTGRES_URL`` (default ``postgresql+psycopg://postgres@127.0.0.1:5432/test``);
