@@ -10,9 +10,8 @@ the validation of the version queued, inside the registering transaction
 (:meth:`TrainingStore.succeed_in`), so that a version made by a training is never stored
 without its training saying so, nor the other way round.
 
-A training's status is its own once it finished (succeeded, failed, cancelled) and otherwise
-follows its runs' jobs: a job failed by recovery (worker lost) fails its training even before
-a handler was left to say so.
+Trainings are read as frozen values (:mod:`skillbank.registry.training_domain`): a training's
+status is its own once it finished and otherwise follows its runs' jobs.
 
 Cancelling (:meth:`TrainingStore.cancel`) marks the training cancelled and cancels its jobs
 in one transaction, guarded by the training still being queued or running; the registering
@@ -23,21 +22,29 @@ registration rolls back.
 
 from __future__ import annotations
 
-import bisect
 import uuid
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from datetime import datetime
 from typing import Any, cast
 
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from skillbank.errors import ConfigError, ConflictError, NotFoundError
+from skillbank.registry.checkpoints import release_in
 from skillbank.registry.db import Database
-from skillbank.registry.jobs import JobInfo, JobStore, job_to_domain
-from skillbank.registry.models import AliasRow, JobRow, SkillRow, VersionRow, utcnow
-from skillbank.registry.queries import aware, newest_first
+from skillbank.registry.jobs import JobStore
+from skillbank.registry.models import AliasRow, JobRow, VersionRow, utcnow
+from skillbank.registry.queries import newest_first
+from skillbank.registry.training_domain import (
+    FINAL,
+    MAX_CURVE_POINTS,
+    CurvePoint,
+    TrainingInfo,
+    TrainingRunInfo,
+    append_curve,
+    run_to_domain,
+    trainings_to_domain,
+)
 from skillbank.registry.training_models import TRAINING_STATUSES, TrainingRow, TrainingRunRow
 from skillbank.registry.validations import ValidationStore
 
@@ -49,216 +56,14 @@ __all__ = [
     "TrainingInfo",
     "TrainingRunInfo",
     "TrainingStore",
+    "append_curve",
+    "trainings_to_domain",
 ]
 
 TRAINING_JOB = "training"
-#: The most curve points a run keeps (see :func:`append_curve`).
-MAX_CURVE_POINTS = 256
-_FINAL = ("succeeded", "failed", "cancelled")
+_FINAL = FINAL
 _LIVE = ("queued", "running")
 _MAX_ERROR = 20_000
-
-
-@dataclass(frozen=True)
-class CurvePoint:
-    """The run at ``step``: its evaluated success and mean episode return, where known."""
-
-    step: int
-    success: float | None
-    mean_return: float | None
-
-
-@dataclass(frozen=True)
-class TrainingRunInfo:
-    """One seed of a training, run by ``job``; its status is its job's, ``succeeded`` as soon
-    as its outcome (``result``) is stored."""
-
-    id: str
-    seed: int
-    status: str
-    steps_done: int
-    latest_success: float | None
-    curve: tuple[CurvePoint, ...]
-    node_id: str | None
-    attempts: int
-    result: Mapping[str, Any] | None
-    job: JobInfo
-    created_at: datetime
-    updated_at: datetime
-
-
-@dataclass(frozen=True)
-class TrainingInfo:
-    """A training as stored (frozen; never an ORM row).
-
-    ``skill`` and ``version`` name the version it registered (``version_id``), ``validation_id``
-    the validation queued for it; ``request`` is the request as it was written, ``config`` the
-    trainer config as it runs (defaults filled in, the budget and first seed included).
-    """
-
-    id: str
-    name: str
-    version_label: str
-    alias: str | None
-    world_id: str
-    spec: str
-    algorithm: str
-    config: Mapping[str, Any]
-    budget: int
-    seeds: tuple[int, ...]
-    from_composition_id: str | None
-    request: Mapping[str, Any]
-    status: str
-    error: str | None
-    version_id: int | None
-    skill: str | None
-    version: int | None
-    validation_id: str | None
-    runs: tuple[TrainingRunInfo, ...]
-    created_by: str | None
-    created_at: datetime
-    updated_at: datetime
-
-    @property
-    def done(self) -> bool:
-        """Whether the training has finished (succeeded, failed or cancelled)."""
-        return self.status in _FINAL
-
-    @property
-    def steps_done(self) -> int:
-        """The steps its runs have done together."""
-        return sum(r.steps_done for r in self.runs)
-
-
-def _number(value: Any) -> float | None:
-    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
-
-
-def _curve(points: Sequence[Sequence[Any]]) -> tuple[CurvePoint, ...]:
-    return tuple(
-        CurvePoint(int(p[0]), _number(p[1]), _number(p[2]))
-        for p in points
-        if isinstance(p, list | tuple) and len(p) == 3 and _number(p[0]) is not None
-    )
-
-
-def append_curve(
-    curve: Sequence[Sequence[Any]], points: Sequence[Sequence[Any]], limit: int = MAX_CURVE_POINTS
-) -> list[list[Any]]:
-    """``curve`` with ``points`` appended, at most ``limit`` points: once longer, it is thinned
-    to half the bound, the points nearest to evenly spaced steps from its first to its newest
-    (both kept), so the whole run stays drawn at an even resolution."""
-    out = [list(p) for p in (*curve, *points)]
-    if len(out) <= max(limit, 2):
-        return out
-    keep = max(limit // 2, 2)
-    steps = [float(p[0]) for p in out]
-    first, last = steps[0], steps[-1]
-    chosen = []
-    for i in range(keep):
-        target = first + (last - first) * i / (keep - 1)
-        j = min(bisect.bisect_left(steps, target), len(out) - 1)
-        if j > 0 and target - steps[j - 1] <= steps[j] - target:
-            j -= 1
-        chosen.append(j)
-    return [out[j] for j in sorted(set(chosen))]
-
-
-def _run_to_domain(row: TrainingRunRow, job: JobRow) -> TrainingRunInfo:
-    return TrainingRunInfo(
-        id=row.id,
-        seed=int(row.seed),
-        # its outcome commits with the version it registered, before its job is marked done
-        status="succeeded" if row.result is not None and job.status == "running" else job.status,
-        steps_done=int(row.steps_done),
-        latest_success=row.latest_success,
-        curve=_curve(row.curve or []),
-        node_id=row.node_id,
-        attempts=int(row.attempts),
-        result=None if row.result is None else dict(row.result),
-        job=job_to_domain(job),
-        created_at=aware(row.created_at),
-        updated_at=aware(row.updated_at),
-    )
-
-
-def _effective(row: TrainingRow, runs: Sequence[TrainingRunInfo]) -> tuple[str, str | None]:
-    """The training's status and error: its own once final, else its runs' jobs'."""
-    if row.status in _FINAL:
-        return row.status, row.error
-    jobs = [r.job for r in runs]
-    failed = [j for j in jobs if j.status == "failed"]
-    if failed:
-        return "failed", failed[0].error
-    if any(j.status == "cancelled" for j in jobs):
-        return "cancelled", "cancelled"
-    if row.status == "running" or any(j.status == "running" for j in jobs):
-        return "running", None
-    return row.status, None
-
-
-def trainings_to_domain(s: Session, rows: Sequence[TrainingRow]) -> list[TrainingInfo]:
-    """Training rows with their runs, jobs and versions, as frozen values (three queries)."""
-    ids = [r.id for r in rows]
-    if not ids:
-        return []
-    runs: dict[str, list[TrainingRunInfo]] = {i: [] for i in ids}
-    for run, job in s.execute(
-        sa.select(TrainingRunRow, JobRow)
-        .join(JobRow, JobRow.id == TrainingRunRow.job_id)
-        .where(TrainingRunRow.training_id.in_(ids))
-        .order_by(TrainingRunRow.training_id, TrainingRunRow.seed)
-    ).all():
-        runs[run.training_id].append(_run_to_domain(run, job))
-    version_ids = [r.version_id for r in rows if r.version_id is not None]
-    versions: dict[int, tuple[str, int]] = {}
-    if version_ids:
-        for vid, name, number in s.execute(
-            sa.select(VersionRow.id, SkillRow.name, VersionRow.version)
-            .join(SkillRow, SkillRow.id == VersionRow.skill_id)
-            .where(VersionRow.id.in_(version_ids))
-        ).all():
-            versions[int(vid)] = (str(name), int(number))
-    out = []
-    for row in rows:
-        mine = tuple(runs[row.id])
-        status, error = _effective(row, mine)
-        named = versions.get(row.version_id) if row.version_id is not None else None
-        validation = next(
-            (
-                str(r.result["validation_id"])
-                for r in mine
-                if r.result and "validation_id" in r.result
-            ),
-            None,
-        )
-        out.append(
-            TrainingInfo(
-                id=row.id,
-                name=row.name,
-                version_label=row.version_label,
-                alias=row.alias,
-                world_id=row.world_id,
-                spec=row.spec_text,
-                algorithm=row.algorithm,
-                config=dict(row.config),
-                budget=int(row.budget),
-                seeds=tuple(int(x) for x in row.seeds),
-                from_composition_id=row.from_composition_id,
-                request=dict(row.request),
-                status=status,
-                error=error,
-                version_id=row.version_id,
-                skill=None if named is None else named[0],
-                version=None if named is None else named[1],
-                validation_id=validation,
-                runs=mine,
-                created_by=row.created_by,
-                created_at=aware(row.created_at),
-                updated_at=aware(row.updated_at),
-            )
-        )
-    return out
 
 
 def _rowcount(result: sa.Result[Any]) -> int:
@@ -364,9 +169,13 @@ class TrainingStore:
 
     # -- the worker's side ----------------------------------------------------------------
 
-    def start_run(self, training_id: str, run_id: str, worker_id: str) -> TrainingRunInfo:
-        """Run ``run_id`` is starting on ``worker_id``: the training is running, the run's
-        attempts counted; :class:`ConflictError` once the training has finished."""
+    def start_run(
+        self, training_id: str, run_id: str, worker_id: str, node_id: str | None = None
+    ) -> TrainingRunInfo:
+        """Run ``run_id`` is starting on ``worker_id`` (on node ``node_id``, default the
+        worker): the training is running, the run's attempt counted and added to its history
+        (the attempt before, if it never said how it ended, ended as its job's message says:
+        its worker was lost); :class:`ConflictError` once the training has finished."""
         now = utcnow()
         with self.db.session(write=True) as s:
             row = self._row(s, training_id)
@@ -377,10 +186,24 @@ class TrainingStore:
             run = s.get(TrainingRunRow, run_id)
             if run is None or run.training_id != training_id:
                 raise NotFoundError(f"training {training_id} has no run {run_id!r}")
+            job = s.get_one(JobRow, run.job_id)
+            history = [dict(h) for h in run.history or []]
+            if history and "ended" not in history[-1]:
+                history[-1]["ended"] = history[-1].get("lost") or "worker lost"
+            attempt = int(run.attempts) + 1
+            history.append(
+                {
+                    "attempt": attempt,
+                    "node_id": node_id or worker_id,
+                    "worker_id": worker_id,
+                    "started_at": now.isoformat(),
+                }
+            )
             row.status, row.updated_at = "running", now
-            run.attempts, run.node_id, run.updated_at = int(run.attempts) + 1, worker_id, now
+            run.attempts, run.node_id, run.updated_at = attempt, node_id or worker_id, now
+            run.history = history
             s.flush()
-            return _run_to_domain(run, s.get_one(JobRow, run.job_id))
+            return run_to_domain(run, job)
 
     def record_progress(
         self,
@@ -423,14 +246,17 @@ class TrainingStore:
         worker_id: str,
         result: Mapping[str, Any],
         validate: Mapping[str, Any] | None = None,
+        best_run_id: str | None = None,
     ) -> bool:
-        """In the registering transaction ``s``: the training succeeded with ``version_id``,
-        its alias set on it and its validation queued (``validate``: the options).
+        """In the registering transaction ``s``: the training succeeded with ``version_id``
+        (the skill of run ``best_run_id``, default ``run_id``), its alias set on it, its
+        validation queued (``validate``: the options) and its checkpoints released.
 
-        False, changing nothing, when the training is no longer queued or running (it was
-        cancelled) or ``worker_id`` no longer runs the run's job: the caller must then roll
-        the registration back. The guarded update locks the training row first, then the
-        job is read, the order :meth:`cancel` takes them in.
+        ``result`` is merged into the best run's stored result (``selected`` set). False,
+        changing nothing, when the training is no longer queued or running (it was cancelled)
+        or ``worker_id`` no longer runs run ``run_id``'s job: the caller must then roll the
+        registration back. The guarded update locks the training row first, then the job is
+        read, the order :meth:`cancel` takes them in.
         """
         now = utcnow()
         updated = s.execute(
@@ -452,13 +278,15 @@ class TrainingStore:
         training = s.get_one(TrainingRow, training_id, populate_existing=True)
         if training.alias:
             self._point_alias(s, training.alias, version_id)
-        outcome = dict(result)
+        best = run if best_run_id in (None, run_id) else s.get_one(TrainingRunRow, best_run_id)
+        outcome = {**dict(best.result or {}), **dict(result), "selected": True}
         if validate is not None:
             validation = ValidationStore.add(
                 s, options=validate, version_id=version_id, created_by=training.created_by
             )
             outcome["validation_id"] = validation.id
-        run.result, run.updated_at = outcome, now
+        best.result, best.updated_at = outcome, now
+        release_in(s, training_id)
         s.flush()
         return True
 
@@ -476,7 +304,8 @@ class TrainingStore:
             existing.version_id, existing.updated_at = version_id, utcnow()
 
     def fail(self, training_id: str, error: str) -> bool:
-        """Mark a queued or running training failed with ``error``; whether it was."""
+        """Mark a queued or running training failed with ``error``, and stop its other seeds
+        (their jobs cancelled); whether it was."""
         with self.db.session(write=True) as s:
             result = s.execute(
                 sa.update(TrainingRow)
@@ -484,7 +313,14 @@ class TrainingStore:
                 .values(status="failed", error=error[:_MAX_ERROR] or "failed", updated_at=utcnow())
                 .execution_options(synchronize_session=False)
             )
-            return _rowcount(result) == 1
+            failed = _rowcount(result) == 1
+            if failed:
+                jobs = sa.select(TrainingRunRow.job_id).where(
+                    TrainingRunRow.training_id == training_id
+                )
+                for job_id in s.execute(jobs).scalars().all():
+                    JobStore.cancel_in(s, job_id, "cancelled: another seed of its training failed")
+            return failed
 
     def mark_cancelled(self, training_id: str) -> bool:
         """Mark a queued or running training cancelled (its job was); whether it was."""

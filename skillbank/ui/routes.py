@@ -38,7 +38,12 @@ from skillbank.registry.card import CARD_FIELDS, card_facts, render_card
 from skillbank.ui import views, worlds
 from skillbank.ui.filters import read_filters
 from skillbank.ui.render import render_page
-from skillbank.ui.sections import composition_sections, training_sections, version_sections
+from skillbank.ui.sections import (
+    composition_sections,
+    seed_curves,
+    training_sections,
+    version_sections,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -244,7 +249,7 @@ def compose_page(
 
 
 def _list_page(
-    request: Request, kind: str, items: Any, count: int, offset: int, limit: int
+    request: Request, kind: str, items: Any, count: int, offset: int, limit: int, **extra: Any
 ) -> HTMLResponse:
     """A paged list page (``compositions``, ``trainings``): its template and its page links."""
     return render_page(
@@ -256,6 +261,7 @@ def _list_page(
         offset=offset,
         limit=limit,
         pages=views.page_links(count, offset, limit),
+        **extra,
     )
 
 
@@ -308,7 +314,8 @@ def trainings_page(
 ) -> HTMLResponse:
     """Trainings, newest first, paged as ``GET /api/v1/trainings``."""
     items, count = views.list_trainings(registry, offset, limit)
-    return _list_page(request, "trainings", items, count, offset, limit)
+    curves = {t.id: seed_curves(t) for t in items}
+    return _list_page(request, "trainings", items, count, offset, limit, curves=curves)
 
 
 @router.get("/trainings/{training_id}", response_class=HTMLResponse)
