@@ -64,12 +64,8 @@ WORLDS: dict[str, dict[str, Any]] = {
     "ee": {
         "id": EE,
         "predicates": ["psi_r", "psi_g", "psi_b"],
-        "primitives": {
-            "reach_red": "F psi_r",
-            "reach_green": "F psi_g",
-            "reach_blue": "F psi_b",
-            "reach_hand": "F psi_h",
-        },
+        # the specs are over the plates; the hand's primitive (F psi_h) is not one they need
+        "primitives": {"reach_red": "F psi_r", "reach_green": "F psi_g", "reach_blue": "F psi_b"},
         "avoid": {},
     },
 }

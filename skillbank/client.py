@@ -99,8 +99,9 @@ class Client(SearchCalls):
     """Client of a skillbank registry at ``base_url`` (e.g. ``http://127.0.0.1:8000``).
 
     A registry that refuses the connection (one still starting, as right after
-    ``skillbank serve &``) is tried again for up to ``connect_wait`` seconds; every other
-    error is raised at once.
+    ``skillbank serve &``) is tried again for up to ``connect_wait`` seconds (60 by default: a
+    server's start imports torch and its job handlers, which took up to 16 s on a busy 2-core
+    machine); every other error is raised at once.
     """
 
     def __init__(
@@ -109,7 +110,7 @@ class Client(SearchCalls):
         token: str | None = None,
         transport: httpx.BaseTransport | None = None,
         timeout: float = 300.0,
-        connect_wait: float = 10.0,
+        connect_wait: float = 60.0,
     ) -> None:
         self.connect_wait = float(connect_wait)
         headers = {"Authorization": f"Bearer {token}"} if token else {}

@@ -27,7 +27,7 @@ from skillbank.api.submit import check_validation_options
 from skillbank.bounds import MAX_DB_INT
 from skillbank.budget import MAX_TRAINING_STEPS
 from skillbank.compose.query import parse_query
-from skillbank.errors import ConfigError, WorkLimitError
+from skillbank.errors import ConfigError, SpecNotCoveredError, WorkLimitError
 from skillbank.registry import Registry, SkillVersion
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
 from skillbank.registry.store import RESERVED_REFS
@@ -302,3 +302,13 @@ def training_request_for(piece_spec: str, world_id: str) -> dict[str, Any]:
         "seeds": list(REQUEST_SEEDS),
         "validate": True,
     }
+
+
+def with_training_requests(error: SpecNotCoveredError, world: str) -> SpecNotCoveredError:
+    """``error`` with, beside each missing piece of its ``uncovered`` list, the
+    :func:`training_request_for` it (``training_request``): a body to POST to
+    ``/api/v1/trainings`` as it is. Nothing is trained unless it is posted."""
+    for piece in error.details.get("uncovered", []):
+        if isinstance(piece, dict) and isinstance(piece.get("formula"), str):
+            piece["training_request"] = training_request_for(piece["formula"], world)
+    return error

@@ -86,6 +86,25 @@ def test_a_sequence_is_refused_without_temporal_with_one_error_shape(
     assert _stored(served) == 0
 
 
+def test_each_missing_piece_comes_with_the_training_request_that_covers_it(
+    served: Any, error_of: Any
+) -> None:
+    app, client, headers = served
+    app.state.registry.archive_version("reach_g", 1)  # nothing live pursues g any more
+    answer = _post(served, spec="F(r & F g)", temporal=True)
+    assert answer.status_code == 422, answer.text
+    error = error_of(answer)
+    assert error["details"]["mode"] == "temporal"
+    pieces = error["details"]["uncovered"]
+    temporal = [p for p in pieces if p["kind"] == "guard"]
+    assert [p["formula"] for p in temporal] == ["F g"]
+    assert all(p["training_request"]["spec"] == p["formula"] for p in pieces)
+    request = temporal[0]["training_request"]
+    assert request["world"] == GRID and request["algorithm"] == "tabular_q"
+    posted = client.post(f"{V1}/trainings", json={**request, "budget": 1000}, headers=headers)
+    assert posted.status_code in (201, 202), posted.text
+
+
 def test_the_dry_run_returns_the_plan_and_stores_nothing(served: Any) -> None:
     answer = _post(served, spec="F(b & F r)", temporal=True, dry_run=True)
     assert answer.status_code == 200, answer.text

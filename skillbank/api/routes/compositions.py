@@ -42,7 +42,7 @@ from skillbank.api.schemas import (
 from skillbank.automata import FSPA, product
 from skillbank.compose.query import Query as ParsedQuery
 from skillbank.compose.query import parse_query
-from skillbank.errors import ConfigError
+from skillbank.errors import ConfigError, SpecNotCoveredError
 from skillbank.registry import Registry
 from skillbank.registry.compositions import CompositionInfo, CompositionStore
 from skillbank.registry.validations import ValidationInfo, ValidationStore
@@ -100,18 +100,23 @@ def create_composition(
 
     validate = {} if body.validate_ is True else body.validate_ or None
     if body.spec is not None and body.world is not None:
-        found, plan = submit_composition_by_spec(
-            registry,
-            body.spec,
-            body.world,
-            method=body.method,
-            extraction=body.extraction,
-            options=body.options,
-            validate=validate,
-            created_by=principal(token),
-            temporal=body.temporal,
-            dry_run=body.dry_run,
-        )
+        from skillbank.api.submit_training import with_training_requests  # noqa: PLC0415
+
+        try:
+            found, plan = submit_composition_by_spec(
+                registry,
+                body.spec,
+                body.world,
+                method=body.method,
+                extraction=body.extraction,
+                options=body.options,
+                validate=validate,
+                created_by=principal(token),
+                temporal=body.temporal,
+                dry_run=body.dry_run,
+            )
+        except SpecNotCoveredError as exc:
+            raise with_training_requests(exc, body.world) from None
         if found is None:
             response.status_code = 200
             doc = plan.to_dict()
