@@ -37,7 +37,8 @@ from serving import Answer, RssPeak, stream_request
 
 from skillbank.bounds import MAX_DB_INT, MAX_NESTING_DEPTH
 
-pytestmark = pytest.mark.xdist_group("attack")
+# real `skillbank serve` processes attacked over real HTTP: an end-to-end check (make test-e2e)
+pytestmark = [pytest.mark.e2e, pytest.mark.xdist_group("attack")]
 
 V1 = "/api/v1"
 BOUNDARY = "attackboundary"

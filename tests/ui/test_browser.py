@@ -21,7 +21,8 @@ import pytest
 from serving import Server, cli, server_env
 from ui_registry import EPISODES, Populated, served_populated
 
-pytestmark = pytest.mark.xdist_group("ui-browser")
+# a real browser against a real `skillbank serve` process: an end-to-end check (make test-e2e)
+pytestmark = [pytest.mark.e2e, pytest.mark.xdist_group("ui-browser")]
 
 CHROMIUM = os.environ.get("SKILLBANK_CHROMIUM", "/usr/bin/chromium")
 ARTIFACTS = Path(os.environ.get("SKILLBANK_ARTIFACTS") or Path(__file__).parent / "artifacts")
