@@ -2,8 +2,9 @@
 
 ``make_bundle(...)`` builds a grid-world skill for a spec (default ``F b``) with a tabular
 critic ``table`` of shape ``(n_cells, n_q, 5)`` and a tiny replay buffer. Database fixtures
-give each test a fresh database: a SQLite file in ``tmp_path``, or a PostgreSQL database
-created per test (named after the xdist worker) and dropped afterwards.
+give each test a fresh database: a SQLite file in ``tmp_path``, or a PostgreSQL database of
+the xdist worker's (named after it), emptied after each test for the next one and dropped at
+the end.
 """
 
 from __future__ import annotations
@@ -16,9 +17,8 @@ import numpy as np
 import pytest
 from backends import (
     POSTGRES_URL,
-    create_pg_database,
-    drop_pg_database,
-    fresh_database_name,
+    DatabasePool,
+    migrate_fresh,
     postgres_available,
 )
 
@@ -161,8 +161,21 @@ def postgres_ok() -> bool:
     return postgres_available()
 
 
+@pytest.fixture(scope="session")
+def pg_pool(postgres_ok: bool) -> Iterator[DatabasePool]:
+    """This worker's PostgreSQL test databases, emptied and reused from test to test."""
+    pool = DatabasePool()
+    try:
+        yield pool
+    finally:
+        if postgres_ok:
+            pool.close()
+
+
 @pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
-def database_url(request: pytest.FixtureRequest, tmp_path: Any, postgres_ok: bool) -> Iterator[str]:
+def database_url(
+    request: pytest.FixtureRequest, tmp_path: Any, postgres_ok: bool, pg_pool: DatabasePool
+) -> Iterator[str]:
     """URL of a fresh, empty database, once per backend."""
     if request.param == "sqlite":
         yield f"sqlite:///{tmp_path / 'registry.db'}"
@@ -171,21 +184,20 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Any, postgres_ok: boo
         if os.environ.get("SKILLBANK_REQUIRE_POSTGRES"):
             pytest.fail(f"PostgreSQL not reachable at {POSTGRES_URL} (required in CI)")
         pytest.skip(f"PostgreSQL not reachable at {POSTGRES_URL}")
-    name = fresh_database_name()
-    url = create_pg_database(name)
+    name, url = pg_pool.take()
     try:
         yield url
     finally:
-        drop_pg_database(name)
+        pg_pool.give_back(name)
 
 
 @pytest.fixture
 def registry(database_url: str) -> Iterator[Any]:
     """A migrated registry on a fresh database, with small chunks (multi-chunk blobs)."""
-    from skillbank.registry import Database, Registry, migrate
+    from skillbank.registry import Database, Registry
 
+    migrate_fresh(database_url)
     db = Database(database_url)
-    migrate.upgrade(db)
     try:
         yield Registry(db, chunk_size=64 * 1024)
     finally:

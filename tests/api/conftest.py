@@ -11,13 +11,14 @@ from typing import Any
 
 import pytest
 import uvicorn
+from backends import migrate_fresh
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from hostile import error_shape
 
 from skillbank.api import create_app
 from skillbank.config import Settings
-from skillbank.registry import Database, migrate, tokens
+from skillbank.registry import tokens
 
 MAX_UPLOAD = 8 * 1024 * 1024
 
@@ -35,11 +36,9 @@ def api_settings(database_url: str, tmp_path: Path) -> Settings:
 
 @pytest.fixture
 def app(api_settings: Settings) -> Iterator[FastAPI]:
-    """The app; PostgreSQL is migrated first since `serve` refuses an old schema there."""
-    if not api_settings.database_url.startswith("sqlite"):
-        db = Database(api_settings.database_url)
-        migrate.upgrade(db)
-        db.dispose()
+    """The app on a database at head (PostgreSQL must be: `serve` refuses an old schema there;
+    the SQLite file is a copy of one migrated once, which `serve` would bring to head too)."""
+    migrate_fresh(api_settings.database_url)
     application = create_app(api_settings)
     yield application
     application.state.registry.db.dispose()

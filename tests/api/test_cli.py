@@ -61,10 +61,18 @@ def test_skill_commands_against_a_server(
 
 
 def test_errors_are_one_line_without_traceback(
-    live_server: str, capsys: pytest.CaptureFixture[str]
+    live_server: str, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     status, _, err = _run(capsys, "skill", "show", "nope", "--url", live_server)
     assert status == 1 and err.startswith("error: no skill named 'nope'") and err.count("\n") == 1
+    # a registry that never answers is waited for briefly (the wait: tests/api/test_client_connect)
+    import skillbank.client
+
+    class Brief(skillbank.client.Client):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **{"connect_wait": 0.5, **kwargs})
+
+    monkeypatch.setattr(skillbank.client, "Client", Brief)
     status, _, err = _run(capsys, "skill", "list", "--url", "http://127.0.0.1:9")
     assert (
         status == 1

@@ -9,12 +9,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+from backends import migrate_fresh
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
 from skillbank.api import create_app
 from skillbank.config import Settings
-from skillbank.registry import Database, migrate
 from skillbank.registry.jobs import JobStore
 from skillbank.runtime import load_policy
 from skillbank.skills.bundle import SkillBundle, save_bundle
@@ -45,10 +45,7 @@ def bundles() -> dict[str, SkillBundle]:
 
 
 def make_app(database_url: str, workers: int) -> FastAPI:
-    if not database_url.startswith("sqlite"):
-        db = Database(database_url)
-        migrate.upgrade(db)
-        db.dispose()
+    migrate_fresh(database_url)
     return create_app(Settings(database_url=database_url, workers=workers, chunk_size=64 * 1024))
 
 

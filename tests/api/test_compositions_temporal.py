@@ -9,12 +9,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from backends import migrate_fresh
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
 from skillbank.api import create_app
 from skillbank.config import Settings
-from skillbank.registry import Database, migrate, tokens
+from skillbank.registry import tokens
 from skillbank.registry.models import CompositionRow
 from skillbank.runtime import load_policy
 from skillbank.skills.bundle import SkillBundle, save_bundle
@@ -38,10 +39,7 @@ def bundles() -> dict[str, SkillBundle]:
 def served(
     database_url: str, bundles: dict[str, SkillBundle], tmp_path: Path
 ) -> Iterator[tuple[FastAPI, TestClient, dict[str, str]]]:
-    if not database_url.startswith("sqlite"):
-        db = Database(database_url)
-        migrate.upgrade(db)
-        db.dispose()
+    migrate_fresh(database_url)
     settings = Settings(database_url=database_url, workers=1, chunk_size=64 * 1024)
     app = create_app(settings)
     with TestClient(app) as client:

@@ -17,12 +17,13 @@ from typing import Any
 
 import pytest
 import sqlalchemy as sa
+from backends import migrate_fresh
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
 from skillbank.api import create_app
 from skillbank.config import Settings
-from skillbank.registry import Database, migrate, tokens
+from skillbank.registry import tokens
 from skillbank.registry.compositions import WRITTEN_FORMULA
 from skillbank.registry.models import CompositionOperandRow, CompositionRow
 from skillbank.registry.store import Origin
@@ -60,10 +61,7 @@ def bundles() -> dict[str, SkillBundle]:
 
 
 def make_app(database_url: str, workers: int) -> FastAPI:
-    if not database_url.startswith("sqlite"):
-        db = Database(database_url)
-        migrate.upgrade(db)
-        db.dispose()
+    migrate_fresh(database_url)
     return create_app(Settings(database_url=database_url, workers=workers, chunk_size=64 * 1024))
 
 

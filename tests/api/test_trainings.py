@@ -9,12 +9,13 @@ from typing import Any
 
 import pytest
 import sqlalchemy as sa
+from backends import migrate_fresh
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
 from skillbank.api import create_app
 from skillbank.config import Settings
-from skillbank.registry import Database, migrate, tokens
+from skillbank.registry import tokens
 from skillbank.registry.models import BlobRow, JobRow, VersionRow
 from skillbank.registry.training_models import TrainingRow, TrainingRunRow
 
@@ -27,10 +28,7 @@ LONG = {"n_envs": 16, "eval_episodes": 10}
 
 
 def make_app(database_url: str, workers: int, **settings: Any) -> FastAPI:
-    if not database_url.startswith("sqlite"):
-        db = Database(database_url)
-        migrate.upgrade(db)
-        db.dispose()
+    migrate_fresh(database_url)
     return create_app(
         Settings(database_url=database_url, workers=workers, chunk_size=64 * 1024, **settings)
     )

@@ -25,13 +25,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+from backends import migrate_fresh
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from numpy.typing import NDArray
 
 from skillbank.api import create_app
 from skillbank.config import Settings
-from skillbank.registry import Database, migrate, tokens
+from skillbank.registry import tokens
 from skillbank.runtime import load_policy
 from skillbank.skills.bundle import save_bundle
 from skillbank.skills.config import TabularQConfig, ValueIterationConfig
@@ -200,10 +201,7 @@ def test_q_learning_finds_a_policy_as_good_as_value_iteration(
 @pytest.fixture
 def served(database_url: str) -> Iterator[tuple[FastAPI, TestClient, dict[str, str]]]:
     """The app on a fresh database with one in-process worker, and a write token."""
-    if not database_url.startswith("sqlite"):
-        db = Database(database_url)
-        migrate.upgrade(db)
-        db.dispose()
+    migrate_fresh(database_url)
     app = create_app(Settings(database_url=database_url, workers=1, chunk_size=64 * 1024))
     with TestClient(app) as client:
         secret = tokens.create_token(app.state.registry.db, ["write"], "lake")[0]
