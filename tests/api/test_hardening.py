@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from backends import migrate_fresh
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from hostile import counts, deep_header, deep_manifest, rezip, with_modes, zip_bytes
@@ -31,7 +32,7 @@ from skillbank.api import create_app
 from skillbank.bounds import MAX_DB_INT, MAX_NESTING_DEPTH
 from skillbank.config import Settings
 from skillbank.errors import ArtifactError, InvalidRequestError
-from skillbank.registry import Database, migrate, tokens
+from skillbank.registry import tokens
 from skillbank.runtime import load_policy
 from skillbank.skills.bundle import SkillBundle, save_bundle
 
@@ -684,12 +685,9 @@ def test_db_gc_removes_leftover_temporary_files_and_reports_them(
     database_url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from skillbank.cli import main
-    from skillbank.registry import Database, migrate
     from skillbank.registry.scratch import default_temp_dir
 
-    db = Database(database_url)
-    migrate.upgrade(db)
-    db.dispose()
+    migrate_fresh(database_url)
     directory = default_temp_dir(database_url)
     if database_url.startswith("sqlite"):
         assert directory == tmp_path / "registry.tmp"
@@ -914,10 +912,7 @@ def test_registration_over_http_renders_the_answers_of_the_reads_before_storing(
 @contextmanager
 def _limited_app(database_url: str, **fields: Any) -> Iterator[FastAPI]:
     """The test app with other settings (work limits, workers, deadlines)."""
-    if not database_url.startswith("sqlite"):
-        db = Database(database_url)
-        migrate.upgrade(db)
-        db.dispose()
+    migrate_fresh(database_url)
     settings = Settings(database_url=database_url, chunk_size=64 * 1024, **fields)
     application = create_app(settings)
     try:

@@ -27,7 +27,8 @@ from skillbank.runtime.shaping import TabulatedPotential
 from skillbank.skills.config import SACConfig
 from skillbank.skills.skill import TrainedSkill, skill_from_bundle, to_bundle, train_skill
 
-pytestmark = pytest.mark.pybullet
+# the module trains its skills once: its tests run in one xdist worker
+pytestmark = [pytest.mark.pybullet, pytest.mark.xdist_group("compose-gpi")]
 
 TRAVERSE = "F(psi_r & F(psi_g & F psi_b))"
 INTERRUPT = "(hand_in_sight -> F psi_h) U psi_b"

@@ -16,6 +16,9 @@ from skillbank.skills.export import export_sb3
 from skillbank.skills.sb3 import build_model, make_env
 from skillbank.skills.skill import skill_from_bundle
 
+# the module trains its model once: its tests run in one xdist worker
+pytestmark = pytest.mark.xdist_group("skills-export")
+
 GRID = "skillbank/GridWorld-v0"
 
 

@@ -10,16 +10,18 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from backends import migrate_fresh
 
 from skillbank.api.submit import submit_composition
-from skillbank.registry import Database, Registry, migrate
+from skillbank.registry import Database, Registry
 from skillbank.registry.compositions import CompositionStore
 from skillbank.registry.jobs import JobInfo, JobStore
 from skillbank.runtime import load_policy
 from skillbank.skills.bundle import SkillBundle, save_bundle
 from skillbank.workers import Handler, JobContext, Timing
 
-pytestmark = pytest.mark.ray
+# one Ray instance for the module: its tests run in one xdist worker
+pytestmark = [pytest.mark.ray, pytest.mark.xdist_group("ray-executor")]
 
 FAST = Timing(poll_interval=0.05, heartbeat_s=0.5, stale_after_s=60.0, recover_every_s=5.0)
 
@@ -38,8 +40,9 @@ def ray_instance() -> Iterator[Any]:
 
 @pytest.fixture
 def file_registry(tmp_path: Path) -> Iterator[Registry]:
-    db = Database(f"sqlite:///{tmp_path / 'ray.db'}")
-    migrate.upgrade(db)
+    url = f"sqlite:///{tmp_path / 'ray.db'}"
+    migrate_fresh(url)
+    db = Database(url)
     try:
         yield Registry(db, chunk_size=64 * 1024)
     finally:

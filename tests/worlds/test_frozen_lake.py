@@ -39,6 +39,9 @@ from skillbank.skills.config import TabularQConfig, ValueIterationConfig
 from skillbank.skills.skill import TrainedSkill, to_bundle, train_skill
 from skillbank.worlds import World, get_world
 
+# the module trains its skills once: its tests run in one xdist worker
+pytestmark = pytest.mark.xdist_group("frozen-lake")
+
 WORLD_FILE = Path(__file__).parents[2] / "examples" / "worlds" / "frozen_lake.toml"
 V1 = "/api/v1"
 HORIZON = 200  # the world's episode_steps
