@@ -77,8 +77,8 @@ def main() -> None:
                     **bundle.manifest.training_record,
                     "history": figures.get("history", []),
                     "steps_run": figures.get("steps_run"),
+                    **({} if args.command is None else {"command": args.command}),
                 },
-                **({} if args.command is None else {"command": args.command}),
                 "validation": {
                     "episodes": report.episodes,
                     "successes": report.successes,

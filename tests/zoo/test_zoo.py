@@ -24,6 +24,8 @@ EXPECTED = {
     "traverse",
     "interrupt",
     "reach_green",
+    "reach_red",
+    "reach_blue",
     "traverse_joints",
     "interrupt_joints",
     "reach_green_joints",
