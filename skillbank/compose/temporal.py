@@ -347,6 +347,23 @@ class _Planner:
         clauses = [c for dst in sorted(edges.out) for c in edges.out[dst]]
         return _dnf_formula(clauses, self.fspa.atom_formulas)
 
+    def avoid(self, edges: _Edges, pursued: Sequence[int]) -> tuple[tuple[int, int], ...]:
+        """The ``F t`` critics (component, state) to stay away from while pursuing the
+        predicates ``pursued``: the positive literals of the trap's clauses, less the pursued
+        ones (a trap clause ``g & r`` forbids reaching ``g`` on ``r``, not reaching ``g``)."""
+        out: list[tuple[int, int]] = []
+        for clause in edges.trap:
+            for i in self.positives(clause):
+                c = (
+                    None
+                    if i in pursued
+                    else self.lookup.get(ast.Eventually(self.fspa.atom_formulas[i]))
+                )
+                pair = None if c is None else (self.component(c), self.stored_fspa(c).initial)
+                if pair is not None and pair not in out:
+                    out.append(pair)
+        return tuple(out)
+
     def positives(self, clause: Clause) -> list[int]:
         return [i for i, pos in clause if pos and self.fspa.actionable[i]]
 
@@ -354,13 +371,7 @@ class _Planner:
         """Every option out of ``q`` that stored skills serve, each weighted by its target."""
         atoms = self.fspa.atom_formulas
         stay = _dnf_formula(edges.stay, atoms)
-        avoid: list[tuple[int, int]] = []
-        for clause in edges.trap:
-            for i in self.positives(clause):
-                c = self.lookup.get(ast.Eventually(atoms[i]))
-                pair = None if c is None else (self.component(c), self.stored_fspa(c).initial)
-                if pair is not None and pair not in avoid:
-                    avoid.append(pair)
+        avoid = self.avoid(edges, ())
         terms: list[Term] = []
         if self.fspa.is_accepting(q) and avoid:
             # the episode may end here: staying away from the trap is worth acting for
@@ -385,7 +396,7 @@ class _Planner:
                 terms.append(Term("until", serve, weight, dst, str(guard)))
                 continue
             for clause in clauses:
-                term = self.reach(clause, weight, dst, tuple(avoid))
+                term = self.reach(clause, weight, dst, self.avoid(edges, self.positives(clause)))
                 if term is not None:
                     terms.append(term)
         # the min of parts' critics is a heuristic of last resort: where the parts can never

@@ -211,3 +211,13 @@ def test_a_validation_of_a_temporal_policy_reads_the_spec_automaton(
         out.record["exact"]["composed"]["success"], abs=1e-9
     )
     assert report.successes == 20
+
+
+def test_an_option_never_avoids_what_it_pursues() -> None:
+    # from the start of F(g & (!r U b)), reaching g on r is the trap: avoid r, not g
+    plan = _plan("F(g & (!r U b))", ResidualCatalog(PRIMITIVES))
+    start = plan.states[plan.fspa.initial]
+    (term,) = [t for t in start.terms if t.kind == "reach"]
+    served = {plan.components[i].name for i, _ in term.serve}
+    avoided = {plan.components[i].name for i, _ in term.avoid}
+    assert served == {"reach_g"} and "reach_g" not in avoided
