@@ -347,12 +347,15 @@ class _Planner:
         clauses = [c for dst in sorted(edges.out) for c in edges.out[dst]]
         return _dnf_formula(clauses, self.fspa.atom_formulas)
 
-    def avoid(self, edges: _Edges, pursued: Sequence[int]) -> tuple[tuple[int, int], ...]:
+    def avoid(
+        self, edges: _Edges, pursued: Sequence[int], back: Sequence[Clause] = ()
+    ) -> tuple[tuple[int, int], ...]:
         """The ``F t`` critics (component, state) to stay away from while pursuing the
-        predicates ``pursued``: the positive literals of the trap's clauses, less the pursued
-        ones (a trap clause ``g & r`` forbids reaching ``g`` on ``r``, not reaching ``g``)."""
+        predicates ``pursued``: the positive literals of the trap's clauses and of the clauses
+        ``back`` to earlier states, less the pursued ones (a trap clause ``g & r`` forbids
+        reaching ``g`` on ``r``, not reaching ``g``)."""
         out: list[tuple[int, int]] = []
-        for clause in edges.trap:
+        for clause in (*edges.trap, *back):
             for i in self.positives(clause):
                 c = (
                     None
@@ -367,11 +370,22 @@ class _Planner:
     def positives(self, clause: Clause) -> list[int]:
         return [i for i, pos in clause if pos and self.fspa.actionable[i]]
 
-    def options(self, q: int, edges: _Edges, values: Sequence[float]) -> list[Term]:
-        """Every option out of ``q`` that stored skills serve, each weighted by its target."""
+    def options(
+        self, q: int, edges: _Edges, values: Sequence[float], forward: bool = True
+    ) -> list[Term]:
+        """Every option out of ``q`` that stored skills serve, each weighted by its target;
+        with ``forward``, only those towards a state the plan values above ``q`` (an option
+        back to an earlier state would undo progress: reaching ``r`` in ``F(g & (!r U b))``
+        after ``g`` leads back to the start)."""
         atoms = self.fspa.atom_formulas
         stay = _dnf_formula(edges.stay, atoms)
-        avoid = self.avoid(edges, ())
+        back = [
+            c
+            for d, cs in edges.out.items()
+            if forward and values[d] <= values[q] and d != q
+            for c in cs
+        ]
+        avoid = self.avoid(edges, (), back)
         terms: list[Term] = []
         if self.fspa.is_accepting(q) and avoid:
             # the episode may end here: staying away from the trap is worth acting for
@@ -387,7 +401,7 @@ class _Planner:
             return terms
         for dst, clauses in sorted(edges.out.items()):
             weight = self.rho * values[dst]
-            if weight <= 0:
+            if weight <= 0 or (forward and values[dst] <= values[q]):
                 continue
             guard = _dnf_formula(clauses, atoms)
             until = self.lookup.get(ast.Until(stay, guard))
@@ -396,7 +410,8 @@ class _Planner:
                 terms.append(Term("until", serve, weight, dst, str(guard)))
                 continue
             for clause in clauses:
-                term = self.reach(clause, weight, dst, self.avoid(edges, self.positives(clause)))
+                avoided = self.avoid(edges, self.positives(clause), back)
+                term = self.reach(clause, weight, dst, avoided)
                 if term is not None:
                     terms.append(term)
         # the min of parts' critics is a heuristic of last resort: where the parts can never
@@ -494,7 +509,7 @@ def plan_temporal(
         servable[q] = every.get(q, set())
     probe = [1.0] * fspa.n_states
     for q in todo:
-        terms = planner.options(q, edges[q], probe)
+        terms = planner.options(q, edges[q], probe, forward=False)
         servable[q] = {t.target for t in terms if t.target is not None and t.target != q}
     values = _plan_values(fspa, servable, set(exact), rho)
     planned = [

@@ -221,3 +221,13 @@ def test_an_option_never_avoids_what_it_pursues() -> None:
     served = {plan.components[i].name for i, _ in term.serve}
     avoided = {plan.components[i].name for i, _ in term.avoid}
     assert served == {"reach_g"} and "reach_g" not in avoided
+
+
+def test_options_only_go_forward_and_avoid_the_way_back() -> None:
+    # after g in F(g & (!r U b)), reaching r leads back to the start: no option pursues it,
+    # and the option towards b keeps away from r
+    plan = _plan("F(g & (!r U b))", ResidualCatalog(PRIMITIVES))
+    after_g = next(s for s in plan.states if s.kind == "option" and s.state != plan.fspa.initial)
+    (term,) = after_g.terms
+    assert plan.components[term.serve[0][0]].name == "reach_b"
+    assert {plan.components[i].name for i, _ in term.avoid} == {"reach_r"}
