@@ -50,7 +50,8 @@ def test_the_best_seed_by_validation_is_registered_with_every_seed_s_figures(
     assert [r["seed"] for r in queued["runs"]] == [0, 1, 2]
     assert len({r["job"]["id"] for r in queued["runs"]}) == 3
     registry = app.state.registry
-    assert LocalExecutor(registry).drain() == 4  # three seeds, then the version's validation
+    # three seeds, then the version's validation and its own exact figures (skill_exact)
+    assert LocalExecutor(registry).drain() == 5
     done = wait_training(client, queued["id"])
     assert done["status"] == "succeeded", done["error"]
     runs = done["runs"]
