@@ -15,8 +15,6 @@ import time
 from collections.abc import Collection, Sequence
 from typing import TYPE_CHECKING, Any, Literal
 
-import numpy as np
-
 from skillbank.acceptance import Acceptance
 from skillbank.automata.fspa import FSPA
 from skillbank.automata.language import Language, canonical, fingerprint, language_of
@@ -26,6 +24,7 @@ from skillbank.compose.exact import exact_report
 from skillbank.compose.package import PolicyComponent, policy_bundle_bytes, skill_layout
 from skillbank.compose.temporal import TemporalPlan, plan_temporal
 from skillbank.compose.validate import world_model
+from skillbank.compose.validate_exact import greedy_table, policy_product
 from skillbank.errors import ConfigError
 from skillbank.runtime import load_policy
 from skillbank.skills.exact import augment
@@ -95,12 +94,9 @@ def temporal_exact(
     if model is None:
         return None
     policy = load_policy(policy_zip)
-    aug = augment(model, plan.fspa, reward_mode=skill.reward_mode)
-    cells = np.asarray(aug.cell_obs, dtype=np.float64)
-    table = np.zeros((len(cells), aug.n_q), dtype=np.int64)
-    for q in plan.fspa.non_terminal_states():
-        qs = np.full((len(cells), 1), q, dtype=np.int64)
-        table[:, q] = np.argmax(policy.q_values(cells, qs), axis=1)
+    prod = policy_product(policy.manifest)  # the spec's own automaton, as validation reads it
+    aug = augment(model, prod, reward_mode=skill.reward_mode)
+    table = greedy_table(policy, prod, aug.cell_obs, aug.n_q)
     return exact_report(table, aug, skill.discount, horizon).to_dict()
 
 

@@ -3,22 +3,18 @@ job's exact figures, and clear errors with nothing stored."""
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
-from backends import migrate_fresh
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from spec_served import exact_bundles, serve_bundles, wait_job
 
-from skillbank.api import create_app
-from skillbank.config import Settings
-from skillbank.registry import tokens
 from skillbank.registry.models import CompositionRow
 from skillbank.runtime import load_policy
-from skillbank.skills.bundle import SkillBundle, save_bundle
+from skillbank.skills.bundle import SkillBundle
 
 GRID = "skillbank/GridWorld-v0"
 V1 = "/api/v1"
@@ -27,39 +23,14 @@ PRIMITIVES = {"reach_r": "F r", "reach_g": "F g", "reach_b": "F b"}
 
 @pytest.fixture(scope="module")
 def bundles() -> dict[str, SkillBundle]:
-    """The grid primitives solved exactly (value iteration, tabular critics)."""
-    from skillbank.skills.config import ValueIterationConfig
-    from skillbank.skills.skill import to_bundle, train_skill
-
-    config = ValueIterationConfig(discount=0.95, tol=1e-6, eval_episodes=4)
-    return {n: to_bundle(train_skill(GRID, spec, config), n) for n, spec in PRIMITIVES.items()}
+    return exact_bundles(PRIMITIVES)
 
 
 @pytest.fixture
 def served(
     database_url: str, bundles: dict[str, SkillBundle], tmp_path: Path
 ) -> Iterator[tuple[FastAPI, TestClient, dict[str, str]]]:
-    migrate_fresh(database_url)
-    settings = Settings(database_url=database_url, workers=1, chunk_size=64 * 1024)
-    app = create_app(settings)
-    with TestClient(app) as client:
-        registry = app.state.registry
-        for name, bundle in bundles.items():
-            save_bundle(bundle, tmp_path / f"{name}.zip")
-            registry.register_bundle(tmp_path / f"{name}.zip")
-        secret = tokens.create_token(registry.db, ["write"], "composer")[0]
-        yield app, client, {"Authorization": f"Bearer {secret}"}
-    app.state.registry.db.dispose()
-
-
-def _wait(client: TestClient, job_id: str, timeout: float = 120.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        job: dict[str, Any] = client.get(f"{V1}/jobs/{job_id}").json()
-        if job["status"] in ("succeeded", "failed"):
-            return job
-        time.sleep(0.05)
-    raise AssertionError(f"job {job_id} did not finish: {job}")
+    yield from serve_bundles(database_url, bundles, tmp_path)
 
 
 def _post(served: Any, **body: Any) -> Any:
@@ -128,7 +99,7 @@ def test_a_temporal_composition_is_near_the_optimum_and_its_policy_follows_the_s
     composition = answer.json()["composition"]
     assert composition["by_spec"]["mode"] == "temporal"
     assert composition["options"]["temporal"] == "F(r & F(g & F b))"
-    job = _wait(client, answer.json()["job"]["id"])
+    job = wait_job(client, answer.json()["job"]["id"])
     assert job["status"] == "succeeded", job["error"]
     shown = client.get(f"{V1}/compositions/{composition['id']}").json()
     exact = shown["record"]["exact"]["composed"]
