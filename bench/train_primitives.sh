@@ -11,15 +11,8 @@ cd "$(dirname "$0")/.."
 out=${1:-bench/out/primitives}
 mkdir -p "$out"
 py=${PYTHON:-.venv/bin/python}
-common=(--chunk 5000 --eval-episodes 100 --target 0.98 --no-curriculum --random-automaton-reset
-  --terminal-bonus 10 --shaping --shaping-hop-weight 5 --shaping-distance-weight 5
-  --counterfactual --hindsight 1
-  --learning-rate 1e-3 --tau 0.05 --replay-keep 10000 --seed 0 --save-skills "$out")
-train() {  # task budget [more train_plates.py options]
-  "$py" bench/train_plates.py --tasks "$1" --budget "$2" "${common[@]}" "${@:3}" \
-    --json "$out/$1.json" >"$out/$1.log" 2>&1
-}
-(train reach_red 30000; train reach_hand 20000) &
-(train reach_blue 30000) &
+source bench/zoo_train.sh
+(train reach_red 30000 --target 0.98; train reach_hand 20000 --target 0.98) &
+(train reach_blue 30000 --target 0.98) &
 wait
 echo "primitives trained into $out"

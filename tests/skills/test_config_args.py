@@ -97,16 +97,17 @@ def test_bench_options_are_sac_config_fields_with_its_defaults() -> None:
 
 
 def test_zoo_flags_give_the_zoo_configs() -> None:
-    """``bench/train_zoo.sh``'s shared options, with each task's budget, parse to the config
+    """``bench/zoo_train.sh``'s shared options, with each task's budget, parse to the config
     stored in the zoo's bundle of that task: the zoo stays reproducible from its script. A
     bundle fine-tuned from itself (``bench/finetune_zoo.py``, its lineage says so and names the
     command) holds that config with the fine-tuning's budget and seed."""
-    commons = {}
-    for script_name in ("train_zoo.sh", "train_primitives.sh"):
-        script = (ROOT / "bench" / script_name).read_text()
-        match = re.search(r"^common=\((.*?)\)", script, re.MULTILINE | re.DOTALL)
-        assert match is not None
-        commons[script_name] = (script, shlex.split(match.group(1).replace('"$out"', "out")))
+    # both zoo scripts (bench/train_zoo.sh, bench/train_primitives.sh) source these options
+    script = (ROOT / "bench" / "zoo_train.sh").read_text()
+    match = re.search(r"^common=\((.*?)\)", script, re.MULTILINE | re.DOTALL)
+    assert match is not None
+    common = shlex.split(match.group(1).replace('"$out"', "out"))
+    for name in ("train_zoo.sh", "train_primitives.sh"):
+        assert "source bench/zoo_train.sh" in (ROOT / "bench" / name).read_text(), name
     parser = _bench_parser()
     manifests = {}
     for bundle in sorted(Path(ZOO_DIR, "skills").glob("*.zip")):
@@ -117,11 +118,6 @@ def test_zoo_flags_give_the_zoo_configs() -> None:
     assert len(plates) == 8
     for name, manifest in plates.items():
         stored = config_from_dict(manifest["config"])
-        # the reach primitives have a script of their own, with the same shared options
-        task = name.removesuffix(".zip")
-        primitives, _ = commons["train_primitives.sh"]
-        script_name = "train_primitives.sh" if f"train {task} " in primitives else "train_zoo.sh"
-        common = commons[script_name][1]
         argv = [*common, "--budget", str(stored.budget)]
         lineage = manifest.get("lineage")
         if lineage is not None and lineage["method"] == "fine_tune":
