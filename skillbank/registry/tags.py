@@ -9,8 +9,10 @@ things with the same message.
 from __future__ import annotations
 
 import re
+from typing import Any
 
 import sqlalchemy as sa
+from sqlalchemy.orm import Session
 
 from skillbank.errors import InvalidRequestError, NotFoundError, close_matches
 from skillbank.registry import queries
@@ -63,22 +65,36 @@ def _too_many(what: str) -> InvalidRequestError:
     return InvalidRequestError(f"{what} already holds {MAX_TAGS} tags, the most it may hold")
 
 
+def _put(
+    s: Session, model: Any, owner: Any, owner_id: int, key: str, value: str, holder: str
+) -> None:
+    """Create or replace tag ``key`` of the row ``owner == owner_id`` in the tags ``model``."""
+    row = s.get(model, (owner_id, key))
+    if row is not None:
+        row.value = value
+        return
+    held = s.execute(sa.select(sa.func.count()).where(owner == owner_id)).scalar_one()
+    if held >= MAX_TAGS:
+        raise _too_many(holder)
+    s.add(model(**{owner.key: owner_id, "key": key, "value": value}))
+
+
+def _drop(s: Session, model: Any, owner: Any, owner_id: int, key: str, holder: str) -> None:
+    """Delete tag ``key`` of the row ``owner == owner_id``; :class:`NotFoundError` without."""
+    row = s.get(model, (owner_id, key))
+    if row is None:
+        keys = s.execute(sa.select(model.key).where(owner == owner_id)).scalars()
+        raise _no_tag(key, holder, list(keys))
+    s.delete(row)
+
+
 def set_skill_tag(registry: Registry, name: str, key: str, value: str) -> Skill:
     """Set tag ``key`` of skill ``name`` to ``value`` (creating or replacing it)."""
     check_key(key)
     check_value(value)
     with registry.db.session(write=True) as s:
         skill = registry.locate_skill(s, name)
-        row = s.get(SkillTagRow, (skill.id, key))
-        if row is not None:
-            row.value = value
-        else:
-            held = s.execute(
-                sa.select(sa.func.count()).where(SkillTagRow.skill_id == skill.id)
-            ).scalar_one()
-            if held >= MAX_TAGS:
-                raise _too_many(f"skill {name!r}")
-            s.add(SkillTagRow(skill_id=skill.id, key=key, value=value))
+        _put(s, SkillTagRow, SkillTagRow.skill_id, skill.id, key, value, f"skill {name!r}")
     return registry.get_skill(name)
 
 
@@ -87,13 +103,7 @@ def remove_skill_tag(registry: Registry, name: str, key: str) -> Skill:
     check_key(key)
     with registry.db.session(write=True) as s:
         skill = registry.locate_skill(s, name)
-        row = s.get(SkillTagRow, (skill.id, key))
-        if row is None:
-            keys = s.execute(
-                sa.select(SkillTagRow.key).where(SkillTagRow.skill_id == skill.id)
-            ).scalars()
-            raise _no_tag(key, f"skill {name!r}", list(keys))
-        s.delete(row)
+        _drop(s, SkillTagRow, SkillTagRow.skill_id, skill.id, key, f"skill {name!r}")
     return registry.get_skill(name)
 
 
@@ -105,16 +115,8 @@ def set_version_tag(
     check_value(value)
     with registry.db.session(write=True) as s:
         _, version = registry.locate_version(s, name, ref)
-        row = s.get(TagRow, (version.id, key))
-        if row is not None:
-            row.value = value
-        else:
-            held = s.execute(
-                sa.select(sa.func.count()).where(TagRow.version_id == version.id)
-            ).scalar_one()
-            if held >= MAX_TAGS:
-                raise _too_many(f"{name} v{version.version}")
-            s.add(TagRow(version_id=version.id, key=key, value=value))
+        holder = f"{name} v{version.version}"
+        _put(s, TagRow, TagRow.version_id, version.id, key, value, holder)
         s.flush()
         return queries.version_to_domain(s, version, name)
 
@@ -124,11 +126,7 @@ def remove_version_tag(registry: Registry, name: str, ref: str | int, key: str) 
     check_key(key)
     with registry.db.session(write=True) as s:
         _, version = registry.locate_version(s, name, ref)
-        row = s.get(TagRow, (version.id, key))
-        if row is None:
-            keys = s.execute(sa.select(TagRow.key).where(TagRow.version_id == version.id))
-            raise _no_tag(key, f"{name} v{version.version}", list(keys.scalars()))
-        s.delete(row)
+        _drop(s, TagRow, TagRow.version_id, version.id, key, f"{name} v{version.version}")
         s.flush()
         return queries.version_to_domain(s, version, name)
 
