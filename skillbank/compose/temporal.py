@@ -311,7 +311,7 @@ class _Planner:
     def exact(self, lang: Language, prints: Sequence[str]) -> dict[int, tuple[Candidate, int]]:
         """States served by a stored state with the same residual (confirmed exactly)."""
         # terminal states' residuals (true, false) are shared by most stored versions: not asked
-        working = {fp for q, fp in enumerate(prints) if q in self.fspa.non_terminal_states()}
+        working = {prints[q] for q in self.fspa.non_terminal_states()}
         stored = self.catalog.residuals(working)
         out: dict[int, tuple[Candidate, int]] = {}
         for q, fp in enumerate(prints):
