@@ -109,7 +109,8 @@ class Settings(BaseSettings):
         ge=0,
         description="Environment steps between two checkpoints of a training's state (its "
         "trainer's weights, optimiser, replay, counters, random states), saved at an episode "
-        "boundary to the blob store; 0: none. Only tabular Q-learning saves them yet.",
+        "boundary to the blob store; 0: none. Tabular Q-learning, DQN, SAC, TD3 and DDPG save "
+        "them; value iteration and fine-tuning do not.",
     )
     training_attempts: int = Field(
         default=budget.TRAINING_ATTEMPTS,

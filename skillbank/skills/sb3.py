@@ -27,6 +27,7 @@ from typing import Any
 
 from skillbank.errors import ConfigError
 from skillbank.skills.actors import Actor
+from skillbank.skills.checkpoint import Checkpointer
 from skillbank.skills.config import DeepConfig
 from skillbank.skills.critics import Critic
 from skillbank.skills.record import ProgressHook, Replay, TrainingRecord, summarise_curve
@@ -66,6 +67,7 @@ def train_sb3(
     config: DeepConfig,
     progress: ProgressHook | None = None,
     show_progress_bar: bool = False,
+    checkpoints: Checkpointer | None = None,
 ) -> SB3Outcome:
     """Train ``config``'s algorithm on ``world_id`` x ``automaton`` for ``config.budget`` steps.
 
@@ -73,6 +75,11 @@ def train_sb3(
     episodes on the plain env (no curriculum, no random automaton reset, no step penalty), the
     return curve, budget and wall time; on a world with an exact model also the exact success
     probability of the critic's greedy policy.
+
+    ``checkpoints`` saves the run's whole state at episode boundaries every
+    ``checkpoints.every_steps`` steps and gives the state to resume from
+    (:mod:`~skillbank.skills.sb3_checkpoint`): a resumed run ends where an uninterrupted one of
+    the same config ends.
     """
     if not isinstance(config, DeepConfig):
         raise ConfigError(f"train_sb3 takes a DQN/SAC/TD3/DDPG config, not {type(config).__name__}")
@@ -83,7 +90,10 @@ def train_sb3(
     env = make_env(world_id, automaton, config)
     model = build_model(config, env)
     callback = progress_callback(config.budget, progress, show_progress_bar)
-    model.learn(total_timesteps=config.budget, callback=callback)
+    if checkpoints is None:
+        model.learn(total_timesteps=config.budget, callback=callback)
+    else:
+        _learn_checkpointed(model, config, callback, checkpoints)
     train_time = time.perf_counter() - start
     critic, actor, replay = sb3_parts(model, automaton, config)
     eval_env = make_env(world_id, automaton, config, training=False)
@@ -104,3 +114,27 @@ def train_sb3(
     )
     logger.info("%s on %s: success %.3f in %.1fs", config.algorithm, world_id, rate, train_time)
     return SB3Outcome(model, critic, actor, replay, record)
+
+
+def _learn_checkpointed(
+    model: Any, config: DeepConfig, progress: Any, checkpoints: Checkpointer
+) -> None:
+    """``model.learn`` for the config's budget, from the checkpoint ``checkpoints`` resumes
+    from if any, saving states as it goes."""
+    # SB3 loads when training starts
+    from stable_baselines3.common.callbacks import CallbackList  # noqa: PLC0415
+
+    from skillbank.skills.sb3_checkpoint import CheckpointCallback, restore  # noqa: PLC0415
+
+    resumed = checkpoints.resume()
+    if resumed is not None:
+        progress.steps[:], progress.returns[:] = restore(model, resumed, config)
+        progress.initial = int(model.num_timesteps)
+    saver = CheckpointCallback(
+        checkpoints, config, (progress.steps, progress.returns), config.budget
+    )
+    model.learn(
+        total_timesteps=config.budget - int(model.num_timesteps),
+        callback=CallbackList([progress, saver]),
+        reset_num_timesteps=resumed is None,
+    )

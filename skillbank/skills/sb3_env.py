@@ -3,7 +3,8 @@
 The world is made through the world layer with the config's episode length, wrapped
 in :class:`skillbank.sim.FSPAEnv` with the config's reward, and, for training only, with the
 config's training aids (reverse curriculum, random automaton resets, shaping, penalties) and
-SB3's ``Monitor`` for the episode returns.
+SB3's ``Monitor`` for the episode returns, every episode reset with its own seed
+(:class:`EpisodeSeeds`: what lets a checkpointed training resume exactly).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import logging
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 from skillbank.sim import get_world
 from skillbank.sim.fspa_env import FSPAEnv
@@ -19,6 +21,42 @@ from skillbank.sim.starts import ReverseCurriculum
 from skillbank.skills.config import DeepConfig
 
 logger = logging.getLogger(__name__)
+
+
+class EpisodeSeeds(gym.Wrapper[Any, Any, Any, Any]):
+    """Reset episode ``k`` of a training with the seed drawn from ``(base, k)``.
+
+    A seed given to ``reset`` becomes the base (SB3 gives the run's seed at the first reset)
+    without restarting the count, so a resumed run that set :attr:`episode` goes on with the
+    seed of the episode it stopped before. The wrapped env's curriculum count, when it has
+    one, is set to the episode number before each reset (it counts resets, as this does).
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], base: int) -> None:
+        super().__init__(env)
+        self.base = int(base)
+        #: the number of the next episode
+        self.episode = 0
+
+    def seed_of(self, episode: int) -> int:
+        """The reset seed of episode ``episode``."""
+        return int(np.random.SeedSequence([self.base, episode]).generate_state(1)[0])
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset with the next episode's seed (``seed``, if given, becomes the base)."""
+        if seed is not None:
+            self.base = int(seed)
+        try:
+            set_episode = self.env.get_wrapper_attr("set_curriculum_episode")
+        except AttributeError:
+            set_episode = None
+        if callable(set_episode):
+            set_episode(self.episode)
+        k = self.episode
+        self.episode += 1
+        return self.env.reset(seed=self.seed_of(k), options=options)
 
 
 def make_env(
@@ -53,4 +91,4 @@ def make_env(
         shaping=config.potential() if training else None,
         discount=config.discount,
     )
-    return Monitor(env) if training else env
+    return Monitor(EpisodeSeeds(env, config.seed)) if training else env

@@ -39,10 +39,18 @@ class ProgressCallback(BaseCallback):
         self.returns: list[float] = []
         self.bar: Any = None
         self.every = max(1, total // 100)
+        #: the steps done before this run began (a resumed run's)
+        self.initial = 0
         self._reported = time.monotonic()
 
     def _on_training_start(self) -> None:
-        self.bar = tqdm(total=self.total, disable=not self.show_bar, desc="training", unit="step")
+        self.bar = tqdm(
+            total=self.total,
+            initial=self.initial,
+            disable=not self.show_bar,
+            desc="training",
+            unit="step",
+        )
 
     def _on_step(self) -> bool:
         for info in self.locals.get("infos", []):

@@ -289,7 +289,7 @@ def train_skill(
     trainer goes (:data:`~skillbank.skills.record.ProgressHook`) and a last time with the
     evaluated success rate of the run's record; what it raises stops the training.
     ``checkpoints`` saves and resumes the trainer's state where the trainer supports it
-    (tabular Q-learning); the other trainers start afresh and save none.
+    (tabular Q-learning, DQN, SAC, TD3, DDPG); value iteration starts afresh and saves none.
     """
     wid, signature, fspa = build_fspa(world_id, spec_text)
     obs_space, act_space, env = world_spaces(wid)
@@ -302,7 +302,7 @@ def train_skill(
             # SB3 loads when training starts
             from skillbank.skills.sb3 import train_sb3  # noqa: PLC0415
 
-            out = train_sb3(wid, fspa, config, progress, show_progress_bar)
+            out = train_sb3(wid, fspa, config, progress, show_progress_bar, checkpoints)
             critic, actor, replay, record = out.critic, out.actor, out.replay, out.record
         else:
             raise ConfigError(f"no trainer for config type {type(config).__name__}")

@@ -97,9 +97,11 @@ def test_actor_critic_on_plates_ee_runs_end_to_end(config_type: type) -> None:
 
 
 def test_seeded_counterfactual_run_fills_the_buffer_as_before() -> None:
-    """The training env, model and buffer give the numbers they gave before ``sb3.py`` was
-    split into modules (recorded then): all steps before ``learning_starts`` are seeded random
-    actions, so the buffer depends on the env, the curriculum and the buffer class alone."""
+    """The training env, model and buffer give the numbers recorded when every training episode
+    got its own reset seed (``sb3_env.EpisodeSeeds``; before that, since ``sb3.py`` was split
+    into modules, one seeded stream ran through all episodes): all steps before
+    ``learning_starts`` are seeded random actions, so the buffer depends on the env, the
+    curriculum and the buffer class alone."""
     _, _, fspa = build_fspa(GRID, "F(r & F g)")
     config = DQNConfig(
         budget=400,
@@ -119,14 +121,14 @@ def test_seeded_counterfactual_run_fills_the_buffer_as_before() -> None:
     model.learn(total_timesteps=400)
     buf, n = model.replay_buffer, 800
     assert buf.pos == n and int(buf.observed[:n].sum()) == 400
-    assert float(buf.rewards[:n].astype(np.float64).sum()) == pytest.approx(8.000000234693289)
-    assert float(buf.observations[:n].astype(np.float64).sum()) == 6820.0
-    assert float(buf.next_observations[:n].astype(np.float64).sum()) == 6868.0
-    assert int(buf.dones[:n].sum()) == 25 and int(buf.timeouts[:n].sum()) == 20
+    assert float(buf.rewards[:n].astype(np.float64).sum()) == pytest.approx(-3.9999997839331627)
+    assert float(buf.observations[:n].astype(np.float64).sum()) == 6666.0
+    assert float(buf.next_observations[:n].astype(np.float64).sum()) == 6684.0
+    assert int(buf.dones[:n].sum()) == 20 and int(buf.timeouts[:n].sum()) == 20
     _, actor, replay = sb3_parts(model, fspa, config)
     assert actor is None and len(replay) == 400 and int(replay.terminated.sum()) == 0
-    assert float(replay.rewards.astype(np.float64).sum()) == pytest.approx(-3.999999910593033)
-    assert int(replay.fspa_q.sum()) == 160 and int(replay.fspa_next_q.sum()) == 160
+    assert float(replay.rewards.astype(np.float64).sum()) == pytest.approx(-2.999999901279807)
+    assert int(replay.fspa_q.sum()) == 230 and int(replay.fspa_next_q.sum()) == 231
     assert int(replay.actions.sum()) == 794
 
 
