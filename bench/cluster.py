@@ -1,36 +1,36 @@
 """Benchmark: trainings of several seeds on a two-node Ray cluster against one node, in one run.
 
-Run (CPU-heavy: it keeps two cores busy for several minutes)::
+Run (CPU-heavy: it keeps two cores busy for a quarter of an hour; run it on a quiet machine)::
 
-    .venv/bin/python bench/cluster.py --budget 2000 --seeds 0,1,2,3 --episodes 200
+    .venv/bin/python bench/cluster.py --budget 6000 --seeds 0,1,2,3 --rounds 2 --episodes 200
 
-Everything runs on this machine, in this order, so that a load change falls on all of it:
+Three phases, all on this machine:
 
-1. **ceiling**: the same trainings (SAC with the zoo's settings, ``PLATES_SAC``, on
-   ``reach_green`` = ``F psi_g`` in PlatesEE-v0, each followed by its selection validation of
-   ``--select-episodes`` episodes) as two plain processes side by side, no Ray, no server: each
-   process trains half the seeds one after the other. Its wall time is the best two cores do.
-2. **one node**: a Ray head of one CPU, a server on PostgreSQL with the Ray executor
-   (``SKILLBANK_WORKERS=2``, checkpoints every ``--checkpoint-steps``), the training of all the
-   seeds posted and followed to its registered version.
-3. **two nodes**: the same with a second node of one CPU joined (``ray start --address``).
+* **ceiling**: the same trainings (SAC with the zoo's settings, ``PLATES_SAC``, on
+  ``reach_green`` = ``F psi_g`` in PlatesEE-v0, each followed by its selection validation of
+  ``--select-episodes`` episodes) as two plain processes side by side, no Ray, no server: each
+  process trains half the seeds one after the other. Its wall time is the best two cores do.
+* **one node**: a Ray head of one CPU, a server on PostgreSQL with the Ray executor
+  (``SKILLBANK_WORKERS=2``, checkpoints every ``--checkpoint-steps``), the training of all the
+  seeds posted and followed to its registered version.
+* **two nodes**: the same with a second node of one CPU joined (``ray start --address``).
 
-It prints the wall times, the speed-up of two nodes over one, the two nodes' share of the
-ceiling, and the overhead of a training as a job: the jobs' time (claimed to finished, the
-registration included) on two nodes against the plain processes' time for the same trainings
-(on one node of one CPU the second job in flight waits in Ray's queue, so its jobs' time is
-not the work's). Then a
-``--episodes``-episode validation of the zoo's ``reach_green`` on the two-node cluster (Ray
-tasks, two chunks) against one process, and whether the per-episode outcomes are identical.
-
-The phases run one after the other, not interleaved: on a machine whose load changes while it
-runs (other work on the same cores) their ratios measure the load as much as the cluster; a
-negative overhead or a share of the ceiling above 100% says so.
+Each of ``--rounds`` rounds runs the three phases, in an order rotated from round to round
+(ceiling, one, two; then one, two, ceiling; ...), so that a slow change of the machine's load
+falls on every phase; every ratio is taken within one round, and the load average is printed
+beside each phase. Per round it prints the speed-up of two nodes over one, the two nodes'
+share of the ceiling, and the overhead of a training as a job: the jobs' time (claimed to
+finished: the Ray task's start, the checkpoints, the candidate, the registration) on two
+nodes against the plain processes' time for the same trainings (on one node of one CPU the
+second job in flight waits in Ray's queue, so its jobs' time is not the work's); then the
+medians over the rounds. Then a ``--episodes``-episode validation of the zoo's ``reach_green``
+on the two-node cluster (Ray tasks, two chunks) against one process, and whether the
+per-episode outcomes are identical.
 
 The cluster is started with ``tests/ray_cluster.py`` (token authentication on; every node
 stopped by its process group at the end, never with ``ray stop``). PostgreSQL must answer at
 ``SKILLBANK_TEST_POSTGRES_URL`` (default ``postgresql+psycopg://postgres@127.0.0.1:5432/test``);
-a fresh database is made and dropped.
+a fresh database is made and dropped for each cluster phase.
 """
 
 from __future__ import annotations
@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -224,37 +225,78 @@ def validation(episodes: int) -> tuple[float, float, bool, int]:
     return two, one, same, sum(e.satisfied for e in local)
 
 
+def _load() -> str:
+    return "load " + " ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
+def one_round(args: argparse.Namespace, seeds: list[int], r: int) -> dict[str, float]:
+    """The three phases in round ``r``'s order; the round's figures."""
+    phases = ["ceiling", "one", "two"]
+    order = phases[r % 3 :] + phases[: r % 3]
+    got: dict[str, Any] = {}
+    for phase in order:
+        before = _load()
+        if phase == "ceiling":
+            wall, walls = ceiling(args, seeds)
+            got["ceiling"], got["plain"] = wall, sum(walls)
+            print(f"  ceiling (two plain processes): {wall:.1f} s, trainings {sum(walls):.1f} s")
+        else:
+            nodes = 1 if phase == "one" else 2
+            wall, jobs, training = on_cluster(args, seeds, nodes, f"reach_green_{phase}_{r}")
+            got[phase], got[f"{phase}_jobs"] = wall, jobs
+            ran_on = len({run["node_id"] for run in training["runs"]})
+            saved = [run["result"].get("checkpoints_saved", 0) for run in training["runs"]]
+            print(
+                f"  {phase} node{'s' if nodes > 1 else ''}: {wall:.1f} s (jobs {jobs:.1f} s, "
+                f"on {ran_on} node(s), checkpoints per seed {saved})"
+            )
+        print(f"    ({before} before, {_load()} after)")
+    figures = {
+        "speed-up": got["one"] / got["two"],
+        "share of the ceiling": got["ceiling"] / got["two"],
+        "job overhead": got["two_jobs"] / got["plain"] - 1,
+    }
+    print(
+        f"  round {r + 1}: speed-up two nodes / one node {figures['speed-up']:.2f}x; "
+        f"two nodes' share of the ceiling {figures['share of the ceiling']:.0%}; "
+        f"overhead of a training as a job {figures['job overhead']:+.1%}"
+    )
+    return figures
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--budget", type=int, default=2000, help="SAC steps per seed")
+    parser.add_argument("--budget", type=int, default=6000, help="SAC steps per seed")
     parser.add_argument("--seeds", default="0,1,2,3", help="the seeds, comma-separated")
     parser.add_argument("--select-episodes", type=int, default=10, help="selection episodes")
     parser.add_argument("--checkpoint-steps", type=int, default=2000)
+    parser.add_argument("--rounds", type=int, default=2, help="rounds of the three phases")
     parser.add_argument("--episodes", type=int, default=200, help="robot validation episodes")
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     os.chdir(ROOT)  # the cluster's members import skillbank from this checkout
 
-    plain_wall, plain_walls = ceiling(args, seeds)
-    print(f"ceiling (two plain processes): {plain_wall:.1f} s; trainings {sum(plain_walls):.1f} s")
-    one_wall, one_jobs, _ = on_cluster(args, seeds, 1, "reach_green_one")
-    print(f"one node: {one_wall:.1f} s (jobs {one_jobs:.1f} s)")
-    two_wall, two_jobs, training = on_cluster(args, seeds, 2, "reach_green_two")
-    nodes = sorted({r["node_id"] for r in training["runs"]})
-    print(f"two nodes: {two_wall:.1f} s (jobs {two_jobs:.1f} s, on {len(nodes)} nodes)")
-    print(f"speed-up two nodes / one node: {one_wall / two_wall:.2f}x")
-    print(f"two nodes' share of the ceiling: {plain_wall / two_wall:.0%}")
-    # on one node of one CPU a second job in flight waits in Ray's queue while its job runs:
-    # only the two nodes' jobs (each running as soon as it is claimed) time the work alone
-    print(
-        "overhead of a training as a job (jobs' time, claimed to registered, against the plain "
-        f"trainings' time, same work): {two_jobs / sum(plain_walls) - 1:+.1%}"
-    )
+    rounds = []
+    for r in range(args.rounds):
+        print(f"round {r + 1} of {args.rounds}:")
+        rounds.append(one_round(args, seeds, r))
+    print(f"medians over {args.rounds} round(s):")
+    for key in ("speed-up", "share of the ceiling", "job overhead"):
+        value = statistics.median(f[key] for f in rounds)
+        text = (
+            f"{value:.2f}x"
+            if key == "speed-up"
+            else f"{value:.0%}"
+            if "share" in key
+            else f"{value:+.1%}"
+        )
+        print(f"  {key}: {text} (rounds: {', '.join(f'{f[key]:.3f}' for f in rounds)})")
+    before = _load()
     cluster_s, one_s, same, successes = validation(args.episodes)
     print(
         f"validation of {args.episodes} episodes: cluster {cluster_s:.1f} s, one process "
         f"{one_s:.1f} s ({one_s / cluster_s:.2f}x); per-episode outcomes identical: {same}; "
-        f"{successes}/{args.episodes} satisfied"
+        f"{successes}/{args.episodes} satisfied ({before} before)"
     )
 
 

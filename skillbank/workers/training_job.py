@@ -243,7 +243,9 @@ def run_training(ctx: JobContext) -> Result:
             hook = ProgressReporter(ctx, store, run_id)
             trained = _train(ctx, training, run, hook, checkpoints)
             ctx.progress(TRAINED, "storing the candidate")
-            complete = store_candidate(ctx, training, run, trained, checkpoints.resumed_from)
+            complete = store_candidate(
+                ctx, training, run, trained, checkpoints.resumed_from, checkpoints.saved
+            )
         else:  # stored before its worker was lost
             complete = all(r.result is not None for r in store.get(training_id).runs)
         if not complete:

@@ -79,10 +79,12 @@ def store_candidate(
     run: TrainingRunInfo,
     trained: Any,
     resumed_from: int | None,
+    checkpoints_saved: int = 0,
 ) -> bool:
     """Store run ``run``'s candidate (``trained``: a
-    :class:`~skillbank.workers.training_job.Trained`) and its figures; whether every run
-    now has its candidate (the caller then registers the best)."""
+    :class:`~skillbank.workers.training_job.Trained`) and its figures (with the step its
+    attempt resumed from and the checkpoints it saved); whether every run now has its
+    candidate (the caller then registers the best)."""
     skill = dataclasses.replace(trained.skill, lineage=dict(trained.manifest_lineage))
     bundle, data = _bundle_bytes(skill, training)
     options = selection_options(ctx, training)
@@ -104,6 +106,7 @@ def store_candidate(
         "finetuned_from": trained.finetuned_from,
         "candidate_sha256": None if saved is None else saved.sha256,
         "resumed_from": resumed_from,
+        "checkpoints_saved": int(checkpoints_saved),
     }
     if trained.report is not None:
         result["report"] = dict(trained.report)

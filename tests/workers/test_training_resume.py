@@ -139,6 +139,8 @@ def test_a_killed_worker_s_training_resumes_from_its_checkpoint(
     assert after.status == "succeeded" and resumed.attempts == 2
     assert resumed.history[1]["resumed_from"] >= saved.step
     assert resumed.result is not None and resumed.result["resumed_from"] >= saved.step
+    # the resumed attempt saved checkpoints of its own past the one it resumed from
+    assert resumed.result["checkpoints_saved"] == (steps - 1) // every - saved.step // every
     assert [p.step for p in resumed.curve] == sorted(p.step for p in resumed.curve)
     stored = skill_from_bundle(load_operand_bundle(registry, "reach_b", 1))
     whole = train_skill(world, spec, config)
