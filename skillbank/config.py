@@ -110,7 +110,7 @@ class Settings(BaseSettings):
         description="Environment steps between two checkpoints of a training's state (its "
         "trainer's weights, optimiser, replay, counters, random states), saved at an episode "
         "boundary to the blob store; 0: none. Tabular Q-learning, DQN, SAC, TD3 and DDPG save "
-        "them; value iteration and fine-tuning do not.",
+        "them (a tabular fine-tuning too); value iteration and SAC fine-tuning do not.",
     )
     training_attempts: int = Field(
         default=budget.TRAINING_ATTEMPTS,

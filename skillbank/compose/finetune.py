@@ -57,6 +57,7 @@ from skillbank.compose.service import CompositionOptions, Operand, check_compati
 from skillbank.errors import ConfigError
 from skillbank.runtime.gpi import GPIConfig
 from skillbank.sim import get_world
+from skillbank.skills.checkpoint import Checkpointer
 from skillbank.skills.config import SACConfig, TabularQConfig, TrainingConfig
 from skillbank.skills.record import (
     ProgressHook,
@@ -205,6 +206,7 @@ def finetune(
     checkpoints: Sequence[int] = (),
     on_checkpoint: CheckpointFn | None = None,
     select_every: int = 0,
+    saver: Checkpointer | None = None,
 ) -> FineTuneOutcome:
     """Train a skill for the composition's spec starting from the composition.
 
@@ -215,7 +217,9 @@ def finetune(
     ``checkpoints`` (continuous learners; 0 is the warm start itself) ``on_checkpoint`` gets the
     skill as it stands. A continuous learner is evaluated every ``select_every`` steps (default
     a fifth of the budget), and the skill returned is the best evaluated model, not
-    necessarily the last: a run that gets worse gives back where it was best.
+    necessarily the last: a run that gets worse gives back where it was best. ``saver`` saves
+    the tabular learner's state as it goes and gives the state to resume from (a resumed run
+    ends where an uninterrupted one ends); the SAC fine-tuning saves none yet.
     """
     warm = warm or WarmStart()
     check_compatible(operands, options.accept_mismatched_rewards)
@@ -251,7 +255,7 @@ def finetune(
             raise ConfigError("tabular_q fine-tunes compositions of discrete skills")
         env = found.make()
         try:
-            learned = _tabular(env, spec, critic, reps, config, warm, progress, report)
+            learned = _tabular(env, spec, critic, reps, config, warm, progress, report, saver)
         finally:
             env.close()
     elif isinstance(config, SACConfig):
@@ -339,6 +343,7 @@ def _tabular(
     warm: WarmStart,
     progress: ProgressHook | None,
     report: dict[str, Any],
+    saver: Checkpointer | None = None,
 ) -> _Parts:
     from skillbank.skills.exact import augment, greedy_policy, success_probability  # noqa: PLC0415
     from skillbank.skills.tabular import q_learning  # noqa: PLC0415
@@ -356,7 +361,13 @@ def _tabular(
         start = success_probability(greedy_policy(table), aug, config.horizon)
         report["warm_exact_success_probability"] = start
     out = q_learning(
-        aug, config, model.width, model.height, progress, initial=table if warm.critic else None
+        aug,
+        config,
+        model.width,
+        model.height,
+        progress,
+        initial=table if warm.critic else None,
+        checkpoints=saver,
     )
     report["relabelled_transitions"] = 0
     return _Parts(out.critic, None, out.replay, out.record)

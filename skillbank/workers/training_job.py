@@ -171,7 +171,11 @@ def finetune_lineage(
 
 
 def _finetune(
-    ctx: JobContext, training: TrainingInfo, run: TrainingRunInfo, hook: ProgressReporter
+    ctx: JobContext,
+    training: TrainingInfo,
+    run: TrainingRunInfo,
+    hook: ProgressReporter,
+    checkpoints: StoredCheckpoints | None = None,
 ) -> Trained:
     # the fine-tuning module loads with the job (torch, the composition's machinery)
     from skillbank.compose.finetune import WarmStart, finetune  # noqa: PLC0415
@@ -193,6 +197,7 @@ def _finetune(
         spec_text=training.spec,
         warm=WarmStart(),
         progress=hook,
+        saver=checkpoints,
     )
     record = outcome.skill.record
     if hook.last is None or hook.last.success_rate is None:  # the run's evaluated success
@@ -216,7 +221,7 @@ def _train(
     checkpoints: StoredCheckpoints | None = None,
 ) -> Trained:
     if training.from_composition_id is not None:
-        return _finetune(ctx, training, run, hook)
+        return _finetune(ctx, training, run, hook, checkpoints)
     config = run_config(training, run)
     if checkpoints is None:
         skill = train_skill(training.world_id, training.spec, config, progress=hook)

@@ -76,7 +76,14 @@ def _interrupted_then_resumed(world: str, spec: str, config: Any, every: int) ->
     # whatever the interrupted run left in the global generators must not matter
     torch.manual_seed(12345)
     np.random.seed(12345)
-    resumed = train_sb3(world, fspa, config, checkpoints=Memory(every, start=first.saved[0]))
+    seen: list[int] = []
+    second = Memory(every, start=first.saved[0])
+    resumed = train_sb3(
+        world, fspa, config, progress=lambda r: seen.append(r.step), checkpoints=second
+    )
+    # it went on from the checkpoint, not from the start
+    assert seen and min(seen) > state.step
+    assert second.saved and all(decode_state(d).step > state.step for d in second.saved)
     return resumed, state.step
 
 
