@@ -23,7 +23,10 @@ share of the ceiling, and the overhead of a training as a job: the jobs' time (c
 finished: the Ray task's start, the checkpoints, the candidate, the registration) on two
 nodes against the plain processes' time for the same trainings (on one node of one CPU the
 second job in flight waits in Ray's queue, so its jobs' time is not the work's); then the
-medians over the rounds. Then a ``--episodes``-episode validation of the zoo's ``reach_green``
+medians over the rounds. With ``--lose-node``, one more two-node training whose second node
+is killed (by its process group) once a seed on it saved a checkpoint and went
+``--lost-steps`` past it: the time from the kill to that seed's next attempt, the steps done
+again, the wall time. Then a ``--episodes``-episode validation of the zoo's ``reach_green``
 on the two-node cluster (Ray tasks, two chunks) against one process, and whether the
 per-episode outcomes are identical.
 
@@ -119,10 +122,12 @@ def _body(args: argparse.Namespace, seeds: list[int], name: str) -> dict[str, An
 
 
 def on_cluster(
-    args: argparse.Namespace, seeds: list[int], nodes: int, name: str
+    args: argparse.Namespace, seeds: list[int], nodes: int, name: str, lose_node: bool = False
 ) -> tuple[float, float, dict[str, Any]]:
     """Post the training to a server on a cluster of ``nodes`` nodes: (wall from the post to
-    the registered version, the jobs' time summed, the training)."""
+    the registered version, the jobs' time summed, the training). ``lose_node``: kill the
+    second node once a seed on it saved a checkpoint and went ``--lost-steps`` further, and
+    put what that cost in the training's ``"lost"``."""
     import httpx
     from backends import create_pg_database, drop_pg_database, fresh_database_name
     from ray_cluster import RayCluster
@@ -158,6 +163,7 @@ def on_cluster(
         )
         answer.raise_for_status()
         training_id = answer.json()["id"]
+        lost = _lose_second_node(args, cluster, server.url, url, training_id) if lose_node else None
         while True:
             training = httpx.get(f"{server.url}/api/v1/trainings/{training_id}", timeout=30).json()
             # the last seed's job finishes just after the version it registered
@@ -170,12 +176,75 @@ def on_cluster(
         if training["status"] != "succeeded":
             raise RuntimeError(f"the training {training['status']}: {training['error']}")
         jobs = sum(_seconds(r["job"]) for r in training["runs"])
+        if lost is not None:
+            training["lost"] = lost
         return wall, jobs, training
     finally:
         if server is not None:
             server.stop()
         cluster.stop()
         drop_pg_database(db_name)
+
+
+def _lose_second_node(
+    args: argparse.Namespace, cluster: Any, server_url: str, db_url: str, training_id: str
+) -> dict[str, Any]:
+    """Kill the second node (by its process group) once a seed running on it saved a
+    checkpoint and went ``args.lost_steps`` steps past it; the victim run's id, the step of its
+    checkpoint and the steps it had done when the node went."""
+    import httpx
+
+    from skillbank.registry import Database, Registry
+    from skillbank.registry.checkpoints import CheckpointStore
+
+    second = cluster.node_ids()[cluster.nodes[1].port][0]
+    checkpoints = CheckpointStore(Registry(Database(db_url)).blobs)
+    deadline = time.monotonic() + 1800
+    while time.monotonic() < deadline:
+        runs = httpx.get(f"{server_url}/api/v1/trainings/{training_id}", timeout=30).json()["runs"]
+        for run in runs:
+            saved = checkpoints.latest(run["id"], "state") if run["node_id"] == second else None
+            if saved is not None and run["steps_done"] >= saved.step + args.lost_steps:
+                killed_at = time.time()
+                cluster.kill(cluster.nodes[1])
+                # what the lost worker had reported and saved when its node went
+                after = httpx.get(f"{server_url}/api/v1/trainings/{training_id}", timeout=30)
+                reported = next(r for r in after.json()["runs"] if r["id"] == run["id"])
+                last = checkpoints.latest(run["id"], "state")
+                return {
+                    "run": run["id"],
+                    "checkpoint": (last or saved).step,
+                    "steps_at_kill": max(run["steps_done"], reported["steps_done"]),
+                    "killed_at": killed_at,
+                }
+        time.sleep(0.2)
+    raise RuntimeError("no seed on the second node went past a checkpoint")
+
+
+def lost_node_cost(args: argparse.Namespace, seeds: list[int], two_wall: float | None) -> None:
+    """The two-node training once more, its second node killed mid-seed: what that cost
+    (against ``two_wall``, the median two-node wall without a loss, when the rounds ran)."""
+    from datetime import datetime
+
+    before = _load()
+    wall, _, training = on_cluster(args, seeds, 2, "reach_green_lost", lose_node=True)
+    lost = training["lost"]
+    victim = next(r for r in training["runs"] if r["id"] == lost["run"])
+    again = victim["history"][-1]
+    restarted = datetime.fromisoformat(again["started_at"]).timestamp()
+    # a lower bound: progress is reported about every second
+    redone = lost["steps_at_kill"] - int(again.get("resumed_from") or 0)
+    moved = again["node_id"] != victim["history"][0]["node_id"]
+    print(
+        f"two nodes, the second killed mid-seed: {wall:.1f} s ({before}); the seed had done "
+        f"{lost['steps_at_kill']} steps, its checkpoint was at {lost['checkpoint']}; its attempt "
+        f"{victim['attempts']} started on {'the head' if moved else 'the same node'} "
+        f"{restarted - lost['killed_at']:.1f} s after the kill, resumed from step "
+        f"{again.get('resumed_from')} ({redone} steps done again at least); its wait includes "
+        "Ray declaring the node dead and the head's CPU coming free"
+    )
+    if two_wall is not None:
+        print(f"  the loss cost {wall - two_wall:+.1f} s of wall time against the rounds' median")
 
 
 def _seconds(job: dict[str, Any]) -> float:
@@ -252,6 +321,7 @@ def one_round(args: argparse.Namespace, seeds: list[int], r: int) -> dict[str, f
             )
         print(f"    ({before} before, {_load()} after)")
     figures = {
+        "two": got["two"],
         "speed-up": got["one"] / got["two"],
         "share of the ceiling": got["ceiling"] / got["two"],
         "job overhead": got["two_jobs"] / got["plain"] - 1,
@@ -272,6 +342,12 @@ def main() -> None:
     parser.add_argument("--checkpoint-steps", type=int, default=2000)
     parser.add_argument("--rounds", type=int, default=2, help="rounds of the three phases")
     parser.add_argument("--episodes", type=int, default=200, help="robot validation episodes")
+    parser.add_argument(
+        "--lose-node", action="store_true", help="then a two-node run that loses its second node"
+    )
+    parser.add_argument(
+        "--lost-steps", type=int, default=500, help="steps past its checkpoint the victim runs"
+    )
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     os.chdir(ROOT)  # the cluster's members import skillbank from this checkout
@@ -280,8 +356,9 @@ def main() -> None:
     for r in range(args.rounds):
         print(f"round {r + 1} of {args.rounds}:")
         rounds.append(one_round(args, seeds, r))
-    print(f"medians over {args.rounds} round(s):")
-    for key in ("speed-up", "share of the ceiling", "job overhead"):
+    if rounds:
+        print(f"medians over {args.rounds} round(s):")
+    for key in () if not rounds else ("speed-up", "share of the ceiling", "job overhead"):
         value = statistics.median(f[key] for f in rounds)
         text = (
             f"{value:.2f}x"
@@ -291,6 +368,9 @@ def main() -> None:
             else f"{value:+.1%}"
         )
         print(f"  {key}: {text} (rounds: {', '.join(f'{f[key]:.3f}' for f in rounds)})")
+    if args.lose_node:
+        two = statistics.median(f["two"] for f in rounds) if rounds else None
+        lost_node_cost(args, seeds, two)
     before = _load()
     cluster_s, one_s, same, successes = validation(args.episodes)
     print(
