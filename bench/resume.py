@@ -123,12 +123,12 @@ def main() -> None:
         f"replay buffers equal: {same_replay}; return curves equal: "
         f"{resumed.record.return_curve == whole.record.return_curve}"
     )
-    size = len(whole_ckpt.saved[0]) / 2**20
+    sizes = [len(data) / 2**20 for data in whole_ckpt.saved]
     n = len(whole_ckpt.saved)
     cost = float(np.mean(whole_ckpt.seconds)) + float(np.mean(BUILD_SECONDS[:n]))
     print(
-        f"a checkpoint: {size:.1f} MiB, {cost:.2f} s to build and encode "
-        f"({cost * n / whole_s:.1%} of the run's wall time)"
+        f"checkpoints: {sizes[0]:.1f} to {sizes[-1]:.1f} MiB, {cost:.2f} s each to build and "
+        f"encode ({cost * n / whole_s:.1%} of the run's wall time)"
     )
     a, b = outcomes(resumed, args.episodes), outcomes(whole, args.episodes)
     print(
