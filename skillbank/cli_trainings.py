@@ -45,6 +45,7 @@ _RUN_COLUMNS = [
     "validated",
     "attempts",
     "resumed",
+    "checkpoints",
     "node",
     "job",
 ]
@@ -347,6 +348,7 @@ def _run_row(run: Any) -> dict[str, Any]:
         "validated": validated,
         "attempts": run.attempts,
         "resumed": result.get("resumed_from"),
+        "checkpoints": result.get("checkpoints_saved"),
         "node": run.node_id,
         "job": run.job.id,
     }

@@ -74,6 +74,7 @@ def test_a_remote_training_is_followed_to_its_version_listed_shown_and_not_cance
     assert shown["alias"] == "candidate" and shown["runs"][0]["curve"]
     status, out, _ = _run(capsys, "trainings", "show", training_id, *conn)
     assert status == 0 and "spec: F b" in out and "registered reach_b@1" in out
+    assert "RESUMED" in out and "CHECKPOINTS" in out  # each seed's attempt: resumed, saved
     status, _, err = _run(capsys, "trainings", "cancel", training_id, *conn)
     assert status == 1 and "has succeeded (registered reach_b@1)" in err
     status, _, err = _run(capsys, "trainings", "show", "reach_b", *conn)
