@@ -110,7 +110,7 @@ class Settings(BaseSettings):
         description="Environment steps between two checkpoints of a training's state (its "
         "trainer's weights, optimiser, replay, counters, random states), saved at an episode "
         "boundary to the blob store; 0: none. Tabular Q-learning, DQN, SAC, TD3 and DDPG save "
-        "them (a tabular fine-tuning too); value iteration and SAC fine-tuning do not.",
+        "them, and so do fine-tunings (SAC's during its SAC steps); value iteration does not.",
     )
     training_attempts: int = Field(
         default=budget.TRAINING_ATTEMPTS,

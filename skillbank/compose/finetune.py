@@ -41,7 +41,7 @@ import logging
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -51,13 +51,14 @@ from skillbank.automata.language import language_of
 from skillbank.automata.product import ProductFSPA, product
 from skillbank.automata.residual import product_language, state_map
 from skillbank.compose.critic import ComposedCritic
+from skillbank.compose.finetune_state import plain, skill_bytes, skill_of
 from skillbank.compose.gpi import GPIPolicy
 from skillbank.compose.query import Query, QueryAnd, QueryNode, SkillRef
 from skillbank.compose.service import CompositionOptions, Operand, check_compatible
-from skillbank.errors import ConfigError
+from skillbank.errors import ArtifactError, ConfigError
 from skillbank.runtime.gpi import GPIConfig
 from skillbank.sim import get_world
-from skillbank.skills.checkpoint import Checkpointer
+from skillbank.skills.checkpoint import Checkpointer, TrainerState
 from skillbank.skills.config import SACConfig, TabularQConfig, TrainingConfig
 from skillbank.skills.record import (
     ProgressHook,
@@ -68,6 +69,9 @@ from skillbank.skills.record import (
 )
 from skillbank.skills.skill import TrainedSkill, build_fspa, skill_from_bundle
 from skillbank.skills.world_record import record_of
+
+if TYPE_CHECKING:
+    from skillbank.skills.sb3_checkpoint import Extra
 
 logger = logging.getLogger(__name__)
 
@@ -218,8 +222,10 @@ def finetune(
     skill as it stands. A continuous learner is evaluated every ``select_every`` steps (default
     a fifth of the budget), and the skill returned is the best evaluated model, not
     necessarily the last: a run that gets worse gives back where it was best. ``saver`` saves
-    the tabular learner's state as it goes and gives the state to resume from (a resumed run
-    ends where an uninterrupted one ends); the SAC fine-tuning saves none yet.
+    the learner's state as it goes and gives the state to resume from (a resumed run ends
+    where an uninterrupted one ends): the tabular learner's every ``saver.every_steps``
+    updates, SAC's at episode boundaries of its SAC steps (a loss during the warm start or the
+    behaviour steps starts again).
     """
     warm = warm or WarmStart()
     check_compatible(operands, options.accept_mismatched_rewards)
@@ -284,6 +290,7 @@ def finetune(
                 parts, spec_text, wid, signature, spec, config, world, obs_space, act_space
             ),
             select_every,
+            saver,
         )
     else:
         raise ConfigError(
@@ -507,19 +514,42 @@ class _SACRun:
         show_bar: bool,
         at: Callable[[int], None],
         pending: list[int],
+        saver: Checkpointer | None = None,
+        resumed: TrainerState | None = None,
+        extra: Callable[[Any], Extra] | None = None,
     ) -> Any:
         """The remaining budget of SAC: the actor held for ``freeze_fraction`` of it, then
-        pulled towards its warm start (``anchor``) while that pull falls to 0."""
+        pulled towards its warm start (``anchor``) while that pull falls to 0. With ``saver``
+        its state is saved as a scratch SAC training's is, with what ``extra`` (given the
+        anchor's actor) adds; ``resumed`` is a state to go on from."""
         from stable_baselines3.common.callbacks import BaseCallback, CallbackList  # noqa: PLC0415
 
+        from skillbank.skills.sb3_checkpoint import (  # noqa: PLC0415
+            CheckpointCallback,
+            extra_of,
+            restore,
+        )
         from skillbank.skills.sb3_progress import progress_callback  # noqa: PLC0415
 
         model, warm = self.model, self.warm
         remaining = self.config.budget - behaved
         frozen = int(warm.freeze_fraction * remaining) if warm.actor else 0
+        bar = progress_callback(self.config.budget, progress, show_bar)
+        reference = None
+        if resumed is not None:
+            bar.steps[:], bar.returns[:] = restore(model, resumed, self.config)
+            bar.initial = int(model.num_timesteps)
+            more = extra_of(resumed)[0]
+            prefix = "anchor."
+            reference = {
+                k[len(prefix) :]: torch.from_numpy(np.array(v))
+                for k, v in more.items()
+                if k.startswith(prefix)
+            } or None
+        anchor_actor = None
         if warm.actor and warm.anchor > 0:
             span = max(1, int(warm.anchor_fraction * remaining))
-            model.actor_anchor = _anchor(model, warm, frozen, span)
+            model.actor_anchor, anchor_actor = _anchor(model, warm, frozen, span, reference)
 
         class _Steps(BaseCallback):
             def _on_step(self) -> bool:
@@ -528,11 +558,104 @@ class _SACRun:
                     at(pending.pop(0))
                 return True
 
-        bar = progress_callback(self.config.budget, progress, show_bar)
-        if remaining > 0:
-            model.learn(total_timesteps=remaining, callback=CallbackList([bar, _Steps()]))
+        callbacks: list[BaseCallback] = [bar, _Steps()]
+        if saver is not None and extra is not None:
+            curve = (bar.steps, bar.returns)
+            callbacks.append(
+                CheckpointCallback(
+                    saver, self.config, curve, remaining, extra(anchor_actor), offset=behaved
+                )
+            )
+        left = remaining - int(model.num_timesteps)
+        if left > 0:
+            model.learn(
+                total_timesteps=left,
+                callback=CallbackList(callbacks),
+                reset_num_timesteps=resumed is None,
+            )
         model.actor_anchor, model.actor_frozen = None, False
         return bar
+
+
+@dataclass
+class _Schedule:
+    """Where a SAC fine-tuning stands: its behaviour steps, the step counts it evaluates at
+    (``chosen``) and hands snapshots at (``wanted``), those still to come (``pending``), and
+    the best evaluated model so far (``[success, steps, parts]``)."""
+
+    behaved: int = 0
+    chosen: set[int] = dataclasses.field(default_factory=set)
+    wanted: set[int] = dataclasses.field(default_factory=set)
+    pending: list[int] = dataclasses.field(default_factory=list)
+    best: list[Any] = dataclasses.field(default_factory=list)
+
+    def extra(
+        self, report: dict[str, Any], assemble: Callable[[_Parts], TrainedSkill]
+    ) -> Callable[[Any], Extra]:
+        """What a checkpoint keeps of the fine-tuning (given the anchor's actor)."""
+
+        def with_anchor(anchor_actor: Any) -> Extra:
+            def facts() -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+                arrays: dict[str, NDArray[Any]] = {}
+                if anchor_actor is not None:
+                    for key, value in anchor_actor.state_dict().items():
+                        arrays[f"anchor.{key}"] = value.detach().cpu().numpy().copy()
+                if self.best:
+                    arrays["best"] = skill_bytes(assemble(self.best[2]))
+                return arrays, {
+                    "finetune": True,
+                    "behaved": self.behaved,
+                    "chosen": sorted(self.chosen),
+                    "pending": list(self.pending),
+                    "wanted": sorted(self.wanted),
+                    "best": self.best[:2],
+                    "report": plain(report),
+                }
+
+            return facts
+
+        return with_anchor
+
+    def resume(self, state: TrainerState, report: dict[str, Any]) -> None:
+        """Put back what :meth:`extra` kept in ``state`` (``report`` filled in place)."""
+        from skillbank.skills.sb3_checkpoint import extra_of  # noqa: PLC0415 (SB3 loads)
+
+        arrays, facts = extra_of(state)
+        if not facts.get("finetune"):
+            raise ArtifactError("the checkpoint is not a fine-tuning's")
+        report.clear()
+        report.update(facts["report"])
+        if facts["best"]:
+            skill = skill_of(arrays["best"])
+            parts = _Parts(skill.critic, skill.actor, skill.replay, skill.record)
+            self.best[:] = [float(facts["best"][0]), int(facts["best"][1]), parts]
+        self.behaved = int(facts["behaved"])
+        self.chosen = {int(c) for c in facts["chosen"]}
+        self.wanted = {int(w) for w in facts["wanted"]}
+        self.pending[:] = [int(p) for p in facts["pending"]]
+
+
+def _warm_phases(
+    run: _SACRun,
+    plan: _Schedule,
+    every: int,
+    snapshot: Callable[[int], None],
+    at: Callable[[int], None],
+) -> None:
+    """The warm start, the behaviour steps and the critics settled; the evaluation points
+    planned from the behaviour steps on, those already passed done."""
+    budget = run.config.budget
+    run.warm_start()
+    if 0 in plan.wanted:
+        snapshot(0)
+        plan.wanted.discard(0)
+    plan.behaved = behaved = run.behave()
+    run.settle_critics()
+    run.report["warm_start_s"] = time.perf_counter() - run.start
+    plan.chosen = {behaved, budget, *range(behaved, budget + 1, every)}
+    plan.pending[:] = sorted(plan.wanted | plan.chosen)
+    while plan.pending and plan.pending[0] <= behaved:
+        at(plan.pending.pop(0))
 
 
 def _sac(
@@ -543,17 +666,20 @@ def _sac(
     on_checkpoint: CheckpointFn | None,
     assemble: Callable[[_Parts], TrainedSkill],
     select_every: int = 0,
+    saver: Checkpointer | None = None,
 ) -> _Parts:
     """Warm start, behaviour steps, critics settled, then SAC; the model is evaluated
     (``config.eval_episodes`` deterministic episodes of seeds no validation uses) after the
     behaviour steps, every ``select_every`` steps (default a fifth of the budget) and at the
-    end, and the best of those (the first on ties) is the skill kept."""
+    end, and the best of those (the first on ties) is the skill kept. With ``saver`` the SAC
+    steps save checkpoints (:mod:`skillbank.compose.finetune_state`), and a run given one to
+    resume from goes on from it, past its warm start."""
     from skillbank.skills.sb3 import evaluate, make_env  # noqa: PLC0415
 
     config, report = run.config, run.report
     eval_env = make_env(run.wid, run.spec, config, training=False)
     every = select_every if select_every > 0 else max(1, config.budget // 5)
-    best: list[Any] = []  # [success, steps, parts] of the best evaluated model so far
+    plan = _Schedule(wanted={int(c) for c in checkpoints if 0 <= int(c) <= config.budget})
     report["selection"] = []
 
     def snapshot(steps: int) -> None:
@@ -570,7 +696,7 @@ def _sac(
         report["selection"].append([steps, rate, mean_ret])
         if progress is not None:
             progress(TrainingProgress(steps, config.budget, mean_ret, rate))
-        if not best or rate > best[0]:
+        if not plan.best or rate > plan.best[0]:
             record = TrainingRecord(
                 config.algorithm,
                 config.budget,
@@ -579,34 +705,29 @@ def _sac(
                 rate,
                 mean_ret,
             )
-            best[:] = [rate, steps, run.parts(record)]
-
-    wanted = {int(c) for c in checkpoints if 0 <= int(c) <= config.budget}
+            plan.best[:] = [rate, steps, run.parts(record)]
 
     def at(steps: int) -> None:
-        if steps in wanted:
+        if steps in plan.wanted:
             snapshot(steps)
-        if steps in chosen:
+        if steps in plan.chosen:
             select(steps)
 
-    run.warm_start()
-    if 0 in wanted:
-        snapshot(0)
-        wanted.discard(0)
-    behaved = run.behave()
-    run.settle_critics()
-    report["warm_start_s"] = time.perf_counter() - run.start
-    chosen = {behaved, config.budget, *range(behaved, config.budget + 1, every)}
-    pending = sorted(wanted | chosen)
-    while pending and pending[0] <= behaved:
-        at(pending.pop(0))
-    bar = run.learn(behaved, progress, show_progress_bar, at, pending)
-    while pending:
-        at(pending.pop(0))
+    resumed = saver.resume() if saver is not None else None
+    if resumed is None:
+        _warm_phases(run, plan, every, snapshot, at)
+    else:
+        plan.resume(resumed, report)
+    extra = plan.extra(report, assemble)
+    bar = run.learn(
+        plan.behaved, progress, show_progress_bar, at, plan.pending, saver, resumed, extra
+    )
+    while plan.pending:
+        at(plan.pending.pop(0))
     train_time = time.perf_counter() - run.start
     eval_env.close()
     run.env.close()
-    rate, steps, parts = best
+    rate, steps, parts = plan.best
     report["kept_steps"] = steps
     record = TrainingRecord(
         algorithm=config.algorithm,
@@ -632,12 +753,18 @@ def _scaled(actions: NDArray[Any], low: NDArray[np.float64], high: NDArray[np.fl
 
 
 def _anchor(
-    model: Any, warm: WarmStart, after: int, steps: int
-) -> Callable[[torch.Tensor], torch.Tensor]:
-    """The actor's pull towards a frozen copy of itself as it is now, weighted by
-    ``warm.anchor`` falling linearly to 0 over ``steps`` of the learner's steps from
-    ``after``."""
+    model: Any,
+    warm: WarmStart,
+    after: int,
+    steps: int,
+    reference: Mapping[str, torch.Tensor] | None = None,
+) -> tuple[Callable[[torch.Tensor], torch.Tensor], Any]:
+    """The actor's pull towards a frozen copy of itself as it is now (or with the weights
+    ``reference``: a resumed run's), weighted by ``warm.anchor`` falling linearly to 0 over
+    ``steps`` of the learner's steps from ``after``; and that copy."""
     frozen = copy.deepcopy(model.actor)
+    if reference is not None:
+        frozen.load_state_dict(reference, strict=True)
     for param in frozen.parameters():
         param.requires_grad_(False)
 
@@ -650,7 +777,7 @@ def _anchor(
         mean = torch.tanh(model.actor.get_action_dist_params(obs)[0])
         return weight * torch.mean((mean - reference) ** 2)
 
-    return pull
+    return pull, frozen
 
 
 @dataclass(frozen=True)

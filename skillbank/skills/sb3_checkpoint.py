@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import logging
 import random
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from operator import attrgetter
 from typing import Any
 
@@ -46,7 +46,7 @@ from skillbank.skills.sb3_env import EpisodeSeeds
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["CheckpointCallback", "restore", "sb3_state", "trainer_name"]
+__all__ = ["CheckpointCallback", "Extra", "extra_of", "restore", "sb3_state", "trainer_name"]
 
 #: model attributes saved as numbers (those a model lacks are skipped)
 _COUNTERS = ("num_timesteps", "_episode_num", "_n_updates", "_n_calls")
@@ -98,8 +98,21 @@ def _optimizer_arrays(prefix: str, optimizer: torch.optim.Optimizer) -> dict[str
     return out
 
 
-def sb3_state(model: Any, config: DeepConfig, curve: tuple[list[int], list[float]]) -> TrainerState:
-    """``model``'s training state now (between two rollouts, at an episode boundary)."""
+#: what a trainer around SB3's loop adds to a state: arrays (saved as ``extra.<name>``) and
+#: JSON facts (``meta["extra"]``)
+Extra = Callable[[], tuple[dict[str, NDArray[Any]], dict[str, Any]]]
+
+
+def sb3_state(
+    model: Any,
+    config: DeepConfig,
+    curve: tuple[list[int], list[float]],
+    extra: Extra | None = None,
+    offset: int = 0,
+) -> TrainerState:
+    """``model``'s training state now (between two rollouts, at an episode boundary), with
+    ``extra``'s arrays and facts; its step is the model's plus ``offset`` (steps done before
+    SB3's loop began)."""
     arrays: dict[str, NDArray[Any]] = {}
     names, variables = _torch_parts(model)
     for name in names:
@@ -139,7 +152,17 @@ def sb3_state(model: Any, config: DeepConfig, curve: tuple[list[int], list[float
         "episodes": {"base": seeds.base, "next": seeds.episode - 1},
         "optimizers": names,
     }
-    return TrainerState(trainer_name(config), int(model.num_timesteps), arrays, meta)
+    if extra is not None:
+        more, facts = extra()
+        arrays.update({f"extra.{name}": value for name, value in more.items()})
+        meta["extra"] = facts
+    return TrainerState(trainer_name(config), int(model.num_timesteps) + offset, arrays, meta)
+
+
+def extra_of(state: TrainerState) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+    """The arrays and facts an ``extra`` added to ``state`` (empty if none)."""
+    more = {k[len("extra.") :]: v for k, v in state.arrays.items() if k.startswith("extra.")}
+    return more, dict(state.meta.get("extra") or {})
 
 
 def _load_optimizer(prefix: str, optimizer: torch.optim.Optimizer, arrays: Any) -> None:
@@ -235,7 +258,9 @@ class CheckpointCallback(BaseCallback):
     :param config: the training's config (kept in each state, checked on resume).
     :param curve: the run's return curve so far (the progress callback's lists, read at each
         save).
-    :param budget: the run's total steps.
+    :param budget: the steps of SB3's loop.
+    :param extra: what the trainer around SB3's loop adds to each state.
+    :param offset: steps done before SB3's loop began (a state's step counts them).
     """
 
     def __init__(
@@ -244,12 +269,16 @@ class CheckpointCallback(BaseCallback):
         config: DeepConfig,
         curve: tuple[list[int], list[float]],
         budget: int,
+        extra: Extra | None = None,
+        offset: int = 0,
     ) -> None:
         super().__init__()
         self.checkpoints = checkpoints
         self.config = config
         self.curve = curve
         self.budget = budget
+        self.extra = extra
+        self.offset = offset
         self.every = max(int(checkpoints.every_steps), 0)
         self._ended = False
         self._saved_at: int | None = None
@@ -270,5 +299,5 @@ class CheckpointCallback(BaseCallback):
         model: Any = self.model
         if getattr(model.replay_buffer, "episode", None):
             return  # a hindsight buffer mid-episode: not a boundary of its own
-        self.checkpoints.save(sb3_state(model, self.config, self.curve))
+        self.checkpoints.save(sb3_state(model, self.config, self.curve, self.extra, self.offset))
         self._saved_at = now
