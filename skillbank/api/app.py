@@ -8,6 +8,7 @@ from typing import Any
 from fastapi import FastAPI
 
 import skillbank
+from skillbank.api import session
 from skillbank.api.docs import install_docs
 from skillbank.api.errors import install_error_handlers
 from skillbank.api.executor import executor_lifespan
@@ -48,21 +49,41 @@ def prepare_database(registry: Registry) -> None:
         )
 
 
-def _document_anonymous_reads(app: FastAPI, settings: Settings) -> None:
-    """Mark GET and HEAD operations as usable without a token when anonymous reads are on.
+def _document_security(app: FastAPI, settings: Settings) -> None:
+    """Document how requests authenticate: a bearer token, or a browser's session cookie
+    (whose writes carry the CSRF header); and, when anonymous reads are on, GET and HEAD
+    operations as usable without either.
 
-    OpenAPI spells "optional" authentication as an extra, empty security requirement.
+    OpenAPI spells "optional" authentication as an extra, empty security requirement, and
+    "either" as two requirements.
     """
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
             schema = FastAPI.openapi(app)
-            if settings.allow_anonymous_reads:
-                for item in schema.get("paths", {}).values():
-                    for method in ("get", "head"):  # the reads
-                        read = item.get(method)
-                        if read is not None and read.get("security") and {} not in read["security"]:
-                            read["security"].append({})
+            schemes = schema.setdefault("components", {}).setdefault("securitySchemes", {})
+            schemes["session"] = {
+                "type": "apiKey",
+                "in": "cookie",
+                "name": session.SESSION_COOKIE,
+                "description": (
+                    "A browser's session, set by signing in at /sign-in (HttpOnly, "
+                    "SameSite=Strict). A request it authenticates with any method but GET, "
+                    f"HEAD and OPTIONS must carry the session's CSRF token in the "
+                    f"{session.CSRF_HEADER} header (the pages hold it in a meta tag); a "
+                    "request with a bearer token needs none, and its bearer token wins."
+                ),
+            }
+            for item in schema.get("paths", {}).values():
+                for method, operation in item.items():
+                    security = operation.get("security") if isinstance(operation, dict) else None
+                    if not security:
+                        continue
+                    if {"session": []} not in security:
+                        security.append({"session": []})
+                    anonymous = settings.allow_anonymous_reads and method in ("get", "head")
+                    if anonymous and {} not in security:
+                        security.append({})
             app.openapi_schema = schema
         return app.openapi_schema
 
@@ -92,5 +113,5 @@ def create_app(settings: Settings, registry: Registry | None = None) -> FastAPI:
         app.include_router(router, prefix=API_PREFIX)
     install_docs(app, API_PREFIX)
     install_ui(app)  # the web pages, beside the API (skillbank.ui)
-    _document_anonymous_reads(app, settings)
+    _document_security(app, settings)
     return app

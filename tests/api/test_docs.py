@@ -50,3 +50,24 @@ def test_unknown_docs_asset_is_a_404_with_the_error_shape(
     response = client.get(f"{V1}/docs/assets/nothing.js")
     assert response.status_code == 404
     assert "nothing.js" in error_of(response)["message"]
+
+
+def test_the_schema_documents_the_bearer_token_and_the_session_cookie(
+    client: TestClient,
+) -> None:
+    schema = client.get(f"{V1}/openapi.json").json()
+    schemes = schema["components"]["securitySchemes"]
+    assert schemes["HTTPBearer"]["scheme"] == "bearer"
+    cookie = schemes["session"]
+    assert (cookie["type"], cookie["in"], cookie["name"]) == (
+        "apiKey",
+        "cookie",
+        "skillbank_session",
+    )
+    assert "X-CSRF-Token" in cookie["description"]
+    compose = schema["paths"][f"{V1}/compositions"]["post"]["security"]
+    # a write: the bearer token or the session, never neither
+    assert {"HTTPBearer": []} in compose and {"session": []} in compose and {} not in compose
+    # a read: either, or (anonymous reads are on by default) neither
+    read = schema["paths"][f"{V1}/skills"]["get"]["security"]
+    assert {"HTTPBearer": []} in read and {"session": []} in read and {} in read
