@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import sys
 import time
-from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,35 +29,15 @@ import torch
 from skillbank.compose.package import skill_policy_bytes
 from skillbank.compose.validate_rollouts import rollout_chunk
 from skillbank.skills import sb3_checkpoint
-from skillbank.skills.checkpoint import TrainerState, decode_state, encode_state
+from skillbank.skills.checkpoint import TrainerState, decode_state
 from skillbank.skills.config import PLATES_SAC, SACConfig
-from skillbank.skills.record import TrainingProgress
 from skillbank.skills.skill import to_bundle, train_skill
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from memory_checkpoints import Interrupted, Memory
 
 WORLD = "skillbank/PlatesEE-v0"
 SPEC = "F psi_g"
-
-
-class Interrupted(Exception):
-    """The run was stopped after its checkpoint."""
-
-
-@dataclass
-class Memory:
-    """Checkpoints kept as the bytes a job stores, with the time each took to make."""
-
-    every_steps: int
-    start: bytes | None = None
-    saved: list[bytes] = field(default_factory=list)
-    seconds: list[float] = field(default_factory=list)
-
-    def resume(self) -> TrainerState | None:
-        return None if self.start is None else decode_state(self.start)
-
-    def save(self, state: TrainerState) -> None:
-        t = time.perf_counter()
-        self.saved.append(encode_state(state))
-        self.seconds.append(time.perf_counter() - t)
 
 
 BUILD_SECONDS: list[float] = []
@@ -94,13 +75,8 @@ def main() -> None:
     whole = train_skill(WORLD, SPEC, config, checkpoints=whole_ckpt)
     whole_s = time.perf_counter() - start
     first = Memory(args.every)
-
-    def stop(report: TrainingProgress) -> None:
-        if first.saved:
-            raise Interrupted
-
     with contextlib.suppress(Interrupted):
-        train_skill(WORLD, SPEC, config, progress=stop, checkpoints=first)
+        train_skill(WORLD, SPEC, config, progress=first.stop_after(), checkpoints=first)
     at = decode_state(first.saved[0]).step
     torch.manual_seed(999)  # what the stopped run left in the generators must not matter
     np.random.seed(999)

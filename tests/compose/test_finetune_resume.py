@@ -4,38 +4,20 @@ networks, the same best model kept, the same report)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import torch
+from memory_checkpoints import Interrupted, Memory
 
 from skillbank.compose.finetune import WarmStart, finetune
 from skillbank.compose.query import parse_query
 from skillbank.compose.service import CompositionOptions, Operand
 from skillbank.skills.bundle import load_bundle
-from skillbank.skills.checkpoint import TrainerState, decode_state, encode_state
+from skillbank.skills.checkpoint import decode_state
 from skillbank.skills.config import SACConfig, TabularQConfig
-from skillbank.skills.record import TrainingProgress
-
-
-class Interrupted(Exception):
-    """The fine-tuning was stopped (as a lost worker stops it)."""
-
-
-@dataclass
-class Memory:
-    every_steps: int
-    start: bytes | None = None
-    saved: list[bytes] = field(default_factory=list)
-
-    def resume(self) -> TrainerState | None:
-        return None if self.start is None else decode_state(self.start)
-
-    def save(self, state: TrainerState) -> None:
-        self.saved.append(encode_state(state))
 
 
 def test_a_resumed_tabular_fine_tuning_ends_where_an_uninterrupted_one_ends(
@@ -45,20 +27,15 @@ def test_a_resumed_tabular_fine_tuning_ends_where_an_uninterrupted_one_ends(
     query = parse_query("phi1@1 & phi2@1")
     config = TabularQConfig(n_updates=60_000, n_envs=16, seed=4, eval_episodes=20)
     whole = finetune(operands, query, CompositionOptions(), config)
-    first = Memory(every_steps=10_000)
-
-    def stop_after_a_save(report: TrainingProgress) -> None:
-        if first.saved:
-            raise Interrupted
-
+    first = Memory(every_steps=10_000, trainer="tabular_q")
     with pytest.raises(Interrupted):
         finetune(
-            operands, query, CompositionOptions(), config, progress=stop_after_a_save, saver=first
+            operands, query, CompositionOptions(), config, progress=first.stop_after(), saver=first
         )
     assert 0 < decode_state(first.saved[0]).step < config.n_updates
     at = decode_state(first.saved[0]).step
     seen: list[int] = []
-    second = Memory(10_000, start=first.saved[0])
+    second = Memory(10_000, start=first.saved[0], trainer="tabular_q")
     resumed = finetune(
         operands,
         query,
@@ -111,13 +88,8 @@ def test_a_resumed_sac_fine_tuning_ends_where_an_uninterrupted_one_ends() -> Non
 
     whole = run()
     first = Memory(every_steps=150)
-
-    def stop_after_a_save(report: TrainingProgress) -> None:
-        if first.saved:
-            raise Interrupted
-
     with pytest.raises(Interrupted):
-        run(progress=stop_after_a_save, saver=first)
+        run(progress=first.stop_after(), saver=first)
     at = decode_state(first.saved[0]).step
     # a checkpoint of the SAC steps, past the behaviour steps and an evaluation
     assert warm.behaviour_steps + 150 <= at < config.budget

@@ -5,53 +5,28 @@ from __future__ import annotations
 
 import io
 import pickle
-from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
+from memory_checkpoints import Interrupted, Memory
 
 from skillbank.errors import ArtifactError
 from skillbank.skills.checkpoint import TrainerState, decode_state, encode_state
 from skillbank.skills.config import TabularQConfig
-from skillbank.skills.record import TrainingProgress
 from skillbank.skills.skill import train_skill
 
 GRID = "skillbank/GridWorld-v0"
 CONFIG = TabularQConfig(n_updates=40_000, n_envs=64, eval_episodes=50, seed=3)
 
 
-class Interrupted(Exception):
-    """The training was stopped (as a lost worker stops it)."""
-
-
-@dataclass
-class Memory:
-    """A checkpointer keeping its states in memory, encoded as they would be stored."""
-
-    every_steps: int
-    start: bytes | None = None
-    saved: list[bytes] = field(default_factory=list)
-
-    def resume(self) -> TrainerState | None:
-        return None if self.start is None else decode_state(self.start, "tabular_q")
-
-    def save(self, state: TrainerState) -> None:
-        self.saved.append(encode_state(state))
-
-
 def test_a_resumed_tabular_run_ends_where_an_uninterrupted_one_ends() -> None:
     whole = train_skill(GRID, "F b & F r", CONFIG)
-    first = Memory(every_steps=8_000)
-
-    def stop_after_two_saves(report: TrainingProgress) -> None:
-        if len(first.saved) >= 2:
-            raise Interrupted
-
+    first = Memory(every_steps=8_000, trainer="tabular_q")
     with pytest.raises(Interrupted):
-        train_skill(GRID, "F b & F r", CONFIG, progress=stop_after_two_saves, checkpoints=first)
+        train_skill(GRID, "F b & F r", CONFIG, progress=first.stop_after(2), checkpoints=first)
     resumed_from = decode_state(first.saved[-1])
     assert 0 < resumed_from.step < CONFIG.n_updates
-    second = Memory(every_steps=8_000, start=first.saved[-1])
+    second = Memory(every_steps=8_000, start=first.saved[-1], trainer="tabular_q")
     resumed = train_skill(GRID, "F b & F r", CONFIG, checkpoints=second)
     np.testing.assert_allclose(
         resumed.critic.state_dict()["table"], whole.critic.state_dict()["table"]
@@ -68,7 +43,9 @@ def test_a_checkpoint_of_another_config_is_refused() -> None:
     train_skill(GRID, "F b", CONFIG, checkpoints=first)
     other = TabularQConfig(n_updates=40_000, n_envs=64, eval_episodes=50, seed=4)
     with pytest.raises(ArtifactError, match="another training"):
-        train_skill(GRID, "F b", other, checkpoints=Memory(8_000, start=first.saved[0]))
+        train_skill(
+            GRID, "F b", other, checkpoints=Memory(8_000, start=first.saved[0], trainer="tabular_q")
+        )
 
 
 def test_a_state_round_trips_and_a_pickle_is_refused() -> None:

@@ -5,17 +5,16 @@ and DQN on the grid world; a checkpoint of another training is refused."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pytest
 import torch
+from memory_checkpoints import Interrupted, Memory
 
 from skillbank.errors import ArtifactError
 from skillbank.skills.checkpoint import TrainerState, decode_state, encode_state
 from skillbank.skills.config import DDPGConfig, DQNConfig, SACConfig, TD3Config
-from skillbank.skills.record import TrainingProgress
 from skillbank.skills.sb3 import train_sb3
 from skillbank.skills.skill import build_fspa, train_skill
 
@@ -38,25 +37,6 @@ def _one_thread() -> None:
     torch.set_num_threads(1)
 
 
-class Interrupted(Exception):
-    """The training was stopped (as a lost worker stops it)."""
-
-
-@dataclass
-class Memory:
-    """A checkpointer keeping its states in memory, encoded as they would be stored."""
-
-    every_steps: int
-    start: bytes | None = None
-    saved: list[bytes] = field(default_factory=list)
-
-    def resume(self) -> TrainerState | None:
-        return None if self.start is None else decode_state(self.start)
-
-    def save(self, state: TrainerState) -> None:
-        self.saved.append(encode_state(state))
-
-
 def _weights(model: Any) -> dict[str, np.ndarray]:
     return {k: v.detach().numpy().copy() for k, v in model.policy.state_dict().items()}
 
@@ -65,13 +45,8 @@ def _interrupted_then_resumed(world: str, spec: str, config: Any, every: int) ->
     """A run stopped just after its first checkpoint, then one resumed from it."""
     _, _, fspa = build_fspa(world, spec)
     first = Memory(every_steps=every)
-
-    def stop_after_a_save(report: TrainingProgress) -> None:
-        if first.saved:
-            raise Interrupted
-
     with pytest.raises(Interrupted):
-        train_sb3(world, fspa, config, progress=stop_after_a_save, checkpoints=first)
+        train_sb3(world, fspa, config, progress=first.stop_after(), checkpoints=first)
     state = decode_state(first.saved[0])
     # whatever the interrupted run left in the global generators must not matter
     torch.manual_seed(12345)
@@ -140,13 +115,8 @@ def test_the_check_can_fail_a_resume_from_another_point_differs() -> None:
     _, _, fspa = build_fspa(EE, "F psi_g")
     whole = train_sb3(EE, fspa, config)
     first = Memory(every_steps=150)
-
-    def stop_after_a_save(report: TrainingProgress) -> None:
-        if first.saved:
-            raise Interrupted
-
     with pytest.raises(Interrupted):
-        train_sb3(EE, fspa, config, progress=stop_after_a_save, checkpoints=first)
+        train_sb3(EE, fspa, config, progress=first.stop_after(), checkpoints=first)
     state = decode_state(first.saved[0])
     arrays = dict(state.arrays)
     arrays["buffer.rewards"] = arrays["buffer.rewards"] + 1.0
@@ -179,12 +149,7 @@ def test_a_checkpoint_of_another_training_is_refused() -> None:
     _, _, fspa = build_fspa(EE, "F psi_g")
     memory = Memory(every_steps=100)
     with pytest.raises(Interrupted):
-
-        def stop(report: TrainingProgress) -> None:
-            if memory.saved:
-                raise Interrupted
-
-        train_sb3(EE, fspa, config, progress=stop, checkpoints=memory)
+        train_sb3(EE, fspa, config, progress=memory.stop_after(), checkpoints=memory)
     other = SACConfig(**{**SMALL, "seed": 6})
     with pytest.raises(ArtifactError, match="another training"):
         train_sb3(EE, fspa, other, checkpoints=Memory(100, start=memory.saved[0]))
