@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import Any
 
@@ -32,6 +33,24 @@ JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 def utcnow() -> datetime:
     """Timezone-aware now (UTC)."""
     return datetime.now(UTC)
+
+
+def only_on(dialect: str, index: sa.Index) -> sa.Index:
+    """``index`` made on databases of ``dialect`` alone (its ``ddl_if``), and marked so
+    (``info["dialect"]``) for :func:`compared_on`."""
+    index.info["dialect"] = dialect
+    return index.ddl_if(dialect=dialect)
+
+
+def compared_on(dialect: str) -> Callable[[Any, str | None, str, bool, Any], bool]:
+    """Alembic's ``include_object`` for a schema comparison on ``dialect``: a model's index
+    made on another dialect only (:func:`only_on`) is not expected there."""
+
+    def include(obj: Any, name: str | None, type_: str, reflected: bool, compare_to: Any) -> bool:
+        wanted = getattr(obj, "info", {}).get("dialect") if not reflected else None
+        return wanted is None or wanted == dialect
+
+    return include
 
 
 class Base(DeclarativeBase):
@@ -79,6 +98,13 @@ class VersionRow(Base):
         sa.Index("ix_skill_versions_fingerprint_skill_id", "fingerprint", "skill_id"),
         sa.Index("ix_skill_versions_world_fingerprint_skill_id", "world_fingerprint", "skill_id"),
         sa.Index("ix_skill_versions_created_by_skill_id", "created_by", "skill_id"),
+        # revision 0009: a tagged version's skill read from the index, not the row; and on
+        # SQLite the specs ``q`` searches read from a narrow covering index (PostgreSQL caps
+        # a B-tree entry below a spec's 4,000 characters)
+        sa.Index("ix_skill_versions_id_skill_id", "id", "skill_id"),
+        only_on(
+            "sqlite", sa.Index("ix_skill_versions_skill_id_spec_text", "skill_id", "spec_text")
+        ),
     )
     id: Mapped[int] = mapped_column(sa.Integer, primary_key=True)
     skill_id: Mapped[int] = mapped_column(sa.ForeignKey("skills.id", ondelete="RESTRICT"))

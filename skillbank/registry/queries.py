@@ -89,7 +89,8 @@ def version_to_domain(s: Session, row: VersionRow, name: str) -> SkillVersion:
     )
 
 
-_SUMMARY_COLUMNS = (
+#: The columns of a version a skill's listing shows (the first: its skill's id).
+SUMMARY_COLUMNS = (
     VersionRow.skill_id,
     VersionRow.version,
     VersionRow.version_label,
@@ -103,7 +104,7 @@ _SUMMARY_COLUMNS = (
 # Built once: constructing a statement costs more than running it on a small page; the
 # expanding parameter takes the list of skill ids.
 _SUMMARIES_OF = (
-    sa.select(*_SUMMARY_COLUMNS)
+    sa.select(*SUMMARY_COLUMNS)
     .where(VersionRow.skill_id.in_(sa.bindparam("ids", expanding=True)))
     .order_by(VersionRow.version)
 )
@@ -125,7 +126,7 @@ _VERSION_ROWS = (
         SkillRow.id.label("skill_id"),
         SkillRow.name,
         SkillRow.created_at.label("skill_created_at"),
-        *_SUMMARY_COLUMNS[1:],
+        *SUMMARY_COLUMNS[1:],
         sa.null().label("alias"),
     )
     .outerjoin(VersionRow, VersionRow.skill_id == SkillRow.id)
@@ -138,7 +139,7 @@ _ALIAS_ROWS = (
         SkillRow.name,
         SkillRow.created_at,
         VersionRow.version,
-        *(sa.null() for _ in _SUMMARY_COLUMNS[2:]),
+        *(sa.null() for _ in SUMMARY_COLUMNS[2:]),
         AliasRow.alias,
     )
     .select_from(AliasRow)
@@ -153,7 +154,7 @@ _TAG_ROWS = (
         SkillRow.id,
         SkillRow.name,
         SkillRow.created_at,
-        *(sa.null() for _ in _SUMMARY_COLUMNS[1:-1]),
+        *(sa.null() for _ in SUMMARY_COLUMNS[1:-1]),
         SkillTagRow.value,
         SkillTagRow.key,
     )
@@ -174,26 +175,23 @@ SKILL_BY_NAME_WHOLE: sa.CompoundSelect[*tuple[Any, ...]] = sa.union_all(
 def _skill(
     name: str,
     created_at: datetime,
-    vs: Sequence[Any],
+    vs: Sequence[Sequence[Any]],
     aliases: dict[str, int],
     tags: dict[str, str],
 ) -> Skill:
-    """A skill from its versions' summary columns (by number), its aliases and its tags."""
-    live = [v for v in vs if not v.archived]
+    """A skill from its versions' summary columns (``SUMMARY_COLUMNS[1:]``: version, label,
+    created_at, archived, bundle_sha256, world_id, spec_text; by number), its aliases and its
+    tags."""
+    live = [v for v in vs if not v[3]]
     latest = live[-1] if live else None
     return Skill(
         name=name,
         created_at=aware(created_at),
-        latest=latest.version if latest else None,
-        versions=tuple(
-            VersionSummary(
-                v.version, v.version_label, aware(v.created_at), v.archived, v.bundle_sha256
-            )
-            for v in vs
-        ),
+        latest=latest[0] if latest else None,
+        versions=tuple(VersionSummary(v[0], v[1], aware(v[2]), v[3], v[4]) for v in vs),
         aliases=dict(sorted(aliases.items())),
-        world_ids=tuple(sorted({v.world_id for v in vs})),
-        spec=(latest or vs[-1]).spec_text if vs else "",
+        world_ids=tuple(sorted({v[5] for v in vs})),
+        spec=(latest or vs[-1])[6] if vs else "",
         tags=dict(sorted(tags.items())),
     )
 
@@ -201,10 +199,10 @@ def _skill(
 def skills_to_domain(s: Session, rows: Sequence[SkillRow]) -> list[Skill]:
     """Skill rows with their versions, aliases and tags (four queries for the whole page)."""
     ids = [r.id for r in rows]
-    versions: dict[int, list[Any]] = defaultdict(list)  # rows of _SUMMARY_COLUMNS
+    versions: dict[int, list[Any]] = defaultdict(list)  # rows of SUMMARY_COLUMNS[1:]
     # the summary's columns only: a whole row would decode every JSON column of every version
     for v in s.execute(_SUMMARIES_OF, {"ids": ids}):
-        versions[v.skill_id].append(v)
+        versions[v[0]].append(v[1:])
     aliases: dict[int, dict[str, int]] = defaultdict(dict)
     for skill_id, alias, number in s.execute(_ALIASES_OF, {"ids": ids}).all():
         aliases[skill_id][alias] = number
@@ -214,19 +212,41 @@ def skills_to_domain(s: Session, rows: Sequence[SkillRow]) -> list[Skill]:
     return [_skill(r.name, r.created_at, versions[r.id], aliases[r.id], tags[r.id]) for r in rows]
 
 
+def skills_of_rows(rows: Sequence[Sequence[Any]]) -> list[Skill]:
+    """Skills from rows laid out as :data:`SKILL_BY_NAME_WHOLE`'s (``kind``, ``skill_id``,
+    ``name``, ``skill_created_at``, the summary columns, ``alias``): kind 0 a version (NULL
+    versions for a skill without any), 1 an alias (its version in ``version``), 2 a tag (key
+    in ``alias``, value in ``spec_text``); the skills in the order of their first version
+    row, each skill's versions in the order given. Rows are read by position: this is the
+    listing's inner loop."""
+    heads: dict[int, tuple[str, datetime]] = {}
+    versions: dict[int, list[Sequence[Any]]] = defaultdict(list)
+    aliases: dict[int, dict[str, int]] = defaultdict(dict)
+    tags: dict[int, dict[str, str]] = defaultdict(dict)
+    for row in rows:
+        kind, skill_id = row[0], row[1]
+        if kind == 0:
+            if skill_id not in heads:
+                heads[skill_id] = (row[2], row[3])
+            if row[4] is not None:
+                versions[skill_id].append(row[4:11])
+        elif kind == 1:
+            aliases[skill_id][row[11]] = row[4]
+        else:
+            tags[skill_id][row[11]] = row[10]
+    return [
+        _skill(name, created_at, versions[i], aliases[i], tags[i])
+        for i, (name, created_at) in heads.items()
+    ]
+
+
 def skill_by_name(conn: sa.Connection, name: str) -> Skill | None:
     """One skill with its versions and aliases, in one statement (``None``: no such skill).
 
     The registry's most frequent read: a plain statement on a connection, no ORM session.
     """
-    rows = conn.execute(SKILL_BY_NAME_WHOLE, {"name": name}).all()
-    if not rows:
-        return None
-    head = rows[0]
-    vs = [r for r in rows if r.kind == 0 and r.version is not None]
-    aliases = {r.alias: r.version for r in rows if r.kind == 1}
-    tags = {r.alias: r.spec_text for r in rows if r.kind == 2}
-    return _skill(head.name, head.skill_created_at, vs, aliases, tags)
+    found = skills_of_rows(conn.execute(SKILL_BY_NAME_WHOLE, {"name": name}).all())
+    return found[0] if found else None
 
 
 def newest_first(s: Session, model: Any, offset: int, limit: int) -> tuple[list[Any], int]:

@@ -22,20 +22,25 @@ row. Only ``q`` reads the versions' specs.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from typing import Any
 
 import sqlalchemy as sa
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import InstrumentedAttribute
 
 from skillbank.errors import InvalidRequestError
+from skillbank.registry.domain import SkillPage
 from skillbank.registry.models import (
+    AliasRow,
     SkillRow,
     SkillTagRow,
     TagRow,
     VersionPredicateRow,
     VersionRow,
 )
+from skillbank.registry.queries import SUMMARY_COLUMNS, skills_of_rows
 
 
 @dataclass(frozen=True)
@@ -75,8 +80,12 @@ def _skills_with_versions(*where: sa.ColumnElement[bool]) -> sa.ColumnElement[bo
     return sa.exists().where(VersionRow.skill_id == SkillRow.id, *where)
 
 
-def _tagged(key: str, value: str) -> sa.ColumnElement[bool]:
-    """Skills holding tag ``key=value`` themselves or on one of their versions."""
+def _tagged(n: int) -> sa.ColumnElement[bool]:
+    """Skills holding the ``n``-th tag asked (parameters ``tag_key_n``, ``tag_value_n``)
+    themselves or on one of their versions (the version's skill read from
+    ``ix_skill_versions_id_skill_id``, revision 0009, not from the wide version row)."""
+    key = sa.bindparam(f"tag_key_{n}", type_=sa.String)
+    value = sa.bindparam(f"tag_value_{n}", type_=sa.String)
     on_skills = sa.select(SkillTagRow.skill_id).where(
         SkillTagRow.key == key, SkillTagRow.value == value
     )
@@ -85,57 +94,182 @@ def _tagged(key: str, value: str) -> sa.ColumnElement[bool]:
         .join(TagRow, TagRow.version_id == VersionRow.id)
         .where(TagRow.key == key, TagRow.value == value)
     )
-    return SkillRow.id.in_(sa.union(on_skills, on_versions))
+    # UNION ALL: a skill named twice is still one IN member, and no temporary B-tree dedupes
+    return SkillRow.id.in_(sa.union_all(on_skills, on_versions))
 
 
-def _text(q: str) -> sa.ColumnElement[bool]:
-    """Skills whose name, or a version's spec, contains ``q`` (case-insensitive)."""
-    pattern = "%" + _escape_like(q.lower()) + "%"
-    in_spec = sa.func.lower(VersionRow.spec_text).like(pattern, escape="\\")
-    return sa.or_(
-        sa.func.lower(SkillRow.name).like(pattern, escape="\\"), _skills_with_versions(in_spec)
+def _text(sqlite: bool) -> sa.ColumnElement[bool]:
+    """Skills whose name, or a version's spec, contains the text (parameter ``q``: the
+    lower-case ``LIKE`` pattern), case-insensitive.
+
+    SQLite's ``LIKE`` ignores the case of ASCII letters and its ``lower()`` changes no other,
+    so there ``x LIKE q`` is ``lower(x) LIKE q`` and reads the specs from the covering index
+    ``ix_skill_versions_skill_id_spec_text`` (revision 0009) rather than from every wide
+    version row; PostgreSQL's ``LIKE`` is case-sensitive, so ``lower()`` stays.
+    """
+    pattern = sa.bindparam("q", type_=sa.String)
+
+    def folded(column: InstrumentedAttribute[str]) -> sa.ColumnElement[str]:
+        return column.expression if sqlite else sa.func.lower(column)
+
+    in_specs = sa.select(VersionRow.skill_id).where(
+        folded(VersionRow.spec_text).like(pattern, escape="\\")
     )
+    return sa.or_(folded(SkillRow.name).like(pattern, escape="\\"), SkillRow.id.in_(in_specs))
 
 
-def conditions(f: SkillFilter) -> list[sa.ColumnElement[bool]]:
-    """The WHERE clauses on ``skills`` of a filter."""
+@dataclass(frozen=True)
+class _Shape:
+    """Which filters a search gives (not their values): the statement of a search is built
+    once per shape and dialect, its values bound as parameters."""
+
+    prefix: bool
+    world: bool
+    predicate: bool
+    tags: int
+    world_fingerprint: bool
+    fingerprint: bool
+    creator: bool
+    created_after: bool
+    created_before: bool
+    q: bool
+
+    @classmethod
+    def of(cls, f: SkillFilter) -> _Shape:
+        return cls(
+            prefix=bool(f.prefix),
+            world=bool(f.world),
+            predicate=bool(f.predicate),
+            tags=len(f.tags),
+            world_fingerprint=bool(f.world_fingerprint),
+            fingerprint=bool(f.fingerprint),
+            creator=bool(f.creator),
+            created_after=f.created_after is not None,
+            created_before=f.created_before is not None,
+            q=bool(f.q),
+        )
+
+
+def parameters(f: SkillFilter) -> dict[str, Any]:
+    """The values of a filter, by the names its statement binds them to."""
+    given: dict[str, Any] = {
+        "prefix": _escape_like(f.prefix or "") + "%",
+        "world": f.world,
+        "predicate": f.predicate,
+        "world_fingerprint": f.world_fingerprint,
+        "fingerprint": f.fingerprint,
+        "creator": f.creator,
+        "created_after": None if f.created_after is None else _utc(f.created_after),
+        "created_before": None if f.created_before is None else _utc(f.created_before),
+        "q": "%" + _escape_like((f.q or "").lower()) + "%",
+    }
+    for n, (key, value) in enumerate(f.tags):
+        given[f"tag_key_{n}"], given[f"tag_value_{n}"] = key, value
+    return given
+
+
+def _conditions(shape: _Shape, sqlite: bool) -> list[sa.ColumnElement[bool]]:
+    """The WHERE clauses on ``skills`` of a filter of ``shape`` (values: :func:`parameters`)."""
     found: list[sa.ColumnElement[bool]] = []
-    if f.prefix:
-        found.append(SkillRow.name.like(_escape_like(f.prefix) + "%", escape="\\"))
-    if f.world:
-        found.append(_skills_with_versions(VersionRow.world_id == f.world))
-    if f.predicate:
+    if shape.prefix:
+        found.append(SkillRow.name.like(sa.bindparam("prefix", type_=sa.String), escape="\\"))
+    if shape.world:
+        found.append(_skills_with_versions(VersionRow.world_id == sa.bindparam("world")))
+    if shape.predicate:
         found.append(
             _skills_with_versions(
                 VersionPredicateRow.version_id == VersionRow.id,
-                VersionPredicateRow.predicate == f.predicate,
+                VersionPredicateRow.predicate == sa.bindparam("predicate"),
             )
         )
-    found.extend(_tagged(key, value) for key, value in f.tags)
-    if f.world_fingerprint:
-        found.append(_skills_with_versions(VersionRow.world_fingerprint == f.world_fingerprint))
-    if f.fingerprint:
-        found.append(_skills_with_versions(VersionRow.fingerprint == f.fingerprint))
-    if f.creator:
-        found.append(_skills_with_versions(VersionRow.created_by == f.creator))
-    if f.created_after is not None:
-        found.append(SkillRow.created_at >= _utc(f.created_after))
-    if f.created_before is not None:
-        found.append(SkillRow.created_at < _utc(f.created_before))
-    if f.q:
-        found.append(_text(f.q))
+    found.extend(_tagged(n) for n in range(shape.tags))
+    if shape.world_fingerprint:
+        found.append(
+            _skills_with_versions(VersionRow.world_fingerprint == sa.bindparam("world_fingerprint"))
+        )
+    if shape.fingerprint:
+        # a language is a few specs: the skills having it are read from its index entries
+        # (``IN``), not probed skill by skill
+        found.append(
+            SkillRow.id.in_(
+                sa.select(VersionRow.skill_id).where(
+                    VersionRow.fingerprint == sa.bindparam("fingerprint")
+                )
+            )
+        )
+    if shape.creator:
+        found.append(_skills_with_versions(VersionRow.created_by == sa.bindparam("creator")))
+    if shape.created_after:
+        found.append(SkillRow.created_at >= sa.bindparam("created_after"))
+    if shape.created_before:
+        found.append(SkillRow.created_at < sa.bindparam("created_before"))
+    if shape.q:
+        found.append(_text(sqlite))
     return found
 
 
-def search_skills(
-    s: Session, f: SkillFilter, offset: int, limit: int
-) -> tuple[list[SkillRow], int]:
+@functools.lru_cache(maxsize=256)
+def _page_statement(shape: _Shape, sqlite: bool) -> sa.CompoundSelect[*tuple[Any, ...]]:
+    """The page of skills meeting a filter of ``shape`` and how many do, in one statement
+    (one snapshot); parameters: :func:`parameters`, ``offset`` and ``limit``.
+
+    The page (``page``, by name) is a common table expression read by three branches: a row
+    for each of its skills' versions (kind 0; one of NULL versions for a skill without any),
+    for each alias (kind 1, its version in ``version``) and for each tag (kind 2, the key in
+    ``alias`` and the value in ``spec_text``), the layout of
+    :data:`~skillbank.registry.queries.SKILL_BY_NAME_WHOLE`; a last row (kind 3) holds the
+    count in ``skill_id``. So a page costs one statement, whatever its size, and no ORM object.
+    """
+    where = _conditions(shape, sqlite)
+    page = (
+        sa.select(SkillRow.id, SkillRow.name, SkillRow.created_at)
+        .where(*where)
+        .order_by(SkillRow.name)
+        .offset(sa.bindparam("offset", type_=sa.Integer))
+        .limit(sa.bindparam("limit", type_=sa.Integer))
+        .cte("page")
+    )
+    head = (page.c.id, page.c.name, page.c.created_at)
+    n_summary = len(SUMMARY_COLUMNS) - 1  # version .. spec_text
+    versions = sa.select(
+        sa.literal(0).label("kind"),
+        page.c.id.label("skill_id"),
+        page.c.name,
+        page.c.created_at.label("skill_created_at"),
+        *SUMMARY_COLUMNS[1:],
+        sa.null().label("alias"),
+    ).outerjoin_from(page, VersionRow, VersionRow.skill_id == page.c.id)
+    aliases = (
+        sa.select(
+            sa.literal(1),
+            *head,
+            VersionRow.version,
+            *(sa.null() for _ in range(n_summary - 1)),
+            AliasRow.alias,
+        )
+        .select_from(page)
+        .join(AliasRow, AliasRow.skill_id == page.c.id)
+        .join(VersionRow, VersionRow.id == AliasRow.version_id)
+    )
+    tags = sa.select(
+        sa.literal(2),
+        *head,
+        *(sa.null() for _ in range(n_summary - 1)),
+        SkillTagRow.value,
+        SkillTagRow.key,
+    ).join_from(page, SkillTagRow, SkillTagRow.skill_id == page.c.id)
+    count = (
+        sa.select(sa.literal(3), sa.func.count(), *(sa.null() for _ in range(n_summary + 3)))
+        .select_from(SkillRow)
+        .where(*where)
+    )
+    return sa.union_all(versions, aliases, tags, count).order_by(
+        sa.literal_column("kind"), sa.literal_column("name"), sa.literal_column("version")
+    )
+
+
+def search_skills(conn: sa.Connection, f: SkillFilter, offset: int, limit: int) -> SkillPage:
     """The page of skills (by name) meeting every filter of ``f``, and how many do."""
-    where = conditions(f)
-    count = s.execute(sa.select(sa.func.count()).select_from(SkillRow).where(*where)).scalar_one()
-    if offset >= count:
-        return [], int(count)
-    rows = s.execute(
-        sa.select(SkillRow).where(*where).order_by(SkillRow.name).offset(offset).limit(limit)
-    ).scalars()
-    return list(rows), int(count)
+    statement = _page_statement(_Shape.of(f), conn.dialect.name == "sqlite")
+    rows = conn.execute(statement, {**parameters(f), "offset": offset, "limit": limit}).all()
+    return SkillPage(tuple(skills_of_rows(rows[:-1])), int(rows[-1].skill_id))

@@ -19,6 +19,7 @@ no gap and no duplicate.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import logging
 import os
@@ -538,9 +539,7 @@ class Registry:
             predicate=where.predicate if predicate is None else predicate,
             prefix=where.prefix if prefix is None else prefix,
         )
-        with self.db.session() as s:
-            rows, count = search_skills(s, where, offset, limit)
-            return SkillPage(tuple(queries.skills_to_domain(s, rows)), count)
+        return self.db.read(functools.partial(search_skills, f=where, offset=offset, limit=limit))
 
     def _version_row(self, s: Session, name: str, ref: str | int) -> tuple[SkillRow, VersionRow]:
         skill = self._skill_row(s, name)

@@ -7,7 +7,7 @@ from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 
 from skillbank.registry import Database, migrate
-from skillbank.registry.models import load_models
+from skillbank.registry.models import compared_on, load_models
 
 
 def _tables(db: Database) -> set[str]:
@@ -37,9 +37,10 @@ def test_head_schema_matches_the_models(database_url: str) -> None:
     try:
         migrate.upgrade(db)
         with db.engine.connect() as conn:
-            diff = compare_metadata(
-                MigrationContext.configure(conn, opts={"compare_type": True}), load_models()
-            )
+            # as autogenerate compares (migrations/env.py): an index made on one dialect only
+            # (models.only_on) is expected on that one alone
+            opts = {"compare_type": True, "include_object": compared_on(conn.dialect.name)}
+            diff = compare_metadata(MigrationContext.configure(conn, opts=opts), load_models())
         assert diff == []
     finally:
         db.dispose()

@@ -26,6 +26,7 @@ from skillbank.api.schemas import (
     SkillVersionRead,
     model_response,
     render_new_version,
+    render_skill_page,
 )
 from skillbank.api.upload import (
     ACCEPT_WORLD_MISMATCH,
@@ -196,10 +197,11 @@ def list_skills(
         page = registry.list_skills(
             where, world=world, predicate=predicate, prefix=prefix, offset=offset, limit=limit
         )
-        # the page as model_response writes it: FastAPI would validate its items again
-        return model_response(
+        # written here: FastAPI would validate its items again
+        body = render_skill_page(
             SkillPage(data=[SkillRead.of(s) for s in page.data], count=page.count)
         )
+        return Response(body, media_type="application/json")
     if where != SkillFilter():
         raise ConfigError(
             "a search by meaning takes world, uses and prefix only: search by tag, "

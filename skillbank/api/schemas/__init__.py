@@ -39,6 +39,7 @@ from skillbank.api.schemas.skills import (
     WorldRead,
     WorldWarningRead,
     render_new_version,
+    render_skill_page,
 )
 from skillbank.api.schemas.training import (
     CurvePointRead,
@@ -116,4 +117,5 @@ __all__ = [
     "model_with",
     "render",
     "render_new_version",
+    "render_skill_page",
 ]

@@ -6,7 +6,7 @@ from collections.abc import Sequence
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import Field
+from pydantic import Field, TypeAdapter
 
 from skillbank.api.schemas.base import Model, render
 from skillbank.bounds import MAX_DB_INT
@@ -190,6 +190,17 @@ class SkillPage(Model):
     count: int
 
 
+_SKILL_PAGE = TypeAdapter(SkillPage)
+
+
+def render_skill_page(page: SkillPage) -> bytes:
+    """The body of ``GET /skills``: the bytes :func:`~skillbank.api.schemas.base.render`
+    writes, in one pass of pydantic's JSON writer rather than a dump to Python values and then
+    the ``json`` module's (the page's hottest cost after its one statement). ``render``
+    refuses NaN; a page holds no float to be one."""
+    return _SKILL_PAGE.dump_json(page)
+
+
 class SkillMatchRead(Model):
     """A version found by meaning, and how its language relates to the asked spec's."""
 
@@ -221,7 +232,7 @@ def render_new_version(version: SkillVersion, skill: Skill) -> bytes:
     version is stored only if these answers can be written.
     """
     page = SkillPage(data=[SkillRead.of(skill)], count=1)
-    return render(SkillVersionRead.of(version)) + render(page)
+    return render(SkillVersionRead.of(version)) + render_skill_page(page)
 
 
 class AliasUpdate(Model):
