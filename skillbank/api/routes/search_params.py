@@ -19,7 +19,7 @@ TEXT_PATTERN = r"^[^\x00-\x1f\x7f]+$"
 MAX_TAG_FILTERS = 16
 
 
-def search_filter(
+async def search_filter(
     tag: Annotated[
         list[str] | None,
         Query(
@@ -69,7 +69,10 @@ def search_filter(
         ),
     ] = None,
 ) -> SkillFilter:
-    """The search's filters from the query (each ``tag`` checked: 422 saying why)."""
+    """The search's filters from the query (each ``tag`` checked: 422 saying why).
+
+    A coroutine though it awaits nothing: FastAPI runs a plain function dependency in its
+    thread pool, a hop that costs more than this parsing."""
     return SkillFilter(
         tags=tuple(parse_tag(t) for t in tag or ()),
         world_fingerprint=world_fingerprint,
