@@ -15,7 +15,9 @@ and creation times one minute apart. Then, on the same server in the same run:
 Each is loaded by :class:`registry.LoadGenerator` on ``--search-clients`` connections (one by
 default: a request's own latency, not a queue's) and reports p50/p99 and the server's CPU
 time per request, with the ratios to the detail read. Targets: a filtered search's p50 under
-20 ms and its server CPU under 3x a detail read's.
+20 ms and its server CPU under 3x a detail read's. Then the same reads in process (the app
+called as ASGI by this process, ``--requests`` each: no HTTP, no generator), CPU and p50 per
+request: figures that a loaded machine disturbs less.
 
 Run: ``.venv/bin/python bench/registry.py --search-only [--search-skills 10000]``
 """
@@ -23,6 +25,9 @@ Run: ``.venv/bin/python bench/registry.py --search-only [--search-skills 10000]`
 from __future__ import annotations
 
 import argparse
+import asyncio
+import statistics
+import tempfile
 import time
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
@@ -32,7 +37,9 @@ from urllib.parse import urlencode
 import httpx
 import sqlalchemy as sa
 
+from skillbank.api import create_app
 from skillbank.client import Client
+from skillbank.config import Settings
 
 P50_TARGET_MS = 20.0
 CPU_TARGET_RATIO = 3.0
@@ -161,6 +168,78 @@ def run_search(
             print(_line(f"GET /skills {what}", lat, detail, matched))
     finally:
         server.stop()
+    print(f"  in process (the app called as ASGI here, {args.requests} requests each):")
+    asyncio.run(in_process(url, name, asked, args.requests))
+
+
+async def _call(app: Any, path: str, query: str) -> None:
+    """One GET of ``app`` as ASGI, no HTTP; raises unless it answers 200."""
+    scope = {
+        "type": "http",
+        "asgi": {"version": "3.0"},
+        "http_version": "1.1",
+        "method": "GET",
+        "scheme": "http",
+        "path": path,
+        "raw_path": path.encode(),
+        "query_string": query.encode(),
+        "root_path": "",
+        "headers": [(b"host", b"bench")],
+        "client": ("127.0.0.1", 1),
+        "server": ("127.0.0.1", 80),
+    }
+    status: list[int] = []
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": b"", "more_body": False}
+
+    async def send(message: dict[str, Any]) -> None:
+        if message["type"] == "http.response.start":
+            status.append(message["status"])
+
+    await app(scope, receive, send)
+    if status != [200]:
+        raise RuntimeError(f"GET {path}?{query} answered {status}")
+
+
+async def _cpu_per_request(app: Any, path: str, query: str, n: int) -> dict[str, float]:
+    """CPU ms per request of this process (the route's thread pool included) and wall p50."""
+    for _ in range(20):
+        await _call(app, path, query)
+    walls = []
+    cpu = time.process_time()
+    for _ in range(n):
+        start = time.perf_counter()
+        await _call(app, path, query)
+        walls.append(time.perf_counter() - start)
+    return {
+        "cpu_ms": 1e3 * (time.process_time() - cpu) / n,
+        "p50_ms": 1e3 * statistics.median(walls),
+    }
+
+
+async def in_process(url: str, name: str, asked: dict[str, Any], n: int) -> None:
+    """The detail read and the searches called on the app in this process: no HTTP parsing,
+    no load generator, so the figures hold on a loaded machine better than the server's
+    (its HTTP layer, the same for every route, is left out of both sides of the ratio)."""
+    with tempfile.TemporaryDirectory(prefix="skillbank-search-") as scratch:
+        app = create_app(Settings(database_url=url, temp_dir=scratch))
+        try:
+            detail = await _cpu_per_request(app, f"/api/v1/skills/{name}", "", n)
+            print(
+                f"    {'detail':38s} p50 {detail['p50_ms']:6.2f} ms  CPU {detail['cpu_ms']:5.2f} ms"
+            )
+            for what, params in _searches(asked):
+                got = await _cpu_per_request(
+                    app, "/api/v1/skills", urlencode(params, doseq=True), n
+                )
+                ratio = got["cpu_ms"] / detail["cpu_ms"]
+                print(
+                    f"    {what:38s} p50 {got['p50_ms']:6.2f} ms  CPU {got['cpu_ms']:5.2f} ms  "
+                    f"{ratio:4.2f}x detail CPU"
+                )
+        finally:
+            app.state.registry.db.dispose()
 
 
 def _line(what: str, lat: dict[str, float], base: dict[str, float] | None, n: int | None) -> str:

@@ -1,4 +1,4 @@
-"""The skill search: ``GET /skills`` filters, one statement for the page and one for the count.
+"""The skill search: ``GET /skills`` filters; the page and the count in one statement.
 
 Every filter given must hold (AND); a skill matches
 
@@ -15,9 +15,17 @@ Every filter given must hold (AND); a skill matches
 
 The page is ordered by name (unique: a stable order for ``offset``/``limit``). A tag filter
 is an ``IN`` over the skills an index of ``(key, value)`` names, so that the skills holding a
-tag are read from it rather than every skill tested; the filters on versions are correlated
+tag are read from it rather than every skill tested (a version's tag finds its skill in
+``ix_skill_versions_id_skill_id``, revision 0009); a language fingerprint, which few specs
+share, is an ``IN`` over its index entries too; the other filters on versions are correlated
 ``EXISTS`` probes of indexes ending in ``skill_id`` (revision 0007), which read no version
-row. Only ``q`` reads the versions' specs.
+row. ``q`` reads every spec: on SQLite from the covering index of ``(skill_id, spec_text)``
+(revision 0009), on PostgreSQL from the version rows.
+
+One statement answers a search (:func:`search_skills`): the page's skills with their
+versions, aliases and tags, and the count; it is built once for each shape of filter (which
+filters are given, how many tags) and dialect, the values bound as parameters, since building
+and compiling it costs more than running it on a page of 50.
 """
 
 from __future__ import annotations

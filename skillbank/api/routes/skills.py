@@ -197,11 +197,8 @@ def list_skills(
         page = registry.list_skills(
             where, world=world, predicate=predicate, prefix=prefix, offset=offset, limit=limit
         )
-        # written here: FastAPI would validate its items again
-        body = render_skill_page(
-            SkillPage(data=[SkillRead.of(s) for s in page.data], count=page.count)
-        )
-        return Response(body, media_type="application/json")
+        # read in one validation, written here: FastAPI would validate its items again
+        return Response(render_skill_page(SkillPage.of(page)), media_type="application/json")
     if where != SkillFilter():
         raise ConfigError(
             "a search by meaning takes world, uses and prefix only: search by tag, "
