@@ -227,12 +227,26 @@ def _page_statement(shape: _Shape, sqlite: bool) -> sa.CompoundSelect[*tuple[Any
     ``alias`` and the value in ``spec_text``), the layout of
     :data:`~skillbank.registry.queries.SKILL_BY_NAME_WHOLE`; a last row (kind 3) holds the
     count in ``skill_id``. So a page costs one statement, whatever its size, and no ORM object.
+
+    With a tag or a language fingerprint among the filters, the skills matching are found
+    once (``matched``, read twice, so made once by SQLite and PostgreSQL alike) for both the
+    count and the page: those filters are ``IN`` lists the database reads the skills from,
+    then sorts by name for the page, so a second pass would do the same work again. Without
+    one, each is left to the database: the count reads the filters' indexes, the page walks
+    the names in order and stops at ``limit``, which beats keeping every match when most
+    skills match (a world, a text most specs hold).
     """
     where = _conditions(shape, sqlite)
+    source: sa.FromClause = SkillRow.__table__
+    if shape.tags or shape.fingerprint:
+        source = (
+            sa.select(SkillRow.id, SkillRow.name, SkillRow.created_at).where(*where).cte("matched")
+        )
+        where = []
     page = (
-        sa.select(SkillRow.id, SkillRow.name, SkillRow.created_at)
+        sa.select(source.c.id, source.c.name, source.c.created_at)
         .where(*where)
-        .order_by(SkillRow.name)
+        .order_by(source.c.name)
         .offset(sa.bindparam("offset", type_=sa.Integer))
         .limit(sa.bindparam("limit", type_=sa.Integer))
         .cte("page")
@@ -268,7 +282,7 @@ def _page_statement(shape: _Shape, sqlite: bool) -> sa.CompoundSelect[*tuple[Any
     ).join_from(page, SkillTagRow, SkillTagRow.skill_id == page.c.id)
     count = (
         sa.select(sa.literal(3), sa.func.count(), *(sa.null() for _ in range(n_summary + 3)))
-        .select_from(SkillRow)
+        .select_from(source)
         .where(*where)
     )
     return sa.union_all(versions, aliases, tags, count).order_by(
