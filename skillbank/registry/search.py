@@ -216,6 +216,42 @@ def _conditions(shape: _Shape, sqlite: bool) -> list[sa.ColumnElement[bool]]:
     return found
 
 
+def _skills_rows(page: sa.CTE) -> list[sa.Select[*tuple[Any, ...]]]:
+    """The rows of the skills of ``page`` (columns ``id``, ``name``, ``created_at``) laid out
+    as :data:`~skillbank.registry.queries.SKILL_BY_NAME_WHOLE`'s: their versions (kind 0, one
+    of NULL versions for a skill without any), aliases (1) and tags (2)."""
+    head = (page.c.id, page.c.name, page.c.created_at)
+    n_summary = len(SUMMARY_COLUMNS) - 1  # version .. spec_text
+    versions = sa.select(
+        sa.literal(0).label("kind"),
+        page.c.id.label("skill_id"),
+        page.c.name,
+        page.c.created_at.label("skill_created_at"),
+        *SUMMARY_COLUMNS[1:],
+        sa.null().label("alias"),
+    ).outerjoin_from(page, VersionRow, VersionRow.skill_id == page.c.id)
+    aliases = (
+        sa.select(
+            sa.literal(1),
+            *head,
+            VersionRow.version,
+            *(sa.null() for _ in range(n_summary - 1)),
+            AliasRow.alias,
+        )
+        .select_from(page)
+        .join(AliasRow, AliasRow.skill_id == page.c.id)
+        .join(VersionRow, VersionRow.id == AliasRow.version_id)
+    )
+    tags = sa.select(
+        sa.literal(2),
+        *head,
+        *(sa.null() for _ in range(n_summary - 1)),
+        SkillTagRow.value,
+        SkillTagRow.key,
+    ).join_from(page, SkillTagRow, SkillTagRow.skill_id == page.c.id)
+    return [versions, aliases, tags]
+
+
 @functools.lru_cache(maxsize=256)
 def _page_statement(shape: _Shape, sqlite: bool) -> sa.CompoundSelect[*tuple[Any, ...]]:
     """The page of skills meeting a filter of ``shape`` and how many do, in one statement
@@ -251,41 +287,14 @@ def _page_statement(shape: _Shape, sqlite: bool) -> sa.CompoundSelect[*tuple[Any
         .limit(sa.bindparam("limit", type_=sa.Integer))
         .cte("page")
     )
-    head = (page.c.id, page.c.name, page.c.created_at)
-    n_summary = len(SUMMARY_COLUMNS) - 1  # version .. spec_text
-    versions = sa.select(
-        sa.literal(0).label("kind"),
-        page.c.id.label("skill_id"),
-        page.c.name,
-        page.c.created_at.label("skill_created_at"),
-        *SUMMARY_COLUMNS[1:],
-        sa.null().label("alias"),
-    ).outerjoin_from(page, VersionRow, VersionRow.skill_id == page.c.id)
-    aliases = (
-        sa.select(
-            sa.literal(1),
-            *head,
-            VersionRow.version,
-            *(sa.null() for _ in range(n_summary - 1)),
-            AliasRow.alias,
-        )
-        .select_from(page)
-        .join(AliasRow, AliasRow.skill_id == page.c.id)
-        .join(VersionRow, VersionRow.id == AliasRow.version_id)
-    )
-    tags = sa.select(
-        sa.literal(2),
-        *head,
-        *(sa.null() for _ in range(n_summary - 1)),
-        SkillTagRow.value,
-        SkillTagRow.key,
-    ).join_from(page, SkillTagRow, SkillTagRow.skill_id == page.c.id)
+    skills = _skills_rows(page)
+    n_summary = len(SUMMARY_COLUMNS) - 1
     count = (
         sa.select(sa.literal(3), sa.func.count(), *(sa.null() for _ in range(n_summary + 3)))
         .select_from(source)
         .where(*where)
     )
-    return sa.union_all(versions, aliases, tags, count).order_by(
+    return sa.union_all(*skills, count).order_by(
         sa.literal_column("kind"), sa.literal_column("name"), sa.literal_column("version")
     )
 
