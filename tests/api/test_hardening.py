@@ -1065,9 +1065,9 @@ def test_a_job_past_its_deadline_fails_with_the_reason(
     database_url: str, bundle_factory: Any, tmp_path: Path
 ) -> None:
     with _limited_app(database_url, job_seconds=2, workers=1) as app, TestClient(app) as client:
-        names = _small_skills(
-            app, bundle_factory, tmp_path, 5
-        )  # a 1024-state product, evaluated exactly
+        # a 4096-state product evaluated exactly: minutes of work, past the deadline however
+        # fast the machine (a 1024-state one finished inside 2 s on a quiet machine)
+        names = _small_skills(app, bundle_factory, tmp_path, 6)
         secret = tokens.create_token(app.state.registry.db, ["write"], "w")[0]
         answer = client.post(
             f"{V1}/compositions",
