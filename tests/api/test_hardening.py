@@ -1066,8 +1066,8 @@ def test_a_job_past_its_deadline_fails_with_the_reason(
 ) -> None:
     with _limited_app(database_url, job_seconds=2, workers=1) as app, TestClient(app) as client:
         names = _small_skills(
-            app, bundle_factory, tmp_path, 5
-        )  # a 1024-state product, evaluated exactly
+            app, bundle_factory, tmp_path, 6
+        )  # a 4096-state product: minutes of exact work (a 1024-state one can end within 2 s)
         secret = tokens.create_token(app.state.registry.db, ["write"], "w")[0]
         answer = client.post(
             f"{V1}/compositions",
