@@ -65,6 +65,14 @@ class Settings(BaseSettings):
         description="Number of local job workers (more than one, so that a long job does not "
         "hold up the others).",
     )
+    warm_up_seconds: float = Field(
+        default=10.0,
+        ge=0,
+        description="At most this long at start, the server builds what its first requests "
+        "would otherwise build (the routes' request and response models, the composition "
+        "path's statements, the composition modules); a warm-up that fails or runs longer is "
+        "logged and the server starts anyway; 0: none.",
+    )
     work_max_automaton_states: int = Field(
         default=budget.MAX_AUTOMATON_STATES,
         ge=1,

@@ -24,6 +24,11 @@ from backends import (
 
 from skillbank.skills.bundle import BundleManifest, SkillBundle
 
+# The apps the tests start skip the server's warm-up (a tenth of a second each, hundreds of
+# times); tests/api/test_warmup.py turns it on, and servers started with a clean environment
+# (the README's, the cluster's) have it as a user's would.
+os.environ.setdefault("SKILLBANK_WARM_UP_SECONDS", "0")
+
 GRID_WORLD = "skillbank/GridWorld-v0"
 GRID_CELLS = 8 * 10
 GRID_ACTIONS = 5

@@ -5,12 +5,12 @@
 ``skillbank worker`` processes run the jobs) and stops it with the app. Routes that queue
 work call :func:`wake_executor` so that a job starts without waiting for the next poll; the
 executor tells the app's :class:`~skillbank.api.waiting.JobEvents` when a job has finished, so
-that requests waiting for it (``GET /jobs/{id}?wait=S``) answer at once.
+that requests waiting for it (``GET /jobs/{id}?wait=S``) answer at once. Between the start and
+the first request the app warms up (:mod:`skillbank.api.warmup`).
 """
 
 from __future__ import annotations
 
-import importlib
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -19,6 +19,7 @@ from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
 
 from skillbank.api.waiting import JobEvents
+from skillbank.api.warmup import warm_up_within
 from skillbank.workers import make_executor
 
 logger = logging.getLogger(__name__)
@@ -54,12 +55,11 @@ async def executor_lifespan(app: FastAPI) -> AsyncIterator[None]:
         executor.on_finished(finished)
         await run_in_threadpool(executor.start)
         logger.info("started the %s executor", executor.kind)
-        # its job handlers loaded torch and the composition service, which is why the routes
-        # import the submissions' module on first use (a server without workers starts
-        # without them); the little it adds now is not paid by the first composition request
-        await run_in_threadpool(importlib.import_module, "skillbank.api.submit")
     state.executor = executor
     try:
+        # the routes import the submissions' module on first use (a server without workers
+        # starts without torch); one that runs jobs has loaded it, and its warm-up imports it
+        await warm_up_within(app, settings.warm_up_seconds, runs_jobs=executor is not None)
         yield
     finally:
         events.close()

@@ -68,6 +68,8 @@ WRITTEN_FORMULA = "written_formula"
 MAX_REFERENCES_CHARS = 200
 POLICY_ROLE = "policy"
 POLICY_FILE = "policy.zip"
+#: The id of :meth:`CompositionStore.warm_reads`'s probe (the nil UUID: no composition's id).
+PROBE_ID = str(uuid.UUID(int=0))
 
 
 @dataclass(frozen=True)
@@ -530,6 +532,38 @@ class CompositionStore:
             raise NotFoundError(f"no composition {composition_id!r}", composition_id=composition_id)
         return row
 
+    def _by_key(self, key: str) -> sa.Select[CompositionRow]:
+        existing = sa.select(CompositionRow).where(CompositionRow.canonical_key == key)
+        if not self.db.is_sqlite:
+            # two requests retrying the same failed composition queue one job, not two
+            existing = existing.with_for_update()
+        return existing
+
+    def warm_reads(self) -> None:
+        """Run once, matching nothing, the reads that submitting, running and reading a
+        composition make, so that the first composition after a start does not compile them
+        (SQLAlchemy compiles a statement on its first execution and caches it by shape).
+
+        Read-only: an unstored probe row's id and key match no row.
+        """
+        now = utcnow()
+        probe = CompositionRow(
+            id=PROBE_ID,
+            formula="",
+            canonical_key="",
+            method="",
+            options={},
+            status="queued",
+            created_at=now,
+            updated_at=now,
+        )
+        with self.db.session() as s:
+            self._check_usable(s, [])
+            s.execute(self._by_key(probe.canonical_key)).all()
+            compositions_to_domain(s, [probe])
+            s.get(CompositionRow, probe.id)
+            s.get(CompositionArtifactRow, (probe.id, POLICY_ROLE))
+
     def _check_usable(self, s: Session, version_ids: Sequence[int]) -> None:
         query = sa.select(VersionRow, SkillRow.name).join(
             SkillRow, SkillRow.id == VersionRow.skill_id
@@ -604,11 +638,7 @@ class CompositionStore:
                 "recomposed_from": recomposed_from,
             }
             inserted = insert_ignore(s, CompositionRow, values)
-            existing = sa.select(CompositionRow).where(CompositionRow.canonical_key == key)
-            if not self.db.is_sqlite:
-                # two requests retrying the same failed composition queue one job, not two
-                existing = existing.with_for_update()
-            row = s.execute(existing).scalar_one()
+            row = s.execute(self._by_key(key)).scalar_one()
             if inserted:
                 s.add_all(
                     CompositionOperandRow(

@@ -18,6 +18,7 @@ no gap and no duplicate.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
@@ -186,6 +187,19 @@ class StoredFiles:
     def close(self) -> None:
         """Nothing to release: each blob is read only while it is iterated."""
         return None
+
+
+def _version_query(skill_id: int, ref_text: str) -> sa.Select[VersionRow]:
+    """The version ``ref_text`` (a number, ``latest`` or an alias) of skill ``skill_id``."""
+    query = sa.select(VersionRow).where(VersionRow.skill_id == skill_id)
+    if ref_text == "latest":
+        return query.where(~VersionRow.archived).order_by(VersionRow.version.desc()).limit(1)
+    if ref_text.isascii() and ref_text.isdigit():
+        return query.where(VersionRow.version == db_int(ref_text, "version number"))
+    alias = sa.select(AliasRow.version_id).where(
+        AliasRow.skill_id == skill_id, AliasRow.alias == ref_text
+    )
+    return query.where(VersionRow.id.in_(alias.scalar_subquery()))
 
 
 class Registry:
@@ -545,17 +559,7 @@ class Registry:
     def _version_row(self, s: Session, name: str, ref: str | int) -> tuple[SkillRow, VersionRow]:
         skill = self._skill_row(s, name)
         ref_text = str(ref)
-        query = sa.select(VersionRow).where(VersionRow.skill_id == skill.id)
-        if ref_text == "latest":
-            query = query.where(~VersionRow.archived).order_by(VersionRow.version.desc()).limit(1)
-        elif ref_text.isascii() and ref_text.isdigit():
-            query = query.where(VersionRow.version == db_int(ref_text, "version number"))
-        else:
-            alias = sa.select(AliasRow.version_id).where(
-                AliasRow.skill_id == skill.id, AliasRow.alias == ref_text
-            )
-            query = query.where(VersionRow.id.in_(alias.scalar_subquery()))
-        row = s.execute(query).scalar_one_or_none()
+        row = s.execute(_version_query(skill.id, ref_text)).scalar_one_or_none()
         if row is None:
             aliases = (
                 s.execute(sa.select(AliasRow.alias).where(AliasRow.skill_id == skill.id))
@@ -575,6 +579,19 @@ class Registry:
                 version=ref_text,
             )
         return skill, row
+
+    def warm_reads(self) -> None:
+        """Run once the reads that resolving a composition's operands makes, so that the first
+        composition after a start does not compile them: the ``latest`` lookup (matching no
+        skill), and a whole read of the newest stored version when there is one. Read-only."""
+        with self.db.session() as s:
+            s.execute(_version_query(0, "latest")).all()  # ids start at 1
+            newest = s.execute(
+                sa.select(SkillRow.name).order_by(SkillRow.id.desc()).limit(1)
+            ).scalar_one_or_none()
+        if newest is not None:
+            with contextlib.suppress(SkillNotFoundError):  # every version of it is archived
+                self.get_version(newest, "latest")
 
     def get_version(self, name: str, ref: str | int = "latest") -> SkillVersion:
         """A version by number, ``latest`` (newest not archived) or alias."""
