@@ -10,9 +10,11 @@ from skillbank.automata import to_fspa
 from skillbank.compose.package import PolicyComponent, policy_bundle_bytes
 from skillbank.compose.service import Operand
 from skillbank.sim.signatures import grid_signature
+from skillbank.skills.bundle import load_bundle
 from skillbank.skills.config import TabularQConfig
 from skillbank.skills.critics import TabularCritic
 from skillbank.skills.skill import TrainedSkill, to_bundle, train_skill
+from skillbank.zoo import zoo_entry
 
 GRID = "skillbank/GridWorld-v0"
 
@@ -25,6 +27,17 @@ def grid_skills() -> dict[str, TrainedSkill]:
         "phi1": train_skill(GRID, "F r & F g", config),
         "phi2": train_skill(GRID, "F b", config),
     }
+
+
+@pytest.fixture(scope="session")
+def zoo_plates_operands() -> list[Operand]:
+    """The zoo's trained ``traverse`` and ``interrupt`` skills (the plates world, end-effector
+    control; SAC 300-200-100 with shaping), with their replay buffers, as operands: the robot
+    skills that a composition test needs, without training any (tests/skills trains)."""
+    return [
+        Operand(name, 1, load_bundle(zoo_entry(name).path, replay_data=True))
+        for name in ("traverse", "interrupt")
+    ]
 
 
 @pytest.fixture(scope="session")

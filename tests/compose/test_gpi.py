@@ -1,6 +1,7 @@
 """The zero-shot (gpi) composed policy: library and runtime agree, the search is sound, bad
-settings are refused. Skills are trained with tiny budgets (the shaped config, so that the
-runtime's tabulated potential is exercised); success rates come from the benchmarks."""
+settings are refused. The skills are the zoo's trained traverse and interrupt (trained with
+shaping, so that the runtime's tabulated potential is exercised); success rates come from the
+benchmarks."""
 
 from __future__ import annotations
 
@@ -24,25 +25,17 @@ from skillbank.runtime import load_policy
 from skillbank.runtime.gpi import GPIConfig
 from skillbank.runtime.predicates import evaluate_robustness
 from skillbank.runtime.shaping import TabulatedPotential
-from skillbank.skills.config import SACConfig
-from skillbank.skills.skill import TrainedSkill, skill_from_bundle, to_bundle, train_skill
+from skillbank.skills.skill import TrainedSkill, skill_from_bundle
 
-# the module trains its skills once: its tests run in one xdist worker
-pytestmark = [pytest.mark.pybullet, pytest.mark.xdist_group("compose-gpi")]
-
-TRAVERSE = "F(psi_r & F(psi_g & F psi_b))"
-INTERRUPT = "(hand_in_sight -> F psi_h) U psi_b"
+pytestmark = pytest.mark.pybullet
 
 
 @pytest.fixture(scope="module")
-def shaped_operands(tiny_sac: Callable[..., SACConfig]) -> list[Operand]:
-    config = tiny_sac(
-        buffer_size=1_000, shaping=True, shaping_hop_weight=5.0, shaping_distance_weight=5.0
-    )
-    return [
-        Operand(name, 1, to_bundle(train_skill("plates_ee", spec, config), name))
-        for name, spec in (("traverse", TRAVERSE), ("interrupt", INTERRUPT))
-    ]
+def shaped_operands(zoo_plates_operands: list[Operand]) -> list[Operand]:
+    """The zoo's skills, whose critics carry the shaping potential."""
+    for op in zoo_plates_operands:
+        assert op.bundle.manifest.config["shaping"] is True
+    return zoo_plates_operands
 
 
 def _states(n: int, seed: int = 0) -> np.ndarray[Any, Any]:

@@ -1,12 +1,12 @@
 """Composition of continuous skills on the plates world: actor extraction end to end.
 
-The skills are trained with tiny budgets: this checks the pipeline (train, bundle, compose,
-extract, package, run, validate), not success rates (bench/composition_vs_scratch.py does).
+The skills are the zoo's trained ``traverse`` and ``interrupt`` (training is checked in
+tests/skills); this checks the pipeline (bundle, compose, distil, extract, package, run,
+validate) with tiny extraction budgets, not success rates (bench/composition_vs_scratch.py
+does).
 """
 
 from __future__ import annotations
-
-from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -16,36 +16,27 @@ from skillbank.compose.query import parse_query
 from skillbank.compose.service import CompositionOptions, Operand, compose
 from skillbank.compose.validate import ValidationOptions, validate_policy
 from skillbank.runtime import load_policy
-from skillbank.skills.config import SACConfig
-from skillbank.skills.skill import to_bundle, train_skill
 
-# the module trains its skills once: its tests run in one xdist worker
-pytestmark = [pytest.mark.pybullet, pytest.mark.xdist_group("compose-plates")]
-
-TRAVERSE = "F(psi_r & F(psi_g & F psi_b))"
-INTERRUPT = "(hand_in_sight -> F psi_h) U psi_b"
-
-
-@pytest.fixture(scope="module")
-def plates_operands(tiny_sac: Callable[..., SACConfig]) -> list[Operand]:
-    config = tiny_sac(buffer_size=1_000)
-    operands = []
-    for name, spec in (("traverse", TRAVERSE), ("interrupt", INTERRUPT)):
-        skill = train_skill("plates_ee", spec, config)
-        operands.append(Operand(name, 1, to_bundle(skill, name)))
-    return operands
+pytestmark = pytest.mark.pybullet
 
 
 @pytest.mark.parametrize("method", ["max", "average"])
 def test_continuous_composition_gives_a_runnable_actor(
-    plates_operands: list[Operand], method: str
+    zoo_plates_operands: list[Operand], method: str
 ) -> None:
     options = CompositionOptions(
-        method=method, extraction="actor", extraction_updates=40, objective="ddpg"
+        method=method,
+        extraction="actor",
+        extraction_updates=40,
+        distill_updates=40,
+        objective="ddpg",
+        gpi_samples=4,  # the teacher: a small zero-shot search over the 8192 distilled pairs
+        gpi_iterations=1,
     )
-    outcome = compose(plates_operands, parse_query("traverse & interrupt"), options)
+    outcome = compose(zoo_plates_operands, parse_query("traverse & interrupt"), options)
     assert outcome.record["extraction"]["kind"] == "actor"
     assert outcome.record["extraction"]["updates"] == 40
+    assert outcome.record["extraction"]["distill_updates"] == 40  # it imitated the gpi policy
     assert outcome.product["n_states"] >= 4
     policy = load_policy(outcome.policy_zip)
     assert policy.policy_type == "actor"
