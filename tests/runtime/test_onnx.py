@@ -8,6 +8,7 @@ what a network learnt): a grid policy of tabular critics, one of DQN critics, a 
 from __future__ import annotations
 
 import json
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -116,11 +117,29 @@ def _random_rows(policy: Any, n: int, seed: int) -> tuple[np.ndarray, np.ndarray
     return states, qs
 
 
+@pytest.fixture(scope="module")
+def grid_export(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], tuple[Path, Path]]:
+    """``grid_export(kind)``: a grid policy of ``kind`` critics and its ONNX export, made once
+    per module (an export takes seconds); tests that change an export change a copy."""
+    made: dict[str, tuple[Path, Path]] = {}
+
+    def get(kind: str) -> tuple[Path, Path]:
+        if kind not in made:
+            where = tmp_path_factory.mktemp(f"grid-{kind}")
+            path = _grid_policy(where, kind)
+            export_onnx(path, where / "onnx")
+            made[kind] = (path, where / "onnx")
+        return made[kind]
+
+    return get
+
+
 @pytest.mark.parametrize("kind", ["tabular", "mlp_q"])
-def test_grid_export_gives_the_same_values_and_actions(tmp_path: Path, kind: str) -> None:
-    path = _grid_policy(tmp_path, kind)
-    export_onnx(path, tmp_path / "onnx")
-    torch_policy, onnx_policy = load_policy(path), load_onnx_policy(tmp_path / "onnx")
+def test_grid_export_gives_the_same_values_and_actions(
+    grid_export: Callable[[str], tuple[Path, Path]], kind: str
+) -> None:
+    path, exported = grid_export(kind)
+    torch_policy, onnx_policy = load_policy(path), load_onnx_policy(exported)
     states, qs = _random_rows(torch_policy, 500, seed=2)
     for i in range(len(torch_policy.critics)):
         np.testing.assert_allclose(
@@ -204,8 +223,10 @@ def test_the_manifest_carries_the_automaton_layout_and_selection(tmp_path: Path)
     ]
 
 
-def test_unknown_rules_and_tampered_graphs_are_refused(tmp_path: Path) -> None:
-    export_onnx(_grid_policy(tmp_path, "tabular"), tmp_path / "onnx")
+def test_unknown_rules_and_tampered_graphs_are_refused(
+    tmp_path: Path, grid_export: Callable[[str], tuple[Path, Path]]
+) -> None:
+    shutil.copytree(grid_export("tabular")[1], tmp_path / "onnx")
     manifest = tmp_path / "onnx" / ONNX_MANIFEST
     doc = json.loads(manifest.read_text())
     doc["selection"] = {"rule": "temporal", "table": []}
@@ -221,10 +242,9 @@ def test_unknown_rules_and_tampered_graphs_are_refused(tmp_path: Path) -> None:
 
 
 def test_the_onnx_runner_runs_without_torch(
-    tmp_path: Path, without_heavy_imports: Callable[..., str]
+    grid_export: Callable[[str], tuple[Path, Path]], without_heavy_imports: Callable[..., str]
 ) -> None:
-    path = _grid_policy(tmp_path, "mlp_q")
-    export_onnx(path, tmp_path / "onnx")
+    path, exported = grid_export("mlp_q")
     cells = np.array([[x, y] for y in range(10) for x in range(8)], dtype=np.float64)
     policy = load_policy(path)
     policy.reset(cells)
@@ -234,7 +254,7 @@ def test_the_onnx_runner_runs_without_torch(
         import json
         import numpy as np
         from skillbank.runtime.onnx import load_onnx_policy
-        policy = load_onnx_policy({str(tmp_path / "onnx")!r})
+        policy = load_onnx_policy({str(exported)!r})
         cells = np.array([[x, y] for y in range(10) for x in range(8)], dtype=np.float64)
         policy.reset(cells)
         print(json.dumps(policy.act(cells).tolist()))
