@@ -2,14 +2,21 @@
 
 The first composition after a start paid for work that later ones find done: FastAPI builds
 each route's request and response models (Pydantic adapters) the first time a request is
-matched against the route's router; SQLAlchemy compiles each statement on its first execution
-(and caches it by its shape); the composition modules (torch) are imported on first use; and
-the garbage that all of this leaves makes the first request's allocations start a full
-collection. :func:`warm_up` does it at start: it builds the OpenAPI document (which walks every
-route and builds its models), runs the composition path's reads once matching nothing
-(:meth:`~skillbank.registry.Registry.warm_reads`,
-:meth:`~skillbank.registry.compositions.CompositionStore.warm_reads`: read-only), imports the
-submissions' module when the server runs jobs, and collects the garbage.
+matched against the route's router, and reads each endpoint's source position on its first
+request; SQLAlchemy compiles each statement on its first execution (and caches it by its
+shape) and each engine opens its first connections; the query parser's lexer builds its
+scanners on first use; the composition modules (torch) are imported on first use; and the
+garbage all of this leaves makes a later allocation start a full collection.
+
+:func:`warm_up` does these at start: it builds the OpenAPI document (which walks every route
+and builds its models) and reads the endpoints' positions, parses a query, runs once the reads
+of a composition's submission, job and read (a token's, the operands' ``latest`` versions, the
+composition's, its validations', its job's, its policy's), each matching nothing and writing
+nothing (:meth:`~skillbank.registry.Registry.warm_reads`,
+:meth:`~skillbank.registry.compositions.CompositionStore.warm_reads`), imports the
+submissions' module when the server runs jobs, and collects the garbage. What it cannot do
+without writing stays a first-use cost: the compilation of the composition's INSERT and UPDATE
+statements.
 
 :func:`warm_up_within` bounds it (``settings.warm_up_seconds``) and never fails the start: a
 warm-up that raises is logged and the server starts without it; one that runs past its bound is
@@ -19,6 +26,7 @@ logged and left to finish in the background while the server starts.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import gc
 import importlib
 import logging
@@ -28,7 +36,10 @@ import fastapi.routing
 from fastapi import FastAPI
 
 from skillbank.compose.query import parse_query
+from skillbank.errors import AuthError, NotFoundError
+from skillbank.registry import tokens
 from skillbank.registry.compositions import PROBE_ID, CompositionStore
+from skillbank.registry.jobs import JobStore
 from skillbank.registry.validations import ValidationStore
 
 logger = logging.getLogger(__name__)
@@ -56,9 +67,13 @@ def warm_up(app: FastAPI, *, runs_jobs: bool) -> None:
     _endpoint_contexts(app)
     parse_query("a & (b | c@1)")  # the query parser's lexer builds its scanners on first use
     registry = app.state.registry
+    with contextlib.suppress(AuthError):  # the event loop's read of every token (its pool)
+        tokens.authenticate(registry.db, "")
     registry.warm_reads()
     CompositionStore(registry).warm_reads()
     ValidationStore(registry.db).of_composition(PROBE_ID)  # a composition's inline list
+    with contextlib.suppress(NotFoundError):  # a job's read, as its waiters make it
+        JobStore(registry.db).get(PROBE_ID)
     if runs_jobs:
         importlib.import_module("skillbank.api.submit")
     gc.collect()

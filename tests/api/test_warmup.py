@@ -79,6 +79,8 @@ def test_the_warm_up_runs_at_start_and_only_reads(
             assert client.get(f"{V1}/healthz").status_code == 200
         writes = [s for s in ran if s.split()[0].upper() in {"INSERT", "UPDATE", "DELETE"}]
         assert writes == []
+        assert any("FROM tokens" in s for s in ran), ran
+        assert any("FROM jobs" in s for s in ran), ran
         assert any("FROM composition_operands" in s for s in ran), ran
         assert any("FROM composition_artifacts" in s for s in ran), ran
         assert any("FROM validations" in s for s in ran), ran
