@@ -209,8 +209,19 @@ def _server_process(database_url: str, src: str | None = None) -> Iterator[tuple
         proc.wait(timeout=60)
 
 
+def _task_ns(task: Path) -> int:
+    try:
+        return int((task / "schedstat").read_text().split()[0])
+    except FileNotFoundError:  # the thread ended meanwhile
+        return 0
+
+
 def _cpu_s(pid: int) -> float:
-    """CPU seconds (user + system) a process has used so far."""
+    """CPU seconds a process's threads have run so far: the sum of their scheduler statistics
+    (nanoseconds; threads that have ended, such as a finished job's heartbeat, which sleeps,
+    drop out), or user + system time in clock ticks (10 ms) where the kernel keeps none."""
+    if Path(f"/proc/{pid}/schedstat").is_file():
+        return sum(_task_ns(task) for task in Path(f"/proc/{pid}/task").iterdir()) / 1e9
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
