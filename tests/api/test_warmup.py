@@ -24,6 +24,12 @@ from skillbank.skills.bundle import save_bundle
 V1 = "/api/v1"
 
 
+def _sqlite(where: Path) -> str:
+    """A SQLite file for the tests of the start itself (the reads run on both backends)."""
+    where.mkdir(parents=True, exist_ok=True)
+    return f"sqlite:///{where / 'registry.db'}"
+
+
 @contextmanager
 def _app(database_url: str, tmp_path: Path, **fields: Any) -> Iterator[FastAPI]:
     migrate_fresh(database_url)
@@ -89,7 +95,6 @@ def test_the_warm_up_runs_at_start_and_only_reads(
 
 
 def test_a_failing_warm_up_is_logged_and_the_server_starts(
-    database_url: str,
     tmp_path: Path,
     monkeypatch: pytest.MonkeyPatch,
     caplog: pytest.LogCaptureFixture,
@@ -100,7 +105,7 @@ def test_a_failing_warm_up_is_logged_and_the_server_starts(
     monkeypatch.setattr(CompositionStore, "warm_reads", broken)
     caplog.set_level(logging.WARNING, logger=warmup.__name__)
     with (
-        _app(database_url, tmp_path, warm_up_seconds=30, workers=1) as app,
+        _app(_sqlite(tmp_path), tmp_path, warm_up_seconds=30, workers=1) as app,
         TestClient(app) as client,
     ):
         assert client.get(f"{V1}/healthz").status_code == 200
@@ -112,7 +117,6 @@ def test_a_failing_warm_up_is_logged_and_the_server_starts(
 
 
 def test_a_warm_up_past_its_bound_goes_on_while_the_server_starts(
-    database_url: str,
     tmp_path: Path,
     monkeypatch: pytest.MonkeyPatch,
     caplog: pytest.LogCaptureFixture,
@@ -126,7 +130,7 @@ def test_a_warm_up_past_its_bound_goes_on_while_the_server_starts(
     monkeypatch.setattr(warmup, "warm_up", slow)
     caplog.set_level(logging.WARNING, logger=warmup.__name__)
     with (
-        _app(database_url, tmp_path, warm_up_seconds=0.2, workers=0) as app,
+        _app(_sqlite(tmp_path), tmp_path, warm_up_seconds=0.2, workers=0) as app,
         TestClient(app) as client,
     ):
         assert client.get(f"{V1}/healthz").status_code == 200
@@ -136,9 +140,9 @@ def test_a_warm_up_past_its_bound_goes_on_while_the_server_starts(
     assert any("more than 0.2 s" in r.getMessage() for r in caplog.records)
 
 
-def test_no_warm_up_with_zero_seconds(database_url: str, tmp_path: Path) -> None:
+def test_no_warm_up_with_zero_seconds(tmp_path: Path) -> None:
     with (
-        _app(database_url, tmp_path, warm_up_seconds=0, workers=0) as app,
+        _app(_sqlite(tmp_path), tmp_path, warm_up_seconds=0, workers=0) as app,
         TestClient(app) as client,
     ):
         assert app.openapi_schema is None
@@ -146,7 +150,7 @@ def test_no_warm_up_with_zero_seconds(database_url: str, tmp_path: Path) -> None
 
 
 def test_only_a_server_that_runs_jobs_warms_up_its_submissions(
-    database_url: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     calls: list[bool] = []
     real = warmup.warm_up
@@ -157,10 +161,8 @@ def test_only_a_server_that_runs_jobs_warms_up_its_submissions(
 
     monkeypatch.setattr(warmup, "warm_up", recorded)
     for workers in (0, 1):
-        with (
-            _app(database_url, tmp_path, warm_up_seconds=30, workers=workers) as app,
-            TestClient(app),
-        ):
+        url = _sqlite(tmp_path / str(workers))
+        with _app(url, tmp_path, warm_up_seconds=30, workers=workers) as app, TestClient(app):
             assert app.openapi_schema is not None
     # without workers the server starts without torch (the submissions' module imports it)
     assert calls == [False, True]
