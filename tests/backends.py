@@ -18,6 +18,18 @@ POSTGRES_URL = os.environ.get(
 )
 
 
+def index_names(engine: object) -> set[tuple[str, str]]:
+    """Every ``(table, index name)`` of the database behind ``engine``."""
+    import sqlalchemy as sa
+
+    inspector = sa.inspect(engine)
+    return {
+        (table, str(ix["name"]))
+        for table in inspector.get_table_names()
+        for ix in inspector.get_indexes(table)
+    }
+
+
 def postgres_available() -> bool:
     """Whether the PostgreSQL test server answers."""
     import sqlalchemy as sa

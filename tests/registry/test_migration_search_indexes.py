@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-import sqlalchemy as sa
+from backends import index_names
 
 from skillbank.registry import Database, Registry, migrate, tags
 from skillbank.registry.search import SkillFilter
@@ -16,15 +16,6 @@ ON_BOTH = ("skill_versions", "ix_skill_versions_id_skill_id")
 SQLITE_ONLY = ("skill_versions", "ix_skill_versions_skill_id_spec_text")
 
 
-def _indexes(db: Database) -> set[tuple[str, str]]:
-    inspector = sa.inspect(db.engine)
-    return {
-        (table, str(ix["name"]))
-        for table in inspector.get_table_names()
-        for ix in inspector.get_indexes(table)
-    }
-
-
 def test_upgrade_and_downgrade_of_0009(
     database_url: str, bundle_factory: Callable[..., SkillBundle], tmp_path: Path
 ) -> None:
@@ -32,10 +23,10 @@ def test_upgrade_and_downgrade_of_0009(
     sqlite = db.engine.dialect.name == "sqlite"
     try:
         migrate.upgrade(db, "0008")
-        assert {ON_BOTH, SQLITE_ONLY}.isdisjoint(_indexes(db))
+        assert {ON_BOTH, SQLITE_ONLY}.isdisjoint(index_names(db.engine))
         migrate.upgrade(db)
-        assert ON_BOTH in _indexes(db)
-        assert (SQLITE_ONLY in _indexes(db)) == sqlite
+        assert ON_BOTH in index_names(db.engine)
+        assert (SQLITE_ONLY in index_names(db.engine)) == sqlite
         registry = Registry(db, temp_dir=tmp_path / "scratch")
         save_bundle(bundle_factory(), tmp_path / "b.zip")
         registry.register_bundle(tmp_path / "b.zip")
@@ -45,13 +36,13 @@ def test_upgrade_and_downgrade_of_0009(
 
         migrate.downgrade(db, "0008")
         assert migrate.current_revision(db) == "0008"
-        assert {ON_BOTH, SQLITE_ONLY}.isdisjoint(_indexes(db))
+        assert {ON_BOTH, SQLITE_ONLY}.isdisjoint(index_names(db.engine))
         # the search needs no index to answer, only to answer fast
         found = registry.list_skills(SkillFilter(tags=(("stage", "prod"),), q="F B"))
         assert [s.name for s in found.data] == ["reach_b"]
         assert registry.get_version("reach_b", 1).tags == {"stage": "prod"}
 
         migrate.upgrade(db)
-        assert ON_BOTH in _indexes(db)
+        assert ON_BOTH in index_names(db.engine)
     finally:
         db.dispose()

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import sqlalchemy as sa
+from backends import index_names
 
 from skillbank.registry import Database, Registry, migrate, tags
 from skillbank.skills.bundle import save_bundle
@@ -22,15 +23,6 @@ INDEXES = {
 }
 
 
-def _indexes(db: Database) -> set[tuple[str, str]]:
-    inspector = sa.inspect(db.engine)
-    return {
-        (table, str(ix["name"]))
-        for table in inspector.get_table_names()
-        for ix in inspector.get_indexes(table)
-    }
-
-
 def test_upgrade_and_downgrade_of_0007(
     database_url: str, bundle_factory: Any, tmp_path: Path
 ) -> None:
@@ -38,9 +30,9 @@ def test_upgrade_and_downgrade_of_0007(
     try:
         migrate.upgrade(db, "0006")
         assert "skill_tags" not in sa.inspect(db.engine).get_table_names()
-        assert INDEXES.isdisjoint(_indexes(db))
+        assert INDEXES.isdisjoint(index_names(db.engine))
         migrate.upgrade(db)
-        assert _indexes(db) >= INDEXES
+        assert index_names(db.engine) >= INDEXES
         registry = Registry(db, temp_dir=tmp_path / "scratch")
         save_bundle(bundle_factory(), tmp_path / "b.zip")
         registry.register_bundle(tmp_path / "b.zip")
@@ -50,7 +42,7 @@ def test_upgrade_and_downgrade_of_0007(
         migrate.downgrade(db, "0006")
         assert migrate.current_revision(db) == "0006"
         assert "skill_tags" not in sa.inspect(db.engine).get_table_names()
-        assert INDEXES.isdisjoint(_indexes(db))
+        assert INDEXES.isdisjoint(index_names(db.engine))
         with db.engine.connect() as conn:
             assert conn.execute(sa.text("SELECT key, value FROM tags")).all() == [("stage", "prod")]
             assert conn.execute(sa.text("SELECT name FROM skills")).scalars().all() == ["reach_b"]
