@@ -236,7 +236,7 @@ def lost_node_cost(args: argparse.Namespace, seeds: list[int], two_wall: float |
     redone = lost["steps_at_kill"] - int(again.get("resumed_from") or 0)
     moved = again["node_id"] != victim["history"][0]["node_id"]
     print(
-        f"two nodes, the second killed mid-seed: {wall:.1f} s ({before}); the seed had done "
+        f"two nodes, the second killed mid-seed: {wall:.1f} s ({before}); the victim seed had done "
         f"{lost['steps_at_kill']} steps, its checkpoint was at {lost['checkpoint']}; its attempt "
         f"{victim['attempts']} started on {'the head' if moved else 'the same node'} "
         f"{restarted - lost['killed_at']:.1f} s after the kill, resumed from step "

@@ -28,7 +28,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import gc
-import importlib
 import logging
 import time
 
@@ -75,7 +74,7 @@ def warm_up(app: FastAPI, *, runs_jobs: bool) -> None:
     with contextlib.suppress(NotFoundError):  # a job's read, as its waiters make it
         JobStore(registry.db).get(PROBE_ID)
     if runs_jobs:
-        importlib.import_module("skillbank.api.submit")
+        import skillbank.api.submit  # noqa: F401, PLC0415 (the jobs' modules, loaded now)
     gc.collect()
 
 

@@ -24,7 +24,7 @@ logger = logging.getLogger(__name__)
 
 
 class EpisodeSeeds(gym.Wrapper[Any, Any, Any, Any]):
-    """Reset episode ``k`` of a training with the seed drawn from ``(base, k)``.
+    """Reset episode ``k`` of a training with a reset seed drawn from ``(base, k)``.
 
     A seed given to ``reset`` becomes the base (SB3 gives the run's seed at the first reset)
     without restarting the count, so a resumed run that set :attr:`episode` goes on with the
