@@ -32,6 +32,7 @@ Catalog`.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal, Protocol
@@ -200,21 +201,13 @@ def _literal(atom: ast.AtomicFormula, positive: bool) -> ast.Formula:
 
 
 def _conj(parts: Sequence[ast.Formula]) -> ast.Formula:
-    if not parts:
-        return ast.TrueF()
-    out = parts[0]
-    for p in parts[1:]:
-        out = ast.And(out, p)
-    return out
+    """``parts`` joined by ``&`` (true when there are none)."""
+    return functools.reduce(ast.And, parts[1:], parts[0]) if parts else ast.TrueF()
 
 
 def _disj(parts: Sequence[ast.Formula]) -> ast.Formula:
-    if not parts:
-        return ast.FalseF()
-    out = parts[0]
-    for p in parts[1:]:
-        out = ast.Or(out, p)
-    return out
+    """``parts`` joined by ``|`` (false when there are none)."""
+    return functools.reduce(ast.Or, parts[1:], parts[0]) if parts else ast.FalseF()
 
 
 def _dnf_formula(clauses: Sequence[Clause], atoms: Sequence[ast.AtomicFormula]) -> ast.Formula:

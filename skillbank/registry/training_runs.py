@@ -17,9 +17,9 @@ from typing import Any
 import sqlalchemy as sa
 
 from skillbank.registry.db import Database
-from skillbank.registry.models import JobRow, utcnow
+from skillbank.registry.models import utcnow
 from skillbank.registry.training_models import TrainingRow, TrainingRunRow
-from skillbank.registry.trainings import TrainingRunInfo
+from skillbank.registry.trainings import TrainingRunInfo, owned_run
 
 __all__ = ["RunStore", "best_run", "selection_key"]
 
@@ -61,7 +61,7 @@ class RunStore:
         """Run ``run_id`` resumes from its checkpoint at ``step``: its steps done and curve
         go back there and its attempt says so; False when ``worker_id`` lost its job."""
         with self.db.session(write=True) as s:
-            run = self._owned(s, run_id, worker_id)
+            run = owned_run(s, run_id, worker_id)
             if run is None:
                 return False
             run.curve = [list(p) for p in run.curve or [] if int(p[0]) <= step]
@@ -75,7 +75,7 @@ class RunStore:
     def end_attempt(self, run_id: str, worker_id: str, how: str) -> None:
         """Say how the run's current attempt ended (when its worker is still its owner)."""
         with self.db.session(write=True) as s:
-            run = self._owned(s, run_id, worker_id)
+            run = owned_run(s, run_id, worker_id)
             if run is None or not run.history:
                 return
             history = [dict(h) for h in run.history]
@@ -102,19 +102,6 @@ class RunStore:
             ).scalar_one_or_none()
             return None if found is None else int(found)
 
-    @staticmethod
-    def _owned(s: Any, run_id: str, worker_id: str) -> TrainingRunRow | None:
-        found: TrainingRunRow | None = s.execute(
-            sa.select(TrainingRunRow)
-            .join(JobRow, JobRow.id == TrainingRunRow.job_id)
-            .where(
-                TrainingRunRow.id == run_id,
-                JobRow.status == "running",
-                JobRow.worker_id == worker_id,
-            )
-        ).scalar_one_or_none()
-        return found
-
     def store_candidate(
         self, training_id: str, run_id: str, worker_id: str, result: Mapping[str, Any]
     ) -> bool | None:
@@ -126,7 +113,7 @@ class RunStore:
             if not self.db.is_sqlite:
                 lock = lock.with_for_update()
             status = s.execute(lock).scalar_one_or_none()
-            run = self._owned(s, run_id, worker_id)
+            run = owned_run(s, run_id, worker_id)
             if status not in _LIVE or run is None:
                 return None
             run.result, run.updated_at = dict(result), utcnow()

@@ -70,6 +70,21 @@ def _rowcount(result: sa.Result[Any]) -> int:
     return int(cast("sa.CursorResult[Any]", result).rowcount)
 
 
+def owned_run(s: Session, run_id: str, worker_id: str) -> TrainingRunRow | None:
+    """Run ``run_id``'s row in ``s`` while ``worker_id`` runs its job, else None (the job was
+    cancelled, or recovered as lost): every write of a worker to its run goes through it."""
+    found: TrainingRunRow | None = s.execute(
+        sa.select(TrainingRunRow)
+        .join(JobRow, JobRow.id == TrainingRunRow.job_id)
+        .where(
+            TrainingRunRow.id == run_id,
+            JobRow.status == "running",
+            JobRow.worker_id == worker_id,
+        )
+    ).scalar_one_or_none()
+    return found
+
+
 class TrainingStore:
     """Trainings over one :class:`Database`."""
 
@@ -217,15 +232,7 @@ class TrainingStore:
         """Write a run's progress (curve ``points`` appended); False, writing nothing, when
         ``worker_id`` no longer runs its job (cancelled, or recovered as lost)."""
         with self.db.session(write=True) as s:
-            run = s.execute(
-                sa.select(TrainingRunRow)
-                .join(JobRow, JobRow.id == TrainingRunRow.job_id)
-                .where(
-                    TrainingRunRow.id == run_id,
-                    JobRow.status == "running",
-                    JobRow.worker_id == worker_id,
-                )
-            ).scalar_one_or_none()
+            run = owned_run(s, run_id, worker_id)
             if run is None:
                 return False
             new = [[p.step, p.success, p.mean_return] for p in points]
