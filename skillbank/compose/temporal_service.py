@@ -41,21 +41,26 @@ if TYPE_CHECKING:
 
 
 class OperandCatalog:
-    """Pinned operands as a :class:`~skillbank.compose.by_spec.Catalog` (no database)."""
+    """Pinned operands as a :class:`~skillbank.compose.by_spec.Catalog` (no database):
+    ``entries`` are (name, version, spec, FSPA), each state's residual fingerprint computed
+    once here."""
 
-    def __init__(self, operands: Sequence[Operand], skills: Sequence[TrainedSkill]) -> None:
-        self.items: list[tuple[Candidate, FSPA, Language]] = []
-        for i, (op, skill) in enumerate(zip(operands, skills, strict=True), start=1):
-            lang = language_of(skill.fspa)
-            c = Candidate(
-                op.skill,
-                op.version,
-                i,
-                skill.fspa.formula_text,
-                fingerprint(lang),
-                canonical(lang),
-            )
-            self.items.append((c, skill.fspa, lang))
+    def __init__(self, entries: Sequence[tuple[str, int, str, FSPA]]) -> None:
+        self.items: list[tuple[Candidate, FSPA, tuple[str, ...]]] = []
+        for i, (name, version, spec, fspa) in enumerate(entries, start=1):
+            lang = language_of(fspa)
+            c = Candidate(name, version, i, spec, fingerprint(lang), canonical(lang))
+            self.items.append((c, fspa, tuple(residual_fingerprints(lang))))
+
+    @classmethod
+    def of(cls, operands: Sequence[Operand], skills: Sequence[TrainedSkill]) -> OperandCatalog:
+        """The catalog of a composition's pinned operands and their loaded skills."""
+        return cls(
+            [
+                (op.skill, op.version, skill.fspa.formula_text, skill.fspa)
+                for op, skill in zip(operands, skills, strict=True)
+            ]
+        )
 
     def equivalent(self, fingerprints: Collection[str]) -> dict[str, list[Candidate]]:
         """Operands by language fingerprint."""
@@ -68,8 +73,8 @@ class OperandCatalog:
     def residuals(self, fingerprints: Collection[str]) -> dict[str, list[tuple[Candidate, int]]]:
         """Operands' states by residual fingerprint."""
         out: dict[str, list[tuple[Candidate, int]]] = {}
-        for c, _, lang in self.items:
-            for q, fp in enumerate(residual_fingerprints(lang)):
+        for c, _, prints in self.items:
+            for q, fp in enumerate(prints):
                 if fp in fingerprints:
                     out.setdefault(fp, []).append((c, q))
         return out
@@ -120,7 +125,7 @@ def compose_temporal(
     signature = first.fspa.signature
     spec = str(options.temporal)
     formula = parse(spec, signature)
-    catalog = OperandCatalog(operands, skills)
+    catalog = OperandCatalog.of(operands, skills)
     plan = plan_temporal(
         formula, signature, first.world_id, catalog, spec, options.plan_rho, options.avoid_weight
     )

@@ -2,20 +2,20 @@
 
 from __future__ import annotations
 
-from collections.abc import Collection, Sequence
+from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
 import pytest
 
 from skillbank import budget
-from skillbank.automata import FSPA, to_fspa
-from skillbank.automata.language import canonical, fingerprint, includes, language_of
-from skillbank.automata.residual import residual_fingerprints
+from skillbank.automata import to_fspa
+from skillbank.automata.language import includes
 from skillbank.compose.by_spec import Candidate
 from skillbank.compose.query import parse_query
 from skillbank.compose.service import CompositionOptions, Operand, compose
 from skillbank.compose.temporal import plan_temporal
+from skillbank.compose.temporal_service import OperandCatalog
 from skillbank.errors import ConfigError, SpecNotCoveredError, UnknownPredicateError, WorkLimitError
 from skillbank.runtime import load_policy
 from skillbank.sim.models import world_model
@@ -29,31 +29,12 @@ GRID = "skillbank/GridWorld-v0"
 SIG = grid_signature()
 
 
-class ResidualCatalog:
-    """Stored specs as (name, version, spec), with every state's residual fingerprint."""
+class ResidualCatalog(OperandCatalog):
+    """Stored specs as (name, version, spec), with every state's residual fingerprint, and
+    the closest stored specs of a language (the service's catalog of operands has none)."""
 
     def __init__(self, skills: Sequence[tuple[str, int, str]]) -> None:
-        self.items: list[tuple[Candidate, FSPA, tuple[str, ...]]] = []
-        for i, (name, version, spec) in enumerate(skills, start=1):
-            fspa = to_fspa(parse(spec, SIG), SIG)
-            lang = language_of(fspa)
-            c = Candidate(name, version, i, spec, fingerprint(lang), canonical(lang))
-            self.items.append((c, fspa, residual_fingerprints(lang)))
-
-    def equivalent(self, fingerprints: Collection[str]) -> dict[str, list[Candidate]]:
-        out: dict[str, list[Candidate]] = {}
-        for c, _, _ in self.items:
-            if c.fingerprint in fingerprints:
-                out.setdefault(c.fingerprint, []).append(c)
-        return out
-
-    def residuals(self, fingerprints: Collection[str]) -> dict[str, list[tuple[Candidate, int]]]:
-        out: dict[str, list[tuple[Candidate, int]]] = {}
-        for c, _, prints in self.items:
-            for q, fp in enumerate(prints):
-                if fp in fingerprints:
-                    out.setdefault(fp, []).append((c, q))
-        return out
+        super().__init__([(n, v, spec, to_fspa(parse(spec, SIG), SIG)) for n, v, spec in skills])
 
     def closest(
         self, language: Any, predicates: Sequence[str]
@@ -66,9 +47,6 @@ class ResidualCatalog:
                 elif includes(language, c.language).holds:
                     out.append((c, "implied_by"))
         return out
-
-    def fspa(self, candidate: Candidate) -> FSPA:
-        return self.items[candidate.version_id - 1][1]
 
 
 PRIMITIVES = [("reach_r", 1, "F r"), ("reach_g", 1, "F g"), ("reach_b", 1, "F b")]
