@@ -588,6 +588,9 @@ class _Schedule:
     wanted: set[int] = dataclasses.field(default_factory=set)
     pending: list[int] = dataclasses.field(default_factory=list)
     best: list[Any] = dataclasses.field(default_factory=list)
+    #: the best model's bundle bytes, and the parts they were made of (made again only when
+    #: the best model changes, not at every checkpoint)
+    _best_zip: tuple[Any, NDArray[np.uint8]] | None = None
 
     def extra(
         self, report: dict[str, Any], assemble: Callable[[_Parts], TrainedSkill]
@@ -601,7 +604,9 @@ class _Schedule:
                     for key, value in anchor_actor.state_dict().items():
                         arrays[f"anchor.{key}"] = value.detach().cpu().numpy().copy()
                 if self.best:
-                    arrays["best"] = skill_bytes(assemble(self.best[2]))
+                    if self._best_zip is None or self._best_zip[0] is not self.best[2]:
+                        self._best_zip = (self.best[2], skill_bytes(assemble(self.best[2])))
+                    arrays["best"] = self._best_zip[1]
                 return arrays, {
                     "finetune": True,
                     "behaved": self.behaved,
