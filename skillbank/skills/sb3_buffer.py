@@ -18,18 +18,17 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from skillbank.errors import ConfigError
 from skillbank.sim.fspa_env import FSPAEnv
 from skillbank.sim.relabel import transitions_from
+from skillbank.skills.sb3_env import wrapper_of
 
 logger = logging.getLogger(__name__)
 
 
 def fspa_env_of(env: gym.Env[Any, Any]) -> Any:
     """The :class:`skillbank.sim.FSPAEnv` inside ``env``'s wrappers; ConfigError if none."""
-    inner: Any = env
-    while not isinstance(inner, FSPAEnv):
-        if not hasattr(inner, "env"):
-            raise ConfigError("counterfactual experience needs an FSPAEnv-wrapped world")
-        inner = inner.env
-    return inner
+    found = wrapper_of(env, FSPAEnv)
+    if found is None:
+        raise ConfigError("counterfactual experience needs an FSPAEnv-wrapped world")
+    return found
 
 
 def put_rows(

@@ -42,7 +42,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from skillbank.errors import ArtifactError
 from skillbank.skills.checkpoint import Checkpointer, TrainerState
 from skillbank.skills.config import DeepConfig
-from skillbank.skills.sb3_env import EpisodeSeeds
+from skillbank.skills.sb3_env import EpisodeSeeds, wrapper_of
 
 logger = logging.getLogger(__name__)
 
@@ -60,12 +60,10 @@ def trainer_name(config: DeepConfig) -> str:
 
 def episode_seeds_of(env: Any) -> EpisodeSeeds:
     """The :class:`EpisodeSeeds` wrapper inside ``env`` (an SB3 vector env or a wrapper)."""
-    inner: Any = env.envs[0] if hasattr(env, "envs") else env
-    while not isinstance(inner, EpisodeSeeds):
-        if not hasattr(inner, "env"):
-            raise ArtifactError("a checkpointed training needs its env's episode seeds")
-        inner = inner.env
-    return inner
+    found = wrapper_of(env, EpisodeSeeds)
+    if found is None:
+        raise ArtifactError("a checkpointed training needs its env's episode seeds")
+    return found
 
 
 # ---- the state --------------------------------------------------------------------------------
@@ -149,7 +147,7 @@ def sb3_state(
             ),
         },
         "buffer": {"pos": int(buffer.pos), "full": bool(buffer.full)},
-        "episodes": {"base": seeds.base, "next": seeds.episode - 1},
+        "episodes": {"base": seeds.base, "current": seeds.episode - 1},
         "optimizers": names,
     }
     if extra is not None:
@@ -236,7 +234,7 @@ def restore(model: Any, state: TrainerState, config: DeepConfig) -> tuple[list[i
         for key, value in meta["floats"].items():
             setattr(model, key, float(value))
         seeds = episode_seeds_of(model.env)
-        seeds.base, seeds.episode = int(meta["episodes"]["base"]), int(meta["episodes"]["next"])
+        seeds.base, seeds.episode = int(meta["episodes"]["base"]), int(meta["episodes"]["current"])
         curve = arrays["curve.steps"].tolist(), arrays["curve.returns"].tolist()
     except (KeyError, RuntimeError, ValueError, TypeError) as exc:
         raise ArtifactError(f"the checkpoint does not fit this training: {exc}") from None

@@ -10,7 +10,7 @@ SB3's ``Monitor`` for the episode returns, every episode reset with its own seed
 from __future__ import annotations
 
 import logging
-from typing import Any
+from typing import Any, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -21,6 +21,19 @@ from skillbank.sim.starts import ReverseCurriculum
 from skillbank.skills.config import DeepConfig
 
 logger = logging.getLogger(__name__)
+
+W = TypeVar("W")
+
+
+def wrapper_of(env: Any, cls: type[W]) -> W | None:
+    """The first ``cls`` in ``env``'s chain of wrappers (``env`` itself included; an SB3
+    vector env is read through its first env), or None."""
+    inner: Any = env.envs[0] if hasattr(env, "envs") else env
+    while not isinstance(inner, cls):
+        if not hasattr(inner, "env"):
+            return None
+        inner = inner.env
+    return inner
 
 
 class EpisodeSeeds(gym.Wrapper[Any, Any, Any, Any]):
