@@ -522,13 +522,9 @@ class _SACRun:
         pulled towards its warm start (``anchor``) while that pull falls to 0. With ``saver``
         its state is saved as a scratch SAC training's is, with what ``extra`` (given the
         anchor's actor) adds; ``resumed`` is a state to go on from."""
-        from stable_baselines3.common.callbacks import BaseCallback, CallbackList  # noqa: PLC0415
+        from stable_baselines3.common.callbacks import BaseCallback  # noqa: PLC0415
 
-        from skillbank.skills.sb3_checkpoint import (  # noqa: PLC0415
-            CheckpointCallback,
-            extra_of,
-            restore,
-        )
+        from skillbank.skills.sb3_checkpoint import extra_of, learn_resumable  # noqa: PLC0415
         from skillbank.skills.sb3_progress import progress_callback  # noqa: PLC0415
 
         model, warm = self.model, self.warm
@@ -536,14 +532,11 @@ class _SACRun:
         frozen = int(warm.freeze_fraction * remaining) if warm.actor else 0
         bar = progress_callback(self.config.budget, progress, show_bar)
         reference = None
-        if resumed is not None:
-            bar.steps[:], bar.returns[:] = restore(model, resumed, self.config)
-            bar.initial = int(model.num_timesteps)
-            more = extra_of(resumed)[0]
+        if resumed is not None:  # the anchor's actor, as the run began its SAC steps
             prefix = "anchor."
             reference = {
                 k[len(prefix) :]: torch.from_numpy(np.array(v))
-                for k, v in more.items()
+                for k, v in extra_of(resumed)[0].items()
                 if k.startswith(prefix)
             } or None
         anchor_actor = None
@@ -558,21 +551,10 @@ class _SACRun:
                     at(pending.pop(0))
                 return True
 
-        callbacks: list[BaseCallback] = [bar, _Steps()]
-        if saver is not None and extra is not None:
-            curve = (bar.steps, bar.returns)
-            callbacks.append(
-                CheckpointCallback(
-                    saver, self.config, curve, remaining, extra(anchor_actor), offset=behaved
-                )
-            )
-        left = remaining - int(model.num_timesteps)
-        if left > 0:
-            model.learn(
-                total_timesteps=left,
-                callback=CallbackList(callbacks),
-                reset_num_timesteps=resumed is None,
-            )
+        facts = None if saver is None or extra is None else extra(anchor_actor)
+        learn_resumable(
+            model, self.config, remaining, bar, saver, resumed, [_Steps()], facts, behaved
+        )
         model.actor_anchor, model.actor_frozen = None, False
         return bar
 

@@ -84,16 +84,15 @@ def train_sb3(
     if not isinstance(config, DeepConfig):
         raise ConfigError(f"train_sb3 takes a DQN/SAC/TD3/DDPG config, not {type(config).__name__}")
     # SB3 and tqdm load with the callback's module, when training starts
+    from skillbank.skills.sb3_checkpoint import learn_resumable  # noqa: PLC0415
     from skillbank.skills.sb3_progress import progress_callback  # noqa: PLC0415
 
     start = time.perf_counter()
     env = make_env(world_id, automaton, config)
     model = build_model(config, env)
     callback = progress_callback(config.budget, progress, show_progress_bar)
-    if checkpoints is None:
-        model.learn(total_timesteps=config.budget, callback=callback)
-    else:
-        _learn_checkpointed(model, config, callback, checkpoints)
+    resumed = None if checkpoints is None else checkpoints.resume()
+    learn_resumable(model, config, config.budget, callback, checkpoints, resumed)
     train_time = time.perf_counter() - start
     critic, actor, replay = sb3_parts(model, automaton, config)
     eval_env = make_env(world_id, automaton, config, training=False)
@@ -114,27 +113,3 @@ def train_sb3(
     )
     logger.info("%s on %s: success %.3f in %.1fs", config.algorithm, world_id, rate, train_time)
     return SB3Outcome(model, critic, actor, replay, record)
-
-
-def _learn_checkpointed(
-    model: Any, config: DeepConfig, progress: Any, checkpoints: Checkpointer
-) -> None:
-    """``model.learn`` for the config's budget, from the checkpoint ``checkpoints`` resumes
-    from if any, saving states as it goes."""
-    # SB3 loads when training starts
-    from stable_baselines3.common.callbacks import CallbackList  # noqa: PLC0415
-
-    from skillbank.skills.sb3_checkpoint import CheckpointCallback, restore  # noqa: PLC0415
-
-    resumed = checkpoints.resume()
-    if resumed is not None:
-        progress.steps[:], progress.returns[:] = restore(model, resumed, config)
-        progress.initial = int(model.num_timesteps)
-    saver = CheckpointCallback(
-        checkpoints, config, (progress.steps, progress.returns), config.budget
-    )
-    model.learn(
-        total_timesteps=config.budget - int(model.num_timesteps),
-        callback=CallbackList([progress, saver]),
-        reset_num_timesteps=resumed is None,
-    )

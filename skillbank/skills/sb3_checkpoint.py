@@ -30,14 +30,14 @@ from __future__ import annotations
 
 import logging
 import random
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from operator import attrgetter
 from typing import Any
 
 import numpy as np
 import torch
 from numpy.typing import NDArray
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from skillbank.errors import ArtifactError
 from skillbank.skills.checkpoint import Checkpointer, TrainerState
@@ -46,7 +46,15 @@ from skillbank.skills.sb3_env import EpisodeSeeds, wrapper_of
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["CheckpointCallback", "Extra", "extra_of", "restore", "sb3_state", "trainer_name"]
+__all__ = [
+    "CheckpointCallback",
+    "Extra",
+    "extra_of",
+    "learn_resumable",
+    "restore",
+    "sb3_state",
+    "trainer_name",
+]
 
 #: model attributes saved as numbers (those a model lacks are skipped)
 _COUNTERS = ("num_timesteps", "_episode_num", "_n_updates", "_n_calls")
@@ -299,3 +307,34 @@ class CheckpointCallback(BaseCallback):
             return  # a hindsight buffer mid-episode: not a boundary of its own
         self.checkpoints.save(sb3_state(model, self.config, self.curve, self.extra, self.offset))
         self._saved_at = now
+
+
+def learn_resumable(
+    model: Any,
+    config: DeepConfig,
+    budget: int,
+    progress: Any,
+    checkpoints: Checkpointer | None,
+    resumed: TrainerState | None,
+    callbacks: Sequence[BaseCallback] = (),
+    extra: Extra | None = None,
+    offset: int = 0,
+) -> None:
+    """``model.learn`` for ``budget`` steps of SB3's loop with ``progress`` (the run's
+    :class:`~skillbank.skills.sb3_progress.ProgressCallback`, whose curve the states keep) and
+    ``callbacks``: from ``resumed`` when given (loaded into the model first), saving states
+    to ``checkpoints`` when given (with ``extra``, their steps counted from ``offset``)."""
+    if resumed is not None:
+        progress.steps[:], progress.returns[:] = restore(model, resumed, config)
+        progress.initial = int(model.num_timesteps)
+    every: list[BaseCallback] = [progress, *callbacks]
+    if checkpoints is not None:
+        curve = (progress.steps, progress.returns)
+        every.append(CheckpointCallback(checkpoints, config, curve, budget, extra, offset))
+    left = budget - int(model.num_timesteps)
+    if left > 0:
+        model.learn(
+            total_timesteps=left,
+            callback=CallbackList(every),
+            reset_num_timesteps=resumed is None,
+        )
