@@ -22,7 +22,7 @@ import random
 import statistics
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -54,13 +54,13 @@ def _wrap(p: str) -> str:
     return p if p.isalpha() else f"({p})"
 
 
-def specs(n: int, seed: int = 0) -> list[str]:
-    """``n`` distinct specs over the grid's predicates and comparisons."""
+def specs(n: int, seed: int = 0, templates: Sequence[str] = TEMPLATES) -> list[str]:
+    """``n`` distinct specs over the grid's predicates and comparisons, from ``templates``."""
     rng = random.Random(seed)
     out: dict[str, None] = {}
     while len(out) < n:
         a, b, c = (_wrap(p) for p in rng.sample(PREDICATES, 3))
-        out.setdefault(rng.choice(TEMPLATES).format(a=a, b=b, c=c), None)
+        out.setdefault(rng.choice(templates).format(a=a, b=b, c=c), None)
     return list(out)
 
 

@@ -30,6 +30,7 @@ import argparse
 import math
 import random
 import statistics
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -49,33 +50,17 @@ from skillbank.registry.spec_catalog import RegistryCatalog
 from skillbank.sim import world_signature
 from skillbank.spec import Atom, atoms, parse
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import meaning as meaning_bench
+
 WORLD = "skillbank/GridWorld-v0"
-PREDICATES = ["r", "g", "b", *(f"x < {k}" for k in range(1, 8)), *(f"y < {k}" for k in range(1, 9))]
-TEMPLATES = [
-    "F {a} & F {b}",
-    "F({a} & F {b})",
-    "F({a} & F({b} & F {c}))",
-    "{a} U {b}",
-    "G !{a} & F {b}",
-    "F {a} | F {b}",
-    "F({a} & X {b})",
-    "(F {a} & F {b}) | G !{c}",
-    "F {a} & F {b} & F {c}",
-]
-
-
-def _wrap(p: str) -> str:
-    return p if p.isalpha() else f"({p})"
+# the spec generator of bench/meaning.py, with one more template: a three-visit sequence
+TEMPLATES = [*meaning_bench.TEMPLATES[:2], "F({a} & F({b} & F {c}))", *meaning_bench.TEMPLATES[2:]]
 
 
 def specs(n: int, seed: int = 0) -> list[str]:
     """``n`` distinct specs over the grid's predicates and comparisons."""
-    rng = random.Random(seed)
-    out: dict[str, None] = {}
-    while len(out) < n:
-        a, b, c = (_wrap(p) for p in rng.sample(PREDICATES, 3))
-        out.setdefault(rng.choice(TEMPLATES).format(a=a, b=b, c=c), None)
-    return list(out)
+    return meaning_bench.specs(n, seed, TEMPLATES)
 
 
 def _version_row(i: int, text: str, canonical: str, doc: Any, fp: str) -> dict[str, Any]:
