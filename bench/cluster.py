@@ -24,14 +24,14 @@ finished: the Ray task's start, the checkpoints, the candidate, the registration
 nodes against the plain processes' time for the same trainings (on one node of one CPU the
 second job in flight waits in Ray's queue, so its jobs' time is not the work's); then the
 medians over the rounds. With ``--lose-node``, one more two-node training whose second node
-is killed (by its process group) once a seed on it saved a checkpoint and went
-``--lost-steps`` past it: the time from the kill to that seed's next attempt, the steps done
-again, the wall time. Then a ``--episodes``-episode validation of the zoo's ``reach_green``
-on the two-node cluster (Ray tasks, two chunks) against one process, and whether the
-per-episode outcomes are identical.
+is killed (its process group and the workers it started) once a seed on it saved a checkpoint
+and went ``--lost-steps`` past it: the time from the kill to that seed's next attempt, the
+steps done again, the wall time. Then a ``--episodes``-episode validation of the zoo's
+``reach_green`` on the two-node cluster (Ray tasks, two chunks) against one process, and
+whether the per-episode outcomes are identical.
 
 The cluster is started with ``tests/ray_cluster.py`` (token authentication on; every node
-stopped by its process group at the end, never with ``ray stop``). PostgreSQL must answer at
+stopped by its processes at the end, never with ``ray stop``). PostgreSQL must answer at
 ``SKILLBANK_TEST_POSTGRES_URL`` (default ``postgresql+psycopg://postgres@127.0.0.1:5432/test``);
 a fresh database is made and dropped for each cluster phase.
 """
@@ -189,9 +189,9 @@ def on_cluster(
 def _lose_second_node(
     args: argparse.Namespace, cluster: Any, server_url: str, db_url: str, training_id: str
 ) -> dict[str, Any]:
-    """Kill the second node (by its process group) once a seed running on it saved a
-    checkpoint and went ``args.lost_steps`` steps past it; the victim run's id, the step of its
-    checkpoint and the steps it had done when the node went."""
+    """Kill the second node (its processes, workers included) once a seed running on it saved
+    a checkpoint and went ``args.lost_steps`` steps past it; the victim run's id, the step of
+    its checkpoint and the steps it had done when the node went."""
     import httpx
 
     from skillbank.registry import Database, Registry

@@ -2,9 +2,11 @@
 with ``ray start --address``, one CPU each, token authentication on (a token file every
 member reads through ``RAY_AUTH_TOKEN_PATH``).
 
-Every ``ray start`` runs in a process group of its own, so a node is stopped by its group's id
-(the pid of the ``ray start`` that made it) without touching any other Ray process on the
-machine (``ray stop`` would stop them all).
+Every ``ray start`` runs in a process group of its own, so a node is found by its group's id
+(the pid of the ``ray start`` that made it) and stopped without touching any other Ray process
+on the machine (``ray stop`` would stop them all). The raylet starts each worker in a process
+group of the worker's own, so stopping a node kills the group and every process descended from
+it: a worker left running would go on with its task after its node is gone.
 """
 
 from __future__ import annotations
@@ -36,6 +38,34 @@ print(json.dumps([
 def ray_command() -> str:
     """The ``ray`` command of this interpreter's environment."""
     return str(Path(sys.executable).with_name("ray"))
+
+
+def _processes() -> dict[int, tuple[int, int]]:
+    """Every process on this machine: pid -> (parent pid, process group), from ``/proc``."""
+    table: dict[int, tuple[int, int]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:  # gone meanwhile
+            continue
+        # "pid (comm) state ppid pgrp ...": comm may hold spaces and parentheses
+        fields = stat[stat.rindex(")") + 2 :].split()
+        table[int(entry.name)] = (int(fields[1]), int(fields[2]))
+    return table
+
+
+def node_processes(group: int) -> set[int]:
+    """The processes of process group ``group`` and all their descendants."""
+    table = _processes()
+    members = {pid for pid, (_, pgrp) in table.items() if pgrp == group}
+    grown = True
+    while grown:
+        children = {pid for pid, (ppid, _) in table.items() if ppid in members} - members
+        members |= children
+        grown = bool(children)
+    return members
 
 
 @dataclass
@@ -135,9 +165,11 @@ class RayCluster:
             time.sleep(0.5)
 
     def kill(self, node: Node) -> None:
-        """Stop ``node`` at once: SIGKILL to its process group (its raylet and workers)."""
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(node.group, signal.SIGKILL)
+        """Stop ``node`` at once: SIGKILL to its process group (raylet, agents) and to every
+        process descended from it (the workers, each in a group of its own)."""
+        for pid in node_processes(node.group):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
 
     def stop(self) -> None:
         """Stop every node this cluster started (the head last) and remove its files."""
