@@ -106,6 +106,54 @@ def ceiling(args: argparse.Namespace, seeds: list[int]) -> tuple[float, list[flo
     return time.perf_counter() - start, walls
 
 
+#: process kinds by a piece of their command line, first match wins
+_KINDS = (
+    ("DashboardAgent", "Ray dashboard agents"),
+    ("dashboard/agent.py", "Ray dashboard agents"),
+    ("RuntimeEnvAgent", "Ray runtime-env agents"),
+    ("runtime_env/agent", "Ray runtime-env agents"),
+    ("ray::", "Ray workers (the jobs)"),
+    ("raylet", "raylets"),
+    ("gcs_server", "Ray GCS"),
+    ("log_monitor", "Ray log monitors"),
+    ("monitor.py", "Ray autoscaler monitor"),
+    ("skillbank.cli", "the server"),
+    ("postgres", "PostgreSQL"),
+)
+
+
+def cpu_by_process() -> dict[int, tuple[str, float]]:
+    """Every process's kind (:data:`_KINDS`, "bench" for this one, "other") and CPU seconds
+    (user + system) so far, from ``/proc``."""
+    tick = os.sysconf("SC_CLK_TCK")
+    found: dict[int, tuple[str, float]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:  # gone meanwhile
+            continue
+        fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) "
+        pid = int(entry.name)
+        kind = next((k for piece, k in _KINDS if piece in command), "other")
+        found[pid] = (
+            "bench" if pid == os.getpid() else kind,
+            (int(fields[11]) + int(fields[12])) / tick,
+        )
+    return found
+
+
+def cpu_spent(before: dict[int, tuple[str, float]]) -> dict[str, float]:
+    """CPU seconds by process kind since ``before`` (:func:`cpu_by_process`); a process that
+    ended meanwhile is not counted."""
+    spent: dict[str, float] = {}
+    for pid, (kind, seconds) in cpu_by_process().items():
+        spent[kind] = spent.get(kind, 0.0) + seconds - before.get(pid, (kind, 0.0))[1]
+    return dict(sorted(spent.items(), key=lambda item: -item[1]))
+
+
 def _body(args: argparse.Namespace, seeds: list[int], name: str) -> dict[str, Any]:
     from skillbank.skills.config import PLATES_SAC
 
@@ -154,6 +202,7 @@ def on_cluster(
         token = json.loads(cli(env, "token", "create", "--scope", "write", "--json"))["token"]
         server = Server(env)
         server.start()
+        cpu_before = cpu_by_process()
         start = time.perf_counter()
         answer = httpx.post(
             f"{server.url}/api/v1/trainings",
@@ -173,6 +222,7 @@ def on_cluster(
                 break
             time.sleep(0.5)
         wall = time.perf_counter() - start
+        training["cpu"] = cpu_spent(cpu_before)
         if training["status"] != "succeeded":
             raise RuntimeError(f"the training {training['status']}: {training['error']}")
         jobs = sum(_seconds(r["job"]) for r in training["runs"])
@@ -318,6 +368,11 @@ def one_round(args: argparse.Namespace, seeds: list[int], r: int) -> dict[str, f
             print(
                 f"  {phase} node{'s' if nodes > 1 else ''}: {wall:.1f} s (jobs {jobs:.1f} s, "
                 f"on {ran_on} node(s), checkpoints per seed {saved})"
+            )
+            cpu = training["cpu"]
+            print(
+                f"    CPU s by process over {wall:.0f} s x {os.cpu_count()} CPUs: "
+                + ", ".join(f"{kind} {seconds:.1f}" for kind, seconds in cpu.items())
             )
         print(f"    ({before} before, {_load()} after)")
     figures = {
