@@ -45,6 +45,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -348,10 +349,20 @@ def _load() -> str:
     return "load " + " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
-def one_round(args: argparse.Namespace, seeds: list[int], r: int) -> dict[str, float]:
-    """The three phases in round ``r``'s order; the round's figures."""
-    phases = ["ceiling", "one", "two"]
-    order = phases[r % 3 :] + phases[: r % 3]
+#: the figures of a round, from the phases each needs
+FIGURES = {
+    "speed-up": ("one", "two"),
+    "share of the ceiling": ("ceiling", "two"),
+    "job overhead": ("ceiling", "two"),
+}
+
+
+def one_round(
+    args: argparse.Namespace, seeds: list[int], r: int, phases: list[str]
+) -> dict[str, float]:
+    """The ``phases`` (of ceiling, one, two) in round ``r``'s order; the round's figures
+    (those :data:`FIGURES` the phases give)."""
+    order = phases[r % len(phases) :] + phases[: r % len(phases)]
     got: dict[str, Any] = {}
     for phase in order:
         before = _load()
@@ -375,18 +386,28 @@ def one_round(args: argparse.Namespace, seeds: list[int], r: int) -> dict[str, f
                 + ", ".join(f"{kind} {seconds:.1f}" for kind, seconds in cpu.items())
             )
         print(f"    ({before} before, {_load()} after)")
-    figures = {
-        "two": got["two"],
-        "speed-up": got["one"] / got["two"],
-        "share of the ceiling": got["ceiling"] / got["two"],
-        "job overhead": got["two_jobs"] / got["plain"] - 1,
+    formulas: dict[str, Callable[[], float]] = {
+        "speed-up": lambda: got["one"] / got["two"],
+        "share of the ceiling": lambda: got["ceiling"] / got["two"],
+        "job overhead": lambda: got["two_jobs"] / got["plain"] - 1,
     }
-    print(
-        f"  round {r + 1}: speed-up two nodes / one node {figures['speed-up']:.2f}x; "
-        f"two nodes' share of the ceiling {figures['share of the ceiling']:.0%}; "
-        f"overhead of a training as a job {figures['job overhead']:+.1%}"
-    )
+    figures = {
+        key: formula()
+        for key, formula in formulas.items()
+        if all(phase in phases for phase in FIGURES[key])
+    }
+    if "two" in got:
+        figures["two"] = got["two"]
+    print(f"  round {r + 1}: " + "; ".join(_figure(k, v) for k, v in figures.items() if k != "two"))
     return figures
+
+
+def _figure(key: str, value: float) -> str:
+    if key == "speed-up":
+        return f"speed-up two nodes / one node {value:.2f}x"
+    if key == "share of the ceiling":
+        return f"two nodes' share of the ceiling {value:.0%}"
+    return f"overhead of a training as a job {value:+.1%}"
 
 
 def main() -> None:
@@ -395,8 +416,16 @@ def main() -> None:
     parser.add_argument("--seeds", default="0,1,2,3", help="the seeds, comma-separated")
     parser.add_argument("--select-episodes", type=int, default=10, help="selection episodes")
     parser.add_argument("--checkpoint-steps", type=int, default=2000)
-    parser.add_argument("--rounds", type=int, default=2, help="rounds of the three phases")
-    parser.add_argument("--episodes", type=int, default=200, help="robot validation episodes")
+    parser.add_argument("--rounds", type=int, default=2, help="rounds of the phases")
+    parser.add_argument(
+        "--phases",
+        default="ceiling,one,two",
+        help="the phases of a round, comma-separated (ceiling, one, two; the speed-up needs "
+        "one and two, the share of the ceiling and the job overhead ceiling and two)",
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=200, help="robot validation episodes (0: none)"
+    )
     parser.add_argument(
         "--lose-node", action="store_true", help="then a two-node run that loses its second node"
     )
@@ -405,27 +434,25 @@ def main() -> None:
     )
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
+    phases = [p for p in args.phases.split(",") if p]
+    if not phases or set(phases) - {"ceiling", "one", "two"}:
+        parser.error("--phases: ceiling, one and two only")
     os.chdir(ROOT)  # the cluster's members import skillbank from this checkout
 
     rounds = []
     for r in range(args.rounds):
         print(f"round {r + 1} of {args.rounds}:")
-        rounds.append(one_round(args, seeds, r))
+        rounds.append(one_round(args, seeds, r, phases))
     if rounds:
         print(f"medians over {args.rounds} round(s):")
-    for key in () if not rounds else ("speed-up", "share of the ceiling", "job overhead"):
+    for key in (k for k in FIGURES if rounds and k in rounds[0]):
         value = statistics.median(f[key] for f in rounds)
-        text = (
-            f"{value:.2f}x"
-            if key == "speed-up"
-            else f"{value:.0%}"
-            if "share" in key
-            else f"{value:+.1%}"
-        )
-        print(f"  {key}: {text} (rounds: {', '.join(f'{f[key]:.3f}' for f in rounds)})")
+        print(f"  {_figure(key, value)} (rounds: {', '.join(f'{f[key]:.3f}' for f in rounds)})")
     if args.lose_node:
-        two = statistics.median(f["two"] for f in rounds) if rounds else None
+        two = statistics.median(f["two"] for f in rounds) if rounds and "two" in phases else None
         lost_node_cost(args, seeds, two)
+    if args.episodes <= 0:
+        return
     before = _load()
     cluster_s, one_s, same, successes = validation(args.episodes)
     print(
