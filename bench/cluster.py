@@ -12,7 +12,9 @@ Three phases, all on this machine:
   process trains half the seeds one after the other. Its wall time is the best two cores do.
 * **one node**: a Ray head of one CPU, a server on PostgreSQL with the Ray executor
   (``SKILLBANK_WORKERS=2``, checkpoints every ``--checkpoint-steps``), the training of all the
-  seeds posted and followed to its registered version.
+  seeds posted and followed to its registered version (looked at every ``--poll`` seconds
+  through one connection; the wall runs from the post to the last job's end as the server
+  recorded it), with the CPU seconds each kind of process spent meanwhile.
 * **two nodes**: the same with a second node of one CPU joined (``ray start --address``).
 
 Each of ``--rounds`` rounds runs the three phases, in an order rotated from round to round
@@ -124,8 +126,9 @@ _KINDS = (
 
 
 def cpu_by_process() -> dict[int, tuple[str, float]]:
-    """Every process's kind (:data:`_KINDS`, "bench" for this one, "other") and CPU seconds
-    (user + system) so far, from ``/proc``."""
+    """Every process's kind (:data:`_KINDS` by its program, or by its command line for a
+    Python one; "bench" for this one, "other") and CPU seconds (user + system) so far, from
+    ``/proc``."""
     tick = os.sysconf("SC_CLK_TCK")
     found: dict[int, tuple[str, float]] = {}
     for entry in Path("/proc").iterdir():
@@ -138,7 +141,10 @@ def cpu_by_process() -> dict[int, tuple[str, float]]:
             continue
         fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) "
         pid = int(entry.name)
-        kind = next((k for piece, k in _KINDS if piece in command), "other")
+        # a raylet's arguments name the agents' command lines: a binary goes by its program
+        program = command.split(" ", 1)[0]
+        named = command if "python" in program else program
+        kind = next((k for piece, k in _KINDS if piece in named), "other")
         found[pid] = (
             "bench" if pid == os.getpid() else kind,
             (int(fields[11]) + int(fields[12])) / tick,
@@ -174,7 +180,7 @@ def on_cluster(
     args: argparse.Namespace, seeds: list[int], nodes: int, name: str, lose_node: bool = False
 ) -> tuple[float, float, dict[str, Any]]:
     """Post the training to a server on a cluster of ``nodes`` nodes: (wall from the post to
-    the registered version, the jobs' time summed, the training). ``lose_node``: kill the
+    the last job's end, the jobs' time summed, the training). ``lose_node``: kill the
     second node once a seed on it saved a checkpoint and went ``--lost-steps`` further, and
     put what that cost in the training's ``"lost"``."""
     import httpx
@@ -203,32 +209,37 @@ def on_cluster(
         token = json.loads(cli(env, "token", "create", "--scope", "write", "--json"))["token"]
         server = Server(env)
         server.start()
-        cpu_before = cpu_by_process()
-        start = time.perf_counter()
-        answer = httpx.post(
-            f"{server.url}/api/v1/trainings",
-            json=_body(args, seeds, name),
+        # one connection for the whole phase (a client per request builds a TLS context
+        # each time: tens of ms of CPU taken from the trainings)
+        http = httpx.Client(
+            base_url=f"{server.url}/api/v1",
             headers={"Authorization": f"Bearer {token}"},
             timeout=60,
         )
+        cpu_before = cpu_by_process()
+        posted = time.time()
+        answer = http.post("/trainings", json=_body(args, seeds, name))
         answer.raise_for_status()
         training_id = answer.json()["id"]
-        lost = _lose_second_node(args, cluster, server.url, url, training_id) if lose_node else None
+        lost = _lose_second_node(args, cluster, http, url, training_id) if lose_node else None
         while True:
-            training = httpx.get(f"{server.url}/api/v1/trainings/{training_id}", timeout=30).json()
+            training = http.get(f"/trainings/{training_id}").json()
             # the last seed's job finishes just after the version it registered
             if training["status"] in ("succeeded", "failed", "cancelled") and all(
                 r["job"]["finished_at"] for r in training["runs"]
             ):
                 break
-            time.sleep(0.5)
-        wall = time.perf_counter() - start
+            time.sleep(args.poll)
         training["cpu"] = cpu_spent(cpu_before)
+        # from the post to the last job's end as the server recorded it (same clock), not to
+        # the poll that saw it
+        wall = max(_stamp(r["job"]["finished_at"]) for r in training["runs"]) - posted
         if training["status"] != "succeeded":
             raise RuntimeError(f"the training {training['status']}: {training['error']}")
         jobs = sum(_seconds(r["job"]) for r in training["runs"])
         if lost is not None:
             training["lost"] = lost
+        http.close()
         return wall, jobs, training
     finally:
         if server is not None:
@@ -238,12 +249,11 @@ def on_cluster(
 
 
 def _lose_second_node(
-    args: argparse.Namespace, cluster: Any, server_url: str, db_url: str, training_id: str
+    args: argparse.Namespace, cluster: Any, http: Any, db_url: str, training_id: str
 ) -> dict[str, Any]:
     """Kill the second node (its processes, workers included) once a seed running on it saved
     a checkpoint and went ``args.lost_steps`` steps past it; the victim run's id, the step of
     its checkpoint and the steps it had done when the node went."""
-    import httpx
 
     from skillbank.registry import Database, Registry
     from skillbank.registry.checkpoints import CheckpointStore
@@ -252,14 +262,14 @@ def _lose_second_node(
     checkpoints = CheckpointStore(Registry(Database(db_url)).blobs)
     deadline = time.monotonic() + 1800
     while time.monotonic() < deadline:
-        runs = httpx.get(f"{server_url}/api/v1/trainings/{training_id}", timeout=30).json()["runs"]
+        runs = http.get(f"/trainings/{training_id}").json()["runs"]
         for run in runs:
             saved = checkpoints.latest(run["id"], "state") if run["node_id"] == second else None
             if saved is not None and run["steps_done"] >= saved.step + args.lost_steps:
                 killed_at = time.time()
                 cluster.kill(cluster.nodes[1])
                 # what the lost worker had reported and saved when its node went
-                after = httpx.get(f"{server_url}/api/v1/trainings/{training_id}", timeout=30)
+                after = http.get(f"/trainings/{training_id}")
                 reported = next(r for r in after.json()["runs"] if r["id"] == run["id"])
                 last = checkpoints.latest(run["id"], "state")
                 return {
@@ -298,12 +308,14 @@ def lost_node_cost(args: argparse.Namespace, seeds: list[int], two_wall: float |
         print(f"  the loss cost {wall - two_wall:+.1f} s of wall time against the rounds' median")
 
 
-def _seconds(job: dict[str, Any]) -> float:
+def _stamp(text: str) -> float:
     from datetime import datetime
 
-    started = datetime.fromisoformat(job["started_at"])
-    finished = datetime.fromisoformat(job["finished_at"])
-    return (finished - started).total_seconds()
+    return datetime.fromisoformat(text).timestamp()
+
+
+def _seconds(job: dict[str, Any]) -> float:
+    return _stamp(job["finished_at"]) - _stamp(job["started_at"])
 
 
 def validation(episodes: int) -> tuple[float, float, bool, int]:
