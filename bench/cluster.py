@@ -436,6 +436,9 @@ def main() -> None:
         "one and two, the share of the ceiling and the job overhead ceiling and two)",
     )
     parser.add_argument(
+        "--poll", type=float, default=2.0, help="seconds between looks at a training"
+    )
+    parser.add_argument(
         "--episodes", type=int, default=200, help="robot validation episodes (0: none)"
     )
     parser.add_argument(
