@@ -142,8 +142,8 @@ def cpu_by_process() -> dict[int, tuple[str, float]]:
         fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) "
         pid = int(entry.name)
         # a raylet's arguments name the agents' command lines: a binary goes by its program
-        program = command.split(" ", 1)[0]
-        named = command if "python" in program else program
+        program = Path(command.split(" ", 1)[0]).name
+        named = command if program.startswith("python") else program
         kind = next((k for piece, k in _KINDS if piece in named), "other")
         found[pid] = (
             "bench" if pid == os.getpid() else kind,
@@ -391,6 +391,16 @@ def one_round(
             print(
                 f"  {phase} node{'s' if nodes > 1 else ''}: {wall:.1f} s (jobs {jobs:.1f} s, "
                 f"on {ran_on} node(s), checkpoints per seed {saved})"
+            )
+            # claimed to its run's start on the Ray worker (the task's start, the jobs' code
+            # loaded there unless the node's worker was warm), by job in claim order
+            starts = sorted(
+                (_stamp(run["job"]["started_at"]), _stamp(run["history"][0]["started_at"]))
+                for run in training["runs"]
+            )
+            print(
+                "    claimed to started, by job: "
+                + ", ".join(f"{begun - claimed:.2f} s" for claimed, begun in starts)
             )
             cpu = training["cpu"]
             print(
