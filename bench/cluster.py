@@ -1,10 +1,10 @@
 """Benchmark: trainings of several seeds on a two-node Ray cluster against one node, in one run.
 
-Run (CPU-heavy: it keeps two cores busy for a quarter of an hour; run it on a quiet machine)::
+Run (CPU-heavy: it keeps two cores busy for half an hour; run it on a quiet machine)::
 
-    .venv/bin/python bench/cluster.py --budget 6000 --seeds 0,1,2,3 --rounds 2 --episodes 200
+    .venv/bin/python bench/cluster.py --budget 3000 --seeds 0,1,2,3 --rounds 2 --lose-node
 
-Three phases, all on this machine:
+Four phases, all on this machine:
 
 * **ceiling**: the same trainings (SAC with the zoo's settings, ``PLATES_SAC``, on
   ``reach_green`` = ``F psi_g`` in PlatesEE-v0, each followed by its selection validation of
@@ -14,23 +14,28 @@ Three phases, all on this machine:
   (``SKILLBANK_WORKERS=2``, checkpoints every ``--checkpoint-steps``), the training of all the
   seeds posted and followed to its registered version (looked at every ``--poll`` seconds
   through one connection; the wall runs from the post to the last job's end as the server
-  recorded it), with the CPU seconds each kind of process spent meanwhile.
+  recorded it), with each job's time from its claim to its run's start and the CPU seconds
+  each kind of process spent meanwhile.
 * **two nodes**: the same with a second node of one CPU joined (``ray start --address``).
+* **paired**: the trainings as jobs on one node of one CPU, one at a time
+  (``SKILLBANK_WORKERS=1``), and, started with the post, the same trainings in one plain
+  process on the other CPU: both run in the same minutes, so a change of the machine's speed
+  (which moves the other phases by 10% from one to the next here) falls on both.
 
-Each of ``--rounds`` rounds runs the three phases, in an order rotated from round to round
-(ceiling, one, two; then one, two, ceiling; ...), so that a slow change of the machine's load
-falls on every phase; every ratio is taken within one round, and the load average is printed
-beside each phase. Per round it prints the speed-up of two nodes over one, the two nodes'
-share of the ceiling, and the overhead of a training as a job: the jobs' time (claimed to
-finished: the Ray task's start, the checkpoints, the candidate, the registration) on two
-nodes against the plain processes' time for the same trainings (on one node of one CPU the
-second job in flight waits in Ray's queue, so its jobs' time is not the work's); then the
-medians over the rounds. With ``--lose-node``, one more two-node training whose second node
-is killed (its process group and the workers it started) once a seed on it saved a checkpoint
-and went ``--lost-steps`` past it: the time from the kill to that seed's next attempt, the
-steps done again, the wall time. Then a ``--episodes``-episode validation of the zoo's
-``reach_green`` on the two-node cluster (Ray tasks, two chunks) against one process, and
-whether the per-episode outcomes are identical.
+Each of ``--rounds`` rounds runs the phases ``--phases`` names, in an order rotated from round
+to round, so that a slow change of the machine's load falls on every phase; every ratio is
+taken within one round, and the load average is printed beside each phase. Per round it
+prints the speed-up of two nodes over one, the two nodes' share of the ceiling, and the
+overhead of a training as a job twice: the jobs' time (claimed to finished: the Ray task's
+start, the checkpoints, the candidate, the registration) on two nodes against the ceiling's
+plain processes' time for the same trainings (on one node of one CPU the second job in flight
+waits in Ray's queue, so its jobs' time is not the work's), and the paired phase's jobs'
+time against its plain process's; then the medians over the rounds. With ``--lose-node``, one
+more two-node training whose second node is killed (its process group and the workers it
+started) once a seed on it saved a checkpoint and went ``--lost-steps`` past it: the time from
+the kill to that seed's next attempt, the steps done again, the wall time. Then a
+``--episodes``-episode validation of the zoo's ``reach_green`` on the two-node cluster (Ray
+tasks, two chunks) against one process, and whether the per-episode outcomes are identical.
 
 The cluster is started with ``tests/ray_cluster.py`` (token authentication on; every node
 stopped by its processes at the end, never with ``ray stop``). PostgreSQL must answer at
@@ -78,35 +83,40 @@ print(json.dumps(walls))
 """
 
 
+def plain(args: argparse.Namespace, seeds: list[int]) -> subprocess.Popen[str]:
+    """A plain process (no Ray, no server) training ``seeds`` one after the other, each
+    followed by its selection validation; :func:`walls` reads its trainings' walls."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            _PLAIN,
+            str(args.budget),
+            str(args.select_episodes),
+            json.dumps(seeds),
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+
+
+def walls(proc: subprocess.Popen[str]) -> list[float]:
+    """Each training's wall in a :func:`plain` process, once it ended."""
+    out, _ = proc.communicate()
+    if proc.returncode != 0:
+        raise RuntimeError("a plain training process failed")
+    found: list[float] = json.loads(out.strip().splitlines()[-1])
+    return found
+
+
 def ceiling(args: argparse.Namespace, seeds: list[int]) -> tuple[float, list[float]]:
     """The trainings as two plain processes side by side: (wall, each training's wall)."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
-    halves = [seeds[0::2], seeds[1::2]]
     start = time.perf_counter()
-    procs = [
-        subprocess.Popen(
-            [
-                sys.executable,
-                "-c",
-                _PLAIN,
-                str(args.budget),
-                str(args.select_episodes),
-                json.dumps(h),
-            ],
-            env=env,
-            stdout=subprocess.PIPE,
-            text=True,
-        )
-        for h in halves
-        if h
-    ]
-    walls: list[float] = []
-    for proc in procs:
-        out, _ = proc.communicate()
-        if proc.returncode != 0:
-            raise RuntimeError("a plain training process failed")
-        walls += json.loads(out.strip().splitlines()[-1])
-    return time.perf_counter() - start, walls
+    procs = [plain(args, half) for half in (seeds[0::2], seeds[1::2]) if half]
+    each = [wall for proc in procs for wall in walls(proc)]
+    return time.perf_counter() - start, each
 
 
 #: process kinds by a piece of their command line, first match wins
@@ -177,12 +187,19 @@ def _body(args: argparse.Namespace, seeds: list[int], name: str) -> dict[str, An
 
 
 def on_cluster(
-    args: argparse.Namespace, seeds: list[int], nodes: int, name: str, lose_node: bool = False
+    args: argparse.Namespace,
+    seeds: list[int],
+    nodes: int,
+    name: str,
+    lose_node: bool = False,
+    workers: int = 2,
+    beside: Callable[[], None] | None = None,
 ) -> tuple[float, float, dict[str, Any]]:
     """Post the training to a server on a cluster of ``nodes`` nodes: (wall from the post to
     the last job's end, the jobs' time summed, the training). ``lose_node``: kill the
     second node once a seed on it saved a checkpoint and went ``--lost-steps`` further, and
-    put what that cost in the training's ``"lost"``."""
+    put what that cost in the training's ``"lost"``. ``workers``: the server's jobs in
+    flight; ``beside``: called just before the post (to start work beside the training)."""
     import httpx
     from backends import create_pg_database, drop_pg_database, fresh_database_name
     from ray_cluster import RayCluster
@@ -201,7 +218,7 @@ def on_cluster(
             url,
             executor="ray",
             ray_address=cluster.address,
-            workers=2,
+            workers=workers,
             checkpoint_steps=args.checkpoint_steps,
         )
         env["RAY_AUTH_TOKEN_PATH"] = cluster.env["RAY_AUTH_TOKEN_PATH"]
@@ -217,6 +234,8 @@ def on_cluster(
             timeout=60,
         )
         cpu_before = cpu_by_process()
+        if beside is not None:
+            beside()
         posted = time.time()
         answer = http.post("/trainings", json=_body(args, seeds, name))
         answer.raise_for_status()
@@ -361,11 +380,25 @@ def _load() -> str:
     return "load " + " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
+def side_by_side(
+    args: argparse.Namespace, seeds: list[int], name: str
+) -> tuple[float, float, dict[str, Any], float]:
+    """The trainings as jobs, one at a time, on a one-node cluster of one CPU, and the same
+    trainings in a plain process on the other CPU at the same time, so that both see the
+    machine as it is then: (wall, jobs' time, the training, the plain trainings' time)."""
+    procs: list[subprocess.Popen[str]] = []
+    wall, jobs, training = on_cluster(
+        args, seeds, 1, name, workers=1, beside=lambda: procs.append(plain(args, seeds))
+    )
+    return wall, jobs, training, sum(walls(procs[0]))
+
+
 #: the figures of a round, from the phases each needs
 FIGURES = {
     "speed-up": ("one", "two"),
     "share of the ceiling": ("ceiling", "two"),
     "job overhead": ("ceiling", "two"),
+    "job overhead side by side": ("paired",),
 }
 
 
@@ -379,13 +412,22 @@ def one_round(
     for phase in order:
         before = _load()
         if phase == "ceiling":
-            wall, walls = ceiling(args, seeds)
-            got["ceiling"], got["plain"] = wall, sum(walls)
-            print(f"  ceiling (two plain processes): {wall:.1f} s, trainings {sum(walls):.1f} s")
+            wall, each = ceiling(args, seeds)
+            got["ceiling"], got["plain"] = wall, sum(each)
+            print(f"  ceiling (two plain processes): {wall:.1f} s, trainings {sum(each):.1f} s")
         else:
-            nodes = 1 if phase == "one" else 2
-            wall, jobs, training = on_cluster(args, seeds, nodes, f"reach_green_{phase}_{r}")
-            got[phase], got[f"{phase}_jobs"] = wall, jobs
+            nodes = 2 if phase == "two" else 1
+            name = f"reach_green_{phase}_{r}"
+            if phase == "paired":
+                wall, jobs, training, beside = side_by_side(args, seeds, name)
+                got["paired_jobs"], got["paired_plain"] = jobs, beside
+                print(
+                    f"  side by side (one node, one job at a time; a plain process beside it): "
+                    f"jobs {jobs:.1f} s, plain trainings {beside:.1f} s"
+                )
+            else:
+                wall, jobs, training = on_cluster(args, seeds, nodes, name)
+                got[phase], got[f"{phase}_jobs"] = wall, jobs
             ran_on = len({run["node_id"] for run in training["runs"]})
             saved = [run["result"].get("checkpoints_saved", 0) for run in training["runs"]]
             print(
@@ -412,6 +454,7 @@ def one_round(
         "speed-up": lambda: got["one"] / got["two"],
         "share of the ceiling": lambda: got["ceiling"] / got["two"],
         "job overhead": lambda: got["two_jobs"] / got["plain"] - 1,
+        "job overhead side by side": lambda: got["paired_jobs"] / got["paired_plain"] - 1,
     }
     figures = {
         key: formula()
@@ -429,6 +472,8 @@ def _figure(key: str, value: float) -> str:
         return f"speed-up two nodes / one node {value:.2f}x"
     if key == "share of the ceiling":
         return f"two nodes' share of the ceiling {value:.0%}"
+    if key == "job overhead side by side":
+        return f"overhead of a training as a job, side by side {value:+.1%}"
     return f"overhead of a training as a job {value:+.1%}"
 
 
@@ -441,9 +486,10 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=2, help="rounds of the phases")
     parser.add_argument(
         "--phases",
-        default="ceiling,one,two",
-        help="the phases of a round, comma-separated (ceiling, one, two; the speed-up needs "
-        "one and two, the share of the ceiling and the job overhead ceiling and two)",
+        default="ceiling,one,two,paired",
+        help="the phases of a round, comma-separated (ceiling, one, two, paired; the speed-up "
+        "needs one and two, the share of the ceiling and the job overhead ceiling and two, "
+        "the job overhead side by side paired)",
     )
     parser.add_argument(
         "--poll", type=float, default=2.0, help="seconds between looks at a training"
@@ -460,8 +506,8 @@ def main() -> None:
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     phases = [p for p in args.phases.split(",") if p]
-    if not phases or set(phases) - {"ceiling", "one", "two"}:
-        parser.error("--phases: ceiling, one and two only")
+    if not phases or set(phases) - {"ceiling", "one", "two", "paired"}:
+        parser.error("--phases: ceiling, one, two and paired only")
     os.chdir(ROOT)  # the cluster's members import skillbank from this checkout
 
     rounds = []
