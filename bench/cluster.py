@@ -430,8 +430,9 @@ def one_round(
                 got[phase], got[f"{phase}_jobs"] = wall, jobs
             ran_on = len({run["node_id"] for run in training["runs"]})
             saved = [run["result"].get("checkpoints_saved", 0) for run in training["runs"]]
+            label = {"one": "one node", "two": "two nodes", "paired": "paired, one node"}[phase]
             print(
-                f"  {phase} node{'s' if nodes > 1 else ''}: {wall:.1f} s (jobs {jobs:.1f} s, "
+                f"  {label}: {wall:.1f} s (jobs {jobs:.1f} s, "
                 f"on {ran_on} node(s), checkpoints per seed {saved})"
             )
             # claimed to its run's start on the Ray worker (the task's start, the jobs' code

@@ -18,6 +18,7 @@ or a SQLite file on the same machine (never ``sqlite://`` in memory).
 from __future__ import annotations
 
 import logging
+import os
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -35,6 +36,9 @@ from skillbank.workers.identity import ProcessIdentity
 from skillbank.workers.runner import describe_error, lose_job, run_job
 
 logger = logging.getLogger(__name__)
+
+#: seconds between looks for nodes that joined the cluster (to warm them)
+NODES_EVERY_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -89,8 +93,34 @@ def run_remote(
         db.dispose()
 
 
+def warm_up(handlers: Mapping[str, Handler]) -> tuple[str, int]:
+    """The body of a node's warm-up task: the jobs' code loaded in the Ray worker that runs
+    it (the handlers' modules, torch and the trainers among them, are imported as the
+    argument is unpickled), so that the first job on the node does not wait for it; the
+    node's id and the worker's process id."""
+    del handlers  # loading it was the work
+    set_torch_threads()
+    node: str = ray.get_runtime_context().get_node_id()
+    return node, os.getpid()
+
+
+def cpu_nodes() -> list[str]:
+    """The ids of the cluster's live nodes that have CPUs."""
+    return [
+        str(n["NodeID"])
+        for n in ray.nodes()  # type: ignore[no-untyped-call]
+        if n.get("Alive") and n.get("Resources", {}).get("CPU", 0) > 0
+    ]
+
+
 class RayExecutor(Executor):
-    """Runs jobs as Ray tasks, at most ``max_in_flight`` at a time."""
+    """Runs jobs as Ray tasks, at most ``max_in_flight`` at a time.
+
+    :param warm: warm each node as the executor starts and as nodes join (looked for every
+        :data:`NODES_EVERY_S` seconds): a task of one CPU there loads the jobs' code into
+        its Ray worker, which Ray then reuses for this executor's jobs, so that a node's
+        first job does not pay the import of torch and the trainers (1.5 s and more).
+    """
 
     kind = "ray"
 
@@ -104,12 +134,19 @@ class RayExecutor(Executor):
         handlers: Mapping[str, Handler] | None = None,
         timing: Timing | None = None,
         identity: ProcessIdentity | None = None,
+        warm: bool = True,
     ) -> None:
         super().__init__(registry, handlers=handlers, timing=timing, identity=identity)
         self.spec = DatabaseSpec.of(registry)
         self.address = address
         self.max_in_flight = max(max_in_flight, 1)
         self.num_cpus = num_cpus
+        self.warm = warm
+        #: the nodes warmed (their warm-up task submitted), the worker each warm-up that
+        #: finished ran in (its process id, by node), and the warm-ups not yet done
+        self.warmed: set[str] = set()
+        self.warm_workers: dict[str, int] = {}
+        self._warming: dict[Any, tuple[str, float]] = {}
         self._owns_ray = False
         self._in_flight: dict[Any, tuple[JobInfo, str]] = {}
         self._serial = 0
@@ -150,15 +187,48 @@ class RayExecutor(Executor):
             finally:
                 self._finished(job.id)
 
+    def _warm_nodes(self, task: Any) -> None:
+        """Submit a warm-up task to each live node not warmed yet, pinned to it."""
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy  # noqa: PLC0415
+
+        for node in cpu_nodes():
+            if node in self.warmed:
+                continue
+            self.warmed.add(node)
+            pinned = task.options(scheduling_strategy=NodeAffinitySchedulingStrategy(node, False))
+            self._warming[pinned.remote(self.handlers)] = (node, time.monotonic())
+
+    def _warm_done(self) -> None:
+        """Log the warm-ups that finished (a failed one is no job's failure)."""
+        if not self._warming:
+            return
+        done, _ = ray.wait(list(self._warming), num_returns=len(self._warming), timeout=0)
+        for ref in done:
+            node, since = self._warming.pop(ref)
+            try:
+                _, pid = ray.get(ref)
+                self.warm_workers[node] = pid
+                logger.info(
+                    "Ray node %s warm in %.1f s (worker %d)", node, time.monotonic() - since, pid
+                )
+            except Exception as exc:  # the node went, or the import failed there
+                logger.warning("warming Ray node %s failed: %s", node, describe_error(exc))
+
     def _beat(self) -> None:
         for job, worker_id in list(self._in_flight.values()):
             self.store.heartbeat(job.id, worker_id)
 
     def _dispatch(self) -> None:
         task = ray.remote(num_cpus=1, max_retries=0)(run_remote)
+        warming = ray.remote(num_cpus=1, max_retries=0)(warm_up)
         last_beat = time.monotonic()
+        nodes_at = -NODES_EVERY_S
         while not self._stop.is_set():
             try:
+                if self.warm and time.monotonic() - nodes_at >= NODES_EVERY_S:
+                    nodes_at = time.monotonic()
+                    self._warm_nodes(warming)
+                self._warm_done()
                 while len(self._in_flight) < self.max_in_flight and self._submit(task):
                     pass
                 if time.monotonic() - last_beat >= self.timing.heartbeat_s:

@@ -107,6 +107,47 @@ def test_a_job_whose_ray_worker_dies_is_failed(ray_instance: Any, file_registry:
     assert failures == [done.error]
 
 
+def _where(ctx: JobContext) -> dict[str, Any]:
+    return {"pid": os.getpid()}
+
+
+def test_the_executor_warms_each_node_and_jobs_then_run_in_the_warm_worker(
+    ray_instance: Any, file_registry: Registry
+) -> None:
+    from skillbank.workers.ray_executor import RayExecutor
+
+    node = ray_instance.get_runtime_context().get_node_id()
+    store = JobStore(file_registry.db)
+    handlers: dict[str, Handler] = {"test.where": Handler(_where)}
+    with RayExecutor(file_registry, handlers=handlers, timing=FAST) as executor:
+        deadline = time.monotonic() + 120
+        while node not in executor.warm_workers:
+            assert time.monotonic() < deadline, "the node was not warmed"
+            time.sleep(0.05)
+        assert executor.warmed == {node}
+        job = store.create("test.where", {})
+        done = _wait(store, job.id)
+        assert done.status == "succeeded", done.error
+        # the job ran in the worker the warm-up loaded (one CPU: the one worker Ray reuses)
+        assert done.result == {"pid": executor.warm_workers[node]}
+        # a node already warm is not warmed again
+        executor._warm_nodes(None)
+        assert executor.warmed == {node}
+
+
+def test_an_executor_told_not_to_warm_submits_no_warm_up(
+    ray_instance: Any, file_registry: Registry
+) -> None:
+    from skillbank.workers.ray_executor import RayExecutor
+
+    store = JobStore(file_registry.db)
+    handlers: dict[str, Handler] = {"test.where": Handler(_where)}
+    with RayExecutor(file_registry, handlers=handlers, timing=FAST, warm=False) as executor:
+        job = store.create("test.where", {})
+        assert _wait(store, job.id).status == "succeeded"
+        assert executor.warmed == set() and executor.warm_workers == {}
+
+
 def test_an_in_memory_database_cannot_reach_ray_workers() -> None:
     from skillbank.errors import ConfigError
     from skillbank.workers.ray_executor import RayExecutor
