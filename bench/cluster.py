@@ -139,26 +139,15 @@ def cpu_by_process() -> dict[int, tuple[str, float]]:
     """Every process's kind (:data:`_KINDS` by its program, or by its command line for a
     Python one; "bench" for this one, "other") and CPU seconds (user + system) so far, from
     ``/proc``."""
-    tick = os.sysconf("SC_CLK_TCK")
+    from ray_cluster import processes
+
     found: dict[int, tuple[str, float]] = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except OSError:  # gone meanwhile
-            continue
-        fields = stat[stat.rindex(")") + 2 :].split()  # after "pid (comm) "
-        pid = int(entry.name)
+    for pid, process in processes().items():
         # a raylet's arguments name the agents' command lines: a binary goes by its program
-        program = Path(command.split(" ", 1)[0]).name
-        named = command if program.startswith("python") else program
+        program = Path(process.command.split(" ", 1)[0]).name
+        named = process.command if program.startswith("python") else program
         kind = next((k for piece, k in _KINDS if piece in named), "other")
-        found[pid] = (
-            "bench" if pid == os.getpid() else kind,
-            (int(fields[11]) + int(fields[12])) / tick,
-        )
+        found[pid] = ("bench" if pid == os.getpid() else kind, process.cpu)
     return found
 
 

@@ -40,29 +40,44 @@ def ray_command() -> str:
     return str(Path(sys.executable).with_name("ray"))
 
 
-def _processes() -> dict[int, tuple[int, int]]:
-    """Every process on this machine: pid -> (parent pid, process group), from ``/proc``."""
-    table: dict[int, tuple[int, int]] = {}
+@dataclass(frozen=True)
+class Process:
+    """A process as ``/proc`` shows it."""
+
+    parent: int
+    group: int
+    #: CPU seconds so far (user + system)
+    cpu: float
+    #: its command line, arguments joined by spaces
+    command: str
+
+
+def processes() -> dict[int, Process]:
+    """Every process on this machine, by pid, from ``/proc``."""
+    tick = os.sysconf("SC_CLK_TCK")
+    table: dict[int, Process] = {}
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
         try:
             stat = (entry / "stat").read_text()
+            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
         except OSError:  # gone meanwhile
             continue
-        # "pid (comm) state ppid pgrp ...": comm may hold spaces and parentheses
+        # "pid (comm) state ppid pgrp ... utime stime ...": comm may hold spaces and parentheses
         fields = stat[stat.rindex(")") + 2 :].split()
-        table[int(entry.name)] = (int(fields[1]), int(fields[2]))
+        cpu = (int(fields[11]) + int(fields[12])) / tick
+        table[int(entry.name)] = Process(int(fields[1]), int(fields[2]), cpu, command.strip())
     return table
 
 
 def node_processes(group: int) -> set[int]:
     """The processes of process group ``group`` and all their descendants."""
-    table = _processes()
-    members = {pid for pid, (_, pgrp) in table.items() if pgrp == group}
+    table = processes()
+    members = {pid for pid, process in table.items() if process.group == group}
     grown = True
     while grown:
-        children = {pid for pid, (ppid, _) in table.items() if ppid in members} - members
+        children = {pid for pid, process in table.items() if process.parent in members} - members
         members |= children
         grown = bool(children)
     return members
