@@ -23,7 +23,8 @@ stops before is made again, in a fresh env, by resetting with its seed. That is 
 the world's ``reset(seed=...)`` fixes its state, as Gymnasium's contract asks (the built-in
 worlds do: a fresh env and one that ran episodes before give bit-equal trajectories); a resume
 whose first observation differs from the saved one says so in the log and goes on from the
-fresh env's.
+fresh env's. So does one whose torch thread count differs from the saving run's (torch orders
+its sums by it; every Ray task of one CPU runs with one).
 """
 
 from __future__ import annotations
@@ -157,6 +158,8 @@ def sb3_state(
         "buffer": {"pos": int(buffer.pos), "full": bool(buffer.full)},
         "episodes": {"base": seeds.base, "current": seeds.episode - 1},
         "optimizers": names,
+        # torch's sums are ordered by its thread count: a resume with another count drifts
+        "threads": torch.get_num_threads(),
     }
     if extra is not None:
         more, facts = extra()
@@ -252,6 +255,15 @@ def restore(model: Any, state: TrainerState, config: DeepConfig) -> tuple[list[i
         logger.warning(
             "the world's reset(seed) did not give the checkpoint's observation: the resumed run "
             "goes on from the fresh env's and will not end exactly where an uninterrupted one does"
+        )
+    saved_threads = meta.get("threads")
+    if saved_threads is not None and int(saved_threads) != torch.get_num_threads():
+        logger.warning(
+            "the checkpoint was saved with %d torch threads and this run has %d: the resumed "
+            "run's sums may round otherwise, and it may not end exactly where an uninterrupted "
+            "one does",
+            int(saved_threads),
+            torch.get_num_threads(),
         )
     return curve
 

@@ -163,3 +163,28 @@ def test_train_skill_hands_its_checkpointer_to_the_sb3_trainer() -> None:
     config = DQNConfig(**{**SMALL, "budget": 700, "horizon": 40})
     skill = train_skill(GRID, "F r", config, checkpoints=memory)
     assert memory.saved and skill.record.budget == 700
+
+
+def test_a_resume_with_another_torch_thread_count_says_so(caplog: pytest.LogCaptureFixture) -> None:
+    config = DQNConfig(**{**SMALL, "budget": 700, "horizon": 40})
+    _, _, fspa = build_fspa(GRID, "F r")
+    memory = Memory(every_steps=200)
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with pytest.raises(Interrupted):
+            train_sb3(GRID, fspa, config, progress=memory.stop_after(), checkpoints=memory)
+        assert decode_state(memory.saved[0]).meta["threads"] == 1
+        with caplog.at_level("WARNING", logger="skillbank.skills.sb3_checkpoint"):
+            train_sb3(GRID, fspa, config, checkpoints=Memory(200, start=memory.saved[0]))
+        assert not [r for r in caplog.records if "torch threads" in r.getMessage()]
+        torch.set_num_threads(2)
+        with caplog.at_level("WARNING", logger="skillbank.skills.sb3_checkpoint"):
+            train_sb3(GRID, fspa, config, checkpoints=Memory(200, start=memory.saved[0]))
+    finally:
+        torch.set_num_threads(before)
+    said = [r.getMessage() for r in caplog.records if "torch threads" in r.getMessage()]
+    assert said == [
+        "the checkpoint was saved with 1 torch threads and this run has 2: the resumed run's "
+        "sums may round otherwise, and it may not end exactly where an uninterrupted one does"
+    ]
