@@ -37,6 +37,11 @@ the kill to that seed's next attempt, the steps done again, the wall time. Then 
 ``--episodes``-episode validation of the zoo's ``reach_green`` on the two-node cluster (Ray
 tasks, two chunks) against one process, and whether the per-episode outcomes are identical.
 
+Ray starts its workers at niceness 15 (``RAY_worker_niceness``), below the server, the
+database and Ray's own daemons, while the ceiling's plain processes run at 0; each cluster
+phase prints the niceness its workers ran at, and ``--worker-niceness N`` starts every node's
+workers at N.
+
 The cluster is started with ``tests/ray_cluster.py`` (token authentication on; every node
 stopped by its processes at the end, never with ``ray stop``). PostgreSQL must answer at
 ``SKILLBANK_TEST_POSTGRES_URL`` (default ``postgresql+psycopg://postgres@127.0.0.1:5432/test``);
@@ -160,6 +165,13 @@ def cpu_spent(before: dict[int, tuple[str, float]]) -> dict[str, float]:
     return dict(sorted(spent.items(), key=lambda item: -item[1]))
 
 
+def worker_niceness() -> list[int]:
+    """The niceness of every Ray worker on this machine (each job's and each idle one)."""
+    from ray_cluster import processes
+
+    return sorted({p.nice for p in processes().values() if p.command.startswith("ray::")})
+
+
 def _body(args: argparse.Namespace, seeds: list[int], name: str) -> dict[str, Any]:
     from skillbank.skills.config import PLATES_SAC
 
@@ -239,6 +251,7 @@ def on_cluster(
                 break
             time.sleep(args.poll)
         training["cpu"] = cpu_spent(cpu_before)
+        training["niceness"] = worker_niceness()
         # from the post to the last job's end as the server recorded it (same clock), not to
         # the poll that saw it
         wall = max(_stamp(r["job"]["finished_at"]) for r in training["runs"]) - posted
@@ -439,6 +452,7 @@ def one_round(
                 f"    CPU s by process over {wall:.0f} s x {os.cpu_count()} CPUs: "
                 + ", ".join(f"{kind} {seconds:.1f}" for kind, seconds in cpu.items())
             )
+            print(f"    the Ray workers' niceness: {training['niceness']}")
         print(f"    ({before} before, {_load()} after)")
     formulas: dict[str, Callable[[], float]] = {
         "speed-up": lambda: got["one"] / got["two"],
@@ -488,6 +502,13 @@ def main() -> None:
         "--episodes", type=int, default=200, help="robot validation episodes (0: none)"
     )
     parser.add_argument(
+        "--worker-niceness",
+        type=int,
+        default=None,
+        help="the niceness Ray starts its workers at (RAY_worker_niceness on every node; "
+        "Ray's own default: 15)",
+    )
+    parser.add_argument(
         "--lose-node", action="store_true", help="then a two-node run that loses its second node"
     )
     parser.add_argument(
@@ -499,6 +520,9 @@ def main() -> None:
     if not phases or set(phases) - {"ceiling", "one", "two", "paired"}:
         parser.error("--phases: ceiling, one, two and paired only")
     os.chdir(ROOT)  # the cluster's members import skillbank from this checkout
+    if args.worker_niceness is not None:  # every node started hereafter reads it
+        # Ray reads its settings as RAY_<name>, the name in its own case
+        os.environ["RAY_worker_niceness"] = str(args.worker_niceness)  # noqa: SIM112
 
     rounds = []
     for r in range(args.rounds):

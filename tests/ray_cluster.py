@@ -50,6 +50,8 @@ class Process:
     cpu: float
     #: its command line, arguments joined by spaces
     command: str
+    #: its niceness (Ray starts its workers at ``RAY_worker_niceness``, 15 by default)
+    nice: int = 0
 
 
 def processes() -> dict[int, Process]:
@@ -67,7 +69,9 @@ def processes() -> dict[int, Process]:
         # "pid (comm) state ppid pgrp ... utime stime ...": comm may hold spaces and parentheses
         fields = stat[stat.rindex(")") + 2 :].split()
         cpu = (int(fields[11]) + int(fields[12])) / tick
-        table[int(entry.name)] = Process(int(fields[1]), int(fields[2]), cpu, command.strip())
+        table[int(entry.name)] = Process(
+            int(fields[1]), int(fields[2]), cpu, command.strip(), int(fields[16])
+        )
     return table
 
 
