@@ -37,6 +37,15 @@ the kill to that seed's next attempt, the steps done again, the wall time. Then 
 ``--episodes``-episode validation of the zoo's ``reach_green`` on the two-node cluster (Ray
 tasks, two chunks) against one process, and whether the per-episode outcomes are identical.
 
+The machine's speed drifts (the same four trainings took 526 CPU seconds in one phase and
+720 in the next here), which moves a ratio of walls taken minutes apart. So each phase also
+prints the CPU seconds its trainings took (the plain processes' own count; the Ray workers'
+from ``/proc``) and the share of its CPUs they kept busy, and each round gives the two nodes'
+trainings' CPU seconds per wall second against the ceiling's: how fully the cluster keeps
+the cores at the trainings, whatever their speed then. It counts work done as CPU spent, so
+it would miss a training that costs more CPU as a job; the paired phase shows whether one
+does (the two sides' CPU seconds in the same minutes).
+
 Ray starts its workers at niceness 15 (``RAY_worker_niceness``), below the server, the
 database and Ray's own daemons, while the ceiling's plain processes run at 0; each cluster
 phase prints the niceness its workers ran at, and ``--worker-niceness N`` starts every node's
@@ -77,6 +86,7 @@ from skillbank.skills.config import PLATES_SAC, SACConfig
 from skillbank.skills.skill import to_bundle, train_skill
 budget, episodes, seeds = int(sys.argv[1]), int(sys.argv[2]), json.loads(sys.argv[3])
 walls = []
+cpu = time.process_time()
 for seed in seeds:
     start = time.perf_counter()
     config = SACConfig(budget=budget, seed=seed, eval_episodes=10, **PLATES_SAC)
@@ -84,13 +94,13 @@ for seed in seeds:
     options = ValidationOptions(episodes=episodes, seed=100_000, n_envs=min(episodes, 8))
     validate_policy(skill_policy_bytes(to_bundle(skill, "reach_green")), options)
     walls.append(time.perf_counter() - start)
-print(json.dumps(walls))
+print(json.dumps({"walls": walls, "cpu": time.process_time() - cpu}))
 """
 
 
 def plain(args: argparse.Namespace, seeds: list[int]) -> subprocess.Popen[str]:
     """A plain process (no Ray, no server) training ``seeds`` one after the other, each
-    followed by its selection validation; :func:`walls` reads its trainings' walls."""
+    followed by its selection validation; :func:`walls` reads its trainings' walls and CPU."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
     return subprocess.Popen(
         [
@@ -107,22 +117,28 @@ def plain(args: argparse.Namespace, seeds: list[int]) -> subprocess.Popen[str]:
     )
 
 
-def walls(proc: subprocess.Popen[str]) -> list[float]:
-    """Each training's wall in a :func:`plain` process, once it ended."""
+def walls(proc: subprocess.Popen[str]) -> tuple[list[float], float]:
+    """Each training's wall in a :func:`plain` process, once it ended, and the CPU seconds its
+    trainings took (imports not counted)."""
     out, _ = proc.communicate()
     if proc.returncode != 0:
         raise RuntimeError("a plain training process failed")
-    found: list[float] = json.loads(out.strip().splitlines()[-1])
-    return found
+    found = json.loads(out.strip().splitlines()[-1])
+    return [float(w) for w in found["walls"]], float(found["cpu"])
 
 
-def ceiling(args: argparse.Namespace, seeds: list[int]) -> tuple[float, list[float]]:
-    """The trainings as two plain processes side by side: (wall, each training's wall)."""
+def ceiling(args: argparse.Namespace, seeds: list[int]) -> tuple[float, list[float], float]:
+    """The trainings as two plain processes side by side: (wall, each training's wall, the
+    trainings' CPU seconds)."""
     start = time.perf_counter()
     procs = [plain(args, half) for half in (seeds[0::2], seeds[1::2]) if half]
-    each = [wall for proc in procs for wall in walls(proc)]
-    return time.perf_counter() - start, each
+    ran = [walls(proc) for proc in procs]
+    each = [wall for some, _ in ran for wall in some]
+    return time.perf_counter() - start, each, sum(cpu for _, cpu in ran)
 
+
+#: the kind of the processes that run the jobs
+JOBS = "Ray workers (the jobs)"
 
 #: process kinds by a piece of their command line, first match wins
 _KINDS = (
@@ -130,7 +146,7 @@ _KINDS = (
     ("dashboard/agent.py", "Ray dashboard agents"),
     ("RuntimeEnvAgent", "Ray runtime-env agents"),
     ("runtime_env/agent", "Ray runtime-env agents"),
-    ("ray::", "Ray workers (the jobs)"),
+    ("ray::", JOBS),
     ("raylet", "raylets"),
     ("gcs_server", "Ray GCS"),
     ("log_monitor", "Ray log monitors"),
@@ -384,15 +400,17 @@ def _load() -> str:
 
 def side_by_side(
     args: argparse.Namespace, seeds: list[int], name: str
-) -> tuple[float, float, dict[str, Any], float]:
+) -> tuple[float, float, dict[str, Any], float, float]:
     """The trainings as jobs, one at a time, on a one-node cluster of one CPU, and the same
     trainings in a plain process on the other CPU at the same time, so that both see the
-    machine as it is then: (wall, jobs' time, the training, the plain trainings' time)."""
+    machine as it is then: (wall, jobs' time, the training, the plain trainings' time and
+    CPU seconds)."""
     procs: list[subprocess.Popen[str]] = []
     wall, jobs, training = on_cluster(
         args, seeds, 1, name, workers=1, beside=lambda: procs.append(plain(args, seeds))
     )
-    return wall, jobs, training, sum(walls(procs[0]))
+    each, cpu = walls(procs[0])
+    return wall, jobs, training, sum(each), cpu
 
 
 #: the figures of a round, from the phases each needs
@@ -401,7 +419,13 @@ FIGURES = {
     "share of the ceiling": ("ceiling", "two"),
     "job overhead": ("ceiling", "two"),
     "job overhead side by side": ("paired",),
+    "share of the ceiling's CPU use": ("ceiling", "two"),
 }
+
+
+def _busy(cpu: float, wall: float, cpus: int = 2) -> str:
+    """The share of ``cpus`` CPUs that ``cpu`` CPU seconds kept busy over ``wall``."""
+    return f"{cpu / (wall * cpus):.0%}"
 
 
 def one_round(
@@ -414,18 +438,22 @@ def one_round(
     for phase in order:
         before = _load()
         if phase == "ceiling":
-            wall, each = ceiling(args, seeds)
-            got["ceiling"], got["plain"] = wall, sum(each)
-            print(f"  ceiling (two plain processes): {wall:.1f} s, trainings {sum(each):.1f} s")
+            wall, each, cpu = ceiling(args, seeds)
+            got["ceiling"], got["plain"], got["ceiling_cpu"] = wall, sum(each), cpu
+            print(
+                f"  ceiling (two plain processes): {wall:.1f} s, trainings {sum(each):.1f} s, "
+                f"{cpu:.1f} CPU s ({_busy(cpu, wall)} of the two CPUs)"
+            )
         else:
             nodes = 2 if phase == "two" else 1
             name = f"reach_green_{phase}_{r}"
             if phase == "paired":
-                wall, jobs, training, beside = side_by_side(args, seeds, name)
+                wall, jobs, training, beside, beside_cpu = side_by_side(args, seeds, name)
                 got["paired_jobs"], got["paired_plain"] = jobs, beside
                 print(
                     f"  side by side (one node, one job at a time; a plain process beside it): "
-                    f"jobs {jobs:.1f} s, plain trainings {beside:.1f} s"
+                    f"jobs {jobs:.1f} s, plain trainings {beside:.1f} s "
+                    f"({beside_cpu:.1f} CPU s)"
                 )
             else:
                 wall, jobs, training = on_cluster(args, seeds, nodes, name)
@@ -448,17 +476,25 @@ def one_round(
                 + ", ".join(f"{begun - claimed:.2f} s" for claimed, begun in starts)
             )
             cpu = training["cpu"]
+            got[f"{phase}_cpu"] = cpu.get(JOBS, 0.0)
             print(
                 f"    CPU s by process over {wall:.0f} s x {os.cpu_count()} CPUs: "
                 + ", ".join(f"{kind} {seconds:.1f}" for kind, seconds in cpu.items())
             )
-            print(f"    the Ray workers' niceness: {training['niceness']}")
+            print(
+                f"    the jobs' CPU s: {got[f'{phase}_cpu']:.1f} "
+                f"({_busy(got[f'{phase}_cpu'], wall, nodes)} of the nodes' CPUs); "
+                f"the Ray workers' niceness: {training['niceness']}"
+            )
         print(f"    ({before} before, {_load()} after)")
     formulas: dict[str, Callable[[], float]] = {
         "speed-up": lambda: got["one"] / got["two"],
         "share of the ceiling": lambda: got["ceiling"] / got["two"],
         "job overhead": lambda: got["two_jobs"] / got["plain"] - 1,
         "job overhead side by side": lambda: got["paired_jobs"] / got["paired_plain"] - 1,
+        "share of the ceiling's CPU use": lambda: (
+            (got["two_cpu"] / got["two"]) / (got["ceiling_cpu"] / got["ceiling"])
+        ),
     }
     figures = {
         key: formula()
@@ -476,6 +512,8 @@ def _figure(key: str, value: float) -> str:
         return f"speed-up two nodes / one node {value:.2f}x"
     if key == "share of the ceiling":
         return f"two nodes' share of the ceiling {value:.0%}"
+    if key == "share of the ceiling's CPU use":
+        return f"two nodes' trainings' CPU per second against the ceiling's {value:.0%}"
     if key == "job overhead side by side":
         return f"overhead of a training as a job, side by side {value:+.1%}"
     return f"overhead of a training as a job {value:+.1%}"
