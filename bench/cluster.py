@@ -1,8 +1,8 @@
 """Benchmark: trainings of several seeds on a two-node Ray cluster against one node, in one run.
 
-Run (CPU-heavy: it keeps two cores busy for half an hour; run it on a quiet machine)::
+Run (CPU-heavy: it keeps two cores busy for an hour; run it on a quiet machine)::
 
-    .venv/bin/python bench/cluster.py --budget 3000 --seeds 0,1,2,3 --rounds 2 --lose-node
+    .venv/bin/python bench/cluster.py --budget 6000 --seeds 0,1,2,3 --rounds 2 --lose-node
 
 Four phases, all on this machine:
 
@@ -86,7 +86,6 @@ from skillbank.skills.config import PLATES_SAC, SACConfig
 from skillbank.skills.skill import to_bundle, train_skill
 budget, episodes, seeds = int(sys.argv[1]), int(sys.argv[2]), json.loads(sys.argv[3])
 walls = []
-cpu = time.process_time()
 for seed in seeds:
     start = time.perf_counter()
     config = SACConfig(budget=budget, seed=seed, eval_episodes=10, **PLATES_SAC)
@@ -94,7 +93,7 @@ for seed in seeds:
     options = ValidationOptions(episodes=episodes, seed=100_000, n_envs=min(episodes, 8))
     validate_policy(skill_policy_bytes(to_bundle(skill, "reach_green")), options)
     walls.append(time.perf_counter() - start)
-print(json.dumps({"walls": walls, "cpu": time.process_time() - cpu}))
+print(json.dumps({"walls": walls, "cpu": time.process_time()}))
 """
 
 
@@ -118,8 +117,8 @@ def plain(args: argparse.Namespace, seeds: list[int]) -> subprocess.Popen[str]:
 
 
 def walls(proc: subprocess.Popen[str]) -> tuple[list[float], float]:
-    """Each training's wall in a :func:`plain` process, once it ended, and the CPU seconds its
-    trainings took (imports not counted)."""
+    """Each training's wall in a :func:`plain` process, once it ended, and the CPU seconds the
+    process took (its imports too, as the ceiling's wall holds them)."""
     out, _ = proc.communicate()
     if proc.returncode != 0:
         raise RuntimeError("a plain training process failed")
