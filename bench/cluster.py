@@ -20,7 +20,7 @@ Four phases, all on this machine:
 * **paired**: the trainings as jobs on one node of one CPU, one at a time
   (``SKILLBANK_WORKERS=1``), and, started with the post, the same trainings in one plain
   process on the other CPU: both run in the same minutes, so a change of the machine's speed
-  (which moves the other phases by 10% from one to the next here) falls on both.
+  (which moves the other phases by 10% and more from one to the next here) falls on both.
 
 Each of ``--rounds`` rounds runs the phases ``--phases`` names, in an order rotated from round
 to round, so that a slow change of the machine's load falls on every phase; every ratio is
@@ -67,6 +67,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -128,7 +129,7 @@ def walls(proc: subprocess.Popen[str]) -> tuple[list[float], float]:
 
 def ceiling(args: argparse.Namespace, seeds: list[int]) -> tuple[float, list[float], float]:
     """The trainings as two plain processes side by side: (wall, each training's wall, the
-    trainings' CPU seconds)."""
+    processes' CPU seconds)."""
     start = time.perf_counter()
     procs = [plain(args, half) for half in (seeds[0::2], seeds[1::2]) if half]
     ran = [walls(proc) for proc in procs]
@@ -155,36 +156,32 @@ _KINDS = (
 )
 
 
-def cpu_by_process() -> dict[int, tuple[str, float]]:
-    """Every process's kind (:data:`_KINDS` by its program, or by its command line for a
-    Python one; "bench" for this one, "other") and CPU seconds (user + system) so far, from
-    ``/proc``."""
+def by_kind() -> dict[int, tuple[str, Any]]:
+    """Every process on this machine (``tests/ray_cluster.processes``) with its kind:
+    :data:`_KINDS` by its program, or by its command line for a Python one; "bench" for this
+    one, "other"."""
     from ray_cluster import processes
 
-    found: dict[int, tuple[str, float]] = {}
+    found: dict[int, tuple[str, Any]] = {}
     for pid, process in processes().items():
         # a raylet's arguments name the agents' command lines: a binary goes by its program
         program = Path(process.command.split(" ", 1)[0]).name
         named = process.command if program.startswith("python") else program
         kind = next((k for piece, k in _KINDS if piece in named), "other")
-        found[pid] = ("bench" if pid == os.getpid() else kind, process.cpu)
+        found[pid] = ("bench" if pid == os.getpid() else kind, process)
     return found
 
 
-def cpu_spent(before: dict[int, tuple[str, float]]) -> dict[str, float]:
-    """CPU seconds by process kind since ``before`` (:func:`cpu_by_process`); a process that
-    ended meanwhile is not counted."""
+def cpu_spent(
+    before: dict[int, tuple[str, Any]], now: dict[int, tuple[str, Any]]
+) -> dict[str, float]:
+    """CPU seconds by process kind from ``before`` to ``now`` (two :func:`by_kind`); a
+    process that ended meanwhile is not counted."""
     spent: dict[str, float] = {}
-    for pid, (kind, seconds) in cpu_by_process().items():
-        spent[kind] = spent.get(kind, 0.0) + seconds - before.get(pid, (kind, 0.0))[1]
+    for pid, (kind, process) in now.items():
+        earlier = before[pid][1].cpu if pid in before else 0.0
+        spent[kind] = spent.get(kind, 0.0) + process.cpu - earlier
     return dict(sorted(spent.items(), key=lambda item: -item[1]))
-
-
-def worker_niceness() -> list[int]:
-    """The niceness of every Ray worker on this machine (each job's and each idle one)."""
-    from ray_cluster import processes
-
-    return sorted({p.nice for p in processes().values() if p.command.startswith("ray::")})
 
 
 def _body(args: argparse.Namespace, seeds: list[int], name: str) -> dict[str, Any]:
@@ -249,7 +246,7 @@ def on_cluster(
             headers={"Authorization": f"Bearer {token}"},
             timeout=60,
         )
-        cpu_before = cpu_by_process()
+        cpu_before = by_kind()
         if beside is not None:
             beside()
         posted = time.time()
@@ -265,8 +262,10 @@ def on_cluster(
             ):
                 break
             time.sleep(args.poll)
-        training["cpu"] = cpu_spent(cpu_before)
-        training["niceness"] = worker_niceness()
+        now = by_kind()
+        training["cpu"] = cpu_spent(cpu_before, now)
+        # each job's worker and each idle one
+        training["niceness"] = sorted({p.nice for kind, p in now.values() if kind == JOBS})
         # from the post to the last job's end as the server recorded it (same clock), not to
         # the poll that saw it
         wall = max(_stamp(r["job"]["finished_at"]) for r in training["runs"]) - posted
@@ -321,14 +320,12 @@ def _lose_second_node(
 def lost_node_cost(args: argparse.Namespace, seeds: list[int], two_wall: float | None) -> None:
     """The two-node training once more, its second node killed mid-seed: what that cost
     (against ``two_wall``, the median two-node wall without a loss, when the rounds ran)."""
-    from datetime import datetime
-
     before = _load()
     wall, _, training = on_cluster(args, seeds, 2, "reach_green_lost", lose_node=True)
     lost = training["lost"]
     victim = next(r for r in training["runs"] if r["id"] == lost["run"])
     again = victim["history"][-1]
-    restarted = datetime.fromisoformat(again["started_at"]).timestamp()
+    restarted = _stamp(again["started_at"])
     # a lower bound: progress is reported about every second
     redone = lost["steps_at_kill"] - int(again.get("resumed_from") or 0)
     moved = again["node_id"] != victim["history"][0]["node_id"]
@@ -338,7 +335,7 @@ def lost_node_cost(args: argparse.Namespace, seeds: list[int], two_wall: float |
         f"{victim['attempts']} started on {'the head' if moved else 'the same node'} "
         f"{restarted - lost['killed_at']:.1f} s after the kill, resumed from step "
         f"{again.get('resumed_from')} ({redone} steps done again at least); its wait includes "
-        "Ray declaring the node dead and the head's CPU coming free"
+        "Ray finding the node gone and a wait for a free CPU"
     )
     if two_wall is not None:
         print(f"  the loss cost {wall - two_wall:+.1f} s of wall time against the rounds' median")
@@ -412,13 +409,41 @@ def side_by_side(
     return wall, jobs, training, sum(each), cpu
 
 
-#: the figures of a round, from the phases each needs
+@dataclass(frozen=True)
+class Figure:
+    """A figure of a round: the phases it needs, its value from the round's measures, and
+    the words it is printed in (formatted with the value)."""
+
+    needs: tuple[str, ...]
+    of: Callable[[dict[str, float]], float]
+    says: str
+
+
+#: the figures of a round
 FIGURES = {
-    "speed-up": ("one", "two"),
-    "share of the ceiling": ("ceiling", "two"),
-    "job overhead": ("ceiling", "two"),
-    "job overhead side by side": ("paired",),
-    "share of the ceiling's CPU use": ("ceiling", "two"),
+    "speed-up": Figure(
+        ("one", "two"), lambda g: g["one"] / g["two"], "speed-up two nodes / one node {:.2f}x"
+    ),
+    "share of the ceiling": Figure(
+        ("ceiling", "two"),
+        lambda g: g["ceiling"] / g["two"],
+        "two nodes' share of the ceiling {:.0%}",
+    ),
+    "job overhead": Figure(
+        ("ceiling", "two"),
+        lambda g: g["two_jobs"] / g["plain"] - 1,
+        "overhead of a training as a job {:+.1%}",
+    ),
+    "job overhead side by side": Figure(
+        ("paired",),
+        lambda g: g["paired_jobs"] / g["paired_plain"] - 1,
+        "overhead of a training as a job, side by side {:+.1%}",
+    ),
+    "share of the ceiling's CPU use": Figure(
+        ("ceiling", "two"),
+        lambda g: (g["two_cpu"] / g["two"]) / (g["ceiling_cpu"] / g["ceiling"]),
+        "two nodes' trainings' CPU per second against the ceiling's {:.0%}",
+    ),
 }
 
 
@@ -430,10 +455,10 @@ def _busy(cpu: float, wall: float, cpus: int = 2) -> str:
 def one_round(
     args: argparse.Namespace, seeds: list[int], r: int, phases: list[str]
 ) -> dict[str, float]:
-    """The ``phases`` (of ceiling, one, two) in round ``r``'s order; the round's figures
-    (those :data:`FIGURES` the phases give)."""
+    """The ``phases`` (of ceiling, one, two, paired) in round ``r``'s order; the round's
+    figures (those of :data:`FIGURES` the phases give), and its two-node wall as "two"."""
     order = phases[r % len(phases) :] + phases[: r % len(phases)]
-    got: dict[str, Any] = {}
+    got: dict[str, float] = {}
     for phase in order:
         before = _load()
         if phase == "ceiling":
@@ -475,47 +500,24 @@ def one_round(
                 + ", ".join(f"{begun - claimed:.2f} s" for claimed, begun in starts)
             )
             cpu = training["cpu"]
-            got[f"{phase}_cpu"] = cpu.get(JOBS, 0.0)
+            jobs_cpu = got[f"{phase}_cpu"] = cpu.get(JOBS, 0.0)
             print(
                 f"    CPU s by process over {wall:.0f} s x {os.cpu_count()} CPUs: "
                 + ", ".join(f"{kind} {seconds:.1f}" for kind, seconds in cpu.items())
             )
             print(
-                f"    the jobs' CPU s: {got[f'{phase}_cpu']:.1f} "
-                f"({_busy(got[f'{phase}_cpu'], wall, nodes)} of the nodes' CPUs); "
+                f"    the jobs' CPU s: {jobs_cpu:.1f} ({_busy(jobs_cpu, wall, nodes)} of the "
+                "nodes' CPUs); "
                 f"the Ray workers' niceness: {training['niceness']}"
             )
         print(f"    ({before} before, {_load()} after)")
-    formulas: dict[str, Callable[[], float]] = {
-        "speed-up": lambda: got["one"] / got["two"],
-        "share of the ceiling": lambda: got["ceiling"] / got["two"],
-        "job overhead": lambda: got["two_jobs"] / got["plain"] - 1,
-        "job overhead side by side": lambda: got["paired_jobs"] / got["paired_plain"] - 1,
-        "share of the ceiling's CPU use": lambda: (
-            (got["two_cpu"] / got["two"]) / (got["ceiling_cpu"] / got["ceiling"])
-        ),
-    }
     figures = {
-        key: formula()
-        for key, formula in formulas.items()
-        if all(phase in phases for phase in FIGURES[key])
+        key: figure.of(got) for key, figure in FIGURES.items() if set(figure.needs) <= set(phases)
     }
+    print(f"  round {r + 1}: " + "; ".join(FIGURES[k].says.format(v) for k, v in figures.items()))
     if "two" in got:
         figures["two"] = got["two"]
-    print(f"  round {r + 1}: " + "; ".join(_figure(k, v) for k, v in figures.items() if k != "two"))
     return figures
-
-
-def _figure(key: str, value: float) -> str:
-    if key == "speed-up":
-        return f"speed-up two nodes / one node {value:.2f}x"
-    if key == "share of the ceiling":
-        return f"two nodes' share of the ceiling {value:.0%}"
-    if key == "share of the ceiling's CPU use":
-        return f"two nodes' trainings' CPU per second against the ceiling's {value:.0%}"
-    if key == "job overhead side by side":
-        return f"overhead of a training as a job, side by side {value:+.1%}"
-    return f"overhead of a training as a job {value:+.1%}"
 
 
 def main() -> None:
@@ -569,7 +571,8 @@ def main() -> None:
         print(f"medians over {args.rounds} round(s):")
     for key in (k for k in FIGURES if rounds and k in rounds[0]):
         value = statistics.median(f[key] for f in rounds)
-        print(f"  {_figure(key, value)} (rounds: {', '.join(f'{f[key]:.3f}' for f in rounds)})")
+        each = ", ".join(f"{f[key]:.3f}" for f in rounds)
+        print(f"  {FIGURES[key].says.format(value)} (rounds: {each})")
     if args.lose_node:
         two = statistics.median(f["two"] for f in rounds) if rounds and "two" in phases else None
         lost_node_cost(args, seeds, two)

@@ -51,7 +51,7 @@ class Process:
     #: its command line, arguments joined by spaces
     command: str
     #: its niceness (Ray starts its workers at ``RAY_worker_niceness``, 15 by default)
-    nice: int = 0
+    nice: int
 
 
 def processes() -> dict[int, Process]:

@@ -256,14 +256,14 @@ def restore(model: Any, state: TrainerState, config: DeepConfig) -> tuple[list[i
             "the world's reset(seed) did not give the checkpoint's observation: the resumed run "
             "goes on from the fresh env's and will not end exactly where an uninterrupted one does"
         )
-    saved_threads = meta.get("threads")
-    if saved_threads is not None and int(saved_threads) != torch.get_num_threads():
+    saved_threads, threads = meta.get("threads"), torch.get_num_threads()
+    if saved_threads is not None and int(saved_threads) != threads:
         logger.warning(
             "the checkpoint was saved with %d torch threads and this run has %d: the resumed "
             "run's sums may round otherwise, and it may not end exactly where an uninterrupted "
             "one does",
             int(saved_threads),
-            torch.get_num_threads(),
+            threads,
         )
     return curve
 
